@@ -45,9 +45,9 @@ import numpy as np
 from mcap.reader import make_reader
 from mcap.writer import CompressionType, Writer
 
-from topolog.annotate import annotate_log
+from topolog.annotate.job import annotate_log
 from topolog.output import AnnotationSink
-from topolog.params import Parameters
+from topolog.pipeline.params import Parameters
 from topolog.recording import ros2msgs
 
 T0 = 1_700_000_000_000_000_000

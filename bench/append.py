@@ -24,8 +24,7 @@ from pathlib import Path
 import numpy as np
 from mcap.writer import CompressionType, Writer
 
-from topolog.output import AnnotationSink
-from topolog.output.channels import (
+from topolog.channels.messages import (
     CHANNELS,
     GraphNode,
     descriptor_message,
@@ -34,6 +33,7 @@ from topolog.output.channels import (
     place_message,
     scene_update_message,
 )
+from topolog.output import AnnotationSink
 from topolog.output.mcap_layout import read_layout
 
 T0 = 1_700_000_000_000_000_000

@@ -42,10 +42,10 @@ from topolog.detectors import (
     OfflineNormalizer,
     run_detector,
 )
-from topolog.detectors.bubble_batch import bubble_distances, bubble_events
-from topolog.detectors.kalman_batch import kalman_curves, kalman_events
-from topolog.detectors.normalized_batch import causal_feed, normalized_kalman_events
-from topolog.params import Parameters
+from topolog.detectors.arrays.bubble import bubble_distances, bubble_events
+from topolog.detectors.arrays.kalman import kalman_curves, kalman_events
+from topolog.detectors.arrays.normalized import causal_feed, normalized_kalman_events
+from topolog.pipeline.params import Parameters
 
 
 def synthetic(n: int, length: int = 100) -> dict[str, np.ndarray]:

@@ -13,7 +13,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from topolog.evaluate import Truth, TruthSegment, evaluate_method, random_baseline
+from topolog.evaluation import Truth, TruthSegment, evaluate_method, random_baseline
 
 
 def _best_of(fn: Callable[[], object], repeat: int = 5) -> float:

@@ -42,7 +42,7 @@ from topolog.detectors import (  # noqa: E402
     OfflineNormalizer,
     run_detector,
 )
-from topolog.evaluation.results import evaluate_method  # noqa: E402
+from topolog.evaluation.scores import evaluate_method  # noqa: E402
 
 
 def histogram(image: np.ndarray, *, bins: int = 16, colour: bool = False) -> np.ndarray:

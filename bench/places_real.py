@@ -23,7 +23,7 @@ import numpy as np
 
 from topolog.descriptors import PanoramicGist
 from topolog.detectors import NORMALISED_NU, KalmanChangeDetector, OfflineNormalizer, run_detector
-from topolog.places import build_place_graph, segments_from_events
+from topolog.places.graph import build_place_graph, segments_from_events
 from topolog.recording import open_recording
 from topolog.recording.frames import Frame
 

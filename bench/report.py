@@ -36,9 +36,9 @@ def _cpu(func: object, *args: object, **kwargs: object) -> tuple[float, object]:
 
 
 def bench_log(log: Path, folder: Path) -> dict[str, object]:
-    from topolog.annotate import annotate_log
+    from topolog.annotate.job import annotate_log
     from topolog.recording import open_recording
-    from topolog.report import load_stream, pick_camera, write_report
+    from topolog.report.html import load_stream, pick_camera, write_report
 
     copy = folder / log.name
     shutil.copy2(log, copy)

@@ -20,11 +20,11 @@ import time
 
 import numpy as np
 
-from topolog.evaluate import Truth, TruthSegment
-from topolog.params import Parameters
-from topolog.pipeline import detect
-from topolog.results import CameraResults
-from topolog.sweep import parse_axis, sweep_results
+from topolog.channels.read import CameraResults
+from topolog.evaluation import Truth, TruthSegment
+from topolog.evaluation.sweep import parse_axis, sweep_results
+from topolog.pipeline.params import Parameters
+from topolog.pipeline.run import detect
 
 
 def synthetic(n_frames: int, length: int = 100) -> tuple[CameraResults, Truth]:

@@ -12,7 +12,7 @@ from typer.testing import CliRunner
 
 from topolog.cli import app
 from topolog.output import read_topolog_metadata
-from topolog.params import Parameters
+from topolog.pipeline.params import Parameters
 
 FIXTURES = Path(__file__).resolve().parents[1] / "fixtures"
 

@@ -10,7 +10,7 @@ from typing import Any
 import pytest
 from typer.testing import CliRunner
 
-from topolog.annotate import annotate_log
+from topolog.annotate.job import annotate_log
 from topolog.cli import app
 from topolog.errors import EvaluationError
 from topolog.evaluation.logs import truth_from_channel

@@ -7,9 +7,9 @@ from pathlib import Path
 
 import pytest
 
-from topolog import params as params_module
+from topolog.pipeline import params as params_module
 from topolog.errors import ParameterError
-from topolog.params import Parameters
+from topolog.pipeline.params import Parameters
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -73,10 +73,10 @@ def test_toml_file(tmp_path: Path) -> None:
 
 
 def test_execution_options_are_not_recorded() -> None:
-    from topolog.params import EXECUTION_OPTIONS
-    from topolog.params import Parameters as RealParameters
+    from topolog.pipeline.params import EXECUTION_OPTIONS
+    from topolog.pipeline.params import Parameters as RealParameters
 
-    params_module.STAGES.update({"pipeline": "topolog.pipeline:PipelineOptions"})
+    params_module.STAGES.update({"pipeline": "topolog.pipeline.run:PipelineOptions"})
     recorded = RealParameters().with_flags(["pipeline.decode_workers=0"]).resolved(execution=False)
     assert all(name not in recorded["pipeline"] for name in EXECUTION_OPTIONS["pipeline"])
     assert "decode_workers" in RealParameters().resolved()["pipeline"]

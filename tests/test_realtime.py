@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from topolog import pipeline
+from topolog.pipeline import run as pipeline
 from topolog.descriptors import PanoramicGist
 from topolog.recording import open_recording
 

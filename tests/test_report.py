@@ -26,7 +26,7 @@ from typer.testing import CliRunner
 from topolog.cli import app
 from topolog.detectors.events import ChangePoint
 from topolog.errors import MissingExtraError, OutputError, RecordingError
-from topolog.report import SECTIONS, ReportResult, voting_dims, write_report
+from topolog.report.html import SECTIONS, ReportResult, voting_dims, write_report
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 needs_matplotlib = pytest.mark.skipif(
@@ -171,7 +171,7 @@ def test_annotated_log_is_read_back(
     computed: tuple[ReportResult, str], sim_log: Path, tmp_path: Path
 ) -> None:
     """An annotated copy is reported from its channels and shows the same detections."""
-    from topolog.annotate import annotate_log
+    from topolog.annotate.job import annotate_log
 
     annotated = tmp_path / "annotated.mcap"
     annotate_log(sim_log, output=annotated, progress=False)
@@ -316,7 +316,7 @@ def test_voting_dims_picks_the_most_voted(dims: int, votes: list[list[int]], cou
 def test_thumbnails_shrink_never_enlarge(
     height: int, width: int, color: bool, max_width: int
 ) -> None:
-    from topolog.report_plots import thumbnail_png
+    from topolog.report.plots import thumbnail_png
 
     rng = np.random.default_rng(height * 1000 + width)
     shape = (height, width, 3) if color else (height, width)

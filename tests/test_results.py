@@ -11,10 +11,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from topolog.annotate import annotate_log
+from topolog.annotate.job import annotate_log
+from topolog.channels.read import is_annotated, read_results, results_from_stream, stored_parameters
 from topolog.errors import RecordingError
-from topolog.params import Parameters
-from topolog.results import is_annotated, read_results, results_from_stream, stored_parameters
+from topolog.pipeline.params import Parameters
 
 FIXTURES = Path(__file__).resolve().parents[1] / "fixtures"
 CAMERA = "/camera/image/compressed"

@@ -15,15 +15,15 @@ from hypothesis import settings as hsettings
 from hypothesis import strategies as st
 from typer.testing import CliRunner
 
-from topolog.annotate import annotate_log
+from topolog.annotate.job import annotate_log
+from topolog.channels.read import CameraResults
 from topolog.cli import app
 from topolog.errors import ParameterError
-from topolog.evaluate import Truth, TruthSegment
+from topolog.evaluation import Truth, TruthSegment
 from topolog.evaluation.logs import score_method
-from topolog.params import Parameters
-from topolog.pipeline import detect
-from topolog.results import CameraResults
-from topolog.sweep import Axis, parse_axis, settings, sweep_results
+from topolog.evaluation.sweep import Axis, parse_axis, settings, sweep_results
+from topolog.pipeline.params import Parameters
+from topolog.pipeline.run import detect
 
 FIXTURES = Path(__file__).resolve().parents[1] / "fixtures"
 TRUTH = FIXTURES / "office_pano.truth.csv"

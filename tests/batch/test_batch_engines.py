@@ -21,7 +21,7 @@ from topolog.batch import run_batch
 from topolog.batch.bar import BatchProgress
 from topolog.cli import app
 from topolog.errors import MissingExtraError, ParameterError
-from topolog.params import Parameters
+from topolog.pipeline.params import Parameters
 
 FAKE = "batch_fakes:annotate_log"
 

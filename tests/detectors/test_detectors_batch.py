@@ -22,9 +22,9 @@ from topolog.detectors import (
     Transition,
     chi_square_distance,
 )
-from topolog.detectors.bubble_batch import bubble_distances, bubble_events
-from topolog.detectors.kalman_batch import RESUM_PERIOD, kalman_curves, kalman_events
-from topolog.detectors.normalized_batch import causal_feed, normalized_kalman_events
+from topolog.detectors.arrays.bubble import bubble_distances, bubble_events
+from topolog.detectors.arrays.kalman import RESUM_PERIOD, kalman_curves, kalman_events
+from topolog.detectors.arrays.normalized import causal_feed, normalized_kalman_events
 from topolog.errors import DetectorError
 
 FIXTURE = Path(__file__).resolve().parents[2] / "fixtures" / "office_pano.mcap"

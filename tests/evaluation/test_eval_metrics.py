@@ -10,7 +10,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from topolog.errors import ParameterError
-from topolog.evaluate import (
+from topolog.evaluation import (
     FrameTruth,
     Truth,
     TruthSegment,

@@ -9,7 +9,7 @@ import pytest
 
 from topolog.detectors.events import ChangePoint, Ignored, PlaceStarted, Transition
 from topolog.errors import ParameterError
-from topolog.evaluate import (
+from topolog.evaluation import (
     FrameTruth,
     Metrics,
     Truth,

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from topolog.errors import EvaluationError
-from topolog.evaluate import Truth, TruthSegment, read_truth, read_truth_csv, truth_from_labels
+from topolog.evaluation import Truth, TruthSegment, read_truth, read_truth_csv, truth_from_labels
 
 MS = 1_000_000  # ns
 

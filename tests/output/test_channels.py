@@ -16,9 +16,8 @@ from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 from output_mcapgen import T0, make_plain_mcap, validate, validator_available
 
-from topolog.detectors.events import ChangePoint, Ignored, PlaceStarted, Transition
-from topolog.output import AnnotationSink, schemas
-from topolog.output.channels import (
+from topolog.channels import schemas
+from topolog.channels.messages import (
     CHANNELS,
     SUFFIXES,
     GraphNode,
@@ -32,6 +31,8 @@ from topolog.output.channels import (
     scene_update_message,
     topic_for,
 )
+from topolog.detectors.events import ChangePoint, Ignored, PlaceStarted, Transition
+from topolog.output import AnnotationSink
 
 # where the validator's run.sh installs its npm packages (same rule as run.sh)
 _CACHE = os.environ.get("MCAP_VALIDATE_CACHE") or os.path.join(

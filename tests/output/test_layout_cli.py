@@ -11,11 +11,11 @@ import pytest
 from output_mcapgen import make_plain_mcap
 from typer.testing import CliRunner
 
+from topolog.channels.layout import annotated_cameras, foxglove_layout
+from topolog.channels.messages import CHANNELS, topic_for
 from topolog.cli import app
 from topolog.output import AnnotationSink
-from topolog.output.channels import CHANNELS, topic_for
 from topolog.output.journal import journal_path, write_journal
-from topolog.output.layout import annotated_cameras, foxglove_layout
 
 runner = CliRunner()
 

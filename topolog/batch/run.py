@@ -22,7 +22,7 @@ from topolog.batch.engines import ENGINES, run_local, run_ray
 from topolog.batch.inputs import expand_inputs, output_paths
 from topolog.batch.task import DEFAULT_TASK, make_job
 from topolog.errors import OutputError, ParameterError
-from topolog.params import Parameters
+from topolog.pipeline.params import Parameters
 
 log = logging.getLogger(__name__)
 

@@ -19,7 +19,7 @@ from topolog.errors import TopologError
 
 #: The per-log function, as ``module:name``. The same function behind ``topolog annotate``; tests
 #: swap in a fake only to provoke worker crashes, which the real function cannot be made to do.
-DEFAULT_TASK = "topolog.annotate:annotate_log"
+DEFAULT_TASK = "topolog.annotate.job:annotate_log"
 
 
 def make_job(
@@ -56,7 +56,7 @@ def make_job(
 
 def _parameters(job: dict[str, Any]) -> Any:
     """The job's Parameters (imported here: this module is loaded by every worker)."""
-    from topolog.params import Parameters
+    from topolog.pipeline.params import Parameters
 
     params = Parameters(job["overrides"])
     if not job.get("threads", True) and "decode_workers" not in job["overrides"].get(

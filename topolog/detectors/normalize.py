@@ -123,7 +123,7 @@ class CausalNormalizer:
         Frames collected before the first statistics are fitted (two Chapoulie windows). During
         warm-up :meth:`update` returns None; once it ends, :meth:`drain_warmup` gives the warm-up
         frames normalised with the statistics fitted on them, so that a downstream detector can
-        still see them (late: see :class:`~topolog.detectors.pipeline.NormalizedDetector`).
+        still see them (late: see :class:`~topolog.detectors.stream.NormalizedDetector`).
     history : int, default 512
         Frames kept for the statistics. The history is thinned uniformly over *everything* seen so
         far (when full, every second kept frame is dropped and the keeping stride doubles), so

@@ -1,8 +1,8 @@
 """Evaluate a whole log: its per-camera results (read back or computed) against a truth.
 
-The log is either annotated (its topolog channels are read back, :mod:`topolog.results`) or not
+The log is either annotated (its topolog channels are read back, :mod:`topolog.channels.read`) or not
 (the pipeline runs in memory; the input is never modified). Both give the same
-:class:`~topolog.results.CameraResults`, so a log scores the same before and after ``annotate``.
+:class:`~topolog.channels.read.CameraResults`, so a log scores the same before and after ``annotate``.
 Every method is shown next to what random change points of the same count score.
 """
 
@@ -17,15 +17,15 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from topolog.channels.read import CameraResults, is_annotated, read_results, results_from_stream
 from topolog.detectors.events import Event
 from topolog.errors import EvaluationError, RecordingError
 from topolog.evaluation.baseline import BaselineResult, random_baseline
 from topolog.evaluation.metrics import DEFAULT_MARGIN_FRAMES
 from topolog.evaluation.outputs import method_output
-from topolog.evaluation.results import Metrics, evaluate_method, format_table
+from topolog.evaluation.scores import Metrics, evaluate_method, format_table
 from topolog.evaluation.truth import FrameTruth, Truth, read_truth, truth_from_labels
-from topolog.params import Parameters
-from topolog.results import CameraResults, is_annotated, read_results, results_from_stream
+from topolog.pipeline.params import Parameters
 
 log = logging.getLogger(__name__)
 
@@ -236,7 +236,7 @@ def compute_results(
     -------
     list of CameraResults
     """
-    from topolog.pipeline import choose_methods, run_stream
+    from topolog.pipeline.run import choose_methods, run_stream
     from topolog.recording import open_recording
 
     path = Path(log_path)

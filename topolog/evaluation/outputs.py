@@ -14,7 +14,8 @@ from topolog.errors import ParameterError
 
 @dataclass(frozen=True)
 class MethodOutput:
-    """One method's detections on ``N`` frames, ready for :func:`~topolog.evaluate.evaluate_method`.
+    """One method's detections on ``N`` frames, ready for
+    :func:`~topolog.evaluation.scores.evaluate_method`.
 
     Attributes
     ----------
@@ -34,7 +35,7 @@ class MethodOutput:
     incoherent: npt.NDArray[np.bool_]
 
     def as_kwargs(self) -> dict[str, npt.NDArray[np.int64] | npt.NDArray[np.bool_] | None]:
-        """Keyword arguments for :func:`~topolog.evaluate.evaluate_method`."""
+        """Keyword arguments for :func:`~topolog.evaluation.evaluate_method`."""
         return {
             "change_points": self.change_points,
             "windows": self.windows,

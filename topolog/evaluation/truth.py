@@ -417,7 +417,7 @@ def read_truth(path: str | Path) -> Truth:
     if path.suffix.lower() in (".mcap", ".bag", ".db3") or path.is_dir():
         raise EvaluationError(
             "this reader takes the truth CSV formats; for a /ground_truth/place channel, read the "
-            "channel's (log_times, labels) and call topolog.evaluate.truth_from_labels",
+            "channel's (log_times, labels) and call topolog.evaluation.truth_from_labels",
             path,
         )
     return read_truth_csv(path)

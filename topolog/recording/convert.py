@@ -13,8 +13,8 @@ from pathlib import Path
 from typing import Any
 
 from topolog.errors import RecordingError
+from topolog.output.atomic import atomic_output
 from topolog.recording import detect_format
-from topolog.recording.atomic import atomic_output
 from topolog.recording.stats import ReadStats
 
 log = logging.getLogger(__name__)

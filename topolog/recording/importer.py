@@ -27,8 +27,8 @@ import cv2
 import numpy as np
 
 from topolog.errors import OutputError, ParameterError, RecordingError
+from topolog.output.atomic import atomic_output
 from topolog.recording import ros2msgs
-from topolog.recording.atomic import atomic_output
 from topolog.recording.images import MAX_PIXELS, compressed_size
 
 log = logging.getLogger(__name__)

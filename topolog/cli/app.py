@@ -185,7 +185,7 @@ def import_(
 
 # ---------------------------------------------------------------------------------------- annotate
 def _parameters(params_file: Path | None, flags: list[str] | None) -> Any:
-    from topolog.params import Parameters
+    from topolog.pipeline.params import Parameters
 
     params = Parameters.from_file(params_file) if params_file is not None else Parameters()
     return params.with_flags(flags or [])
@@ -209,8 +209,8 @@ def annotate(
     as_json: bool = typer.Option(False, "--json", help="Print the summary as JSON."),
 ) -> None:
     """Detect places in every camera stream and append them to the log for Foxglove."""
-    from topolog.annotate import annotate_log
-    from topolog.summary import format_summary, summary_dict
+    from topolog.annotate.job import annotate_log
+    from topolog.annotate.summary import format_summary, summary_dict
 
     result = annotate_log(
         log,
@@ -289,8 +289,8 @@ def layout(
     camera: str | None = typer.Option(None, "--camera", help="Camera topic (default: from LOG)."),
 ) -> None:
     """Write a Foxglove layout showing topolog's channels (import it in Foxglove)."""
+    from topolog.channels.layout import annotated_cameras, foxglove_layout, write_layout
     from topolog.errors import ParameterError
-    from topolog.output.layout import annotated_cameras, foxglove_layout, write_layout
 
     methods: tuple[str, ...] = ("gist", "bubble")
     if camera is None:
@@ -416,7 +416,7 @@ def sweep(
 ) -> None:
     """Evaluate every combination of detector parameters on stored descriptors; print the best."""
     from topolog.evaluation.logs import Margins
-    from topolog.sweep import sweep_log
+    from topolog.evaluation.sweep import sweep_log
 
     results = sweep_log(
         log,
@@ -452,7 +452,7 @@ def report(
 ) -> None:
     """Write one self-contained HTML report: signals, detectors, keyframes, graph, metrics."""
     from topolog.evaluation.logs import Margins
-    from topolog.report import write_report
+    from topolog.report.html import write_report
 
     if output is None:
         name = log.name[: -len(log.suffix)] if log.suffix else log.name

@@ -24,6 +24,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from topolog.channels.read import CameraResults
 from topolog.errors import ParameterError
 from topolog.evaluation.baseline import BaselineResult
 from topolog.evaluation.logs import (
@@ -34,10 +35,9 @@ from topolog.evaluation.logs import (
     load_truth,
     score_method,
 )
-from topolog.evaluation.results import Metrics
+from topolog.evaluation.scores import Metrics
 from topolog.evaluation.truth import FrameTruth, Truth
-from topolog.params import Parameters, resolve_name
-from topolog.results import CameraResults
+from topolog.pipeline.params import Parameters, resolve_name
 
 log = logging.getLogger(__name__)
 
@@ -308,7 +308,7 @@ def sweep_results(
     -------
     SweepResult
     """
-    from topolog.pipeline import detect, graph_vectors
+    from topolog.pipeline.run import detect, graph_vectors
 
     base = base or Parameters()
     chosen = [m for m in (methods or results.methods) if m in results.descriptors]

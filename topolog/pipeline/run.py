@@ -26,7 +26,7 @@ import numpy as np
 
 from topolog.detectors.events import ChangePoint, Event, Ignored, Transition
 from topolog.errors import ParameterError
-from topolog.params import Parameters
+from topolog.pipeline.params import Parameters
 from topolog.recording.frames import Frame, StreamInfo
 
 log = logging.getLogger(__name__)
@@ -514,8 +514,8 @@ def detect(
     -------
     dict of str to MethodResult
         The same events whatever ``keep_traces`` is: without traces the whole-array forms of the
-        detectors run instead of the frame-by-frame ones (:mod:`topolog.detectors.kalman_batch`,
-        :mod:`~topolog.detectors.bubble_batch`), which are tested to return identical events.
+        detectors run instead of the frame-by-frame ones (:mod:`topolog.detectors.arrays.kalman`,
+        :mod:`~topolog.detectors.arrays.bubble`), which are tested to return identical events.
     """
     params = params or Parameters()
     times = np.asarray(log_times, dtype=np.int64)
@@ -689,7 +689,7 @@ def method_result(
     traces : list of dict, optional
         The detector's per-frame internals.
     """
-    from topolog.places import PlaceGraphBuilder, segments_from_events
+    from topolog.places.graph import PlaceGraphBuilder, segments_from_events
 
     # Signatures are compared on the normalised scale (a distance of 1 = one robust std per
     # dimension), whatever normalisation the detector used.
@@ -730,9 +730,9 @@ def _detect_arrays(
     import json
 
     from topolog.detectors import BubblePlaceDetector, CausalNormalizer, KalmanChangeDetector
-    from topolog.detectors.bubble_batch import bubble_distances, bubble_events
-    from topolog.detectors.kalman_batch import kalman_curves, kalman_events
-    from topolog.detectors.normalized_batch import causal_feed, normalized_kalman_events
+    from topolog.detectors.arrays.bubble import bubble_distances, bubble_events
+    from topolog.detectors.arrays.kalman import kalman_curves, kalman_events
+    from topolog.detectors.arrays.normalized import causal_feed, normalized_kalman_events
 
     def key(*parts: Any) -> str:
         return json.dumps(parts, sort_keys=True, default=repr)

@@ -21,8 +21,8 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from topolog.channels.messages import topic_for
 from topolog.errors import OutputError
-from topolog.output.channels import topic_for
 
 #: frame id of the place graph's SceneUpdate (see channels.scene_update_message)
 GRAPH_FRAME = "topolog_graph"

@@ -4,7 +4,7 @@ The causal normaliser's output does not depend on any detector parameter, so :fu
 runs the real :class:`~topolog.detectors.stream.NormalizedDetector` once with a recorder in place
 of the detector: it notes which rows reach the detector, normalised how, and at which input row
 (warm-up frames are replayed at the row that ends the warm-up). :func:`normalized_kalman_events`
-then runs :func:`~topolog.detectors.kalman_batch.kalman_events` on those rows and puts the events
+then runs :func:`~topolog.detectors.arrays.kalman.kalman_events` on those rows and puts the events
 back where the online pair returns them, with ``declared_at`` raised as it raises them.
 """
 
@@ -15,10 +15,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from topolog.detectors.batch_axes import frame_axes
+from topolog.detectors.arrays.axes import frame_axes
+from topolog.detectors.arrays.kalman import KalmanCurves, _run
 from topolog.detectors.events import ChangePoint, Event, Transition
 from topolog.detectors.kalman import KalmanChangeDetector
-from topolog.detectors.kalman_batch import KalmanCurves, _run
 from topolog.detectors.normalize import CausalNormalizer
 from topolog.detectors.stream import NormalizedDetector
 from topolog.errors import DetectorError
@@ -146,7 +146,7 @@ def normalized_kalman_events(
     feed : CausalFeed
         :func:`causal_feed` of the sequence with the wanted normaliser.
     curves : KalmanCurves, optional
-        :func:`~topolog.detectors.kalman_batch.kalman_curves` of ``feed.rows``.
+        :func:`~topolog.detectors.arrays.kalman.kalman_curves` of ``feed.rows``.
 
     Returns
     -------

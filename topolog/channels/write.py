@@ -1,6 +1,6 @@
 """Turn a :class:`~topolog.pipeline.StreamResult` into messages on an annotation sink.
 
-Channels per camera (``/topolog/<camera>/<suffix>``, see :mod:`topolog.output.channels`):
+Channels per camera (``/topolog/<camera>/<suffix>``, see :mod:`topolog.channels.messages`):
 
 * ``gist``, ``bubble``: the raw descriptor of every frame (``values[i]`` is plottable).
 * ``detector``: one message per frame merging both detectors' internals: the Kalman ``k`` curves,
@@ -23,8 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from topolog.detectors.events import ChangePoint, Event, Ignored, PlaceStarted, Transition
-from topolog.output.channels import (
+from topolog.channels.messages import (
     CHANNELS,
     GraphNode,
     change_point_log,
@@ -35,7 +34,8 @@ from topolog.output.channels import (
     place_message,
     scene_update_message,
 )
-from topolog.pipeline import MethodResult, StreamResult
+from topolog.detectors.events import ChangePoint, Event, Ignored, PlaceStarted, Transition
+from topolog.pipeline.run import MethodResult, StreamResult
 
 #: descriptor names as written in the ``descriptor`` field
 DESCRIPTOR_NAMES = {"gist": "gist18", "bubble": "bubble700"}

@@ -23,10 +23,10 @@ from pathlib import Path
 from typing import Any
 
 from topolog import __version__
+from topolog.annotate.progress import Progress
 from topolog.errors import OutputError, RecordingError
-from topolog.params import Parameters
-from topolog.pipeline import StreamResult, choose_methods, run_stream
-from topolog.progress import Progress
+from topolog.pipeline.params import Parameters
+from topolog.pipeline.run import StreamResult, choose_methods, run_stream
 
 log = logging.getLogger(__name__)
 
@@ -153,7 +153,7 @@ def annotate_log(
     TopologError
         Unreadable input (nothing is written), no image stream, a locked log, bad parameters.
     """
-    from topolog.annotations import write_annotations
+    from topolog.channels.write import write_annotations
     from topolog.output import AnnotationSink, read_topolog_metadata
     from topolog.recording import open_recording
 

@@ -32,7 +32,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from topolog.detectors.batch_axes import frame_axes
+from topolog.detectors.arrays.axes import frame_axes
 from topolog.detectors.events import Event, Ignored
 from topolog.detectors.kalman import REASON_NON_FINITE, KalmanChangeDetector, _Vote
 from topolog.errors import DetectorError

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from topolog.detectors.batch_axes import frame_axes
+from topolog.detectors.arrays.axes import frame_axes
 from topolog.detectors.bubble import REASON_NON_FINITE, REASON_UNINFORMATIVE, BubblePlaceDetector
 from topolog.detectors.coherency import CoherencyWindows
 from topolog.detectors.events import Event, Ignored

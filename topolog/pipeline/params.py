@@ -37,8 +37,8 @@ STAGES: dict[str, str] = {
     "normalizer": "topolog.detectors:CausalNormalizer",
     "kalman": "topolog.detectors:KalmanChangeDetector",
     "bubble_detector": "topolog.detectors:BubblePlaceDetector",
-    "graph": "topolog.places:PlaceGraphBuilder",
-    "pipeline": "topolog.pipeline:PipelineOptions",
+    "graph": "topolog.places.graph:PlaceGraphBuilder",
+    "pipeline": "topolog.pipeline.run:PipelineOptions",
 }
 
 

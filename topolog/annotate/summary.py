@@ -4,8 +4,8 @@ from __future__ import annotations
 
 from typing import Any
 
-from topolog.annotate import AnnotateResult
-from topolog.pipeline import StreamResult
+from topolog.annotate.job import AnnotateResult
+from topolog.pipeline.run import StreamResult
 
 
 def _change_point_delays(stream: StreamResult) -> list[dict[str, Any]]:

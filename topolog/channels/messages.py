@@ -24,8 +24,8 @@ from typing import Protocol
 
 import numpy as np
 
+from topolog.channels import schemas
 from topolog.detectors.events import ChangePoint, Event, Ignored, PlaceStarted, Transition
-from topolog.output import schemas
 
 #: topic suffixes, one per kind of derived data (design.md, "Outputs in the log")
 SUFFIXES = (

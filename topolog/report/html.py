@@ -48,8 +48,8 @@ import numpy as np
 from topolog import __version__
 from topolog.errors import OutputError, RecordingError
 from topolog.evaluation.logs import DEFAULT_MARGINS, Margins
-from topolog.params import Parameters
-from topolog.pipeline import MethodResult, StreamResult
+from topolog.pipeline.params import Parameters
+from topolog.pipeline.run import MethodResult, StreamResult
 from topolog.recording.frames import StreamInfo
 
 log = logging.getLogger(__name__)
@@ -155,7 +155,7 @@ def write_report(
     """
     from topolog.evaluation.logs import evaluate_camera
     from topolog.recording import open_recording
-    from topolog.report_plots import require_matplotlib
+    from topolog.report.plots import require_matplotlib
 
     started = time.perf_counter()
     require_matplotlib()
@@ -247,9 +247,9 @@ def load_stream(
     own detection stage (:func:`topolog.pipeline.detect`, what ``sweep`` runs): no frame is
     decoded, and the result is what ``annotate`` computed (checked against the stored events).
     """
-    from topolog.pipeline import choose_methods, detect, run_stream
+    from topolog.channels.read import is_annotated, read_results, results_from_stream
+    from topolog.pipeline.run import choose_methods, detect, run_stream
     from topolog.recording import open_recording
-    from topolog.results import is_annotated, read_results, results_from_stream
 
     params = params or Parameters()
     if is_annotated(log_path):
@@ -378,7 +378,7 @@ def decode_frames(
 
 def write_text(path: Path, text: str) -> None:
     """Write ``text`` as UTF-8 under a temporary name and rename it into place."""
-    from topolog.recording.atomic import atomic_output
+    from topolog.output.atomic import atomic_output
 
     with atomic_output(path) as handle:
         handle.write(text.encode("utf-8"))
@@ -422,7 +422,7 @@ def render_report(
     images : int
         PNG images embedded.
     """
-    from topolog import report_plots as plots
+    from topolog.report import plots
 
     page = _Page()
     times_s = (stream.log_times - stream.log_times[0]) / 1e9 if stream.n_frames else np.zeros(0)
@@ -500,8 +500,8 @@ def render_report(
 
 # ------------------------------------------------------------------------------------ data views
 def truth_marks(truth: Any, times_s: np.ndarray) -> Any:
-    """The true change regions of a FrameTruth as :class:`~topolog.report_plots.TruthMarks`."""
-    from topolog.report_plots import TruthMarks
+    """The true change regions of a FrameTruth as :class:`~topolog.report.plots.TruthMarks`."""
+    from topolog.report.plots import TruthMarks
 
     spans, points = [], []
     n = times_s.size
@@ -679,7 +679,7 @@ def _contact_sheet(
     stream: StreamResult,
     thumbnails: dict[int, np.ndarray],
 ) -> str:
-    from topolog.report_plots import thumbnail_png
+    from topolog.report.plots import thumbnail_png
 
     rows = []
     for rank, node in enumerate(method.graph.nodes):
@@ -717,7 +717,7 @@ def _metrics(evaluation: Any) -> str:
     if evaluation is None:
         return ("<p>No ground truth: pass <code>--truth TRUTH.csv</code> (or record a "
                 "<code>/ground_truth/place</code> channel) for metrics.</p>")
-    from topolog.evaluate import format_table
+    from topolog.evaluation import format_table
 
     table = format_table({m: r.metrics for m, r in evaluation.methods.items()})
     floors = [

@@ -1,8 +1,8 @@
 """Read an annotated log's topolog channels back into arrays, one record per camera.
 
 ``annotate`` writes, per camera, the raw descriptors, the detectors' internals, every detector
-event and the primary method's place of each frame (:mod:`topolog.annotations`). This module reads
-exactly those topics back (only the chunks that hold them, through the MCAP chunk indexes; the
+event and the primary method's place of each frame (:mod:`topolog.channels.write`). This module
+reads exactly those topics back (only the chunks that hold them, through the MCAP chunk indexes; the
 image chunks are never opened) so that ``evaluate`` and ``sweep`` work on what ``annotate``
 computed, without decoding a single image.
 
@@ -28,10 +28,10 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from topolog.channels.messages import topic_for
 from topolog.detectors.events import ChangePoint, Event, Ignored, PlaceStarted, Transition
 from topolog.errors import RecordingError
-from topolog.output.channels import topic_for
-from topolog.params import Parameters, stage_defaults
+from topolog.pipeline.params import Parameters, stage_defaults
 
 log = logging.getLogger(__name__)
 
@@ -401,7 +401,7 @@ def _clamped(events: Sequence[Event], n: int) -> list[Event]:
     """Events with ``declared_at`` capped at the last frame, as the log stores them.
 
     An event declared by ``finish()`` names the frame after the last one; a log can only stamp it
-    on a frame that exists, so it records the last frame (:mod:`topolog.annotations`).
+    on a frame that exists, so it records the last frame (:mod:`topolog.channels.write`).
     """
     last = max(n - 1, 0)
     out: list[Event] = []

@@ -1,0 +1,1 @@
+"""topolog's channels in a log: the topic list, schemas and encoders, writing and reading back."""

@@ -1,0 +1,7 @@
+"""The ``topolog`` command line."""
+
+from __future__ import annotations
+
+from topolog.cli.app import app
+
+__all__ = ["app"]

@@ -1,0 +1,5 @@
+"""``python -m topolog.cli``: the command line."""
+
+from topolog.cli.app import app
+
+app()
