@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from topolog.evaluation.truth import FrameTruth, read_truth_csv
-from topolog.pipeline.run import run_stream
+from topolog.pipeline import run_stream
 from topolog.recording import open_recording
 from topolog.recording.importer import import_folder
 

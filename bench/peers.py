@@ -41,8 +41,8 @@ from peer_methods import Setting, peers  # noqa: E402
 from topolog.evaluation.baseline import random_baseline  # noqa: E402
 from topolog.evaluation.outputs import method_output  # noqa: E402
 from topolog.evaluation.scores import evaluate_method  # noqa: E402
+from topolog.pipeline import detect  # noqa: E402
 from topolog.pipeline.params import Parameters  # noqa: E402
-from topolog.pipeline.run import detect  # noqa: E402
 
 # (change points or None, windows or None)
 Output = tuple[np.ndarray | None, np.ndarray | None]

@@ -23,8 +23,8 @@ import numpy as np
 from topolog.channels.read import CameraResults
 from topolog.evaluation import Truth, TruthSegment
 from topolog.evaluation.sweep import parse_axis, sweep_results
+from topolog.pipeline import detect
 from topolog.pipeline.params import Parameters
-from topolog.pipeline.run import detect
 
 
 def synthetic(n_frames: int, length: int = 100) -> tuple[CameraResults, Truth]:

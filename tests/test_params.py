@@ -7,8 +7,8 @@ from pathlib import Path
 
 import pytest
 
-from topolog.pipeline import params as params_module
 from topolog.errors import ParameterError
+from topolog.pipeline import params as params_module
 from topolog.pipeline.params import Parameters
 
 
@@ -76,7 +76,7 @@ def test_execution_options_are_not_recorded() -> None:
     from topolog.pipeline.params import EXECUTION_OPTIONS
     from topolog.pipeline.params import Parameters as RealParameters
 
-    params_module.STAGES.update({"pipeline": "topolog.pipeline.run:PipelineOptions"})
+    params_module.STAGES.update({"pipeline": "topolog.pipeline.options:PipelineOptions"})
     recorded = RealParameters().with_flags(["pipeline.decode_workers=0"]).resolved(execution=False)
     assert all(name not in recorded["pipeline"] for name in EXECUTION_OPTIONS["pipeline"])
     assert "decode_workers" in RealParameters().resolved()["pipeline"]

@@ -6,8 +6,8 @@ from pathlib import Path
 
 import numpy as np
 
+from topolog.pipeline import choose_methods, detect, run_stream
 from topolog.pipeline.params import Parameters
-from topolog.pipeline.run import choose_methods, detect, run_stream
 from topolog.recording import open_recording
 
 FIXTURE = Path(__file__).resolve().parents[1] / "fixtures" / "office_pano.mcap"

@@ -10,8 +10,9 @@ import pytest
 
 from topolog.descriptors import PanoramicGist
 from topolog.errors import DescriptorError
+from topolog.pipeline.options import PipelineOptions
 from topolog.pipeline.params import Parameters
-from topolog.pipeline.run import PipelineOptions, _computed_ahead, _reduce_factor, run_stream
+from topolog.pipeline.run import _computed_ahead, _reduce_factor, run_stream
 from topolog.recording import open_recording
 from topolog.recording.frames import Frame, StreamInfo
 

@@ -124,7 +124,7 @@ FIXTURE = Path(__file__).resolve().parents[1] / "fixtures" / "office_pano.mcap"
 
 def test_the_sim_office_loop_yields_correct_revisits() -> None:
     from topolog.evaluation.truth import read_truth_csv
-    from topolog.pipeline.run import run_stream
+    from topolog.pipeline import run_stream
     from topolog.recording import open_recording
 
     with open_recording(FIXTURE) as rec:

@@ -12,8 +12,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from topolog.pipeline import run as pipeline
 from topolog.descriptors import PanoramicGist
+from topolog.pipeline import run as pipeline
 from topolog.recording import open_recording
 
 FIXTURE = Path(__file__).resolve().parents[1] / "fixtures" / "office_pano.mcap"

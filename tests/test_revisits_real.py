@@ -12,7 +12,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from topolog.pipeline.run import run_stream
+from topolog.pipeline import run_stream
 from topolog.recording import open_recording
 from topolog.recording.importer import import_folder
 

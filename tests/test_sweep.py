@@ -22,8 +22,8 @@ from topolog.errors import ParameterError
 from topolog.evaluation import Truth, TruthSegment
 from topolog.evaluation.logs import score_method
 from topolog.evaluation.sweep import Axis, parse_axis, settings, sweep_results
+from topolog.pipeline import detect
 from topolog.pipeline.params import Parameters
-from topolog.pipeline.run import detect
 
 FIXTURES = Path(__file__).resolve().parents[1] / "fixtures"
 TRUTH = FIXTURES / "office_pano.truth.csv"

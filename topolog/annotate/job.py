@@ -25,8 +25,8 @@ from typing import Any
 from topolog import __version__
 from topolog.annotate.progress import Progress
 from topolog.errors import OutputError, RecordingError
+from topolog.pipeline import StreamResult, choose_methods, run_stream
 from topolog.pipeline.params import Parameters
-from topolog.pipeline.run import StreamResult, choose_methods, run_stream
 
 log = logging.getLogger(__name__)
 

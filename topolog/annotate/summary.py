@@ -5,7 +5,7 @@ from __future__ import annotations
 from typing import Any
 
 from topolog.annotate.job import AnnotateResult
-from topolog.pipeline.run import StreamResult
+from topolog.pipeline.results import StreamResult
 
 
 def _change_point_delays(stream: StreamResult) -> list[dict[str, Any]]:

@@ -35,7 +35,7 @@ from topolog.channels.messages import (
     scene_update_message,
 )
 from topolog.detectors.events import ChangePoint, Event, Ignored, PlaceStarted, Transition
-from topolog.pipeline.run import MethodResult, StreamResult
+from topolog.pipeline.results import MethodResult, StreamResult
 
 #: descriptor names as written in the ``descriptor`` field
 DESCRIPTOR_NAMES = {"gist": "gist18", "bubble": "bubble700"}

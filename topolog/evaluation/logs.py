@@ -1,8 +1,9 @@
 """Evaluate a whole log: its per-camera results (read back or computed) against a truth.
 
-The log is either annotated (its topolog channels are read back, :mod:`topolog.channels.read`) or not
-(the pipeline runs in memory; the input is never modified). Both give the same
-:class:`~topolog.channels.read.CameraResults`, so a log scores the same before and after ``annotate``.
+The log is either annotated (its topolog channels are read back, :mod:`topolog.channels.read`)
+or not (the pipeline runs in memory; the input is never modified). Both give the same
+:class:`~topolog.channels.read.CameraResults`, so a log scores the same before and after
+``annotate``.
 Every method is shown next to what random change points of the same count score.
 """
 
@@ -236,7 +237,7 @@ def compute_results(
     -------
     list of CameraResults
     """
-    from topolog.pipeline.run import choose_methods, run_stream
+    from topolog.pipeline import choose_methods, run_stream
     from topolog.recording import open_recording
 
     path = Path(log_path)

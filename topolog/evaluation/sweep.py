@@ -308,7 +308,7 @@ def sweep_results(
     -------
     SweepResult
     """
-    from topolog.pipeline.run import detect, graph_vectors
+    from topolog.pipeline.detection import detect, graph_vectors
 
     base = base or Parameters()
     chosen = [m for m in (methods or results.methods) if m in results.descriptors]

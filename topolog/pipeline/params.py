@@ -38,7 +38,7 @@ STAGES: dict[str, str] = {
     "kalman": "topolog.detectors:KalmanChangeDetector",
     "bubble_detector": "topolog.detectors:BubblePlaceDetector",
     "graph": "topolog.places.graph:PlaceGraphBuilder",
-    "pipeline": "topolog.pipeline.run:PipelineOptions",
+    "pipeline": "topolog.pipeline.options:PipelineOptions",
 }
 
 

@@ -49,7 +49,7 @@ from topolog import __version__
 from topolog.errors import OutputError, RecordingError
 from topolog.evaluation.logs import DEFAULT_MARGINS, Margins
 from topolog.pipeline.params import Parameters
-from topolog.pipeline.run import MethodResult, StreamResult
+from topolog.pipeline.results import MethodResult, StreamResult
 from topolog.recording.frames import StreamInfo
 
 log = logging.getLogger(__name__)
@@ -248,7 +248,7 @@ def load_stream(
     decoded, and the result is what ``annotate`` computed (checked against the stored events).
     """
     from topolog.channels.read import is_annotated, read_results, results_from_stream
-    from topolog.pipeline.run import choose_methods, detect, run_stream
+    from topolog.pipeline import choose_methods, detect, run_stream
     from topolog.recording import open_recording
 
     params = params or Parameters()

@@ -1,0 +1,140 @@
+"""What the pipeline computed for one camera stream: per method, and for the stream."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from topolog.detectors.events import ChangePoint, Event, Ignored, Transition
+from topolog.places.graph import PlaceGraph
+from topolog.recording.frames import StreamInfo
+
+
+@dataclass
+class MethodResult:
+    """What one method produced on one stream.
+
+    Attributes
+    ----------
+    name : str
+        ``gist`` or ``bubble``.
+    descriptors : (N, D) float32
+        Raw descriptor per decoded frame.
+    events : list of Event
+        Every event of the detector, in emission order.
+    traces : list of dict
+        The detector's internal values after each frame (``detector.trace()``), one per frame.
+    graph : PlaceGraph
+        Places, traversals and revisits.
+    labels : (N,) int64
+        Graph node per frame, -1 for frames in no place (transitions, ignored, dropped).
+    notes : list of str
+        What the method had to leave out (e.g. no depth), for the summary.
+    extras : dict of str to (N, F) float32
+        Per-frame values the detector needs besides the descriptor (bubble: ``eta00`` and
+        ``variance`` per feature, for the informativeness check).
+    """
+
+    name: str
+    descriptors: np.ndarray
+    events: list[Event]
+    traces: list[dict[str, Any]]
+    graph: PlaceGraph
+    labels: np.ndarray
+    notes: list[str] = field(default_factory=list)
+    extras: dict[str, np.ndarray] = field(default_factory=dict)
+
+    @property
+    def change_points(self) -> list[ChangePoint]:
+        return [e for e in self.events if isinstance(e, ChangePoint)]
+
+    @property
+    def transitions(self) -> list[Transition]:
+        return [e for e in self.events if isinstance(e, Transition)]
+
+    @property
+    def ignored(self) -> list[Ignored]:
+        return [e for e in self.events if isinstance(e, Ignored)]
+
+
+@dataclass
+class RealtimeReport:
+    """Latency of a simulated real-time run.
+
+    Attributes
+    ----------
+    latencies_ns : (N,) int64
+        From each frame's release (its log time, paced by ``speed``) to the end of its processing,
+        in a single-worker queue model: a frame waits while the previous one is processed.
+    busy_arrivals : int
+        Frames that arrived while the pipeline was still busy with an earlier frame (they queued;
+        none is dropped).
+    speed : float
+    """
+
+    latencies_ns: np.ndarray
+    busy_arrivals: int
+    speed: float
+
+    @property
+    def kept_up(self) -> bool:
+        return self.busy_arrivals == 0
+
+    def summary(self) -> dict[str, float]:
+        lat = self.latencies_ns / 1e6 if self.latencies_ns.size else np.zeros(1)
+        return {
+            "latency_median_ms": float(np.median(lat)),
+            "latency_p99_ms": float(np.percentile(lat, 99)),
+            "busy_arrivals": int(self.busy_arrivals),
+            "kept_up": bool(self.kept_up),
+            "speed": float(self.speed),
+        }
+
+
+@dataclass
+class StreamResult:
+    """Everything the pipeline computed for one camera stream.
+
+    Attributes
+    ----------
+    topic : str
+    info : StreamInfo
+    frame_indices : (N,) int64
+        ``Frame.index`` of each decoded frame (gaps where frames were skipped).
+    log_times, stamps : (N,) int64
+        Nanoseconds.
+    image_sizes : (N, 2) int32
+        (height, width) of each decoded frame, at full resolution (for overlays).
+    methods : dict of str to MethodResult
+    keyframes : dict of int to (H, W) or (H, W, 3) uint8
+        Small thumbnails of graph keyframes (for the report), by position in the stream.
+    stats : dict of str to int
+        Frames read / decoded / skipped, depth unmatched.
+    realtime : RealtimeReport or None
+    wall_seconds : float
+    """
+
+    topic: str
+    info: StreamInfo
+    frame_indices: np.ndarray
+    log_times: np.ndarray
+    stamps: np.ndarray
+    image_sizes: np.ndarray
+    methods: dict[str, MethodResult]
+    stats: dict[str, int]
+    realtime: RealtimeReport | None = None
+    wall_seconds: float = 0.0
+    primary_method: str = "gist"
+
+    @property
+    def n_frames(self) -> int:
+        return int(self.log_times.size)
+
+    @property
+    def primary(self) -> MethodResult | None:
+        """The method whose places drive the place channel, overlay and graph."""
+        if self.primary_method in self.methods:
+            return self.methods[self.primary_method]
+        return next(iter(self.methods.values()), None)
