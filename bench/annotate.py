@@ -9,7 +9,7 @@ rgbd``) in a temporary folder, then measures in the same run:
   variants: ``full`` (``IMREAD_GRAYSCALE`` then ``INTER_AREA``) and ``reduced``
   (``IMREAD_REDUCED_GRAYSCALE_2`` then ``INTER_AREA``, the cheapest path to the working image);
   the ratio uses the faster of the two (the stricter floor);
-* ``annotate``: ``annotate_log(..., method="gist", output=...)`` into a temporary output file
+* ``annotate``: ``annotate_log(..., RunSpec(method="gist"), output=...)`` into a temporary output file
   (default parameters: one decode thread and one descriptor thread beside the calling thread),
   and ``annotate_one_thread`` with ``pipeline.decode_workers = 0`` (everything in one thread:
   what it costs above the floor per frame);
@@ -47,7 +47,7 @@ from mcap.writer import CompressionType, Writer
 
 from topolog.annotate.job import annotate_log
 from topolog.output import AnnotationSink
-from topolog.pipeline.params import Parameters
+from topolog.pipeline import Parameters, RunSpec
 from topolog.recording import ros2msgs
 
 T0 = 1_700_000_000_000_000_000
@@ -64,7 +64,7 @@ def source_jpegs(tmp: Path) -> tuple[list[bytes], str]:
     from topolog.sim.simulate import SimConfig, simulate
 
     sim = tmp / "sim.mcap"
-    simulate(sim, SimConfig(camera="rgbd", compressed=True, depth=False, frames=200, seed=0))
+    simulate(sim, SimConfig(camera_model="rgbd", compressed=True, depth=False, frames=200, seed=0))
     out = []
     with open(sim, "rb") as f:
         for _, channel, message in make_reader(f).iter_messages():
@@ -131,12 +131,12 @@ def floor(path: Path, mode: str) -> tuple[int, float]:
 def annotate(path: Path, out: Path, workers: int | None = None) -> tuple[int, float]:
     """Frames and seconds of ``annotate_log(method="gist")`` into ``out``; ``workers`` sets
     ``pipeline.decode_workers`` (0: everything in the calling thread)."""
-    params = None
+    params = Parameters()
     if workers is not None:
-        params = Parameters().with_values({"pipeline": {"decode_workers": workers}})
+        params = params.with_values({"pipeline": {"decode_workers": workers}})
     start = time.perf_counter()
     result = annotate_log(
-        path, method="gist", output=out, progress=False, force=True, params=params
+        path, RunSpec(method="gist", params=params), output=out, progress=False, overwrite=True
     )
     return result.frames, time.perf_counter() - start
 
@@ -170,7 +170,7 @@ def write_phase(path: Path, repeat: int) -> dict[str, float]:
     """Commit seconds of in-place annotates: the first, then re-annotations (median)."""
     with CommitTimer() as timer:
         for _ in range(1 + repeat):
-            annotate_log(path, method="gist", progress=False)
+            annotate_log(path, RunSpec(method="gist"), progress=False)
     return {
         "size_bytes": os.path.getsize(path),
         "commit_first_s": round(timer.seconds[0], 4),

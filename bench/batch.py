@@ -23,6 +23,7 @@ from pathlib import Path
 from typing import Any
 
 from topolog.batch import run_batch
+from topolog.pipeline import RunSpec
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -66,8 +67,8 @@ def _copies(fixture: Path, folder: Path, n: int) -> Path:
 
 def _once(folder: Path, engine: str, workers: int, method: str) -> tuple[float, int, int]:
     started = time.perf_counter()
-    result = run_batch([folder], engine=engine, jobs=workers, force=True, method=method,
-                       progress=False)
+    result = run_batch([folder], RunSpec(method=method), engine=engine, jobs=workers,
+                       reannotate=True, progress=False)
     wall = time.perf_counter() - started
     totals = result.totals()
     if totals["failed"]:
@@ -139,7 +140,7 @@ def main(argv: list[str] | None = None) -> int:
     with tempfile.TemporaryDirectory(prefix="topolog-bench-batch-") as tmp:
         folder = _copies(args.fixture, Path(tmp) / "fleet", args.logs)
         # the first annotation (in place) off the clock
-        run_batch([folder], jobs=2, method=args.method, progress=False)
+        run_batch([folder], RunSpec(method=args.method), jobs=2, progress=False)
         engines: dict[str, Any] = {}
         engines["local_fixed_cost"] = _local_overhead(folder, 2)
         engines["local"] = _runs(folder, "local", args.repeat, args.method)
@@ -151,8 +152,8 @@ def main(argv: list[str] | None = None) -> int:
             started = time.perf_counter()
             ray.init(num_cpus=2, include_dashboard=False, logging_level=logging.WARNING)
             startup = time.perf_counter() - started
-            run_batch([folder], engine="ray", jobs=2, force=True, method=args.method,
-                      progress=False)  # warm the workers' imports off the clock
+            run_batch([folder], RunSpec(method=args.method), engine="ray", jobs=2,
+                      reannotate=True, progress=False)  # warm the workers' imports off the clock
             engines["ray"] = _runs(folder, "ray", args.repeat, args.method)
             runs = engines["ray"]["runs"]
             engines["ray_overhead"] = _ray_overhead(ray, args.overhead_tasks)

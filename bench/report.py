@@ -38,19 +38,21 @@ def _cpu(func: object, *args: object, **kwargs: object) -> tuple[float, object]:
 def bench_log(log: Path, folder: Path) -> dict[str, object]:
     from topolog.annotate.job import annotate_log
     from topolog.recording import open_recording
-    from topolog.report.html import load_stream, pick_camera, write_report
+    from topolog.pipeline import RunSpec
+    from topolog.recording import select_cameras
+    from topolog.report.html import load_stream, write_report
 
     copy = folder / log.name
     shutil.copy2(log, copy)
     truth = log.with_suffix(".truth.csv")
     with open_recording(copy) as recording:
-        info = pick_camera(recording.streams(), None, copy)
+        info = select_cameras(recording.streams(), (), copy)[0]
         decode_s, frames = _cpu(lambda: sum(1 for _ in recording.frames(info.topic, depth=None)))
     in_memory_s, _ = _cpu(write_report, copy, folder / "memory.html", truth=truth)
     annotated = folder / f"annotated-{log.name}"
     annotate_s, _ = _cpu(annotate_log, copy, output=annotated, progress=False)
     report_s, result = _cpu(write_report, annotated, folder / "annotated.html", truth=truth)
-    load_s, _ = _cpu(load_stream, annotated, None)
+    load_s, _ = _cpu(load_stream, annotated, RunSpec())
     out: dict[str, object] = {
         "log": str(log.relative_to(ROOT) if log.is_relative_to(ROOT) else log),
         "frames": frames,

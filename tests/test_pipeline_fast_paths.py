@@ -10,7 +10,7 @@ import pytest
 
 from topolog.descriptors import PanoramicGist
 from topolog.errors import DescriptorError
-from topolog.pipeline.options import PipelineOptions
+from topolog.pipeline.options import PipelineOptions, RunSpec
 from topolog.pipeline.params import Parameters
 from topolog.pipeline.run import _computed_ahead, _reduce_factor, run_stream
 from topolog.recording import open_recording
@@ -23,7 +23,7 @@ def _run(workers: int, methods: list[str]) -> dict[str, object]:
     params = Parameters().with_values({"pipeline": {"decode_workers": workers}})
     with open_recording(FIXTURE) as recording:
         info = next(s for s in recording.streams() if not s.is_depth)
-        stream = run_stream(recording, info, methods=methods, params=params)
+        stream = run_stream(recording, info, RunSpec(params=params), methods=methods)
     out: dict[str, object] = {"frames": stream.frame_indices}
     for name, method in stream.methods.items():
         out[name] = (method.descriptors, method.events, dict(method.extras))

@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 from topolog.descriptors import PanoramicGist
+from topolog.pipeline import RunSpec
 from topolog.pipeline import run as pipeline
 from topolog.recording import open_recording
 
@@ -44,7 +45,9 @@ def clock(monkeypatch: pytest.MonkeyPatch) -> FakeClock:
 def _run(speed: float) -> pipeline.StreamResult:
     with open_recording(FIXTURE) as recording:
         info = next(s for s in recording.streams() if not s.is_depth)
-        return pipeline.run_stream(recording, info, methods=["gist"], realtime=True, speed=speed)
+        return pipeline.run_stream(
+            recording, info, RunSpec(realtime=True, speed=speed), methods=["gist"]
+        )
 
 
 @pytest.mark.parametrize("speed", [1.0, 2.0, 8.0])

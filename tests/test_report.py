@@ -26,6 +26,7 @@ from typer.testing import CliRunner
 from topolog.cli import app
 from topolog.detectors.events import ChangePoint
 from topolog.errors import MissingExtraError, OutputError, RecordingError
+from topolog.pipeline import RunSpec
 from topolog.report.html import SECTIONS, ReportResult, voting_dims, write_report
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
@@ -278,7 +279,7 @@ def test_cli_bad_truth_and_camera_exit_2(sim_log: Path, tmp_path: Path) -> None:
 @needs_matplotlib
 def test_unknown_camera_lists_the_image_topics(sim_log: Path, tmp_path: Path) -> None:
     with pytest.raises(RecordingError, match="/camera/image/compressed"):
-        write_report(sim_log, tmp_path / "r.html", camera="/front")
+        write_report(sim_log, tmp_path / "r.html", spec=RunSpec(cameras=["/front"]))
 
 
 # ----------------------------------------------------------------------------------- the pieces

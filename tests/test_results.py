@@ -14,7 +14,7 @@ import pytest
 from topolog.annotate.job import annotate_log
 from topolog.channels.read import is_annotated, read_results, results_from_stream, stored_parameters
 from topolog.errors import RecordingError
-from topolog.pipeline.params import Parameters
+from topolog.pipeline import Parameters, RunSpec
 
 FIXTURES = Path(__file__).resolve().parents[1] / "fixtures"
 CAMERA = "/camera/image/compressed"
@@ -26,7 +26,7 @@ def annotated(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, object]:
     path = tmp_path_factory.mktemp("results") / "office_pano.mcap"
     shutil.copy2(FIXTURES / "office_pano.mcap", path)
     params = Parameters().with_flags(["kalman.nu=0.5", "pipeline.primary=bubble"])
-    result = annotate_log(path, params=params, progress=False)
+    result = annotate_log(path, RunSpec(params=params), progress=False)
     return path, result
 
 

@@ -37,9 +37,10 @@ class FakeResult:
                 "revisits": 0, "frames_skipped": 0, "ignored": 0, "seconds": 0.0, "streams": 1}
 
 
-def annotate_log(path: Path, **kwargs: Any) -> FakeResult:
+def annotate_log(path: Path, spec: Any, **kwargs: Any) -> FakeResult:
     record = {k: (str(v) if isinstance(v, Path) else v) for k, v in kwargs.items()}
-    record["params"] = kwargs["params"].overrides
+    record.update(cameras=list(spec.cameras), depth=spec.depth, method=spec.method,
+                  params=spec.params.overrides)
     with open(str(path) + ".calls", "a", encoding="utf-8") as handle:
         handle.write(json.dumps(record) + "\n")
     name = path.name

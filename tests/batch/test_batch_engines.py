@@ -21,7 +21,7 @@ from topolog.batch import run_batch
 from topolog.batch.bar import BatchProgress
 from topolog.cli import app
 from topolog.errors import MissingExtraError, ParameterError
-from topolog.pipeline.params import Parameters
+from topolog.pipeline import Parameters, RunSpec
 
 FAKE = "batch_fakes:annotate_log"
 
@@ -42,8 +42,8 @@ def _summary(path: Path) -> list[dict[str, Any]]:
 def test_rows_errors_and_summary(tmp_path: Path) -> None:
     ok1, ok2, bad, boom = _logs(tmp_path, ["ok1.mcap", "ok2.mcap", "bad.mcap", "boom.mcap"])
     summary = tmp_path / "rows.jsonl"
-    result = run_batch([tmp_path], jobs=2, task=FAKE, summary=summary, progress=False,
-                       params=Parameters({"kalman": {"nu": 1.2}}))
+    result = run_batch([tmp_path], RunSpec(params=Parameters({"kalman": {"nu": 1.2}})), jobs=2,
+                       task=FAKE, summary=summary, progress=False)
     assert result.exit_code == 1
     by_path = {Path(r.path): r for r in result.rows}
     assert [Path(r.path) for r in result.rows] == sorted([ok1, ok2, bad, boom])
@@ -74,13 +74,14 @@ def test_rows_errors_and_summary(tmp_path: Path) -> None:
         assert call["params"] == {"kalman": {"nu": 1.2}, "pipeline": {"decode_workers": 0}}
 
 
-def test_output_dir_and_force_reach_the_per_log_function(tmp_path: Path) -> None:
+def test_output_dir_and_reannotate_reach_the_per_log_function(tmp_path: Path) -> None:
     logs = tmp_path / "logs"
     logs.mkdir()
     (a,) = _logs(logs, ["a.mcap"])
     out = tmp_path / "out"
-    result = run_batch([logs], jobs=1, task=FAKE, output_dir=out, force=True, method="gist",
-                       cameras=["/cam"], depth=None, progress=False)
+    spec = RunSpec(method="gist", cameras=["/cam"], depth=None)
+    result = run_batch([logs], spec, jobs=1, task=FAKE, output_dir=out, reannotate=True,
+                       progress=False)
     assert result.exit_code == 0
     (call,) = batch_fakes.calls(a)
     assert call["output"] == str((out / "a.topolog.mcap").resolve())
@@ -125,7 +126,6 @@ def test_an_interrupted_batch_keeps_its_rows(tmp_path: Path) -> None:
     [
         ({"jobs": 0}, "--jobs must be at least 1"),
         ({"engine": "spark"}, "--engine must be"),
-        ({"method": "sift"}, "--method must be"),
         ({"address": "ray://x:1"}, "--address is for --engine ray"),
         ({"max_retries": -1}, "--max-retries"),
     ],

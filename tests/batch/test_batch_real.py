@@ -30,12 +30,14 @@ from typer.testing import CliRunner
 from topolog.batch import BatchResult, run_batch
 from topolog.batch.engines import THREAD_VARIABLES
 from topolog.cli import app
+from topolog.pipeline import RunSpec
 
 FIXTURES = Path(__file__).resolve().parents[2] / "fixtures"
 VALIDATOR = Path(__file__).resolve().parents[3] / "shared" / "tools" / "mcap-validate" / "run.sh"
 MCAP = FIXTURES / "office_rgbd.mcap"
 BAG = FIXTURES / "office_ros1.bag"
 METHOD = "gist"
+SPEC = RunSpec(method=METHOD)
 
 
 def _digest(path: Path) -> str:
@@ -136,7 +138,7 @@ def test_local_engine_equals_single_runs_and_resumes(
     logs = _fleet(tmp_path / "fleet", reference)
     corrupt_before = _digest(logs["corrupt"])
     summary = tmp_path / "rows.jsonl"
-    result = run_batch([tmp_path / "fleet"], jobs=2, summary=summary, method=METHOD, progress=False)
+    result = run_batch([tmp_path / "fleet"], SPEC, jobs=2, summary=summary, progress=False)
     _check(result, logs, reference)
     lines = [json.loads(line) for line in summary.read_text().splitlines()]
     assert sorted(r["path"] for r in lines) == sorted(str(p) for p in logs.values())
@@ -147,7 +149,7 @@ def test_local_engine_equals_single_runs_and_resumes(
     # Rerun over the same folder: the bag's own .topolog.mcap output is not taken as an input,
     # everything annotated is skipped and left byte for byte as it was, the corrupt log fails again.
     outputs = {r.path: _digest(Path(str(r.output))) for r in result.rows if r.status == "ok"}
-    again = run_batch([tmp_path / "fleet"], jobs=2, method=METHOD, progress=False)
+    again = run_batch([tmp_path / "fleet"], SPEC, jobs=2, progress=False)
     statuses = {Path(r.path).name: r.status for r in again.rows}
     assert statuses == {"rgbd.mcap": "skipped", "office.bag": "skipped", "done.mcap": "skipped",
                         "corrupt.mcap": "failed"}
@@ -155,8 +157,8 @@ def test_local_engine_equals_single_runs_and_resumes(
         output = next(r.output for r in result.rows if r.path == path)
         assert _digest(Path(str(output))) == digest
 
-    # --force re-annotates; re-annotation replaces the previous data: the same file again
-    forced = run_batch([logs["mcap"]], jobs=1, force=True, method=METHOD, progress=False)
+    # --reannotate re-annotates; re-annotation replaces the previous data: the same file again
+    forced = run_batch([logs["mcap"]], SPEC, jobs=1, reannotate=True, progress=False)
     assert forced.rows[0].status == "ok" and forced.exit_code == 0
     assert _digest(logs["mcap"]) == reference["mcap"]["digest"]
 
@@ -169,7 +171,7 @@ def test_output_dir_leaves_inputs_untouched(
     mcap = Path(shutil.copy(MCAP, fleet / "rgbd.mcap"))
     before = _digest(mcap)
     out = tmp_path / "out"
-    result = run_batch([fleet], jobs=1, output_dir=out, method=METHOD, progress=False)
+    result = run_batch([fleet], SPEC, jobs=1, output_dir=out, progress=False)
     assert result.exit_code == 0 and result.rows[0].status == "ok"
     assert _digest(mcap) == before
     single = _annotate(mcap, "--output", str(tmp_path / "single.topolog.mcap"))
@@ -199,8 +201,8 @@ def test_ray_engine_equals_single_runs(
     ray = pytest.importorskip("ray", reason="Ray is not installed (pip install 'topolog[ray]')")
     logs = _fleet(tmp_path / "fleet", reference)
     summary = tmp_path / "rows.jsonl"
-    result = run_batch([tmp_path / "fleet"], engine="ray", jobs=2, summary=summary,
-                       method=METHOD, progress=False)
+    result = run_batch([tmp_path / "fleet"], SPEC, engine="ray", jobs=2, summary=summary,
+                       progress=False)
     _check(result, logs, reference)
     assert len(summary.read_text().splitlines()) == 4
     assert not ray.is_initialized()  # the local Ray the batch started is shut down

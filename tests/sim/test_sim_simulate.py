@@ -105,7 +105,7 @@ def test_same_seed_byte_identical_other_seed_different(tmp_path: Path) -> None:
 
 
 def test_rgbd_camera_info_is_kinect_like(tmp_path: Path) -> None:
-    result = run(tmp_path / "k.mcap", SimConfig(frames=3, camera="rgbd", seed=1, depth=False))
+    result = run(tmp_path / "k.mcap", SimConfig(frames=3, camera_model="rgbd", seed=1, depth=False))
     with open_recording(result.path) as rec:
         frame = next(iter(rec.frames("/camera/image")))
     assert frame.image.shape == (480, 640, 3) and frame.depth is None
@@ -122,7 +122,7 @@ def test_written_mcaps_pass_the_foxglove_validator(tmp_path: Path) -> None:
         run(tmp_path / "p.mcap", SimConfig(**SMALL, compressed=True)).path,
         run(
             tmp_path / "d.mcap",
-            SimConfig(**SMALL, camera="rgbd", nuisances=Nuisances.from_names("all")),
+            SimConfig(**SMALL, camera_model="rgbd", nuisances=Nuisances.from_names("all")),
         ).path,
         run(tmp_path / "r2", SimConfig(**SMALL, format="rosbag2", storage="mcap")).path / "r2.mcap",
     ]
@@ -141,7 +141,7 @@ def test_cli_sim_writes_and_refuses_bad_input(tmp_path: Path) -> None:
     assert out.exists() and (tmp_path / "cli.truth.csv").exists()
     again = runner.invoke(app, ["sim", str(out), "--frames", "5"])
     assert again.exit_code == 2 and "already exists" in again.output
-    bad = runner.invoke(app, ["sim", str(tmp_path / "x.mcap"), "--camera", "fisheye"])
+    bad = runner.invoke(app, ["sim", str(tmp_path / "x.mcap"), "--camera-model", "fisheye"])
     assert bad.exit_code == 2
     assert "Traceback" not in bad.output
     assert len([line for line in bad.output.splitlines() if line.strip()]) == 1

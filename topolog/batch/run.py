@@ -3,7 +3,7 @@
 :func:`run_batch` expands the inputs, builds one job per log, runs them on an engine
 (:mod:`topolog.batch.engines`) and writes one summary row per log as it completes (flushed, so an
 interrupted batch keeps the rows it had). A rerun skips every log whose ``topolog`` metadata records
-the same version and parameters (unless ``force``), so an interrupted batch rerun does only the
+the same version and parameters (unless ``reannotate``), so an interrupted batch rerun does only the
 rest."""
 
 from __future__ import annotations
@@ -22,11 +22,10 @@ from topolog.batch.engines import ENGINES, run_local, run_ray
 from topolog.batch.inputs import expand_inputs, output_paths
 from topolog.batch.task import DEFAULT_TASK, make_job
 from topolog.errors import OutputError, ParameterError
-from topolog.pipeline.params import Parameters
+from topolog.pipeline.options import RunSpec
 
 log = logging.getLogger(__name__)
 
-METHODS = ("all", "gist", "bubble")
 STATUSES = ("ok", "skipped", "failed")
 
 
@@ -155,16 +154,13 @@ def _open_summary(path: Path | None) -> IO[str] | None:
 
 def run_batch(
     inputs: Sequence[str | Path],
+    spec: RunSpec | None = None,
     *,
     jobs: int | None = None,
     engine: str = "local",
     address: str | None = None,
     output_dir: str | Path | None = None,
-    cameras: Sequence[str] = (),
-    depth: str | None = "auto",
-    method: str = "all",
-    params: Parameters | None = None,
-    force: bool = False,
+    reannotate: bool = False,
     summary: str | Path | None = None,
     progress: bool | None = None,
     max_retries: int = 2,
@@ -179,6 +175,8 @@ def run_batch(
     ----------
     inputs : sequence of str or Path
         Log files, rosbag2 folders, folders to search, globs (see :func:`expand_inputs`).
+    spec : RunSpec, optional
+        What to compute on every log, as for :func:`topolog.annotate.annotate_log`.
     jobs : int, optional
         Workers (``local``) or CPUs of a local Ray; default ``os.cpu_count()``. With a Ray
         ``address``, the most tasks in flight (default: all, Ray schedules them).
@@ -189,10 +187,8 @@ def run_batch(
         Write ``<stem>.topolog.mcap`` copies there (see :func:`output_paths`) instead of appending
         to MCAP logs in place (ROS1 and rosbag2 logs otherwise get ``<name>.topolog.mcap``
         beside them).
-    cameras, depth, method, params
-        As for :func:`topolog.annotate.annotate_log`.
-    force : bool
-        Annotate logs that are already annotated with this version and these parameters.
+    reannotate : bool
+        Annotate again the logs already annotated with this version and these parameters.
     summary : str or Path, optional
         JSONL file, one :class:`LogRow` per line, written as logs complete.
     progress : bool or None
@@ -219,8 +215,6 @@ def run_batch(
         raise ParameterError(f"--jobs must be at least 1, got {jobs}")
     if max_retries < 0:
         raise ParameterError(f"--max-retries must be at least 0, got {max_retries}")
-    if method not in METHODS:
-        raise ParameterError(f"--method must be {', '.join(METHODS)}, got {method!r}")
     if address and engine != "ray":
         raise ParameterError("--address is for --engine ray")
     out_dir = None if output_dir is None else Path(output_dir)
@@ -234,13 +228,12 @@ def run_batch(
         except OSError as error:
             raise OutputError(f"cannot create the output folder: {error.strerror}",
                               out_dir) from None
-    overrides = (params or Parameters()).overrides
+    spec = spec or RunSpec()
     cpus = jobs or os.cpu_count() or 1
     # Several logs at once already use every core: threads inside each worker only contend.
     threads = cpus == 1
     job_list = [
-        make_job(p, output=o, cameras=tuple(cameras), depth=depth, method=method,
-                 overrides=overrides, force=force, task=task, threads=threads)
+        make_job(p, output=o, spec=spec, reannotate=reannotate, task=task, threads=threads)
         for p, o in zip(logs, outputs, strict=True)
     ]
     if engine == "local":

@@ -16,6 +16,8 @@ from pathlib import Path
 from typing import Any
 
 from topolog.errors import TopologError
+from topolog.pipeline.options import RunSpec
+from topolog.pipeline.params import Parameters
 
 #: The per-log function, as ``module:name``. The same function behind ``topolog annotate``; tests
 #: swap in a fake only to provoke worker crashes, which the real function cannot be made to do.
@@ -26,44 +28,42 @@ def make_job(
     path: Path,
     *,
     output: Path | None,
-    cameras: tuple[str, ...],
-    depth: str | None,
-    method: str,
-    overrides: dict[str, dict[str, Any]],
-    force: bool,
+    spec: RunSpec,
+    reannotate: bool,
     task: str = DEFAULT_TASK,
     threads: bool = True,
 ) -> dict[str, Any]:
     """A job as a plain dict (paths as absolute strings: Ray workers run in another folder).
 
-    ``threads=False`` runs the log without decode/descriptor threads (``pipeline.decode_workers``
-    0), for workers that share the cores with other workers. It is an execution option: the
-    output is the same bytes either way.
+    The run specification travels as its fields with the parameter overrides (plain data, so a
+    job pickles the same way for a process pool and for Ray). ``threads=False`` runs the log
+    without decode/descriptor threads (``pipeline.decode_workers`` 0), for workers that share the
+    cores with other workers. It is an execution option: the output is the same bytes either way.
     """
     return {
         "path": str(path),
         "abspath": str(path.resolve()),
         "output": None if output is None else str(output.resolve()),
-        "cameras": list(cameras),
-        "depth": depth,
-        "method": method,
-        "overrides": overrides,
-        "force": force,
+        "cameras": list(spec.cameras),
+        "depth": spec.depth,
+        "method": spec.method,
+        "overrides": spec.params.overrides,
+        "reannotate": reannotate,
         "task": task,
         "threads": threads,
     }
 
 
-def _parameters(job: dict[str, Any]) -> Any:
-    """The job's Parameters (imported here: this module is loaded by every worker)."""
-    from topolog.pipeline.params import Parameters
-
+def job_spec(job: dict[str, Any]) -> RunSpec:
+    """The job's :class:`~topolog.pipeline.RunSpec` (single-threaded when ``threads`` is off)."""
     params = Parameters(job["overrides"])
     if not job.get("threads", True) and "decode_workers" not in job["overrides"].get(
         "pipeline", {}
     ):
         params = params.with_values({"pipeline": {"decode_workers": 0}})
-    return params
+    return RunSpec(
+        cameras=tuple(job["cameras"]), depth=job["depth"], method=job["method"], params=params
+    )
 
 
 def empty_row(job: dict[str, Any]) -> dict[str, Any]:
@@ -109,17 +109,14 @@ def run_log(job: dict[str, Any]) -> dict[str, Any]:
         annotate_log = _resolve(job["task"])
         result = annotate_log(
             Path(job["abspath"]),
-            cameras=tuple(job["cameras"]),
-            depth=job["depth"],
-            method=job["method"],
-            params=_parameters(job),
+            job_spec(job),
             output=None if job["output"] is None else Path(job["output"]),
             progress=False,
             # The batch owns the names it writes (DIR/<stem>.topolog.mcap, <bag>.topolog.mcap): an
             # existing one that is not current (other parameters, older version) is replaced, as an
             # in-place re-annotation replaces its previous topolog data.
-            force=True,
-            skip_if_current=not job["force"],
+            overwrite=True,
+            skip_if_current=not job["reannotate"],
         )
         totals = result.totals()
         row.update({k: totals[k] for k in

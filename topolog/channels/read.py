@@ -183,6 +183,33 @@ def stored_parameters(resolved_json: str, source: str | Path = "<metadata>") -> 
     return Parameters().with_values(values)
 
 
+def annotated_topics(path: str | Path) -> list[str] | None:
+    """The camera topics an MCAP was annotated on, in log order; None when it is not annotated.
+
+    Raises
+    ------
+    RecordingError
+        The ``topolog`` metadata's camera list is not a JSON list of topics.
+    """
+    from topolog.output import read_topolog_metadata
+
+    p = Path(path)
+    if not is_annotated(p):
+        return None
+    metadata = read_topolog_metadata(p) or {}
+    return _camera_list(metadata, p)
+
+
+def _camera_list(metadata: dict[str, str], path: Path) -> list[str]:
+    try:
+        annotated = json.loads(metadata.get("cameras", "[]"))
+    except json.JSONDecodeError:
+        annotated = None
+    if not isinstance(annotated, list) or not all(isinstance(c, str) for c in annotated):
+        raise RecordingError("topolog metadata: cameras is not a JSON list of topics", path)
+    return annotated
+
+
 def read_results(path: str | Path, cameras: Sequence[str] = ()) -> LogResults:
     """Read the topolog channels of an annotated MCAP.
 
@@ -191,7 +218,7 @@ def read_results(path: str | Path, cameras: Sequence[str] = ()) -> LogResults:
     path : str or Path
         An MCAP file annotated by ``topolog annotate``.
     cameras : sequence of str
-        Image topics to read; every annotated camera when empty.
+        Image topics to read (a leading ``/`` is optional); every annotated camera when empty.
 
     Returns
     -------
@@ -204,31 +231,29 @@ def read_results(path: str | Path, cameras: Sequence[str] = ()) -> LogResults:
         inconsistent (e.g. descriptors of different frames).
     """
     from topolog.output import read_topolog_metadata
-    from topolog.recording import open_recording
+    from topolog.recording import open_recording, same_topic
 
     p = Path(path)
     metadata = read_topolog_metadata(p)
     if metadata is None:
         raise RecordingError("has no topolog annotations; run `topolog annotate` first", p)
-    try:
-        annotated = json.loads(metadata.get("cameras", "[]"))
-    except json.JSONDecodeError:
-        annotated = None
-    if not isinstance(annotated, list) or not all(isinstance(c, str) for c in annotated):
-        raise RecordingError("topolog metadata: cameras is not a JSON list of topics", p)
-    missing = [c for c in cameras if c not in annotated]
-    if missing:
-        raise RecordingError(
-            f"camera {missing[0]!r} was not annotated; annotated cameras: "
-            f"{', '.join(annotated) or 'none'}",
-            p,
-        )
+    annotated = _camera_list(metadata, p)
+    chosen = []
+    for name in cameras:
+        match = next((c for c in annotated if same_topic(c, name)), None)
+        if match is None:
+            raise RecordingError(
+                f"camera {name!r} was not annotated; annotated cameras: "
+                f"{', '.join(annotated) or 'none'}",
+                p,
+            )
+        chosen.append(match)
     params = stored_parameters(metadata.get("parameters", "{}"), p)
     primary = str(params.kwargs("pipeline").get("primary", "gist"))
     out: dict[str, CameraResults] = {}
     with open_recording(p) as recording:
         topics = recording.topics()
-        for camera in cameras or annotated:
+        for camera in chosen or annotated:
             out[camera] = _read_camera(recording, topics, camera, primary, p)
     return LogResults(path=p, metadata=metadata, parameters=params, cameras=out)
 

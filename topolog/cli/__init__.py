@@ -1,7 +1,12 @@
-"""The ``topolog`` command line."""
+"""The ``topolog`` command line: one module per group of commands, registered on one app.
+
+Every command maps :class:`~topolog.errors.TopologError` to exit code 2 and one stderr line
+(:mod:`topolog.cli.app`); the work itself stays in the library so batch jobs and tests use it.
+"""
 
 from __future__ import annotations
 
+from topolog.cli import annotate, batch, evaluate, recording, sim  # noqa: F401 - registers commands
 from topolog.cli.app import app
 
 __all__ = ["app"]

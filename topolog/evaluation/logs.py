@@ -11,9 +11,9 @@ from __future__ import annotations
 
 import logging
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import numpy.typing as npt
@@ -26,7 +26,12 @@ from topolog.evaluation.metrics import DEFAULT_MARGIN_FRAMES
 from topolog.evaluation.outputs import method_output
 from topolog.evaluation.scores import Metrics, evaluate_method, format_table
 from topolog.evaluation.truth import FrameTruth, Truth, read_truth, truth_from_labels
+from topolog.pipeline.options import RunSpec
 from topolog.pipeline.params import Parameters
+
+if TYPE_CHECKING:
+    from topolog.pipeline.results import StreamResult
+    from topolog.recording import Recording
 
 log = logging.getLogger(__name__)
 
@@ -154,7 +159,7 @@ class LogEvaluation:
         return "\n".join(lines)
 
 
-def truth_from_channel(recording: Any, topic: str = TRUTH_TOPIC) -> Truth:
+def truth_from_channel(recording: Recording, topic: str = TRUTH_TOPIC) -> Truth:
     """Read per-frame place labels (``std_msgs/String``) from a log's truth channel.
 
     Parameters
@@ -215,84 +220,71 @@ def load_truth(spec: str | Path | None, log_path: str | Path) -> Truth:
         return truth_from_channel(recording)
 
 
-def compute_results(
-    log_path: str | Path,
-    cameras: Sequence[str] = (),
-    params: Parameters | None = None,
-    *,
-    method: str = "all",
-) -> list[CameraResults]:
-    """Run the pipeline in memory on the (chosen) camera streams of a log; nothing is written.
+@dataclass(frozen=True)
+class LoadedResults:
+    """A log's per-camera results, read back from its channels or computed in memory.
 
-    Parameters
+    Attributes
     ----------
-    log_path : str or Path
-        Any log ``annotate`` reads.
-    cameras : sequence of str
-        Image topics; every supported one when empty.
-    params : Parameters, optional
-    method : {"all", "gist", "bubble"}
-
-    Returns
-    -------
-    list of CameraResults
+    cameras : list of CameraResults
+        One per camera stream, in log order (or in the order asked for).
+    parameters : Parameters
+        Those the results were made with (an annotated log's stored ones).
+    source : {"channels", "computed"}
+    streams : dict of str to StreamResult
+        The in-memory pipeline runs by camera topic, with the detectors' traces and graphs (empty
+        when the results were read from the channels).
     """
-    from topolog.pipeline import choose_methods, run_stream
-    from topolog.recording import open_recording
 
-    path = Path(log_path)
-    out: list[CameraResults] = []
-    with open_recording(path) as recording:
-        streams = [s for s in recording.streams() if not s.is_depth]
-        known = {s.topic: s for s in streams}
-        missing = [c for c in cameras if c not in known]
-        if missing:
-            raise RecordingError(
-                f"has no image stream {missing[0]!r}; image streams: {', '.join(known) or 'none'}",
-                path,
-            )
-        chosen = [known[c] for c in cameras] if cameras else [s for s in streams if s.supported]
-        if not chosen:
-            raise RecordingError("has no image stream topolog can decode", path)
-        for info in chosen:
-            methods, notes = choose_methods(info, method)
-            for note in notes:
-                log.info("%s", note)
-            stream = run_stream(recording, info, methods=methods, params=params)
-            out.append(results_from_stream(stream))
-    return out
+    cameras: list[CameraResults]
+    parameters: Parameters
+    source: str
+    streams: dict[str, StreamResult] = field(default_factory=dict)
 
 
-def load_results(
-    log_path: str | Path, cameras: Sequence[str] = (), params: Parameters | None = None
-) -> tuple[list[CameraResults], Parameters, str]:
+def load_results(log_path: str | Path, spec: RunSpec | None = None) -> LoadedResults:
     """A log's per-camera results: read back when annotated, else computed in memory.
 
+    Every command that scores or shows results (``evaluate``, ``sweep``, ``report``) takes them
+    from here, so a log gives the same results before and after ``annotate``.
+
     Parameters
     ----------
     log_path : str or Path
-    cameras : sequence of str
-    params : Parameters, optional
-        For a computed run only (an annotated log's own parameters are used as stored).
+        An annotated MCAP (its channels are read, its stored parameters used) or any log
+        ``annotate`` reads (the pipeline runs in memory; nothing is written).
+    spec : RunSpec, optional
+        Cameras to load (all when empty) and, for a computed run only, what to compute.
 
     Returns
     -------
-    results : list of CameraResults
-    parameters : Parameters
-        Those the results were made with.
-    source : {'channels', 'computed'}
+    LoadedResults
     """
+    from topolog.pipeline import choose_methods, run_stream
+    from topolog.recording import open_recording, select_cameras
+
+    spec = spec or RunSpec()
     if is_annotated(log_path):
-        if params is not None and params.overrides:
+        if spec.params.overrides:
             log.warning(
                 "%s is annotated: its results are read as stored and the given parameters are "
                 "not used (annotate it again to change them)",
                 log_path,
             )
-        stored = read_results(log_path, cameras)
-        return list(stored.cameras.values()), stored.parameters, "channels"
-    params = params or Parameters()
-    return compute_results(log_path, cameras, params), params, "computed"
+        stored = read_results(log_path, spec.cameras)
+        return LoadedResults(list(stored.cameras.values()), stored.parameters, "channels")
+    path = Path(log_path)
+    streams: dict[str, StreamResult] = {}
+    with open_recording(path) as recording:
+        for info in select_cameras(recording.streams(), spec.cameras, path):
+            methods, notes = choose_methods(info, spec.method)
+            for note in notes:
+                log.info("%s", note)
+            log.info("%s: running the pipeline on %s in memory (the log is not modified)",
+                     path, info.topic)
+            streams[info.topic] = run_stream(recording, info, spec, methods=methods)
+    cameras = [results_from_stream(s) for s in streams.values()]
+    return LoadedResults(cameras, spec.parameters, "computed", streams)
 
 
 def score_method(
@@ -379,9 +371,8 @@ def evaluate_log(
     log_path: str | Path,
     truth: str | Path | None = None,
     *,
-    cameras: Sequence[str] = (),
+    spec: RunSpec | None = None,
     margins: Margins = DEFAULT_MARGINS,
-    params: Parameters | None = None,
 ) -> LogEvaluation:
     """Evaluate every (or the chosen) camera of a log against its truth.
 
@@ -391,10 +382,10 @@ def evaluate_log(
         An annotated MCAP (its channels are read) or any log (the pipeline runs in memory).
     truth : str, Path or None
         Truth CSV, ``channel``, or None for the log's ``/ground_truth/place`` channel.
-    cameras : sequence of str
+    spec : RunSpec, optional
+        The cameras to evaluate (all when empty) and, when the log is not annotated, what to
+        compute (:func:`load_results`).
     margins : Margins
-    params : Parameters, optional
-        Used only when the log is not annotated.
 
     Returns
     -------
@@ -404,10 +395,10 @@ def evaluate_log(
     if not path.exists():
         raise RecordingError("no such file or folder", path)
     the_truth = load_truth(truth, path)  # before any work: a bad truth fails fast
-    results, _, source = load_results(path, cameras, params)
+    loaded = load_results(path, spec)
     return LogEvaluation(
         log=path,
         truth=the_truth.source,
-        source=source,
-        cameras={r.camera: evaluate_camera(r, the_truth, margins) for r in results},
+        source=loaded.source,
+        cameras={r.camera: evaluate_camera(r, the_truth, margins) for r in loaded.cameras},
     )

@@ -37,6 +37,7 @@ from topolog.evaluation.logs import (
 )
 from topolog.evaluation.scores import Metrics
 from topolog.evaluation.truth import FrameTruth, Truth
+from topolog.pipeline.options import RunSpec
 from topolog.pipeline.params import Parameters, resolve_name
 
 log = logging.getLogger(__name__)
@@ -367,11 +368,10 @@ def sweep_results(
 def sweep_log(
     log_path: str | Path,
     truth: str | Path | None,
-    specs: Sequence[str],
+    grid: Sequence[str],
     *,
-    cameras: Sequence[str] = (),
+    spec: RunSpec | None = None,
     margins: Margins = DEFAULT_MARGINS,
-    params: Parameters | None = None,
 ) -> list[SweepResult]:
     """Sweep every (or the chosen) camera of a log.
 
@@ -382,26 +382,26 @@ def sweep_log(
         computed once in memory; the input is not modified).
     truth : str, Path or None
         Truth CSV, ``channel``, or None for the log's ``/ground_truth/place``.
-    specs : sequence of str
+    grid : sequence of str
         ``--param`` values, ``name=v1,v2,...``.
-    cameras : sequence of str
+    spec : RunSpec, optional
+        The cameras to sweep (all when empty) and, for a log that is not annotated, the base
+        parameters its descriptors are computed with.
     margins : Margins
-    params : Parameters, optional
-        Base parameters for a log that is not annotated.
 
     Returns
     -------
     list of SweepResult
         One per camera.
     """
-    if not specs:
+    if not grid:
         raise ParameterError("give at least one --param NAME=V1,V2,... to sweep")
-    axes = [parse_axis(s) for s in specs]
+    axes = [parse_axis(s) for s in grid]
     settings(axes)  # refuse an oversized or repeated grid before any work
     path = Path(log_path)
     the_truth: Truth = load_truth(truth, path)
-    results, base, _ = load_results(path, cameras, params)
+    loaded = load_results(path, spec)
     return [
-        sweep_results(r, the_truth.at(r.log_times), axes, base=base, margins=margins)
-        for r in results
+        sweep_results(r, the_truth.at(r.log_times), axes, base=loaded.parameters, margins=margins)
+        for r in loaded.cameras
     ]

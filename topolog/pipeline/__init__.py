@@ -8,17 +8,25 @@ holds what a run produced.
 from __future__ import annotations
 
 from topolog.pipeline.detection import detect
-from topolog.pipeline.options import METHODS, PipelineOptions, choose_methods
+from topolog.pipeline.options import (
+    METHOD_CHOICES,
+    METHODS,
+    PipelineOptions,
+    RunSpec,
+    choose_methods,
+)
 from topolog.pipeline.params import Parameters
 from topolog.pipeline.results import MethodResult, RealtimeReport, StreamResult
 from topolog.pipeline.run import run_stream
 
 __all__ = [
     "METHODS",
+    "METHOD_CHOICES",
     "MethodResult",
     "Parameters",
     "PipelineOptions",
     "RealtimeReport",
+    "RunSpec",
     "StreamResult",
     "choose_methods",
     "detect",

@@ -1,5 +1,7 @@
-"""What a run computes: the methods, the pipeline's own options, and the choice of methods per
-stream.
+"""What a run computes: the run specification, the pipeline's own options, the methods per stream.
+
+:class:`RunSpec` is what every command that runs the pipeline (``annotate``, ``batch``,
+``evaluate``, ``report``, ``sweep``) passes down unchanged, from the command line to each stream.
 
 Methods
 -------
@@ -11,13 +13,20 @@ Methods
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
 
 from topolog.errors import ParameterError
+from topolog.pipeline.params import Parameters
 from topolog.recording.frames import StreamInfo
 
 #: every method, in pipeline order
 METHODS = ("gist", "bubble")
+#: what ``--method`` accepts: one method, or ``all`` of them
+METHOD_CHOICES = ("all", *METHODS)
+#: the slowest real-time replay accepted (1/1000 of the recorded pace)
+MIN_SPEED = 1e-3
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -74,7 +83,7 @@ def choose_methods(info: StreamInfo, requested: str) -> tuple[list[str], list[st
     methods : list of str
     notes : list of str
     """
-    if requested not in ("gist", "bubble", "all"):
+    if requested not in METHOD_CHOICES:
         raise ParameterError(f"--method must be gist, bubble or all, got {requested!r}")
     methods = list(METHODS) if requested == "all" else [requested]
     notes = []
@@ -83,3 +92,55 @@ def choose_methods(info: StreamInfo, requested: str) -> tuple[list[str], list[st
             f"{info.topic}: no depth stream paired; bubble space runs on the visual features only"
         )
     return methods, notes
+
+
+@dataclass(frozen=True, kw_only=True)
+class RunSpec:
+    """What a run computes on a log, passed unchanged from a command to every stream it runs.
+
+    Parameters
+    ----------
+    cameras : sequence of str
+        Image topics to process (a leading ``/`` is optional); every supported image stream when
+        empty (:func:`topolog.recording.select_cameras`).
+    depth : str or None
+        Depth pairing: ``"auto"`` (the camera's own depth stream), a depth topic, or None (or
+        ``"none"``) for no depth.
+    method : {"all", "gist", "bubble"}
+    params : Parameters
+        Every stage's parameters.
+    realtime : bool
+        Release frames at their log-time pace, normalise causally, and measure latency.
+    speed : float
+        Real-time speed factor (2 = twice as fast as recorded), at least :data:`MIN_SPEED`.
+
+    Raises
+    ------
+    ParameterError
+        An unknown method or a speed that is not a positive finite number.
+    """
+
+    cameras: Sequence[str] = ()
+    depth: str | None = "auto"
+    method: str = "all"
+    params: Parameters = field(default_factory=Parameters)
+    realtime: bool = False
+    speed: float = 1.0
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "cameras", tuple(self.cameras))
+        if self.depth is not None and self.depth.lower() == "none":
+            object.__setattr__(self, "depth", None)
+        if self.method not in METHOD_CHOICES:
+            raise ParameterError(f"--method must be gist, bubble or all, got {self.method!r}")
+        if not (math.isfinite(self.speed) and self.speed >= MIN_SPEED):
+            raise ParameterError(
+                f"--speed must be a number of at least {MIN_SPEED:g}, got {self.speed!r}"
+            )
+
+    @property
+    def parameters(self) -> Parameters:
+        """The parameters in force: a real-time run can only normalise causally, and says so."""
+        if self.realtime:
+            return self.params.with_values({"pipeline": {"normalization": "causal"}})
+        return self.params

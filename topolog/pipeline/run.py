@@ -11,16 +11,17 @@ import functools
 import logging
 import time
 from collections.abc import Callable, Iterator, Sequence
-from typing import Any, TypeVar
+from typing import TYPE_CHECKING, Any, TypeVar
 
 import numpy as np
 
-from topolog.errors import ParameterError
 from topolog.pipeline.detection import Detectors
-from topolog.pipeline.options import PipelineOptions
-from topolog.pipeline.params import Parameters
+from topolog.pipeline.options import PipelineOptions, RunSpec, choose_methods
 from topolog.pipeline.results import RealtimeReport, StreamResult
 from topolog.recording.frames import Frame, StreamInfo
+
+if TYPE_CHECKING:
+    from topolog.recording import Recording
 
 log = logging.getLogger(__name__)
 _T = TypeVar("_T")
@@ -133,17 +134,14 @@ def _paced(
 
 
 def run_stream(
-    recording: Any,
+    recording: Recording,
     info: StreamInfo,
+    spec: RunSpec | None = None,
     *,
-    methods: Sequence[str],
-    params: Parameters | None = None,
-    depth: str | None = "auto",
-    realtime: bool = False,
-    speed: float = 1.0,
+    methods: Sequence[str] | None = None,
     on_frame: Callable[[int, int], None] | None = None,
 ) -> StreamResult:
-    """Run the chosen methods over one camera stream.
+    """Run the spec's methods over one camera stream.
 
     Parameters
     ----------
@@ -151,15 +149,11 @@ def run_stream(
         An open recording (:func:`topolog.recording.open_recording`).
     info : StreamInfo
         The camera stream to process.
-    methods : sequence of {"gist", "bubble"}
-    params : Parameters, optional
-        Stage parameters; defaults everywhere when None.
-    depth : "auto", None or str
-        Depth pairing for the reader (``auto`` pairs the camera's depth stream).
-    realtime : bool
-        Release frames at log-time pace and use the causal normaliser.
-    speed : float
-        Real-time speed factor (2 = twice as fast as recorded).
+    spec : RunSpec, optional
+        What to compute (methods, parameters, depth pairing, real time); the defaults when None.
+    methods : sequence of {"gist", "bubble"}, optional
+        The methods to run on this stream, when already chosen (:func:`choose_methods`);
+        default: those ``spec.method`` names.
     on_frame : callable(log_time_ns, n_frames), optional
         Called after each frame (progress).
 
@@ -171,11 +165,12 @@ def run_stream(
 
     _single_threaded_opencv()
 
-    params = params or Parameters()
+    spec = spec or RunSpec()
+    if methods is None:
+        methods, _ = choose_methods(info, spec.method)
+    params, realtime, speed, depth = spec.parameters, spec.realtime, spec.speed, spec.depth
     options = PipelineOptions(**params.kwargs("pipeline"))
-    if realtime and speed <= 0:
-        raise ParameterError(f"--speed must be positive, got {speed}")
-    normalization = "causal" if realtime else options.normalization
+    normalization = options.normalization
     gist = PanoramicGist(**params.kwargs("gist")) if "gist" in methods else None
     bubble = BubbleSpace(**params.kwargs("bubble")) if "bubble" in methods else None
     gist_size = tuple(getattr(gist, "size", (128, 256)))
@@ -269,11 +264,9 @@ def run_stream(
     )
 
 
-def _counters(recording: Any) -> dict[str, int]:
+def _counters(recording: Recording) -> dict[str, int]:
     """The reader's integer counters (messages read, frames decoded/skipped, depth unmatched)."""
-    stats = getattr(recording, "stats", None)
-    if stats is None:
-        return {}
+    stats = recording.stats
     out = {k: v for k, v in vars(stats).items() if isinstance(v, int) and not isinstance(v, bool)}
-    out["corrupt_chunks"] = len(getattr(stats, "corrupt_chunks", []))
+    out["corrupt_chunks"] = len(stats.corrupt_chunks)
     return out

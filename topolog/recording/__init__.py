@@ -14,10 +14,11 @@ from typing import Any
 from topolog.errors import RecordingError
 from topolog.recording.frames import CameraModel, Frame, StreamInfo
 from topolog.recording.recording import Recording
+from topolog.recording.select import same_topic, select_cameras
 from topolog.recording.stats import ReadStats
 
 __all__ = ["CameraModel", "Frame", "ReadStats", "Recording", "StreamInfo", "detect_format",
-           "open_recording"]
+           "open_recording", "same_topic", "select_cameras"]
 
 _MCAP_MAGIC = b"\x89MCAP0\r\n"
 _BAG_MAGIC = b"#ROSBAG V2.0\n"

@@ -33,6 +33,7 @@ again, by log time.
 from __future__ import annotations
 
 import base64
+import dataclasses
 import html
 import json
 import logging
@@ -46,11 +47,11 @@ from typing import Any
 import numpy as np
 
 from topolog import __version__
-from topolog.errors import OutputError, RecordingError
+from topolog.errors import OutputError, ParameterError, RecordingError
 from topolog.evaluation.logs import DEFAULT_MARGINS, Margins
+from topolog.pipeline.options import RunSpec
 from topolog.pipeline.params import Parameters
 from topolog.pipeline.results import MethodResult, StreamResult
-from topolog.recording.frames import StreamInfo
 
 log = logging.getLogger(__name__)
 
@@ -111,10 +112,7 @@ def write_report(
     output: str | Path,
     *,
     truth: str | Path | None = None,
-    camera: str | None = None,
-    method: str = "all",
-    params: Parameters | None = None,
-    depth: str | None = "auto",
+    spec: RunSpec | None = None,
     margins: Margins = DEFAULT_MARGINS,
 ) -> ReportResult:
     """Write the HTML report of one camera stream of a log.
@@ -131,14 +129,10 @@ def write_report(
         Ground-truth CSV, or ``channel`` for the log's ``/ground_truth/place``
         (:func:`topolog.evaluation.logs.load_truth`). When None, that channel is used if the log
         has one, else the report has no metrics.
-    camera : str, optional
-        Image topic; default: the first annotated (or supported) image stream.
-    method : {"all", "gist", "bubble"}
-        Methods of an in-memory run.
-    params : Parameters, optional
-        Parameters of an in-memory run (an annotated log's own parameters are used as stored).
-    depth : "auto", None or str
-        Depth pairing of an in-memory run.
+    spec : RunSpec, optional
+        The camera to report on (``spec.cameras``: at most one; default the first annotated, or
+        supported, image stream) and, for a log that is not annotated, what to compute (an
+        annotated log's own parameters are used as stored).
     margins : Margins
         Margins of the change-point metrics.
 
@@ -165,8 +159,7 @@ def write_report(
     if output.exists() and output.resolve() == log_path.resolve():
         raise OutputError("the report would overwrite the log; give another -o", output)
     the_truth, truth_source = report_truth(truth, log_path)  # a bad truth fails before any work
-    loaded = load_stream(log_path, camera, method=method, params=params or Parameters(),
-                         depth=depth)
+    loaded = load_stream(log_path, spec or RunSpec())
     stream = loaded.stream
     if stream.n_frames == 0:
         raise RecordingError(f"{stream.topic}: no frame could be decoded; nothing to report",
@@ -232,65 +225,53 @@ class LoadedStream:
     source: str
 
 
-def load_stream(
-    log_path: Path,
-    camera: str | None,
-    *,
-    method: str = "all",
-    params: Parameters | None = None,
-    depth: str | None = "auto",
-) -> LoadedStream:
+def load_stream(log_path: Path, spec: RunSpec) -> LoadedStream:
     """One camera's results: from an annotated log's channels, else from an in-memory run.
 
-    An annotated log stores descriptors and events but not the detectors' internals or graphs;
-    they are recomputed from the stored descriptors with the stored parameters by the pipeline's
-    own detection stage (:func:`topolog.pipeline.detect`, what ``sweep`` runs): no frame is
-    decoded, and the result is what ``annotate`` computed (checked against the stored events).
+    Both come from :func:`topolog.evaluation.logs.load_results`, the route ``evaluate`` takes. An
+    annotated log stores descriptors and events but not the detectors' internals or graphs; they
+    are recomputed from the stored descriptors with the stored parameters by the pipeline's own
+    detection stage (:func:`topolog.pipeline.detect`, what ``sweep`` runs): no frame is decoded,
+    and the result is what ``annotate`` computed (checked against the stored events).
+
+    Raises
+    ------
+    ParameterError
+        More than one camera asked for.
     """
-    from topolog.channels.read import is_annotated, read_results, results_from_stream
-    from topolog.pipeline import choose_methods, detect, run_stream
-    from topolog.recording import open_recording
+    from topolog.channels.read import annotated_topics
+    from topolog.evaluation.logs import load_results
+    from topolog.pipeline import detect
+    from topolog.recording import open_recording, select_cameras
 
-    params = params or Parameters()
-    if is_annotated(log_path):
-        if params.overrides:
-            log.warning("%s is annotated: its stored parameters are used, not the given ones",
-                        log_path)
-        stored = read_results(log_path, [_topic(camera)] if camera else [])
-        results = next(iter(stored.cameras.values()), None)
-        if results is None:
-            raise RecordingError("is annotated but carries no camera results", log_path)
-        if camera is None and len(stored.cameras) > 1:
-            log.warning("%s: %d annotated cameras; reporting on %s (use --camera for another)",
-                        log_path, len(stored.cameras), results.camera)
-        with open_recording(log_path) as recording:
-            info = pick_camera(recording.streams(), results.camera, log_path)
-        normalization = str(stored.parameters.kwargs("pipeline").get("normalization", "offline"))
-        gist, bubble = results.descriptors.get("gist"), results.descriptors.get("bubble")
-        methods = detect(results.log_times, gist=gist, bubble=bubble, eta00=results.eta00,
-                         variance=results.variance, params=stored.parameters,
-                         normalization=normalization)
-        _check_same_events(methods, results, log_path)
-        stream = StreamResult(
-            topic=results.camera, info=info, frame_indices=results.frame_indices,
-            log_times=results.log_times, stamps=results.stamps,
-            image_sizes=np.zeros((results.n_frames, 2), np.int32), methods=methods, stats={},
-            primary_method=results.primary or "gist",
-        )
-        return LoadedStream(stream, results, stored.parameters, FROM_CHANNELS)
+    if len(spec.cameras) > 1:
+        raise ParameterError("a report shows one camera: give --camera once")
     with open_recording(log_path) as recording:
-        info = pick_camera(recording.streams(), camera, log_path)
-        chosen, notes = choose_methods(info, method)
-        for note in notes:
-            log.info("%s", note)
-        log.info("%s: running the pipeline on %s in memory (the log is not modified)",
-                 log_path, info.topic)
-        stream = run_stream(recording, info, methods=chosen, params=params, depth=depth)
-    return LoadedStream(stream, results_from_stream(stream), params, COMPUTED)
-
-
-def _topic(camera: str) -> str:
-    return "/" + camera.strip("/")
+        streams = recording.streams()
+    candidates = list(spec.cameras) or annotated_topics(log_path) or [
+        s.topic for s in select_cameras(streams, (), log_path)
+    ]
+    if len(candidates) > 1:
+        log.warning("%s: %d cameras; reporting on %s (use --camera for another)",
+                    log_path, len(candidates), candidates[0])
+    info = select_cameras(streams, candidates[:1], log_path)[0]
+    loaded = load_results(log_path, dataclasses.replace(spec, cameras=(info.topic,)))
+    results = loaded.cameras[0]
+    if loaded.source == COMPUTED:
+        return LoadedStream(loaded.streams[info.topic], results, loaded.parameters, COMPUTED)
+    normalization = str(loaded.parameters.kwargs("pipeline").get("normalization", "offline"))
+    gist, bubble = results.descriptors.get("gist"), results.descriptors.get("bubble")
+    methods = detect(results.log_times, gist=gist, bubble=bubble, eta00=results.eta00,
+                     variance=results.variance, params=loaded.parameters,
+                     normalization=normalization)
+    _check_same_events(methods, results, log_path)
+    stream = StreamResult(
+        topic=results.camera, info=info, frame_indices=results.frame_indices,
+        log_times=results.log_times, stamps=results.stamps,
+        image_sizes=np.zeros((results.n_frames, 2), np.int32), methods=methods, stats={},
+        primary_method=results.primary or "gist",
+    )
+    return LoadedStream(stream, results, loaded.parameters, FROM_CHANNELS)
 
 
 def _check_same_events(methods: dict[str, MethodResult], results: Any, path: Path) -> None:
@@ -307,31 +288,6 @@ def _check_same_events(methods: dict[str, MethodResult], results: Any, path: Pat
 def _event_frames(events: Sequence[Any]) -> list[tuple[str, int]]:
     return [(type(e).__name__, int(getattr(e, "index", getattr(e, "start", -1))))
             for e in events]
-
-
-def pick_camera(streams: Sequence[StreamInfo], camera: str | None, path: Path) -> StreamInfo:
-    """The image stream to report on: ``camera`` (leading ``/`` optional) or the first supported.
-
-    Raises
-    ------
-    RecordingError
-        No such image stream, or none at all.
-    """
-    images = [s for s in streams if not s.is_depth]
-    if camera is not None:
-        wanted = _topic(camera)
-        for info in images:
-            if info.topic == wanted:
-                return info
-        known = ", ".join(s.topic for s in images) or "none"
-        raise RecordingError(f"no image topic {wanted} (image topics: {known})", path)
-    supported = [s for s in images if s.supported]
-    if not supported:
-        raise RecordingError("no supported image stream to report on (see topolog info)", path)
-    if len(supported) > 1:
-        log.warning("%s: %d image streams; reporting on %s (use --camera for another)",
-                    path, len(supported), supported[0].topic)
-    return supported[0]
 
 
 def shown_frames(method: MethodResult) -> list[int]:

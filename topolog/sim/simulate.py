@@ -59,7 +59,7 @@ class SimConfig:
         Frame count; None = one pass over the world's route.
     rate : float
         Frame rate, Hz.
-    camera : str
+    camera_model : str
         ``panoramic`` (equirectangular, default 256x512) or ``rgbd`` (640x480, fx = fy = 525).
     width, height : int or None
         Image size; None = the camera's default.
@@ -82,7 +82,7 @@ class SimConfig:
     world: str = "office"
     frames: int | None = None
     rate: float = 10.0
-    camera: str = "panoramic"
+    camera_model: str = "panoramic"
     width: int | None = None
     height: int | None = None
     compressed: bool = False
@@ -96,11 +96,13 @@ class SimConfig:
     route: tuple[str, ...] | None = None
 
     def camera_spec(self) -> CameraSpec:
-        if self.camera == "panoramic":
+        if self.camera_model == "panoramic":
             return CameraSpec.panoramic(self.width or 512, self.height or 256)
-        if self.camera == "rgbd":
+        if self.camera_model == "rgbd":
             return CameraSpec.rgbd(self.width or 640, self.height or 480)
-        raise ParameterError(f"unknown camera {self.camera!r}; use panoramic or rgbd")
+        raise ParameterError(
+            f"unknown camera model {self.camera_model!r}; use panoramic or rgbd"
+        )
 
 
 @dataclass(frozen=True)

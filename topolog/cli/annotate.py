@@ -1,0 +1,92 @@
+"""``topolog annotate``, ``recover`` and ``layout``: places into a log, and how to see them."""
+
+from __future__ import annotations
+
+import json
+import logging
+from pathlib import Path
+
+import typer
+
+from topolog.cli.app import app
+from topolog.cli.options import (
+    CameraOption,
+    DepthOption,
+    MethodOption,
+    ParamOption,
+    ParamsFileOption,
+    ProgressOption,
+    run_spec,
+)
+
+
+@app.command()
+def annotate(
+    log: Path = typer.Argument(..., help="An MCAP file, a ROS1 .bag, or a rosbag2 folder / .db3."),
+    camera: CameraOption = None,
+    depth: DepthOption = "auto",
+    method: MethodOption = "all",
+    params_file: ParamsFileOption = None,
+    param: ParamOption = None,
+    output: Path | None = typer.Option(
+        None, "--output", "-o", help="Write a copy with the annotations here; input untouched."
+    ),
+    realtime: bool = typer.Option(False, "--realtime", help="Release frames at log-time pace."),
+    speed: float = typer.Option(1.0, "--speed", help="Real-time speed factor (with --realtime)."),
+    progress: ProgressOption = None,
+    force: bool = typer.Option(False, "--force", help="Overwrite an existing output file."),
+    as_json: bool = typer.Option(False, "--json", help="Print the summary as JSON."),
+) -> None:
+    """Detect places in every camera stream and append them to the log for Foxglove."""
+    from topolog.annotate.job import annotate_log
+    from topolog.annotate.summary import format_summary, summary_dict
+
+    spec = run_spec(camera=camera, depth=depth, method=method, params_file=params_file,
+                    param=param, realtime=realtime, speed=speed)
+    result = annotate_log(log, spec, output=output, overwrite=force, progress=progress)
+    if as_json:
+        typer.echo(json.dumps(summary_dict(result), indent=2))
+    else:
+        typer.echo(format_summary(result))
+
+
+@app.command()
+def recover(
+    log: Path = typer.Argument(..., help="An MCAP file whose annotate was interrupted."),
+) -> None:
+    """Restore a log whose annotate was interrupted, from the journal beside it."""
+    from topolog.output import recover as recover_log
+
+    typer.echo(f"{log}: {recover_log(log)}")
+
+
+@app.command()
+def layout(
+    log: Path | None = typer.Argument(None, help="An annotated MCAP: take its cameras from it."),
+    output: Path | None = typer.Option(None, "--output", "-o", help="Write here, not stdout."),
+    camera: str | None = typer.Option(None, "--camera", help="Camera topic (default: from LOG)."),
+) -> None:
+    """Write a Foxglove layout showing topolog's channels (import it in Foxglove)."""
+    from topolog.channels.layout import annotated_cameras, foxglove_layout, write_layout
+    from topolog.errors import ParameterError
+
+    methods: tuple[str, ...] = ("gist", "bubble")
+    if camera is None:
+        if log is None:
+            raise ParameterError("give --camera TOPIC or an annotated LOG to take it from")
+        cameras = annotated_cameras(log)
+        if not cameras:
+            raise ParameterError(f"{log}: carries no topolog channels; annotate it first")
+        camera, methods = next(iter(cameras.items()))
+        if len(cameras) > 1:
+            logging.getLogger("topolog").warning(
+                "%s: %d annotated cameras; laying out %s (use --camera for another)",
+                log, len(cameras), camera,
+            )
+    elif log is not None:
+        methods = annotated_cameras(log).get("/" + camera.strip("/"), methods) or methods
+    result = foxglove_layout(camera, methods=methods)
+    if output is None:
+        typer.echo(json.dumps(result, indent=2))
+    else:
+        typer.echo(f"{write_layout(output, result)}: Foxglove layout for {camera}")

@@ -1,0 +1,76 @@
+"""``topolog info`` and ``topolog import``: look into a recording, or make one from frames."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import typer
+
+from topolog.cli.app import app
+
+
+@app.command()
+def info(
+    log: Path = typer.Argument(..., help="An MCAP file, a ROS1 .bag, or a rosbag2 folder / .db3."),
+    as_json: bool = typer.Option(False, "--json", help="Print JSON instead of a table."),
+) -> None:
+    """List the image and depth streams of a recording."""
+    from topolog.recording import open_recording
+
+    with open_recording(log) as recording:
+        streams = recording.streams()
+        fmt = recording.format
+    if as_json:
+        rows = [
+            {k: v for k, v in vars(s).items() if k != "extra"} | {"extra": s.extra} for s in streams
+        ]
+        typer.echo(json.dumps({"path": str(log), "format": fmt, "streams": rows}, indent=2))
+        return
+    if not streams:
+        typer.echo(f"{log}: no image or depth streams")
+        return
+    header = f"{'topic':<44} {'type':<34} {'encoding':<28} {'msgs':>6} {'size':>10} {'Hz':>7}"
+    typer.echo(header)
+    for s in streams:
+        size = f"{s.width}x{s.height}" if s.width else "?"
+        enc = s.encoding if s.supported else f"{s.encoding} (unsupported)"
+        typer.echo(
+            f"{s.topic:<44} {s.message_type:<34} {enc:<28} {s.message_count:>6} {size:>10} "
+            f"{s.rate_hz:>7.2f}"
+        )
+        pairs = []
+        if s.depth_topic:
+            pairs.append(f"depth {s.depth_topic}")
+        if s.camera_info_topic:
+            pairs.append(f"camera_info {s.camera_info_topic}")
+        if pairs:
+            typer.echo(f"  {'; '.join(pairs)}")
+
+
+@app.command("import")
+def import_(
+    folder: Path = typer.Argument(..., help="A folder of PNG/JPEG frames (sorted by file number)."),
+    out: Path = typer.Argument(..., help="The MCAP file to write."),
+    rate: float = typer.Option(..., "--rate", help="Frame rate in Hz (frame i at i/rate s)."),
+    depth: str | None = typer.Option(None, "--depth", help="Glob of 16-bit depth PNGs (mm)."),
+    intrinsics: Path | None = typer.Option(
+        None, "--intrinsics", help="3x3 matrix text file, or JSON/YAML with fx, fy, cx, cy."
+    ),
+    compressed: bool = typer.Option(
+        False, "--compressed", help="Store frames as CompressedImage (the files' own bytes)."
+    ),
+    images: str | None = typer.Option(None, "--images", help="Glob of the colour frames."),
+    force: bool = typer.Option(False, "--force", help="Overwrite OUT if it exists."),
+) -> None:
+    """Turn a folder of frames into a ROS 2 MCAP (Image or CompressedImage, depth, CameraInfo)."""
+    from topolog.recording.importer import import_folder
+
+    result = import_folder(folder, out, rate_hz=rate, depth_glob=depth, intrinsics=intrinsics,
+                           compressed=compressed, image_glob=images, force=force)
+    typer.echo(
+        f"{out}: {result.frames} frames on {result.image_topic}"
+        + (f", {result.depth_frames} depth on {result.depth_topic}" if result.depth_topic else "")
+        + (f", camera info on {result.camera_info_topic}" if result.camera_info_topic else "")
+        + (f" ({result.skipped} unreadable files skipped)" if result.skipped else "")
+    )
