@@ -9,7 +9,7 @@ rgbd``) in a temporary folder, then measures in the same run:
   variants: ``full`` (``IMREAD_GRAYSCALE`` then ``INTER_AREA``) and ``reduced``
   (``IMREAD_REDUCED_GRAYSCALE_2`` then ``INTER_AREA``, the cheapest path to the working image);
   the ratio uses the faster of the two (the stricter floor);
-* ``annotate``: ``annotate_log(..., RunSpec(method="gist"), output=...)`` into a temporary output file
+* ``annotate``: ``annotate_log(log, RunSpec(method="gist"), output=...)`` into a temporary file
   (default parameters: one decode thread and one descriptor thread beside the calling thread),
   and ``annotate_one_thread`` with ``pipeline.decode_workers = 0`` (everything in one thread:
   what it costs above the floor per frame);

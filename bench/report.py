@@ -37,9 +37,8 @@ def _cpu(func: object, *args: object, **kwargs: object) -> tuple[float, object]:
 
 def bench_log(log: Path, folder: Path) -> dict[str, object]:
     from topolog.annotate.job import annotate_log
-    from topolog.recording import open_recording
     from topolog.pipeline import RunSpec
-    from topolog.recording import select_cameras
+    from topolog.recording import open_recording, select_cameras
     from topolog.report.html import load_stream, write_report
 
     copy = folder / log.name
