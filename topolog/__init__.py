@@ -1,11 +1,15 @@
 """topolog: topological places from robot recordings (MCAP, ROS1 bags, rosbag2).
 
-Public API (re-exports only; imported on first use so that ``topolog --version`` and the CLI start
-fast)::
+The public API, as the README's "Python API" section documents it::
 
-    from topolog import open_recording, annotate_log, run_stream, detect, Parameters
-    from topolog import PanoramicGist, BubbleSpace, KalmanChangeDetector, BubblePlaceDetector
-    from topolog import PlaceGraph, evaluate_log, sweep_log, read_results, TopologError
+    from topolog import RunSpec, annotate_log
+    result = annotate_log("run.mcap", RunSpec(method="gist"))     # what `topolog annotate` runs
+
+    from topolog import open_recording, evaluate_log, read_results, run_batch, simulate
+
+Names are imported on first use, so that ``topolog --version`` and the CLI start fast. Each
+stage's own classes live in its package: :mod:`topolog.descriptors`, :mod:`topolog.detectors`,
+:mod:`topolog.places`, :mod:`topolog.evaluation`.
 """
 
 from __future__ import annotations
@@ -24,37 +28,21 @@ from topolog.errors import TopologError  # noqa: E402
 #: public name -> module that defines it
 _EXPORTS = {
     "open_recording": "topolog.recording",
-    "Frame": "topolog.recording.frames",
-    "CameraModel": "topolog.recording.frames",
-    "StreamInfo": "topolog.recording.frames",
-    "annotate_log": "topolog.annotate.job",
-    "AnnotateResult": "topolog.annotate.job",
-    "run_stream": "topolog.pipeline",
-    "detect": "topolog.pipeline",
-    "StreamResult": "topolog.pipeline",
-    "Parameters": "topolog.pipeline.params",
-    "PanoramicGist": "topolog.descriptors",
-    "BubbleSpace": "topolog.descriptors",
-    "panoramic_gist": "topolog.descriptors",
-    "lear_gist": "topolog.descriptors",
-    "lmgist": "topolog.descriptors",
-    "bubble_descriptor": "topolog.descriptors",
-    "KalmanChangeDetector": "topolog.detectors",
-    "BubblePlaceDetector": "topolog.detectors",
-    "coherency_places": "topolog.detectors",
-    "PlaceGraph": "topolog.places.graph",
-    "PlaceGraphBuilder": "topolog.places.graph",
-    "read_results": "topolog.channels.read",
+    "RunSpec": "topolog.pipeline",
+    "Parameters": "topolog.pipeline",
+    "annotate_log": "topolog.annotate",
+    "AnnotateResult": "topolog.annotate",
     "evaluate_log": "topolog.evaluation.logs",
-    "sweep_log": "topolog.evaluation.sweep",
-    "AnnotationSink": "topolog.output",
-    "recover": "topolog.output",
+    "read_results": "topolog.channels.read",
+    "run_batch": "topolog.batch",
+    "simulate": "topolog.sim",
 }
 
 __all__ = ["TopologError", "__version__", *_EXPORTS]
 
 
 def __getattr__(name: str) -> Any:
+    """Import a public name from its module on first use."""
     if name in _EXPORTS:
         value = getattr(importlib.import_module(_EXPORTS[name]), name)
         globals()[name] = value
@@ -63,4 +51,5 @@ def __getattr__(name: str) -> Any:
 
 
 def __dir__() -> list[str]:
+    """The public names."""
     return sorted(__all__)

@@ -23,7 +23,7 @@ import logging
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import numpy.typing as npt
@@ -32,6 +32,10 @@ from topolog.channels.messages import topic_for
 from topolog.detectors.events import ChangePoint, Event, Ignored, PlaceStarted, Transition
 from topolog.errors import RecordingError
 from topolog.pipeline.params import Parameters, stage_defaults
+
+if TYPE_CHECKING:
+    from topolog.pipeline.results import StreamResult
+    from topolog.recording import Recording
 
 log = logging.getLogger(__name__)
 
@@ -258,14 +262,14 @@ def read_results(path: str | Path, cameras: Sequence[str] = ()) -> LogResults:
     return LogResults(path=p, metadata=metadata, parameters=params, cameras=out)
 
 
-def _messages(recording: Any, topics: dict[str, str], topic: str) -> list[tuple[int, Any]]:
+def _messages(recording: Recording, topics: dict[str, str], topic: str) -> list[tuple[int, Any]]:
     if topic not in topics:
         return []
     return [(t, m) for t, m in recording.messages(topic) if isinstance(m, dict)]
 
 
 def _read_camera(
-    recording: Any, topics: dict[str, str], camera: str, primary: str, path: Path
+    recording: Recording, topics: dict[str, str], camera: str, primary: str, path: Path
 ) -> CameraResults:
     """One camera's arrays, from its descriptor, detector, event and place channels."""
     frames: npt.NDArray[np.int64] | None = None
@@ -350,7 +354,7 @@ def _matrix(rows: list[Any], dim: int, what: str, path: Path) -> npt.NDArray[np.
 
 
 def _bubble_extras(
-    recording: Any,
+    recording: Recording,
     topics: dict[str, str],
     camera: str,
     position: dict[int, int],
@@ -437,7 +441,7 @@ def _clamped(events: Sequence[Event], n: int) -> list[Event]:
     return out
 
 
-def results_from_stream(stream: Any) -> CameraResults:
+def results_from_stream(stream: StreamResult) -> CameraResults:
     """The same record from an in-memory pipeline run (:class:`~topolog.pipeline.StreamResult`).
 
     Parameters

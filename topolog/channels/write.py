@@ -19,7 +19,7 @@ Every message's log time is its frame's log time, so everything lines up with th
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -36,6 +36,9 @@ from topolog.channels.messages import (
 )
 from topolog.detectors.events import ChangePoint, Event, Ignored, PlaceStarted, Transition
 from topolog.pipeline.results import MethodResult, StreamResult
+
+if TYPE_CHECKING:
+    from topolog.output import AnnotationSink
 
 #: descriptor names as written in the ``descriptor`` field
 DESCRIPTOR_NAMES = {"gist": "gist18", "bubble": "bubble700"}
@@ -115,7 +118,7 @@ def _graph_snapshots(
     return snapshots
 
 
-def write_annotations(sink: Any, stream: StreamResult) -> None:
+def write_annotations(sink: AnnotationSink, stream: StreamResult) -> None:
     """Declare the channels of one camera stream on ``sink`` and write every message.
 
     Parameters

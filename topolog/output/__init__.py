@@ -1,4 +1,4 @@
-"""topolog.output: safe MCAP append, recovery, our channels and schemas, the Foxglove layout."""
+"""topolog.output: write MCAP files safely: the journaled in-place append, recovery, atomic files."""
 
 from __future__ import annotations
 

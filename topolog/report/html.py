@@ -42,7 +42,7 @@ from collections import Counter
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -52,6 +52,14 @@ from topolog.evaluation.logs import DEFAULT_MARGINS, Margins
 from topolog.pipeline.options import RunSpec
 from topolog.pipeline.params import Parameters
 from topolog.pipeline.results import MethodResult, StreamResult
+
+if TYPE_CHECKING:
+    from topolog.channels.read import CameraResults
+    from topolog.detectors.events import Event
+    from topolog.evaluation.logs import CameraEvaluation
+    from topolog.evaluation.truth import FrameTruth, Truth
+    from topolog.recording import Recording
+    from topolog.report.plots import TruthMarks
 
 log = logging.getLogger(__name__)
 
@@ -187,7 +195,7 @@ def write_report(
                         loaded.source, seconds)
 
 
-def report_truth(spec: str | Path | None, log_path: Path) -> tuple[Any, str | None]:
+def report_truth(spec: str | Path | None, log_path: Path) -> tuple[Truth | None, str | None]:
     """The truth to report against and where it came from: ``spec`` if given (a CSV or
     ``channel``), else the log's ``/ground_truth/place`` channel when it has one, else none."""
     from topolog.evaluation.logs import TRUTH_TOPIC, load_truth, truth_from_channel
@@ -220,7 +228,7 @@ class LoadedStream:
     """
 
     stream: StreamResult
-    results: Any
+    results: CameraResults
     parameters: Parameters
     source: str
 
@@ -274,7 +282,9 @@ def load_stream(log_path: Path, spec: RunSpec) -> LoadedStream:
     return LoadedStream(stream, results, loaded.parameters, FROM_CHANNELS)
 
 
-def _check_same_events(methods: dict[str, MethodResult], results: Any, path: Path) -> None:
+def _check_same_events(
+    methods: dict[str, MethodResult], results: CameraResults, path: Path
+) -> None:
     """Warn when re-running the detectors does not give the events the log stores (a log
     annotated by another version or in real time): the plots then show the re-run."""
     for name, method in methods.items():
@@ -285,7 +295,7 @@ def _check_same_events(methods: dict[str, MethodResult], results: Any, path: Pat
                         "events than the log stores; the plots show the re-run", path, name)
 
 
-def _event_frames(events: Sequence[Any]) -> list[tuple[str, int]]:
+def _event_frames(events: Sequence[Event]) -> list[tuple[str, int]]:
     return [(type(e).__name__, int(getattr(e, "index", getattr(e, "start", -1))))
             for e in events]
 
@@ -303,7 +313,7 @@ def shown_frames(method: MethodResult) -> list[int]:
 
 
 def decode_frames(
-    recording: Any, topic: str, log_times: np.ndarray, positions: Sequence[int]
+    recording: Recording, topic: str, log_times: np.ndarray, positions: Sequence[int]
 ) -> dict[int, np.ndarray]:
     """Decode only the frames at ``positions`` of the stream, by their log time.
 
@@ -346,9 +356,9 @@ def render_report(
     *,
     log_path: Path,
     params: Parameters,
-    truth: Any = None,
+    truth: FrameTruth | None = None,
     truth_source: str | None = None,
-    evaluation: Any = None,
+    evaluation: CameraEvaluation | None = None,
     thumbnails: dict[int, np.ndarray] | None = None,
     source: str = "",
 ) -> tuple[str, int]:
@@ -455,7 +465,7 @@ def render_report(
 
 
 # ------------------------------------------------------------------------------------ data views
-def truth_marks(truth: Any, times_s: np.ndarray) -> Any:
+def truth_marks(truth: FrameTruth, times_s: np.ndarray) -> TruthMarks:
     """The true change regions of a FrameTruth as :class:`~topolog.report.plots.TruthMarks`."""
     from topolog.report.plots import TruthMarks
 
@@ -669,7 +679,7 @@ def _contact_sheet(
     )
 
 
-def _metrics(evaluation: Any) -> str:
+def _metrics(evaluation: CameraEvaluation | None) -> str:
     if evaluation is None:
         return ("<p>No ground truth: pass <code>--truth TRUTH.csv</code> (or record a "
                 "<code>/ground_truth/place</code> channel) for metrics.</p>")
