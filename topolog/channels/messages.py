@@ -11,7 +11,8 @@ a ``title``.
 
 Times follow Foxglove's JSON convention ``{"sec": int, "nsec": int}``; all inputs are integer ns.
 
-Topics are ``/topolog/<camera topic>/<suffix>`` (design.md); build them with :func:`topic_for`.
+Topics are ``/topolog/<camera topic>/<suffix>`` (docs/design.md); build them with
+:func:`topic_for`.
 """
 
 from __future__ import annotations
@@ -27,7 +28,7 @@ import numpy as np
 from topolog.channels import schemas
 from topolog.detectors.events import ChangePoint, Event, Ignored, PlaceStarted, Transition
 
-#: topic suffixes, one per kind of derived data (design.md, "Outputs in the log")
+#: topic suffixes, one per kind of derived data (docs/design.md, "Outputs in the log")
 SUFFIXES = (
     "gist",
     "bubble",

@@ -1,8 +1,8 @@
 """Global image descriptors: one vector per frame.
 
-* :func:`panoramic_gist` / :class:`PanoramicGist` — the 18-value GIST of Chapoulie et al. (IROS
-  2012),
-  exactly invariant to a yaw roll of an equirectangular panorama (``name="gist"``, ``dim=18``).
+* :func:`panoramic_gist` / :class:`PanoramicGist` — the 18-value GIST of Chapoulie et al.
+  (IROS 2012), exactly invariant to a yaw roll of an equirectangular panorama (``name="gist"``,
+  ``dim=18``).
 * :func:`lear_gist`, :func:`lmgist` — the classic GIST of the LEAR C code and of Torralba's
   LMgist.m.
 * :func:`bubble_descriptor` / :class:`BubbleSpace` — bubble-space invariants (Erkent & Bozma)

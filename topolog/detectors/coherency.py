@@ -1,6 +1,6 @@
 """The coherency step of bubble-space place detection: temporal windows of incoherent frames.
 
-Rules (issue 5, after the bubble-space "place detection with reliability checks" method):
+Rules (after the bubble-space "place detection with reliability checks" method):
 
 * An incoherent frame opens a window ``[s, e]`` with ``s = e =`` its index.
 * While a window is open, each new incoherent frame ``k`` with ``k - e <= tau_n`` extends it (``e =

@@ -6,11 +6,9 @@ never, depending on the implementation. Putting every dimension on one robust sc
 set of detector defaults serve every sequence:
 
 * :class:`OfflineNormalizer`: ``log`` then a per-dimension median/MAD z-score fitted on the whole
-sequence
-  (for offline runs, where the whole sequence is known before detection).
+  sequence (for offline runs, where the whole sequence is known before detection).
 * :class:`CausalNormalizer`: the same transform with statistics that only use frames already seen
-(for
-  online / real-time runs): a warm-up, then robust statistics over a bounded, uniformly thinned
+  (for online / real-time runs): a warm-up, then robust statistics over a bounded, uniformly thinned
   history of everything seen so far, so that the scale converges to the offline one as the run goes
   on.
 

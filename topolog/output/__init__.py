@@ -1,4 +1,4 @@
-"""topolog.output: write MCAP files safely: the journaled in-place append, recovery, atomic files."""
+"""topolog.output: write MCAP files safely: journaled in-place append, recovery, atomic files."""
 
 from __future__ import annotations
 

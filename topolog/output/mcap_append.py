@@ -1,6 +1,6 @@
 """Append new channels to an MCAP log without ever putting the original bytes at risk.
 
-The protocol (design.md, "Never lose the user's data"):
+The protocol (docs/design.md, "Never lose the user's data"):
 
 1. Take an exclusive lock on the log; undo an interrupted earlier append from its journal.
 2. Read the footer, summary and DataEnd (never the data section: the write phase must not depend

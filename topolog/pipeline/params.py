@@ -1,9 +1,11 @@
 """Parameters of a run: every stage's keyword arguments, from defaults, a TOML file and flags.
 
-Each stage of the pipeline is a class whose keyword arguments carry the published defaults (the one
-place where a default is written down). :class:`Parameters` reads those defaults from the
-constructors' signatures, so a run records every value that was in force, including the ones nobody
-set, and a parameter file or flag can only name parameters that exist.
+Each stage of the pipeline is a class whose keyword arguments carry the published defaults.
+:class:`Parameters` reads those defaults from the constructors' signatures, so a run records every
+value that was in force, including the ones nobody set, and a parameter file or flag can only name
+parameters that exist. Where the pipeline runs a stage with another default than the published one,
+:data:`PIPELINE_DEFAULTS` says so, with the reason; those two places are the only ones where a
+default is written down.
 
 A parameter file is TOML with one table per stage::
 

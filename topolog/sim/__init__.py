@@ -1,8 +1,8 @@
 """topolog.sim: a deterministic virtual robot that drives through places and writes recordings.
 
 >>> from topolog.sim import SimConfig, simulate
->>> simulate("office.mcap", SimConfig(world="office", frames=300, compressed=True))  # doctest:
-+SKIP
+>>> config = SimConfig(world="office", frames=300, compressed=True)
+>>> simulate("office.mcap", config)  # doctest: +SKIP
 """
 
 from __future__ import annotations

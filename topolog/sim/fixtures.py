@@ -1,10 +1,8 @@
 """The committed fixture recordings: ``python -m topolog.sim.fixtures [DIR]`` regenerates them.
 
 Each entry of :data:`FIXTURES` is a file name and the :class:`SimConfig` that makes it; the truth
-CSV
-(and nuisance CSV when there is one) lands beside it. Regeneration is deterministic, so the
-committed
-files can be checked against a fresh run (``tests/sim/test_fixtures.py`` does).
+CSV (and nuisance CSV when there is one) lands beside it. Regeneration is deterministic, so the
+committed files can be checked against a fresh run (``tests/sim/test_fixtures.py`` does).
 """
 
 from __future__ import annotations

@@ -1,11 +1,9 @@
 """Seeded image and depth nuisances: the conditions that bubble-space reliability checks exist for.
 
 Every decision (which frames are dark, corrupt or dropped, how the light drifts) is drawn up front
-from
-the seed, so the same seed gives the same frames. Per-frame work is cheap: a 256-entry lookup table
-for light, a box blur for yaw-induced motion blur, and noise taken from a small pre-drawn bank with
-a
-random offset instead of a fresh normal draw per pixel.
+from the seed, so the same seed gives the same frames. Per-frame work is cheap: a 256-entry lookup
+table for light, a box blur for yaw-induced motion blur, and noise taken from a small pre-drawn bank
+with a random offset instead of a fresh normal draw per pixel.
 """
 
 from __future__ import annotations

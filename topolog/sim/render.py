@@ -4,12 +4,9 @@ For a level camera every image column is one horizontal ray, so walls are found 
 columns with all wall segments at once (a ``(W, N)`` problem). Within a column, a pixel whose ray
 rises by ``tan(elevation) = a_i * b_j`` sees the wall at height ``z = h + d_j * a_i * b_j`` when
 ``0 <= z < wall height``, and otherwise the floor (or ceiling) at the horizontal distance where the
-ray
-meets that plane, which depends on the row and column only through an outer product. Every pixel
-thus
-reduces to an index into one flat table of texels (all wall tiles, the floor and ceiling maps), and
-the
-image is a single gather. Depth comes from the same distances.
+ray meets that plane, which depends on the row and column only through an outer product. Every pixel
+thus reduces to an index into one flat table of texels (all wall tiles, the floor and ceiling maps),
+and the image is a single gather. Depth comes from the same distances.
 
 Panoramas are equirectangular: column ``j`` looks at azimuth ``yaw + pi - 2 pi (j + 0.5) / W`` (the
 centre column looks forward, the left half to the robot's left), row ``i`` at elevation

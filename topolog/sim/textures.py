@@ -1,13 +1,10 @@
 """Procedural, seeded textures whose *structure* differs: orientation and spatial frequency.
 
 Descriptors such as GIST respond to the dominant orientations and spatial frequencies of an image,
-not to
-its exact pixels, so every texture kind here has a distinct signature: vertical book spines
-(shelves),
-horizontal courses with staggered joints (bricks), a square grid (tiles), large framed rectangles
-(panels), near-flat paint, bright window grids, isotropic blobs (vegetation)... A texture is a tile
-of
-``(TEX_H, TEX_W, 3)`` texels that repeats with a period of ``TEX_W * scale`` metres.
+not to its exact pixels, so every texture kind here has a distinct signature: vertical book spines
+(shelves), horizontal courses with staggered joints (bricks), a square grid (tiles), large framed
+rectangles (panels), near-flat paint, bright window grids, isotropic blobs (vegetation)... A texture
+is a tile of ``(TEX_H, TEX_W, 3)`` texels that repeats with a period of ``TEX_W * scale`` metres.
 """
 
 from __future__ import annotations
@@ -255,9 +252,8 @@ def mip_levels(texture: np.ndarray, levels: int) -> list[np.ndarray]:
     """Low-passed copies of a tile at the same size, for distance-dependent sampling.
 
     Nearest-texel sampling of a far wall aliases into spurious high frequencies; level ``l`` is
-    blurred
-    to about ``2**l`` texels so that the renderer can pick the level matching a pixel's footprint
-    without changing its index arithmetic.
+    blurred to about ``2**l`` texels so that the renderer can pick the level matching a pixel's
+    footprint without changing its index arithmetic.
 
     Parameters
     ----------

@@ -2,15 +2,11 @@
 truth.
 
 The robot visits the world's route (consecutive places joined through the door graph), wandering to
-one
-or two random points in each place, and crosses every door straight along its normal. Every visit
-of a
-place draws new random points, so a revisit sees the same surfaces from a slightly different pose.
-Frames are sampled at a fixed rate on integer-nanosecond log times; each frame gets the name of the
-place
-the robot is in, or ``transition:<from>-><to>`` while it is within ``door_zone`` metres of a door
-line
-it crosses.
+one or two random points in each place, and crosses every door straight along its normal. Every
+visit of a place draws new random points, so a revisit sees the same surfaces from a slightly
+different pose. Frames are sampled at a fixed rate on integer-nanosecond log times; each frame gets
+the name of the place the robot is in, or ``transition:<from>-><to>`` while it is within
+``door_zone`` metres of a door line it crosses.
 """
 
 from __future__ import annotations

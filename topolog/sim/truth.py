@@ -1,9 +1,8 @@
 """Ground-truth place segments and their CSV form (``start_ns,end_ns,label,kind``).
 
 One row per maximal run of frames with the same label; ``kind`` is ``place`` or ``transition``;
-times
-are log times in integer nanoseconds and ``end_ns`` is exclusive (the start of the next row, or the
-last frame plus one period). A transition row's label is ``<from>-><to>``: the
+times are log times in integer nanoseconds and ``end_ns`` is exclusive (the start of the next row,
+or the last frame plus one period). A transition row's label is ``<from>-><to>``: the
 ``/ground_truth/place`` channel's ``transition:<from>-><to>`` without its prefix, which is how
 :func:`topolog.evaluation.truth.truth_from_labels` reads the channel, so CSV and channel agree.
 Reading is :func:`topolog.evaluation.truth.read_truth_csv`; users write the same format for their

@@ -2,13 +2,12 @@
 JSON/TOML files.
 
 A world is a set of axis-aligned rectangular *places* (rooms, corridors, outdoor areas). Two places
-that
-share an edge are joined by *doors*: a gap of a given width in that edge (a door as wide as the edge
-leaves it fully open, which is how outdoor areas meet). Each place has one texture per wall side
-(north, east, south, west), a floor texture and a ceiling texture (``null`` = open sky). Walls are
-built
-inset by half a wall thickness, so the two faces of a shared wall belong to the two rooms and never
-coincide (no texture fighting), and the door jambs are short segments across that thickness.
+that share an edge are joined by *doors*: a gap of a given width in that edge (a door as wide as the
+edge leaves it fully open, which is how outdoor areas meet). Each place has one texture per wall
+side (north, east, south, west), a floor texture and a ceiling texture (``null`` = open sky). Walls
+are built inset by half a wall thickness, so the two faces of a shared wall belong to the two rooms
+and never coincide (no texture fighting), and the door jambs are short segments across that
+thickness.
 
 World file (JSON, or TOML on Python >= 3.11)::
 

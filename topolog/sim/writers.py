@@ -3,8 +3,7 @@
 Messages are built once as plain ROS2-shaped dicts; the ROS1 and rosbag2 writers convert them to the
 ``rosbags`` type classes (ROS1 adds ``header.seq`` and spells ``CameraInfo`` arrays ``D, K, R, P``).
 Nothing here reads the clock: every time comes from the caller, compression settings are fixed, so
-the
-same messages give byte-identical files.
+the same messages give byte-identical files.
 """
 
 from __future__ import annotations
