@@ -117,7 +117,8 @@ class RunSpec:
     Raises
     ------
     ParameterError
-        An unknown method or a speed that is not a positive finite number.
+        An unknown method, a speed that is not a positive finite number, or a parameter that a
+        stage refuses.
     """
 
     cameras: Sequence[str] = ()
@@ -137,6 +138,7 @@ class RunSpec:
             raise ParameterError(
                 f"--speed must be a number of at least {MIN_SPEED:g}, got {self.speed!r}"
             )
+        self.params.validate()  # a bad value fails here, before any file is opened
 
     @property
     def parameters(self) -> Parameters:

@@ -21,12 +21,16 @@ one stage only.
 
 from __future__ import annotations
 
+import collections.abc
 import importlib
 import inspect
 import json
+import math
 import sys
+import types
+import typing
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, is_dataclass
 from pathlib import Path
 from typing import Any
 
@@ -99,6 +103,88 @@ def stage_defaults(stage: str) -> dict[str, Any]:
     }
     defaults.update(_pipeline_defaults(stage))
     return defaults
+
+
+def stage_types(stage: str) -> dict[str, Any]:
+    """The declared type of each keyword parameter of a stage (from its annotations)."""
+    cls = stage_class(stage)
+    init = vars(cls).get("__init__")
+    # a dataclass declares its fields on the class; any other stage on its __init__
+    target = init if isinstance(init, types.FunctionType) and not is_dataclass(cls) else cls
+    try:
+        hints = typing.get_type_hints(target)
+    except Exception:  # pragma: no cover - an annotation that cannot be evaluated: no checks
+        return {}
+    hints.pop("return", None)
+    return hints
+
+
+def _describe(hint: Any) -> str:
+    if typing.get_origin(hint) is None and hasattr(hint, "__name__"):
+        return str(hint.__name__)
+    return str(hint).replace("typing.", "").replace("collections.abc.", "")
+
+
+def _matches(value: Any, hint: Any) -> bool:
+    """Whether a parameter value (as TOML, JSON or a flag gives it) fits its declared type."""
+    if hint is Any:
+        return True
+    origin = typing.get_origin(hint)
+    args = typing.get_args(hint)
+    if origin in (typing.Union, types.UnionType):
+        return any(_matches(value, a) for a in args)
+    if hint is type(None):
+        return value is None
+    if hint is bool:
+        return isinstance(value, bool)
+    if hint is int:
+        return isinstance(value, int) and not isinstance(value, bool)
+    if hint is float:
+        return isinstance(value, (int, float)) and not isinstance(value, bool)
+    if hint is str:
+        return isinstance(value, str)
+    if origin is typing.Literal:
+        return value in args
+    if origin is tuple:
+        if not isinstance(value, (list, tuple)):
+            return False
+        if len(args) == 2 and args[1] is Ellipsis:
+            return all(_matches(v, args[0]) for v in value)
+        return len(value) == len(args) and all(
+            _matches(v, a) for v, a in zip(value, args, strict=True)
+        )
+    if origin in (list, collections.abc.Sequence):
+        return isinstance(value, (list, tuple)) and all(_matches(v, args[0]) for v in value)
+    if origin in (dict, collections.abc.Mapping):
+        return isinstance(value, Mapping) and all(
+            _matches(k, args[0]) and _matches(v, args[1]) for k, v in value.items()
+        )
+    return True  # a type this check does not know: the stage's constructor checks it
+
+
+def _non_finite(value: Any) -> bool:
+    if isinstance(value, float):
+        return not math.isfinite(value)
+    if isinstance(value, (list, tuple)):
+        return any(_non_finite(v) for v in value)
+    if isinstance(value, Mapping):
+        return any(_non_finite(v) for v in value.values())
+    return False
+
+
+def check_value(stage: str, name: str, value: Any) -> None:
+    """Refuse a value that does not fit the parameter's declared type, or is not finite.
+
+    Raises
+    ------
+    ParameterError
+        Naming the parameter, its declared type and the value given.
+    """
+    hint = stage_types(stage).get(name)
+    if hint is not None and not _matches(value, hint):
+        raise ParameterError(f"{stage}.{name} must be {_describe(hint)}, got {value!r}")
+    if _non_finite(value):
+        raise ParameterError(f"{stage}.{name} must be a finite number, got {value!r}")
 
 
 def _coerce(text: str, default: Any, where: str) -> Any:
@@ -174,8 +260,27 @@ class Parameters:
                         f"unknown parameter {stage}.{name}; "
                         f"{stage} has: {', '.join(sorted(defaults))}"
                     )
+                check_value(stage, name, value)
                 merged.setdefault(stage, {})[name] = value
         return Parameters(merged)
+
+    def validate(self) -> None:
+        """Build every stage once with these parameters, so a bad value fails before any work.
+
+        Raises
+        ------
+        ParameterError
+            Naming the stage and what its constructor refused.
+        """
+        from topolog.errors import TopologError
+
+        for stage in STAGES:
+            try:
+                stage_class(stage)(**self.kwargs(stage))
+            except TopologError as error:
+                raise ParameterError(f"[{stage}] {error.message}") from None
+            except (TypeError, ValueError) as error:
+                raise ParameterError(f"[{stage}] {error}") from None
 
     def with_flags(self, flags: list[str]) -> Parameters:
         """A copy with ``stage.name=value`` or ``name=value`` flags applied."""
@@ -202,7 +307,13 @@ class Parameters:
                 data = tomllib.load(handle)
         except FileNotFoundError:
             raise ParameterError("parameter file not found", path) from None
-        except tomllib.TOMLDecodeError as error:
+        except IsADirectoryError:
+            raise ParameterError("is a folder; --params takes a TOML file", path) from None
+        except OSError as error:
+            raise ParameterError(
+                f"cannot read the parameter file ({error.strerror})", path
+            ) from None
+        except (tomllib.TOMLDecodeError, UnicodeDecodeError) as error:
             raise ParameterError(f"not valid TOML: {error}", path) from None
         for stage, items in data.items():
             if not isinstance(items, dict):

@@ -1,0 +1,77 @@
+"""The run specification and parameter values are checked before any file is opened."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import pytest
+from typer.testing import CliRunner
+
+from topolog.cli import app
+from topolog.errors import ParameterError
+from topolog.pipeline import Parameters, RunSpec
+
+
+@pytest.mark.parametrize("speed", [math.nan, math.inf, 0.0, -1.0, 1e-300])
+def test_speed_must_be_a_usable_number(speed: float) -> None:
+    with pytest.raises(ParameterError, match="--speed"):
+        RunSpec(realtime=True, speed=speed)
+
+
+def test_unknown_method_and_depth_none() -> None:
+    with pytest.raises(ParameterError, match="--method"):
+        RunSpec(method="sift")
+    assert RunSpec(depth="none").depth is None and RunSpec(depth="NONE").depth is None
+    assert RunSpec(cameras=["/a", "b"]).cameras == ("/a", "b")
+
+
+@pytest.mark.parametrize(
+    ("flag", "message"),
+    [
+        ("kalman.nu=nan", "kalman.nu must be a finite number"),
+        ("kalman.nu=inf", "kalman.nu must be a finite number"),
+        ("gist.size=[1,2,3]", "gist.size must be tuple"),
+        ("kalman.hold=1.5", "kalman.hold must be int | None"),
+        ('kalman.measurement_std={"low": "x"}', "kalman.measurement_std must be"),
+        ("normalizer.history=0", r"\[normalizer\] history"),
+    ],
+)
+def test_nonsense_values_are_refused(flag: str, message: str) -> None:
+    with pytest.raises(ParameterError, match=message):
+        RunSpec(params=Parameters().with_flags([flag]))
+
+
+def test_toml_values_are_type_checked(tmp_path: Path) -> None:
+    bad = tmp_path / "bad.toml"
+    bad.write_text('[kalman]\nwindow = "ten"\n')
+    with pytest.raises(ParameterError, match="kalman.window must be int, got 'ten'"):
+        Parameters.from_file(bad)
+    good = tmp_path / "good.toml"
+    good.write_text("[kalman]\nwindow = 12\nmeasurement_std = {low = 1.0, medium = 2, high = 3}\n")
+    assert Parameters.from_file(good).kwargs("kalman")["window"] == 12
+
+
+@pytest.mark.parametrize(
+    "args",
+    [
+        ["--params", "{folder}"],
+        ["--params", "{toml}"],
+        ["--speed", "nan", "--realtime"],
+        ["--speed", "1e-300", "--realtime"],
+        ["--param", "nu=nan"],
+    ],
+)
+def test_cli_refuses_bad_values_in_one_line_before_touching_the_log(
+    tmp_path: Path, args: list[str]
+) -> None:
+    log = tmp_path / "run.mcap"
+    log.write_bytes(b"\x89MCAP0\r\n not really")  # never opened: the values fail first
+    toml = tmp_path / "bad.toml"
+    toml.write_text('[kalman]\nwindow = "ten"\n')
+    args = [a.format(folder=tmp_path, toml=toml) for a in args]
+    result = CliRunner().invoke(app, ["annotate", str(log), *args])
+    assert result.exit_code == 2, result.output
+    lines = [line for line in result.output.splitlines() if line.strip()]
+    assert len(lines) == 1 and "Traceback" not in result.output, result.output
+    assert log.read_bytes() == b"\x89MCAP0\r\n not really"
