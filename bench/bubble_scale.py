@@ -20,6 +20,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from topolog.camera import CameraModel
 from topolog.descriptors.bubble import BubbleSpace
 from topolog.detectors import (
     BubblePlaceDetector,
@@ -28,7 +29,7 @@ from topolog.detectors import (
     chi_square_distance,
 )
 from topolog.detectors.bubble import DISTANCE_SCALE
-from topolog.recording.frames import CameraModel, Frame
+from topolog.recording.frames import Frame
 
 CACHE = Path("/tmp/topolog-bench-bubble")
 

@@ -19,8 +19,9 @@ from collections.abc import Callable  # noqa: E402
 import cv2  # noqa: E402
 import numpy as np  # noqa: E402
 
+from topolog.camera import CameraModel  # noqa: E402
 from topolog.descriptors import BubbleSpace, PanoramicGist, panoramic_gist  # noqa: E402
-from topolog.recording.frames import CameraModel, Frame  # noqa: E402
+from topolog.recording.frames import Frame  # noqa: E402
 
 cv2.setNumThreads(1)
 

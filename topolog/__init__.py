@@ -25,7 +25,7 @@ from topolog.errors import TopologError  # noqa: E402
 _EXPORTS = {
     "open_recording": "topolog.recording",
     "Frame": "topolog.recording.frames",
-    "CameraModel": "topolog.recording.frames",
+    "CameraModel": "topolog.camera",
     "StreamInfo": "topolog.recording.frames",
     "annotate_log": "topolog.annotate.job",
     "AnnotateResult": "topolog.annotate.job",

@@ -8,11 +8,12 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from topolog.camera import CameraModel
 from topolog.descriptors import BubbleSpace, Descriptor, bubble_descriptor
 from topolog.descriptors.bubble import FEATURE_NAMES, chi_square, fourier_invariants
 from topolog.descriptors.gratings import GRATING_NAMES, grating_energies
 from topolog.errors import DescriptorError
-from topolog.recording.frames import CameraModel, Frame
+from topolog.recording.frames import Frame
 
 PANO = CameraModel(width=128, height=64, panoramic=True)
 K = np.array([[585.0, 0.0, 320.0], [0.0, 585.0, 240.0], [0.0, 0.0, 1.0]])

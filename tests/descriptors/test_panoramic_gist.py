@@ -8,9 +8,10 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
+from topolog.camera import CameraModel
 from topolog.descriptors import GIST_DIMENSION_BANDS, Descriptor, PanoramicGist, panoramic_gist
 from topolog.errors import DescriptorError
-from topolog.recording.frames import CameraModel, Frame
+from topolog.recording.frames import Frame
 
 
 def _reference_gist(gray: np.ndarray, *, pad_rows: int, pad_cols: int, energy: bool) -> np.ndarray:

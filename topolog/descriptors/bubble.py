@@ -81,10 +81,11 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from topolog.camera import CameraModel
 from topolog.descriptors.gist import cheap_resize, treat_as_panorama
 from topolog.descriptors.gratings import GRATING_NAMES, grating_energies
 from topolog.errors import DescriptorError
-from topolog.recording.frames import CameraModel, Frame
+from topolog.recording.frames import Frame
 
 logger = logging.getLogger(__name__)
 

@@ -12,12 +12,11 @@ from pathlib import Path
 from typing import Any
 
 from topolog.errors import RecordingError
-from topolog.recording.frames import CameraModel, Frame, StreamInfo
+from topolog.recording.frames import Frame, StreamInfo
 from topolog.recording.recording import Recording
 from topolog.recording.stats import ReadStats
 
-__all__ = ["CameraModel", "Frame", "ReadStats", "Recording", "StreamInfo", "detect_format",
-           "open_recording"]
+__all__ = ["Frame", "ReadStats", "Recording", "StreamInfo", "detect_format", "open_recording"]
 
 _MCAP_MAGIC = b"\x89MCAP0\r\n"
 _BAG_MAGIC = b"#ROSBAG V2.0\n"

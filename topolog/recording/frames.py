@@ -1,5 +1,5 @@
-"""The records that flow out of a recording: :class:`Frame`, :class:`CameraModel`,
-:class:`StreamInfo`.
+"""The records that flow out of a recording: :class:`Frame` and :class:`StreamInfo` (the camera
+model a frame carries is :class:`topolog.camera.CameraModel`).
 
 Time is integer nanoseconds everywhere (``log_time`` is when the message was logged, ``stamp`` is
 the message header stamp, or ``log_time`` when the message has no header).
@@ -11,32 +11,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-
-@dataclass(frozen=True)
-class CameraModel:
-    """What is known of the camera that took a frame.
-
-    Attributes
-    ----------
-    width, height : int
-        Image size in pixels.
-    K : (3, 3) float64 or None
-        Intrinsic matrix of a perspective camera (``sensor_msgs/CameraInfo.k``), None when unknown.
-    D : (N,) float64 or None
-        Distortion coefficients, None when unknown.
-    distortion_model : str
-        ``plumb_bob``, ``equidistant``... or ``""`` when unknown.
-    panoramic : bool
-        True for an equirectangular panorama (columns span 360 degrees of azimuth, rows 180 of
-        elevation).
-    """
-
-    width: int
-    height: int
-    K: np.ndarray | None = None
-    D: np.ndarray | None = None
-    distortion_model: str = ""
-    panoramic: bool = False
+from topolog.camera import CameraModel
 
 
 @dataclass(frozen=True)

@@ -14,9 +14,10 @@ from typing import Any
 
 import numpy as np
 
+from topolog.camera import CameraModel
 from topolog.errors import DecodeError, RecordingError
 from topolog.recording import images, wire
-from topolog.recording.frames import CameraModel, Frame, StreamInfo
+from topolog.recording.frames import Frame, StreamInfo
 from topolog.recording.pairing import pair_camera_info, pair_depth
 from topolog.recording.source import Source
 from topolog.recording.stats import ReadStats
