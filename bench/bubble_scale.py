@@ -29,7 +29,6 @@ from topolog.detectors import (
     chi_square_distance,
 )
 from topolog.detectors.bubble import DISTANCE_SCALE
-from topolog.recording.frames import Frame
 
 CACHE = Path("/tmp/topolog-bench-bubble")
 
@@ -44,7 +43,7 @@ def bubble_of(
         return dict(np.load(cache))
     space = BubbleSpace()
     inv, eta, var = [], [], []
-    for i, path in enumerate(paths):
+    for path in paths:
         rgb = cv2.cvtColor(cv2.imread(str(path), cv2.IMREAD_COLOR), cv2.COLOR_BGR2RGB)
         depth = None
         camera = None
@@ -54,7 +53,7 @@ def bubble_of(
             depth[(raw == 0) | (raw == 65535)] = np.nan
             k = np.array([[585.0, 0, 320], [0, 585.0, 240], [0, 0, 1]])
             camera = CameraModel(640, 480, K=k)
-        result = space.compute_result(Frame(i, "/bench", i, i, rgb, depth, camera))
+        result = space.compute_result(rgb, depth, camera)
         inv.append(result.invariants)
         eta.append(result.eta00)
         var.append(result.variance)

@@ -89,39 +89,31 @@ def main() -> None:
     add(
         "PanoramicGist.compute (RGB->gray, resize to 128x256)",
         "480x640 RGB",
-        _best_of(lambda: gist.compute(frame)),
-        80.0,
-    )
-    batch = [frame] * 16
-    add(
-        "PanoramicGist.compute_batch per frame",
-        "480x640 RGB",
-        _best_of(lambda: gist.compute_batch(batch), number=5) / len(batch),
+        _best_of(lambda: gist.compute(frame.gray)),  # Frame.gray: the RGB->gray conversion
         80.0,
     )
 
     bubble = BubbleSpace()
     pano = cv2.resize(rgb, (128, 64), interpolation=cv2.INTER_AREA)
     pano_depth = cv2.resize(depth, (128, 64), interpolation=cv2.INTER_AREA)
-    pano_frame = Frame(0, "/cam", 0, 0, pano, pano_depth, CameraModel(128, 64, panoramic=True))
+    pano_camera = CameraModel(128, 64, panoramic=True)
     add(
         "BubbleSpace panorama at its 64x128 grid",
         "64x128 RGB+depth",
-        _best_of(lambda: bubble.compute(pano_frame)),
+        _best_of(lambda: bubble.compute(pano, pano_depth, pano_camera)),
         300.0,
     )
-    persp = Frame(0, "/cam", 0, 0, rgb, depth, CameraModel(640, 480, K=k))
+    persp = CameraModel(640, 480, K=k)
     add(
         "BubbleSpace perspective (K), full frame",
         "480x640 RGB+depth",
-        _best_of(lambda: bubble.compute(persp), number=20),
+        _best_of(lambda: bubble.compute(rgb, depth, persp), number=20),
         300.0,
     )
-    persp_nodepth = Frame(0, "/cam", 0, 0, rgb, None, CameraModel(640, 480, K=k))
     add(
         "BubbleSpace perspective (K), no depth",
         "480x640 RGB",
-        _best_of(lambda: bubble.compute(persp_nodepth), number=20),
+        _best_of(lambda: bubble.compute(rgb, None, persp), number=20),
         300.0,
     )
 

@@ -25,7 +25,6 @@ from topolog.descriptors import PanoramicGist
 from topolog.detectors import NORMALISED_NU, KalmanChangeDetector, OfflineNormalizer, run_detector
 from topolog.places.graph import build_place_graph, segments_from_events
 from topolog.recording import open_recording
-from topolog.recording.frames import Frame
 
 ROOT = Path(__file__).resolve().parents[1]
 THRESHOLDS = (0.3, 0.45, 0.6, 0.8, 1.0)
@@ -36,8 +35,7 @@ def rtabmap(data: Path) -> dict[str, object]:
     paths = sorted((folder / "samples").glob("*.jpg"), key=lambda p: int(p.stem))
     gist = PanoramicGist()
     rows = [
-        gist.compute(Frame(i, "/s", i, i, cv2.cvtColor(cv2.imread(str(p)), cv2.COLOR_BGR2RGB)))
-        for i, p in enumerate(paths)
+        gist.compute(cv2.cvtColor(cv2.imread(str(p)), cv2.COLOR_BGR2GRAY)) for p in paths
     ]
     z = OfflineNormalizer().fit_transform(np.asarray(rows, dtype=np.float64))
     n = z.shape[0]
@@ -70,7 +68,7 @@ def fixture() -> dict[str, object]:
     with open_recording(path) as rec:
         topic = next(s.topic for s in rec.streams() if not s.is_depth)
         for frame in rec.frames(topic):
-            rows.append(gist.compute(frame))
+            rows.append(gist.compute(frame.gray, camera=frame.camera))
             times.append(frame.log_time)
     t = np.asarray(times)
     z = OfflineNormalizer().fit_transform(np.asarray(rows, dtype=np.float64))

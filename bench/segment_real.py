@@ -31,7 +31,6 @@ from topolog.detectors import (
     OfflineNormalizer,
     run_detector,
 )
-from topolog.recording.frames import Frame
 
 CACHE = Path("/tmp/topolog-bench-gist")
 
@@ -49,12 +48,12 @@ def gist_of(paths: list[Path], key: str) -> np.ndarray:
         return np.load(cache)
     gist = PanoramicGist()
     rows = []
-    for i, path in enumerate(paths):
+    for path in paths:
         image = cv2.imread(str(path), cv2.IMREAD_COLOR)
         if image is None:
             raise SystemExit(f"{path}: cannot decode")
         rgb = cv2.cvtColor(image, cv2.COLOR_BGR2RGB)
-        rows.append(gist.compute(Frame(i, "/bench", i, i, rgb)))
+        rows.append(gist.compute(cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY)))
     values = np.asarray(rows, dtype=np.float64)
     np.save(cache, values)
     return values

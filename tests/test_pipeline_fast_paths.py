@@ -3,6 +3,7 @@ the same results as the plain per-frame path, and surfaces a descriptor error at
 
 from __future__ import annotations
 
+import functools
 from pathlib import Path
 
 import numpy as np
@@ -12,7 +13,7 @@ from topolog.descriptors import PanoramicGist
 from topolog.errors import DescriptorError
 from topolog.pipeline.options import PipelineOptions
 from topolog.pipeline.params import Parameters
-from topolog.pipeline.run import _computed_ahead, _reduce_factor, run_stream
+from topolog.pipeline.run import _computed_ahead, _descriptors_of, _reduce_factor, run_stream
 from topolog.recording import open_recording
 from topolog.recording.frames import Frame, StreamInfo
 
@@ -56,7 +57,7 @@ def test_gist_path_decodes_gray_and_matches_the_descriptor_of_those_frames() -> 
     assert (info.width, info.height, reduce) == (256, 128, 1)
     assert frames[0].image.shape == (128, 256)
     gist = PanoramicGist()
-    expected = np.stack([gist.compute(f) for f in frames])
+    expected = np.stack([gist.compute(f.gray, camera=f.camera) for f in frames])
     assert np.array_equal(stream.methods["gist"].descriptors, expected)
     assert {tuple(s) for s in stream.image_sizes} == {(128, 256)}
 
@@ -81,7 +82,9 @@ def test_an_error_in_the_pool_is_raised_at_its_frame() -> None:
         return [Frame(i, "/cam", i, i, bad if i == 5 else good) for i in range(9)]
 
     seen = []
-    with pytest.raises(DescriptorError):
-        for frame, _ in _computed_ahead(iter(frames()), PanoramicGist(size=(16, 32)).compute, 2):
+    compute = functools.partial(_descriptors_of, gist=PanoramicGist(size=(16, 32)))
+    # The descriptor's message is about the image; the pipeline says which frame it was.
+    with pytest.raises(DescriptorError, match="^/cam frame 5: GIST needs a uint8"):
+        for frame, _ in _computed_ahead(iter(frames()), compute, 2):
             seen.append(frame.index)
     assert seen == [0, 1, 2, 3, 4]

@@ -13,7 +13,6 @@ from topolog.descriptors import BubbleSpace, Descriptor, bubble_descriptor
 from topolog.descriptors.bubble import FEATURE_NAMES, chi_square, fourier_invariants
 from topolog.descriptors.gratings import GRATING_NAMES, grating_energies
 from topolog.errors import DescriptorError
-from topolog.recording.frames import Frame
 
 PANO = CameraModel(width=128, height=64, panoramic=True)
 K = np.array([[585.0, 0.0, 320.0], [0.0, 585.0, 240.0], [0.0, 0.0, 1.0]])
@@ -28,10 +27,6 @@ def _scene(seed: int, shape: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
     return rgb, depth
 
 
-def _frame(rgb: np.ndarray, depth: np.ndarray | None, camera: CameraModel | None) -> Frame:
-    return Frame(index=0, topic="/cam", log_time=0, stamp=0, image=rgb, depth=depth, camera=camera)
-
-
 def _yaw_error(a: np.ndarray, b: np.ndarray) -> float:
     """Largest change relative to the largest invariant of the same feature, (0, 0) left out."""
     a7, b7 = a.reshape(-1, 100)[:, 1:], b.reshape(-1, 100)[:, 1:]
@@ -43,10 +38,8 @@ def _yaw_error(a: np.ndarray, b: np.ndarray) -> float:
 def test_yaw_roll_of_panorama_and_depth_leaves_invariants_unchanged(seed: int, shift: int) -> None:
     rgb, depth = _scene(seed, (64, 128))
     descriptor = BubbleSpace()
-    a = descriptor.compute_result(_frame(rgb, depth, PANO))
-    b = descriptor.compute_result(
-        _frame(np.roll(rgb, shift, axis=1), np.roll(depth, shift, axis=1), PANO)
-    )
+    a = descriptor.compute_result(rgb, depth, PANO)
+    b = descriptor.compute_result(np.roll(rgb, shift, axis=1), np.roll(depth, shift, axis=1), PANO)
     assert _yaw_error(a.invariants, b.invariants) <= 1e-6
     np.testing.assert_allclose(a.invariants[::100], b.invariants[::100], rtol=1e-6)
     np.testing.assert_allclose(a.eta00, b.eta00, rtol=1e-5, atol=1e-7)
@@ -55,8 +48,8 @@ def test_yaw_roll_of_panorama_and_depth_leaves_invariants_unchanged(seed: int, s
 def test_larger_panorama_rolled_by_whole_cells_is_invariant() -> None:
     rgb, depth = _scene(7, (128, 256))
     descriptor = BubbleSpace()
-    a = descriptor.compute(_frame(rgb, depth, PANO))
-    b = descriptor.compute(_frame(np.roll(rgb, 38, axis=1), np.roll(depth, 38, axis=1), PANO))
+    a = descriptor.compute(rgb, depth, PANO)
+    b = descriptor.compute(np.roll(rgb, 38, axis=1), np.roll(depth, 38, axis=1), PANO)
     assert _yaw_error(a, b) <= 1e-6
 
 
@@ -119,7 +112,7 @@ def test_perspective_camera_observes_only_its_field_of_view() -> None:
     rgb, depth = _scene(3, (480, 640))
     result = bubble_descriptor(rgb, depth, PINHOLE)
     space = BubbleSpace()
-    rho, used = space._surfaces(_frame(rgb, depth, PINHOLE))
+    rho, used = space._surfaces(rgb, depth, PINHOLE)
     assert used
     observed = rho[7] != 1.0
     # A 57 x 45 degree field of view covers about 20 x 16 cells of the 128 x 64 grid, at the centre.
@@ -130,7 +123,7 @@ def test_perspective_camera_observes_only_its_field_of_view() -> None:
     assert result.eta00[7] > 0
     # Without intrinsics a 60 degree field of view is assumed: a few more columns.
     no_k = CameraModel(width=640, height=480)
-    rho2, _ = space._surfaces(_frame(rgb, depth, no_k))
+    rho2, _ = space._surfaces(rgb, depth, no_k)
     assert np.flatnonzero((rho2[7] != 1.0).any(axis=0)).size >= cols.size
 
 
@@ -166,15 +159,16 @@ def test_chi_square_scale() -> None:
     assert same == 0.0 and other > 0.0
 
 
-def test_class_protocol_and_batches() -> None:
+def test_class_protocol() -> None:
     descriptor = BubbleSpace()
     assert isinstance(descriptor, Descriptor)
     assert (descriptor.name, descriptor.dim) == ("bubble", 700)
-    frames = [_frame(*_scene(10 + i, (64, 128)), PANO) for i in range(3)]
-    batch = descriptor.compute_batch(frames)
-    assert batch.shape == (3, 700)
-    for i, frame in enumerate(frames):
-        np.testing.assert_array_equal(batch[i], descriptor.compute(frame))
+    for i in range(3):
+        rgb, depth = _scene(10 + i, (64, 128))
+        vector = descriptor.compute(rgb, depth, camera=PANO)
+        assert vector.shape == (700,) and vector.dtype == np.float32
+        result = descriptor.compute_result(rgb, depth, PANO)
+        np.testing.assert_array_equal(vector, result.invariants)
 
 
 @pytest.mark.parametrize(
@@ -187,5 +181,14 @@ def test_bad_parameters(kwargs: dict[str, object]) -> None:
 
 
 def test_bad_image_is_a_descriptor_error() -> None:
-    with pytest.raises(DescriptorError, match="/cam"):
-        BubbleSpace().compute(_frame(np.zeros((64, 128), np.float32), None, PANO))
+    with pytest.raises(DescriptorError, match="uint8"):
+        BubbleSpace().compute(np.zeros((64, 128), np.float32), None, PANO)
+    with pytest.raises(DescriptorError, match="3 colour channels"):
+        BubbleSpace().compute(np.zeros((64, 128, 4), np.uint8), None, PANO)
+
+
+def test_depth_of_the_wrong_shape_is_ignored() -> None:
+    rgb, _ = _scene(8, (64, 128))
+    result = BubbleSpace().compute_result(rgb, np.zeros((0, 0), np.float32), PANO)
+    assert not result.depth_used
+    np.testing.assert_array_equal(result.invariants, bubble_descriptor(rgb, None, PANO).invariants)

@@ -11,7 +11,6 @@ from hypothesis.extra import numpy as hnp
 from topolog.camera import CameraModel
 from topolog.descriptors import GIST_DIMENSION_BANDS, Descriptor, PanoramicGist, panoramic_gist
 from topolog.errors import DescriptorError
-from topolog.recording.frames import Frame
 
 
 def _reference_gist(gray: np.ndarray, *, pad_rows: int, pad_cols: int, energy: bool) -> np.ndarray:
@@ -169,45 +168,50 @@ def test_bad_input_is_a_descriptor_error(image: np.ndarray, kwargs: dict[str, ob
         panoramic_gist(image, **kwargs)  # type: ignore[arg-type]
 
 
-def _frame(image: np.ndarray, index: int = 0, camera: CameraModel | None = None) -> Frame:
-    return Frame(index=index, topic="/cam", log_time=index, stamp=index, image=image, camera=camera)
-
-
-def test_class_follows_protocol_and_batches_equal_single() -> None:
+def test_class_follows_protocol() -> None:
     rng = np.random.default_rng(4)
     descriptor = PanoramicGist()
     assert isinstance(descriptor, Descriptor)
     assert (descriptor.name, descriptor.dim) == ("gist", 18)
-    frames = [_frame(rng.integers(0, 256, (240, 480, 3)).astype(np.uint8), i) for i in range(4)]
-    batch = descriptor.compute_batch(frames)
-    assert batch.shape == (4, 18) and batch.dtype == np.float32
-    for i, frame in enumerate(frames):
-        np.testing.assert_array_equal(batch[i], descriptor.compute(frame))
-    assert descriptor.compute_batch([]).shape == (0, 18)
+    for _ in range(4):
+        vector = descriptor.compute(rng.integers(0, 256, (240, 480)).astype(np.uint8))
+        assert vector.shape == (18,) and vector.dtype == np.float32
 
 
 def test_class_uses_camera_model_then_aspect_ratio() -> None:
     descriptor = PanoramicGist()
-    image = np.zeros((100, 200), np.uint8)
-    assert descriptor.is_panoramic(_frame(image))
-    assert not descriptor.is_panoramic(_frame(np.zeros((120, 160), np.uint8)))
+    shape = (100, 200)
+    assert descriptor.is_panoramic(shape)
+    assert not descriptor.is_panoramic((120, 160))
     perspective = CameraModel(width=200, height=100, K=np.eye(3))
-    assert not descriptor.is_panoramic(_frame(image, camera=perspective))
+    assert not descriptor.is_panoramic(shape, perspective)
     pano = CameraModel(width=160, height=120, panoramic=True)
-    assert descriptor.is_panoramic(_frame(np.zeros((120, 160), np.uint8), camera=pano))
+    assert descriptor.is_panoramic((120, 160), pano)
+
+
+def test_class_tests_the_aspect_ratio_of_the_image_as_received() -> None:
+    # A reduced decode of a 2:1 panorama need not be 2:1 itself (241 x 482 halves to 121 x 241).
+    rng = np.random.default_rng(6)
+    small = _smooth_image(rng, (121, 241))
+    descriptor = PanoramicGist(size=(64, 128))
+    want = panoramic_gist(descriptor.working_image(small), panoramic=True)
+    np.testing.assert_array_equal(descriptor.compute(small, image_shape=(241, 482, 3)), want)
+    assert not np.array_equal(descriptor.compute(small), want)
 
 
 def test_class_resizes_to_working_size_then_applies_the_function() -> None:
     rng = np.random.default_rng(5)
     image = _smooth_image(rng, (480, 640))
     descriptor = PanoramicGist(size=(64, 128), integration="energy")
-    frame = _frame(image)
-    small = descriptor.working_image(frame)
+    small = descriptor.working_image(image)
     assert small.shape == (64, 128)
     want = panoramic_gist(small, panoramic=False, integration="energy")
-    np.testing.assert_array_equal(descriptor.compute(frame), want)
+    np.testing.assert_array_equal(descriptor.compute(image), want)
 
 
-def test_class_rejects_non_uint8_frames() -> None:
-    with pytest.raises(DescriptorError, match="/cam"):
-        PanoramicGist().compute(_frame(np.zeros((64, 128), np.float32)))
+@pytest.mark.parametrize(
+    "image", [np.zeros((64, 128), np.float32), np.zeros((64, 128, 3), np.uint8)]
+)
+def test_class_rejects_anything_but_a_uint8_gray_image(image: np.ndarray) -> None:
+    with pytest.raises(DescriptorError, match="uint8 \\(H, W\\) gray"):
+        PanoramicGist().compute(image)

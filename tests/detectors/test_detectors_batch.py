@@ -355,8 +355,8 @@ def office() -> dict[str, np.ndarray]:
     with open_recording(FIXTURE) as recording:
         info = next(s for s in recording.streams() if not s.is_depth)
         for frame in recording.frames(info.topic, depth="auto"):
-            result = bubble.compute_result(frame)
-            rows["gist"].append(gist.compute(frame))
+            result = bubble.compute_result(frame.image, frame.depth, frame.camera)
+            rows["gist"].append(gist.compute(frame.gray, camera=frame.camera))
             rows["bubble"].append(result.invariants)
             rows["eta00"].append(result.eta00)
             rows["variance"].append(result.variance)

@@ -8,21 +8,22 @@
 * :func:`bubble_descriptor` / :class:`BubbleSpace` — bubble-space invariants (Erkent & Bozma)
   (``name="bubble"``, ``dim=700``).
 
-Every descriptor class follows :class:`Descriptor`: its filter banks are built once per image size
-and cached, and ``compute_batch`` returns the same rows as ``compute`` one frame at a time.
+Every descriptor class follows :class:`Descriptor`: it takes arrays (an image, and a
+:class:`~topolog.camera.CameraModel` when known), never a recording's frame, and its filter banks
+are built once per image size and cached. The pipeline hands each frame's arrays to the descriptors
+(:func:`topolog.pipeline.run._descriptors_of`).
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
 from typing import Protocol, runtime_checkable
 
 import numpy as np
 
+from topolog.camera import CameraModel
 from topolog.descriptors.bubble import BubbleResult, BubbleSpace, bubble_descriptor
 from topolog.descriptors.classic import lear_gist, lmgist
 from topolog.descriptors.gist import GIST_DIMENSION_BANDS, PanoramicGist, panoramic_gist
-from topolog.recording.frames import Frame
 
 
 @runtime_checkable
@@ -40,12 +41,17 @@ class Descriptor(Protocol):
     name: str
     dim: int
 
-    def compute(self, frame: Frame) -> np.ndarray:
-        """``(dim,) float32`` descriptor of one frame."""
-        ...
+    def compute(
+        self, image: np.ndarray, /, *, camera: CameraModel | None = None
+    ) -> np.ndarray:
+        """``(dim,) float32`` descriptor of one image.
 
-    def compute_batch(self, frames: Sequence[Frame]) -> np.ndarray:
-        """``(N, dim) float32`` descriptors of several frames, equal to ``compute`` row by row."""
+        ``image`` is what the descriptor works on (GIST: a ``(H, W) uint8`` gray image; bubble
+        space: a ``(H, W, 3)`` or ``(H, W) uint8`` image, with an optional depth image as its
+        second argument); ``camera`` tells a panorama from a perspective image. A bad image raises
+        :class:`~topolog.errors.DescriptorError` with a message about the image alone: the caller
+        adds where it comes from.
+        """
         ...
 
 

@@ -42,7 +42,7 @@ Choices the papers leave open (each is a parameter):
   from 1 to 0). ``cart0, cart1, hyp0, hyp1, hyp2`` = grating energies ``e`` (see
   :mod:`topolog.descriptors.gratings`, wavelength 4 pixels of the grid-resolution image) mapped by
   ``e / (e + grating_saturation)`` (0.05). ``intensity`` = gray / 255.
-* **without depth** (``frame.depth is None``): every direction of the depth surface is unobserved,
+* **without depth** (``depth is None``): every direction of the depth surface is unobserved,
   so
   the depth surface is the undeformed sphere ``rho = rho_0``: its invariants are ``rho_0^2`` at
   ``(0, 0)`` and 0 elsewhere, identical for every frame, and add nothing to a chi-square distance
@@ -85,7 +85,6 @@ from topolog.camera import CameraModel
 from topolog.descriptors.gist import cheap_resize, treat_as_panorama
 from topolog.descriptors.gratings import GRATING_NAMES, grating_energies
 from topolog.errors import DescriptorError
-from topolog.recording.frames import Frame
 
 logger = logging.getLogger(__name__)
 
@@ -114,7 +113,7 @@ class BubbleResult:
     invariant_features : tuple of str
         The features in ``invariants``, in order.
     depth_used : bool
-        False when the frame had no depth (the depth surface is then undeformed).
+        False when no usable depth was given (the depth surface is then undeformed).
     """
 
     invariants: np.ndarray
@@ -348,7 +347,8 @@ class BubbleSpace:
     invariant_features : sequence of str
         Features kept in the invariants (the paper's 7 by default).
     panoramic : bool or None
-        None: ``frame.camera.panoramic`` when known, else a 2:1 image is taken as a panorama.
+        None: ``camera.panoramic`` when the camera is known, else a 2:1 image is taken as a
+        panorama.
     """
 
     name = "bubble"
@@ -391,30 +391,35 @@ class BubbleSpace:
         self.panoramic = panoramic
         self.dim = (self.harmonics + 1) ** 2 * len(self.invariant_features)
 
-    def is_panoramic(self, frame: Frame) -> bool:
-        """Whether ``frame`` is treated as an equirectangular panorama (see ``panoramic``)."""
-        return treat_as_panorama(frame, self.panoramic)
+    def is_panoramic(self, shape: tuple[int, ...], camera: CameraModel | None = None) -> bool:
+        """Whether an image of ``shape`` from ``camera`` is treated as an equirectangular panorama
+        (see ``panoramic``)."""
+        return treat_as_panorama(shape, camera, self.panoramic)
 
-    def _surfaces(self, frame: Frame) -> tuple[np.ndarray, bool]:
+    def _surfaces(
+        self, image: np.ndarray, depth: np.ndarray | None, camera: CameraModel | None
+    ) -> tuple[np.ndarray, bool]:
         """Radius of every feature surface over the grid, ``(8, R, C) float32``, and depth use."""
-        image = frame.image
         if not isinstance(image, np.ndarray) or image.dtype != np.uint8 or image.ndim not in (2, 3):
+            got = getattr(image, "dtype", type(image).__name__), getattr(image, "shape", None)
             raise DescriptorError(
-                f"{frame.topic} frame {frame.index}: bubble needs a uint8 (H, W) or (H, W, 3) image"
+                f"bubble needs a uint8 (H, W) or (H, W, 3) image, got dtype {got[0]} and shape "
+                f"{got[1]}"
             )
         rgb = image if image.ndim == 3 else np.repeat(image[..., None], 3, axis=2)
         if rgb.shape[2] != 3:
-            raise DescriptorError(f"{frame.topic} frame {frame.index}: expected 3 colour channels")
-        depth = frame.depth
-        if depth is not None and (depth.ndim != 2 or depth.size == 0):
-            logger.warning(
-                "%s frame %d: depth of shape %s ignored", frame.topic, frame.index, depth.shape
+            raise DescriptorError(
+                f"bubble needs 3 colour channels, got an image of shape {image.shape}"
             )
+        if depth is not None and (depth.ndim != 2 or depth.size == 0):
+            # Reported by depth_used = False; the caller knows which frame it was (the pipeline
+            # warns, naming it).
+            logger.debug("depth of shape %s ignored", depth.shape)
             depth = None
-        if self.is_panoramic(frame):
+        if self.is_panoramic(image.shape, camera):
             x = self._panorama_features(rgb, depth)
         else:
-            x = self._perspective_features(rgb, depth, frame.camera)
+            x = self._perspective_features(rgb, depth, camera)
         rho = np.float32(self.rho_min) + np.float32(self.rho_max - self.rho_min) * x
         rho[np.isnan(x)] = self.rho_0
         return rho, depth is not None
@@ -465,19 +470,36 @@ class BubbleSpace:
             )
         return out
 
-    def compute_result(self, frame: Frame) -> BubbleResult:
-        """Invariants, mean deformations and variances of one frame.
+    def compute_result(
+        self,
+        image: np.ndarray,
+        depth: np.ndarray | None = None,
+        camera: CameraModel | None = None,
+    ) -> BubbleResult:
+        """Invariants, mean deformations and variances of one image.
 
         Parameters
         ----------
-        frame : Frame
-            Colour or gray image; depth used when present.
+        image : (H, W, 3) or (H, W) uint8
+            RGB image (a gray one is used as RGB with equal channels); an equirectangular panorama
+            when ``camera.panoramic`` (or 2:1 without camera, see ``panoramic``).
+        depth : (H', W') float32 or None
+            Depth in metres (perspective: along the optical axis; panorama: range), NaN = invalid.
+            An array that is not a non-empty ``(H', W')`` is ignored (``depth_used`` is then
+            False).
+        camera : CameraModel or None
 
         Returns
         -------
         BubbleResult
+
+        Raises
+        ------
+        DescriptorError
+            ``image`` is not a uint8 gray or RGB array. The message describes the image only: the
+            caller knows where it comes from (the pipeline adds the topic and frame).
         """
-        rho, depth_used = self._surfaces(frame)
+        rho, depth_used = self._surfaces(image, depth, camera)
         invariants = fourier_invariants(rho[self._selected], self.harmonics)
         flat = rho.reshape(rho.shape[0], -1)
         mean = flat.mean(axis=1, dtype=np.float64)
@@ -494,16 +516,14 @@ class BubbleSpace:
             depth_used=depth_used,
         )
 
-    def compute(self, frame: Frame) -> np.ndarray:
-        """``(dim,) float32`` invariants of one frame (see :meth:`compute_result`)."""
-        return self.compute_result(frame).invariants
-
-    def compute_batch(self, frames: Sequence[Frame]) -> np.ndarray:
-        """``(N, dim) float32`` invariants; rows equal :meth:`compute` (same per-frame path)."""
-        out = np.empty((len(frames), self.dim), np.float32)
-        for i, frame in enumerate(frames):
-            out[i] = self.compute(frame)
-        return out
+    def compute(
+        self,
+        image: np.ndarray,
+        depth: np.ndarray | None = None,
+        camera: CameraModel | None = None,
+    ) -> np.ndarray:
+        """``(dim,) float32`` invariants of one image (see :meth:`compute_result`)."""
+        return self.compute_result(image, depth, camera).invariants
 
 
 def bubble_descriptor(
@@ -512,7 +532,7 @@ def bubble_descriptor(
     camera: CameraModel | None = None,
     **options: object,
 ) -> BubbleResult:
-    """Bubble descriptor of one image (and its depth), without a :class:`Frame`.
+    """Bubble descriptor of one image (and its depth) with a one-off :class:`BubbleSpace`.
 
     Parameters
     ----------
@@ -528,5 +548,4 @@ def bubble_descriptor(
     -------
     BubbleResult
     """
-    frame = Frame(index=0, topic="", log_time=0, stamp=0, image=image, depth=depth, camera=camera)
-    return BubbleSpace(**options).compute_result(frame)  # type: ignore[arg-type]
+    return BubbleSpace(**options).compute_result(image, depth, camera)  # type: ignore[arg-type]

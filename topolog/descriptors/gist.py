@@ -1,4 +1,4 @@
-"""Panoramic GIST-18 (Chapoulie, Rives & Filliat, IROS 2012) and its cached, batched descriptor.
+"""Panoramic GIST-18 (Chapoulie, Rives & Filliat, IROS 2012) and its cached descriptor class.
 
 The descriptor of a grayscale image is 18 positive numbers: the response of 18 frequency-domain
 Gabor filters (3 scales x 6 orientations) integrated over the whole spectrum, with no spatial blocks
@@ -43,14 +43,13 @@ from __future__ import annotations
 import functools
 import logging
 import math
-from collections.abc import Sequence
 
 import cv2
 import numpy as np
 
+from topolog.camera import CameraModel
 from topolog.descriptors.gabor import gabor_bank
 from topolog.errors import DescriptorError
-from topolog.recording.frames import Frame
 
 logger = logging.getLogger(__name__)
 
@@ -281,17 +280,26 @@ def cheap_resize(image: np.ndarray, size: tuple[int, int]) -> np.ndarray:
     return cv2.resize(image, (cols, rows), interpolation=interpolation)
 
 
-def treat_as_panorama(frame: Frame, override: bool | None = None) -> bool:
-    """Whether to treat ``frame`` as an equirectangular panorama.
+def treat_as_panorama(
+    shape: tuple[int, ...], camera: CameraModel | None = None, override: bool | None = None
+) -> bool:
+    """Whether an image of ``shape`` from ``camera`` is an equirectangular panorama.
 
-    ``override`` when given; else ``frame.camera.panoramic`` when the camera is known (a panorama
-    flag or intrinsics); else True for a 2:1 image (the equirectangular aspect ratio).
+    ``override`` when given; else ``camera.panoramic`` when the camera is known (a panorama flag
+    or intrinsics); else True for a 2:1 image (the equirectangular aspect ratio).
+
+    Parameters
+    ----------
+    shape : (H, W) or (H, W, C)
+        Shape of the image as received (the full image, not a reduced decode of it).
+    camera : CameraModel or None
+    override : bool or None
     """
     if override is not None:
         return override
-    if frame.camera is not None and (frame.camera.panoramic or frame.camera.K is not None):
-        return frame.camera.panoramic
-    height, width = frame.image.shape[:2]
+    if camera is not None and (camera.panoramic or camera.K is not None):
+        return camera.panoramic
+    height, width = shape[:2]
     return width == 2 * height
 
 
@@ -305,8 +313,8 @@ class PanoramicGist:
     integration : {"amplitude", "energy"}
         See :func:`panoramic_gist`.
     panoramic : bool or None
-        None: use ``frame.camera.panoramic`` when the camera is known, otherwise treat a 2:1 image
-        as an equirectangular panorama and anything else as perspective.
+        None: use ``camera.panoramic`` when the camera is known, otherwise treat a 2:1 image as an
+        equirectangular panorama and anything else as perspective.
     normalize : bool
         Standardise each image first (see the module docstring).
     pad_factor : float
@@ -334,54 +342,61 @@ class PanoramicGist:
         self.normalize = normalize
         self.pad_factor = pad_factor
 
-    def is_panoramic(self, frame: Frame) -> bool:
-        """Whether ``frame`` is treated as an equirectangular panorama (see ``panoramic``)."""
-        return treat_as_panorama(frame, self.panoramic)
+    def is_panoramic(self, shape: tuple[int, ...], camera: CameraModel | None = None) -> bool:
+        """Whether an image of ``shape`` from ``camera`` is treated as an equirectangular panorama
+        (see ``panoramic`` and :func:`treat_as_panorama`)."""
+        return treat_as_panorama(shape, camera, self.panoramic)
 
-    def working_image(self, frame: Frame) -> np.ndarray:
-        """The frame's gray image at the working size, ``(rows, cols) uint8``."""
-        image = frame.image
-        if not isinstance(image, np.ndarray) or image.dtype != np.uint8 or image.ndim not in (2, 3):
+    def working_image(self, gray: np.ndarray) -> np.ndarray:
+        """The gray image at the working size, ``(rows, cols) uint8``.
+
+        Raises
+        ------
+        DescriptorError
+            ``gray`` is not a ``(H, W) uint8`` array.
+        """
+        if not isinstance(gray, np.ndarray) or gray.dtype != np.uint8 or gray.ndim != 2:
+            got = getattr(gray, "dtype", type(gray).__name__), getattr(gray, "shape", None)
             raise DescriptorError(
-                f"{frame.topic} frame {frame.index}: GIST needs a uint8 (H, W) or (H, W, 3) image"
+                f"GIST needs a uint8 (H, W) gray image, got dtype {got[0]} and shape {got[1]}"
             )
-        return cheap_resize(frame.gray, self.size)
+        return cheap_resize(gray, self.size)
 
-    def compute(self, frame: Frame) -> np.ndarray:
-        """GIST of one frame.
+    def compute(
+        self,
+        gray: np.ndarray,
+        *,
+        camera: CameraModel | None = None,
+        image_shape: tuple[int, ...] | None = None,
+    ) -> np.ndarray:
+        """GIST of one gray image.
 
         Parameters
         ----------
-        frame : Frame
+        gray : (H, W) uint8
+            The image in gray levels (for a colour frame, its luma: ``Frame.gray``).
+        camera : CameraModel, optional
+            The camera that took it: decides panorama or perspective (see ``panoramic``).
+        image_shape : (H, W) or (H, W, C), optional
+            Shape of the image as received when ``gray`` is a reduced decode of it (the 2:1
+            panorama test uses it); default ``gray.shape``.
 
         Returns
         -------
         (18,) float32
+
+        Raises
+        ------
+        DescriptorError
+            ``gray`` is not a ``(H, W) uint8`` array. The message describes the image only: the
+            caller knows where it comes from (the pipeline adds the topic and frame).
         """
+        small = self.working_image(gray)
+        shape = gray.shape if image_shape is None else image_shape
         return panoramic_gist(
-            self.working_image(frame),
-            panoramic=self.is_panoramic(frame),
+            small,
+            panoramic=self.is_panoramic(shape, camera),
             integration=self.integration,
             normalize=self.normalize,
             pad_factor=self.pad_factor,
         )
-
-    def compute_batch(self, frames: Sequence[Frame]) -> np.ndarray:
-        """GIST of several frames.
-
-        Each frame goes through the same per-frame path as :meth:`compute` (OpenCV has no batched
-        DFT, and a per-frame matrix-vector product keeps batched results bit-identical to single
-        ones).
-
-        Parameters
-        ----------
-        frames : sequence of Frame
-
-        Returns
-        -------
-        (N, 18) float32
-        """
-        out = np.empty((len(frames), GIST_DIMENSION), np.float32)
-        for i, frame in enumerate(frames):
-            out[i] = self.compute(frame)
-        return out

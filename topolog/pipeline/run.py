@@ -15,7 +15,7 @@ from typing import Any, TypeVar
 
 import numpy as np
 
-from topolog.errors import ParameterError
+from topolog.errors import DescriptorError, ParameterError
 from topolog.pipeline.detection import Detectors
 from topolog.pipeline.options import PipelineOptions
 from topolog.pipeline.params import Parameters
@@ -56,11 +56,36 @@ def _reduce_factor(info: StreamInfo, options: PipelineOptions, gist_size: tuple[
 def _descriptors_of(
     frame: Frame, *, gist: Any = None, bubble: Any = None
 ) -> tuple[np.ndarray | None, Any]:
-    """``(GIST vector or None, BubbleResult or None)`` of one frame."""
-    return (
-        gist.compute(frame) if gist is not None else None,
-        bubble.compute_result(frame) if bubble is not None else None,
-    )
+    """``(GIST vector or None, BubbleResult or None)`` of one frame.
+
+    The descriptors take arrays, not frames; this is where a frame becomes them. GIST gets the
+    frame's gray image (:attr:`Frame.gray`: the luma decode when there is one, so at a reduced size,
+    else the gray image or the luma of the colour one), with the full image's shape for the 2:1
+    panorama test; bubble space gets the image and its paired depth. Both get the camera model. A
+    descriptor's error describes the image; it is raised again here naming the topic and frame, and
+    a paired depth that bubble space could not use is reported here (it says so in
+    ``depth_used``).
+    """
+    try:
+        vector = (
+            gist.compute(frame.gray, camera=frame.camera, image_shape=frame.image.shape)
+            if gist is not None
+            else None
+        )
+        result = (
+            bubble.compute_result(frame.image, frame.depth, frame.camera)
+            if bubble is not None
+            else None
+        )
+    except DescriptorError as error:
+        raise DescriptorError(
+            f"{frame.topic} frame {frame.index}: {error.message}", error.path
+        ) from error
+    if result is not None and frame.depth is not None and not result.depth_used:
+        log.warning(
+            "%s frame %d: depth of shape %s ignored", frame.topic, frame.index, frame.depth.shape
+        )
+    return vector, result
 
 
 def _with_descriptors(
