@@ -10,8 +10,9 @@ from hypothesis import strategies as st
 
 from topolog.camera import CameraModel
 from topolog.descriptors import BubbleSpace, Descriptor, bubble_descriptor
-from topolog.descriptors.bubble import FEATURE_NAMES, chi_square, fourier_invariants
+from topolog.descriptors.bubble import FEATURE_NAMES, fourier_invariants
 from topolog.descriptors.gratings import GRATING_NAMES, grating_energies
+from topolog.detectors import chi_square_distance
 from topolog.errors import DescriptorError
 
 PANO = CameraModel(width=128, height=64, panoramic=True)
@@ -146,14 +147,14 @@ def test_gratings_respond_to_their_own_pattern() -> None:
 
 def test_chi_square_scale() -> None:
     a = np.array([1.0, 0.0, 2.0])
-    assert chi_square(a, a) == 0.0
-    assert chi_square(a, np.array([0.0, 0.0, 2.0])) == pytest.approx(1.0)
+    assert chi_square_distance(a, a) == 0.0
+    assert chi_square_distance(a, np.array([0.0, 0.0, 2.0])) == pytest.approx(1.0)
     rgb1, d1 = _scene(4, (64, 128))
     rgb2, d2 = _scene(5, (64, 128))
-    same = chi_square(
+    same = chi_square_distance(
         bubble_descriptor(rgb1, d1, PANO).invariants, bubble_descriptor(rgb1, d1, PANO).invariants
     )
-    other = chi_square(
+    other = chi_square_distance(
         bubble_descriptor(rgb1, d1, PANO).invariants, bubble_descriptor(rgb2, d2, PANO).invariants
     )
     assert same == 0.0 and other > 0.0

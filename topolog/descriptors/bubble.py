@@ -51,7 +51,8 @@ Choices the papers leave open (each is a parameter):
   ``rho`` over the grid (the informativeness check uses both).
 
 Scale, for the coherency threshold (chi-square distance ``chi2(I, J) = sum (I - J)^2 / (I + J)``
-of :func:`chi_square`, the ``(0, 0)`` terms included), measured with the defaults on real frames:
+between invariant vectors, the ``(0, 0)`` terms included: the bubble detector's
+``chi_square_distance``), measured with the defaults on real frames:
 
 * 7-Scenes redkitchen (640x480 RGB-D, K known): frames 8 apart (same view, slight motion) median
   0.0009 (90th percentile 0.003); frames half the sequence apart (other side of the kitchen) median
@@ -122,25 +123,6 @@ class BubbleResult:
     feature_names: tuple[str, ...]
     invariant_features: tuple[str, ...]
     depth_used: bool
-
-
-def chi_square(a: np.ndarray, b: np.ndarray) -> float:
-    """Chi-square distance ``sum (a - b)^2 / (a + b)`` over the entries where ``a + b > 0``.
-
-    Parameters
-    ----------
-    a, b : (D,) float
-        Non-negative invariants.
-
-    Returns
-    -------
-    float
-    """
-    a64 = np.asarray(a, np.float64)
-    b64 = np.asarray(b, np.float64)
-    total = a64 + b64
-    keep = total > 0
-    return float(np.sum((a64[keep] - b64[keep]) ** 2 / total[keep]))
 
 
 @functools.lru_cache(maxsize=8)

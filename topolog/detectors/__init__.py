@@ -7,7 +7,7 @@
   :class:`NormalizedDetector` couples a causal normaliser with a detector.
 """
 
-from topolog.detectors.bubble import BubblePlaceDetector, chi_square_distance
+from topolog.detectors.bubble import BubblePlaceDetector, chi_square_distance, chi_square_rows
 from topolog.detectors.coherency import CoherencyResult, CoherencyWindows, coherency_places
 from topolog.detectors.events import ChangePoint, Event, Ignored, PlaceStarted, Transition
 from topolog.detectors.kalman import NORMALISED_NU, PAPER_NU, KalmanChangeDetector
@@ -31,6 +31,7 @@ __all__ = [
     "PlaceStarted",
     "Transition",
     "chi_square_distance",
+    "chi_square_rows",
     "coherency_places",
     "run_detector",
 ]

@@ -62,11 +62,25 @@ DEFAULT_TAU_1: Mapping[str, float] = {"intensity": 0.001}
 DEFAULT_TAU_2: Mapping[str, float] = {"intensity": 0.0001}
 
 
+#: Rows per chunk of :func:`chi_square_rows` (bounds its temporaries to a few MB).
+_CHUNK = 512
+
+
+def _chi_square_terms(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """The terms ``(a - b)^2 / (|a| + |b|)`` of the chi-square distance, 0 where ``a = b = 0``,
+    along the last axis (elementwise: the same floats whatever the shape)."""
+    diff = a - b
+    denom = np.abs(a) + np.abs(b)
+    positive = denom > 0
+    safe = np.where(positive, denom, 1.0)
+    return np.where(positive, diff * diff / safe, 0.0)
+
+
 def chi_square_distance(a: np.ndarray, b: np.ndarray) -> float:
     """Chi-square distance ``sum((a - b)^2 / (|a| + |b|))`` (terms with ``a = b = 0`` count 0).
 
-    The same definition as :func:`topolog.descriptors.bubble.chi_square` for non-negative
-    invariants; the absolute values keep it a distance for signed descriptors.
+    For non-negative vectors (bubble invariants) this is ``sum (a - b)^2 / (a + b)`` over the
+    entries where ``a + b > 0``; the absolute values keep it a distance for signed descriptors.
 
     Parameters
     ----------
@@ -78,10 +92,30 @@ def chi_square_distance(a: np.ndarray, b: np.ndarray) -> float:
     float
         In ``[0, sum|a| + sum|b|]``; 0 for equal vectors.
     """
-    diff = a - b
-    denom = np.abs(a) + np.abs(b)
-    safe = np.where(denom > 0, denom, 1.0)
-    return float(np.sum(np.where(denom > 0, diff * diff / safe, 0.0)))
+    return float(np.sum(_chi_square_terms(a, b)))
+
+
+def chi_square_rows(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise :func:`chi_square_distance`, the same floats as the pair form row by row.
+
+    The terms are the same elementwise floats, and each row is summed along its contiguous axis as
+    ``np.sum`` sums a ``(D,)`` vector (numpy's pairwise summation), so the whole-array detector
+    finds exactly the distances of the online one.
+
+    Parameters
+    ----------
+    a, b : (P, D) float64, C-contiguous
+        Later and earlier descriptors of each pair.
+
+    Returns
+    -------
+    (P,) float64
+    """
+    out = np.empty(a.shape[0])
+    for lo in range(0, a.shape[0], _CHUNK):
+        terms = _chi_square_terms(a[lo : lo + _CHUNK], b[lo : lo + _CHUNK])
+        out[lo : lo + _CHUNK] = np.sum(terms, axis=1)
+    return out
 
 
 def _thresholds(name: str, value: Thresholds, names: Sequence[str] | None, n: int) -> np.ndarray:

@@ -8,9 +8,9 @@ parameter and can be computed once per sweep); the informativeness check is one 
 ``(N, F)`` arrays; the temporal windows are the detector's own
 :class:`~topolog.detectors.coherency.CoherencyWindows`, fed the informative frames.
 
-Each row's distance is summed over a C-contiguous row exactly as :func:`chi_square_distance` sums
-its ``(D,)`` vector (numpy's pairwise summation along the contiguous axis), so the distances, and
-hence the incoherence flags, are the same floats.
+The distances are :func:`~topolog.detectors.bubble.chi_square_rows`, the row-wise form of the
+online detector's :func:`~topolog.detectors.bubble.chi_square_distance` (one definition, the same
+floats), so the incoherence flags are the same.
 """
 
 from __future__ import annotations
@@ -20,13 +20,15 @@ from dataclasses import dataclass
 import numpy as np
 
 from topolog.detectors.arrays.axes import frame_axes
-from topolog.detectors.bubble import REASON_NON_FINITE, REASON_UNINFORMATIVE, BubblePlaceDetector
+from topolog.detectors.bubble import (
+    REASON_NON_FINITE,
+    REASON_UNINFORMATIVE,
+    BubblePlaceDetector,
+    chi_square_rows,
+)
 from topolog.detectors.coherency import CoherencyWindows
 from topolog.detectors.events import Event, Ignored
 from topolog.errors import DetectorError
-
-#: Rows per chunk of the vectorised distance (bounds the temporaries to a few MB).
-_CHUNK = 512
 
 
 @dataclass(frozen=True)
@@ -44,29 +46,6 @@ class BubbleDistances:
 
     finite: np.ndarray
     adjacent: np.ndarray
-
-
-def _chi_square_rows(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Row-wise :func:`~topolog.detectors.bubble.chi_square_distance`.
-
-    Parameters
-    ----------
-    a, b : (P, D) float64, C-contiguous
-        Later and earlier descriptors of each pair.
-
-    Returns
-    -------
-    (P,) float64
-    """
-    out = np.empty(a.shape[0])
-    for lo in range(0, a.shape[0], _CHUNK):
-        x, y = a[lo : lo + _CHUNK], b[lo : lo + _CHUNK]
-        diff = x - y
-        denom = np.abs(x) + np.abs(y)
-        positive = denom > 0
-        safe = np.where(positive, denom, 1.0)
-        out[lo : lo + _CHUNK] = np.sum(np.where(positive, diff * diff / safe, 0.0), axis=1)
-    return out
 
 
 def _as_rows(vectors: np.ndarray) -> np.ndarray:
@@ -91,7 +70,7 @@ def bubble_distances(vectors: np.ndarray) -> BubbleDistances:
     values = _as_rows(vectors)
     finite = np.isfinite(values).all(axis=1)
     rows = values[finite]
-    adjacent = _chi_square_rows(rows[1:], rows[:-1]) if rows.shape[0] > 1 else np.zeros(0)
+    adjacent = chi_square_rows(rows[1:], rows[:-1]) if rows.shape[0] > 1 else np.zeros(0)
     return BubbleDistances(finite=finite, adjacent=adjacent)
 
 
@@ -191,7 +170,7 @@ def bubble_events(
         chi = np.empty(rows.size - 1)
         chi[near] = pairs
         if far.size:
-            chi[far] = _chi_square_rows(values[rows[1:][far]], values[rows[:-1][far]])
+            chi[far] = chi_square_rows(values[rows[1:][far]], values[rows[:-1][far]])
         distance[1:] = _scaled(detector, chi)
     incoherent = distance > detector.tau_3
 
