@@ -21,7 +21,7 @@ import cv2
 import numpy as np
 
 from topolog.camera import CameraModel
-from topolog.descriptors.bubble import BubbleSpace
+from topolog.descriptors.bubble import FEATURE_NAMES, BubbleSpace
 from topolog.detectors import (
     BubblePlaceDetector,
     PlaceStarted,
@@ -87,7 +87,7 @@ def main() -> None:
         b = bubble_of(paths, name, depth)
         inv = b["invariants"].astype(np.float64)
         d = np.array([chi_square_distance(inv[i], inv[i - 1]) for i in range(1, len(inv))])
-        detector = BubblePlaceDetector()
+        detector = BubblePlaceDetector(feature_names=FEATURE_NAMES)
         events = []
         incoherent = 0
         for i in range(len(inv)):

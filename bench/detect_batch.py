@@ -45,6 +45,7 @@ from topolog.detectors import (
 from topolog.detectors.arrays.bubble import bubble_distances, bubble_events
 from topolog.detectors.arrays.kalman import kalman_curves, kalman_events
 from topolog.detectors.arrays.normalized import causal_feed, normalized_kalman_events
+from topolog.pipeline.detection import bubble_detector_kwargs, kalman_kwargs
 from topolog.pipeline.params import Parameters
 
 
@@ -91,7 +92,7 @@ def online_bubble(options: dict[str, Any], data: dict[str, np.ndarray]) -> list[
 
 
 def bench_kalman(data: dict[str, np.ndarray], repeat: int) -> dict[str, Any]:
-    options = Parameters().kwargs("kalman")
+    options = kalman_kwargs(Parameters())  # the pipeline's settings, with the GIST bands
     z, times = data["gist"], data["times"]
     online_ms, expected = best_ms(
         lambda: run_detector(KalmanChangeDetector(**options), z, times), 2
@@ -119,7 +120,7 @@ def bench_kalman(data: dict[str, np.ndarray], repeat: int) -> dict[str, Any]:
 
     sweep_ms, _ = best_ms(sweep, 1)
     return {
-        "options": options,
+        "options": Parameters().kwargs("kalman"),
         "events": len(expected),
         "equal": got == expected and again == expected,
         "online_ms": online_ms,
@@ -133,7 +134,7 @@ def bench_kalman(data: dict[str, np.ndarray], repeat: int) -> dict[str, Any]:
 
 
 def bench_bubble(data: dict[str, np.ndarray], repeat: int) -> dict[str, Any]:
-    options = Parameters().kwargs("bubble_detector")
+    options = bubble_detector_kwargs(Parameters())  # with the bubble feature names
     x, times = data["bubble"], data["times"]
     extras: dict[str, Any] = {"eta00": data["eta00"], "variance": data["variance"]}
     online_ms, expected = best_ms(lambda: online_bubble(options, data), 2)
@@ -163,7 +164,10 @@ def bench_bubble(data: dict[str, np.ndarray], repeat: int) -> dict[str, Any]:
 
     sweep_ms, _ = best_ms(sweep, 1)
     return {
-        "options": {k: repr(v) if isinstance(v, dict) else v for k, v in options.items()},
+        "options": {
+            k: repr(v) if isinstance(v, dict) else v
+            for k, v in Parameters().kwargs("bubble_detector").items()
+        },
         "events": len(expected),
         "equal": got == expected and again == expected,
         "online_ms": online_ms,
@@ -178,7 +182,7 @@ def bench_bubble(data: dict[str, np.ndarray], repeat: int) -> dict[str, Any]:
 
 def bench_causal(data: dict[str, np.ndarray], repeat: int) -> dict[str, Any]:
     """Kalman behind the causal normaliser (``--realtime`` / ``normalization=causal``)."""
-    options = Parameters().kwargs("kalman")
+    options = kalman_kwargs(Parameters())
     norm = Parameters().kwargs("normalizer")
     x, times = data["gist_raw"], data["times"]
 

@@ -21,7 +21,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from topolog.descriptors import PanoramicGist
+from topolog.descriptors import GIST_DIMENSION_BANDS, PanoramicGist
 from topolog.detectors import (
     NORMALISED_NU,
     CausalNormalizer,
@@ -103,7 +103,7 @@ def match(found: list[int], truth: list[int], margin: int) -> dict[str, float]:
 
 
 def detect(values: np.ndarray, mode: str, nu: float) -> list[ChangePoint]:
-    detector = KalmanChangeDetector(nu=nu)
+    detector = KalmanChangeDetector(nu=nu, bands=GIST_DIMENSION_BANDS)
     if mode == "offline":
         events = run_detector(detector, OfflineNormalizer().fit_transform(values))
     else:

@@ -274,6 +274,7 @@ def test_bubble_batch_equals_online(
     idx = frame_indices(rng, n, gaps)
     times = idx * 33_000_000
     options: dict[str, Any] = {"tau_3": tau_3, "tau_n": tau_n, "tau_w": tau_w, "tau_p": tau_p}
+    options["feature_names"] = FEATURES
     if scale == "fixed":
         options["distance_scale"] = 1e4
     else:  # relative distances are around 1: thresholds of a few
@@ -373,6 +374,7 @@ def office() -> dict[str, np.ndarray]:
 def test_kalman_batch_on_the_office_fixture(
     office: dict[str, np.ndarray], options: dict[str, Any]
 ) -> None:
+    options = {"bands": BANDS, **options}  # the GIST bands, as the pipeline passes them
     z = OfflineNormalizer().fit_transform(office["gist"])  # the pipeline's offline scale
     z[17] = np.nan  # a corrupt frame in the middle
     times = office["log_times"]
@@ -393,6 +395,7 @@ def test_kalman_batch_on_the_office_fixture(
 def test_bubble_batch_on_the_office_fixture(
     office: dict[str, np.ndarray], options: dict[str, Any]
 ) -> None:
+    options = {"feature_names": FEATURES, **options}  # as the pipeline passes them
     x, times = office["bubble"], office["log_times"]
     eta00, variance = office["eta00"].copy(), office["variance"].copy()
     eta00[40:43, -1] = 0.0  # a few frames with a flat intensity surface: uninformative

@@ -8,6 +8,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
+from topolog.descriptors.bubble import FEATURE_NAMES
 from topolog.detectors import (
     BubblePlaceDetector,
     Ignored,
@@ -88,7 +89,7 @@ def test_uninformative_frames_are_ignored_and_skipped_by_coherency() -> None:
 
 
 def test_default_check_ignores_a_black_frame_of_the_bubble_descriptor() -> None:
-    detector = BubblePlaceDetector()
+    detector = BubblePlaceDetector(feature_names=FEATURE_NAMES)  # as the pipeline passes them
     eta = np.full(8, 0.01)
     var = np.full(8, 0.005)
     assert detector.update(0, 0, np.ones(3), eta00=eta, variance=var) != []  # a place starts
@@ -97,6 +98,9 @@ def test_default_check_ignores_a_black_frame_of_the_bubble_descriptor() -> None:
     assert detector.update(1, 0, np.ones(3), eta00=black_eta, variance=var) == [
         Ignored(1, "uninformative:intensity")
     ]
+    # The default thresholds name features: without names the detector cannot apply them.
+    with pytest.raises(DetectorError, match="feature_names"):
+        BubblePlaceDetector().update(0, 0, np.ones(3), eta00=eta, variance=var)
 
 
 def test_per_feature_thresholds_as_sequences_and_errors() -> None:

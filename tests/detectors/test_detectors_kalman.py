@@ -164,6 +164,8 @@ def test_bad_parameters_and_inputs() -> None:
         KalmanChangeDetector(nu=0)
     with pytest.raises(DetectorError, match="bands"):
         KalmanChangeDetector(bands=BANDS).update(0, 0, np.zeros(5))
+    with pytest.raises(DetectorError, match="no bands"):  # the default std is per band
+        KalmanChangeDetector().update(0, 0, np.zeros(18))
     with pytest.raises(DetectorError, match="band"):
         KalmanChangeDetector(bands=("odd",) * 3).update(0, 0, np.zeros(3))
     d = KalmanChangeDetector(measurement_std=3.0)

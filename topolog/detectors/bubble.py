@@ -127,7 +127,8 @@ def _thresholds(name: str, value: Thresholds, names: Sequence[str] | None, n: in
     if isinstance(value, Mapping):
         if names is None:
             raise DetectorError(
-                f"{name} is given per feature name but the frame has no feature names"
+                f"{name} is given per feature name but the detector has no feature_names: pass "
+                "feature_names=... (bubble space: topolog.descriptors.bubble.FEATURE_NAMES)"
             )
         unknown = sorted(set(value) - set(names))
         if unknown:
@@ -169,8 +170,13 @@ class BubblePlaceDetector:
     min_history : int, default 10
         Distances needed before any frame can be judged incoherent on the relative scale.
     feature_names : sequence of str, optional
-        Names of the features of ``eta00`` / ``variance``; default
-        ``topolog.descriptors.bubble.FEATURE_NAMES`` when there are as many.
+        Names of the features of ``eta00`` / ``variance``, e.g.
+        ``topolog.descriptors.bubble.FEATURE_NAMES`` (what the pipeline passes). The detector takes
+        vectors whatever made them, so it does not guess: thresholds given per feature name (the
+        defaults are) raise :class:`~topolog.errors.DetectorError` at the first checked frame
+        without names, and :class:`Ignored` reasons name features by position. In a run's
+        recorded parameters ``bubble_detector.feature_names`` stays ``null`` when the pipeline
+        passed the bubble descriptor's names.
     """
 
     def __init__(
@@ -223,11 +229,6 @@ class BubblePlaceDetector:
             return []
         n = (eta00 if eta00 is not None else variance).size  # type: ignore[union-attr]
         if self._limits is None or self._limits[0].size != n:
-            if self.feature_names is None:
-                from topolog.descriptors.bubble import FEATURE_NAMES
-
-                if len(FEATURE_NAMES) == n:
-                    self.feature_names = FEATURE_NAMES
             self._limits = (
                 _thresholds("tau_1", self.tau_1, self.feature_names, n),
                 _thresholds("tau_2", self.tau_2, self.feature_names, n),

@@ -128,8 +128,12 @@ class KalmanChangeDetector:
         every dimension). Paper ({"low": 2.4, "medium": 3.2, "high": 3.6}): 2.4 / 3.2 / 3.6 for the
         low / medium / high frequency GIST dimensions.
     bands : sequence of str, optional
-        Band of each dimension; default ``topolog.descriptors.GIST_DIMENSION_BANDS`` (18 GIST
-        values). Not needed when ``measurement_std`` is one number.
+        Band of each dimension, e.g. ``topolog.descriptors.GIST_DIMENSION_BANDS`` for the 18 GIST
+        values (what the pipeline passes). The detector takes vectors whatever made them, so it
+        does not guess: with ``measurement_std`` given per band (the default) the first
+        :meth:`update` raises :class:`~topolog.errors.DetectorError` unless ``bands`` has one band
+        per value. Not needed when ``measurement_std`` is one number. In a run's recorded
+        parameters ``kalman.bands`` stays ``null`` when the pipeline passed the GIST bands.
     nu : float, default 0.35
         Threshold on ``|k|``. Paper: 0.35 on its unstated descriptor scale; on the log + median/MAD
         normalised scale the working value is :data:`NORMALISED_NU`.
@@ -193,14 +197,11 @@ class KalmanChangeDetector:
             return np.full(dim, float(self.measurement_std))
         bands = self.bands
         if bands is None:
-            try:
-                from topolog.descriptors import GIST_DIMENSION_BANDS
-            except ImportError as exc:  # the descriptor package is built in parallel
-                raise DetectorError(
-                    "no bands given and topolog.descriptors.GIST_DIMENSION_BANDS is unavailable: "
-                    "pass bands=... or one measurement_std"
-                ) from exc
-            bands = tuple(GIST_DIMENSION_BANDS)
+            raise DetectorError(
+                "measurement_std is given per band but the detector has no bands: pass bands=... "
+                "with one band per value (GIST: topolog.descriptors.GIST_DIMENSION_BANDS), or one "
+                "measurement_std for all"
+            )
         if len(bands) != dim:
             raise DetectorError(
                 f"descriptor has {dim} values but {len(bands)} bands are known: "

@@ -1,7 +1,13 @@
 """The detection stage: detectors and the place graph, fed one frame at a time or from arrays.
 
 Offline and simulated real-time runs use the same online detectors; :func:`detect` runs this stage
-on descriptors computed earlier (a sweep, ``evaluate`` of an annotated log)."""
+on descriptors computed earlier (a sweep, ``evaluate`` of an annotated log).
+
+The detectors take vectors whatever made them; what they must know of the pipeline's descriptors
+(the frequency band of each GIST value, the names of the bubble features) is passed here, at
+construction (:func:`kalman_kwargs`, :func:`bubble_detector_kwargs`). The constructor keywords
+``bands`` and ``feature_names`` keep their default None in the parameters a run records, so a
+recorded ``null`` means "the descriptor's own"; a value a user sets is passed unchanged."""
 
 from __future__ import annotations
 
@@ -13,6 +19,30 @@ import numpy as np
 from topolog.detectors.events import Event
 from topolog.pipeline.params import Parameters
 from topolog.pipeline.results import MethodResult
+
+
+def kalman_kwargs(params: Parameters) -> dict[str, Any]:
+    """Keyword arguments of the GIST method's :class:`~topolog.detectors.KalmanChangeDetector`:
+    the ``kalman`` stage parameters, with ``bands`` the GIST bands unless set
+    (:data:`topolog.descriptors.GIST_DIMENSION_BANDS`)."""
+    from topolog.descriptors import GIST_DIMENSION_BANDS
+
+    kwargs = params.kwargs("kalman")
+    if kwargs.get("bands") is None:
+        kwargs["bands"] = GIST_DIMENSION_BANDS
+    return kwargs
+
+
+def bubble_detector_kwargs(params: Parameters) -> dict[str, Any]:
+    """Keyword arguments of the bubble method's :class:`~topolog.detectors.BubblePlaceDetector`:
+    the ``bubble_detector`` stage parameters, with ``feature_names`` the bubble descriptor's
+    features unless set (:data:`topolog.descriptors.bubble.FEATURE_NAMES`)."""
+    from topolog.descriptors.bubble import FEATURE_NAMES
+
+    kwargs = params.kwargs("bubble_detector")
+    if kwargs.get("feature_names") is None:
+        kwargs["feature_names"] = FEATURE_NAMES
+    return kwargs
 
 
 def detect(
@@ -127,14 +157,14 @@ class Detectors:
         self.kalman: Any = None
         self.online_gist = False
         if "gist" in methods:
-            self.kalman = KalmanChangeDetector(**params.kwargs("kalman"))
+            self.kalman = KalmanChangeDetector(**kalman_kwargs(params))
             if normalization == "causal":
                 self.kalman = NormalizedDetector(
                     self.kalman, CausalNormalizer(**params.kwargs("normalizer"))
                 )
                 self.online_gist = True
         self.bubble = (
-            BubblePlaceDetector(**params.kwargs("bubble_detector")) if "bubble" in methods else None
+            BubblePlaceDetector(**bubble_detector_kwargs(params)) if "bubble" in methods else None
         )
 
     def update(
@@ -283,10 +313,11 @@ def _detect_arrays(
 
     results: dict[str, MethodResult] = {}
     if gist is not None:
-        kalman_kwargs = params.kwargs("kalman")
-        detector = KalmanChangeDetector(**kalman_kwargs)
-        filter_key = {k: kalman_kwargs.get(k) for k in ("window", "process_std",
-                                                        "measurement_std", "bands")}
+        kalman = kalman_kwargs(params)
+        detector = KalmanChangeDetector(**kalman)
+        filter_key = {
+            k: kalman.get(k) for k in ("window", "process_std", "measurement_std", "bands")
+        }
         z = graph_inputs.get("gist", cache.get("gist:z"))
         if z is None:
             z = cache["gist:z"] = graph_vectors(gist)
@@ -308,7 +339,7 @@ def _detect_arrays(
         if distances is None:
             distances = cache["bubble:distances"] = bubble_distances(bubble)
         events = bubble_events(
-            BubblePlaceDetector(**params.kwargs("bubble_detector")),
+            BubblePlaceDetector(**bubble_detector_kwargs(params)),
             bubble,
             times,
             eta00=eta00,

@@ -15,6 +15,11 @@ A parameter file is TOML with one table per stage::
 
 Flags use ``stage.name=value`` (``kalman.nu=1.2``) or just ``name=value`` when the name belongs to
 one stage only.
+
+Two keywords describe a stage's input rather than set it: ``kalman.bands`` (the frequency band of
+each GIST value) and ``bubble_detector.feature_names``. Their default is None and is recorded as
+``null``; the pipeline passes the descriptors' own values at construction
+(:mod:`topolog.pipeline.detection`), and a value set here replaces them.
 """
 
 from __future__ import annotations
