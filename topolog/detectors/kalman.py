@@ -14,18 +14,24 @@ change instants agree within ``agreement`` frames; two fused change points are a
 window apart.
 
 Every update is vectorised over the dimensions and costs constant time and memory.
+
+The whole-array form :func:`topolog.detectors.arrays.kalman.kalman_events` returns exactly the
+events this detector returns for the same input; both apply the rules of
+:mod:`topolog.detectors.kalman_rules` (non-finite vectors, the frames remembered, the fusion of
+per-dimension votes), and ``tests/detectors/test_detectors_batch.py`` checks the equality on random
+sequences (hypothesis) and on the fixtures' descriptors.
 """
 
 from __future__ import annotations
 
 import logging
-from collections import deque
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
-from topolog.detectors.events import ChangePoint, Event, Ignored
+from topolog.detectors.events import Event
+from topolog.detectors.kalman_rules import Vote, VoteFusion, non_finite, remembered
 from topolog.errors import DetectorError
 
 logger = logging.getLogger(__name__)
@@ -41,19 +47,6 @@ PAPER_NU = 0.35
 #: a different prototype filter had put it near 1.4; with this filter, whose Kalman smoothing lowers
 #: the peak of |k| to ~0.75 of the step, 1.4 finds almost nothing on the drive.)
 NORMALISED_NU = 0.6
-
-#: Reason given in :class:`Ignored` for a vector with NaN or infinite values.
-REASON_NON_FINITE = "non-finite descriptor"
-
-
-@dataclass(frozen=True)
-class _Vote:
-    """A per-dimension change point."""
-
-    instant: int  # internal frame position of the change instant
-    dim: int
-    peak: float
-    declared: int  # internal frame position at which it was declared
 
 
 def step_peak_delay(
@@ -114,8 +107,48 @@ def _cached_step_peak_delay(
     return delay.copy()
 
 
+@dataclass(frozen=True)
+class FilterSetting:
+    """The filter of one detector setting on ``D``-dimensional vectors.
+
+    Attributes
+    ----------
+    window : int
+        Window length w.
+    process_var : (D,) float64
+        Process noise variance of every mean, ``process_std ** 2``.
+    measurement_var : (D,) float64
+        Variance of a half-window mean, ``measurement_std ** 2 / (w / 2)`` per dimension.
+    delay : (D,) int64
+        Frames from an ideal step to the peak of ``|k|`` (:func:`step_peak_delay`).
+    """
+
+    window: int
+    process_var: np.ndarray
+    measurement_var: np.ndarray
+    delay: np.ndarray
+
+    @property
+    def key(self) -> tuple[int, bytes, bytes]:
+        """``(window, process variance bytes, measurement variance bytes)``: equal keys, the same
+        filter output bit for bit."""
+        return (self.window, self.process_var.tobytes(), self.measurement_var.tobytes())
+
+    @property
+    def keep(self) -> int:
+        """Internal positions whose frame index and log time are remembered (the memory rule of
+        :func:`~topolog.detectors.kalman_rules.remembered`): change instants lie in the past, by
+        up to the delay plus the hold."""
+        return 4 * self.window + int(self.delay.max())
+
+
 class KalmanChangeDetector:
     """Online change-point detector (Chapoulie, Rives, Filliat, IROS 2012).
+
+    Returns exactly the events that the whole-array form
+    :func:`topolog.detectors.arrays.kalman.kalman_events` returns for the same input (tested by
+    ``tests/detectors/test_detectors_batch.py``, with hypothesis); the rules both apply are in
+    :mod:`topolog.detectors.kalman_rules`.
 
     Parameters
     ----------
@@ -190,6 +223,33 @@ class KalmanChangeDetector:
     # -- set-up once the dimension is known
     # ------------------------------------------------------------
 
+    @property
+    def fresh(self) -> bool:
+        """True until the first :meth:`update` or :meth:`finish`."""
+        return not self._finished and self._dim is None
+
+    def filter_setting(self, dim: int) -> FilterSetting:
+        """The filter this detector runs on ``dim``-dimensional vectors (the same floats).
+
+        Raises
+        ------
+        DetectorError
+            ``measurement_std`` and ``bands`` do not give one noise value per dimension.
+        """
+        q = np.full(dim, self.process_std**2)
+        r = self._measurement_std(dim) ** 2 / self.half
+        return FilterSetting(self.window, q, r, _cached_step_peak_delay(self.window, q, r))
+
+    def vote_fusion(self) -> VoteFusion:
+        """A fresh fusion rule with this detector's ``window``, ``min_dimensions``, ``agreement``
+        and ``separation`` (half a window)."""
+        return VoteFusion(
+            window=self.window,
+            min_dimensions=self.min_dimensions,
+            agreement=self.agreement,
+            separation=self.separation,
+        )
+
     def _measurement_std(self, dim: int) -> np.ndarray:
         if isinstance(self.measurement_std, (int, float)):
             if self.measurement_std <= 0:
@@ -216,18 +276,19 @@ class KalmanChangeDetector:
         return std
 
     def _setup(self, dim: int) -> None:
+        setting = self.filter_setting(dim)
         self._dim = dim
         w = self.window
-        self._q = np.full(dim, self.process_std**2)
-        self._r = self._measurement_std(dim) ** 2 / self.half
-        self._delay = _cached_step_peak_delay(w, self._q, self._r)
+        self._q = setting.process_var
+        self._r = setting.measurement_var
+        self._delay = setting.delay
         self._median_delay = int(np.median(self._delay))
         self._trace_at = (0, False)
         self._buffer = np.zeros((w, dim))
         self._sum0 = np.zeros(dim)
         self._sum1 = np.zeros(dim)
         # Frame index and log time of the last few positions (change instants lie in the past).
-        self._keep = 4 * w + int(self._delay.max())
+        self._keep = setting.keep
         self._indices = np.zeros(self._keep, dtype=np.int64)
         self._times = np.zeros(self._keep, dtype=np.int64)
         self._x: tuple[np.ndarray, np.ndarray] | None = None
@@ -238,8 +299,7 @@ class KalmanChangeDetector:
         self._sign = np.zeros(dim)
         self._peak = np.zeros(dim)
         self._peak_t = np.zeros(dim, dtype=np.int64)
-        self._votes: list[_Vote] = []
-        self._declared: deque[int] = deque(maxlen=8)
+        self._fusion = self.vote_fusion()
 
     # -- the online interface
     # ---------------------------------------------------------------------------
@@ -278,7 +338,7 @@ class KalmanChangeDetector:
             raise DetectorError(f"descriptor has {value.size} values, earlier ones had {self._dim}")
         if not np.all(np.isfinite(value)):
             logger.debug("frame %d: non-finite descriptor skipped", index)
-            return [Ignored(index, REASON_NON_FINITE)]
+            return [non_finite(index)]
         return self._step(index, log_time, value)
 
     def finish(self) -> list[Event]:
@@ -315,7 +375,7 @@ class KalmanChangeDetector:
             "abs_k_peak": np.where(self._in_exc, self._peak, 0.0).tolist(),
             "threshold": self.nu,
             "instant_index": self._index_at(self._t - 1 - self._median_delay),
-            "pending_votes": len(self._votes),
+            "pending_votes": self._fusion.pending,
         }
 
     # -- internals
@@ -363,7 +423,7 @@ class KalmanChangeDetector:
         self._sum0 = self._buffer[positions[:half]].sum(axis=0)
         self._sum1 = self._buffer[positions[half:]].sum(axis=0)
 
-    def _peaks(self, t: int) -> list[_Vote]:
+    def _peaks(self, t: int) -> list[Vote]:
         """Update the per-dimension excursions of |k| above nu; return the peaks that became
         final."""
         a = np.abs(self._k)
@@ -385,68 +445,25 @@ class KalmanChangeDetector:
         self._spent |= held
         return votes
 
-    def _votes_for(self, mask: np.ndarray, t: int) -> list[_Vote]:
+    def _votes_for(self, mask: np.ndarray, t: int) -> list[Vote]:
         if not mask.any():
             return []
         dims = np.flatnonzero(mask)
         instants = self._peak_t[dims] - self._delay[dims]
         return [
-            _Vote(int(i), int(d), float(p), t)
+            Vote(int(i), int(d), float(p), t)
             for i, d, p in zip(instants, dims, self._peak[dims], strict=True)
         ]
 
     def _index_at(self, position: int) -> int:
         """Frame index at an internal position (clamped to the positions still remembered)."""
-        position = min(max(position, 0, self._t - self._keep), self._t - 1)
-        return int(self._indices[position % self._keep])
+        return int(self._indices[remembered(position, self._t, self._keep) % self._keep])
 
-    def _time_at(self, position: int) -> int:
-        position = min(max(position, 0, self._t - self._keep), self._t - 1)
-        return int(self._times[position % self._keep])
+    def _frame_at(self, position: int) -> tuple[int, int]:
+        """Frame index and log time at an internal position (the memory rule)."""
+        slot = remembered(position, self._t, self._keep) % self._keep
+        return int(self._indices[slot]), int(self._times[slot])
 
-    def _fuse(self, new_votes: list[_Vote], t: int, index: int) -> list[Event]:
+    def _fuse(self, new_votes: list[Vote], t: int, index: int) -> list[Event]:
         """Add per-dimension votes; declare a change where enough dimensions agree."""
-        # Votes too old to join a cluster any more are forgotten (bounds memory).
-        if self._votes and t - self._votes[0].declared > self.window:
-            self._votes = [v for v in self._votes if t - v.declared <= self.window]
-        events: list[Event] = []
-        for vote in new_votes:
-            self._votes.append(vote)
-            cluster = self._cluster_with(vote)
-            if cluster is None:
-                continue
-            self._votes = [v for v in self._votes if v not in cluster]
-            instant = int(np.round(np.median([v.instant for v in cluster])))
-            if any(abs(instant - d) < self.separation for d in self._declared):
-                continue  # too close to a change already declared: the same change seen late
-            self._declared.append(instant)
-            peaks: dict[int, float] = {}
-            for v in cluster:
-                peaks[v.dim] = max(peaks.get(v.dim, 0.0), v.peak)
-            events.append(
-                ChangePoint(
-                    index=self._index_at(instant),
-                    log_time=self._time_at(instant),
-                    score=float(np.mean(list(peaks.values()))),
-                    declared_at=index,
-                    dimensions=tuple(sorted(peaks)),
-                )
-            )
-        return events
-
-    def _cluster_with(self, vote: _Vote) -> list[_Vote] | None:
-        """Votes within ``agreement`` frames, containing ``vote``, from ``min_dimensions``
-        dimensions."""
-        near = sorted(
-            (v for v in self._votes if abs(v.instant - vote.instant) <= self.agreement),
-            key=lambda v: v.instant,
-        )
-        for anchor in near:
-            if not anchor.instant <= vote.instant <= anchor.instant + self.agreement:
-                continue
-            group = [
-                v for v in near if anchor.instant <= v.instant <= anchor.instant + self.agreement
-            ]
-            if len({v.dim for v in group}) >= self.min_dimensions:
-                return group
-        return None
+        return self._fusion.add(new_votes, t, index, self._frame_at)

@@ -41,6 +41,11 @@ def _declared_no_earlier(event: Event, index: int) -> Event:
 class NormalizedDetector:
     """A detector fed through a :class:`CausalNormalizer` (the online / real-time configuration).
 
+    With a :class:`~topolog.detectors.kalman.KalmanChangeDetector`, it returns exactly the events
+    that the whole-array :func:`topolog.detectors.arrays.normalized.normalized_kalman_events`
+    returns for the same input (tested by ``tests/detectors/test_detectors_batch.py``, with
+    hypothesis).
+
     Parameters
     ----------
     detector : OnlineDetector
@@ -55,6 +60,12 @@ class NormalizedDetector:
         self.detector = detector
         self.normalizer = CausalNormalizer() if normalizer is None else normalizer
         self._warm: list[tuple[int, int]] = []
+
+    @property
+    def warmup_frames(self) -> tuple[tuple[int, int], ...]:
+        """``(frame index, log time)`` of the frames held while the normaliser warms up: seen, not
+        yet fed to the detector (they are replayed when the warm-up ends, or at :meth:`finish`)."""
+        return tuple(self._warm)
 
     def update(self, index: int, log_time: int, vector: np.ndarray) -> list[Event]:
         """Normalise one descriptor and feed it to the detector (see the module docs for

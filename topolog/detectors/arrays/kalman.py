@@ -4,7 +4,10 @@
 same rows one by one (``update`` for each row, then ``finish``): the same change points with the
 same ``declared_at``, scores and dimensions, and one :class:`Ignored` per non-finite row. It is
 meant for parameter sweeps, where the online detector's many tiny numpy operations per frame
-dominate.
+dominate. It uses the online detector only through its public interface (its settings,
+:meth:`~topolog.detectors.kalman.KalmanChangeDetector.filter_setting` and
+:meth:`~topolog.detectors.kalman.KalmanChangeDetector.vote_fusion`), and the rules both forms share
+are in :mod:`topolog.detectors.kalman_rules`.
 
 How it stays identical rather than merely close:
 
@@ -17,8 +20,10 @@ How it stays identical rather than merely close:
   online operation order.
 * The per-dimension excursion / peak / hold rule is vectorised over all dimensions and frames
   (running maxima on integer ranks, so ties break exactly as the online strict ``>`` does).
-* The fusion of per-dimension votes is the online detector's own ``_fuse``, called once per frame
-  that has votes, with its frame-index ring buffer filled as it would be at that frame.
+* The fusion of per-dimension votes is the online detector's own rule
+  (:class:`~topolog.detectors.kalman_rules.VoteFusion`), called once per frame that has votes,
+  dating change instants by the same memory rule (the frames the online detector still remembers
+  at that frame).
 
 The filter's curves (``k`` per frame) depend only on ``window``, ``process_std`` and
 ``measurement_std``; :func:`kalman_curves` computes them once so that a sweep over ``nu``,
@@ -33,8 +38,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from topolog.detectors.arrays.axes import frame_axes
-from topolog.detectors.events import Event, Ignored
-from topolog.detectors.kalman import REASON_NON_FINITE, KalmanChangeDetector, _Vote
+from topolog.detectors.events import Event
+from topolog.detectors.kalman import KalmanChangeDetector
+from topolog.detectors.kalman_rules import Vote, non_finite, remembered
 from topolog.errors import DetectorError
 
 #: The online detector re-adds its half-window sums exactly every this many frames.
@@ -62,7 +68,7 @@ class KalmanCurves:
 
 
 def _check_fresh(detector: KalmanChangeDetector) -> None:
-    if detector._finished or detector._dim is not None:
+    if not detector.fresh:
         raise DetectorError("kalman_events needs a fresh KalmanChangeDetector (never updated)")
 
 
@@ -73,13 +79,6 @@ def _as_rows(vectors: np.ndarray) -> np.ndarray:
     if values.shape[0] and values.shape[1] == 0:
         raise DetectorError("empty descriptor vector")
     return values
-
-
-def _filter_key(detector: KalmanChangeDetector, dim: int) -> tuple[int, bytes, bytes]:
-    # The same expressions as KalmanChangeDetector._setup, so q and r are the same floats.
-    q = np.full(dim, detector.process_std**2)
-    r = detector._measurement_std(dim) ** 2 / detector.half
-    return (detector.window, q.tobytes(), r.tobytes())
 
 
 def _half_sums(values: np.ndarray, window: int) -> tuple[np.ndarray, np.ndarray]:
@@ -205,16 +204,16 @@ def kalman_curves(detector: KalmanChangeDetector, vectors: np.ndarray) -> Kalman
     values = _as_rows(vectors)
     finite = np.isfinite(values).all(axis=1)
     dim = values.shape[1]
-    key = _filter_key(detector, dim) if values.shape[0] else (detector.window, b"", b"")
-    q = np.frombuffer(key[1], dtype=np.float64)
-    r = np.frombuffer(key[2], dtype=np.float64)
-    k = _curves(values[finite], detector.window, q, r) if values.shape[0] else np.zeros((0, dim))
-    return KalmanCurves(key=key, finite=finite, k=k)
+    if not values.shape[0]:
+        return KalmanCurves(key=(detector.window, b"", b""), finite=finite, k=np.zeros((0, dim)))
+    setting = detector.filter_setting(dim)  # the online filter's q and r, the same floats
+    k = _curves(values[finite], detector.window, setting.process_var, setting.measurement_var)
+    return KalmanCurves(key=setting.key, finite=finite, k=k)
 
 
 def _segment_votes(
     k: np.ndarray, *, nu: float, hold: int, window: int, delay: np.ndarray
-) -> tuple[list[tuple[int, int, int, _Vote]], list[_Vote]]:
+) -> tuple[list[tuple[int, int, int, Vote]], list[Vote]]:
     """The per-dimension votes of the online peak rule.
 
     Parameters
@@ -230,7 +229,7 @@ def _segment_votes(
     stepped : list of (declared position, kind, dim, vote)
         Votes declared during ``update``; kind 0 for an excursion that ended, 1 for a held peak
         (the online detector emits them in that order, dimensions ascending, within a frame).
-    at_finish : list of _Vote
+    at_finish : list of Vote
         Votes of excursions still open at the end, dimensions ascending.
     """
     n_ready, dim = k.shape
@@ -273,36 +272,37 @@ def _segment_votes(
     is_held[held_seg - 1] = True
 
     offset = window - 1
-    stepped: list[tuple[int, int, int, _Vote]] = []
-    at_finish: list[_Vote] = []
+    stepped: list[tuple[int, int, int, Vote]] = []
+    at_finish: list[Vote] = []
     dims = position // n_ready
     for p in held_pos.tolist():
         d, pk = int(dims[p]), int(peak_at[p])
         t = int(col[p]) + offset
-        vote = _Vote(int(col[pk]) + offset - int(delay[d]), d, float(a[pk]), t)
+        vote = Vote(int(col[pk]) + offset - int(delay[d]), d, float(a[pk]), t)
         stepped.append((t, 1, d, vote))
     for p in last_pos[~is_held].tolist():
         d, pk = int(dims[p]), int(peak_at[p])
         peak_t = int(col[pk]) + offset
         instant, peak = peak_t - int(delay[d]), float(a[pk])
         if col[p] == n_ready - 1:
-            at_finish.append(_Vote(instant, d, peak, n_ready - 1 + offset))
+            at_finish.append(Vote(instant, d, peak, n_ready - 1 + offset))
         else:
             t = int(col[p]) + 1 + offset  # the first frame outside the excursion ends it
-            stepped.append((t, 0, d, _Vote(instant, d, peak, t)))
+            stepped.append((t, 0, d, Vote(instant, d, peak, t)))
     stepped.sort(key=lambda item: item[:3])
     at_finish.sort(key=lambda v: v.dim)
     return stepped, at_finish
 
 
-def _run(
+def kalman_events_by_row(
     detector: KalmanChangeDetector,
     vectors: np.ndarray,
     log_times: np.ndarray,
-    indices: np.ndarray | None,
-    curves: KalmanCurves | None,
+    indices: np.ndarray | None = None,
+    curves: KalmanCurves | None = None,
 ) -> tuple[list[tuple[int, list[Event]]], list[Event]]:
-    """:func:`kalman_events` split by when the online detector returns them.
+    """:func:`kalman_events` split by when the online detector returns them (for a wrapper that
+    must put them back in its own order, as :mod:`~topolog.detectors.arrays.normalized` does).
 
     Returns
     -------
@@ -316,12 +316,12 @@ def _run(
     n, dim = values.shape
     times, idx = frame_axes(n, log_times, indices)
     if n == 0:
-        detector._finished = True
+        detector.finish()
         return [], []
-    detector._setup(dim)
+    setting = detector.filter_setting(dim)
     if curves is None:
         curves = kalman_curves(detector, values)
-    elif curves.key != _filter_key(detector, dim) or curves.finite.shape != (n,):
+    elif curves.key != setting.key or curves.finite.shape != (n,):
         raise DetectorError(
             "curves were computed for other vectors or another window / noise setting"
         )
@@ -332,24 +332,23 @@ def _run(
         nu=detector.nu,
         hold=detector.hold,
         window=detector.window,
-        delay=np.asarray(detector._delay),
+        delay=setting.delay,
     )
 
-    keep = detector._keep
-    slots = np.arange(pos_idx.size) % keep
+    keep = setting.keep
+    fusion = detector.vote_fusion()
 
-    def fuse(votes: list[_Vote], t: int, index: int) -> list[Event]:
-        # Put the detector where it would be after position t: its ring buffer of frame indices
-        # and times holds the last `keep` positions.
-        lo = max(0, t + 1 - keep)
-        detector._indices[slots[lo : t + 1]] = pos_idx[lo : t + 1]
-        detector._times[slots[lo : t + 1]] = pos_times[lo : t + 1]
-        detector._t = t + 1
-        return detector._fuse(votes, t, index)
+    def fuse(votes: list[Vote], t: int, index: int) -> list[Event]:
+        # At position t the online detector remembers the frames of the last `keep` positions.
+        def frame_at(position: int) -> tuple[int, int]:
+            p = remembered(position, t + 1, keep)
+            return int(pos_idx[p]), int(pos_times[p])
+
+        return fusion.add(votes, t, index, frame_at)
 
     by_row: dict[int, list[Event]] = defaultdict(list)
     rows_of_position = np.flatnonzero(finite)
-    step_votes: dict[int, list[_Vote]] = defaultdict(list)
+    step_votes: dict[int, list[Vote]] = defaultdict(list)
     for t, _, _, vote in stepped:
         step_votes[t].append(vote)
     for t in sorted(step_votes):
@@ -357,12 +356,10 @@ def _run(
         if found:
             by_row[int(rows_of_position[t])].extend(found)
     for row in np.flatnonzero(~finite).tolist():
-        by_row[row].append(Ignored(int(idx[row]), REASON_NON_FINITE))
+        by_row[row].append(non_finite(int(idx[row])))
     m = int(finite.sum())
     at_end = fuse(at_finish, m - 1, int(idx[-1])) if m else []
-    detector._t = m
-    detector._last_index = int(idx[-1])
-    detector._finished = True
+    detector.finish()  # used up, as after the online run (it was never fed: it returns nothing)
     return sorted(by_row.items()), at_end
 
 
@@ -376,8 +373,10 @@ def kalman_events(
 ) -> list[Event]:
     """Run a Kalman change-point detector over a whole sequence at once.
 
-    Returns exactly what ``[*detector.update(indices[i], log_times[i], vectors[i]) for i ...,
-    *detector.finish()]`` returns, in the same order.
+    Returns exactly the events the online detector returns for the same input, i.e. what
+    ``[*detector.update(indices[i], log_times[i], vectors[i]) for i ..., *detector.finish()]``
+    returns, in the same order; tested by ``tests/detectors/test_detectors_batch.py``
+    (hypothesis, and the fixtures' descriptors).
 
     Parameters
     ----------
@@ -398,6 +397,6 @@ def kalman_events(
     list of Event
         :class:`Ignored` per non-finite row and :class:`ChangePoint` events, in online order.
     """
-    by_row, at_finish = _run(detector, vectors, log_times, indices, curves)
+    by_row, at_finish = kalman_events_by_row(detector, vectors, log_times, indices, curves)
     events = [event for _, found in by_row for event in found]
     return events + at_finish

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from topolog.detectors.arrays.axes import frame_axes
-from topolog.detectors.arrays.kalman import KalmanCurves, _run
+from topolog.detectors.arrays.kalman import KalmanCurves, kalman_events_by_row
 from topolog.detectors.events import ChangePoint, Event, Transition
 from topolog.detectors.kalman import KalmanChangeDetector
 from topolog.detectors.normalize import CausalNormalizer
@@ -110,7 +110,8 @@ def causal_feed(
         ignored.extend((row, event) for event in found)
     recorder.row = n
     # A stream shorter than the warm-up is replayed at finish, raised to its last warm-up frame.
-    recorder.floor = pair._warm[-1][0] if pair._warm else -1
+    held = pair.warmup_frames
+    recorder.floor = held[-1][0] if held else -1
     pair.finish()
     dim = values.shape[1]
     fed = recorder.fed
@@ -151,9 +152,12 @@ def normalized_kalman_events(
     Returns
     -------
     list of Event
-        Exactly what the online pair returns from ``update`` for each row and ``finish``.
+        Exactly the events the online pair returns for the same input (``update`` for each row,
+        then ``finish``); tested by ``tests/detectors/test_detectors_batch.py`` (hypothesis).
     """
-    by_position, at_finish = _run(detector, feed.rows, feed.log_times, feed.indices, curves)
+    by_position, at_finish = kalman_events_by_row(
+        detector, feed.rows, feed.log_times, feed.indices, curves
+    )
     timeline: list[tuple[int, int, Event]] = [(row, 0, ev) for row, ev in feed.ignored]
     for position, found in by_position:
         row, floor = int(feed.emitted_at[position]), int(feed.floor[position])
