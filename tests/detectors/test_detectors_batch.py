@@ -320,6 +320,25 @@ def test_bubble_distances_are_the_online_distances_bit_for_bit() -> None:
     assert pairs.finite.sum() == 399
 
 
+@pytest.mark.parametrize("scale", [{}, {"distance_scale": 1e4}])
+def test_bubble_batch_leaves_the_detector_where_the_online_run_does(scale: dict[str, Any]) -> None:
+    rng = np.random.default_rng(11)
+    x = bubble_signal(rng, 150, 12, 0.05, signed=False)
+    x[-1] = np.nan  # the last informative row is not the last row
+    options: dict[str, Any] = {"tau_3": 3.0, "history": 20, **scale}
+    online, batch = BubblePlaceDetector(**options), BubblePlaceDetector(**options)
+    for i in range(x.shape[0]):
+        online.update(i, i, x[i])
+    online.finish()
+    assert batch.fresh
+    bubble_events(batch, x, np.arange(x.shape[0]))
+    a, b = online.state(), batch.state()
+    assert not batch.fresh and a.last_index == b.last_index == 149
+    assert a.recent == b.recent and len(a.recent) == (20 if not scale else 0)
+    assert a.previous is not None and b.previous is not None
+    assert np.array_equal(a.previous, b.previous)
+
+
 def test_bubble_edge_cases() -> None:
     x = np.r_[np.ones((20, 5)), np.full((20, 5), 3.0)]
     used = BubblePlaceDetector(tau_3=10.0)

@@ -93,6 +93,25 @@ def test_bad_parameters_and_order() -> None:
         rule.update(3, False)
 
 
+def test_a_coherent_run_counted_at_once_is_the_frames_fed_one_by_one() -> None:
+    one, run = CoherencyWindows(tau_p=3), CoherencyWindows(tau_p=3)
+    assert not run.settled  # no place declared yet
+    with pytest.raises(DetectorError, match="declared place"):
+        run.count_coherent(4, 5)
+    for rule in (one, run):
+        for i in range(3):
+            rule.update(i, False)
+    assert run.settled
+    for i in range(3, 10):
+        assert one.update(i, False) == []
+    run.count_coherent(9, 7)
+    with pytest.raises(DetectorError, match="increase"):
+        run.count_coherent(9, 1)
+    for i, flag in enumerate(flags(12, [2, 3, 4, 5]), start=10):
+        assert run.update(i, flag) == one.update(i, flag)
+    assert run.finish() == one.finish()
+
+
 SMALL = st.integers(0, 4)
 
 

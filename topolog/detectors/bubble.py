@@ -19,13 +19,20 @@ descriptor scale. How ``tau_3`` maps to topolog's bubble descriptor is ``distanc
   mapping below put tau_3 at ~10x the median, which is what the relative scale does everywhere.
 * a number: distances are multiplied by it (:data:`DISTANCE_SCALE` reproduces the fixed mapping
   measured on perspective cameras).
+
+The whole-array form :func:`topolog.detectors.arrays.bubble.bubble_events` returns exactly the
+events :class:`BubblePlaceDetector` returns for the same input; it shares the rules through the
+detector's public pieces (:meth:`~BubblePlaceDetector.informativeness_limits`,
+:meth:`~BubblePlaceDetector.uninformative_reason`, :attr:`~BubblePlaceDetector.windows`,
+:func:`chi_square_rows`, :meth:`~BubblePlaceDetector.resume_from`).
 """
 
 from __future__ import annotations
 
 import math
 from collections import deque
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -140,8 +147,33 @@ def _thresholds(name: str, value: Thresholds, names: Sequence[str] | None, n: in
     return array
 
 
+@dataclass(frozen=True)
+class BubbleDetectorState:
+    """What a :class:`BubblePlaceDetector` carries from one frame to the next, besides its
+    temporal windows (:attr:`BubblePlaceDetector.windows`).
+
+    Attributes
+    ----------
+    last_index : int or None
+        Index of the last frame fed (None before the first).
+    previous : (D,) float64 or None
+        Descriptor of the last informative frame: the next distance is to it.
+    recent : tuple of float
+        The relative scale's last ``history`` raw distances, oldest first (empty on a fixed
+        scale).
+    """
+
+    last_index: int | None = None
+    previous: np.ndarray | None = None
+    recent: tuple[float, ...] = ()
+
+
 class BubblePlaceDetector:
     """Online place detector on bubble descriptors with reliability checks.
+
+    Returns exactly the events that the whole-array form
+    :func:`topolog.detectors.arrays.bubble.bubble_events` returns for the same input (tested by
+    ``tests/detectors/test_detectors_batch.py``, with hypothesis).
 
     Parameters
     ----------
@@ -223,26 +255,68 @@ class BubblePlaceDetector:
         self._limits: tuple[np.ndarray, np.ndarray] | None = None
         self._trace: dict[str, object] = {}
 
-    def _uninformative(self, eta00: np.ndarray | None, variance: np.ndarray | None) -> list[int]:
-        """Indices of the features that fail the informativeness check."""
-        if eta00 is None and variance is None:
-            return []
-        n = (eta00 if eta00 is not None else variance).size  # type: ignore[union-attr]
+    @property
+    def windows(self) -> CoherencyWindows:
+        """The temporal-window rule this detector feeds its informative frames to."""
+        return self._windows
+
+    @property
+    def fresh(self) -> bool:
+        """True until the first :meth:`update` (or :meth:`resume_from`)."""
+        return self._last_index is None and self._previous is None
+
+    def state(self) -> BubbleDetectorState:
+        """The frame-to-frame state (a copy), without the temporal windows."""
+        return BubbleDetectorState(
+            last_index=self._last_index,
+            previous=None if self._previous is None else self._previous.copy(),
+            recent=tuple(self._recent),
+        )
+
+    def resume_from(self, state: BubbleDetectorState) -> None:
+        """Carry on from ``state`` as if the frames that led to it had been fed (the whole-array
+        form hands its final state over this way; the temporal windows were fed directly)."""
+        self._last_index = state.last_index
+        self._previous = None if state.previous is None else np.array(state.previous, np.float64)
+        self._recent.clear()
+        self._recent.extend(state.recent)
+
+    def informativeness_limits(self, n: int) -> tuple[np.ndarray, np.ndarray]:
+        """Per-feature ``(tau_1, tau_2)`` as ``(n,)`` float64 arrays for frames of ``n`` features
+        (``-inf`` where a feature is not checked).
+
+        Raises
+        ------
+        DetectorError
+            A threshold names features and the detector has no ``feature_names``, names unknown
+            ones, or has not ``n`` values.
+        """
         if self._limits is None or self._limits[0].size != n:
             self._limits = (
                 _thresholds("tau_1", self.tau_1, self.feature_names, n),
                 _thresholds("tau_2", self.tau_2, self.feature_names, n),
             )
+        return self._limits
+
+    def uninformative_reason(self, features: Iterable[int]) -> str:
+        """The :class:`Ignored` reason for a frame whose ``features`` (indices) fail the
+        informativeness check: ``uninformative:<name>,<name>...`` (a position when unnamed)."""
+        names = self.feature_names
+        labels = (names[i] if names and i < len(names) else str(i) for i in features)
+        return f"{REASON_UNINFORMATIVE}:{','.join(labels)}"
+
+    def _uninformative(self, eta00: np.ndarray | None, variance: np.ndarray | None) -> list[int]:
+        """Indices of the features that fail the informativeness check."""
+        if eta00 is None and variance is None:
+            return []
+        n = (eta00 if eta00 is not None else variance).size  # type: ignore[union-attr]
+        tau_1, tau_2 = self.informativeness_limits(n)
         bad = np.zeros(n, dtype=bool)
         if eta00 is not None:
-            bad |= np.asarray(eta00, dtype=np.float64).ravel() < self._limits[0]
+            bad |= np.asarray(eta00, dtype=np.float64).ravel() < tau_1
         if variance is not None:
-            bad |= np.asarray(variance, dtype=np.float64).ravel() < self._limits[1]
+            bad |= np.asarray(variance, dtype=np.float64).ravel() < tau_2
         return [int(i) for i in np.flatnonzero(bad)]
-
-    def _feature(self, i: int) -> str:
-        names = self.feature_names
-        return names[i] if names and i < len(names) else str(i)
 
     def update(
         self,
@@ -295,8 +369,7 @@ class BubblePlaceDetector:
         bad = self._uninformative(eta00, variance)
         if bad:
             self._trace = trace
-            names = ",".join(self._feature(i) for i in bad)
-            return [Ignored(index, f"{REASON_UNINFORMATIVE}:{names}")]
+            return [Ignored(index, self.uninformative_reason(bad))]
         distance = raw = 0.0
         if self._previous is not None:
             raw = chi_square_distance(value, self._previous)

@@ -89,6 +89,31 @@ class CoherencyWindows:
         """The open window ``(s, e)``, or None."""
         return self._window
 
+    @property
+    def settled(self) -> bool:
+        """No window is open and the current place is declared: a coherent frame now only counts
+        into the place (``update`` returns nothing for it)."""
+        return self._window is None and self._place_started
+
+    def count_coherent(self, last_index: int, count: int) -> None:
+        """Feed ``count`` coherent frames at once, the last of index ``last_index``, while
+        :attr:`settled`: the same as ``update(i, False)`` for each of them, which returns nothing
+        then (the whole-array bubble detector skips coherent runs this way).
+
+        Raises
+        ------
+        DetectorError
+            Not :attr:`settled`, ``count < 1``, or ``last_index`` does not increase.
+        """
+        if not self.settled:
+            raise DetectorError("count_coherent needs no open window and a declared place")
+        if count < 1:
+            raise DetectorError(f"count_coherent needs count >= 1, got {count}")
+        if self._last is not None and last_index <= self._last:
+            raise DetectorError(f"frame indices must increase: got {last_index} after {self._last}")
+        self._last = last_index
+        self._place_count += count
+
     def update(self, index: int, incoherent: bool, log_time: int = 0) -> list[Event]:
         """Feed one frame.
 

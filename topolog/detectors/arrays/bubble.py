@@ -6,7 +6,11 @@ detector, one chi-square distance per frame with numpy's per-call overhead on 70
 one vectorised pass over consecutive rows (:func:`bubble_distances`, which does not depend on any
 parameter and can be computed once per sweep); the informativeness check is one comparison of the
 ``(N, F)`` arrays; the temporal windows are the detector's own
-:class:`~topolog.detectors.coherency.CoherencyWindows`, fed the informative frames.
+:class:`~topolog.detectors.coherency.CoherencyWindows` (:attr:`BubblePlaceDetector.windows`), fed
+the informative frames. The online detector is used only through its public pieces: its settings,
+:meth:`~BubblePlaceDetector.informativeness_limits`,
+:meth:`~BubblePlaceDetector.uninformative_reason`, and
+:meth:`~BubblePlaceDetector.resume_from` to hand the final state over.
 
 The distances are :func:`~topolog.detectors.bubble.chi_square_rows`, the row-wise form of the
 online detector's :func:`~topolog.detectors.bubble.chi_square_distance` (one definition, the same
@@ -22,11 +26,10 @@ import numpy as np
 from topolog.detectors.arrays.axes import frame_axes
 from topolog.detectors.bubble import (
     REASON_NON_FINITE,
-    REASON_UNINFORMATIVE,
+    BubbleDetectorState,
     BubblePlaceDetector,
     chi_square_rows,
 )
-from topolog.detectors.coherency import CoherencyWindows
 from topolog.detectors.events import Event, Ignored
 from topolog.errors import DetectorError
 
@@ -78,7 +81,6 @@ def _uninformative(
     detector: BubblePlaceDetector,
     eta00: np.ndarray | None,
     variance: np.ndarray | None,
-    first: int,
     n: int,
 ) -> np.ndarray:
     """``(N, F)`` bool: the features failing the informativeness check (none when unchecked)."""
@@ -90,13 +92,9 @@ def _uninformative(
             raise DetectorError(
                 f"eta00 and variance need one row per frame ({n}), got {array.shape}"
             )
-    # The detector sets up its per-feature limits (and default feature names) on its first check.
-    detector._uninformative(
-        None if eta00 is None else np.asarray(eta00[first], dtype=np.float64),
-        None if variance is None else np.asarray(variance[first], dtype=np.float64),
-    )
-    assert detector._limits is not None
-    tau_1, tau_2 = detector._limits
+    # Called only when there is a finite row: the online detector checks (and raises when its
+    # limits cannot be applied) from its first finite row on.
+    tau_1, tau_2 = detector.informativeness_limits(checked[0].shape[1])
     bad = np.zeros((n, tau_1.size), dtype=bool)
     if eta00 is not None:
         bad |= np.asarray(eta00, dtype=np.float64) < tau_1
@@ -117,8 +115,10 @@ def bubble_events(
 ) -> list[Event]:
     """Run a bubble place detector over a whole sequence at once.
 
-    Returns exactly what ``[*detector.update(indices[i], log_times[i], vectors[i],
-    eta00=eta00[i], variance=variance[i]) for i ..., *detector.finish()]`` returns, in order.
+    Returns exactly the events the online detector returns for the same input, i.e. what
+    ``[*detector.update(indices[i], log_times[i], vectors[i], eta00=eta00[i],
+    variance=variance[i]) for i ..., *detector.finish()]`` returns, in order; tested by
+    ``tests/detectors/test_detectors_batch.py`` (hypothesis, and the fixtures' descriptors).
 
     Parameters
     ----------
@@ -140,7 +140,7 @@ def bubble_events(
     list of Event
         :class:`Ignored`, :class:`Transition` and :class:`PlaceStarted` events, in online order.
     """
-    if detector._last_index is not None or detector._previous is not None:
+    if not detector.fresh:
         raise DetectorError("bubble_events needs a fresh BubblePlaceDetector (never updated)")
     values = _as_rows(vectors)
     n = values.shape[0]
@@ -150,10 +150,9 @@ def bubble_events(
     elif distances.finite.shape != (n,):
         raise DetectorError("distances were computed for other vectors")
     finite = distances.finite
-    finite_rows = np.flatnonzero(finite)
     failing = (
-        _uninformative(detector, eta00, variance, int(finite_rows[0]), n)
-        if finite_rows.size
+        _uninformative(detector, eta00, variance, n)
+        if finite.any()
         else np.zeros((n, 0), dtype=bool)
     )
     informative = finite & ~failing.any(axis=1)
@@ -161,6 +160,7 @@ def bubble_events(
 
     # Distance of each informative row to the previous informative one (0 for the first).
     distance = np.zeros(rows.size)
+    chi = np.zeros(0)
     if rows.size > 1:
         rank = np.cumsum(finite) - 1  # position among the finite rows
         gap = rank[rows[1:]] - rank[rows[:-1]]
@@ -175,7 +175,7 @@ def bubble_events(
     incoherent = distance > detector.tau_3
 
     events: list[Event] = []
-    windows = detector._windows
+    windows = detector.windows
     ignored_rows = np.flatnonzero(~informative).tolist()
     j = 0  # ignored rows before the current row have had their events
 
@@ -188,15 +188,13 @@ def bubble_events(
     # Positions (among informative rows) of the next incoherent frame, for skipping coherent runs.
     next_incoherent = np.r_[np.flatnonzero(incoherent), rows.size]
     flags, row_list = incoherent.tolist(), rows.tolist()
-    skip = type(windows) is CoherencyWindows
     k = 0
     while k < rows.size:
-        if skip and windows._window is None and windows._place_started and not flags[k]:
+        if not flags[k] and windows.settled:
             # A coherent frame, no window open, the place already started: CoherencyWindows
             # only counts it into the place and returns nothing. Count the whole coherent run.
             stop = int(next_incoherent[np.searchsorted(next_incoherent, k)])
-            windows._last = int(idx[row_list[stop - 1]])
-            windows._place_count += stop - k
+            windows.count_coherent(int(idx[row_list[stop - 1]]), stop - k)
             k = stop
             continue
         row = row_list[k]
@@ -205,10 +203,14 @@ def bubble_events(
         k += 1
     ignored_before(n)
     events.extend(detector.finish())
-    if n:
-        detector._last_index = int(idx[-1])
-    if rows.size:
-        detector._previous = values[rows[-1]].copy()
+    # Leave the detector where the online run leaves it.
+    detector.resume_from(
+        BubbleDetectorState(
+            last_index=int(idx[-1]) if n else None,
+            previous=values[rows[-1]].copy() if rows.size else None,
+            recent=tuple(chi[-detector.history :].tolist()) if detector.relative else (),
+        )
+    )
     return events
 
 
@@ -240,7 +242,6 @@ def _scaled(detector: BubblePlaceDetector, chi: np.ndarray) -> np.ndarray:
     out[positive] = chi[positive] / medians[positive]
     zero_scale = known & (medians == 0) & (chi > 0)
     out[zero_scale] = np.inf
-    detector._recent.extend(chi[-history:].tolist())
     return out
 
 
@@ -254,5 +255,5 @@ def _ignored(
     """The online detector's :class:`Ignored` for a non-finite or uninformative row."""
     if not finite[row]:
         return Ignored(int(idx[row]), REASON_NON_FINITE)
-    names = ",".join(detector._feature(int(i)) for i in np.flatnonzero(failing[row]))
-    return Ignored(int(idx[row]), f"{REASON_UNINFORMATIVE}:{names}")
+    features = np.flatnonzero(failing[row]).tolist()
+    return Ignored(int(idx[row]), detector.uninformative_reason(features))
