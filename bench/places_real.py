@@ -22,7 +22,7 @@ import cv2
 import numpy as np
 
 from topolog.descriptors import GIST_DIMENSION_BANDS, PanoramicGist
-from topolog.detectors import NORMALISED_NU, KalmanChangeDetector, OfflineNormalizer, run_detector
+from topolog.detectors import NORMALIZED_NU, KalmanChangeDetector, OfflineNormalizer, run_detector
 from topolog.places.graph import build_place_graph, segments_from_events
 from topolog.recording import open_recording
 
@@ -43,7 +43,7 @@ def rtabmap(data: Path) -> dict[str, object]:
     near = truth.copy()
     for s in range(1, 4):
         near |= np.roll(truth, s, axis=1) | np.roll(truth, -s, axis=1)
-    events = run_detector(KalmanChangeDetector(nu=NORMALISED_NU, bands=GIST_DIMENSION_BANDS), z)
+    events = run_detector(KalmanChangeDetector(nu=NORMALIZED_NU, bands=GIST_DIMENSION_BANDS), z)
     segments = segments_from_events(events, np.arange(n))
     out: dict[str, object] = {"segments": [[s.start, s.end] for s in segments]}
     for threshold in THRESHOLDS:
@@ -80,7 +80,7 @@ def fixture() -> dict[str, object]:
             for v in t
         ]
     )
-    events = run_detector(KalmanChangeDetector(nu=NORMALISED_NU, bands=GIST_DIMENSION_BANDS), z, t)
+    events = run_detector(KalmanChangeDetector(nu=NORMALIZED_NU, bands=GIST_DIMENSION_BANDS), z, t)
     segments = segments_from_events(events, t)
 
     def majority(start: int, end: int) -> str:

@@ -23,7 +23,7 @@ import numpy as np
 
 from topolog.descriptors import GIST_DIMENSION_BANDS, PanoramicGist
 from topolog.detectors import (
-    NORMALISED_NU,
+    NORMALIZED_NU,
     CausalNormalizer,
     ChangePoint,
     KalmanChangeDetector,
@@ -114,7 +114,7 @@ def detect(values: np.ndarray, mode: str, nu: float) -> list[ChangePoint]:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--data", type=Path, default=Path("/work/shared/data"))
-    parser.add_argument("--nu", type=float, default=NORMALISED_NU)
+    parser.add_argument("--nu", type=float, default=NORMALIZED_NU)
     parser.add_argument("--sweep", action="store_true")
     args = parser.parse_args()
     report: dict[str, object] = {"nu": args.nu, "window": 20, "sequences": {}}

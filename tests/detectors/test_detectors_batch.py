@@ -437,7 +437,7 @@ def test_bubble_batch_on_the_office_fixture(
     hold=st.integers(1, 12),
     nan_rate=st.sampled_from([0.0, 0.05]),
 )
-def test_causal_normalised_kalman_batch_equals_online(
+def test_causal_normalized_kalman_batch_equals_online(
     seed: int,
     n: int,
     warmup: int,

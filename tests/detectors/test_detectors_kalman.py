@@ -117,7 +117,7 @@ def test_causal_pipeline_online_equals_offline_helper_and_sees_the_warm_up() -> 
     assert abs(found[0].index - 30) <= 2 and found[0].declared_at >= 39
 
 
-def test_offline_normalised_run_finds_changes_in_raw_gist_like_values() -> None:
+def test_offline_normalized_run_finds_changes_in_raw_gist_like_values() -> None:
     raw = np.exp(steps(300, [100, 200], [range(0, 9), range(9, 18)], 2.0))
     x = OfflineNormalizer().fit_transform(raw * 1e-3)
     found = change_points(run_detector(detector(), x))

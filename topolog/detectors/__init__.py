@@ -10,12 +10,12 @@
 from topolog.detectors.bubble import BubblePlaceDetector, chi_square_distance, chi_square_rows
 from topolog.detectors.coherency import CoherencyResult, CoherencyWindows, coherency_places
 from topolog.detectors.events import ChangePoint, Event, Ignored, PlaceStarted, Transition
-from topolog.detectors.kalman import NORMALISED_NU, PAPER_NU, KalmanChangeDetector
+from topolog.detectors.kalman import NORMALIZED_NU, PAPER_NU, KalmanChangeDetector
 from topolog.detectors.normalize import CausalNormalizer, OfflineNormalizer
 from topolog.detectors.stream import NormalizedDetector, OnlineDetector, run_detector
 
 __all__ = [
-    "NORMALISED_NU",
+    "NORMALIZED_NU",
     "PAPER_NU",
     "BubblePlaceDetector",
     "CausalNormalizer",

@@ -46,7 +46,7 @@ PAPER_NU = 0.35
 #: offline F1 0.67 / 0.43 and causal 0.38 / 0.57 at 0.6, falling on both sides. (A first look with
 #: a different prototype filter had put it near 1.4; with this filter, whose Kalman smoothing lowers
 #: the peak of |k| to ~0.75 of the step, 1.4 finds almost nothing on the drive.)
-NORMALISED_NU = 0.6
+NORMALIZED_NU = 0.6
 
 
 def step_peak_delay(
@@ -169,13 +169,13 @@ class KalmanChangeDetector:
         parameters ``kalman.bands`` stays ``null`` when the pipeline passed the GIST bands.
     nu : float, default 0.35
         Threshold on ``|k|``. Paper: 0.35 on its unstated descriptor scale; on the log + median/MAD
-        normalised scale the working value is :data:`NORMALISED_NU`.
+        normalised scale the working value is :data:`NORMALIZED_NU`.
     min_dimensions : int, default 6
         Dimensions that must agree for a true change point. Paper: 6 (of 18).
     agreement : int, default 10
         Largest spread, in frames, of the agreeing dimensions' change instants (half a window: the
         paper's "close location" is not given; 10 beat 5 on the real drive, see
-        :data:`NORMALISED_NU`).
+        :data:`NORMALIZED_NU`).
     hold : int, optional
         A per-dimension peak is final once ``|k|`` has not exceeded it for this many frames (or has
         fallen below ``nu``); default half a window. Bounds the detection delay.

@@ -220,11 +220,11 @@ class CausalNormalizer:
         if not self.ready:
             if finite and self._seen >= self.warmup:
                 self._refit()
-                self._warm = self._normalise(np.stack(self._kept))
+                self._warm = self._normalize(np.stack(self._kept))
             return None
-        return self._normalise(value)
+        return self._normalize(value)
 
-    def _normalise(self, value: np.ndarray) -> np.ndarray:
+    def _normalize(self, value: np.ndarray) -> np.ndarray:
         assert self._center is not None and self._scale is not None
         return (value - self._center) / self._scale
 
@@ -245,6 +245,6 @@ class CausalNormalizer:
         """
         if force and not self.ready and self._kept:
             self._refit()
-            self._warm = self._normalise(np.stack(self._kept))
+            self._warm = self._normalize(np.stack(self._kept))
         warm, self._warm = self._warm, None
         return warm

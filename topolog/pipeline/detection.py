@@ -224,14 +224,14 @@ class Detectors:
     def _result(
         self, name: str, descriptors: np.ndarray, n: int, log_times: np.ndarray
     ) -> MethodResult:
-        normalised = self.graph_vectors.get(name)
+        normalized = self.graph_vectors.get(name)
         return method_result(
             name,
             descriptors,
             self.events[name],
             log_times,
             params=self.params,
-            normalised=normalised,
+            normalized=normalized,
             traces=self.traces[name],
         )
 
@@ -243,7 +243,7 @@ def method_result(
     log_times: np.ndarray,
     *,
     params: Parameters,
-    normalised: np.ndarray | None = None,
+    normalized: np.ndarray | None = None,
     traces: list[dict[str, Any]] | None = None,
 ) -> MethodResult:
     """Segments and place graph of one method's events.
@@ -258,7 +258,7 @@ def method_result(
     log_times : (N,) int64
     params : Parameters
         For the ``graph`` stage.
-    normalised : (N, D) float64, optional
+    normalized : (N, D) float64, optional
         :func:`graph_vectors` of ``descriptors`` when already computed.
     traces : list of dict, optional
         The detector's per-frame internals.
@@ -267,11 +267,11 @@ def method_result(
 
     # Signatures are compared on the normalised scale (a distance of 1 = one robust std per
     # dimension), whatever normalisation the detector used.
-    if normalised is None:
-        normalised = graph_vectors(descriptors)
+    if normalized is None:
+        normalized = graph_vectors(descriptors)
     builder = PlaceGraphBuilder(**params.kwargs("graph"))
     for segment in segments_from_events(events, log_times):
-        builder.add_segment(segment, normalised[segment.start : segment.end + 1])
+        builder.add_segment(segment, normalized[segment.start : segment.end + 1])
     graph = builder.graph
     return MethodResult(
         name=name,
@@ -333,7 +333,7 @@ def _detect_arrays(
             if curves is None:
                 curves = cache[key("curves", filter_key)] = kalman_curves(detector, z)
             events = kalman_events(detector, z, times, curves=curves)
-        results["gist"] = method_result("gist", gist, events, times, params=params, normalised=z)
+        results["gist"] = method_result("gist", gist, events, times, params=params, normalized=z)
     if bubble is not None:
         distances = cache.get("bubble:distances")
         if distances is None:
@@ -350,7 +350,7 @@ def _detect_arrays(
         if scaled is None:
             scaled = cache["bubble:scaled"] = graph_vectors(bubble)
         results["bubble"] = method_result(
-            "bubble", bubble, events, times, params=params, normalised=scaled
+            "bubble", bubble, events, times, params=params, normalized=scaled
         )
         if eta00 is not None and variance is not None:
             results["bubble"].extras = {"eta00": eta00, "variance": variance}

@@ -433,7 +433,7 @@ def render_report(
     page.section("overview", "Overview", _overview(stream, log_path, source, truth_source))
 
     body = []
-    gist_z = _normalised(gist.descriptors) if gist is not None else None
+    gist_z = _normalized(gist.descriptors) if gist is not None else None
     change_times = [float(times_s[c.index]) for c in gist.change_points] if gist else []
     body.append(page.image(plots.signals_png(
         times_s, gist_z, bubble=bubble.descriptors if bubble is not None else None,
@@ -514,7 +514,7 @@ def truth_marks(truth: Any, times_s: np.ndarray) -> Any:
     return TruthMarks(spans, points)
 
 
-def _normalised(descriptors: np.ndarray) -> np.ndarray | None:
+def _normalized(descriptors: np.ndarray) -> np.ndarray | None:
     from topolog.detectors import OfflineNormalizer
 
     if descriptors.shape[0] == 0:
