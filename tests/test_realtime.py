@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import types
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -66,9 +67,9 @@ def test_a_slow_stage_queues_frames_and_is_counted(
     compute = PanoramicGist.compute
     cost = 0.5  # fake seconds per frame; the fixture runs at 3 Hz (0.333 s between frames)
 
-    def slow(self: PanoramicGist, frame: object) -> np.ndarray:
+    def slow(self: PanoramicGist, gray: np.ndarray, **where: Any) -> np.ndarray:
         clock.now += cost
-        return compute(self, frame)  # type: ignore[arg-type]
+        return compute(self, gray, **where)
 
     monkeypatch.setattr(PanoramicGist, "compute", slow)
     stream = _run(1.0)
