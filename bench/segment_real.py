@@ -21,9 +21,9 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from topolog.descriptors import PanoramicGist
+from topolog.descriptors import GIST_DIMENSION_BANDS, PanoramicGist
 from topolog.detectors import (
-    NORMALISED_NU,
+    NORMALIZED_NU,
     CausalNormalizer,
     ChangePoint,
     KalmanChangeDetector,
@@ -31,7 +31,6 @@ from topolog.detectors import (
     OfflineNormalizer,
     run_detector,
 )
-from topolog.recording.frames import Frame
 
 CACHE = Path("/tmp/topolog-bench-gist")
 
@@ -49,12 +48,12 @@ def gist_of(paths: list[Path], key: str) -> np.ndarray:
         return np.load(cache)
     gist = PanoramicGist()
     rows = []
-    for i, path in enumerate(paths):
+    for path in paths:
         image = cv2.imread(str(path), cv2.IMREAD_COLOR)
         if image is None:
             raise SystemExit(f"{path}: cannot decode")
         rgb = cv2.cvtColor(image, cv2.COLOR_BGR2RGB)
-        rows.append(gist.compute(Frame(i, "/bench", i, i, rgb)))
+        rows.append(gist.compute(cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY)))
     values = np.asarray(rows, dtype=np.float64)
     np.save(cache, values)
     return values
@@ -104,7 +103,7 @@ def match(found: list[int], truth: list[int], margin: int) -> dict[str, float]:
 
 
 def detect(values: np.ndarray, mode: str, nu: float) -> list[ChangePoint]:
-    detector = KalmanChangeDetector(nu=nu)
+    detector = KalmanChangeDetector(nu=nu, bands=GIST_DIMENSION_BANDS)
     if mode == "offline":
         events = run_detector(detector, OfflineNormalizer().fit_transform(values))
     else:
@@ -115,7 +114,7 @@ def detect(values: np.ndarray, mode: str, nu: float) -> list[ChangePoint]:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--data", type=Path, default=Path("/work/shared/data"))
-    parser.add_argument("--nu", type=float, default=NORMALISED_NU)
+    parser.add_argument("--nu", type=float, default=NORMALIZED_NU)
     parser.add_argument("--sweep", action="store_true")
     args = parser.parse_args()
     report: dict[str, object] = {"nu": args.nu, "window": 20, "sequences": {}}

@@ -274,6 +274,7 @@ def test_bubble_batch_equals_online(
     idx = frame_indices(rng, n, gaps)
     times = idx * 33_000_000
     options: dict[str, Any] = {"tau_3": tau_3, "tau_n": tau_n, "tau_w": tau_w, "tau_p": tau_p}
+    options["feature_names"] = FEATURES
     if scale == "fixed":
         options["distance_scale"] = 1e4
     else:  # relative distances are around 1: thresholds of a few
@@ -319,6 +320,25 @@ def test_bubble_distances_are_the_online_distances_bit_for_bit() -> None:
     assert pairs.finite.sum() == 399
 
 
+@pytest.mark.parametrize("scale", [{}, {"distance_scale": 1e4}])
+def test_bubble_batch_leaves_the_detector_where_the_online_run_does(scale: dict[str, Any]) -> None:
+    rng = np.random.default_rng(11)
+    x = bubble_signal(rng, 150, 12, 0.05, signed=False)
+    x[-1] = np.nan  # the last informative row is not the last row
+    options: dict[str, Any] = {"tau_3": 3.0, "history": 20, **scale}
+    online, batch = BubblePlaceDetector(**options), BubblePlaceDetector(**options)
+    for i in range(x.shape[0]):
+        online.update(i, i, x[i])
+    online.finish()
+    assert batch.fresh
+    bubble_events(batch, x, np.arange(x.shape[0]))
+    a, b = online.state(), batch.state()
+    assert not batch.fresh and a.last_index == b.last_index == 149
+    assert a.recent == b.recent and len(a.recent) == (20 if not scale else 0)
+    assert a.previous is not None and b.previous is not None
+    assert np.array_equal(a.previous, b.previous)
+
+
 def test_bubble_edge_cases() -> None:
     x = np.r_[np.ones((20, 5)), np.full((20, 5), 3.0)]
     used = BubblePlaceDetector(tau_3=10.0)
@@ -355,8 +375,8 @@ def office() -> dict[str, np.ndarray]:
     with open_recording(FIXTURE) as recording:
         info = next(s for s in recording.streams() if not s.is_depth)
         for frame in recording.frames(info.topic, depth="auto"):
-            result = bubble.compute_result(frame)
-            rows["gist"].append(gist.compute(frame))
+            result = bubble.compute_result(frame.image, frame.depth, frame.camera)
+            rows["gist"].append(gist.compute(frame.gray, camera=frame.camera))
             rows["bubble"].append(result.invariants)
             rows["eta00"].append(result.eta00)
             rows["variance"].append(result.variance)
@@ -373,6 +393,7 @@ def office() -> dict[str, np.ndarray]:
 def test_kalman_batch_on_the_office_fixture(
     office: dict[str, np.ndarray], options: dict[str, Any]
 ) -> None:
+    options = {"bands": BANDS, **options}  # the GIST bands, as the pipeline passes them
     z = OfflineNormalizer().fit_transform(office["gist"])  # the pipeline's offline scale
     z[17] = np.nan  # a corrupt frame in the middle
     times = office["log_times"]
@@ -393,6 +414,7 @@ def test_kalman_batch_on_the_office_fixture(
 def test_bubble_batch_on_the_office_fixture(
     office: dict[str, np.ndarray], options: dict[str, Any]
 ) -> None:
+    options = {"feature_names": FEATURES, **options}  # as the pipeline passes them
     x, times = office["bubble"], office["log_times"]
     eta00, variance = office["eta00"].copy(), office["variance"].copy()
     eta00[40:43, -1] = 0.0  # a few frames with a flat intensity surface: uninformative
@@ -415,7 +437,7 @@ def test_bubble_batch_on_the_office_fixture(
     hold=st.integers(1, 12),
     nan_rate=st.sampled_from([0.0, 0.05]),
 )
-def test_causal_normalised_kalman_batch_equals_online(
+def test_causal_normalized_kalman_batch_equals_online(
     seed: int,
     n: int,
     warmup: int,

@@ -117,7 +117,7 @@ def test_causal_pipeline_online_equals_offline_helper_and_sees_the_warm_up() -> 
     assert abs(found[0].index - 30) <= 2 and found[0].declared_at >= 39
 
 
-def test_offline_normalised_run_finds_changes_in_raw_gist_like_values() -> None:
+def test_offline_normalized_run_finds_changes_in_raw_gist_like_values() -> None:
     raw = np.exp(steps(300, [100, 200], [range(0, 9), range(9, 18)], 2.0))
     x = OfflineNormalizer().fit_transform(raw * 1e-3)
     found = change_points(run_detector(detector(), x))
@@ -164,6 +164,8 @@ def test_bad_parameters_and_inputs() -> None:
         KalmanChangeDetector(nu=0)
     with pytest.raises(DetectorError, match="bands"):
         KalmanChangeDetector(bands=BANDS).update(0, 0, np.zeros(5))
+    with pytest.raises(DetectorError, match="no bands"):  # the default std is per band
+        KalmanChangeDetector().update(0, 0, np.zeros(18))
     with pytest.raises(DetectorError, match="band"):
         KalmanChangeDetector(bands=("odd",) * 3).update(0, 0, np.zeros(3))
     d = KalmanChangeDetector(measurement_std=3.0)

@@ -7,15 +7,15 @@
   :class:`NormalizedDetector` couples a causal normaliser with a detector.
 """
 
-from topolog.detectors.bubble import BubblePlaceDetector, chi_square_distance
+from topolog.detectors.bubble import BubblePlaceDetector, chi_square_distance, chi_square_rows
 from topolog.detectors.coherency import CoherencyResult, CoherencyWindows, coherency_places
 from topolog.detectors.events import ChangePoint, Event, Ignored, PlaceStarted, Transition
-from topolog.detectors.kalman import NORMALISED_NU, PAPER_NU, KalmanChangeDetector
+from topolog.detectors.kalman import NORMALIZED_NU, PAPER_NU, KalmanChangeDetector
 from topolog.detectors.normalize import CausalNormalizer, OfflineNormalizer
 from topolog.detectors.stream import NormalizedDetector, OnlineDetector, run_detector
 
 __all__ = [
-    "NORMALISED_NU",
+    "NORMALIZED_NU",
     "PAPER_NU",
     "BubblePlaceDetector",
     "CausalNormalizer",
@@ -31,6 +31,7 @@ __all__ = [
     "PlaceStarted",
     "Transition",
     "chi_square_distance",
+    "chi_square_rows",
     "coherency_places",
     "run_detector",
 ]

@@ -19,13 +19,20 @@ descriptor scale. How ``tau_3`` maps to topolog's bubble descriptor is ``distanc
   mapping below put tau_3 at ~10x the median, which is what the relative scale does everywhere.
 * a number: distances are multiplied by it (:data:`DISTANCE_SCALE` reproduces the fixed mapping
   measured on perspective cameras).
+
+The whole-array form :func:`topolog.detectors.arrays.bubble.bubble_events` returns exactly the
+events :class:`BubblePlaceDetector` returns for the same input; it shares the rules through the
+detector's public pieces (:meth:`~BubblePlaceDetector.informativeness_limits`,
+:meth:`~BubblePlaceDetector.uninformative_reason`, :attr:`~BubblePlaceDetector.windows`,
+:func:`chi_square_rows`, :meth:`~BubblePlaceDetector.resume_from`).
 """
 
 from __future__ import annotations
 
 import math
 from collections import deque
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -62,11 +69,25 @@ DEFAULT_TAU_1: Mapping[str, float] = {"intensity": 0.001}
 DEFAULT_TAU_2: Mapping[str, float] = {"intensity": 0.0001}
 
 
+#: Rows per chunk of :func:`chi_square_rows` (bounds its temporaries to a few MB).
+_CHUNK = 512
+
+
+def _chi_square_terms(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """The terms ``(a - b)^2 / (|a| + |b|)`` of the chi-square distance, 0 where ``a = b = 0``,
+    along the last axis (elementwise: the same floats whatever the shape)."""
+    diff = a - b
+    denom = np.abs(a) + np.abs(b)
+    positive = denom > 0
+    safe = np.where(positive, denom, 1.0)
+    return np.where(positive, diff * diff / safe, 0.0)
+
+
 def chi_square_distance(a: np.ndarray, b: np.ndarray) -> float:
     """Chi-square distance ``sum((a - b)^2 / (|a| + |b|))`` (terms with ``a = b = 0`` count 0).
 
-    The same definition as :func:`topolog.descriptors.bubble.chi_square` for non-negative
-    invariants; the absolute values keep it a distance for signed descriptors.
+    For non-negative vectors (bubble invariants) this is ``sum (a - b)^2 / (a + b)`` over the
+    entries where ``a + b > 0``; the absolute values keep it a distance for signed descriptors.
 
     Parameters
     ----------
@@ -78,10 +99,30 @@ def chi_square_distance(a: np.ndarray, b: np.ndarray) -> float:
     float
         In ``[0, sum|a| + sum|b|]``; 0 for equal vectors.
     """
-    diff = a - b
-    denom = np.abs(a) + np.abs(b)
-    safe = np.where(denom > 0, denom, 1.0)
-    return float(np.sum(np.where(denom > 0, diff * diff / safe, 0.0)))
+    return float(np.sum(_chi_square_terms(a, b)))
+
+
+def chi_square_rows(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise :func:`chi_square_distance`, the same floats as the pair form row by row.
+
+    The terms are the same elementwise floats, and each row is summed along its contiguous axis as
+    ``np.sum`` sums a ``(D,)`` vector (numpy's pairwise summation), so the whole-array detector
+    finds exactly the distances of the online one.
+
+    Parameters
+    ----------
+    a, b : (P, D) float64, C-contiguous
+        Later and earlier descriptors of each pair.
+
+    Returns
+    -------
+    (P,) float64
+    """
+    out = np.empty(a.shape[0])
+    for lo in range(0, a.shape[0], _CHUNK):
+        terms = _chi_square_terms(a[lo : lo + _CHUNK], b[lo : lo + _CHUNK])
+        out[lo : lo + _CHUNK] = np.sum(terms, axis=1)
+    return out
 
 
 def _thresholds(name: str, value: Thresholds, names: Sequence[str] | None, n: int) -> np.ndarray:
@@ -93,7 +134,8 @@ def _thresholds(name: str, value: Thresholds, names: Sequence[str] | None, n: in
     if isinstance(value, Mapping):
         if names is None:
             raise DetectorError(
-                f"{name} is given per feature name but the frame has no feature names"
+                f"{name} is given per feature name but the detector has no feature_names: pass "
+                "feature_names=... (bubble space: topolog.descriptors.bubble.FEATURE_NAMES)"
             )
         unknown = sorted(set(value) - set(names))
         if unknown:
@@ -105,8 +147,33 @@ def _thresholds(name: str, value: Thresholds, names: Sequence[str] | None, n: in
     return array
 
 
+@dataclass(frozen=True)
+class BubbleDetectorState:
+    """What a :class:`BubblePlaceDetector` carries from one frame to the next, besides its
+    temporal windows (:attr:`BubblePlaceDetector.windows`).
+
+    Attributes
+    ----------
+    last_index : int or None
+        Index of the last frame fed (None before the first).
+    previous : (D,) float64 or None
+        Descriptor of the last informative frame: the next distance is to it.
+    recent : tuple of float
+        The relative scale's last ``history`` raw distances, oldest first (empty on a fixed
+        scale).
+    """
+
+    last_index: int | None = None
+    previous: np.ndarray | None = None
+    recent: tuple[float, ...] = ()
+
+
 class BubblePlaceDetector:
     """Online place detector on bubble descriptors with reliability checks.
+
+    Returns exactly the events that the whole-array form
+    :func:`topolog.detectors.arrays.bubble.bubble_events` returns for the same input (tested by
+    ``tests/detectors/test_detectors_batch.py``, with hypothesis).
 
     Parameters
     ----------
@@ -135,8 +202,13 @@ class BubblePlaceDetector:
     min_history : int, default 10
         Distances needed before any frame can be judged incoherent on the relative scale.
     feature_names : sequence of str, optional
-        Names of the features of ``eta00`` / ``variance``; default
-        ``topolog.descriptors.bubble.FEATURE_NAMES`` when there are as many.
+        Names of the features of ``eta00`` / ``variance``, e.g.
+        ``topolog.descriptors.bubble.FEATURE_NAMES`` (what the pipeline passes). The detector takes
+        vectors whatever made them, so it does not guess: thresholds given per feature name (the
+        defaults are) raise :class:`~topolog.errors.DetectorError` at the first checked frame
+        without names, and :class:`Ignored` reasons name features by position. In a run's
+        recorded parameters ``bubble_detector.feature_names`` stays ``null`` when the pipeline
+        passed the bubble descriptor's names.
     """
 
     def __init__(
@@ -183,31 +255,68 @@ class BubblePlaceDetector:
         self._limits: tuple[np.ndarray, np.ndarray] | None = None
         self._trace: dict[str, object] = {}
 
+    @property
+    def windows(self) -> CoherencyWindows:
+        """The temporal-window rule this detector feeds its informative frames to."""
+        return self._windows
+
+    @property
+    def fresh(self) -> bool:
+        """True until the first :meth:`update` (or :meth:`resume_from`)."""
+        return self._last_index is None and self._previous is None
+
+    def state(self) -> BubbleDetectorState:
+        """The frame-to-frame state (a copy), without the temporal windows."""
+        return BubbleDetectorState(
+            last_index=self._last_index,
+            previous=None if self._previous is None else self._previous.copy(),
+            recent=tuple(self._recent),
+        )
+
+    def resume_from(self, state: BubbleDetectorState) -> None:
+        """Carry on from ``state`` as if the frames that led to it had been fed (the whole-array
+        form hands its final state over this way; the temporal windows were fed directly)."""
+        self._last_index = state.last_index
+        self._previous = None if state.previous is None else np.array(state.previous, np.float64)
+        self._recent.clear()
+        self._recent.extend(state.recent)
+
+    def informativeness_limits(self, n: int) -> tuple[np.ndarray, np.ndarray]:
+        """Per-feature ``(tau_1, tau_2)`` as ``(n,)`` float64 arrays for frames of ``n`` features
+        (``-inf`` where a feature is not checked).
+
+        Raises
+        ------
+        DetectorError
+            A threshold names features and the detector has no ``feature_names``, names unknown
+            ones, or has not ``n`` values.
+        """
+        if self._limits is None or self._limits[0].size != n:
+            self._limits = (
+                _thresholds("tau_1", self.tau_1, self.feature_names, n),
+                _thresholds("tau_2", self.tau_2, self.feature_names, n),
+            )
+        return self._limits
+
+    def uninformative_reason(self, features: Iterable[int]) -> str:
+        """The :class:`Ignored` reason for a frame whose ``features`` (indices) fail the
+        informativeness check: ``uninformative:<name>,<name>...`` (a position when unnamed)."""
+        names = self.feature_names
+        labels = (names[i] if names and i < len(names) else str(i) for i in features)
+        return f"{REASON_UNINFORMATIVE}:{','.join(labels)}"
+
     def _uninformative(self, eta00: np.ndarray | None, variance: np.ndarray | None) -> list[int]:
         """Indices of the features that fail the informativeness check."""
         if eta00 is None and variance is None:
             return []
         n = (eta00 if eta00 is not None else variance).size  # type: ignore[union-attr]
-        if self._limits is None or self._limits[0].size != n:
-            if self.feature_names is None:
-                from topolog.descriptors.bubble import FEATURE_NAMES
-
-                if len(FEATURE_NAMES) == n:
-                    self.feature_names = FEATURE_NAMES
-            self._limits = (
-                _thresholds("tau_1", self.tau_1, self.feature_names, n),
-                _thresholds("tau_2", self.tau_2, self.feature_names, n),
-            )
+        tau_1, tau_2 = self.informativeness_limits(n)
         bad = np.zeros(n, dtype=bool)
         if eta00 is not None:
-            bad |= np.asarray(eta00, dtype=np.float64).ravel() < self._limits[0]
+            bad |= np.asarray(eta00, dtype=np.float64).ravel() < tau_1
         if variance is not None:
-            bad |= np.asarray(variance, dtype=np.float64).ravel() < self._limits[1]
+            bad |= np.asarray(variance, dtype=np.float64).ravel() < tau_2
         return [int(i) for i in np.flatnonzero(bad)]
-
-    def _feature(self, i: int) -> str:
-        names = self.feature_names
-        return names[i] if names and i < len(names) else str(i)
 
     def update(
         self,
@@ -260,8 +369,7 @@ class BubblePlaceDetector:
         bad = self._uninformative(eta00, variance)
         if bad:
             self._trace = trace
-            names = ",".join(self._feature(i) for i in bad)
-            return [Ignored(index, f"{REASON_UNINFORMATIVE}:{names}")]
+            return [Ignored(index, self.uninformative_reason(bad))]
         distance = raw = 0.0
         if self._previous is not None:
             raw = chi_square_distance(value, self._previous)
