@@ -10,8 +10,8 @@ from typing import Any
 
 import pytest
 
-ROOT = Path(__file__).resolve().parents[1]
-FIXTURES = ROOT / "fixtures"
+from tests.paths import FIXTURES, ROOT
+
 VALIDATOR = ROOT.parent / "shared" / "tools" / "mcap-validate" / "run.sh"
 
 

@@ -12,7 +12,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from mcap.reader import make_reader
 from mcap.writer import Writer
-from output_mcapgen import (
+
+from tests.output.mcapgen import (
     T0,
     make_plain_mcap,
     make_ros2_mcap,
@@ -21,7 +22,6 @@ from output_mcapgen import (
     validate,
     validator_available,
 )
-
 from topolog.errors import OutputError
 from topolog.output import AnnotationSink, faults, read_topolog_metadata, recover
 from topolog.output.journal import journal_path, journal_temp_path

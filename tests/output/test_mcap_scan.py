@@ -10,8 +10,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from mcap.stream_reader import StreamReader
 from mcap.writer import IndexType, Writer
-from output_mcapgen import T0, make_ros2_mcap, snapshot, validate, validator_available
 
+from tests.output.mcapgen import T0, make_ros2_mcap, snapshot, validate, validator_available
 from topolog.errors import OutputError
 from topolog.output import AnnotationSink, read_topolog_metadata
 

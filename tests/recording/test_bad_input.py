@@ -13,16 +13,17 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
-import rec_writers as W
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from mcap.reader import make_reader
 from mcap.writer import CompressionType
 
+from tests.paths import FIXTURES
+from tests.recording import writers as W
 from topolog.errors import DecodeError, RecordingError, TopologError
 from topolog.recording import open_recording
 
-CTU = Path(__file__).resolve().parents[2] / "fixtures" / "real" / "ctu"
+CTU = FIXTURES / "real" / "ctu"
 T0 = 1_600_000_000_000_000_000
 DT = 50_000_000
 TOPIC = "/cam/image/compressed"

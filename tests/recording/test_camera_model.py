@@ -2,11 +2,8 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
+from tests.paths import FIXTURES
 from topolog.recording import open_recording
-
-FIXTURES = Path(__file__).resolve().parents[2] / "fixtures"
 
 
 def test_equirectangular_camera_info_marks_frames_panoramic() -> None:

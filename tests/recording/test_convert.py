@@ -6,15 +6,16 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import rec_writers as W
-from rec_helpers import validate
-from test_roundtrip import _messages
 
+from tests.paths import FIXTURES
+from tests.recording import writers as W
+from tests.recording.helpers import validate
+from tests.recording.test_roundtrip import _messages
 from topolog.errors import RecordingError
 from topolog.recording import open_recording
 from topolog.recording.convert import to_mcap
 
-FIXTURES = Path(__file__).resolve().parents[2] / "fixtures" / "real"
+REAL = FIXTURES / "real"
 
 
 def _all_frames(path: Path) -> dict[str, list[tuple[int, int, np.ndarray, object]]]:
@@ -44,18 +45,18 @@ def _same_frames(a: Path, b: Path) -> None:
 @pytest.mark.parametrize("bag", ["ctu/raw.bag", "ctu/compressed.bag", "ctu/compressedDepth.bag"])
 def test_spot_bags_convert_to_valid_mcap_with_identical_frames(tmp_path: Path, bag: str) -> None:
     dst = tmp_path / "out.topolog.mcap"
-    to_mcap(FIXTURES / bag, dst)
+    to_mcap(REAL / bag, dst)
     assert not (tmp_path / "out.topolog.mcap.tmp").exists()
     with open_recording(dst) as rec:
         assert rec.format == "mcap"
-        with open_recording(FIXTURES / bag) as src:
+        with open_recording(REAL / bag) as src:
             assert rec.topics().keys() == src.topics().keys()
             for topic in src.topics():
                 ours = [(t, bytes(d)) for _, t, d in rec._source.iter_raw([topic], None, None)]
                 theirs = [(t, bytes(d)) for _, t, d in src._source.iter_raw([topic], None, None)]
                 assert ours == theirs  # same log times, same message bytes
     if not bag.endswith("compressedDepth.bag"):
-        _same_frames(FIXTURES / bag, dst)
+        _same_frames(REAL / bag, dst)
     validate(dst)
 
 
@@ -76,8 +77,8 @@ def test_written_bags_convert_with_generic_messages(tmp_path: Path, version: int
 
 def test_rosbagjs_bag_with_many_connections_converts(tmp_path: Path) -> None:
     dst = tmp_path / "ex.mcap"
-    to_mcap(FIXTURES / "rosbagjs" / "example-lz4.bag", dst)
-    with open_recording(FIXTURES / "rosbagjs" / "example-lz4.bag") as a, open_recording(dst) as b:
+    to_mcap(REAL / "rosbagjs" / "example-lz4.bag", dst)
+    with open_recording(REAL / "rosbagjs" / "example-lz4.bag") as a, open_recording(dst) as b:
         for topic in ("/rosout", "/tf", "/turtle1/pose"):
             assert [t for t, _ in a.messages(topic)] == [t for t, _ in b.messages(topic)]
     validate(dst)
@@ -88,7 +89,7 @@ def test_converting_an_mcap_or_a_broken_bag_fails_cleanly(tmp_path: Path) -> Non
     with pytest.raises(RecordingError, match="already an MCAP"):
         to_mcap(mcap, tmp_path / "b.mcap")
     cut = tmp_path / "cut.bag"
-    data = (FIXTURES / "ctu" / "raw.bag").read_bytes()
+    data = (REAL / "ctu" / "raw.bag").read_bytes()
     cut.write_bytes(data[: len(data) // 2])
     with pytest.raises(RecordingError):
         to_mcap(cut, tmp_path / "c.mcap")

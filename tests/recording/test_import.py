@@ -8,9 +8,10 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
-from rec_helpers import shared, validate
 from typer.testing import CliRunner
 
+from tests.paths import FIXTURES
+from tests.recording.helpers import shared, validate
 from topolog.cli import app
 from topolog.errors import ParameterError, RecordingError
 from topolog.recording import open_recording
@@ -109,7 +110,7 @@ def test_cli_import_then_info(tmp_path: Path) -> None:
 
 
 def test_info_on_a_log_without_images(tmp_path: Path) -> None:
-    bag = Path(__file__).resolve().parents[2] / "fixtures/real/rosbagjs/example-bz2.bag"
+    bag = FIXTURES / "real/rosbagjs/example-bz2.bag"
     result = CliRunner().invoke(app, ["info", str(bag)])
     assert result.exit_code == 0
     assert "no image or depth streams" in result.output

@@ -5,8 +5,8 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-import rec_writers as W
 
+from tests.recording import writers as W
 from topolog.recording import open_recording
 from topolog.recording.pairing import pair_camera_info, pair_depth
 

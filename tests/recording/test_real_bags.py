@@ -2,16 +2,15 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 import pytest
 
+from tests.paths import FIXTURES
 from topolog.errors import RecordingError
 from topolog.recording import open_recording
 
-FIXTURES = Path(__file__).resolve().parents[2] / "fixtures" / "real"
-CTU = FIXTURES / "ctu"
+REAL = FIXTURES / "real"
+CTU = REAL / "ctu"
 
 
 def _frames(bag: str) -> dict[str, np.ndarray]:
@@ -85,7 +84,7 @@ def test_spot_compressed_depth_equals_raw_16uc1() -> None:
 def test_rosbagjs_compressed_chunks_read_the_same() -> None:
     counts = {}
     for name in ("example-bz2.bag", "example-lz4.bag"):
-        with open_recording(FIXTURES / "rosbagjs" / name) as rec:
+        with open_recording(REAL / "rosbagjs" / name) as rec:
             assert rec.streams() == []
             counts[name] = [t for t, _ in rec.messages("/turtle1/pose")]
     assert counts["example-bz2.bag"] == counts["example-lz4.bag"]
@@ -93,7 +92,7 @@ def test_rosbagjs_compressed_chunks_read_the_same() -> None:
 
 
 def test_rosbagjs_unsorted_chunks_come_out_in_time_order() -> None:
-    with open_recording(FIXTURES / "rosbagjs" / "example-unsorted-chunks.bag") as rec:
+    with open_recording(REAL / "rosbagjs" / "example-unsorted-chunks.bag") as rec:
         got = [(t, m.data) for t, m in rec.messages("foo")]  # type: ignore[attr-defined]
     assert [t for t, _ in got] == sorted(t for t, _ in got)
     assert [d for _, d in got] == ["1", "2", "3"]
@@ -101,7 +100,7 @@ def test_rosbagjs_unsorted_chunks_come_out_in_time_order() -> None:
 
 @pytest.mark.parametrize("path", ["rosbagjs/no-messages.bag", "rosbag2/empty_bag"])
 def test_empty_bags_have_no_streams(path: str) -> None:
-    with open_recording(FIXTURES / path) as rec:
+    with open_recording(REAL / path) as rec:
         assert rec.streams() == []
         with pytest.raises(RecordingError, match="no image topic"):
             list(rec.frames("/camera/image"))
@@ -117,12 +116,12 @@ def test_empty_bags_have_no_streams(path: str) -> None:
 )
 def test_unreadable_bags_name_the_file(path: str, message: str) -> None:
     with pytest.raises(RecordingError, match=message) as info:
-        open_recording(FIXTURES / path)
-    assert str(FIXTURES / path) in str(info.value)
+        open_recording(REAL / path)
+    assert str(REAL / path) in str(info.value)
 
 
 def test_split_rosbag2_reads_all_parts_in_order() -> None:
-    bag = FIXTURES / "rosbag2" / "wbag_mcap"
+    bag = REAL / "rosbag2" / "wbag_mcap"
     with open_recording(bag) as rec:
         assert rec.format == "rosbag2"
         times = [t for t, _ in rec.messages("AAA")]

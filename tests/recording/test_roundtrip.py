@@ -9,8 +9,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
-import rec_writers as W
 
+from tests.recording import writers as W
 from topolog.recording import open_recording
 
 RNG = np.random.default_rng(7)

@@ -8,8 +8,9 @@ from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parents[2]
-CTU = ROOT / "fixtures" / "real" / "ctu"
+from tests.paths import FIXTURES, ROOT
+
+CTU = FIXTURES / "real" / "ctu"
 SHARED = ROOT.parent / "shared" / "data"
 VALIDATOR = ROOT.parent / "shared" / "tools" / "mcap-validate" / "run.sh"
 

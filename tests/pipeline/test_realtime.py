@@ -7,16 +7,16 @@ fake time), so pacing and queueing are checked exactly, without timing the machi
 from __future__ import annotations
 
 import types
-from pathlib import Path
 
 import numpy as np
 import pytest
 
+from tests.paths import FIXTURES
 from topolog.descriptors import PanoramicGist
 from topolog.pipeline import run as pipeline
 from topolog.recording import open_recording
 
-FIXTURE = Path(__file__).resolve().parents[1] / "fixtures" / "office_pano.mcap"
+FIXTURE = FIXTURES / "office_pano.mcap"
 
 
 class FakeClock:

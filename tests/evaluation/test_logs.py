@@ -10,12 +10,12 @@ from typing import Any
 import pytest
 from typer.testing import CliRunner
 
+from tests.paths import FIXTURES
 from topolog.annotate.job import annotate_log
 from topolog.cli import app
 from topolog.errors import EvaluationError
 from topolog.evaluation.logs import truth_from_channel
 
-FIXTURES = Path(__file__).resolve().parents[1] / "fixtures"
 TRUTH = FIXTURES / "office_pano.truth.csv"
 CAMERA = "/camera/image/compressed"
 runner = CliRunner()

@@ -14,8 +14,8 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
-from output_mcapgen import T0, make_plain_mcap, validate, validator_available
 
+from tests.output.mcapgen import T0, make_plain_mcap, validate, validator_available
 from topolog.channels import schemas
 from topolog.channels.messages import (
     CHANNELS,

@@ -16,8 +16,8 @@ from collections import Counter
 from pathlib import Path
 
 import pytest
-from output_mcapgen import snapshot, validate, validator_available
 
+from tests.output.mcapgen import snapshot, validate, validator_available
 from topolog.output import read_topolog_metadata, recover
 from topolog.output.faults import KILL_AT_ENV, SLOW_ENV
 from topolog.output.journal import journal_path, journal_temp_path

@@ -15,14 +15,14 @@ import time
 from pathlib import Path
 
 import pytest
-from output_mcapgen import make_ros2_mcap, snapshot, validate, validator_available
 
+from tests.output.mcapgen import make_ros2_mcap, snapshot, validate, validator_available
 from topolog.errors import OutputError
 from topolog.output import AnnotationSink, recover
 from topolog.output.faults import KILL_AT_ENV, SLOW_ENV
 from topolog.output.journal import journal_path, journal_temp_path
 
-DRIVER = Path(__file__).with_name("output_append_driver.py")
+DRIVER = Path(__file__).with_name("append_driver.py")
 
 COMMON_STEPS = [
     "journal_header",

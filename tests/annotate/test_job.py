@@ -10,11 +10,10 @@ import pytest
 from mcap.reader import make_reader
 from typer.testing import CliRunner
 
+from tests.paths import FIXTURES
 from topolog.cli import app
 from topolog.output import read_topolog_metadata
 from topolog.pipeline.params import Parameters
-
-FIXTURES = Path(__file__).resolve().parents[1] / "fixtures"
 
 runner = CliRunner()
 Copy = Callable[[str], Path]

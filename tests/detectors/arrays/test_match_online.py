@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -10,6 +9,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from tests.paths import FIXTURES
 from topolog.detectors import (
     BubblePlaceDetector,
     CausalNormalizer,
@@ -27,7 +27,7 @@ from topolog.detectors.arrays.kalman import RESUM_PERIOD, kalman_curves, kalman_
 from topolog.detectors.arrays.normalized import causal_feed, normalized_kalman_events
 from topolog.errors import DetectorError
 
-FIXTURE = Path(__file__).resolve().parents[2] / "fixtures" / "office_pano.mcap"
+FIXTURE = FIXTURES / "office_pano.mcap"
 BANDS = ("high",) * 6 + ("medium",) * 6 + ("low",) * 6
 FEATURES = ("depth", "hue", "cart0", "cart1", "hyp0", "hyp1", "hyp2", "intensity")
 

@@ -9,9 +9,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from tests.paths import ROOT
 from topolog.evaluation.truth import Truth, TruthSegment, read_truth_csv
 
-BENCH = Path(__file__).resolve().parents[2] / "bench"
+BENCH = ROOT / "bench"
 sys.path.insert(0, str(BENCH))
 
 # Frames of each real sequence (SOURCE.txt of each data folder) and its true change regions.

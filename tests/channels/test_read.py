@@ -11,12 +11,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from tests.paths import FIXTURES
 from topolog.annotate.job import annotate_log
 from topolog.channels.read import is_annotated, read_results, results_from_stream, stored_parameters
 from topolog.errors import RecordingError
 from topolog.pipeline.params import Parameters
 
-FIXTURES = Path(__file__).resolve().parents[1] / "fixtures"
 CAMERA = "/camera/image/compressed"
 
 

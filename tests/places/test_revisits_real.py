@@ -12,11 +12,12 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from tests.paths import FIXTURES
 from topolog.pipeline import run_stream
 from topolog.recording import open_recording
 from topolog.recording.importer import import_folder
 
-RTABMAP = Path(__file__).resolve().parents[1] / "fixtures" / "real" / "rtabmap"
+RTABMAP = FIXTURES / "real" / "rtabmap"
 
 
 def test_the_corridor_loop_is_closed(tmp_path: Path) -> None:

@@ -27,11 +27,11 @@ from typing import Any
 import pytest
 from typer.testing import CliRunner
 
+from tests.paths import FIXTURES
 from topolog.batch import BatchResult, run_batch
 from topolog.batch.engines import THREAD_VARIABLES
 from topolog.cli import app
 
-FIXTURES = Path(__file__).resolve().parents[2] / "fixtures"
 VALIDATOR = Path(__file__).resolve().parents[3] / "shared" / "tools" / "mcap-validate" / "run.sh"
 MCAP = FIXTURES / "office_rgbd.mcap"
 BAG = FIXTURES / "office_ros1.bag"

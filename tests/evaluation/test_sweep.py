@@ -15,6 +15,7 @@ from hypothesis import settings as hsettings
 from hypothesis import strategies as st
 from typer.testing import CliRunner
 
+from tests.paths import FIXTURES
 from topolog.annotate.job import annotate_log
 from topolog.channels.read import CameraResults
 from topolog.cli import app
@@ -25,7 +26,6 @@ from topolog.evaluation.sweep import Axis, parse_axis, settings, sweep_results
 from topolog.pipeline import detect
 from topolog.pipeline.params import Parameters
 
-FIXTURES = Path(__file__).resolve().parents[1] / "fixtures"
 TRUTH = FIXTURES / "office_pano.truth.csv"
 CAMERA = "/camera/image/compressed"
 runner = CliRunner()

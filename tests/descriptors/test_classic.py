@@ -2,16 +2,15 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 import pytest
 
+from tests.paths import FIXTURES
 from topolog.descriptors import lear_gist, lmgist
 from topolog.descriptors.classic import block_means
 from topolog.errors import DescriptorError
 
-FIXTURES = Path(__file__).resolve().parents[2] / "fixtures" / "real" / "lear-gist"
+LEAR = FIXTURES / "real" / "lear-gist"
 
 VARIANTS = {
     "no_arg": {},
@@ -24,12 +23,12 @@ VARIANTS = {
 
 @pytest.fixture(scope="module")
 def scene() -> np.ndarray:
-    return np.load(FIXTURES / "scene.npy", allow_pickle=False)
+    return np.load(LEAR / "scene.npy", allow_pickle=False)
 
 
 @pytest.mark.parametrize("variant", sorted(VARIANTS))
 def test_lear_reference_outputs(scene: np.ndarray, variant: str) -> None:
-    want = np.loadtxt(FIXTURES / f"scene.{variant}.result")
+    want = np.loadtxt(LEAR / f"scene.{variant}.result")
     got = lear_gist(scene, **VARIANTS[variant])  # type: ignore[arg-type]
     assert got.dtype == np.float32 and got.shape == want.shape
     np.testing.assert_allclose(got, want, rtol=0, atol=1e-4)

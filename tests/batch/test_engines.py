@@ -13,17 +13,17 @@ import sys
 from pathlib import Path
 from typing import Any
 
-import batch_fakes
 import pytest
 from typer.testing import CliRunner
 
+from tests.batch import fakes
 from topolog.batch import run_batch
 from topolog.batch.bar import BatchProgress
 from topolog.cli import app
 from topolog.errors import MissingExtraError, ParameterError
 from topolog.pipeline.params import Parameters
 
-FAKE = "batch_fakes:annotate_log"
+FAKE = "tests.batch.fakes:annotate_log"
 
 
 def _logs(root: Path, names: list[str]) -> list[Path]:
@@ -67,7 +67,7 @@ def test_rows_errors_and_summary(tmp_path: Path) -> None:
     assert totals["frames"] == ok1.stat().st_size + ok2.stat().st_size
     # exactly one attempt each, with what annotate_log needs for a resumable in-place run
     for p in (ok1, ok2, bad, boom):
-        (call,) = batch_fakes.calls(p)
+        (call,) = fakes.calls(p)
         assert call["skip_if_current"] is True and call["progress"] is False
         assert call["output"] is None and call["method"] == "all"
         # the user's parameters, plus single-threaded logs: two workers share the cores
@@ -82,7 +82,7 @@ def test_output_dir_and_force_reach_the_per_log_function(tmp_path: Path) -> None
     result = run_batch([logs], jobs=1, task=FAKE, output_dir=out, force=True, method="gist",
                        cameras=["/cam"], depth=None, progress=False)
     assert result.exit_code == 0
-    (call,) = batch_fakes.calls(a)
+    (call,) = fakes.calls(a)
     assert call["output"] == str((out / "a.topolog.mcap").resolve())
     assert call["skip_if_current"] is False
     assert (call["method"], call["cameras"], call["depth"]) == ("gist", ["/cam"], None)
@@ -97,7 +97,7 @@ def test_a_worker_that_dies_is_isolated_and_retried(tmp_path: Path) -> None:
     error = by_name["b_crash.mcap"].error or ""
     assert error.startswith(f"{paths[1]}: the worker process died")
     # tried once with a neighbour in flight, then once alone: max_retries=1 means two attempts
-    assert len(batch_fakes.calls(paths[1])) == 2
+    assert len(fakes.calls(paths[1])) == 2
     for name in ("a.mcap", "c.mcap", "d.mcap"):
         assert by_name[name].status == "ok"
     assert result.exit_code == 1
@@ -107,7 +107,7 @@ def test_no_retry_means_one_attempt(tmp_path: Path) -> None:
     (crash,) = _logs(tmp_path, ["crash.mcap"])
     result = run_batch([crash], jobs=1, task=FAKE, max_retries=0, progress=False)
     assert result.rows[0].status == "failed"
-    assert len(batch_fakes.calls(crash)) == 1
+    assert len(fakes.calls(crash)) == 1
 
 
 def test_an_interrupted_batch_keeps_its_rows(tmp_path: Path) -> None:
@@ -134,7 +134,7 @@ def test_usage_errors(tmp_path: Path, kwargs: dict[str, object], message: str) -
     (a,) = _logs(tmp_path, ["a.mcap"])
     with pytest.raises(ParameterError, match=message):
         run_batch([a], task=FAKE, **kwargs)  # type: ignore[arg-type]
-    assert batch_fakes.calls(a) == []
+    assert fakes.calls(a) == []
 
 
 def test_ray_engine_without_ray_names_the_extra(tmp_path: Path,
@@ -157,7 +157,7 @@ def test_cli_usage_errors_exit_2(tmp_path: Path) -> None:
         result = runner.invoke(app, args)
         assert result.exit_code == 2, (args, result.output)
         assert message in result.output
-    assert batch_fakes.calls(a) == []
+    assert fakes.calls(a) == []
 
 
 def test_progress_bar_counts_logs_and_lets_log_lines_through() -> None:

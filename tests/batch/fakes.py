@@ -1,7 +1,7 @@
 """A stand-in per-log function for the engine tests that need what the real one cannot do on cue.
 
-Imported by spawned workers and Ray workers through ``task="batch_fakes:annotate_log"`` (the test
-folder is on ``sys.path``, which spawned children inherit). Behaviour by file name:
+Imported by spawned workers and Ray workers through ``task="tests.batch.fakes:annotate_log"`` (the
+checkout is on ``sys.path``, which spawned children inherit). Behaviour by file name:
 
 * ``crash`` in the name: the worker process dies (``os._exit``), as on a segfault or the OOM
   killer.

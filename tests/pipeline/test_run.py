@@ -3,11 +3,10 @@ the same results as the plain per-frame path, and surfaces a descriptor error at
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 import pytest
 
+from tests.paths import FIXTURES
 from topolog.descriptors import PanoramicGist
 from topolog.errors import DescriptorError
 from topolog.pipeline.options import PipelineOptions
@@ -16,7 +15,7 @@ from topolog.pipeline.run import _computed_ahead, _reduce_factor, run_stream
 from topolog.recording import open_recording
 from topolog.recording.frames import Frame, StreamInfo
 
-FIXTURE = Path(__file__).resolve().parents[1] / "fixtures" / "office_pano.mcap"
+FIXTURE = FIXTURES / "office_pano.mcap"
 
 
 def _run(workers: int, methods: list[str]) -> dict[str, object]:

@@ -2,15 +2,14 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 
+from tests.paths import FIXTURES
 from topolog.pipeline import choose_methods, detect, run_stream
 from topolog.pipeline.params import Parameters
 from topolog.recording import open_recording
 
-FIXTURE = Path(__file__).resolve().parents[1] / "fixtures" / "office_pano.mcap"
+FIXTURE = FIXTURES / "office_pano.mcap"
 
 
 def test_detect_from_arrays_equals_the_frame_pipeline() -> None:

@@ -3,11 +3,11 @@
 from __future__ import annotations
 
 import json
-from pathlib import Path
 
 import numpy as np
 import pytest
 
+from tests.paths import FIXTURES
 from topolog.detectors import (
     BubblePlaceDetector,
     ChangePoint,
@@ -119,7 +119,7 @@ def test_detectors_to_graph_end_to_end() -> None:
     assert [s.start for s in segments] == [0, 31, 61, 91, 121]
 
 
-FIXTURE = Path(__file__).resolve().parents[1] / "fixtures" / "office_pano.mcap"
+FIXTURE = FIXTURES / "office_pano.mcap"
 
 
 def test_the_sim_office_loop_yields_correct_revisits() -> None:
