@@ -1,18 +1,17 @@
-"""Fixtures shared by the end-to-end tests: copies of the bundled recordings, and the validator."""
+"""Fixtures shared by the tests: copies of the bundled recordings, the Foxglove reader."""
 
 from __future__ import annotations
 
 import shutil
-import subprocess
 from collections.abc import Callable
 from pathlib import Path
+from subprocess import CompletedProcess
 from typing import Any
 
 import pytest
 
-from tests.paths import FIXTURES, ROOT
-
-VALIDATOR = ROOT.parent / "shared" / "tools" / "mcap-validate" / "run.sh"
+from tests import foxglove_reader as reader
+from tests.paths import FIXTURES
 
 
 @pytest.fixture
@@ -32,20 +31,28 @@ def fixture_copy(tmp_path: Path) -> Callable[[str], Path]:
 
 
 @pytest.fixture
-def validate_mcap() -> Callable[[Path], str]:
-    """Run the reader Foxglove uses (@mcap/core) on a file; skip when node/npm are missing."""
-    if shutil.which("node") is None or shutil.which("npm") is None or not VALIDATOR.exists():
-        pytest.skip("the MCAP validator needs node, npm and ../shared/tools/mcap-validate")
+def foxglove_reader() -> Callable[..., CompletedProcess[str]]:
+    """:func:`tests.foxglove_reader.read`, for the tests marked ``foxglove_reader``."""
+    return reader.read
 
-    def validate(path: Path) -> str:
-        result = subprocess.run(
-            ["bash", str(VALIDATOR), str(path), "--json-schemas"],
-            capture_output=True, text=True, timeout=300,
-        )
-        assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
-        return result.stdout
 
-    return validate
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    """Skip the ``foxglove_reader`` tests, before their fixtures are built, where it cannot run.
+
+    The marker and the fixture go together: ``-m "not foxglove_reader"`` deselects exactly the
+    tests that need the optional tool, and no other test can skip on it.
+    """
+    reason = reader.unavailable()
+    for item in items:
+        uses = "foxglove_reader" in getattr(item, "fixturenames", ())
+        marked = item.get_closest_marker("foxglove_reader") is not None
+        if uses != marked:
+            raise pytest.UsageError(
+                f"{item.nodeid}: the foxglove_reader fixture and @pytest.mark.foxglove_reader "
+                "go together (keep data assertions in a test that needs neither)"
+            )
+        if marked and reason:
+            item.add_marker(pytest.mark.skip(reason=reason))
 
 
 def _first_difference(left: Any, right: Any) -> int:

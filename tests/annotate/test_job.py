@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import shutil
 from collections.abc import Callable
 from pathlib import Path
 
@@ -56,14 +57,22 @@ def _topics(path: Path) -> dict[str, int]:
     return counts
 
 
-def test_in_place_keeps_every_original_record_and_is_idempotent(
-    fixture_copy: Copy, validate_mcap: Callable[[Path], str]
-) -> None:
-    log = fixture_copy("office_pano.mcap")
+@pytest.fixture(scope="module")
+def in_place(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict[str, object], str]:
+    """office_pano annotated in place once: (the log, its records before, the command's output)."""
+    log = tmp_path_factory.mktemp("in_place") / "office_pano.mcap"
+    shutil.copy2(FIXTURES / "office_pano.mcap", log)
     before = _records(log)
     result = runner.invoke(app, ["annotate", str(log), "--no-progress"])
     assert result.exit_code == 0, result.output
-    assert "appended in place" in result.output
+    return log, before, result.output
+
+
+def test_in_place_keeps_every_original_record_and_is_idempotent(
+    in_place: tuple[Path, dict[str, object], str], tmp_path: Path
+) -> None:
+    log, before, output = in_place
+    assert "appended in place" in output
     after = _records(log)
     original = _originals(before)
     original["messages"] = sorted(original["messages"])  # type: ignore[type-var]
@@ -78,12 +87,22 @@ def test_in_place_keeps_every_original_record_and_is_idempotent(
         assert counts[f"{prefix}/{suffix}"] == frames, suffix
     assert counts[f"{prefix}/change_points"] >= 1
     assert counts[f"{prefix}/place_graph"] >= 2
-    validate_mcap(log)
 
+    # re-annotating replaces, it does not grow the file (on a copy: the module's log stays as is)
     once = log.read_bytes()
-    result = runner.invoke(app, ["annotate", str(log), "--no-progress"])
+    again = tmp_path / log.name
+    again.write_bytes(once)
+    result = runner.invoke(app, ["annotate", str(again), "--no-progress"])
     assert result.exit_code == 0, result.output
-    assert log.read_bytes() == once  # re-annotating replaces, it does not grow the file
+    assert again.read_bytes() == once
+
+
+@pytest.mark.foxglove_reader
+def test_in_place_output_passes_the_foxglove_reader(
+    in_place: tuple[Path, dict[str, object], str], foxglove_reader: Callable[..., object]
+) -> None:
+    log, _, _ = in_place
+    foxglove_reader(log)
 
 
 def test_output_copy_leaves_the_input_untouched_and_records_parameters(
@@ -118,22 +137,44 @@ def test_output_copy_leaves_the_input_untouched_and_records_parameters(
     assert again.exit_code == 2 and "--force" in again.output
 
 
-@pytest.mark.parametrize("name", ["office_ros1.bag", "office_rosbag2"])
-def test_bags_are_never_modified_and_get_a_topolog_mcap(
-    name: str, fixture_copy: Copy, validate_mcap: Callable[[Path], str]
-) -> None:
-    log = fixture_copy(name)
+@pytest.fixture(scope="module", params=["office_ros1.bag", "office_rosbag2"])
+def annotated_bag(
+    request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory
+) -> tuple[Path, dict[Path, bytes], Path]:
+    """A bag (ROS 1 file or rosbag2 folder) annotated once: (bag, its files before, output)."""
+    name = request.param
+    source = FIXTURES / name
+    log = tmp_path_factory.mktemp("bag") / name
+    if source.is_dir():
+        shutil.copytree(source, log)
+    else:
+        shutil.copy2(source, log)
     files_before = {p: p.read_bytes() for p in ([log] if log.is_file() else log.iterdir())}
     result = runner.invoke(app, ["annotate", str(log), "--no-progress"])
     assert result.exit_code == 0, result.output
+    return log, files_before, log.parent / f"{Path(name).stem}.topolog.mcap"
+
+
+def test_bags_are_never_modified_and_get_a_topolog_mcap(
+    annotated_bag: tuple[Path, dict[Path, bytes], Path],
+) -> None:
+    log, files_before, out = annotated_bag
     assert {p: p.read_bytes() for p in files_before} == files_before
-    out = log.parent / f"{Path(name).stem}.topolog.mcap"
+    assert sorted(log.parent.iterdir()) == sorted([log, out])  # no leftovers beside the bag
+    if log.is_dir():
+        assert sorted(log.iterdir()) == sorted(files_before)
     assert out.is_file()
-    assert not out.with_name(out.name + ".tmp").exists()
     counts = _topics(out)
     assert "/ground_truth/place" in counts  # the converted recording is all there
     assert any(t.endswith("/gist") for t in counts)
-    validate_mcap(out)
+
+
+@pytest.mark.foxglove_reader
+def test_bag_output_passes_the_foxglove_reader(
+    annotated_bag: tuple[Path, dict[Path, bytes], Path], foxglove_reader: Callable[..., object]
+) -> None:
+    _, _, out = annotated_bag
+    foxglove_reader(out)
 
 
 def test_realtime_reports_latency_and_delays(fixture_copy: Copy) -> None:

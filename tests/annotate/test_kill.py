@@ -13,11 +13,12 @@ import subprocess
 import sys
 import time
 from collections import Counter
+from collections.abc import Callable
 from pathlib import Path
 
 import pytest
 
-from tests.output.mcapgen import snapshot, validate, validator_available
+from tests.output.mcapgen import snapshot
 from topolog.output import read_topolog_metadata, recover
 from topolog.output.faults import KILL_AT_ENV, SLOW_ENV
 from topolog.output.journal import journal_path, journal_temp_path
@@ -49,9 +50,6 @@ def logs(tmp_path_factory: pytest.TempPathFactory) -> tuple[bytes, bytes, float]
     done = _topolog("annotate", str(d / "run.mcap"), "--no-progress", env={SLOW_ENV: "0.02"})
     seconds = time.perf_counter() - started
     assert done.returncode == 0, done.stderr
-    if validator_available() is None:
-        result = validate(d / "run.mcap")
-        assert result.returncode == 0, result.stdout + result.stderr
     return original, (d / "run.mcap").read_bytes(), seconds
 
 
@@ -124,3 +122,14 @@ def test_kill_annotate_at_a_random_moment(
     # The next annotate after any of these gives a complete log.
     assert _topolog("annotate", str(path), "--no-progress").returncode == 0
     assert _check(path, original, annotated) == "annotated"
+
+
+@pytest.mark.foxglove_reader
+def test_the_complete_annotated_log_passes_the_foxglove_reader(
+    tmp_path: Path,
+    logs: tuple[bytes, bytes, float],
+    foxglove_reader: Callable[..., subprocess.CompletedProcess[str]],
+) -> None:
+    path = tmp_path / "run.mcap"
+    path.write_bytes(logs[1])
+    foxglove_reader(path)

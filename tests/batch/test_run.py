@@ -20,7 +20,7 @@ import os
 import shutil
 import subprocess
 import sys
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -32,7 +32,6 @@ from topolog.batch import BatchResult, run_batch
 from topolog.batch.engines import THREAD_VARIABLES
 from topolog.cli import app
 
-VALIDATOR = Path(__file__).resolve().parents[3] / "shared" / "tools" / "mcap-validate" / "run.sh"
 MCAP = FIXTURES / "office_rgbd.mcap"
 BAG = FIXTURES / "office_ros1.bag"
 METHOD = "gist"
@@ -61,15 +60,6 @@ def _annotate(path: Path, *args: str) -> dict[str, Any]:
     )
     assert done.returncode == 0, done.stderr
     return json.loads(done.stdout)  # type: ignore[no-any-return]
-
-
-def _validate(path: Path) -> None:
-    """The MCAP reader Foxglove uses must accept the file; skipped where it cannot run."""
-    if shutil.which("node") is None or shutil.which("npm") is None or not VALIDATOR.exists():
-        pytest.skip("MCAP validator needs node, npm and ../shared/tools/mcap-validate")
-    done = subprocess.run(["bash", str(VALIDATOR), str(path), "--json-schemas"],
-                          capture_output=True, text=True, timeout=120, check=False)
-    assert done.returncode == 0, done.stdout[-2000:] + done.stderr[-2000:]
 
 
 @pytest.fixture(autouse=True)
@@ -175,7 +165,18 @@ def test_output_dir_leaves_inputs_untouched(
     single = _annotate(mcap, "--output", str(tmp_path / "single.topolog.mcap"))
     assert single["totals"]["places"] == result.rows[0].places
     assert _digest(out / "rgbd.topolog.mcap") == _digest(Path(single["output"]))
-    _validate(out / "rgbd.topolog.mcap")
+
+
+@pytest.mark.foxglove_reader
+def test_outputs_pass_the_foxglove_reader(
+    reference: dict[str, dict[str, object]],
+    foxglove_reader: Callable[..., subprocess.CompletedProcess[str]],
+) -> None:
+    # The single runs' outputs: the tests above check that the batch writes these same bytes.
+    for key in ("mcap", "bag"):
+        output = reference[key]["annotated"]
+        assert isinstance(output, Path)
+        foxglove_reader(output)
 
 
 def test_cli_exit_codes_and_totals(

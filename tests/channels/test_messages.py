@@ -4,9 +4,8 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import shutil
 import subprocess
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -14,8 +13,10 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
+from mcap.reader import make_reader
 
-from tests.output.mcapgen import T0, make_plain_mcap, validate, validator_available
+from tests.foxglove_reader import npm_cache
+from tests.output.mcapgen import T0, make_plain_mcap
 from topolog.channels import schemas
 from topolog.channels.messages import (
     CHANNELS,
@@ -33,12 +34,6 @@ from topolog.channels.messages import (
 )
 from topolog.detectors.events import ChangePoint, Ignored, PlaceStarted, Transition
 from topolog.output import AnnotationSink
-
-# where the validator's run.sh installs its npm packages (same rule as run.sh)
-_CACHE = os.environ.get("MCAP_VALIDATE_CACHE") or os.path.join(
-    os.environ.get("TMPDIR", "/tmp"), "mcap-validate-cache"
-)
-NPM_SCHEMAS = Path(_CACHE) / "node_modules" / "@foxglove" / "schemas"
 
 
 @pytest.mark.parametrize(
@@ -71,9 +66,14 @@ def test_every_suffix_has_a_channel_with_a_titled_schema() -> None:
     assert CHANNELS["place_graph"].schema_name == "foxglove.SceneUpdate"
 
 
-def test_vendored_foxglove_schemas_match_the_npm_package() -> None:
-    if not (NPM_SCHEMAS / "package.json").exists() or shutil.which("node") is None:
-        pytest.skip("@foxglove/schemas not installed (run the mcap validator once) or no node")
+@pytest.mark.foxglove_reader
+def test_vendored_foxglove_schemas_match_the_npm_package(
+    tmp_path: Path, foxglove_reader: Callable[..., subprocess.CompletedProcess[str]]
+) -> None:
+    # One read installs the validator's npm packages (once per machine); @foxglove/schemas is one.
+    foxglove_reader(make_plain_mcap(tmp_path / "a.mcap", n=2))
+    package = npm_cache() / "node_modules" / "@foxglove" / "schemas"
+    assert (package / "package.json").is_file(), f"{package} is missing after a validator run"
     script = (
         "const s=require('@foxglove/schemas/jsonschema');"
         "console.log(JSON.stringify({Log:JSON.stringify(s.Log),"
@@ -82,7 +82,7 @@ def test_vendored_foxglove_schemas_match_the_npm_package() -> None:
     )
     out = subprocess.run(
         ["node", "-e", script],
-        cwd=NPM_SCHEMAS.parent.parent.parent,
+        cwd=npm_cache(),
         capture_output=True,
         text=True,
         timeout=60,
@@ -184,14 +184,14 @@ def test_scene_update_draws_nodes_labels_and_edges() -> None:
         scene_update_message(stamp=5, nodes=nodes, edges=[(0, 7)])
 
 
-def test_a_log_with_every_channel_passes_the_foxglove_reader_and_schemas(tmp_path: Path) -> None:
-    reason = validator_available()
-    if reason:
-        pytest.skip(reason)
-    path = make_plain_mcap(tmp_path / "a.mcap", n=20)
-    cam = "/cam/image"
+CAM = "/cam/image"
+
+
+def _log_with_every_channel(path: Path) -> Path:
+    """A small log with a few messages on every topolog channel of one camera."""
+    make_plain_mcap(path, n=20)
     with AnnotationSink.open(path) as sink:
-        ids = {s: spec.add_to(sink, cam) for s, spec in CHANNELS.items()}
+        ids = {s: spec.add_to(sink, CAM) for s, spec in CHANNELS.items()}
         for i in range(5):
             t = T0 + i * 10**8
             vec = np.linspace(0, 1, 18, dtype=np.float32)
@@ -223,7 +223,7 @@ def test_a_log_with_every_channel_passes_the_foxglove_reader_and_schemas(tmp_pat
         sink.write(
             ids["change_points"],
             cp.log_time,
-            change_point_log(cp, stamp=cp.log_time, camera_topic=cam),
+            change_point_log(cp, stamp=cp.log_time, camera_topic=CAM),
         )
         sink.write(ids["change_point_events"], cp.log_time, event_message(cp, stamp=cp.log_time))
         nodes = [GraphNode(0, (0.0, 0.0, 0.0), "0"), GraphNode(1, (1.0, 0.0, 0.0), "1")]
@@ -232,19 +232,49 @@ def test_a_log_with_every_channel_passes_the_foxglove_reader_and_schemas(tmp_pat
             cp.log_time,
             scene_update_message(stamp=cp.log_time, nodes=nodes, edges=[(0, 1)]),
         )
-    result = validate(path)
-    assert result.returncode == 0, result.stdout + result.stderr
+    return path
+
+
+def test_every_channel_is_written_with_its_schema_and_fields(tmp_path: Path) -> None:
+    path = _log_with_every_channel(tmp_path / "a.mcap")
+    with open(path, "rb") as handle:
+        reader = make_reader(handle)
+        summary = reader.get_summary()
+        assert summary is not None
+        by_topic: dict[str, list[dict[str, object]]] = {}
+        for schema, channel, message in reader.iter_messages():
+            if not channel.topic.startswith("/topolog/"):
+                continue  # the plain log's own messages
+            spec = CHANNELS[channel.topic.rsplit("/", 1)[1]]
+            assert schema is not None and schema.name == spec.schema_name
+            assert schema.data == spec.schema_data and channel.message_encoding == "json"
+            by_topic.setdefault(channel.topic, []).append(json.loads(message.data))
+    assert set(by_topic) == {topic_for(CAM, suffix) for suffix in SUFFIXES}
+    for topic, messages in by_topic.items():
+        required = json.loads(CHANNELS[topic.rsplit("/", 1)[1]].schema_data).get("required", [])
+        for message in messages:
+            assert set(required) <= set(message), (topic, sorted(message))
+    assert len(by_topic[topic_for(CAM, "gist")]) == 5
+
+
+@pytest.mark.foxglove_reader
+def test_a_log_with_every_channel_passes_the_foxglove_reader_and_schemas(
+    tmp_path: Path, foxglove_reader: Callable[..., subprocess.CompletedProcess[str]]
+) -> None:
+    result = foxglove_reader(_log_with_every_channel(tmp_path / "a.mcap"))
     for suffix in SUFFIXES:
-        assert topic_for(cam, suffix) in result.stdout
+        assert topic_for(CAM, suffix) in result.stdout
 
 
-def test_the_schema_check_catches_a_message_that_does_not_match(tmp_path: Path) -> None:
-    reason = validator_available()
-    if reason:
-        pytest.skip(reason)
+
+
+@pytest.mark.foxglove_reader
+def test_the_schema_check_catches_a_message_that_does_not_match(
+    tmp_path: Path, foxglove_reader: Callable[..., subprocess.CompletedProcess[str]]
+) -> None:
     path = make_plain_mcap(tmp_path / "a.mcap", n=5)
     with AnnotationSink.open(path) as sink:
         cid = CHANNELS["place_overlay"].add_to(sink, "/cam")
         sink.write(cid, T0, b'{"timestamp":{"sec":1,"nsec":0},"texts":[]}')  # no circles/points
-    result = validate(path)
+    result = foxglove_reader(path, expect_valid=False)
     assert result.returncode == 1 and "place_overlay" in result.stderr + result.stdout

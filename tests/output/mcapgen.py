@@ -3,9 +3,6 @@
 from __future__ import annotations
 
 import json
-import os
-import shutil
-import subprocess
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -14,11 +11,6 @@ import numpy as np
 from mcap.reader import make_reader
 from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, IndexType, Writer
-
-# ../shared beside the project (as the other test areas find it); /work/shared on this machine
-VALIDATOR = (
-    Path(__file__).resolve().parents[2].parent / "shared" / "tools" / "mcap-validate" / "run.sh"
-)
 
 COMPRESSED_IMAGE = """std_msgs/Header header
 string format
@@ -176,23 +168,3 @@ def snapshot(path: Path) -> Snapshot:
                     (rec.channel_id, rec.log_time, rec.publish_time, rec.sequence, rec.data)
                 )
     return Snapshot(messages, schemas, channels, attachments, metadata, streamed)
-
-
-def validator_available() -> str | None:
-    """Why the Foxglove reader cannot be run here, or None when it can."""
-    if not VALIDATOR.exists():
-        return f"mcap-validate tool not present ({VALIDATOR} absent)"
-    if shutil.which("node") is None or shutil.which("npm") is None:
-        return "node/npm not installed"
-    return None
-
-
-def validate(path: Path) -> subprocess.CompletedProcess[str]:
-    """Run the @mcap/core validator (the reader Foxglove uses) with JSON Schema checks."""
-    return subprocess.run(
-        [str(VALIDATOR), str(path), "--json-schemas"],
-        capture_output=True,
-        text=True,
-        timeout=120,
-        env=os.environ.copy(),
-    )

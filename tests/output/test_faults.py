@@ -12,11 +12,12 @@ import signal
 import subprocess
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import pytest
 
-from tests.output.mcapgen import make_ros2_mcap, snapshot, validate, validator_available
+from tests.output.mcapgen import make_ros2_mcap, snapshot
 from topolog.errors import OutputError
 from topolog.output import AnnotationSink, recover
 from topolog.output.faults import KILL_AT_ENV, SLOW_ENV
@@ -72,10 +73,20 @@ def scenarios(tmp_path_factory: pytest.TempPathFactory) -> dict[str, tuple[bytes
         assert [m for m in snap.messages if not m[0].startswith("/topolog/")] == snapshot(
             make_ros2_mcap(d / "orig.mcap", n_images=40)
         ).messages
-        if validator_available() is None:
-            result = validate(check)
-            assert result.returncode == 0, result.stdout + result.stderr
     return {"fresh": (before_fresh, after_fresh), "reannotate": (after_fresh, after_re)}
+
+
+@pytest.mark.foxglove_reader
+@pytest.mark.parametrize("scenario", ["fresh", "reannotate"])
+def test_the_complete_runs_pass_the_foxglove_reader(
+    tmp_path: Path,
+    scenarios: dict[str, tuple[bytes, bytes]],
+    scenario: str,
+    foxglove_reader: Callable[..., subprocess.CompletedProcess[str]],
+) -> None:
+    path = tmp_path / "log.mcap"
+    path.write_bytes(scenarios[scenario][1])
+    foxglove_reader(path)
 
 
 def check_recovered(path: Path, before: bytes, after: bytes, *, via_open: bool) -> None:

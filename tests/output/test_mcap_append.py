@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import subprocess
 from collections.abc import Callable
 from pathlib import Path
 
@@ -19,8 +20,6 @@ from tests.output.mcapgen import (
     make_ros2_mcap,
     make_unindexed_mcap,
     snapshot,
-    validate,
-    validator_available,
 )
 from topolog.errors import OutputError
 from topolog.output import AnnotationSink, faults, read_topolog_metadata, recover
@@ -102,15 +101,13 @@ def test_every_original_record_survives(tmp_path: Path, kind: str) -> None:
     assert sum(1 for m in after.messages if m[0] == "/topolog/cam/gist") == 40
 
 
+@pytest.mark.foxglove_reader
 @pytest.mark.parametrize("kind", sorted(MAKERS))
-def test_output_passes_the_foxglove_reader(tmp_path: Path, kind: str) -> None:
-    reason = validator_available()
-    if reason:
-        pytest.skip(reason)
+def test_output_passes_the_foxglove_reader(
+    tmp_path: Path, kind: str, foxglove_reader: Callable[..., subprocess.CompletedProcess[str]]
+) -> None:
     path = annotate(MAKERS[kind](tmp_path / f"{kind}.mcap"))
-    result = validate(path)
-    assert result.returncode == 0, result.stdout + result.stderr
-    assert "/topolog/cam/gist" in result.stdout
+    assert "/topolog/cam/gist" in foxglove_reader(path).stdout
 
 
 def test_reannotating_twice_gives_the_same_bytes_as_once(tmp_path: Path) -> None:
@@ -269,17 +266,30 @@ def test_unusable_inputs_are_refused_and_never_written(tmp_path: Path, make, mes
     assert not (tmp_path / "out.mcap").exists()
 
 
-def test_metadata_only_append_is_valid(tmp_path: Path) -> None:
-    path = make_plain_mcap(tmp_path / "a.mcap")
-    before = snapshot(path)
+def _metadata_only(path: Path) -> Path:
+    """An append of one channel without messages and the metadata record."""
     with AnnotationSink.open(path) as sink:
         sink.add_channel("/topolog/empty", schema_name="t", schema_data=GIST_SCHEMA)
         sink.set_metadata("topolog", {"version": "x"})
-    after = snapshot(path)
-    assert after.messages == before.messages
+    return path
+
+
+def test_metadata_only_append_keeps_the_log_and_adds_the_channel(tmp_path: Path) -> None:
+    path = make_plain_mcap(tmp_path / "a.mcap")
+    before = snapshot(path)
+    after = snapshot(_metadata_only(path))
+    assert after.messages == before.messages and after.streamed_messages == before.streamed_messages
+    assert {c[0] for c in after.channels.values()} == {
+        *(c[0] for c in before.channels.values()), "/topolog/empty"
+    }
     assert read_topolog_metadata(path)["version"] == "x"  # type: ignore[index]
-    if not validator_available():
-        assert validate(path).returncode == 0
+
+
+@pytest.mark.foxglove_reader
+def test_metadata_only_append_passes_the_foxglove_reader(
+    tmp_path: Path, foxglove_reader: Callable[..., subprocess.CompletedProcess[str]]
+) -> None:
+    foxglove_reader(_metadata_only(make_plain_mcap(tmp_path / "a.mcap")))
 
 
 def test_reserved_metadata_keys_and_unknown_channels_are_rejected(tmp_path: Path) -> None:

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import json
+import subprocess
+from collections.abc import Callable
 from pathlib import Path
 
 import pytest
@@ -11,7 +13,7 @@ from hypothesis import strategies as st
 from mcap.stream_reader import StreamReader
 from mcap.writer import IndexType, Writer
 
-from tests.output.mcapgen import T0, make_ros2_mcap, snapshot, validate, validator_available
+from tests.output.mcapgen import T0, make_ros2_mcap, snapshot
 from topolog.errors import OutputError
 from topolog.output import AnnotationSink, read_topolog_metadata
 
@@ -84,9 +86,13 @@ def test_a_log_without_summary_is_indexed_and_annotated_in_place(tmp_path: Path)
     once = path.read_bytes()
     _annotate(path)
     assert path.read_bytes() == once
-    if validator_available() is None:
-        result = validate(path)
-        assert result.returncode == 0, result.stdout + result.stderr
+
+
+@pytest.mark.foxglove_reader
+def test_a_log_indexed_by_scanning_passes_the_foxglove_reader(
+    tmp_path: Path, foxglove_reader: Callable[..., subprocess.CompletedProcess[str]]
+) -> None:
+    foxglove_reader(_annotate(make_summaryless(tmp_path / "a.mcap")))
 
 
 def test_messages_outside_chunks_are_refused(tmp_path: Path) -> None:
@@ -134,21 +140,19 @@ def test_a_truncated_log_is_copied_with_every_complete_chunk(
         assert len(kept) == len(everything)
 
 
-def test_a_truncated_log_copy_passes_the_foxglove_reader(tmp_path: Path) -> None:
-    reason = validator_available()
-    if reason:
-        pytest.skip(reason)
+@pytest.mark.foxglove_reader
+def test_a_truncated_log_copy_passes_the_foxglove_reader(
+    tmp_path: Path, foxglove_reader: Callable[..., subprocess.CompletedProcess[str]]
+) -> None:
     data = make_ros2_mcap(tmp_path / "full.mcap").read_bytes()
     cut = tmp_path / "cut.mcap"
     cut.write_bytes(data[: len(data) * 2 // 3])
     out = _annotate(cut, output=tmp_path / "out.mcap")
-    result = validate(out)
-    assert result.returncode == 0, result.stdout + result.stderr
-    assert "/cam/image/compressed" in result.stdout
+    assert "/cam/image/compressed" in foxglove_reader(out).stdout
 
 
-def test_a_summary_without_channel_records_is_rebuilt_so_ids_never_clash(tmp_path: Path) -> None:
-    path = tmp_path / "norepeat.mcap"
+def _without_repeated_channels(path: Path) -> tuple[Path, list[int]]:
+    """A log whose summary has no channel or schema records (the writer did not repeat them)."""
     with open(path, "wb") as f:
         w = Writer(f, repeat_channels=False, repeat_schemas=False, chunk_size=1000)
         w.start()
@@ -157,6 +161,11 @@ def test_a_summary_without_channel_records_is_rebuilt_so_ids_never_clash(tmp_pat
         for i in range(60):
             w.add_message(ids[i % 3], T0 + i, b'{"v": 1}', T0 + i, i)
         w.finish()
+    return path, ids
+
+
+def test_a_summary_without_channel_records_is_rebuilt_so_ids_never_clash(tmp_path: Path) -> None:
+    path, ids = _without_repeated_channels(tmp_path / "norepeat.mcap")
     before = streamed(path)
     _annotate(path)
     snap = snapshot(path)
@@ -164,6 +173,11 @@ def test_a_summary_without_channel_records_is_rebuilt_so_ids_never_clash(tmp_pat
     assert {topics[k] for k in ids} == {"/c0", "/c1", "/c2"}  # originals, not ours
     assert "/topolog/a/place" in topics.values()
     assert [m[1:] for m in snap.messages if not m[0].startswith("/topolog/")] == before
-    if validator_available() is None:
-        result = validate(path)
-        assert result.returncode == 0, result.stdout + result.stderr
+
+
+@pytest.mark.foxglove_reader
+def test_a_rebuilt_summary_passes_the_foxglove_reader(
+    tmp_path: Path, foxglove_reader: Callable[..., subprocess.CompletedProcess[str]]
+) -> None:
+    path, _ = _without_repeated_channels(tmp_path / "norepeat.mcap")
+    foxglove_reader(_annotate(path))

@@ -2,31 +2,20 @@
 
 from __future__ import annotations
 
-import shutil
-import subprocess
+import os
 from pathlib import Path
 
 import pytest
 
-from tests.paths import FIXTURES, ROOT
+from tests.paths import ROOT
 
-CTU = FIXTURES / "real" / "ctu"
-SHARED = ROOT.parent / "shared" / "data"
-VALIDATOR = ROOT.parent / "shared" / "tools" / "mcap-validate" / "run.sh"
+#: environment variable naming the shared data folder (default ../shared/data beside the checkout)
+SHARED_ENV = "TOPOLOG_SHARED_DATA"
 
 
 def shared(*parts: str) -> Path:
-    """A path under ../shared/data, skipping the test when it is absent."""
-    path = SHARED.joinpath(*parts)
+    """A path under the shared data folder, skipping the test when it is absent."""
+    path = Path(os.environ.get(SHARED_ENV) or ROOT.parent / "shared" / "data").joinpath(*parts)
     if not path.exists():
-        pytest.skip(f"shared data {path} is not available on this machine")
+        pytest.skip(f"shared data {path} is not on this machine (set {SHARED_ENV} to its folder)")
     return path
-
-
-def validate(path: Path) -> None:
-    """Run the MCAP validator Foxglove uses; skip when node or the validator is missing."""
-    if shutil.which("node") is None or not VALIDATOR.exists():
-        pytest.skip("MCAP validator needs node and ../shared/tools/mcap-validate")
-    result = subprocess.run(["bash", str(VALIDATOR), str(path), "--json-schemas"],
-                            capture_output=True, text=True, timeout=120)
-    assert result.returncode == 0, result.stdout + result.stderr

@@ -1,7 +1,9 @@
-"""Bag → MCAP conversion: validator-clean, every message kept, identical frames read back."""
+"""Bag → MCAP conversion: every message kept, identical frames read back, Foxglove reads it."""
 
 from __future__ import annotations
 
+import subprocess
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -9,7 +11,6 @@ import pytest
 
 from tests.paths import FIXTURES
 from tests.recording import writers as W
-from tests.recording.helpers import validate
 from tests.recording.test_roundtrip import _messages
 from topolog.errors import RecordingError
 from topolog.recording import open_recording
@@ -42,46 +43,81 @@ def _same_frames(a: Path, b: Path) -> None:
                 np.testing.assert_array_equal(depth, depth2)
 
 
-@pytest.mark.parametrize("bag", ["ctu/raw.bag", "ctu/compressed.bag", "ctu/compressedDepth.bag"])
-def test_spot_bags_convert_to_valid_mcap_with_identical_frames(tmp_path: Path, bag: str) -> None:
-    dst = tmp_path / "out.topolog.mcap"
-    to_mcap(REAL / bag, dst)
-    assert not (tmp_path / "out.topolog.mcap.tmp").exists()
+SPOT_BAGS = ["ctu/raw.bag", "ctu/compressed.bag", "ctu/compressedDepth.bag"]
+WRITTEN = {"written-ros1": 1, "written-rosbag2": 2}
+MANY_CONNECTIONS = "rosbagjs/example-lz4.bag"
+
+
+@pytest.fixture(scope="module")
+def converted(tmp_path_factory: pytest.TempPathFactory) -> Callable[[str], tuple[Path, Path]]:
+    """Convert each input once for the module: name -> (the bag, its MCAP)."""
+    done: dict[str, tuple[Path, Path]] = {}
+
+    def convert(name: str) -> tuple[Path, Path]:
+        if name not in done:
+            folder = tmp_path_factory.mktemp("convert")
+            if name in WRITTEN:
+                version = WRITTEN[name]
+                src = W.write_rosbags(folder / ("in.bag" if version == 1 else "in"),
+                                      _messages(True), version)
+            else:
+                src = REAL / name
+            dst = folder / "out.topolog.mcap"
+            to_mcap(src, dst)
+            done[name] = (src, dst)
+        return done[name]
+
+    return convert
+
+
+@pytest.mark.parametrize("bag", SPOT_BAGS)
+def test_spot_bags_convert_with_every_message_and_identical_frames(
+    converted: Callable[[str], tuple[Path, Path]], bag: str
+) -> None:
+    src_path, dst = converted(bag)
+    assert [p.name for p in dst.parent.iterdir()] == [dst.name]  # no temporary left beside it
     with open_recording(dst) as rec:
         assert rec.format == "mcap"
-        with open_recording(REAL / bag) as src:
+        with open_recording(src_path) as src:
             assert rec.topics().keys() == src.topics().keys()
             for topic in src.topics():
                 ours = [(t, bytes(d)) for _, t, d in rec._source.iter_raw([topic], None, None)]
                 theirs = [(t, bytes(d)) for _, t, d in src._source.iter_raw([topic], None, None)]
                 assert ours == theirs  # same log times, same message bytes
     if not bag.endswith("compressedDepth.bag"):
-        _same_frames(REAL / bag, dst)
-    validate(dst)
+        _same_frames(src_path, dst)
 
 
-@pytest.mark.parametrize("version", [1, 2])
-def test_written_bags_convert_with_generic_messages(tmp_path: Path, version: int) -> None:
-    src = W.write_rosbags(tmp_path / ("in.bag" if version == 1 else "in"), _messages(True),
-                          version)
-    dst = tmp_path / "out.mcap"
-    to_mcap(src, dst)
+@pytest.mark.parametrize("name", sorted(WRITTEN))
+def test_written_bags_convert_with_generic_messages(
+    converted: Callable[[str], tuple[Path, Path]], name: str
+) -> None:
+    src, dst = converted(name)
     _same_frames(src, dst)
     with open_recording(dst) as rec:
         ((_, msg),) = list(rec.messages("/ground_truth/place"))
         assert msg.data == "kitchen"  # type: ignore[attr-defined]
         (frame,) = list(rec.frames("/enc/bgr8", depth=None))
         assert frame.image.shape == (24, 32, 3)
-    validate(dst)
 
 
-def test_rosbagjs_bag_with_many_connections_converts(tmp_path: Path) -> None:
-    dst = tmp_path / "ex.mcap"
-    to_mcap(REAL / "rosbagjs" / "example-lz4.bag", dst)
-    with open_recording(REAL / "rosbagjs" / "example-lz4.bag") as a, open_recording(dst) as b:
+def test_rosbagjs_bag_with_many_connections_converts(
+    converted: Callable[[str], tuple[Path, Path]],
+) -> None:
+    src, dst = converted(MANY_CONNECTIONS)
+    with open_recording(src) as a, open_recording(dst) as b:
         for topic in ("/rosout", "/tf", "/turtle1/pose"):
             assert [t for t, _ in a.messages(topic)] == [t for t, _ in b.messages(topic)]
-    validate(dst)
+
+
+@pytest.mark.foxglove_reader
+@pytest.mark.parametrize("name", [*SPOT_BAGS, *sorted(WRITTEN), MANY_CONNECTIONS])
+def test_converted_bags_pass_the_foxglove_reader(
+    converted: Callable[[str], tuple[Path, Path]],
+    name: str,
+    foxglove_reader: Callable[..., subprocess.CompletedProcess[str]],
+) -> None:
+    foxglove_reader(converted(name)[1])
 
 
 def test_converting_an_mcap_or_a_broken_bag_fails_cleanly(tmp_path: Path) -> None:

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import json
+import subprocess
+from collections.abc import Callable
 from pathlib import Path
 
 import cv2
@@ -11,11 +13,11 @@ import pytest
 from typer.testing import CliRunner
 
 from tests.paths import FIXTURES
-from tests.recording.helpers import shared, validate
+from tests.recording.helpers import shared
 from topolog.cli import app
 from topolog.errors import ParameterError, RecordingError
 from topolog.recording import open_recording
-from topolog.recording.importer import import_folder, read_intrinsics
+from topolog.recording.importer import ImportResult, import_folder, read_intrinsics
 
 RNG = np.random.default_rng(3)
 K_TEXT = "525.0 0 319.5\n0 525.0 239.5\n0 0 1\n"
@@ -39,13 +41,21 @@ def _folder(tmp_path: Path, n: int = 6) -> tuple[Path, list[np.ndarray], list[np
     return folder, colours, depths
 
 
-@pytest.mark.parametrize("compressed", [False, True])
-def test_folder_import_round_trips(tmp_path: Path, compressed: bool) -> None:
+def _imported(
+    tmp_path: Path, compressed: bool
+) -> tuple[Path, ImportResult, list[np.ndarray], list[np.ndarray]]:
+    """The test folder imported with depth and intrinsics: (log, result, colours, depths)."""
     folder, colours, depths = _folder(tmp_path)
     (tmp_path / "k.txt").write_text(K_TEXT)
     out = tmp_path / "out.mcap"
     result = import_folder(folder, out, rate_hz=5.0, depth_glob="depth_*.png",
                            intrinsics=tmp_path / "k.txt", compressed=compressed)
+    return out, result, colours, depths
+
+
+@pytest.mark.parametrize("compressed", [False, True])
+def test_folder_import_round_trips(tmp_path: Path, compressed: bool) -> None:
+    out, result, colours, depths = _imported(tmp_path, compressed)
     assert (result.frames, result.depth_frames, result.skipped) == (6, 6, 0)
     with open_recording(out) as rec:
         (stream,) = [s for s in rec.streams() if not s.is_depth]
@@ -59,7 +69,15 @@ def test_folder_import_round_trips(tmp_path: Path, compressed: bool) -> None:
         np.testing.assert_allclose(f.depth[1:], depth[1:] * np.float32(0.001), rtol=1e-6)
         assert f.camera is not None and f.camera.K[0, 0] == 525.0
         assert (f.camera.width, f.camera.height) == (28, 20)
-    validate(out)
+
+
+@pytest.mark.foxglove_reader
+@pytest.mark.parametrize("compressed", [False, True])
+def test_folder_import_passes_the_foxglove_reader(
+    tmp_path: Path, compressed: bool,
+    foxglove_reader: Callable[..., subprocess.CompletedProcess[str]],
+) -> None:
+    foxglove_reader(_imported(tmp_path, compressed)[0])
 
 
 def test_intrinsics_formats(tmp_path: Path) -> None:

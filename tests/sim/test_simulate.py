@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
-import shutil
 import subprocess
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -17,7 +17,6 @@ from topolog.sim import CameraSpec, Nuisances, Renderer, SimConfig, get_world, m
 from topolog.sim import simulate as run
 
 SMALL = dict(frames=12, rate=5.0, width=64, height=32, seed=7)
-VALIDATOR = Path(__file__).resolve().parents[3] / "shared/tools/mcap-validate/run.sh"
 
 
 def _labels(path: Path) -> tuple[list[int], list[str]]:
@@ -113,11 +112,10 @@ def test_rgbd_camera_info_is_kinect_like(tmp_path: Path) -> None:
     assert frame.camera.K[0, 0] == 525.0 and frame.camera.K[1, 1] == 525.0
 
 
-@pytest.mark.skipif(
-    shutil.which("node") is None or shutil.which("npm") is None or not VALIDATOR.exists(),
-    reason="MCAP validator needs node, npm and ../shared/tools/mcap-validate",
-)
-def test_written_mcaps_pass_the_foxglove_validator(tmp_path: Path) -> None:
+@pytest.mark.foxglove_reader
+def test_written_mcaps_pass_the_foxglove_reader(
+    tmp_path: Path, foxglove_reader: Callable[..., subprocess.CompletedProcess[str]]
+) -> None:
     paths = [
         run(tmp_path / "p.mcap", SimConfig(**SMALL, compressed=True)).path,
         run(
@@ -127,10 +125,7 @@ def test_written_mcaps_pass_the_foxglove_validator(tmp_path: Path) -> None:
         run(tmp_path / "r2", SimConfig(**SMALL, format="rosbag2", storage="mcap")).path / "r2.mcap",
     ]
     for path in paths:
-        proc = subprocess.run(
-            ["bash", str(VALIDATOR), str(path), "--json-schemas"], capture_output=True, text=True
-        )
-        assert proc.returncode == 0, proc.stdout + proc.stderr
+        foxglove_reader(path)
 
 
 def test_cli_sim_writes_and_refuses_bad_input(tmp_path: Path) -> None:
