@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import json
 import os
+import signal
 import subprocess
+import sys
 from collections.abc import Callable
 from pathlib import Path
 
@@ -306,11 +308,36 @@ def test_reserved_metadata_keys_and_unknown_channels_are_rejected(tmp_path: Path
     assert read_topolog_metadata(make_plain_mcap(tmp_path / "b.mcap")) is None
 
 
-def test_fault_hook_is_inert_without_the_environment_variable(monkeypatch) -> None:
-    monkeypatch.delenv(faults.KILL_AT_ENV, raising=False)
-    monkeypatch.delenv(faults.SLOW_ENV, raising=False)
-    for step in faults.STEPS:
-        faults.checkpoint(step)  # would SIGKILL this test process if the hook misfired
+# Every checkpoint once, printing each step it got past. In a process of its own: a hook that
+# misfired would SIGKILL whatever runs it, and here that is not pytest.
+_EVERY_CHECKPOINT = """
+from topolog.output import faults
+for step in faults.STEPS:
+    faults.checkpoint(step)
+    print(step, flush=True)
+"""
+
+
+def _run_every_checkpoint(**env: str) -> subprocess.subprocess.CompletedProcess[str]:
+    base = {k: v for k, v in os.environ.items() if k not in (faults.KILL_AT_ENV, faults.SLOW_ENV)}
+    return subprocess.run(
+        [sys.executable, "-c", _EVERY_CHECKPOINT],
+        env={**base, **env}, capture_output=True, text=True, timeout=60,
+    )
+
+
+def test_fault_hook_is_inert_without_the_environment_variable() -> None:
+    done = _run_every_checkpoint()
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.split() == list(faults.STEPS)
+
+
+def test_fault_hook_kills_at_the_named_step_and_not_before() -> None:
+    # The other half of the contract, so that a hook that never fires cannot pass the test above.
+    killed = _run_every_checkpoint(**{faults.KILL_AT_ENV: "truncated"})
+    assert killed.returncode == -signal.SIGKILL, killed.stderr
+    steps = list(faults.STEPS)
+    assert killed.stdout.split() == steps[: steps.index("truncated")]
 
 
 messages_strategy = st.lists(
