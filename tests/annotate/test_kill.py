@@ -1,7 +1,7 @@
-"""SIGKILL the real ``topolog annotate`` command at protocol steps and at random moments.
+"""SIGKILL the real ``topolog annotate`` at protocol steps and at random moments of its commit.
 
-The same guarantee as test_append_faults.py, end to end: after recovery the log is byte-identical
-to the original, or byte-identical to the log a run to the end gives (annotate is deterministic).
+The same guarantee as tests/output/test_faults.py, end to end: after recovery the log is
+byte-identical to the original, or to the log a run to the end gives (annotate is deterministic).
 """
 
 from __future__ import annotations
@@ -23,10 +23,16 @@ from topolog.output import read_topolog_metadata, recover
 from topolog.output.faults import KILL_AT_ENV, SLOW_ENV
 from topolog.output.journal import journal_path, journal_temp_path
 
-# A few steps end to end (test_append_faults.py covers every step with a light driver process).
+# A few steps end to end (tests/output/test_faults.py covers every step with a light driver).
 STEPS = ["tail_piece:1", "journal_unlinked"]
-#: random-time kills of a whole annotate (each costs up to a full run; raise it for a soak)
-RANDOM_TRIALS = 8
+#: random-time kills during the commit of a whole annotate (each costs a run; raise it for a soak)
+RANDOM_TRIALS = 6
+#: the kills that must be seen to land inside the commit (journal on disk at the kill); the rest may
+#: come late on a loaded machine, after the journal is gone
+IN_COMMIT_AT_LEAST = 3
+#: seconds each checkpoint sleeps in the random trials: the commit passes ~12 of them, so the
+#: journal is on disk for at least ~0.24 s however fast the machine
+SLOW = 0.02
 
 
 def _topolog(*args: str, env: dict[str, str] | None = None) -> subprocess.CompletedProcess[str]:
@@ -40,17 +46,15 @@ def _topolog(*args: str, env: dict[str, str] | None = None) -> subprocess.Comple
 
 
 @pytest.fixture(scope="module")
-def logs(tmp_path_factory: pytest.TempPathFactory) -> tuple[bytes, bytes, float]:
-    """(a small simulated log, the same log annotated to the end, seconds a slowed run takes)."""
+def logs(tmp_path_factory: pytest.TempPathFactory) -> tuple[bytes, bytes]:
+    """(a small simulated log, the same log annotated to the end)."""
     d = tmp_path_factory.mktemp("annotate_kill")
     made = _topolog("sim", str(d / "run.mcap"), "--frames", "40", "--size", "128x64", "--seed", "3")
     assert made.returncode == 0, made.stderr
     original = (d / "run.mcap").read_bytes()
-    started = time.perf_counter()
-    done = _topolog("annotate", str(d / "run.mcap"), "--no-progress", env={SLOW_ENV: "0.02"})
-    seconds = time.perf_counter() - started
+    done = _topolog("annotate", str(d / "run.mcap"), "--no-progress")
     assert done.returncode == 0, done.stderr
-    return original, (d / "run.mcap").read_bytes(), seconds
+    return original, (d / "run.mcap").read_bytes()
 
 
 def _topics(path: Path) -> Counter[str]:
@@ -84,9 +88,9 @@ def snapshot_bytes(path: Path, data: bytes) -> object:
 
 @pytest.mark.parametrize("step", STEPS)
 def test_kill_annotate_at_a_protocol_step(
-    tmp_path: Path, logs: tuple[bytes, bytes, float], step: str
+    tmp_path: Path, logs: tuple[bytes, bytes], step: str
 ) -> None:
-    original, annotated, _ = logs
+    original, annotated = logs
     path = tmp_path / "run.mcap"
     path.write_bytes(original)
     killed = _topolog("annotate", str(path), "--no-progress", env={KILL_AT_ENV: step})
@@ -96,12 +100,19 @@ def test_kill_annotate_at_a_protocol_step(
     assert _check(path, original, annotated) == expected
 
 
-def test_kill_annotate_at_a_random_moment(
-    tmp_path: Path, logs: tuple[bytes, bytes, float]
+def _journal_on_disk(path: Path) -> bool:
+    return journal_temp_path(path).exists() or journal_path(path).exists()
+
+
+def test_kill_annotate_at_a_random_moment_of_its_commit(
+    tmp_path: Path, logs: tuple[bytes, bytes]
 ) -> None:
-    original, annotated, seconds = logs
+    # A kill at a random moment of the whole run would almost never land in the commit (a fraction
+    # of a second of several): wait for the journal to appear, then kill at a random moment after.
+    original, annotated = logs
     rng = random.Random(61)
-    outcomes = Counter()
+    in_commit = 0
+    outcomes: Counter[str] = Counter()
     for trial in range(RANDOM_TRIALS):
         d = tmp_path / str(trial)
         d.mkdir()
@@ -109,16 +120,27 @@ def test_kill_annotate_at_a_random_moment(
         path.write_bytes(original)
         proc = subprocess.Popen(
             [sys.executable, "-m", "topolog.cli", "annotate", str(path), "--no-progress"],
-            env={**os.environ, SLOW_ENV: "0.02"},
+            env={**os.environ, SLOW_ENV: str(SLOW)},
             stdout=subprocess.DEVNULL,
             stderr=subprocess.DEVNULL,
         )
-        # Anywhere in a run: start-up, reading and detecting, and the (slowed) commit.
-        time.sleep(rng.uniform(0.2, 1.1) * seconds)
-        proc.send_signal(signal.SIGKILL)
-        proc.wait(timeout=60)
-        outcomes[_check(path, original, annotated)] += 1
-    assert sum(outcomes.values()) == RANDOM_TRIALS
+        while not _journal_on_disk(path) and proc.poll() is None:
+            time.sleep(0.003)
+        time.sleep(rng.uniform(0.0, 12 * SLOW))
+        proc.send_signal(signal.SIGKILL)  # (a no-op if this machine was too slow to see the commit)
+        assert proc.wait(timeout=60) in (0, -signal.SIGKILL)
+        # What the kill left, before recovery: a journal means the commit was under way (and the
+        # log may be cut short); without one the commit had finished.
+        journal = _journal_on_disk(path)
+        raw = path.read_bytes()
+        outcome = _check(path, original, annotated)
+        outcomes[outcome] += 1
+        if journal:
+            in_commit += 1
+            assert outcome == "original", "a kill while the journal existed must undo the run"
+        else:
+            assert raw == annotated and outcome == "annotated"
+    assert in_commit >= IN_COMMIT_AT_LEAST, outcomes
     # The next annotate after any of these gives a complete log.
     assert _topolog("annotate", str(path), "--no-progress").returncode == 0
     assert _check(path, original, annotated) == "annotated"
@@ -127,7 +149,7 @@ def test_kill_annotate_at_a_random_moment(
 @pytest.mark.foxglove_reader
 def test_the_complete_annotated_log_passes_the_foxglove_reader(
     tmp_path: Path,
-    logs: tuple[bytes, bytes, float],
+    logs: tuple[bytes, bytes],
     foxglove_reader: Callable[..., subprocess.CompletedProcess[str]],
 ) -> None:
     path = tmp_path / "run.mcap"
