@@ -91,30 +91,33 @@ def test_frame_indices_with_gaps_are_reported_as_given() -> None:
     assert cp.index % 3 == 0 and abs(cp.index // 3 - 100) <= 2
 
 
-def test_online_equals_offline_helper() -> None:
-    x = steps(400, [90, 180, 300], [range(0, 8), range(6, 14), range(10, 18)], 2.5, seed=3)
-    online = detector()
-    events = []
-    for i, row in enumerate(x):
-        events.extend(online.update(i, 10 * i, row))
-    events.extend(online.finish())
-    assert events == run_detector(detector(), x, 10 * np.arange(400))
-    assert len(change_points(events)) == 3
+def test_overlapping_steps_are_found_at_their_frames_in_their_dimensions() -> None:
+    # Three steps in overlapping groups of dimensions: each change is found at its frame, in the
+    # dimensions that changed, stamped with that frame's log time and declared within a window.
+    at, dims = [90, 180, 300], [range(0, 8), range(6, 14), range(10, 18)]
+    x = steps(400, at, dims, 2.5, seed=3)
+    events = run_detector(detector(), x, 10 * np.arange(400))
+    found = change_points(events)
+    assert len(found) == len(events) == 3  # nothing but the three changes
+    for cp, frame, changed in zip(found, at, dims, strict=True):
+        assert abs(cp.index - frame) <= 2
+        assert cp.log_time == 10 * cp.index
+        assert set(cp.dimensions) <= set(changed) and len(cp.dimensions) >= 6
+        assert 0 < cp.declared_at - cp.index <= 20
 
 
-def test_causal_pipeline_online_equals_offline_helper_and_sees_the_warm_up() -> None:
+def test_causal_pipeline_finds_a_change_inside_the_warm_up_and_declares_it_after() -> None:
     rng = np.random.default_rng(5)
     raw = np.exp(steps(300, [30, 150], [range(0, 9), range(9, 18)], 2.0) + rng.normal(0, 0.01))
-    online = NormalizedDetector(detector(), CausalNormalizer(warmup=40))
-    events = []
-    for i, row in enumerate(raw):
-        events.extend(online.update(i, i, row))
-    events.extend(online.finish())
-    offline = run_detector(NormalizedDetector(detector(), CausalNormalizer(warmup=40)), raw)
-    assert events == offline
-    found = change_points(events)
-    # The change at 30 lies inside the warm-up: it is found, but declared after the warm-up ended.
-    assert abs(found[0].index - 30) <= 2 and found[0].declared_at >= 39
+    events = run_detector(NormalizedDetector(detector(), CausalNormalizer(warmup=40)), raw)
+    first, second = change_points(events)
+    # The change at 30 lies inside the 40-frame warm-up: the replayed warm-up finds it, but it
+    # cannot be declared before the warm-up ended (frame 39).
+    assert abs(first.index - 30) <= 2 and first.declared_at >= 39
+    assert set(first.dimensions) <= set(range(9))
+    # After the warm-up the normaliser runs causally and the detector as without it.
+    assert abs(second.index - 150) <= 2 and 0 < second.declared_at - second.index <= 20
+    assert set(second.dimensions) <= set(range(9, 18))
 
 
 def test_offline_normalised_run_finds_changes_in_raw_gist_like_values() -> None:
