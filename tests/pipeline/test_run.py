@@ -3,6 +3,8 @@ the same results as the plain per-frame path, and surfaces a descriptor error at
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+
 import numpy as np
 import pytest
 
@@ -44,18 +46,33 @@ def test_descriptors_computed_ahead_equal_the_calling_thread_path(methods: list[
         assert all(np.array_equal(a_extras[k], b_extras[k]) for k in a_extras)
 
 
-def test_gist_path_decodes_gray_and_matches_the_descriptor_of_those_frames() -> None:
+def test_gist_path_decodes_gray_and_matches_the_descriptor_of_those_frames(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    # Spy on the reader call run_stream makes: the arguments it chose and the frames it got.
+    asked: dict[str, object] = {}
+    read: list[Frame] = []
     with open_recording(FIXTURE) as recording:
         info = next(s for s in recording.streams() if not s.is_depth)
+        frames = recording.frames
+
+        def spy(topic: str, **kwargs: object) -> Iterator[Frame]:
+            asked.update(kwargs, topic=topic)
+            for frame in frames(topic, **kwargs):  # type: ignore[arg-type]
+                read.append(frame)
+                yield frame
+
+        monkeypatch.setattr(recording, "frames", spy)
         stream = run_stream(recording, info, methods=["gist"])
-        reduce = _reduce_factor(info, PipelineOptions(), (128, 256))
-        frames = list(recording.frames(info.topic, depth=None, reduce=reduce, gray=True,
-                                       workers=0))
-    # The fixture's 256x128 panorama is the working size already: no reduction, gray frames.
-    assert (info.width, info.height, reduce) == (256, 128, 1)
-    assert frames[0].image.shape == (128, 256)
+    # The fixture's 256x128 panorama is the working size already: no reduction, gray, no depth.
+    assert (info.width, info.height) == (256, 128)
+    assert (asked["topic"], asked["reduce"], asked["gray"], asked["depth"]) == (
+        info.topic, 1, True, None
+    )
+    assert {(f.image.shape, f.image.dtype) for f in read} == {((128, 256), np.dtype(np.uint8))}
+    assert [f.index for f in read] == stream.frame_indices.tolist()
     gist = PanoramicGist()
-    expected = np.stack([gist.compute(f) for f in frames])
+    expected = np.stack([gist.compute(f) for f in read])
     assert np.array_equal(stream.methods["gist"].descriptors, expected)
     assert {tuple(s) for s in stream.image_sizes} == {(128, 256)}
 
