@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -9,6 +11,7 @@ from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
 from topolog.descriptors import GIST_DIMENSION_BANDS, Descriptor, PanoramicGist, panoramic_gist
+from topolog.descriptors.gist import _padded_shape
 from topolog.errors import DescriptorError
 from topolog.recording.frames import CameraModel, Frame
 
@@ -42,32 +45,61 @@ def _smooth_image(rng: np.random.Generator, shape: tuple[int, int]) -> np.ndarra
     return cv2.GaussianBlur(noise, (0, 0), 1.2)
 
 
+def _smallest_even_5_smooth(n: int) -> int:
+    """By search, not by cv2: the smallest even m >= n whose only prime factors are 2, 3 and 5."""
+    m = n + n % 2
+    while True:
+        rest = m
+        for p in (2, 3, 5):
+            while rest % p == 0:
+                rest //= p
+        if rest == 1:
+            return m
+        m += 2
+
+
+# Padded sizes at pad_factor 2, by hand: rows (and the columns of a perspective image) go to the
+# smallest even 2^a 3^b 5^c >= twice the size; a panorama's columns are never padded.
+#   64 rows -> 128 = 2^7;  48 -> 96 = 2^5 * 3;  80 columns -> 160 = 2^5 * 5;  40 -> 80 = 2^4 * 5;
+#   37 -> 74 = 2 * 37, not 5-smooth; 75 = 3 * 5^2 is odd; 76 = 4 * 19, 77, 78 = 2 * 3 * 13 and 79
+#   are not; 80 = 2^4 * 5.  53 columns -> 106 = 2 * 53; 107 is prime; 108 = 2^2 * 3^3.
 @pytest.mark.parametrize("energy", [False, True])
 @pytest.mark.parametrize(
-    ("shape", "panoramic"), [((64, 128), True), ((48, 80), False), ((40, 99), True)]
+    ("shape", "panoramic", "padded"),
+    [
+        ((64, 128), True, (128, 128)),
+        ((48, 80), False, (96, 160)),
+        ((40, 99), True, (80, 99)),
+        ((37, 53), False, (80, 108)),
+    ],
 )
 def test_matches_full_spectrum_formula(
-    shape: tuple[int, int], panoramic: bool, energy: bool
+    shape: tuple[int, int], panoramic: bool, padded: tuple[int, int], energy: bool
 ) -> None:
     rng = np.random.default_rng(1)
     gray = _smooth_image(rng, shape)
     got = panoramic_gist(
         gray, panoramic=panoramic, integration="energy" if energy else "amplitude", pad_factor=2
     )
-    import cv2
-
-    def even_fast(n: int) -> int:
-        size = cv2.getOptimalDFTSize(n)
-        while size % 2:
-            size = cv2.getOptimalDFTSize(size + 1)
-        return size
-
-    rows = even_fast(2 * shape[0])
-    cols = shape[1] if panoramic else even_fast(2 * shape[1])
-    want = _reference_gist(gray, pad_rows=rows, pad_cols=cols, energy=energy)
+    want = _reference_gist(gray, pad_rows=padded[0], pad_cols=padded[1], energy=energy)
     assert got.shape == (18,) and got.dtype == np.float32
     np.testing.assert_allclose(got, want, rtol=2e-5)
     assert np.all(got > 0)
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    height=st.integers(1, 700),
+    width=st.integers(1, 700),
+    pad_factor=st.sampled_from([1.0, 1.5, 2.0]),
+    panoramic=st.booleans(),
+)
+def test_padded_sizes_are_the_smallest_even_fast_dft_sizes(
+    height: int, width: int, pad_factor: float, panoramic: bool
+) -> None:
+    rows, cols = _padded_shape(height, width, panoramic=panoramic, pad_factor=pad_factor)
+    assert rows == _smallest_even_5_smooth(math.ceil(pad_factor * height))
+    assert cols == (width if panoramic else _smallest_even_5_smooth(math.ceil(pad_factor * width)))
 
 
 @settings(max_examples=40, deadline=None)
