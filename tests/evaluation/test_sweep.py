@@ -21,9 +21,7 @@ from topolog.channels.read import CameraResults
 from topolog.cli import app
 from topolog.errors import ParameterError
 from topolog.evaluation import Truth, TruthSegment
-from topolog.evaluation.logs import score_method
 from topolog.evaluation.sweep import Axis, parse_axis, settings, sweep_results
-from topolog.pipeline import detect
 from topolog.pipeline.params import Parameters
 
 TRUTH = FIXTURES / "office_pano.truth.csv"
@@ -108,28 +106,48 @@ def _synthetic(n_places: int = 6, length: int = 50) -> tuple[CameraResults, Trut
     return results, Truth(rows)
 
 
-def test_sweep_rows_equal_direct_detection_and_settings_differ() -> None:
+def test_sweep_rows_score_the_known_outcome_of_each_setting() -> None:
+    # The constructed case: 6 places of 50 frames, 5 true changes (frames 50, 100, ..., 250). Each
+    # place has its own mean in all 18 dimensions (drawn with sd 1) under noise of sd 0.05, so after
+    # normalisation every boundary is a clean step far above the noise in most dimensions.
+    # * nu = 0.6 (the working threshold): each step is found, at its frame (the detector's delay
+    #   correction is exact on a clean step), and nothing else: 5 detections, all true positives,
+    #   P = R = F1 = 1, TDR 1; the 6 detected segments are the 6 places: covering 1, ARI 1, one
+    #   detected place per true visit and back (over = under = 1).
+    # * nu = 50: |k| of a unit-scale step never comes near 50: no detection at all. Precision is 1
+    #   by convention with nothing detected, recall 0, F1 0, TDR 0. The one segment spans all 300
+    #   frames: covering = sum over the 6 places of (50/300) * IoU = 6 * (1/6) * (50/300) = 1/6; it
+    #   holds the 6 true visits (under-segmentation 6, over 1) and a single cluster has ARI 0.
+    # No place is visited twice, so revisit accuracy does not apply (None) in either case.
     results, truth = _synthetic()
-    frame_truth = truth.at(results.log_times)
-    axes = [parse_axis("nu=0.05,0.6,50"), parse_axis("tau_3=5,20")]
-    sweep = sweep_results(results, frame_truth, axes)
-    assert len(sweep.rows) == 6 and {r.method for r in sweep.rows} == {"gist"}
-    # tau_3 does not touch the GIST detector: 3 runs, not 6.
-    assert sweep.detections == 3
-    for row in sweep.rows:
-        params = Parameters().with_flags([f"{k}={v}" for k, v in row.setting.items()])
-        direct = detect(results.log_times, gist=results.descriptors["gist"], params=params)
-        expected = score_method(
-            frame_truth, "gist", direct["gist"].events, node_ids=direct["gist"].labels
-        )
-        assert row.metrics == expected
-    f1 = {r.setting["kalman.nu"]: r.metrics.f1 for r in sweep.rows}
-    assert len(set(f1.values())) > 1  # the thresholds really change the outcome
+    sweep = sweep_results(
+        results, truth.at(results.log_times), [parse_axis("nu=0.6,50"), parse_axis("tau_3=5,20")]
+    )
+    assert [(r.setting["kalman.nu"], r.setting["bubble_detector.tau_3"]) for r in sweep.rows] == [
+        ("0.6", "5"), ("0.6", "20"), ("50", "5"), ("50", "20")
+    ]
+    assert {r.method for r in sweep.rows} == {"gist"}
+    assert sweep.detections == 2  # tau_3 does not touch the GIST detector: 2 runs, not 4
+    found, none = sweep.rows[0].metrics, sweep.rows[2].metrics
+    assert sweep.rows[1].metrics == found and sweep.rows[3].metrics == none
+    assert (found.n_frames, found.n_true_changes, found.margin_frames) == (300, 5, 5)
+    assert (found.n_detections, found.true_positives, found.false_positives) == (5, 5, 0)
+    assert found.false_negatives == 0 and found.transition_detection_rate == 1.0
+    assert (found.precision, found.recall, found.f1) == (1.0, 1.0, 1.0)
+    assert (found.covering, found.adjusted_rand_index) == (1.0, 1.0)
+    assert (found.over_segmentation, found.under_segmentation) == (1.0, 1.0)
+    assert found.revisit_accuracy is None
+    assert (none.n_detections, none.true_positives, none.false_negatives) == (0, 0, 5)
+    assert (none.precision, none.recall, none.f1) == (1.0, 0.0, 0.0)
+    assert none.transition_detection_rate == 0.0
+    assert none.covering == pytest.approx(1 / 6)
+    assert (none.over_segmentation, none.under_segmentation) == (1.0, 6.0)
+    assert none.adjusted_rand_index == 0.0 and none.revisit_accuracy is None
     best = sweep.best()["gist"]
-    assert best.metrics.f1 == max(r.metrics.f1 for r in sweep.rows)
-    assert sweep.baselines["gist"].n_detections == best.metrics.n_detections
+    assert best.setting["kalman.nu"] == "0.6"
+    assert sweep.baselines["gist"].n_detections == 5  # the random floor at the best count
     text = sweep.format()
-    assert "best gist: kalman.nu=" in text and "tau_3" not in text.splitlines()[-1]
+    assert "best gist: kalman.nu=0.6" in text and "tau_3" not in text.splitlines()[-1]
 
 
 def test_sweep_refuses_a_truth_of_another_length() -> None:
