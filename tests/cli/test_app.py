@@ -1,15 +1,21 @@
-"""The CLI contract: version, and TopologError mapped to exit 2 with one line, no traceback."""
+"""The CLI contract: version, every command's help, and TopologError mapped to exit 2 with one line.
+"""
 
 from __future__ import annotations
 
 from pathlib import Path
 
+import pytest
+import typer.main
 from typer.testing import CliRunner
 
 from topolog import __version__
 from topolog.cli import app
 
 runner = CliRunner()
+
+COMMANDS = ["annotate", "batch", "evaluate", "import", "info", "layout", "recover", "report", "sim",
+            "sweep"]
 
 
 def test_version() -> None:
@@ -28,8 +34,37 @@ def test_missing_file_is_one_line_exit_2(tmp_path: Path) -> None:
     assert "Traceback" not in result.output
 
 
-def test_every_public_name_resolves() -> None:
+def test_the_commands_are_all_there() -> None:
+    assert sorted(typer.main.get_command(app).commands) == COMMANDS  # type: ignore[attr-defined]
+    top = runner.invoke(app, ["--help"], terminal_width=200)
+    assert top.exit_code == 0, top.output
+    for name in COMMANDS:
+        assert name in top.output
+
+
+@pytest.mark.parametrize("name", COMMANDS)
+def test_every_command_help_runs_and_lists_its_options(name: str) -> None:
+    command = typer.main.get_command(app).commands[name]  # type: ignore[attr-defined]
+    result = runner.invoke(app, [name, "--help"], terminal_width=200)
+    assert result.exit_code == 0, result.output
+    assert "Traceback" not in result.output
+    options = [p for p in command.params if p.param_type_name == "option"]
+    assert options or name == "recover"  # recover takes the log only
+    for option in options:
+        for flag in option.opts:
+            assert flag in result.output, (name, flag)
+        assert option.help, f"{name} {option.opts[0]} has no help text"
+
+
+def test_every_public_name_resolves_to_topolog_code() -> None:
     import topolog
 
-    for name in topolog.__all__:
-        assert getattr(topolog, name) is not None, name
+    assert len(set(topolog.__all__)) == len(topolog.__all__)
+    missing = [name for name in topolog.__all__ if not hasattr(topolog, name)]
+    assert missing == []
+    foreign = [
+        name for name in topolog.__all__
+        if callable(getattr(topolog, name))
+        and not getattr(topolog, name).__module__.startswith("topolog.")
+    ]
+    assert foreign == []
