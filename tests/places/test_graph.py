@@ -111,6 +111,10 @@ def test_detectors_to_graph_end_to_end() -> None:
     assert [s.start for s in segments] == pytest.approx([s.start for s in truth], abs=2)
     graph = build_place_graph(segments, x, match_threshold=1.0)
     assert len(graph.nodes) == 3 and len(graph.revisits) == 2
+    # The two revisits are the second visits of A and B, each merged into its own first visit.
+    for revisit, later, first in zip(graph.revisits, truth[3:], truth[:2], strict=True):
+        assert abs(revisit.segment.start - later.start) <= 2
+        assert abs(graph.nodes[revisit.node].segments[0].start - first.start) <= 2
     # The bubble detector on the same signal (positive values for the chi-square distance).
     detector = BubblePlaceDetector(tau_3=4.0, tau_n=1, tau_w=0, distance_scale=1.0)
     bubble = run_detector(detector, np.exp(x / 3))
@@ -138,10 +142,11 @@ def test_the_sim_office_loop_yields_correct_revisits() -> None:
 
     graph = stream.methods["gist"].graph
     assert graph.has_cycle()
-    correct = [
-        r
-        for r in graph.revisits
-        if majority(r.segment) == majority(graph.nodes[r.node].segments[0])
-    ]
-    # The corridor and the lab are revisited on this loop; both revisits are found.
-    assert {majority(r.segment) for r in correct} == {"corridor", "lab"}
+    correct, false = [], []
+    for r in graph.revisits:
+        same = majority(r.segment) == majority(graph.nodes[r.node].segments[0])
+        (correct if same else false).append((r.segment.start, majority(r.segment)))
+    # The corridor and the lab are revisited on this loop; both revisits are found, and no segment
+    # is merged into the node of another place (revisit precision 1).
+    assert {place for _, place in correct} == {"corridor", "lab"}
+    assert false == []
