@@ -163,18 +163,20 @@ def test_log_without_images_says_so(tmp_path: Path) -> None:
             list(rec.frames("/cam"))
 
 
-def test_truncated_real_bag_fails_or_reads_cleanly(tmp_path: Path) -> None:
+@pytest.mark.parametrize("fraction", [0.1, 0.5, 0.9])
+def test_truncated_real_bag_is_refused_at_open_naming_the_file(
+    tmp_path: Path, fraction: float
+) -> None:
+    # A ROS 1 bag keeps its index (connections, chunk infos) at the end: cut anywhere, the index is
+    # gone and the bag cannot be read at all. That is a one-line RecordingError naming the file,
+    # raised by open_recording itself (not later, half-way through the frames). Converting a
+    # damaged bag is refused the same way (test_convert).
     data = (CTU / "raw.bag").read_bytes()
-    for fraction in (0.1, 0.5, 0.9):
-        cut = tmp_path / f"cut{fraction}.bag"
-        cut.write_bytes(data[: int(len(data) * fraction)])
-        try:
-            with open_recording(cut) as rec:
-                for s in rec.streams():
-                    if not s.is_depth:
-                        list(rec.frames(s.topic, depth=None))
-        except TopologError as error:
-            assert str(cut) in str(error)
+    cut = tmp_path / f"cut{fraction}.bag"
+    cut.write_bytes(data[: int(len(data) * fraction)])
+    with pytest.raises(RecordingError, match="cannot read this bag") as error:
+        open_recording(cut)
+    assert str(cut) in str(error.value) and "\n" not in str(error.value)
 
 
 @pytest.fixture(scope="module")
@@ -193,26 +195,37 @@ def test_flipped_bytes_never_escape_as_other_errors(small_log: bytes, tmp_path: 
         buf[pos] ^= data.draw(st.integers(1, 255))
     path = tmp_path / "flipped.mcap"
     path.write_bytes(bytes(buf))
+    # Either the damage is read past (frames are decoded images) or it is a one-line TopologError
+    # naming the file; any other exception escapes and fails the test.
     try:
         with open_recording(path) as rec:
             for s in rec.streams():
                 if s.supported and not s.is_depth:
                     frames = list(rec.frames(s.topic))
                     assert all(f.image.dtype == np.uint8 for f in frames)
-    except TopologError:
-        pass
+    except TopologError as error:
+        assert str(path) in str(error) and "\n" not in str(error), str(error)
 
 
-def test_cut_anywhere_never_escapes(small_log: bytes, tmp_path: Path) -> None:
+def test_cut_anywhere_reads_the_complete_frames_or_fails_naming_the_file(
+    small_log: bytes, tmp_path: Path
+) -> None:
     path = tmp_path / "cut.mcap"
+    counts = []
     for end in range(0, len(small_log), max(1, len(small_log) // 60)):
         path.write_bytes(small_log[:end])
         try:
             with open_recording(path) as rec:
                 indices = [f.index for f in rec.frames(TOPIC)] if rec.streams() else []
-            assert indices == sorted(indices)
-        except TopologError:
-            pass
+        except TopologError as error:
+            assert str(path) in str(error) and "\n" not in str(error), str(error)
+            continue
+        assert indices == list(range(len(indices)))  # the complete frames, in order, none invented
+        counts.append(len(indices))
+    # A longer cut never reads fewer frames, and the data section ends before the summary: the last
+    # cuts read all 12 frames.
+    assert counts == sorted(counts) and counts[-1] == 12
+    assert len(counts) >= 55  # only a cut inside the first record header fails outright
 
 
 def test_compressed_depth_header_is_checked() -> None:
