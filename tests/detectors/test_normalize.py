@@ -85,7 +85,10 @@ def test_causal_uses_only_the_past() -> None:
     b = CausalNormalizer(warmup=10)
     for i in range(40):
         ra, rb = a.update(x[i]), b.update(y[i])
-        assert (ra is None and rb is None) or np.array_equal(ra, rb)
+        if i < 10:
+            assert ra is None and rb is None  # still warming up
+        else:
+            assert ra is not None and np.array_equal(ra, rb)
 
 
 def test_causal_short_stream_and_non_finite() -> None:

@@ -241,7 +241,12 @@ def test_scores_are_bounded_and_consistent(truth: FrameTruth, data: st.DataObjec
     assert scores.true_positives + scores.false_positives == len(detected)
     assert scores.true_positives + scores.false_negatives == len(truth.regions)
     rate = transition_detection_rate(truth, change_points=detected, margin_frames=margin)
-    assert rate is None or 0.0 <= rate <= 1.0
+    if len(truth.regions) == 0:
+        assert rate is None  # nothing to detect: the rate does not apply
+    else:
+        assert rate is not None and 0.0 <= rate <= 1.0
+        # a true region with a change point inside it is detected: the rate is at least the recall
+        assert rate >= scores.recall - 1e-12
 
 
 def _max_matching(points: list[int], ranges: np.ndarray) -> int:

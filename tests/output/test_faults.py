@@ -89,7 +89,8 @@ def test_the_complete_runs_pass_the_foxglove_reader(
     foxglove_reader(path)
 
 
-def check_recovered(path: Path, before: bytes, after: bytes, *, via_open: bool) -> None:
+def check_recovered(path: Path, before: bytes, after: bytes, *, via_open: bool) -> bytes:
+    """Recover; the log must be one of the two complete states, with no journal left. The state."""
     if via_open:
         AnnotationSink.open(path).rollback()  # recovers an interrupted append first
     else:
@@ -102,6 +103,7 @@ def check_recovered(path: Path, before: bytes, after: bytes, *, via_open: bool) 
     state = path.read_bytes()
     assert state == before or state == after
     assert not journal_path(path).exists() and not journal_temp_path(path).exists()
+    return state
 
 
 def _cases() -> list[tuple[str, str]]:
@@ -125,7 +127,9 @@ def test_kill_at_each_protocol_step_recovers(
     elif step != "tail_piece:3":
         assert raw == after  # the tail is complete (a kill is not a power cut)
     via_open = _cases().index((scenario, step)) % 2 == 1
-    check_recovered(path, before, after, via_open=via_open)
+    # Until the journal is unlinked the run is undone; from then on it stands.
+    expected = after if step in ("journal_unlinked", "committed") else before
+    assert check_recovered(path, before, after, via_open=via_open) == expected
     if _cases().index((scenario, step)) % 4 == 0:
         # The killed run changed nothing for good: running it again gives the complete result
         # (checked on a quarter of the cases: each check is one more interpreter start).

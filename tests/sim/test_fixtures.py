@@ -7,8 +7,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from tests.paths import FIXTURES as COMMITTED
 from topolog.recording import open_recording
-from topolog.sim.fixtures import FIXTURES, FIXTURES_DIR, generate, outputs
+from topolog.sim.fixtures import FIXTURES, generate, outputs
 
 
 def _size(path: Path) -> int:
@@ -18,18 +19,16 @@ def _size(path: Path) -> int:
 
 
 def test_fixtures_fit_the_budget() -> None:
-    if not FIXTURES_DIR.exists():
-        pytest.skip("no fixtures/ folder beside the package (installed without the checkout)")
-    assert _size(FIXTURES_DIR) <= 15 * 1024 * 1024
+    assert _size(COMMITTED) <= 15 * 1024 * 1024
 
 
 @pytest.mark.parametrize("name", sorted(FIXTURES))
 def test_regeneration_gives_the_committed_frames_and_truth(tmp_path: Path, name: str) -> None:
-    committed = FIXTURES_DIR / name
-    if not committed.exists():
-        pytest.skip(f"fixture {name} is not in this checkout")
+    # The tests run from the checkout: a fixture the generator knows must be committed there.
+    committed = COMMITTED / name
+    assert committed.exists(), f"{committed} is not committed"
     generate(tmp_path, [name])
-    for ours, theirs in zip(outputs(name, tmp_path), outputs(name, FIXTURES_DIR), strict=True):
+    for ours, theirs in zip(outputs(name, tmp_path), outputs(name, COMMITTED), strict=True):
         assert ours.exists() == theirs.exists()
         if ours.is_file() and ours.suffix == ".csv":
             assert ours.read_text() == theirs.read_text()
