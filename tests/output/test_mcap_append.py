@@ -4,6 +4,9 @@ from __future__ import annotations
 
 import json
 import os
+import signal
+import subprocess
+import sys
 from collections.abc import Callable
 from pathlib import Path
 
@@ -12,16 +15,14 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from mcap.reader import make_reader
 from mcap.writer import Writer
-from output_mcapgen import (
+
+from tests.output.mcapgen import (
     T0,
     make_plain_mcap,
     make_ros2_mcap,
     make_unindexed_mcap,
     snapshot,
-    validate,
-    validator_available,
 )
-
 from topolog.errors import OutputError
 from topolog.output import AnnotationSink, faults, read_topolog_metadata, recover
 from topolog.output.journal import journal_path, journal_temp_path
@@ -102,15 +103,13 @@ def test_every_original_record_survives(tmp_path: Path, kind: str) -> None:
     assert sum(1 for m in after.messages if m[0] == "/topolog/cam/gist") == 40
 
 
+@pytest.mark.foxglove_reader
 @pytest.mark.parametrize("kind", sorted(MAKERS))
-def test_output_passes_the_foxglove_reader(tmp_path: Path, kind: str) -> None:
-    reason = validator_available()
-    if reason:
-        pytest.skip(reason)
+def test_output_passes_the_foxglove_reader(
+    tmp_path: Path, kind: str, foxglove_reader: Callable[..., subprocess.CompletedProcess[str]]
+) -> None:
     path = annotate(MAKERS[kind](tmp_path / f"{kind}.mcap"))
-    result = validate(path)
-    assert result.returncode == 0, result.stdout + result.stderr
-    assert "/topolog/cam/gist" in result.stdout
+    assert "/topolog/cam/gist" in foxglove_reader(path).stdout
 
 
 def test_reannotating_twice_gives_the_same_bytes_as_once(tmp_path: Path) -> None:
@@ -269,17 +268,30 @@ def test_unusable_inputs_are_refused_and_never_written(tmp_path: Path, make, mes
     assert not (tmp_path / "out.mcap").exists()
 
 
-def test_metadata_only_append_is_valid(tmp_path: Path) -> None:
-    path = make_plain_mcap(tmp_path / "a.mcap")
-    before = snapshot(path)
+def _metadata_only(path: Path) -> Path:
+    """An append of one channel without messages and the metadata record."""
     with AnnotationSink.open(path) as sink:
         sink.add_channel("/topolog/empty", schema_name="t", schema_data=GIST_SCHEMA)
         sink.set_metadata("topolog", {"version": "x"})
-    after = snapshot(path)
-    assert after.messages == before.messages
+    return path
+
+
+def test_metadata_only_append_keeps_the_log_and_adds_the_channel(tmp_path: Path) -> None:
+    path = make_plain_mcap(tmp_path / "a.mcap")
+    before = snapshot(path)
+    after = snapshot(_metadata_only(path))
+    assert after.messages == before.messages and after.streamed_messages == before.streamed_messages
+    assert {c[0] for c in after.channels.values()} == {
+        *(c[0] for c in before.channels.values()), "/topolog/empty"
+    }
     assert read_topolog_metadata(path)["version"] == "x"  # type: ignore[index]
-    if not validator_available():
-        assert validate(path).returncode == 0
+
+
+@pytest.mark.foxglove_reader
+def test_metadata_only_append_passes_the_foxglove_reader(
+    tmp_path: Path, foxglove_reader: Callable[..., subprocess.CompletedProcess[str]]
+) -> None:
+    foxglove_reader(_metadata_only(make_plain_mcap(tmp_path / "a.mcap")))
 
 
 def test_reserved_metadata_keys_and_unknown_channels_are_rejected(tmp_path: Path) -> None:
@@ -296,11 +308,36 @@ def test_reserved_metadata_keys_and_unknown_channels_are_rejected(tmp_path: Path
     assert read_topolog_metadata(make_plain_mcap(tmp_path / "b.mcap")) is None
 
 
-def test_fault_hook_is_inert_without_the_environment_variable(monkeypatch) -> None:
-    monkeypatch.delenv(faults.KILL_AT_ENV, raising=False)
-    monkeypatch.delenv(faults.SLOW_ENV, raising=False)
-    for step in faults.STEPS:
-        faults.checkpoint(step)  # would SIGKILL this test process if the hook misfired
+# Every checkpoint once, printing each step it got past. In a process of its own: a hook that
+# misfired would SIGKILL whatever runs it, and here that is not pytest.
+_EVERY_CHECKPOINT = """
+from topolog.output import faults
+for step in faults.STEPS:
+    faults.checkpoint(step)
+    print(step, flush=True)
+"""
+
+
+def _run_every_checkpoint(**env: str) -> subprocess.subprocess.CompletedProcess[str]:
+    base = {k: v for k, v in os.environ.items() if k not in (faults.KILL_AT_ENV, faults.SLOW_ENV)}
+    return subprocess.run(
+        [sys.executable, "-c", _EVERY_CHECKPOINT],
+        env={**base, **env}, capture_output=True, text=True, timeout=60,
+    )
+
+
+def test_fault_hook_is_inert_without_the_environment_variable() -> None:
+    done = _run_every_checkpoint()
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.split() == list(faults.STEPS)
+
+
+def test_fault_hook_kills_at_the_named_step_and_not_before() -> None:
+    # The other half of the contract, so that a hook that never fires cannot pass the test above.
+    killed = _run_every_checkpoint(**{faults.KILL_AT_ENV: "truncated"})
+    assert killed.returncode == -signal.SIGKILL, killed.stderr
+    steps = list(faults.STEPS)
+    assert killed.stdout.split() == steps[: steps.index("truncated")]
 
 
 messages_strategy = st.lists(

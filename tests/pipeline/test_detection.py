@@ -1,0 +1,82 @@
+"""The pipeline: one detection stage whether fed from frames or from stored descriptors."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from tests.paths import FIXTURES
+from topolog.pipeline import choose_methods, detect, run_stream
+from topolog.pipeline.params import Parameters
+from topolog.recording import open_recording
+
+FIXTURE = FIXTURES / "office_pano.mcap"
+
+
+def test_detect_from_arrays_equals_the_frame_pipeline() -> None:
+    with open_recording(FIXTURE) as recording:
+        info = next(s for s in recording.streams() if not s.is_depth)
+        methods, notes = choose_methods(info, "all")
+        assert methods == ["gist", "bubble"] and notes == []
+        stream = run_stream(recording, info, methods=methods)
+    gist, bubble = stream.methods["gist"], stream.methods["bubble"]
+    again = detect(
+        stream.log_times,
+        gist=gist.descriptors,
+        bubble=bubble.descriptors,
+        eta00=bubble.extras["eta00"],
+        variance=bubble.extras["variance"],
+    )
+    assert again["gist"].events == gist.events
+    assert again["bubble"].events == bubble.events
+    assert np.array_equal(again["gist"].labels, gist.labels)
+    assert np.array_equal(again["bubble"].labels, bubble.labels)
+    assert gist.change_points, "the office loop has place changes"
+
+
+def test_parameters_change_the_result_and_causal_differs_from_offline() -> None:
+    with open_recording(FIXTURE) as recording:
+        info = next(s for s in recording.streams() if not s.is_depth)
+        stream = run_stream(recording, info, methods=["gist"])
+    gist = stream.methods["gist"].descriptors
+    strict = detect(stream.log_times, gist=gist, params=Parameters().with_flags(["kalman.nu=50"]))
+    assert strict["gist"].change_points == []
+    assert len(strict["gist"].graph.nodes) == 1
+    causal = detect(stream.log_times, gist=gist, normalization="causal")
+    for cp in causal["gist"].change_points:
+        assert cp.declared_at >= cp.index
+
+
+def test_detect_without_traces_gives_the_same_events_and_graph() -> None:
+    # Without traces detect() runs the whole-array detectors: same events, same places.
+    with open_recording(FIXTURE) as recording:
+        info = next(s for s in recording.streams() if not s.is_depth)
+        stream = run_stream(recording, info, methods=["gist", "bubble"])
+    gist, bubble = stream.methods["gist"], stream.methods["bubble"]
+    arrays = dict(
+        gist=gist.descriptors,
+        bubble=bubble.descriptors,
+        eta00=bubble.extras["eta00"],
+        variance=bubble.extras["variance"],
+    )
+    cache: dict[object, object] = {}
+    for normalization in ("offline", "causal", "offline"):  # the third run reuses the cache
+        for flags in ([], ["kalman.nu=0.3", "tau_3=3"]):
+            params = Parameters().with_flags(flags)
+            online = detect(stream.log_times, params=params, normalization=normalization, **arrays)
+            fast = detect(
+                stream.log_times, params=params, normalization=normalization,
+                keep_traces=False, cache=cache, **arrays,
+            )
+            for method in ("gist", "bubble"):
+                assert fast[method].events == online[method].events, (normalization, flags)
+                assert np.array_equal(fast[method].labels, online[method].labels)
+    assert cache, "what does not depend on the parameters is kept"
+
+
+def test_gist_does_not_depend_on_which_other_methods_run() -> None:
+    with open_recording(FIXTURE) as recording:
+        info = next(s for s in recording.streams() if not s.is_depth)
+        alone = run_stream(recording, info, methods=["gist"]).methods["gist"]
+        both = run_stream(recording, info, methods=["gist", "bubble"]).methods["gist"]
+    assert np.array_equal(alone.descriptors, both.descriptors)
+    assert alone.events == both.events
