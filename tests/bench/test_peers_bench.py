@@ -1,4 +1,4 @@
-"""bench/peers.py: its hand-written truth files, and one run of every method on a made-up log."""
+"""bench/accuracy/peers.py: its hand-written truth files, and every method run on a made-up log."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ import pytest
 
 from topolog.evaluation.truth import Truth, TruthSegment, read_truth_csv
 
-BENCH = Path(__file__).resolve().parents[2] / "bench"
+BENCH = Path(__file__).resolve().parents[2] / "bench" / "accuracy"
 sys.path.insert(0, str(BENCH))
 
 # Frames of each real sequence (SOURCE.txt of each data folder) and its true change regions.

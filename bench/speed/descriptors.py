@@ -1,7 +1,7 @@
 """Descriptor speed on one core, as ratios to a 640x480 JPEG decode measured in the same run.
 
-Run: ``python bench/descriptors.py [IMAGE.jpg]`` (default: a seeded synthetic scene). Prints JSON.
-Not a test: absolute numbers drift with machine load; compare the ratios.
+Run: ``python bench/speed/descriptors.py [IMAGE.jpg]`` (default: a seeded synthetic scene). Prints
+JSON. Not a test: absolute numbers drift with machine load; compare the ratios.
 """
 
 from __future__ import annotations

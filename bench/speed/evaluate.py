@@ -2,7 +2,7 @@
 
 Prints one JSON object. Timings are ratios against a baseline measured in the same run (one
 ``np.searchsorted`` of the frame times into the truth rows, the irreducible step of ``Truth.at``),
-so they survive the load on a shared machine. Run: ``python bench/evaluate.py``.
+so they survive the load on a shared machine. Run: ``python bench/speed/evaluate.py``.
 """
 
 from __future__ import annotations

@@ -21,7 +21,7 @@ rgbd``) in a temporary folder, then measures in the same run:
 Each measurement is repeated (``--repeat``, default 3) interleaved, and the median is reported;
 absolute figures drift with machine load, so read the ratios. Everything is deleted afterwards.
 
-    python bench/annotate.py [--frames 3000] [--big] [--repeat 3] [--profile]
+    python bench/speed/annotate.py [--frames 3000] [--big] [--repeat 3] [--profile]
 """
 
 from __future__ import annotations

@@ -2,15 +2,15 @@
 
 Usage::
 
-    python bench/peers.py [--data /work/shared/data] [--no-sim] [--json out.json]
+    python bench/accuracy/peers.py [--data /work/shared/data] [--no-sim] [--json out.json]
 
-Sequences (see ``bench/peer_data.py`` and ``bench/truth/``): the sim fixtures with their truth
+Sequences (see ``peer_data.py`` and ``truth/`` beside this file): the sim fixtures with their truth
 CSVs, the Pepper drive (by-eye truth), the Pepper topological-map loop (7 edges = 7 true
 segments), the rtabmap corridor (revisits; truth from the images and ``samples_GT.bmp``) and the
 7-Scenes kitchen (one room: false alarms per 100 frames only). Real sequences are imported with
 ``topolog import`` and read back with topolog's reader.
 
-Methods: each peer (``bench/peer_methods.py``) and each topolog method at its defaults and at its
+Methods: each peer (``peer_methods.py``) and each topolog method at its defaults and at its
 best swept setting on that sequence (an oracle: what tuning on the test sequence itself would buy),
 plus the setting with the best mean F1 over the real sequences with truth ("best common"). Next to
 every default row: what the same number of random change points scores (mean and 80th percentile

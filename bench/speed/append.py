@@ -7,7 +7,7 @@ times ``commit`` (build, journal, truncate, write, fsync, unlink) of a first run
 re-annotation, in rounds that alternate the two logs (medians). Prints JSON; the figure to read is
 ``ratio``: long / short write time (1.0 = independent of size). The logs are deleted afterwards.
 
-    python bench/append.py [--big] [--frames N] [--repeat R]
+    python bench/speed/append.py [--big] [--frames N] [--repeat R]
 """
 
 from __future__ import annotations

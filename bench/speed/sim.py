@@ -7,7 +7,7 @@ one ``simulate`` run (default panoramic 256x512 camera, JPEG, depth, MCAP) per f
 to 10,000 frames, with ``ratio_to_baseline`` against the same run written through
 mcap-ros2-support's serialiser (the writer before the whole-log work).
 
-    OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 python bench/sim.py [--frames 400]
+    OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 python bench/speed/sim.py [--frames 400]
 """
 
 from __future__ import annotations

@@ -9,7 +9,7 @@ or rtabmap JPEGs from ``../shared/data`` when present, else synthetic images). T
 ``--big`` also streams a ~2 GB log (raw ``rgb8`` frames, generated in a temporary folder, deleted
 after) in a child process and reports its peak RSS (target: under 400 MB).
 
-    python bench/read.py [--frames 3000] [--repeat 3] [--big]
+    python bench/speed/read.py [--frames 3000] [--repeat 3] [--big]
 """
 
 from __future__ import annotations
@@ -29,7 +29,7 @@ import numpy as np
 
 from topolog.recording import open_recording, ros2msgs
 
-SHARED = Path(__file__).resolve().parents[2] / "shared" / "data"
+SHARED = Path(__file__).resolve().parents[3] / "shared" / "data"
 TOPIC = "/camera/image/compressed"
 
 

@@ -1,4 +1,4 @@
-"""The peers of ``bench/peers.py``: PySceneDetect's four detectors and ruptures on topolog's GIST.
+"""The peers of ``peers.py``: PySceneDetect's four detectors and ruptures on topolog's GIST.
 
 Each peer is a function ``(sequence, setting) -> change frames`` plus its default setting and a
 sweep grid. Settings are plain dicts so that results can be cached and printed.

@@ -1,6 +1,6 @@
 """Batch throughput: logs/s and frames/s for 1 and 2 workers on each engine, and Ray's per-log cost.
 
-    python bench/batch.py [--logs 8] [--fixture F] [--method all] [--repeat 2] [--no-ray]
+    python bench/speed/batch.py [--logs 8] [--fixture F] [--method all] [--repeat 2] [--no-ray]
 
 Every figure is measured in this run: copies of one fixture are annotated by ``run_batch`` with 1
 and then 2 workers (``force``, so each run does the full work), the speed-up is the ratio of the
@@ -24,7 +24,7 @@ from typing import Any
 
 from topolog.batch import run_batch
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def noop(job: dict[str, Any]) -> dict[str, Any]:

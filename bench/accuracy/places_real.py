@@ -2,7 +2,7 @@
 
 Usage::
 
-    python bench/places_real.py [--data /work/shared/data]
+    python bench/accuracy/places_real.py [--data /work/shared/data]
 
 Kalman change points (offline normalisation, fixed defaults) -> segments -> PlaceGraphBuilder.
 Prints JSON: segments, revisits (segment start -> node, distance) and, for rtabmap, pair precision
@@ -27,7 +27,7 @@ from topolog.places.graph import build_place_graph, segments_from_events
 from topolog.recording import open_recording
 from topolog.recording.frames import Frame
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 THRESHOLDS = (0.3, 0.45, 0.6, 0.8, 1.0)
 
 

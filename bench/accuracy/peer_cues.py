@@ -2,10 +2,10 @@
 
 Usage::
 
-    python bench/peer_cues.py [--data /work/shared/data]
+    python bench/accuracy/peer_cues.py [--data /work/shared/data]
 
-Same sequences and cached descriptors as ``bench/peers.py``. Variants, each over a small grid of
-Kalman window / nu / min_dimensions:
+Same sequences and cached descriptors as ``peers.py``. Variants, each over a small grid of Kalman
+window / nu / min_dimensions:
 
 * ``gist``: the normalised GIST alone (the pipeline's input);
 * ``gist+hist`` / ``gist+histc``: GIST plus a 16-bin luma histogram (plus a 6x3 hue/saturation

@@ -2,7 +2,7 @@
 
 Usage::
 
-    python bench/detect_batch.py [--frames 5000] [--repeat 5]
+    python bench/speed/detect_arrays.py [--frames 5000] [--repeat 5]
 
 Prints one JSON object. For each method (Kalman on D = 18 normalised GIST-like values, bubble on
 D = 700 invariants with informativeness values), with the pipeline's default parameters:

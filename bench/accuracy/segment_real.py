@@ -2,7 +2,7 @@
 
 Usage::
 
-    python bench/segment_real.py [--data /work/shared/data] [--nu 1.4] [--sweep]
+    python bench/accuracy/segment_real.py [--data /work/shared/data] [--nu 1.4] [--sweep]
 
 Prints one JSON object: per sequence and per normalisation (offline = whole-sequence median/MAD,
 causal = :class:`~topolog.detectors.CausalNormalizer`), the detected change points, precision,

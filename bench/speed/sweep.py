@@ -9,7 +9,7 @@ stored descriptors, once per distinct value of the parameters each method depend
 
 Times are also given as ratios to a baseline measured in the same run (a per-column median of the
 (5000, 700) bubble descriptors, one memory pass of the data), since the machine is shared.
-Run: ``python bench/sweep.py [--frames 5000]``.
+Run: ``python bench/speed/sweep.py [--frames 5000]``.
 """
 
 from __future__ import annotations

@@ -13,7 +13,7 @@ Prints one JSON object per log. For each log (copied to a temporary folder first
 
 All times are CPU seconds of this process (``time.process_time``): on a loaded two-core machine
 the wall clock mostly measures the other jobs. Run:
-``python bench/report.py [fixtures/office_pano.mcap ...]``.
+``python bench/speed/report.py [fixtures/office_pano.mcap ...]``.
 """
 
 from __future__ import annotations
@@ -25,7 +25,7 @@ import tempfile
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 DEFAULT_LOGS = ("fixtures/office_pano.mcap", "fixtures/office_rgbd.mcap")
 
 

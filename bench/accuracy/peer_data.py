@@ -1,4 +1,4 @@
-"""The sequences of ``bench/peers.py``: frames, truth and topolog's descriptors, cached in /tmp.
+"""The sequences of ``peers.py``: frames, truth and topolog's descriptors, cached in /tmp.
 
 Every real image folder goes through ``topolog import`` (:func:`topolog.recording.importer.
 import_folder`, 10 Hz log times, original file bytes kept) and is read back with the library's own
@@ -25,8 +25,8 @@ from topolog.recording.importer import import_folder
 
 log = logging.getLogger(__name__)
 
-ROOT = Path(__file__).resolve().parents[1]
-TRUTH = ROOT / "bench" / "truth"
+ROOT = Path(__file__).resolve().parents[2]
+TRUTH = Path(__file__).resolve().parent / "truth"
 CACHE = Path("/tmp/topolog-peers")
 RATE_HZ = 10.0
 TMAP_EDGES = ("Edge_01", "Edge_12", "Edge_23", "Edge_34", "Edge_45", "Edge_56", "Edge_60")

@@ -2,7 +2,7 @@
 
 Usage::
 
-    python bench/detectors.py [--short 5000] [--long 50000]
+    python bench/speed/detectors.py [--short 5000] [--long 50000]
 
 Prints JSON: microseconds per ``update`` for D = 18 (GIST) and D = 700 (bubble invariants) over a
 short and a long synthetic sequence with place changes every 200 frames, the long/short ratio of

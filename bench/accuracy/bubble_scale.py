@@ -3,7 +3,7 @@ distances on real sequences.
 
 Usage::
 
-    python bench/bubble_scale.py [--data /work/shared/data]
+    python bench/accuracy/bubble_scale.py [--data /work/shared/data]
 
 Prints JSON: per sequence, quantiles of the chi-square distance between consecutive frames'
 bubble invariants (:func:`topolog.detectors.chi_square_distance`, unscaled), and the share of
