@@ -1,8 +1,8 @@
 """Benchmark: ``annotate`` throughput against the decode-only floor, and the write phase.
 
-Makes a long log of 640x480 JPEG ``sensor_msgs/msg/CompressedImage`` frames (the 7-Scenes colour
-JPEGs cycled when ``/work/shared/data`` is present, else JPEGs rendered by ``topolog sim --camera
-rgbd``) in a temporary folder, then measures in the same run:
+Makes a long log of 640x480 JPEG ``sensor_msgs/msg/CompressedImage`` frames (the bundled rtabmap
+JPEGs resized, or the 7-Scenes kitchen's under ``--data DIR``, cycled) in a temporary folder, then
+measures in the same run:
 
 * ``floor``: read + decode + resize the same frames with the plain ``mcap`` reader,
   ``cv2.imdecode`` and ``cv2.resize`` to the GIST working size (128 x 256), on one thread. Two
@@ -21,7 +21,7 @@ rgbd``) in a temporary folder, then measures in the same run:
 Each measurement is repeated (``--repeat``, default 3) interleaved, and the median is reported;
 absolute figures drift with machine load, so read the ratios. Everything is deleted afterwards.
 
-    python bench/speed/annotate.py [--frames 3000] [--big] [--repeat 3] [--profile]
+    python bench/speed/annotate.py [--frames 3000] [--big] [--repeat 3] [--profile] [--data DIR]
 """
 
 from __future__ import annotations
@@ -42,36 +42,15 @@ from typing import Any
 
 import cv2
 import numpy as np
+from common import JPEG_TOPIC as TOPIC
+from common import add_data_argument, jpeg_sources, write_jpeg_log
 from mcap.reader import make_reader
-from mcap.writer import CompressionType, Writer
 
 from topolog.annotate.job import annotate_log
 from topolog.output import AnnotationSink
 from topolog.pipeline.params import Parameters
-from topolog.recording import ros2msgs
 
-T0 = 1_700_000_000_000_000_000
-TOPIC = "/camera/image/compressed"
-SEVEN_SCENES = Path("/work/shared/data/7scenes-redkitchen-every4th/frames")
 GIST_SIZE = (128, 256)  # rows, cols: PanoramicGist's default working size
-
-
-def source_jpegs(tmp: Path) -> tuple[list[bytes], str]:
-    """640x480 JPEG payloads to cycle through, and where they come from."""
-    files = sorted(SEVEN_SCENES.glob("*.color.jpg")) if SEVEN_SCENES.is_dir() else []
-    if files:
-        return [f.read_bytes() for f in files], f"7-Scenes redkitchen ({len(files)} JPEGs cycled)"
-    from topolog.sim.simulate import SimConfig, simulate
-
-    sim = tmp / "sim.mcap"
-    simulate(sim, SimConfig(camera="rgbd", compressed=True, depth=False, frames=200, seed=0))
-    out = []
-    with open(sim, "rb") as f:
-        for _, channel, message in make_reader(f).iter_messages():
-            if channel.topic.endswith("compressed"):
-                out.append(bytes(jpeg_of(message.data)))
-    sim.unlink()
-    return out, f"topolog sim --camera rgbd ({len(out)} JPEGs cycled)"
 
 
 def jpeg_of(cdr: bytes) -> memoryview:
@@ -84,33 +63,6 @@ def jpeg_of(cdr: bytes) -> memoryview:
     offset = (offset + 4 + n + 3) & ~3
     (n,) = struct.unpack_from("<I", mv, offset)
     return mv[offset + 4 : offset + 4 + n]
-
-
-def make_log(path: Path, jpegs: list[bytes], frames: int, filler_bytes: int = 0) -> None:
-    """Write ``frames`` JPEG frames at 30 Hz (uncompressed chunks, as ``ros2 bag`` records them),
-    plus ``filler_bytes`` of messages on another topic in chunks of their own."""
-    with open(path, "wb") as f:
-        w = Writer(f, compression=CompressionType.NONE)
-        w.start()
-        sid = w.register_schema(
-            "sensor_msgs/msg/CompressedImage", "ros2msg", ros2msgs.COMPRESSED_MSG.encode()
-        )
-        cid = w.register_channel(TOPIC, "cdr", sid)
-        for i in range(frames):
-            t = T0 + i * 33_333_333
-            data = ros2msgs.encode_compressed(t, "camera", "jpeg", jpegs[i % len(jpegs)])
-            w.add_message(cid, t, data, t, i)
-        if filler_bytes:
-            blob = w.register_schema("topolog_bench/Filler", "ros2msg", b"uint8[] data")
-            fid = w.register_channel("/filler", "cdr", blob)
-            block = np.random.default_rng(0).bytes(4 << 20)
-            # After the camera frames in log time: the writer keeps it out of the camera chunks.
-            t = T0 + frames * 33_333_333
-            for i in range(filler_bytes // len(block)):
-                w.add_message(fid, t + i, block, t + i, i)
-        w.finish()
-        f.flush()
-        os.fsync(f.fileno())  # time the append, not the flush of a freshly written log
 
 
 def floor(path: Path, mode: str) -> tuple[int, float]:
@@ -184,14 +136,15 @@ def main() -> None:
     parser.add_argument("--big", action="store_true", help="long log of 2 GB (default 256 MB)")
     parser.add_argument("--repeat", type=int, default=3, help="repeats (median reported)")
     parser.add_argument("--profile", action="store_true", help="cProfile one annotate (stderr)")
+    add_data_argument(parser)
     args = parser.parse_args()
     logging.basicConfig(level=logging.WARNING)
     cv2.setNumThreads(1)
     with tempfile.TemporaryDirectory(prefix="topolog-bench-annotate-", dir="/tmp") as name:
         tmp = Path(name)
-        jpegs, origin = source_jpegs(tmp)
+        jpegs, origin = jpeg_sources(args.data)
         log_path = tmp / "long.mcap"
-        make_log(log_path, jpegs, args.frames)
+        write_jpeg_log(log_path, jpegs, args.frames)
         if args.profile:
             import cProfile
             import pstats
@@ -227,7 +180,7 @@ def main() -> None:
         (tmp / "out.mcap").unlink(missing_ok=True)
         big_path = tmp / "big.mcap"
         big_bytes = (2 << 30) if args.big else (256 << 20)
-        make_log(big_path, jpegs, args.frames, filler_bytes=big_bytes)
+        write_jpeg_log(big_path, jpegs, args.frames, filler_bytes=big_bytes)
         long = write_phase(big_path, args.repeat)
         big_path.unlink()
 

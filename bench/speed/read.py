@@ -2,14 +2,14 @@
 
 Prints JSON: ``frames_per_s`` of :meth:`Recording.frames` (one thread, two decode workers) and
 of the plain loop a user would write (mcap iteration with mcap-ros2-support decoding +
-``cv2.imdecode`` to colour), on a generated MCAP of ``--frames`` 640x480 JPEG frames (7-Scenes
-or rtabmap JPEGs from ``../shared/data`` when present, else synthetic images). Targets: ratio
->= 0.95 on one thread and >= 1.6 with two workers.
+``cv2.imdecode`` to colour), on a generated MCAP (zstd chunks) of ``--frames`` 640x480 JPEG
+frames: the bundled rtabmap JPEGs resized, or the 7-Scenes kitchen's under ``--data DIR``.
+Targets: ratio >= 0.95 on one thread and >= 1.6 with two workers.
 
 ``--big`` also streams a ~2 GB log (raw ``rgb8`` frames, generated in a temporary folder, deleted
 after) in a child process and reports its peak RSS (target: under 400 MB).
 
-    python bench/speed/read.py [--frames 3000] [--repeat 3] [--big]
+    python bench/speed/read.py [--frames 3000] [--repeat 3] [--big] [--data DIR]
 """
 
 from __future__ import annotations
@@ -26,49 +26,11 @@ from pathlib import Path
 
 import cv2
 import numpy as np
+from common import JPEG_TOPIC as TOPIC
+from common import add_data_argument, jpeg_sources, write_jpeg_log
+from mcap.writer import CompressionType
 
 from topolog.recording import open_recording, ros2msgs
-
-SHARED = Path(__file__).resolve().parents[3] / "shared" / "data"
-TOPIC = "/camera/image/compressed"
-
-
-def _sources() -> tuple[list[bytes], str]:
-    """640x480 JPEG payloads to cycle through, and where they came from."""
-    for folder, pattern in (("7scenes-redkitchen-every4th/frames", "*.color.jpg"),
-                            ("rtabmap-samples/samples", "*.jpg")):
-        files = sorted((SHARED / folder).glob(pattern))
-        if files:
-            out = []
-            for f in files[:120]:
-                img = cv2.imread(str(f))
-                if img.shape[:2] != (480, 640):
-                    img = cv2.resize(img, (640, 480))
-                out.append(cv2.imencode(".jpg", img, [cv2.IMWRITE_JPEG_QUALITY, 90])[1].tobytes())
-            return out, folder
-    rng = np.random.default_rng(0)
-    out = []
-    for i in range(60):
-        base = cv2.resize(rng.integers(0, 256, (30, 40, 3), dtype=np.uint8), (640, 480))
-        cv2.putText(base, str(i), (50, 240), cv2.FONT_HERSHEY_SIMPLEX, 5, (255, 255, 255), 8)
-        out.append(cv2.imencode(".jpg", base, [cv2.IMWRITE_JPEG_QUALITY, 90])[1].tobytes())
-    return out, "synthetic"
-
-
-def _write_jpeg_log(path: Path, n: int, payloads: list[bytes]) -> None:
-    from mcap.writer import Writer
-
-    with open(path, "wb") as f:
-        w = Writer(f)
-        w.start(profile="ros2", library="bench")
-        sid = w.register_schema("sensor_msgs/msg/CompressedImage", "ros2msg",
-                                ros2msgs.COMPRESSED_MSG.encode())
-        cid = w.register_channel(TOPIC, "cdr", sid)
-        for i in range(n):
-            t = 1_000_000_000 + i * 33_333_333
-            w.add_message(cid, t, ros2msgs.encode_compressed(t, "cam", "jpeg",
-                                                             payloads[i % len(payloads)]), t)
-        w.finish()
 
 
 def _plain_loop(path: Path) -> int:
@@ -98,11 +60,11 @@ def _rate(fn, *args) -> float:  # type: ignore[no-untyped-def]
     return n / (time.perf_counter() - start)
 
 
-def throughput(frames: int, repeat: int) -> dict[str, object]:
-    payloads, origin = _sources()
+def throughput(frames: int, repeat: int, data: Path | None) -> dict[str, object]:
+    payloads, origin = jpeg_sources(data)
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "bench.mcap"
-        _write_jpeg_log(path, frames, payloads)
+        write_jpeg_log(path, payloads, frames, compression=CompressionType.ZSTD)
         size = path.stat().st_size
         runs: dict[str, list[float]] = {"plain": [], "topolog_1": [], "topolog_2": []}
         _topolog(path, 0)  # warm the page cache and OpenCV
@@ -172,11 +134,12 @@ def main() -> None:
     parser.add_argument("--big", action="store_true", help="also the 2 GB streaming memory check")
     parser.add_argument("--big-bytes", type=int, default=2 * 1024**3)
     parser.add_argument("--stream-child", help=argparse.SUPPRESS)
+    add_data_argument(parser)
     args = parser.parse_args()
     if args.stream_child:
         _stream_child(args.stream_child)
         return
-    report: dict[str, object] = {"throughput": throughput(args.frames, args.repeat)}
+    report: dict[str, object] = {"throughput": throughput(args.frames, args.repeat, args.data)}
     if args.big:
         report["memory"] = memory(args.big_bytes)
     print(json.dumps(report, indent=2))
