@@ -11,13 +11,15 @@ import os
 for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ[_var] = "1"
 
+import argparse  # noqa: E402
+import functools  # noqa: E402
 import json  # noqa: E402
-import sys  # noqa: E402
-import time  # noqa: E402
 from collections.abc import Callable  # noqa: E402
+from pathlib import Path  # noqa: E402
 
 import cv2  # noqa: E402
 import numpy as np  # noqa: E402
+from common import best_of, fail  # noqa: E402
 
 from topolog.descriptors import BubbleSpace, PanoramicGist, panoramic_gist  # noqa: E402
 from topolog.recording.frames import CameraModel, Frame  # noqa: E402
@@ -25,21 +27,18 @@ from topolog.recording.frames import CameraModel, Frame  # noqa: E402
 cv2.setNumThreads(1)
 
 
-def _best_of(fn: Callable[[], object], repeats: int = 5, number: int = 50) -> float:
-    """Best mean seconds per call over ``repeats`` runs of ``number`` calls (least disturbed)."""
-    fn()
-    best = float("inf")
-    for _ in range(repeats):
-        start = time.perf_counter()
-        for _ in range(number):
-            fn()
-        best = min(best, (time.perf_counter() - start) / number)
-    return best
+def _best_of(fn: Callable[[], object], number: int = 50) -> float:
+    """Best mean seconds per call over 5 runs of ``number`` calls, after one untimed call."""
+    return best_of(fn, 5, number=number, warm=True)[0]
 
 
-def _scene() -> np.ndarray:
-    if len(sys.argv) > 1:
-        bgr = cv2.imread(sys.argv[1], cv2.IMREAD_COLOR)
+def _scene(image: Path | None) -> np.ndarray:
+    if image is not None:
+        if not image.is_file():
+            fail(f"{image}: no such file")
+        bgr = cv2.imread(str(image), cv2.IMREAD_COLOR)
+        if bgr is None:
+            fail(f"{image}: not an image OpenCV can read")
         return cv2.cvtColor(
             cv2.resize(bgr, (640, 480), interpolation=cv2.INTER_AREA), cv2.COLOR_BGR2RGB
         )
@@ -49,7 +48,11 @@ def _scene() -> np.ndarray:
 
 
 def main() -> None:
-    rgb = _scene()
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument(
+        "image", nargs="?", type=Path, help="a photo (resized to 640x480); default: synthetic"
+    )
+    rgb = _scene(parser.parse_args().image)
     ok, jpeg = cv2.imencode(
         ".jpg", cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, 90]
     )
@@ -80,7 +83,7 @@ def main() -> None:
         add(
             "panoramic_gist",
             f"{rows}x{cols} gray",
-            _best_of(lambda s=small: panoramic_gist(s)),
+            _best_of(functools.partial(panoramic_gist, small)),
             80.0,
         )
     gist = PanoramicGist()

@@ -28,11 +28,11 @@ from __future__ import annotations
 
 import argparse
 import json
-import time
 from collections.abc import Callable
 from typing import Any
 
 import numpy as np
+from common import best_of
 
 from topolog.detectors import (
     BubblePlaceDetector,
@@ -68,12 +68,8 @@ def synthetic(n: int, length: int = 100) -> dict[str, np.ndarray]:
 
 
 def best_ms(run: Callable[[], Any], repeat: int) -> tuple[float, Any]:
-    best, result = float("inf"), None
-    for _ in range(repeat):
-        start = time.perf_counter()
-        result = run()
-        best = min(best, time.perf_counter() - start)
-    return round(1e3 * best, 2), result
+    seconds, result = best_of(run, repeat)
+    return round(1e3 * seconds, 2), result
 
 
 def online_bubble(options: dict[str, Any], data: dict[str, np.ndarray]) -> list[Any]:

@@ -8,21 +8,11 @@ so they survive the load on a shared machine. Run: ``python bench/speed/evaluate
 from __future__ import annotations
 
 import json
-import time
-from collections.abc import Callable
 
 import numpy as np
+from common import best_of
 
 from topolog.evaluation import Truth, TruthSegment, evaluate_method, random_baseline
-
-
-def _best_of(fn: Callable[[], object], repeat: int = 5) -> float:
-    best = float("inf")
-    for _ in range(repeat):
-        start = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - start)
-    return best
 
 
 def _long_truth(n_frames: int, n_places: int, rng: np.random.Generator) -> Truth:
@@ -47,15 +37,15 @@ def main() -> None:
     truth = _long_truth(n, 60, rng)
     times = np.arange(n, dtype=np.int64) * 100_000_000
     starts = np.array([s.start for s in truth.segments])
-    base = _best_of(lambda: np.searchsorted(starts, np.arange(n), side="right"), repeat=50)
+    base, _ = best_of(lambda: np.searchsorted(starts, np.arange(n), side="right"), 50)
     frames = truth.at(times)
     detections = np.sort(rng.choice(np.arange(1, n), size=80, replace=False))
     nodes = np.repeat(np.arange(100) % 9, n // 100)
-    t_at = _best_of(lambda: truth.at(times))
-    t_eval = _best_of(
+    t_at, _ = best_of(lambda: truth.at(times))
+    t_eval, _ = best_of(
         lambda: evaluate_method(frames, change_points=detections, node_ids=nodes, margin_frames=5)
     )
-    t_base = _best_of(lambda: random_baseline(n, 80, frames, margin=5, trials=1000), repeat=2)
+    t_base, _ = best_of(lambda: random_baseline(n, 80, frames, margin=5, trials=1000), 2)
 
     # The Pepper office drive (322 frames), places judged by eye in the data's SOURCE.txt:
     # 0-69 desks, 70-141 window wall, 142-215 corridor, 216-261 partition, 262-321 second area.
