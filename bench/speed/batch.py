@@ -22,9 +22,9 @@ import time
 from pathlib import Path
 from typing import Any
 
-from topolog.batch import run_batch
+from common import FIXTURES, fail
 
-ROOT = Path(__file__).resolve().parents[2]
+from topolog.batch import run_batch
 
 
 def noop(job: dict[str, Any]) -> dict[str, Any]:
@@ -127,12 +127,15 @@ def _ray_overhead(ray: Any, n: int) -> dict[str, Any]:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--logs", type=int, default=8)
-    parser.add_argument("--fixture", type=Path, default=ROOT / "fixtures" / "campus_pano.mcap")
+    parser.add_argument("--fixture", type=Path, default=FIXTURES / "campus_pano.mcap",
+                        help="the log to copy (default: the bundled fixtures/campus_pano.mcap)")
     parser.add_argument("--no-ray", action="store_true")
     parser.add_argument("--overhead-tasks", type=int, default=200)
     parser.add_argument("--repeat", type=int, default=2)
     parser.add_argument("--method", default="all")
     args = parser.parse_args(argv)
+    if not args.fixture.is_file():
+        fail(f"--fixture {args.fixture}: no such file")
     logging.basicConfig(level=logging.WARNING, stream=sys.stderr)
     out: dict[str, Any] = {"logs": args.logs, "fixture": args.fixture.name,
                            "cpu_count": os.cpu_count()}

@@ -13,7 +13,8 @@ Prints one JSON object per log. For each log (copied to a temporary folder first
 
 All times are CPU seconds of this process (``time.process_time``): on a loaded two-core machine
 the wall clock mostly measures the other jobs. Run:
-``python bench/speed/report.py [fixtures/office_pano.mcap ...]``.
+``python bench/speed/report.py [LOG ...]`` (default: the bundled ``fixtures/office_pano.mcap`` and
+``fixtures/office_rgbd.mcap``).
 """
 
 from __future__ import annotations
@@ -25,8 +26,9 @@ import tempfile
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[2]
-DEFAULT_LOGS = ("fixtures/office_pano.mcap", "fixtures/office_rgbd.mcap")
+from common import FIXTURES, REPO, fail
+
+DEFAULT_LOGS = (FIXTURES / "office_pano.mcap", FIXTURES / "office_rgbd.mcap")
 
 
 def _cpu(func: object, *args: object, **kwargs: object) -> tuple[float, object]:
@@ -42,7 +44,8 @@ def bench_log(log: Path, folder: Path) -> dict[str, object]:
 
     copy = folder / log.name
     shutil.copy2(log, copy)
-    truth = log.with_suffix(".truth.csv")
+    csv = log.with_suffix(".truth.csv")  # beside each fixture
+    truth = csv if csv.exists() else None  # a log of your own: a report without metrics
     with open_recording(copy) as recording:
         info = pick_camera(recording.streams(), None, copy)
         decode_s, frames = _cpu(lambda: sum(1 for _ in recording.frames(info.topic, depth=None)))
@@ -52,7 +55,7 @@ def bench_log(log: Path, folder: Path) -> dict[str, object]:
     report_s, result = _cpu(write_report, annotated, folder / "annotated.html", truth=truth)
     load_s, _ = _cpu(load_stream, annotated, None)
     out: dict[str, object] = {
-        "log": str(log.relative_to(ROOT) if log.is_relative_to(ROOT) else log),
+        "log": str(log.relative_to(REPO) if log.is_relative_to(REPO) else log),
         "frames": frames,
         "decode_all_s": round(decode_s, 3),
         "annotate_s": round(annotate_s, 3),
@@ -70,14 +73,17 @@ def bench_log(log: Path, folder: Path) -> dict[str, object]:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("logs", nargs="*", default=[str(ROOT / p) for p in DEFAULT_LOGS])
+    parser.add_argument("logs", nargs="*", type=Path, default=list(DEFAULT_LOGS))
     args = parser.parse_args()
+    for log in args.logs:
+        if not log.exists():
+            fail(f"{log}: no such log")
     # Import matplotlib outside the timings: a one-off cost of the process, not of a report.
     import matplotlib.figure  # noqa: F401
 
     with tempfile.TemporaryDirectory() as tmp:
         for log in args.logs:
-            print(json.dumps(bench_log(Path(log).resolve(), Path(tmp))), flush=True)
+            print(json.dumps(bench_log(log.resolve(), Path(tmp))), flush=True)
 
 
 if __name__ == "__main__":
