@@ -2,9 +2,10 @@
 
 Usage::
 
-    python bench/accuracy/peer_cues.py [--data /work/shared/data]
+    python bench/accuracy/peer_cues.py [--data DIR]
 
-Same sequences and cached descriptors as ``peers.py``. Variants, each over a small grid of Kalman
+Same real sequences and cached descriptors as ``peers.py`` (without ``--data``: the bundled rtabmap
+corridor alone). Variants, each over a small grid of Kalman
 window / nu / min_dimensions:
 
 * ``gist``: the normalised GIST alone (the pipeline's input);
@@ -25,24 +26,19 @@ import argparse
 import itertools
 import json
 import logging
-import sys
-from pathlib import Path
 
 import cv2
 import numpy as np
+from peer_data import Sequence, add_data_argument, data_folder, load_sequences
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-
-from peer_data import Sequence, load_sequences  # noqa: E402
-
-from topolog.descriptors import GIST_DIMENSION_BANDS  # noqa: E402
-from topolog.detectors import (  # noqa: E402
+from topolog.descriptors import GIST_DIMENSION_BANDS
+from topolog.detectors import (
     ChangePoint,
     KalmanChangeDetector,
     OfflineNormalizer,
     run_detector,
 )
-from topolog.evaluation.scores import evaluate_method  # noqa: E402
+from topolog.evaluation.scores import evaluate_method
 
 
 def histogram(image: np.ndarray, *, bins: int = 16, colour: bool = False) -> np.ndarray:
@@ -86,10 +82,11 @@ def score(seq: Sequence, found: list[int]) -> float:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--data", type=Path, default=Path("/work/shared/data"))
+    add_data_argument(parser)
     args = parser.parse_args()
+    data = data_folder(args.data)
     logging.getLogger("topolog").setLevel(logging.ERROR)
-    seqs = load_sequences(args.data, sim=False)
+    seqs = load_sequences(data, sim=False)
     real = [s.name for s in seqs if s.truth is not None]
     gist = {s.name: OfflineNormalizer().fit_transform(s.gist) for s in seqs}
     hists = {

@@ -1,4 +1,13 @@
-"""The sequences of ``peers.py``: frames, truth and topolog's descriptors, cached in /tmp.
+"""The data of the accuracy benches: where each sequence is, and (for ``peers.py`` and
+``peer_cues.py``) its frames, truth and topolog's descriptors, cached in /tmp.
+
+The scripts beside this file import it as ``peer_data``: Python puts a script's own folder first on
+``sys.path``, so ``python bench/accuracy/<script>.py`` finds it from any working directory (run the
+scripts as files; see ``bench/README.md``).
+
+Where: the sim fixtures and the rtabmap corridor (``fixtures/real/rtabmap``) are bundled with the
+repository; the Pepper drive and map loop (``pepper-qut-offlinetest/``) and the 7-Scenes kitchen
+(``7scenes-redkitchen-every4th/``) are read from the folder given as ``--data DIR``.
 
 Every real image folder goes through ``topolog import`` (:func:`topolog.recording.importer.
 import_folder`, 10 Hz log times, original file bytes kept) and is read back with the library's own
@@ -10,12 +19,16 @@ mtime; the decoded frames are cached beside them for the peers (which see exactl
 
 from __future__ import annotations
 
+import argparse
 import hashlib
 import logging
 import re
+import sys
 from dataclasses import dataclass
 from pathlib import Path
+from typing import NoReturn
 
+import cv2
 import numpy as np
 
 from topolog.evaluation.truth import FrameTruth, read_truth_csv
@@ -26,10 +39,73 @@ from topolog.recording.importer import import_folder
 log = logging.getLogger(__name__)
 
 ROOT = Path(__file__).resolve().parents[2]
+FIXTURES = ROOT / "fixtures"
 TRUTH = Path(__file__).resolve().parent / "truth"
+#: bundled: samples/1..84.jpg and samples_GT.bmp (fixtures/THIRD_PARTY.md)
+RTABMAP = FIXTURES / "real" / "rtabmap"
+#: the sequences inside a --data folder
+PEPPER = "pepper-qut-offlinetest"
+KITCHEN = "7scenes-redkitchen-every4th"
 CACHE = Path("/tmp/topolog-peers")
 RATE_HZ = 10.0
 TMAP_EDGES = ("Edge_01", "Edge_12", "Edge_23", "Edge_34", "Edge_45", "Edge_56", "Edge_60")
+
+
+def fail(message: str) -> NoReturn:
+    """One line on stderr, exit status 2 (as argparse does for a bad argument)."""
+    print(f"{Path(sys.argv[0]).name}: error: {message}", file=sys.stderr)
+    raise SystemExit(2)
+
+
+def add_data_argument(parser: argparse.ArgumentParser, *, required: bool = False) -> None:
+    what = f"folder holding {PEPPER}/ and/or {KITCHEN}/"
+    parser.add_argument(
+        "--data",
+        type=Path,
+        metavar="DIR",
+        help=what if required else f"{what} (default: the bundled sequences only)",
+    )
+
+
+def data_folder(data: Path | None, *, required: bool = False) -> Path | None:
+    """``--data`` checked: a folder holding at least one of the external sequences (one line and
+    exit 2 otherwise, or when it is ``required`` and not given)."""
+    if data is None:
+        if required:
+            fail(f"needs --data DIR: the {PEPPER}/ and {KITCHEN}/ sequences (bench/README.md)")
+        return None
+    if not data.is_dir():
+        fail(f"--data {data}: no such folder")
+    if not any((data / name).is_dir() for name in (PEPPER, KITCHEN)):
+        fail(f"--data {data}: holds neither {PEPPER}/ nor {KITCHEN}/")
+    return data
+
+
+def images(folder: Path, pattern: str) -> list[Path]:
+    """The files of ``folder`` matching ``pattern``, in the order of the last number in the name."""
+    return sorted(folder.glob(pattern), key=number)
+
+
+def read_rgb(path: Path) -> np.ndarray:
+    """An image file as RGB (H, W, 3) uint8, as OpenCV decodes it (one line and exit 2 when it
+    cannot)."""
+    bgr = cv2.imread(str(path), cv2.IMREAD_COLOR)
+    if bgr is None:
+        fail(f"{path}: cannot decode")
+    return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
+
+
+def rtabmap_images() -> list[Path]:
+    return images(RTABMAP / "samples", "*.jpg")
+
+
+def tmap_loop_edges(data: Path | None) -> list[list[Path]]:
+    """The keyframes of the Pepper map loop's 7 edges, edge by edge in loop order (none without
+    ``data``)."""
+    if data is None:
+        return []
+    edges = [images(data / PEPPER / "tmap_loop" / edge, "*.png") for edge in TMAP_EDGES]
+    return [edge for edge in edges if edge]
 
 
 @dataclass
@@ -69,21 +145,23 @@ class Sequence:
         return int(self.log_times.size)
 
 
-def _number(path: Path) -> int:
+def number(path: Path) -> int:
     digits = re.findall(r"\d+", path.stem)
     return int(digits[-1]) if digits else 0
 
 
-def _key(path: Path) -> str:
-    stat = path.stat()
-    text = f"{path.resolve()}:{stat.st_size}:{stat.st_mtime_ns}"
+def cache_key(*paths: Path) -> str:
+    """Short hash of where the inputs are, their sizes and mtimes: a cache entry per input state."""
+    text = ":".join(
+        f"{p.resolve()}:{p.stat().st_size}:{p.stat().st_mtime_ns}" for p in paths
+    )
     return hashlib.sha1(text.encode()).hexdigest()[:12]
 
 
 def _load_log(name: str, mcap: Path) -> dict[str, np.ndarray | list[np.ndarray]]:
     """Frames and descriptors of the first camera stream of a log (cached)."""
     CACHE.mkdir(parents=True, exist_ok=True)
-    cache = CACHE / f"{name}-{_key(mcap)}.npz"
+    cache = CACHE / f"{name}-{cache_key(mcap)}.npz"
     if cache.exists():
         data = np.load(cache)
         images = [data[f"image_{i}"] for i in range(int(data["n"]))]
@@ -103,7 +181,9 @@ def _load_log(name: str, mcap: Path) -> dict[str, np.ndarray | list[np.ndarray]]
         "variance": bubble.extras["variance"],
     }
     arrays = {k: v for k, v in out.items() if isinstance(v, np.ndarray)}
-    np.savez(cache, n=len(images), **arrays, **{f"image_{i}": im for i, im in enumerate(images)})
+    frames = {f"image_{i}": im for i, im in enumerate(images)}
+    # numpy's stub lets a ** mapping stand for its allow_pickle: bool keyword, hence the ignore.
+    np.savez(cache, n=len(images), **arrays, **frames)  # type: ignore[arg-type]
     out["images"] = images
     return out
 
@@ -111,21 +191,21 @@ def _load_log(name: str, mcap: Path) -> dict[str, np.ndarray | list[np.ndarray]]
 def _imported(name: str, folder: Path, **options: object) -> Path:
     """``topolog import`` of an image folder into /tmp (once per folder state)."""
     CACHE.mkdir(parents=True, exist_ok=True)
-    dst = CACHE / f"{name}-{_key(folder)}.mcap"
+    dst = CACHE / f"{name}-{cache_key(folder)}.mcap"
     if not dst.exists():
         import_folder(folder, dst, rate_hz=RATE_HZ, compressed=True, **options)  # type: ignore[arg-type]
     return dst
 
 
-def _tmap_folder(pepper: Path) -> Path | None:
+def _tmap_folder(data: Path | None) -> Path | None:
     """The 7 loop edges' keyframes in loop order, as numbered links in one folder (file numbers
     restart in every edge, so they cannot be imported edge folder by edge folder)."""
-    files = []
-    for edge in TMAP_EDGES:
-        files += sorted((pepper / "tmap_loop" / edge).glob("*.png"), key=_number)
+    files = [f for edge in tmap_loop_edges(data) for f in edge]
     if not files:
         return None
-    folder = CACHE / "tmap_loop_frames"
+    assert data is not None
+    # One folder per source folder: links made for another --data are never reused.
+    folder = CACHE / f"tmap_loop_frames-{cache_key(data / PEPPER / 'tmap_loop')}"
     folder.mkdir(parents=True, exist_ok=True)
     for i, src in enumerate(files):
         link = folder / f"kf{i:05d}.png"
@@ -157,17 +237,18 @@ def _sequence(
     )
 
 
-def load_sequences(data: Path, *, sim: bool = True) -> list[Sequence]:
-    """Every sequence whose files exist (real ones under ``data``, sim fixtures in the repo)."""
+def load_sequences(data: Path | None, *, sim: bool = True) -> list[Sequence]:
+    """Every sequence whose files exist: the bundled ones (the sim fixtures unless ``sim`` is
+    false, the rtabmap corridor), and the Pepper and 7-Scenes ones under ``data`` when given."""
     out: list[Sequence] = []
     if sim:
         for stem in ("office_pano", "campus_pano", "office_rgbd"):
-            mcap = ROOT / "fixtures" / f"{stem}.mcap"
-            csv = ROOT / "fixtures" / f"{stem}.truth.csv"
+            mcap = FIXTURES / f"{stem}.mcap"
+            csv = FIXTURES / f"{stem}.truth.csv"
             if mcap.exists() and csv.exists():
                 out.append(_sequence(f"sim_{stem}", _load_log(stem, mcap), csv, 5, "sim"))
-    pepper = data / "pepper-qut-offlinetest"
-    if (pepper / "imgs").is_dir():
+    pepper = None if data is None else data / PEPPER
+    if pepper is not None and (pepper / "imgs").is_dir():
         mcap = _imported("pepper_drive", pepper / "imgs", image_glob="*.png")
         out.append(
             _sequence(
@@ -178,7 +259,7 @@ def load_sequences(data: Path, *, sim: bool = True) -> list[Sequence]:
                 "real",
             )
         )
-    folder = _tmap_folder(pepper) if pepper.is_dir() else None
+    folder = _tmap_folder(data)
     if folder is not None:
         mcap = _imported("pepper_tmap_loop", folder, image_glob="*.png")
         out.append(
@@ -190,9 +271,8 @@ def load_sequences(data: Path, *, sim: bool = True) -> list[Sequence]:
                 "real",
             )
         )
-    rtab = data / "rtabmap-samples" / "samples"
-    if rtab.is_dir():
-        mcap = _imported("rtabmap_samples", rtab, image_glob="*.jpg")
+    if rtabmap_images():
+        mcap = _imported("rtabmap_samples", RTABMAP / "samples", image_glob="*.jpg")
         out.append(
             _sequence(
                 "rtabmap_samples",
@@ -202,8 +282,8 @@ def load_sequences(data: Path, *, sim: bool = True) -> list[Sequence]:
                 "real",
             )
         )
-    kitchen = data / "7scenes-redkitchen-every4th"
-    if (kitchen / "frames").is_dir():
+    kitchen = None if data is None else data / KITCHEN
+    if kitchen is not None and (kitchen / "frames").is_dir():
         mcap = _imported(
             "7scenes_redkitchen",
             kitchen / "frames",

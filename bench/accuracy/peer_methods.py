@@ -79,7 +79,7 @@ def _ruptures(algo: str, kernel: str) -> Runner:
     return run
 
 
-SCENEDETECT = {
+SCENEDETECT: dict[str, tuple[Setting, list[Setting]]] = {
     "AdaptiveDetector": (
         {},
         [
@@ -112,7 +112,7 @@ SCENEDETECT = {
 }
 
 _PENALTIES = [0.5, 1, 2, 5, 10, 20, 50, 100, 200, 500]
-RUPTURES = {
+RUPTURES: dict[str, tuple[tuple[str, str], Setting, list[Setting]]] = {
     "ruptures_Pelt_l2": (
         ("pelt", "l2"),
         {},

@@ -2,13 +2,13 @@
 
 Usage::
 
-    python bench/accuracy/peers.py [--data /work/shared/data] [--no-sim] [--json out.json]
+    python bench/accuracy/peers.py [--data DIR] [--no-sim] [--json out.json] [--method NAME]...
 
-Sequences (see ``peer_data.py`` and ``truth/`` beside this file): the sim fixtures with their truth
-CSVs, the Pepper drive (by-eye truth), the Pepper topological-map loop (7 edges = 7 true
-segments), the rtabmap corridor (revisits; truth from the images and ``samples_GT.bmp``) and the
-7-Scenes kitchen (one room: false alarms per 100 frames only). Real sequences are imported with
-``topolog import`` and read back with topolog's reader.
+Sequences (see ``peer_data.py`` and ``truth/`` beside this file): bundled, the sim fixtures with
+their truth CSVs and the rtabmap corridor (revisits; truth from the images and ``samples_GT.bmp``);
+under ``--data DIR``, the Pepper drive (by-eye truth), the Pepper topological-map loop (7 edges = 7
+true segments) and the 7-Scenes kitchen (one room: false alarms per 100 frames only). Real
+sequences are imported with ``topolog import`` and read back with topolog's reader.
 
 Methods: each peer (``peer_methods.py``) and each topolog method at its defaults and at its
 best swept setting on that sequence (an oracle: what tuning on the test sequence itself would buy),
@@ -26,23 +26,19 @@ import argparse
 import hashlib
 import json
 import logging
-import sys
 import time
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+from peer_data import CACHE, Sequence, add_data_argument, data_folder, load_sequences
+from peer_methods import Setting, peers
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-
-from peer_data import CACHE, Sequence, load_sequences  # noqa: E402
-from peer_methods import Setting, peers  # noqa: E402
-
-from topolog.evaluation.baseline import random_baseline  # noqa: E402
-from topolog.evaluation.outputs import method_output  # noqa: E402
-from topolog.evaluation.scores import evaluate_method  # noqa: E402
-from topolog.pipeline import detect  # noqa: E402
-from topolog.pipeline.params import Parameters  # noqa: E402
+from topolog.evaluation.baseline import random_baseline
+from topolog.evaluation.outputs import method_output
+from topolog.evaluation.scores import evaluate_method
+from topolog.pipeline import detect
+from topolog.pipeline.params import Parameters
 
 # (change points or None, windows or None)
 Output = tuple[np.ndarray | None, np.ndarray | None]
@@ -272,16 +268,17 @@ def table(report: dict[str, Any]) -> str:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--data", type=Path, default=Path("/work/shared/data"))
+    add_data_argument(parser)
     parser.add_argument("--no-sim", action="store_true", help="real sequences only")
     parser.add_argument("--json", type=Path, help="write every number to this file")
     parser.add_argument("--method", action="append", help="only these methods (repeatable)")
     args = parser.parse_args()
+    data = data_folder(args.data)
     logging.basicConfig(level=logging.INFO, format="%(message)s")
     # The readers warn about every corrupt fixture frame (skipped and counted, as designed).
     logging.getLogger("topolog").setLevel(logging.ERROR)
     started = time.perf_counter()
-    seqs = load_sequences(args.data, sim=not args.no_sim)
+    seqs = load_sequences(data, sim=not args.no_sim)
     report = run_all(seqs, args.method)
     report["seconds"] = round(time.perf_counter() - started, 1)
     print(table(report))
