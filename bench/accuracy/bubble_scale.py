@@ -3,12 +3,13 @@ distances on real sequences.
 
 Usage::
 
-    python bench/accuracy/bubble_scale.py [--data /work/shared/data]
+    python bench/accuracy/bubble_scale.py [--data DIR]
 
-Prints JSON: per sequence, quantiles of the chi-square distance between consecutive frames'
-bubble invariants (:func:`topolog.detectors.chi_square_distance`, unscaled), and the share of
-frames the bubble detector marks incoherent at its defaults (tau_3 = 10 times
-``DISTANCE_SCALE``), with the transitions and places it finds on the Pepper drive.
+Sequences: the bundled rtabmap corridor, and with ``--data DIR`` the Pepper drive and the 7-Scenes
+kitchen (with depth) under it. Prints JSON: per sequence, quantiles of the chi-square distance
+between consecutive frames' bubble invariants (:func:`topolog.detectors.chi_square_distance`,
+unscaled), and the share of frames the bubble detector marks incoherent at its defaults (tau_3 =
+10 times ``DISTANCE_SCALE``), with the transitions and places it finds on each sequence.
 """
 
 from __future__ import annotations
@@ -19,6 +20,17 @@ from pathlib import Path
 
 import cv2
 import numpy as np
+from peer_data import (
+    KITCHEN,
+    PEPPER,
+    add_data_argument,
+    cache_key,
+    data_folder,
+    fail,
+    images,
+    read_rgb,
+    rtabmap_images,
+)
 
 from topolog.descriptors.bubble import BubbleSpace
 from topolog.detectors import (
@@ -36,19 +48,23 @@ CACHE = Path("/tmp/topolog-bench-bubble")
 def bubble_of(
     paths: list[Path], key: str, depth_suffix: str | None = None
 ) -> dict[str, np.ndarray]:
-    """Invariants, eta00 and variance of image files (cached under /tmp by key)."""
+    """Invariants, eta00 and variance of image files (cached under /tmp by key and the files'
+    state)."""
     CACHE.mkdir(exist_ok=True)
-    cache = CACHE / f"{key}.npz"
+    cache = CACHE / f"{key}-{cache_key(*paths)}.npz"
     if cache.exists():
         return dict(np.load(cache))
     space = BubbleSpace()
     inv, eta, var = [], [], []
     for i, path in enumerate(paths):
-        rgb = cv2.cvtColor(cv2.imread(str(path), cv2.IMREAD_COLOR), cv2.COLOR_BGR2RGB)
+        rgb = read_rgb(path)
         depth = None
         camera = None
         if depth_suffix is not None:
-            raw = cv2.imread(str(path).replace(".color.jpg", depth_suffix), cv2.IMREAD_UNCHANGED)
+            depth_path = str(path).replace(".color.jpg", depth_suffix)
+            raw = cv2.imread(depth_path, cv2.IMREAD_UNCHANGED)
+            if raw is None:
+                fail(f"{depth_path}: cannot decode")
             depth = raw.astype(np.float32) / 1000.0
             depth[(raw == 0) | (raw == 65535)] = np.nan
             k = np.array([[585.0, 0, 320], [0, 585.0, 240], [0, 0, 1]])
@@ -58,25 +74,19 @@ def bubble_of(
         eta.append(result.eta00)
         var.append(result.variance)
     out = {"invariants": np.array(inv), "eta00": np.array(eta), "variance": np.array(var)}
-    np.savez(cache, **out)
+    np.savez(cache, **out)  # type: ignore[arg-type]  # numpy's stub: ** taken for allow_pickle
     return out
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--data", type=Path, default=Path("/work/shared/data"))
-    args = parser.parse_args()
-    data = args.data
-    seqs = {
-        "pepper_drive": (sorted((data / "pepper-qut-offlinetest" / "imgs").glob("*.png")), None),
-        "rtabmap_samples": (
-            sorted(
-                (data / "rtabmap-samples" / "samples").glob("*.jpg"), key=lambda p: int(p.stem)
-            ),
-            None,
-        ),
+    add_data_argument(parser)
+    data = data_folder(parser.parse_args().data)
+    seqs: dict[str, tuple[list[Path], str | None]] = {
+        "pepper_drive": ([] if data is None else images(data / PEPPER / "imgs", "*.png"), None),
+        "rtabmap_samples": (rtabmap_images(), None),
         "7scenes_redkitchen": (
-            sorted((data / "7scenes-redkitchen-every4th" / "frames").glob("*.color.jpg")),
+            [] if data is None else images(data / KITCHEN / "frames", "*.color.jpg"),
             ".depth.png",
         ),
     }

@@ -1,8 +1,8 @@
 """Revisits found by the place graph: rtabmap corridor loop (real) and the sim office loop fixture.
 
-Usage::
+Usage (both sequences are bundled with the repository: no data argument)::
 
-    python bench/accuracy/places_real.py [--data /work/shared/data]
+    python bench/accuracy/places_real.py
 
 Kalman change points (offline normalisation, fixed defaults) -> segments -> PlaceGraphBuilder.
 Prints JSON: segments, revisits (segment start -> node, distance) and, for rtabmap, pair precision
@@ -16,10 +16,10 @@ from __future__ import annotations
 import argparse
 import csv
 import json
-from pathlib import Path
 
 import cv2
 import numpy as np
+from peer_data import FIXTURES, RTABMAP, read_rgb, rtabmap_images
 
 from topolog.descriptors import PanoramicGist
 from topolog.detectors import NORMALISED_NU, KalmanChangeDetector, OfflineNormalizer, run_detector
@@ -27,21 +27,18 @@ from topolog.places.graph import build_place_graph, segments_from_events
 from topolog.recording import open_recording
 from topolog.recording.frames import Frame
 
-ROOT = Path(__file__).resolve().parents[2]
 THRESHOLDS = (0.3, 0.45, 0.6, 0.8, 1.0)
 
 
-def rtabmap(data: Path) -> dict[str, object]:
-    folder = data / "rtabmap-samples"
-    paths = sorted((folder / "samples").glob("*.jpg"), key=lambda p: int(p.stem))
+def rtabmap() -> dict[str, object]:
+    paths = rtabmap_images()
     gist = PanoramicGist()
-    rows = [
-        gist.compute(Frame(i, "/s", i, i, cv2.cvtColor(cv2.imread(str(p)), cv2.COLOR_BGR2RGB)))
-        for i, p in enumerate(paths)
-    ]
+    rows = [gist.compute(Frame(i, "/s", i, i, read_rgb(p))) for i, p in enumerate(paths)]
     z = OfflineNormalizer().fit_transform(np.asarray(rows, dtype=np.float64))
     n = z.shape[0]
-    truth = cv2.imread(str(folder / "samples_GT.bmp"), cv2.IMREAD_GRAYSCALE) > 0
+    gt = cv2.imread(str(RTABMAP / "samples_GT.bmp"), cv2.IMREAD_GRAYSCALE)
+    assert gt is not None, "fixtures/real/rtabmap/samples_GT.bmp is part of the repository"
+    truth: np.ndarray = gt > 0
     near = truth.copy()
     for s in range(1, 4):
         near |= np.roll(truth, s, axis=1) | np.roll(truth, -s, axis=1)
@@ -64,7 +61,7 @@ def rtabmap(data: Path) -> dict[str, object]:
 
 
 def fixture() -> dict[str, object]:
-    path = ROOT / "fixtures" / "office_pano.mcap"
+    path = FIXTURES / "office_pano.mcap"
     gist = PanoramicGist()
     rows, times = [], []
     with open_recording(path) as rec:
@@ -113,12 +110,8 @@ def fixture() -> dict[str, object]:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--data", type=Path, default=Path("/work/shared/data"))
-    args = parser.parse_args()
-    report: dict[str, object] = {"office_pano_fixture": fixture()}
-    if (args.data / "rtabmap-samples").exists():
-        report["rtabmap_samples"] = rtabmap(args.data)
+    argparse.ArgumentParser(description=__doc__.splitlines()[0]).parse_args()
+    report: dict[str, object] = {"office_pano_fixture": fixture(), "rtabmap_samples": rtabmap()}
     print(json.dumps(report, indent=1))
 
 

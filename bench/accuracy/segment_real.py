@@ -1,8 +1,9 @@
-"""Change-point F1 of the Kalman detector on the real sequences in ../shared/data, fixed defaults.
+"""Change-point F1 of the Kalman detector on the real sequences, fixed defaults.
 
-Usage::
+Usage (``--data DIR``: the folder holding ``pepper-qut-offlinetest/``, whose two sequences carry
+the F1, and ``7scenes-redkitchen-every4th/``; the rtabmap corridor is bundled)::
 
-    python bench/accuracy/segment_real.py [--data /work/shared/data] [--nu 1.4] [--sweep]
+    python bench/accuracy/segment_real.py --data DIR [--nu 1.4] [--sweep]
 
 Prints one JSON object: per sequence and per normalisation (offline = whole-sequence median/MAD,
 causal = :class:`~topolog.detectors.CausalNormalizer`), the detected change points, precision,
@@ -15,11 +16,21 @@ from __future__ import annotations
 
 import argparse
 import json
-import re
+from itertools import accumulate
 from pathlib import Path
 
-import cv2
 import numpy as np
+from peer_data import (
+    KITCHEN,
+    PEPPER,
+    add_data_argument,
+    cache_key,
+    data_folder,
+    images,
+    read_rgb,
+    rtabmap_images,
+    tmap_loop_edges,
+)
 
 from topolog.descriptors import PanoramicGist
 from topolog.detectors import (
@@ -36,25 +47,16 @@ from topolog.recording.frames import Frame
 CACHE = Path("/tmp/topolog-bench-gist")
 
 
-def _number(path: Path) -> int:
-    digits = re.findall(r"\d+", path.stem)
-    return int(digits[-1]) if digits else 0
-
-
-def gist_of(paths: list[Path], key: str) -> np.ndarray:
-    """(N, 18) GIST of image files, cached under /tmp by key."""
+def gist_of(paths: list[Path], name: str) -> np.ndarray:
+    """(N, 18) GIST of image files, cached under /tmp by name and the files' state."""
     CACHE.mkdir(exist_ok=True)
-    cache = CACHE / f"{key}.npy"
+    cache = CACHE / f"{name}-{cache_key(*paths)}.npy"
     if cache.exists():
         return np.load(cache)
     gist = PanoramicGist()
     rows = []
     for i, path in enumerate(paths):
-        image = cv2.imread(str(path), cv2.IMREAD_COLOR)
-        if image is None:
-            raise SystemExit(f"{path}: cannot decode")
-        rgb = cv2.cvtColor(image, cv2.COLOR_BGR2RGB)
-        rows.append(gist.compute(Frame(i, "/bench", i, i, rgb)))
+        rows.append(gist.compute(Frame(i, "/bench", i, i, read_rgb(path))))
     values = np.asarray(rows, dtype=np.float64)
     np.save(cache, values)
     return values
@@ -63,28 +65,20 @@ def gist_of(paths: list[Path], key: str) -> np.ndarray:
 def sequences(data: Path) -> dict[str, tuple[np.ndarray, list[int] | None, int]]:
     """name -> (descriptors, true change frames or None for a negative control, margin)."""
     out: dict[str, tuple[np.ndarray, list[int] | None, int]] = {}
-    pepper = data / "pepper-qut-offlinetest"
-    imgs = sorted((pepper / "imgs").glob("*.png"), key=_number)
+    imgs = images(data / PEPPER / "imgs", "*.png")
     if imgs:
         # By-eye truth from SOURCE.txt: strong changes ~70, ~142, ~262, weak ~216 (+-5 frames).
         out["pepper_drive"] = (gist_of(imgs, "pepper_drive"), [70, 142, 216, 262], 10)
-    edges = ["Edge_01", "Edge_12", "Edge_23", "Edge_34", "Edge_45", "Edge_56", "Edge_60"]
-    keyframes: list[Path] = []
-    bounds: list[int] = []
-    for edge in edges:
-        files = sorted((pepper / "tmap_loop" / edge).glob("*.png"), key=_number)
-        if keyframes and files:
-            bounds.append(len(keyframes))
-        keyframes += files
-    if keyframes:
+    edges = tmap_loop_edges(data)
+    if edges:
+        keyframes = [f for edge in edges for f in edge]
+        bounds = list(accumulate(len(edge) for edge in edges[:-1]))  # where edges 2..7 start
         # Keyframes are ~5-10 source frames apart: a margin of 3 keyframes is ~20-30 frames.
         out["pepper_tmap_loop"] = (gist_of(keyframes, "pepper_tmap_loop"), bounds, 3)
-    kitchen = sorted((data / "7scenes-redkitchen-every4th" / "frames").glob("*.color.jpg"))
+    kitchen = images(data / KITCHEN / "frames", "*.color.jpg")
     if kitchen:
         out["7scenes_redkitchen"] = (gist_of(kitchen, "7scenes_redkitchen"), None, 0)
-    rtab = sorted((data / "rtabmap-samples" / "samples").glob("*.jpg"), key=_number)
-    if rtab:
-        out["rtabmap_samples"] = (gist_of(rtab, "rtabmap_samples"), None, 0)
+    out["rtabmap_samples"] = (gist_of(rtabmap_images(), "rtabmap_samples"), None, 0)
     return out
 
 
@@ -114,12 +108,14 @@ def detect(values: np.ndarray, mode: str, nu: float) -> list[ChangePoint]:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--data", type=Path, default=Path("/work/shared/data"))
+    add_data_argument(parser, required=True)
     parser.add_argument("--nu", type=float, default=NORMALISED_NU)
     parser.add_argument("--sweep", action="store_true")
     args = parser.parse_args()
+    data = data_folder(args.data, required=True)
+    assert data is not None
     report: dict[str, object] = {"nu": args.nu, "window": 20, "sequences": {}}
-    for name, (values, truth, margin) in sequences(args.data).items():
+    for name, (values, truth, margin) in sequences(data).items():
         entry: dict[str, object] = {"frames": int(values.shape[0])}
         for mode in ("offline", "causal"):
             found = detect(values, mode, args.nu)
