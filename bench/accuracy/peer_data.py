@@ -38,8 +38,8 @@ from topolog.recording.importer import import_folder
 
 log = logging.getLogger(__name__)
 
-ROOT = Path(__file__).resolve().parents[2]
-FIXTURES = ROOT / "fixtures"
+REPO = Path(__file__).resolve().parents[2]
+FIXTURES = REPO / "fixtures"
 TRUTH = Path(__file__).resolve().parent / "truth"
 #: bundled: samples/1..84.jpg and samples_GT.bmp (fixtures/THIRD_PARTY.md)
 RTABMAP = FIXTURES / "real" / "rtabmap"
