@@ -105,27 +105,29 @@ def main() -> None:
     bubble = BubbleSpace()
     pano = cv2.resize(rgb, (128, 64), interpolation=cv2.INTER_AREA)
     pano_depth = cv2.resize(depth, (128, 64), interpolation=cv2.INTER_AREA)
-    pano_frame = Frame(0, "/cam", 0, 0, pano, pano_depth, CameraModel(128, 64, panoramic=True))
-    add(
-        "BubbleSpace panorama at its 64x128 grid",
-        "64x128 RGB+depth",
-        _best_of(lambda: bubble.compute(pano_frame)),
-        300.0,
-    )
-    persp = Frame(0, "/cam", 0, 0, rgb, depth, CameraModel(640, 480, K=k))
-    add(
-        "BubbleSpace perspective (K), full frame",
-        "480x640 RGB+depth",
-        _best_of(lambda: bubble.compute(persp), number=20),
-        300.0,
-    )
-    persp_nodepth = Frame(0, "/cam", 0, 0, rgb, None, CameraModel(640, 480, K=k))
-    add(
-        "BubbleSpace perspective (K), no depth",
-        "480x640 RGB",
-        _best_of(lambda: bubble.compute(persp_nodepth), number=20),
-        300.0,
-    )
+    persp = CameraModel(640, 480, K=k)
+    for name, size, bubble_frame, number in (
+        (
+            "BubbleSpace panorama at its 64x128 grid",
+            "64x128 RGB+depth",
+            Frame(0, "/cam", 0, 0, pano, pano_depth, CameraModel(128, 64, panoramic=True)),
+            50,
+        ),
+        (
+            "BubbleSpace perspective (K), full frame",
+            "480x640 RGB+depth",
+            Frame(0, "/cam", 0, 0, rgb, depth, persp),
+            20,
+        ),
+        (
+            "BubbleSpace perspective (K), no depth",
+            "480x640 RGB",
+            Frame(0, "/cam", 0, 0, rgb, None, persp),
+            20,
+        ),
+    ):
+        seconds = _best_of(functools.partial(bubble.compute, bubble_frame), number=number)
+        add(name, size, seconds, 300.0)
 
     print(
         json.dumps(

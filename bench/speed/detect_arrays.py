@@ -86,19 +86,37 @@ def online_bubble(options: dict[str, Any], data: dict[str, np.ndarray]) -> list[
     return events + detector.finish()
 
 
+def compare(
+    online: Callable[[], list[Any]],
+    batch: Callable[[], list[Any]],
+    precompute: Callable[[], Any],
+    reuse: Callable[[Any], list[Any]],
+    sweep: Callable[[], int],
+    repeat: int,
+) -> dict[str, Any]:
+    """One detector's online run (best of 2), whole-array run, shared part, run given the shared
+    part, and 100-setting sweep (once), in that order; the events of all three runs compared."""
+    online_ms, expected = best_ms(online, 2)
+    batch_ms, got = best_ms(batch, repeat)
+    pre_ms, shared = best_ms(precompute, repeat)
+    reuse_ms, again = best_ms(lambda: reuse(shared), repeat)
+    sweep_ms, _ = best_ms(sweep, 1)
+    return {
+        "events": len(expected),
+        "equal": got == expected and again == expected,
+        "online_ms": online_ms,
+        "batch_ms": batch_ms,
+        "precompute_ms": pre_ms,
+        "batch_reuse_ms": reuse_ms,
+        "speedup": round(online_ms / batch_ms, 1),
+        "sweep_100_ms": sweep_ms,
+        "sweep_100_online_estimate_ms": round(100 * online_ms, 1),
+    }
+
+
 def bench_kalman(data: dict[str, np.ndarray], repeat: int) -> dict[str, Any]:
     options = Parameters().kwargs("kalman")
     z, times = data["gist"], data["times"]
-    online_ms, expected = best_ms(
-        lambda: run_detector(KalmanChangeDetector(**options), z, times), 2
-    )
-    batch_ms, got = best_ms(
-        lambda: kalman_events(KalmanChangeDetector(**options), z, times), repeat
-    )
-    pre_ms, curves = best_ms(lambda: kalman_curves(KalmanChangeDetector(**options), z), repeat)
-    reuse_ms, again = best_ms(
-        lambda: kalman_events(KalmanChangeDetector(**options), z, times, curves=curves), repeat
-    )
     nus = np.linspace(0.3, 1.2, 10)
     holds = range(1, 11)
 
@@ -113,18 +131,16 @@ def bench_kalman(data: dict[str, np.ndarray], repeat: int) -> dict[str, Any]:
                 )
         return found
 
-    sweep_ms, _ = best_ms(sweep, 1)
     return {
         "options": options,
-        "events": len(expected),
-        "equal": got == expected and again == expected,
-        "online_ms": online_ms,
-        "batch_ms": batch_ms,
-        "precompute_ms": pre_ms,
-        "batch_reuse_ms": reuse_ms,
-        "speedup": round(online_ms / batch_ms, 1),
-        "sweep_100_ms": sweep_ms,
-        "sweep_100_online_estimate_ms": round(100 * online_ms, 1),
+        **compare(
+            lambda: run_detector(KalmanChangeDetector(**options), z, times),
+            lambda: kalman_events(KalmanChangeDetector(**options), z, times),
+            lambda: kalman_curves(KalmanChangeDetector(**options), z),
+            lambda curves: kalman_events(KalmanChangeDetector(**options), z, times, curves=curves),
+            sweep,
+            repeat,
+        ),
     }
 
 
@@ -132,17 +148,6 @@ def bench_bubble(data: dict[str, np.ndarray], repeat: int) -> dict[str, Any]:
     options = Parameters().kwargs("bubble_detector")
     x, times = data["bubble"], data["times"]
     extras: dict[str, Any] = {"eta00": data["eta00"], "variance": data["variance"]}
-    online_ms, expected = best_ms(lambda: online_bubble(options, data), 2)
-    batch_ms, got = best_ms(
-        lambda: bubble_events(BubblePlaceDetector(**options), x, times, **extras), repeat
-    )
-    pre_ms, distances = best_ms(lambda: bubble_distances(x), repeat)
-    reuse_ms, again = best_ms(
-        lambda: bubble_events(
-            BubblePlaceDetector(**options), x, times, distances=distances, **extras
-        ),
-        repeat,
-    )
 
     def sweep() -> int:
         shared = bubble_distances(x)
@@ -157,18 +162,18 @@ def bench_bubble(data: dict[str, np.ndarray], repeat: int) -> dict[str, Any]:
                 )
         return found
 
-    sweep_ms, _ = best_ms(sweep, 1)
     return {
         "options": {k: repr(v) if isinstance(v, dict) else v for k, v in options.items()},
-        "events": len(expected),
-        "equal": got == expected and again == expected,
-        "online_ms": online_ms,
-        "batch_ms": batch_ms,
-        "precompute_ms": pre_ms,
-        "batch_reuse_ms": reuse_ms,
-        "speedup": round(online_ms / batch_ms, 1),
-        "sweep_100_ms": sweep_ms,
-        "sweep_100_online_estimate_ms": round(100 * online_ms, 1),
+        **compare(
+            lambda: online_bubble(options, data),
+            lambda: bubble_events(BubblePlaceDetector(**options), x, times, **extras),
+            lambda: bubble_distances(x),
+            lambda distances: bubble_events(
+                BubblePlaceDetector(**options), x, times, distances=distances, **extras
+            ),
+            sweep,
+            repeat,
+        ),
     }
 
 
