@@ -1,4 +1,4 @@
-"""bench/peers.py: its hand-written truth files, and one run of every method on a made-up log."""
+"""bench/accuracy/peers.py: its hand-written truth files, and every method run on a made-up log."""
 
 from __future__ import annotations
 
@@ -12,7 +12,7 @@ import pytest
 from tests.paths import ROOT
 from topolog.evaluation.truth import Truth, TruthSegment, read_truth_csv
 
-BENCH = ROOT / "bench"
+BENCH = ROOT / "bench" / "accuracy"
 sys.path.insert(0, str(BENCH))
 
 # Frames of each real sequence (SOURCE.txt of each data folder) and its true change regions.

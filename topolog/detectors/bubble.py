@@ -48,9 +48,9 @@ REASON_NON_FINITE = "non-finite descriptor"
 #: Factor by which topolog's chi-square distances are multiplied before the comparison with tau_3,
 #: so that the paper's tau_3 = 10 stands for a chi-square of 1e-3 on topolog's bubble descriptor
 #: (:mod:`topolog.descriptors.bubble`, whose surfaces deform by ~1% on average). Measured with
-#: ``bench/bubble_scale.py``: consecutive-frame chi-square on the real Pepper drive (10 Hz-like,
-#: no depth) has median 1e-4, 95th percentile 1.2e-3, 99th 2e-3; on the 7-Scenes kitchen (RGB-D)
-#: 2e-4 / 3.2e-3 / 8.7e-3. At 1e-3 the drive's transitions fall at 59-73 and 150-153 (by-eye
+#: ``bench/accuracy/bubble_scale.py``: consecutive-frame chi-square on the real Pepper drive (10
+#: Hz-like, no depth) has median 1e-4, 95th percentile 1.2e-3, 99th 2e-3; on the 7-Scenes kitchen
+#: (RGB-D) 2e-4 / 3.2e-3 / 8.7e-3. At 1e-3 the drive's transitions fall at 59-73 and 150-153 (by-eye
 #: changes ~70 and ~142) with one false one at 44-48; scale 5000 found none, 2000 none.
 DISTANCE_SCALE = 10_000.0
 
@@ -61,9 +61,9 @@ Thresholds = Mapping[str, float] | Sequence[float] | float | None
 
 #: Default informativeness thresholds: a frame whose intensity surface is (nearly) undeformed or
 #: flat is ignored (a black or uniform image: lens cap, lights off). About a tenth of the medians
-#: measured on real frames by ``bench/bubble_scale.py`` (intensity eta_00 0.016-0.017, variance
-#: 0.0078-0.0083 on the Pepper drive, rtabmap and 7-Scenes). Depth is not checked by default,
-#: because a stream without depth has an undeformed depth surface on every frame; pass e.g.
+#: measured on real frames by ``bench/accuracy/bubble_scale.py`` (intensity eta_00 0.016-0.017,
+#: variance 0.0078-0.0083 on the Pepper drive, rtabmap and 7-Scenes). Depth is not checked by
+#: default, because a stream without depth has an undeformed depth surface on every frame; pass e.g.
 #: ``tau_1={"depth": 0.001, "intensity": 0.001}`` for an RGB-D stream.
 DEFAULT_TAU_1: Mapping[str, float] = {"intensity": 0.001}
 DEFAULT_TAU_2: Mapping[str, float] = {"intensity": 0.0001}

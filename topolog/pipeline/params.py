@@ -53,14 +53,14 @@ STAGES: dict[str, str] = {
 }
 
 
-#: Where the pipeline's default differs from the constructor's (published) default, and why.
-#: Kalman ``nu``: the paper's 0.35 is on its unstated descriptor scale; the pipeline feeds the
-#: detector log + robust z-scored GIST. Kalman ``window``: the paper's 20 frames suits its 10 Hz
-#: drive; topolog meets logs of a few frames per second and keyframe sequences, where a 10-frame
-#: window did better. The pair (window 10, nu 0.45) was chosen on the real sequences with
-#: ``bench/peers.py``: mean F1 over the Pepper drive, Pepper map loop and rtabmap corridor 0.65 vs
-#: 0.49 for (20, 0.6), and leave-one-out selection picks it in every fold (README, "Accuracy").
-#: Bubble ``tau_3`` and ``tau_w``: the detector compares distances relative to the recent median
+#: Where the pipeline's default differs from the constructor's (published) default, and why. Kalman
+#: ``nu``: the paper's 0.35 is on its unstated descriptor scale; the pipeline feeds the detector log
+#: + robust z-scored GIST. Kalman ``window``: the paper's 20 frames suits its 10 Hz drive; topolog
+#: meets logs of a few frames per second and keyframe sequences, where a 10-frame window did better.
+#: The pair (window 10, nu 0.45) was chosen on the real sequences with ``bench/accuracy/peers.py``:
+#: mean F1 over the Pepper drive, Pepper map loop and rtabmap corridor 0.65 vs 0.49 for (20, 0.6),
+#: and leave-one-out selection picks it in every fold (README, "Accuracy"). Bubble ``tau_3`` and
+#: ``tau_w``: the detector compares distances relative to the recent median
 #: (``distance_scale="relative"``), where the paper's 10 means "10x the usual change"; at a few
 #: frames per second a doorway spans 2-4 frames, too few for the paper's tau_w = 3 (a window of at
 #: least 4 frames). (tau_3 5, tau_w 1) did best over the sim fixtures and the real sequences

@@ -193,7 +193,8 @@ class PlaceGraphBuilder:
     match_threshold : float, default 0.6
         A new segment is merged into the nearest earlier node (other than the node just left) when
         the RMS distance of their signatures is below this, on the normalised descriptor scale
-        (measured on the rtabmap corridor loop with ``bench/places_real.py``; not from a paper).
+        (measured on the rtabmap corridor loop with ``bench/accuracy/places_real.py``; not from a
+        paper).
     min_frames : int, default 1
         Segments with fewer frames are not added (they leave no node and no edge).
     """

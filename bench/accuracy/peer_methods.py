@@ -1,4 +1,4 @@
-"""The peers of ``bench/peers.py``: PySceneDetect's four detectors and ruptures on topolog's GIST.
+"""The peers of ``peers.py``: PySceneDetect's four detectors and ruptures on topolog's GIST.
 
 Each peer is a function ``(sequence, setting) -> change frames`` plus its default setting and a
 sweep grid. Settings are plain dicts so that results can be cached and printed.
@@ -79,7 +79,7 @@ def _ruptures(algo: str, kernel: str) -> Runner:
     return run
 
 
-SCENEDETECT = {
+SCENEDETECT: dict[str, tuple[Setting, list[Setting]]] = {
     "AdaptiveDetector": (
         {},
         [
@@ -112,7 +112,7 @@ SCENEDETECT = {
 }
 
 _PENALTIES = [0.5, 1, 2, 5, 10, 20, 50, 100, 200, 500]
-RUPTURES = {
+RUPTURES: dict[str, tuple[tuple[str, str], Setting, list[Setting]]] = {
     "ruptures_Pelt_l2": (
         ("pelt", "l2"),
         {},

@@ -1,6 +1,6 @@
 """Batch throughput: logs/s and frames/s for 1 and 2 workers on each engine, and Ray's per-log cost.
 
-    python bench/batch.py [--logs 8] [--fixture F] [--method all] [--repeat 2] [--no-ray]
+    python bench/speed/batch.py [--logs 8] [--fixture F] [--method all] [--repeat 2] [--no-ray]
 
 Every figure is measured in this run: copies of one fixture are annotated by ``run_batch`` with 1
 and then 2 workers (``force``, so each run does the full work), the speed-up is the ratio of the
@@ -22,10 +22,10 @@ import time
 from pathlib import Path
 from typing import Any
 
+from common import FIXTURES, fail
+
 from topolog.batch import run_batch
 from topolog.pipeline import RunSpec
-
-ROOT = Path(__file__).resolve().parents[1]
 
 
 def noop(job: dict[str, Any]) -> dict[str, Any]:
@@ -128,12 +128,15 @@ def _ray_overhead(ray: Any, n: int) -> dict[str, Any]:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--logs", type=int, default=8)
-    parser.add_argument("--fixture", type=Path, default=ROOT / "fixtures" / "campus_pano.mcap")
+    parser.add_argument("--fixture", type=Path, default=FIXTURES / "campus_pano.mcap",
+                        help="the log to copy (default: the bundled fixtures/campus_pano.mcap)")
     parser.add_argument("--no-ray", action="store_true")
     parser.add_argument("--overhead-tasks", type=int, default=200)
     parser.add_argument("--repeat", type=int, default=2)
     parser.add_argument("--method", default="all")
     args = parser.parse_args(argv)
+    if not args.fixture.is_file():
+        fail(f"--fixture {args.fixture}: no such file")
     logging.basicConfig(level=logging.WARNING, stream=sys.stderr)
     out: dict[str, Any] = {"logs": args.logs, "fixture": args.fixture.name,
                            "cpu_count": os.cpu_count()}
