@@ -49,7 +49,8 @@ def bubble_of(
     paths: list[Path], key: str, depth_suffix: str | None = None
 ) -> dict[str, np.ndarray]:
     """Invariants, eta00 and variance of image files (cached under /tmp by key and the files'
-    state)."""
+    state).
+    """
     CACHE.mkdir(exist_ok=True)
     cache = CACHE / f"{key}-{cache_key(*paths)}.npz"
     if cache.exists():

@@ -69,7 +69,8 @@ def add_data_argument(parser: argparse.ArgumentParser, *, required: bool = False
 
 def data_folder(data: Path | None, *, required: bool = False) -> Path | None:
     """``--data`` checked: a folder holding at least one of the external sequences (one line and
-    exit 2 otherwise, or when it is ``required`` and not given)."""
+    exit 2 otherwise, or when it is ``required`` and not given).
+    """
     if data is None:
         if required:
             fail(f"needs --data DIR: the {PEPPER}/ and {KITCHEN}/ sequences (bench/README.md)")
@@ -88,7 +89,8 @@ def images(folder: Path, pattern: str) -> list[Path]:
 
 def read_rgb(path: Path) -> np.ndarray:
     """An image file as RGB (H, W, 3) uint8, as OpenCV decodes it (one line and exit 2 when it
-    cannot)."""
+    cannot).
+    """
     bgr = cv2.imread(str(path), cv2.IMREAD_COLOR)
     if bgr is None:
         fail(f"{path}: cannot decode")
@@ -101,7 +103,8 @@ def rtabmap_images() -> list[Path]:
 
 def tmap_loop_edges(data: Path | None) -> list[list[Path]]:
     """The keyframes of the Pepper map loop's 7 edges, edge by edge in loop order (none without
-    ``data``)."""
+    ``data``).
+    """
     if data is None:
         return []
     edges = [images(data / PEPPER / "tmap_loop" / edge, "*.png") for edge in TMAP_EDGES]
@@ -199,7 +202,8 @@ def _imported(name: str, folder: Path, **options: object) -> Path:
 
 def _tmap_folder(data: Path | None) -> Path | None:
     """The 7 loop edges' keyframes in loop order, as numbered links in one folder (file numbers
-    restart in every edge, so they cannot be imported edge folder by edge folder)."""
+    restart in every edge, so they cannot be imported edge folder by edge folder).
+    """
     files = [f for edge in tmap_loop_edges(data) for f in edge]
     if not files:
         return None
@@ -239,7 +243,8 @@ def _sequence(
 
 def load_sequences(data: Path | None, *, sim: bool = True) -> list[Sequence]:
     """Every sequence whose files exist: the bundled ones (the sim fixtures unless ``sim`` is
-    false, the rtabmap corridor), and the Pepper and 7-Scenes ones under ``data`` when given."""
+    false, the rtabmap corridor), and the Pepper and 7-Scenes ones under ``data`` when given.
+    """
     out: list[Sequence] = []
     if sim:
         for stem in ("office_pano", "campus_pano", "office_rgbd"):

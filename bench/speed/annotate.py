@@ -82,7 +82,8 @@ def floor(path: Path, mode: str) -> tuple[int, float]:
 
 def annotate(path: Path, out: Path, workers: int | None = None) -> tuple[int, float]:
     """Frames and seconds of ``annotate_log(method="gist")`` into ``out``; ``workers`` sets
-    ``pipeline.decode_workers`` (0: everything in the calling thread)."""
+    ``pipeline.decode_workers`` (0: everything in the calling thread).
+    """
     params = Parameters()
     if workers is not None:
         params = params.with_values({"pipeline": {"decode_workers": workers}})

@@ -78,7 +78,8 @@ def _once(folder: Path, engine: str, workers: int, method: str) -> tuple[float, 
 
 def _runs(folder: Path, engine: str, repeat: int, method: str) -> dict[str, Any]:
     """1 and 2 workers, alternated ``repeat`` times so that both see the same load on the shared
-    machine; the fastest run of each is its cost."""
+    machine; the fastest run of each is its cost.
+    """
     walls: dict[int, list[float]] = {1: [], 2: []}
     counts = (0, 0)
     for _ in range(repeat):

@@ -122,7 +122,8 @@ def best_of(
     fn: Callable[[], Any], repeat: int = 5, *, number: int = 1, warm: bool = False
 ) -> tuple[float, Any]:
     """Fastest mean seconds per call over ``repeat`` runs of ``number`` calls (the least disturbed
-    by other load), and the last call's result. ``warm``: one untimed call first."""
+    by other load), and the last call's result. ``warm``: one untimed call first.
+    """
     result = fn() if warm else None
     best = float("inf")
     for _ in range(repeat):

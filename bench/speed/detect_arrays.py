@@ -96,7 +96,8 @@ def compare(
     repeat: int,
 ) -> dict[str, Any]:
     """One detector's online run (best of 2), whole-array run, shared part, run given the shared
-    part, and 100-setting sweep (once), in that order; the events of all three runs compared."""
+    part, and 100-setting sweep (once), in that order; the events of all three runs compared.
+    """
     online_ms, expected = best_ms(online, 2)
     batch_ms, got = best_ms(batch, repeat)
     pre_ms, shared = best_ms(precompute, repeat)

@@ -50,7 +50,8 @@ def _rate(func, n: int) -> float:
 
 class _McapRos2SupportWriter:
     """The writer before the whole-log work: mcap-ros2-support's per-field CDR serialiser (the
-    same schemas, chunks and indexes), kept here as the same-run baseline of ``whole_log``."""
+    same schemas, chunks and indexes), kept here as the same-run baseline of ``whole_log``.
+    """
 
     def __init__(self, path: Path, metadata: dict[str, str] | None = None) -> None:
         from mcap_ros2.writer import Writer
@@ -84,7 +85,8 @@ class _McapRos2SupportWriter:
 def _simulate_ms(tmp: Path, name: str, n: int) -> tuple[float, float]:
     """Wall and CPU milliseconds per frame of one whole ``simulate`` run (panoramic 256x512, JPEG,
     depth). CPU time is the one-core figure: on the shared machine, wall time also counts the
-    time the process waited for a core."""
+    time the process waited for a core.
+    """
     t, c = time.perf_counter(), time.process_time()
     simulate(tmp / name, SimConfig(frames=n, compressed=True))
     return (time.perf_counter() - t) / n * 1e3, (time.process_time() - c) / n * 1e3

@@ -1,5 +1,6 @@
 """The pipeline's fast GIST path (gray reduced decode, descriptors computed ahead in a pool) gives
-the same results as the plain per-frame path, and surfaces a descriptor error at its frame."""
+the same results as the plain per-frame path, and surfaces a descriptor error at its frame.
+"""
 
 from __future__ import annotations
 

@@ -1,5 +1,6 @@
 """``Recording.frames(gray=True)``: colour streams come out as luma, at any reduce factor, in the
-calling thread or the decode pool, matching a colour decode converted to gray."""
+calling thread or the decode pool, matching a colour decode converted to gray.
+"""
 
 from __future__ import annotations
 

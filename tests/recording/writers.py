@@ -1,5 +1,6 @@
 """Write small logs with the real third-party writers (mcap-ros2-support, mcap-ros1-support, mcap,
-rosbags) so that the readers are tested against files they did not write themselves."""
+rosbags) so that the readers are tested against files they did not write themselves.
+"""
 
 from __future__ import annotations
 
@@ -154,7 +155,8 @@ def pb_compressed(m: Msg) -> bytes:
 
 def write_foxglove_mcap(path: Path, msgs: Sequence[Msg], encoding: str) -> Path:
     """MCAP with foxglove.RawImage / foxglove.CompressedImage in ``protobuf`` or ``json``,
-    written by the mcap Writer (schema bytes are placeholders: topolog does not read them)."""
+    written by the mcap Writer (schema bytes are placeholders: topolog does not read them).
+    """
     from mcap.writer import Writer
 
     names = {"raw": "foxglove.RawImage", "compressed": "foxglove.CompressedImage"}

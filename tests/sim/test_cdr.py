@@ -1,5 +1,6 @@
 """The simulator's packed CDR bytes equal mcap-ros2-support's serialisation of the same dicts, and
-the fast panoramic depth conversion equals the plain quantisation formula."""
+the fast panoramic depth conversion equals the plain quantisation formula.
+"""
 
 from __future__ import annotations
 

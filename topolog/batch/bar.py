@@ -3,7 +3,8 @@
 It is :class:`topolog.annotate.progress.Progress` counting logs instead of recording time, so it
 draws only on a terminal (or when asked) and log lines pass through it the same way. Frames are
 counted when a log completes: the per-log function reports its totals at the end, not frame by
-frame."""
+frame.
+"""
 
 from __future__ import annotations
 

@@ -5,7 +5,8 @@ Inputs are paths, folders and globs. A folder is searched recursively for record
 inside a rosbag2 folder are never taken on their own). Folders and globs leave out what topolog
 itself writes (``*.topolog.mcap`` outputs, journals, hidden temporary files) and everything under
 the output folder, so rerunning a batch over the same folder never annotates its own outputs. A path
-named explicitly is always taken, whatever its name."""
+named explicitly is always taken, whatever its name.
+"""
 
 from __future__ import annotations
 

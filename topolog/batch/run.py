@@ -4,7 +4,8 @@
 (:mod:`topolog.batch.engines`) and writes one summary row per log as it completes (flushed, so an
 interrupted batch keeps the rows it had). A rerun skips every log whose ``topolog`` metadata records
 the same version and parameters (unless ``reannotate``), so an interrupted batch rerun does only the
-rest."""
+rest.
+"""
 
 from __future__ import annotations
 

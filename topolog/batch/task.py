@@ -4,7 +4,8 @@
 reference for a spawned process pool and for Ray. It never raises: a :class:`TopologError` becomes a
 failed row with its one-line message, any other exception a failed row with the exception type and
 message (the traceback travels in the row for the driver to log at debug level). A worker process
-that dies outright is the engine's business (retries; see :mod:`topolog.batch.engines`)."""
+that dies outright is the engine's business (retries; see :mod:`topolog.batch.engines`).
+"""
 
 from __future__ import annotations
 

@@ -375,7 +375,8 @@ class BubbleSpace:
 
     def is_panoramic(self, shape: tuple[int, ...], camera: CameraModel | None = None) -> bool:
         """Whether an image of ``shape`` from ``camera`` is treated as an equirectangular panorama
-        (see ``panoramic``)."""
+        (see ``panoramic``).
+        """
         return treat_as_panorama(shape, camera, self.panoramic)
 
     def _surfaces(

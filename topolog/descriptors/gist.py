@@ -344,7 +344,8 @@ class PanoramicGist:
 
     def is_panoramic(self, shape: tuple[int, ...], camera: CameraModel | None = None) -> bool:
         """Whether an image of ``shape`` from ``camera`` is treated as an equirectangular panorama
-        (see ``panoramic`` and :func:`treat_as_panorama`)."""
+        (see ``panoramic`` and :func:`treat_as_panorama`).
+        """
         return treat_as_panorama(shape, camera, self.panoramic)
 
     def working_image(self, gray: np.ndarray) -> np.ndarray:

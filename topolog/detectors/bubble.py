@@ -75,7 +75,8 @@ _CHUNK = 512
 
 def _chi_square_terms(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """The terms ``(a - b)^2 / (|a| + |b|)`` of the chi-square distance, 0 where ``a = b = 0``,
-    along the last axis (elementwise: the same floats whatever the shape)."""
+    along the last axis (elementwise: the same floats whatever the shape).
+    """
     diff = a - b
     denom = np.abs(a) + np.abs(b)
     positive = denom > 0
@@ -275,7 +276,8 @@ class BubblePlaceDetector:
 
     def resume_from(self, state: BubbleDetectorState) -> None:
         """Carry on from ``state`` as if the frames that led to it had been fed (the whole-array
-        form hands its final state over this way; the temporal windows were fed directly)."""
+        form hands its final state over this way; the temporal windows were fed directly).
+        """
         self._last_index = state.last_index
         self._previous = None if state.previous is None else np.array(state.previous, np.float64)
         self._recent.clear()
@@ -300,7 +302,8 @@ class BubblePlaceDetector:
 
     def uninformative_reason(self, features: Iterable[int]) -> str:
         """The :class:`Ignored` reason for a frame whose ``features`` (indices) fail the
-        informativeness check: ``uninformative:<name>,<name>...`` (a position when unnamed)."""
+        informativeness check: ``uninformative:<name>,<name>...`` (a position when unnamed).
+        """
         names = self.feature_names
         labels = (names[i] if names and i < len(names) else str(i) for i in features)
         return f"{REASON_UNINFORMATIVE}:{','.join(labels)}"
@@ -389,7 +392,8 @@ class BubblePlaceDetector:
 
     def scaled(self, raw: float) -> float:
         """The distance compared with ``tau_3``, for a raw chi-square distance to the previous
-        informative frame (updates the relative scale's history)."""
+        informative frame (updates the relative scale's history).
+        """
         if not self.relative:
             return self.distance_scale * raw
         recent = self._recent
@@ -409,5 +413,6 @@ class BubblePlaceDetector:
         """Values for the frame just updated: ``index``, ``distance`` (scaled chi-square to the
         previous informative frame, the value compared with ``tau_3``; 0 for the first),
         ``raw_distance`` (unscaled), ``tau_3``, ``informative``, ``coherent`` and ``window`` (the
-        open window ``[s, e]`` or None)."""
+        open window ``[s, e]`` or None).
+        """
         return dict(self._trace)

@@ -92,7 +92,8 @@ class CoherencyWindows:
     @property
     def settled(self) -> bool:
         """No window is open and the current place is declared: a coherent frame now only counts
-        into the place (``update`` returns nothing for it)."""
+        into the place (``update`` returns nothing for it).
+        """
         return self._window is None and self._place_started
 
     def count_coherent(self, last_index: int, count: int) -> None:

@@ -132,14 +132,16 @@ class FilterSetting:
     @property
     def key(self) -> tuple[int, bytes, bytes]:
         """``(window, process variance bytes, measurement variance bytes)``: equal keys, the same
-        filter output bit for bit."""
+        filter output bit for bit.
+        """
         return (self.window, self.process_var.tobytes(), self.measurement_var.tobytes())
 
     @property
     def keep(self) -> int:
         """Internal positions whose frame index and log time are remembered (the memory rule of
         :func:`~topolog.detectors.kalman_rules.remembered`): change instants lie in the past, by
-        up to the delay plus the hold."""
+        up to the delay plus the hold.
+        """
         return 4 * self.window + int(self.delay.max())
 
 
@@ -243,7 +245,8 @@ class KalmanChangeDetector:
 
     def vote_fusion(self) -> VoteFusion:
         """A fresh fusion rule with this detector's ``window``, ``min_dimensions``, ``agreement``
-        and ``separation`` (half a window)."""
+        and ``separation`` (half a window).
+        """
         return VoteFusion(
             window=self.window,
             min_dimensions=self.min_dimensions,
@@ -426,7 +429,8 @@ class KalmanChangeDetector:
 
     def _peaks(self, t: int) -> list[Vote]:
         """Update the per-dimension excursions of |k| above nu; return the peaks that became
-        final."""
+        final.
+        """
         a = np.abs(self._k)
         sign = np.sign(self._k)
         above = a > self.nu

@@ -162,7 +162,8 @@ class VoteFusion:
 
     def _cluster_with(self, vote: Vote) -> list[Vote] | None:
         """Votes within ``agreement`` frames, containing ``vote``, from ``min_dimensions``
-        dimensions."""
+        dimensions.
+        """
         near = sorted(
             (v for v in self._votes if abs(v.instant - vote.instant) <= self.agreement),
             key=lambda v: v.instant,

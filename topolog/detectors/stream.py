@@ -64,12 +64,14 @@ class NormalizedDetector:
     @property
     def warmup_frames(self) -> tuple[tuple[int, int], ...]:
         """``(frame index, log time)`` of the frames held while the normaliser warms up: seen, not
-        yet fed to the detector (they are replayed when the warm-up ends, or at :meth:`finish`)."""
+        yet fed to the detector (they are replayed when the warm-up ends, or at :meth:`finish`).
+        """
         return tuple(self._warm)
 
     def update(self, index: int, log_time: int, vector: np.ndarray) -> list[Event]:
         """Normalise one descriptor and feed it to the detector (see the module docs for
-        warm-up)."""
+        warm-up).
+        """
         raw = np.asarray(vector, dtype=np.float64)
         if not np.all(np.isfinite(raw)):
             return [Ignored(index, REASON_NORMALIZER)]

@@ -7,7 +7,8 @@ The detectors take vectors whatever made them; what they must know of the pipeli
 (the frequency band of each GIST value, the names of the bubble features) is passed here, at
 construction (:func:`kalman_kwargs`, :func:`bubble_detector_kwargs`). The constructor keywords
 ``bands`` and ``feature_names`` keep their default None in the parameters a run records, so a
-recorded ``null`` means "the descriptor's own"; a value a user sets is passed unchanged."""
+recorded ``null`` means "the descriptor's own"; a value a user sets is passed unchanged.
+"""
 
 from __future__ import annotations
 
@@ -24,7 +25,8 @@ from topolog.pipeline.results import MethodResult
 def kalman_kwargs(params: Parameters) -> dict[str, Any]:
     """Keyword arguments of the GIST method's :class:`~topolog.detectors.KalmanChangeDetector`:
     the ``kalman`` stage parameters, with ``bands`` the GIST bands unless set
-    (:data:`topolog.descriptors.GIST_DIMENSION_BANDS`)."""
+    (:data:`topolog.descriptors.GIST_DIMENSION_BANDS`).
+    """
     from topolog.descriptors import GIST_DIMENSION_BANDS
 
     kwargs = params.kwargs("kalman")
@@ -36,7 +38,8 @@ def kalman_kwargs(params: Parameters) -> dict[str, Any]:
 def bubble_detector_kwargs(params: Parameters) -> dict[str, Any]:
     """Keyword arguments of the bubble method's :class:`~topolog.detectors.BubblePlaceDetector`:
     the ``bubble_detector`` stage parameters, with ``feature_names`` the bubble descriptor's
-    features unless set (:data:`topolog.descriptors.bubble.FEATURE_NAMES`)."""
+    features unless set (:data:`topolog.descriptors.bubble.FEATURE_NAMES`).
+    """
     from topolog.descriptors.bubble import FEATURE_NAMES
 
     kwargs = params.kwargs("bubble_detector")

@@ -194,7 +194,8 @@ def check_value(stage: str, name: str, value: Any) -> None:
 
 def _coerce(text: str, default: Any, where: str) -> Any:
     """Parse a flag value to the type of the default (JSON for lists/dicts, TOML-like for
-    scalars)."""
+    scalars).
+    """
     if isinstance(default, bool):
         if text.lower() in ("1", "true", "yes", "on"):
             return True
@@ -232,14 +233,16 @@ class Parameters:
 
     def kwargs(self, stage: str) -> dict[str, Any]:
         """Keyword arguments to build ``stage`` with: the pipeline's own defaults
-        (:data:`PIPELINE_DEFAULTS`) and the overridden values."""
+        (:data:`PIPELINE_DEFAULTS`) and the overridden values.
+        """
         return {**_pipeline_defaults(stage), **self.overrides.get(stage, {})}
 
     def resolved(
         self, stages: list[str] | None = None, *, execution: bool = True
     ) -> dict[str, dict[str, Any]]:
         """Every parameter of the given stages (all by default) with the value in force,
-        JSON-able; ``execution=False`` leaves out :data:`EXECUTION_OPTIONS`."""
+        JSON-able; ``execution=False`` leaves out :data:`EXECUTION_OPTIONS`.
+        """
         out: dict[str, dict[str, Any]] = {}
         for stage in stages or list(STAGES):
             values = stage_defaults(stage)

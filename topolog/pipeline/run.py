@@ -3,7 +3,8 @@
 One code path serves the CLI, batch jobs and tests. Offline and simulated real-time runs use the
 same online detectors: offline feeds every frame as fast as possible (and may normalise the GIST
 signal over the whole sequence first, since it has it); real time releases frames at their log-time
-pace, uses the causal normaliser, and measures per-frame latency."""
+pace, uses the causal normaliser, and measures per-frame latency.
+"""
 
 from __future__ import annotations
 
@@ -96,7 +97,8 @@ def _with_descriptors(
     compute: Callable[[Frame], _T],
 ) -> Iterator[tuple[Frame, float | None, _T]]:
     """``(frame, release time, compute(frame))``: from the pool when there is one, else computed
-    here (real time: the computation then counts in the frame's latency)."""
+    here (real time: the computation then counts in the frame's latency).
+    """
     if ahead is None:
         for frame, release in source:
             yield frame, release, compute(frame)

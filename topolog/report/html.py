@@ -197,7 +197,8 @@ def write_report(
 
 def report_truth(spec: str | Path | None, log_path: Path) -> tuple[Truth | None, str | None]:
     """The truth to report against and where it came from: ``spec`` if given (a CSV or
-    ``channel``), else the log's ``/ground_truth/place`` channel when it has one, else none."""
+    ``channel``), else the log's ``/ground_truth/place`` channel when it has one, else none.
+    """
     from topolog.evaluation.logs import TRUTH_TOPIC, load_truth, truth_from_channel
     from topolog.recording import open_recording
 
@@ -286,7 +287,8 @@ def _check_same_events(
     methods: dict[str, MethodResult], results: CameraResults, path: Path
 ) -> None:
     """Warn when re-running the detectors does not give the events the log stores (a log
-    annotated by another version or in real time): the plots then show the re-run."""
+    annotated by another version or in real time): the plots then show the re-run.
+    """
     for name, method in methods.items():
         rerun = sorted(_event_frames(method.events))
         stored = sorted(_event_frames(results.events.get(name, [])))
@@ -303,7 +305,8 @@ def _event_frames(events: Sequence[Event]) -> list[tuple[str, int]]:
 def shown_frames(method: MethodResult) -> list[int]:
     """Stream positions shown on the contact sheet for one method: per place (at most
     :data:`MAX_PLACES_SHOWN`), its keyframe and the middle frame of up to
-    ``MAX_THUMBS_PER_PLACE - 1`` later visits."""
+    ``MAX_THUMBS_PER_PLACE - 1`` later visits.
+    """
     positions = []
     for node in method.graph.nodes[:MAX_PLACES_SHOWN]:
         positions.append(node.keyframe)
@@ -503,7 +506,8 @@ def voting_dims(method: MethodResult, count: int = N_LINE_DIMS) -> list[int]:
 
 def kalman_curves(method: MethodResult, n: int) -> tuple[np.ndarray, float]:
     """``k`` per frame from the detector's traces, ``(n, D) float64`` (NaN until the window is
-    full), and the threshold ``nu`` (NaN if no trace has it)."""
+    full), and the threshold ``nu`` (NaN if no trace has it).
+    """
     dim = method.descriptors.shape[1] if method.descriptors.ndim == 2 else 0
     k = np.full((n, dim), np.nan)
     threshold = float("nan")
@@ -518,7 +522,8 @@ def kalman_curves(method: MethodResult, n: int) -> tuple[np.ndarray, float]:
 
 def bubble_curves(method: MethodResult, n: int) -> tuple[np.ndarray, np.ndarray]:
     """Chi-square ``distance`` and ``tau_3`` per frame from the bubble detector's traces,
-    ``(n,) float64`` each (NaN where a frame has no trace)."""
+    ``(n,) float64`` each (NaN where a frame has no trace).
+    """
     distance = np.full(n, np.nan)
     tau_3 = np.full(n, np.nan)
     for position, trace in enumerate(method.traces):

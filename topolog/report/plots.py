@@ -80,7 +80,8 @@ RIGHT = 0.85
 
 def _colorbar(fig: Any, ax: Any, image: Any, label: str) -> None:
     """A colour bar in the right margin beside ``ax`` (not taken from ``ax``, so stacked panels
-    keep the same time axis)."""
+    keep the same time axis).
+    """
     box = ax.get_position()
     cax = fig.add_axes((RIGHT + 0.01, box.y0, 0.012, box.height))
     fig.colorbar(image, cax=cax, label=label)
@@ -117,7 +118,8 @@ def _mark_changes(ax: Any, change_times: Sequence[float], *, label: bool) -> Non
 
 def _legend(ax: Any, *, right: bool = False) -> None:
     """Legend outside the axes (under them, or on the right in a stack of panels), so it never
-    hides a curve or a mark."""
+    hides a curve or a mark.
+    """
     handles, labels = ax.get_legend_handles_labels()
     if not handles:
         return
