@@ -1,6 +1,6 @@
-"""A progress bar in recording time that log lines go through.
+r"""A progress bar in recording time that log lines go through.
 
-On a terminal the bar is redrawn in place on stderr (``\\r``) and a log record first clears it,
+On a terminal the bar is redrawn in place on stderr (``\r``) and a log record first clears it,
 prints its line and redraws the bar, so the two never interleave. When stderr is not a terminal, or
 with ``--no-progress``, no bar is drawn at all and log lines are printed plainly: CI logs and batch
 jobs stay clean.
@@ -80,6 +80,7 @@ class Progress:
             self._draw()
 
     def clear(self) -> None:
+        """Erase the bar from the terminal line (nothing when no bar is drawn)."""
         if self.enabled:
             self.stream.write("\r\033[K")
 

@@ -66,7 +66,7 @@ def summary_dict(result: AnnotateResult) -> dict[str, Any]:
 
 
 def format_summary(result: AnnotateResult) -> str:
-    """A short human summary of one run."""
+    """Return a short human summary of one run."""
     data = summary_dict(result)
     if result.skipped:
         return f"{result.input}: already annotated with these parameters; skipped"
