@@ -45,7 +45,7 @@ def _wanted(path: Path, *, keep_outputs: bool) -> bool:
 
 
 def _scan(folder: Path, *, keep_outputs: bool) -> list[Path]:
-    """Recordings under ``folder``, sorted; a rosbag2 folder is one recording and is not entered."""
+    """Find the recordings under ``folder``, sorted; a rosbag2 folder is one and is not entered."""
     found: list[Path] = []
     for root, dirs, files in os.walk(folder):
         here = Path(root)
@@ -69,7 +69,7 @@ def _inside(path: Path, folders: Iterable[Path]) -> bool:
 
 
 def expand_inputs(patterns: Sequence[str | Path], *, exclude: Sequence[Path] = ()) -> list[Path]:
-    """The logs named by paths, folders and globs, in the order given, each once.
+    """Return the logs named by paths, folders and globs, in the order given, each once.
 
     Parameters
     ----------
@@ -130,7 +130,7 @@ def expand_inputs(patterns: Sequence[str | Path], *, exclude: Sequence[Path] = (
 
 
 def log_stem(path: Path) -> str:
-    """A log's name without its recording suffix (``run.mcap`` -> ``run``, rosbag2 folder as is)."""
+    """Return a log's name without its recording suffix (``run.mcap`` -> ``run``; rosbag2 as is)."""
     name = path.name
     for suffix in LOG_SUFFIXES:
         if name.endswith(suffix) and len(name) > len(suffix):

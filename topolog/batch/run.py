@@ -64,9 +64,22 @@ class LogRow:
 
     @classmethod
     def from_dict(cls, row: dict[str, Any]) -> LogRow:
+        """Build a row from a parsed summary line.
+
+        Parameters
+        ----------
+        row : dict
+            One line of the summary JSONL, parsed; keys that are not fields are ignored.
+
+        Raises
+        ------
+        KeyError
+            A field is missing from ``row``.
+        """
         return cls(**{name: row[name] for name in cls.__dataclass_fields__})
 
     def to_json(self) -> str:
+        """Return the row as one line of JSON, fields in declaration order."""
         return json.dumps(asdict(self), sort_keys=False)
 
 
@@ -92,6 +105,7 @@ class BatchResult:
     summary: Path | None = None
 
     def count(self, status: str) -> int:
+        """Return how many logs ended with ``status`` (one of :data:`STATUSES`)."""
         return sum(r.status == status for r in self.rows)
 
     @property
@@ -100,7 +114,7 @@ class BatchResult:
         return 1 if self.count("failed") else 0
 
     def totals(self) -> dict[str, Any]:
-        """Counts over the batch (JSON-able)."""
+        """Return counts over the batch (JSON-able): logs by status, summed totals, rates."""
         frames = sum(r.frames for r in self.rows)
         wall = max(self.wall_seconds, 1e-9)
         out: dict[str, Any] = {"logs": len(self.rows)}
@@ -119,7 +133,7 @@ class BatchResult:
 
 
 def format_totals(result: BatchResult) -> str:
-    """The end-of-batch lines for people: totals, then each failed log and its error."""
+    """Return the end-of-batch lines for people: totals, each failed log and its error."""
     t = result.totals()
     lines = [
         f"{t['logs']} logs: {t['ok']} ok, {t['skipped']} skipped, {t['failed']} failed; "

@@ -34,12 +34,32 @@ def make_job(
     task: str = DEFAULT_TASK,
     threads: bool = True,
 ) -> dict[str, Any]:
-    """A job as a plain dict (paths as absolute strings: Ray workers run in another folder).
+    """Build a job as a plain dict (paths as absolute strings: Ray workers run in another folder).
 
     The run specification travels as its fields with the parameter overrides (plain data, so a
     job pickles the same way for a process pool and for Ray). ``threads=False`` runs the log
     without decode/descriptor threads (``pipeline.decode_workers`` 0), for workers that share the
     cores with other workers. It is an execution option: the output is the same bytes either way.
+
+    Parameters
+    ----------
+    path : Path
+        The log as the inputs named it (its summary row shows this; the worker opens it resolved).
+    output : Path or None
+        Where to write the annotated copy; None leaves it to :func:`~topolog.annotate.annotate_log`.
+    spec : RunSpec
+        Cameras, depth, method and parameter overrides (its ``realtime`` and ``speed`` stay behind).
+    reannotate : bool
+        Annotate again a log already annotated with this version and these parameters.
+    task : str
+        The per-log function, as ``module:name``.
+    threads : bool
+        Let the log use decode/descriptor threads.
+
+    Returns
+    -------
+    dict
+        The job, for :func:`run_log`.
     """
     return {
         "path": str(path),
@@ -56,7 +76,10 @@ def make_job(
 
 
 def job_spec(job: dict[str, Any]) -> RunSpec:
-    """The job's :class:`~topolog.pipeline.RunSpec` (single-threaded when ``threads`` is off)."""
+    """Rebuild the job's :class:`~topolog.pipeline.RunSpec` from its plain fields.
+
+    With ``threads`` off, ``pipeline.decode_workers`` is 0 unless the overrides set it.
+    """
     params = Parameters(job["overrides"])
     if not job.get("threads", True) and "decode_workers" not in job["overrides"].get(
         "pipeline", {}
@@ -68,7 +91,7 @@ def job_spec(job: dict[str, Any]) -> RunSpec:
 
 
 def empty_row(job: dict[str, Any]) -> dict[str, Any]:
-    """A row with every field, counts at zero (the shape of every summary line)."""
+    """Return a row with every field, status ``failed`` and counts at zero (every row's shape)."""
     return {
         "path": job["path"],
         "status": "failed",
