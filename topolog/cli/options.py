@@ -42,7 +42,25 @@ JsonOption = Annotated[bool, typer.Option("--json", help="Print JSON for scripts
 
 
 def parameters(params_file: Path | None, flags: list[str] | None) -> Parameters:
-    """The parameters a command line names: a TOML file, then ``--param`` flags over it."""
+    """Return the parameters a command line names: a TOML file, then ``--param`` flags over it.
+
+    Parameters
+    ----------
+    params_file : Path or None
+        The ``--params`` TOML file, one table per stage (None: the defaults).
+    flags : list of str or None
+        The ``--param`` flags, ``stage.name=value`` or ``name=value``, applied in order.
+
+    Returns
+    -------
+    topolog.pipeline.Parameters
+        The file's values with the flags' values over them.
+
+    Raises
+    ------
+    ParameterError
+        The file cannot be read or is not valid TOML, or a flag or value is not a parameter's.
+    """
     from topolog.pipeline import Parameters
 
     params = Parameters.from_file(params_file) if params_file is not None else Parameters()
@@ -59,7 +77,11 @@ def run_spec(
     realtime: bool = False,
     speed: float = 1.0,
 ) -> RunSpec:
-    """The :class:`~topolog.pipeline.RunSpec` of a command line's shared options."""
+    """Build the :class:`~topolog.pipeline.RunSpec` of a command line's shared options.
+
+    Each keyword is the value of the command's option of that name (``params_file`` is
+    ``--params``); ``params_file`` and ``param`` go through :func:`parameters`.
+    """
     from topolog.pipeline import RunSpec
 
     return RunSpec(
