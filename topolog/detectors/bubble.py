@@ -74,8 +74,9 @@ _CHUNK = 512
 
 
 def _chi_square_terms(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """The terms ``(a - b)^2 / (|a| + |b|)`` of the chi-square distance, 0 where ``a = b = 0``,
-    along the last axis (elementwise: the same floats whatever the shape).
+    """Return the terms ``(a - b)^2 / (|a| + |b|)`` of the chi-square distance (0 at ``a = b = 0``).
+
+    They lie along the last axis and are elementwise: the same floats whatever the shape.
     """
     diff = a - b
     denom = np.abs(a) + np.abs(b)
@@ -150,8 +151,9 @@ def _thresholds(name: str, value: Thresholds, names: Sequence[str] | None, n: in
 
 @dataclass(frozen=True)
 class BubbleDetectorState:
-    """What a :class:`BubblePlaceDetector` carries from one frame to the next, besides its
-    temporal windows (:attr:`BubblePlaceDetector.windows`).
+    """What a :class:`BubblePlaceDetector` carries from one frame to the next, windows aside.
+
+    The temporal windows are not part of it: they are :attr:`BubblePlaceDetector.windows`.
 
     Attributes
     ----------
@@ -267,7 +269,7 @@ class BubblePlaceDetector:
         return self._last_index is None and self._previous is None
 
     def state(self) -> BubbleDetectorState:
-        """The frame-to-frame state (a copy), without the temporal windows."""
+        """Return the frame-to-frame state (a copy), without the temporal windows."""
         return BubbleDetectorState(
             last_index=self._last_index,
             previous=None if self._previous is None else self._previous.copy(),
@@ -275,8 +277,15 @@ class BubblePlaceDetector:
         )
 
     def resume_from(self, state: BubbleDetectorState) -> None:
-        """Carry on from ``state`` as if the frames that led to it had been fed (the whole-array
-        form hands its final state over this way; the temporal windows were fed directly).
+        """Carry on from ``state`` as if the frames that led to it had been fed.
+
+        The whole-array form hands its final state over this way; the temporal windows were fed
+        directly.
+
+        Parameters
+        ----------
+        state : BubbleDetectorState
+            As :meth:`state` returns it; its ``previous`` descriptor is copied.
         """
         self._last_index = state.last_index
         self._previous = None if state.previous is None else np.array(state.previous, np.float64)
@@ -284,8 +293,18 @@ class BubblePlaceDetector:
         self._recent.extend(state.recent)
 
     def informativeness_limits(self, n: int) -> tuple[np.ndarray, np.ndarray]:
-        """Per-feature ``(tau_1, tau_2)`` as ``(n,)`` float64 arrays for frames of ``n`` features
-        (``-inf`` where a feature is not checked).
+        """Return the per-feature thresholds ``(tau_1, tau_2)`` for frames of ``n`` features.
+
+        Parameters
+        ----------
+        n : int
+            Features per frame (the size of ``eta00`` and ``variance``).
+
+        Returns
+        -------
+        tau_1, tau_2 : (n,) float64
+            ``-inf`` where a feature is not checked. Kept for the next call with the same ``n``:
+            do not modify them.
 
         Raises
         ------
@@ -301,15 +320,25 @@ class BubblePlaceDetector:
         return self._limits
 
     def uninformative_reason(self, features: Iterable[int]) -> str:
-        """The :class:`Ignored` reason for a frame whose ``features`` (indices) fail the
-        informativeness check: ``uninformative:<name>,<name>...`` (a position when unnamed).
+        """Return the :class:`Ignored` reason for a frame whose ``features`` fail the check.
+
+        Parameters
+        ----------
+        features : iterable of int
+            Indices of the features that fail the informativeness check.
+
+        Returns
+        -------
+        str
+            ``uninformative:<name>,<name>...``, a feature's position standing for its name when
+            the detector has no name for it.
         """
         names = self.feature_names
         labels = (names[i] if names and i < len(names) else str(i) for i in features)
         return f"{REASON_UNINFORMATIVE}:{','.join(labels)}"
 
     def _uninformative(self, eta00: np.ndarray | None, variance: np.ndarray | None) -> list[int]:
-        """Indices of the features that fail the informativeness check."""
+        """Return the indices of the features that fail the informativeness check."""
         if eta00 is None and variance is None:
             return []
         n = (eta00 if eta00 is not None else variance).size  # type: ignore[union-attr]
@@ -391,8 +420,21 @@ class BubblePlaceDetector:
         return events
 
     def scaled(self, raw: float) -> float:
-        """The distance compared with ``tau_3``, for a raw chi-square distance to the previous
-        informative frame (updates the relative scale's history).
+        """Return the distance compared with ``tau_3`` for a raw chi-square distance.
+
+        On the relative scale this also appends ``raw`` to the history of recent distances; before
+        ``min_history`` of them the result is 0.
+
+        Parameters
+        ----------
+        raw : float
+            Chi-square distance of a frame to the previous informative frame.
+
+        Returns
+        -------
+        float
+            ``raw`` times ``distance_scale``, or ``raw`` over the median of the recent distances
+            (relative scale; ``inf`` when that median is 0 and ``raw`` is not).
         """
         if not self.relative:
             return self.distance_scale * raw
@@ -410,9 +452,11 @@ class BubblePlaceDetector:
         return self._windows.finish()
 
     def trace(self) -> dict[str, object]:
-        """Values for the frame just updated: ``index``, ``distance`` (scaled chi-square to the
-        previous informative frame, the value compared with ``tau_3``; 0 for the first),
-        ``raw_distance`` (unscaled), ``tau_3``, ``informative``, ``coherent`` and ``window`` (the
-        open window ``[s, e]`` or None).
+        """Return internal values for the frame just updated, for a plottable channel.
+
+        The keys: ``index``, ``distance`` (scaled chi-square to the previous informative frame, the
+        value compared with ``tau_3``; 0 for the first), ``raw_distance`` (unscaled), ``tau_3``,
+        ``informative``, ``coherent`` and ``window`` (the open window ``[s, e]`` or None); an
+        ignored frame has no ``raw_distance`` or ``window``.
         """
         return dict(self._trace)

@@ -91,15 +91,24 @@ class CoherencyWindows:
 
     @property
     def settled(self) -> bool:
-        """No window is open and the current place is declared: a coherent frame now only counts
-        into the place (``update`` returns nothing for it).
+        """Whether no window is open and the current place is declared.
+
+        A coherent frame then only counts into the place (``update`` returns nothing for it).
         """
         return self._window is None and self._place_started
 
     def count_coherent(self, last_index: int, count: int) -> None:
-        """Feed ``count`` coherent frames at once, the last of index ``last_index``, while
-        :attr:`settled`: the same as ``update(i, False)`` for each of them, which returns nothing
-        then (the whole-array bubble detector skips coherent runs this way).
+        """Feed ``count`` coherent frames at once, the last one of index ``last_index``.
+
+        Only while :attr:`settled`: the same as ``update(i, False)`` for each of them, which returns
+        nothing then (the whole-array bubble detector skips coherent runs this way).
+
+        Parameters
+        ----------
+        last_index : int
+            Frame index of the last of the frames, greater than the last index fed.
+        count : int
+            How many frames.
 
         Raises
         ------
@@ -181,7 +190,11 @@ class CoherencyWindows:
         return []
 
     def _end_place(self, declared_at: int) -> list[Event]:
-        """The current place ends (a transition or the end of the stream)."""
+        """End the current place (a transition or the end of the stream); return its ignores.
+
+        A place that never started (fewer than ``tau_p`` frames) has its frames ignored for
+        plenitude.
+        """
         events: list[Event] = []
         if not self._place_started:
             events = [Ignored(i, REASON_PLENITUDE) for i, _ in self._place_pending]

@@ -1,5 +1,6 @@
-"""Change points on a descriptor stream: per-dimension Kalman mean-shift estimates with a
-Neyman-Pearson peak rule, fused across dimensions (Chapoulie, Rives, Filliat, IROS 2012).
+"""Change points on a descriptor stream (Chapoulie, Rives, Filliat, IROS 2012).
+
+Per-dimension Kalman mean-shift estimates with a Neyman-Pearson peak rule, fused across dimensions.
 
 Per dimension, over a sliding window of ``w`` frames, a discrete Kalman filter (identity transition,
 no control) estimates ``x = [mu_0, mu_1]``, the means of the first and second half of the window.
@@ -131,16 +132,18 @@ class FilterSetting:
 
     @property
     def key(self) -> tuple[int, bytes, bytes]:
-        """``(window, process variance bytes, measurement variance bytes)``: equal keys, the same
-        filter output bit for bit.
+        """Identity of the filter: equal keys, the same filter output bit for bit.
+
+        The key is ``(window, process variance bytes, measurement variance bytes)``.
         """
         return (self.window, self.process_var.tobytes(), self.measurement_var.tobytes())
 
     @property
     def keep(self) -> int:
-        """Internal positions whose frame index and log time are remembered (the memory rule of
-        :func:`~topolog.detectors.kalman_rules.remembered`): change instants lie in the past, by
-        up to the delay plus the hold.
+        """Internal positions whose frame index and log time are remembered (the memory rule).
+
+        The rule is :func:`~topolog.detectors.kalman_rules.remembered`: change instants lie in the
+        past, by up to the delay plus the hold.
         """
         return 4 * self.window + int(self.delay.max())
 
@@ -232,7 +235,16 @@ class KalmanChangeDetector:
         return not self._finished and self._dim is None
 
     def filter_setting(self, dim: int) -> FilterSetting:
-        """The filter this detector runs on ``dim``-dimensional vectors (the same floats).
+        """Return the filter this detector runs on ``dim``-dimensional vectors (the same floats).
+
+        Parameters
+        ----------
+        dim : int
+            Dimensions of the vectors.
+
+        Returns
+        -------
+        FilterSetting
 
         Raises
         ------
@@ -244,8 +256,9 @@ class KalmanChangeDetector:
         return FilterSetting(self.window, q, r, _cached_step_peak_delay(self.window, q, r))
 
     def vote_fusion(self) -> VoteFusion:
-        """A fresh fusion rule with this detector's ``window``, ``min_dimensions``, ``agreement``
-        and ``separation`` (half a window).
+        """Return a fresh fusion rule with this detector's settings.
+
+        They are ``window``, ``min_dimensions``, ``agreement`` and ``separation`` (half a window).
         """
         return VoteFusion(
             window=self.window,
@@ -357,7 +370,7 @@ class KalmanChangeDetector:
         return self._fuse(votes, self._t - 1, self._last_index or 0)
 
     def trace(self) -> dict[str, object]:
-        """Internal values for the frame just updated, for a plottable channel.
+        """Return internal values for the frame just updated, for a plottable channel.
 
         Returns
         -------
@@ -428,9 +441,7 @@ class KalmanChangeDetector:
         self._sum1 = self._buffer[positions[half:]].sum(axis=0)
 
     def _peaks(self, t: int) -> list[Vote]:
-        """Update the per-dimension excursions of |k| above nu; return the peaks that became
-        final.
-        """
+        """Track each dimension's excursion of |k| above nu; return the peaks that became final."""
         a = np.abs(self._k)
         sign = np.sign(self._k)
         above = a > self.nu

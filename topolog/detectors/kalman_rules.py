@@ -33,7 +33,17 @@ FrameAt = Callable[[int], tuple[int, int]]
 
 
 def non_finite(index: int) -> Ignored:
-    """The event of a skipped non-finite vector (the non-finite rule)."""
+    """Return the event of a skipped non-finite vector (the non-finite rule).
+
+    Parameters
+    ----------
+    index : int
+        Frame index of the vector.
+
+    Returns
+    -------
+    Ignored
+    """
     return Ignored(index, REASON_NON_FINITE)
 
 
@@ -61,7 +71,7 @@ class Vote:
 
 
 def remembered(position: int, count: int, keep: int) -> int:
-    """The internal position that stands for ``position`` (the memory rule).
+    """Return the internal position that stands for ``position`` (the memory rule).
 
     Parameters
     ----------
@@ -113,8 +123,10 @@ class VoteFusion:
         return len(self._votes)
 
     def add(self, new_votes: Sequence[Vote], t: int, index: int, frame_at: FrameAt) -> list[Event]:
-        """Add the votes cast at internal position ``t``; declare a change where enough
-        dimensions agree.
+        """Add the votes cast at internal position ``t``; declare a change where enough agree.
+
+        Enough means votes of ``min_dimensions`` distinct dimensions within ``agreement`` of one
+        another; a change closer than ``separation`` to one already declared is dropped.
 
         Parameters
         ----------
@@ -161,8 +173,9 @@ class VoteFusion:
         return events
 
     def _cluster_with(self, vote: Vote) -> list[Vote] | None:
-        """Votes within ``agreement`` frames, containing ``vote``, from ``min_dimensions``
-        dimensions.
+        """Return the votes within ``agreement`` frames that agree with ``vote``, or None.
+
+        The group contains ``vote`` and spans at least ``min_dimensions`` dimensions.
         """
         near = sorted(
             (v for v in self._votes if abs(v.instant - vote.instant) <= self.agreement),

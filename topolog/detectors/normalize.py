@@ -227,7 +227,7 @@ class CausalNormalizer:
         return (value - self._center) / self._scale
 
     def drain_warmup(self, *, force: bool = False) -> np.ndarray | None:
-        """The warm-up frames normalised with the first statistics, ``(n, D) float64``, once.
+        """Return the warm-up frames normalised with the first statistics, once.
 
         Parameters
         ----------

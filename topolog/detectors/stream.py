@@ -25,11 +25,17 @@ REASON_NORMALIZER = "non-finite descriptor"
 class OnlineDetector(Protocol):
     """What every topolog detector provides."""
 
-    def update(self, index: int, log_time: int, vector: np.ndarray) -> list[Event]: ...
+    def update(self, index: int, log_time: int, vector: np.ndarray) -> list[Event]:
+        """Feed one frame's vector; return the events decided at this frame."""
+        ...
 
-    def finish(self) -> list[Event]: ...
+    def finish(self) -> list[Event]:
+        """End the stream; return the events this decides."""
+        ...
 
-    def trace(self) -> dict[str, object]: ...
+    def trace(self) -> dict[str, object]:
+        """Return internal values for the frame just updated (JSON-able)."""
+        ...
 
 
 def _declared_no_earlier(event: Event, index: int) -> Event:
@@ -63,14 +69,30 @@ class NormalizedDetector:
 
     @property
     def warmup_frames(self) -> tuple[tuple[int, int], ...]:
-        """``(frame index, log time)`` of the frames held while the normaliser warms up: seen, not
-        yet fed to the detector (they are replayed when the warm-up ends, or at :meth:`finish`).
+        """``(frame index, log time)`` of the frames held while the normaliser warms up.
+
+        They were seen but not yet fed to the detector: they are replayed when the warm-up ends, or
+        at :meth:`finish`.
         """
         return tuple(self._warm)
 
     def update(self, index: int, log_time: int, vector: np.ndarray) -> list[Event]:
-        """Normalise one descriptor and feed it to the detector (see the module docs for
-        warm-up).
+        """Normalise one descriptor and feed it to the detector (see the module docs for warm-up).
+
+        Parameters
+        ----------
+        index : int
+            Frame index.
+        log_time : int
+            Log time, ns.
+        vector : (D,) float
+            The descriptor; a non-finite one is ignored (the normaliser does not see it).
+
+        Returns
+        -------
+        list of Event
+            The detector's events; during the warm-up none, then those of the replayed frames,
+            declared no earlier than this frame.
         """
         raw = np.asarray(vector, dtype=np.float64)
         if not np.all(np.isfinite(raw)):
@@ -103,7 +125,7 @@ class NormalizedDetector:
         return events + self.detector.finish()
 
     def trace(self) -> dict[str, object]:
-        """The detector's trace for the last frame it was fed."""
+        """Return the detector's trace for the last frame it was fed."""
         return self.detector.trace()
 
 

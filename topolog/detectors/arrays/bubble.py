@@ -252,7 +252,7 @@ def _ignored(
     finite: np.ndarray,
     failing: np.ndarray,
 ) -> Ignored:
-    """The online detector's :class:`Ignored` for a non-finite or uninformative row."""
+    """Return the online detector's :class:`Ignored` for a non-finite or uninformative row."""
     if not finite[row]:
         return Ignored(int(idx[row]), REASON_NON_FINITE)
     features = np.flatnonzero(failing[row]).tolist()

@@ -82,7 +82,7 @@ def _as_rows(vectors: np.ndarray) -> np.ndarray:
 
 
 def _half_sums(values: np.ndarray, window: int) -> tuple[np.ndarray, np.ndarray]:
-    """The online running half-window sums after each row.
+    """Return the online running half-window sums after each row.
 
     Parameters
     ----------
@@ -214,7 +214,7 @@ def kalman_curves(detector: KalmanChangeDetector, vectors: np.ndarray) -> Kalman
 def _segment_votes(
     k: np.ndarray, *, nu: float, hold: int, window: int, delay: np.ndarray
 ) -> tuple[list[tuple[int, int, int, Vote]], list[Vote]]:
-    """The per-dimension votes of the online peak rule.
+    """Find the per-dimension votes of the online peak rule.
 
     Parameters
     ----------
@@ -301,8 +301,23 @@ def kalman_events_by_row(
     indices: np.ndarray | None = None,
     curves: KalmanCurves | None = None,
 ) -> tuple[list[tuple[int, list[Event]]], list[Event]]:
-    """:func:`kalman_events` split by when the online detector returns them (for a wrapper that
-    must put them back in its own order, as :mod:`~topolog.detectors.arrays.normalized` does).
+    """Run :func:`kalman_events`, its events split by when the online detector returns them.
+
+    For a wrapper that must put them back in its own order, as
+    :mod:`~topolog.detectors.arrays.normalized` does.
+
+    Parameters
+    ----------
+    detector : KalmanChangeDetector
+        A fresh, configured detector; it is used up (finished) by the run.
+    vectors : (N, D) float
+        One descriptor per frame.
+    log_times : (N,) int64
+        Log times, ns.
+    indices : (N,) int64 or None
+        Frame indices, strictly increasing; None for ``0 .. N - 1``.
+    curves : KalmanCurves or None
+        :func:`kalman_curves` of the same ``vectors`` with the same filter setting (checked).
 
     Returns
     -------
@@ -310,6 +325,12 @@ def kalman_events_by_row(
         Events returned by ``update`` of each row that returned any, rows ascending.
     at_finish : list of Event
         Events returned by ``finish``.
+
+    Raises
+    ------
+    DetectorError
+        The detector is not fresh or its noise setting does not fit ``D``, ``vectors`` is not
+        2-D, the log times or indices are wrong, or ``curves`` do not match.
     """
     _check_fresh(detector)
     values = _as_rows(vectors)
