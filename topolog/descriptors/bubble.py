@@ -1,5 +1,7 @@
-"""Bubble-space descriptor (after Erkent & Bozma, "Bubble space and place representation in
-topological maps", IJRR 2013, and the bubble-descriptor papers that followed).
+"""Bubble-space descriptor (after Erkent & Bozma, IJRR 2013, and the papers that followed).
+
+The reference is Erkent & Bozma, "Bubble space and place representation in topological maps", IJRR
+2013, with the bubble-descriptor papers that followed it.
 
 For every viewing direction ``f = (f1, f2)`` (``f1`` azimuth in [0, 2 pi), ``f2`` polar angle from
 the zenith in [0, pi]) eight features are measured. Each feature deforms a unit "bubble" sphere: the
@@ -374,8 +376,9 @@ class BubbleSpace:
         self.dim = (self.harmonics + 1) ** 2 * len(self.invariant_features)
 
     def is_panoramic(self, shape: tuple[int, ...], camera: CameraModel | None = None) -> bool:
-        """Whether an image of ``shape`` from ``camera`` is treated as an equirectangular panorama
-        (see ``panoramic``).
+        """Return whether an image of ``shape`` from ``camera`` is taken as a panorama.
+
+        An equirectangular one; see ``panoramic``.
         """
         return treat_as_panorama(shape, camera, self.panoramic)
 

@@ -75,7 +75,7 @@ def _padded_shape(
 
 
 def _even_dft_size(n: int) -> int:
-    """The smallest fast (2^a 3^b 5^c) even DFT length >= n (even keeps the CCS layout simple)."""
+    """Return the smallest fast (2^a 3^b 5^c) even DFT length >= n (even: a simpler CCS layout)."""
     size = cv2.getOptimalDFTSize(n)
     while size % 2:
         size = cv2.getOptimalDFTSize(size + 1)
@@ -115,7 +115,7 @@ def _ccs_layout(rows: int, cols: int) -> tuple[np.ndarray, np.ndarray, np.ndarra
 
 @functools.lru_cache(maxsize=16)
 def _packed_bank(rows: int, cols: int) -> np.ndarray:
-    """The 18 filters folded onto the packed (CCS) half-spectrum, divided by ``rows * cols``.
+    """Fold the 18 filters onto the packed (CCS) half-spectrum, divided by ``rows * cols``.
 
     A real image has ``|F(-k)| = |F(k)|``, so ``sum_k G(k) |F(k)|`` over the full spectrum equals
     ``sum`` over the packed bins of ``(G(k) + G(-k)) |F(k)|`` (``G(k)`` alone for self-conjugate
@@ -150,10 +150,10 @@ def _check_gray(gray: np.ndarray) -> None:
 def _packed_magnitude(
     gray: np.ndarray, *, panoramic: bool, normalize: bool, pad_factor: float
 ) -> tuple[np.ndarray, tuple[int, int]]:
-    """``|F| / sqrt(H W)`` of the standardised, zero-padded image on the packed bins of
-    :func:`_ccs_layout`.
+    """Return ``|F| / sqrt(H W)`` of the standardised, zero-padded image, and the padded shape.
 
-    Returns an empty array for a uniform image when ``normalize`` (it has no spectrum left).
+    ``|F|`` is taken on the packed bins of :func:`_ccs_layout`. Returns an empty array for a uniform
+    image when ``normalize`` (it has no spectrum left).
     """
     height, width = gray.shape
     rows, cols = _padded_shape(height, width, panoramic=panoramic, pad_factor=pad_factor)
@@ -200,7 +200,7 @@ def panoramic_gist(
     normalize: bool = True,
     pad_factor: float = 1.5,
 ) -> np.ndarray:
-    """The 18-value GIST of a grayscale (panoramic) image.
+    """Compute the 18-value GIST of a grayscale (panoramic) image.
 
     Parameters
     ----------
@@ -343,13 +343,14 @@ class PanoramicGist:
         self.pad_factor = pad_factor
 
     def is_panoramic(self, shape: tuple[int, ...], camera: CameraModel | None = None) -> bool:
-        """Whether an image of ``shape`` from ``camera`` is treated as an equirectangular panorama
-        (see ``panoramic`` and :func:`treat_as_panorama`).
+        """Return whether an image of ``shape`` from ``camera`` is taken as a panorama.
+
+        An equirectangular one; see ``panoramic`` and :func:`treat_as_panorama`.
         """
         return treat_as_panorama(shape, camera, self.panoramic)
 
     def working_image(self, gray: np.ndarray) -> np.ndarray:
-        """The gray image at the working size, ``(rows, cols) uint8``.
+        """Return the gray image at the working size, ``(rows, cols) uint8``.
 
         Raises
         ------

@@ -30,7 +30,7 @@ GRATING_NAMES = ("cart0", "cart1", "hyp0", "hyp1", "hyp2")
 
 
 def grating_kernels(wavelength: float) -> list[np.ndarray]:
-    """The five complex kernels, in :data:`GRATING_NAMES` order.
+    """Build the five complex kernels, in :data:`GRATING_NAMES` order.
 
     Parameters
     ----------
