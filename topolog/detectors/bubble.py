@@ -176,7 +176,7 @@ class BubblePlaceDetector:
 
     Returns exactly the events that the whole-array form
     :func:`topolog.detectors.arrays.bubble.bubble_events` returns for the same input (tested by
-    ``tests/detectors/test_detectors_batch.py``, with hypothesis).
+    ``tests/detectors/arrays/test_match_online.py``, with hypothesis).
 
     Parameters
     ----------

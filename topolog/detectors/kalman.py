@@ -19,8 +19,8 @@ Every update is vectorised over the dimensions and costs constant time and memor
 The whole-array form :func:`topolog.detectors.arrays.kalman.kalman_events` returns exactly the
 events this detector returns for the same input; both apply the rules of
 :mod:`topolog.detectors.kalman_rules` (non-finite vectors, the frames remembered, the fusion of
-per-dimension votes), and ``tests/detectors/test_detectors_batch.py`` checks the equality on random
-sequences (hypothesis) and on the fixtures' descriptors.
+per-dimension votes), and ``tests/detectors/arrays/test_match_online.py`` checks the equality on
+random sequences (hypothesis) and on the fixtures' descriptors.
 """
 
 from __future__ import annotations
@@ -153,7 +153,7 @@ class KalmanChangeDetector:
 
     Returns exactly the events that the whole-array form
     :func:`topolog.detectors.arrays.kalman.kalman_events` returns for the same input (tested by
-    ``tests/detectors/test_detectors_batch.py``, with hypothesis); the rules both apply are in
+    ``tests/detectors/arrays/test_match_online.py``, with hypothesis); the rules both apply are in
     :mod:`topolog.detectors.kalman_rules`.
 
     Parameters

@@ -49,7 +49,7 @@ class NormalizedDetector:
 
     With a :class:`~topolog.detectors.kalman.KalmanChangeDetector`, it returns exactly the events
     that the whole-array :func:`topolog.detectors.arrays.normalized.normalized_kalman_events`
-    returns for the same input (tested by ``tests/detectors/test_detectors_batch.py``, with
+    returns for the same input (tested by ``tests/detectors/arrays/test_match_online.py``, with
     hypothesis).
 
     Parameters

@@ -118,7 +118,7 @@ def bubble_events(
     Returns exactly the events the online detector returns for the same input, i.e. what
     ``[*detector.update(indices[i], log_times[i], vectors[i], eta00=eta00[i],
     variance=variance[i]) for i ..., *detector.finish()]`` returns, in order; tested by
-    ``tests/detectors/test_detectors_batch.py`` (hypothesis, and the fixtures' descriptors).
+    ``tests/detectors/arrays/test_match_online.py`` (hypothesis, and the fixtures' descriptors).
 
     Parameters
     ----------

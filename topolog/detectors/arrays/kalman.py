@@ -396,7 +396,7 @@ def kalman_events(
 
     Returns exactly the events the online detector returns for the same input, i.e. what
     ``[*detector.update(indices[i], log_times[i], vectors[i]) for i ..., *detector.finish()]``
-    returns, in the same order; tested by ``tests/detectors/test_detectors_batch.py``
+    returns, in the same order; tested by ``tests/detectors/arrays/test_match_online.py``
     (hypothesis, and the fixtures' descriptors).
 
     Parameters

@@ -153,7 +153,7 @@ def normalized_kalman_events(
     -------
     list of Event
         Exactly the events the online pair returns for the same input (``update`` for each row,
-        then ``finish``); tested by ``tests/detectors/test_detectors_batch.py`` (hypothesis).
+        then ``finish``); tested by ``tests/detectors/arrays/test_match_online.py`` (hypothesis).
     """
     by_position, at_finish = kalman_events_by_row(
         detector, feed.rows, feed.log_times, feed.indices, curves
