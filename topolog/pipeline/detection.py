@@ -23,9 +23,11 @@ from topolog.pipeline.results import MethodResult
 
 
 def kalman_kwargs(params: Parameters) -> dict[str, Any]:
-    """Keyword arguments of the GIST method's :class:`~topolog.detectors.KalmanChangeDetector`:
-    the ``kalman`` stage parameters, with ``bands`` the GIST bands unless set
-    (:data:`topolog.descriptors.GIST_DIMENSION_BANDS`).
+    """Return the keyword arguments of the GIST method's Kalman change-point detector.
+
+    They are the ``kalman`` stage parameters of ``params``, with ``bands`` the GIST bands unless set
+    (:data:`topolog.descriptors.GIST_DIMENSION_BANDS`), for a
+    :class:`~topolog.detectors.KalmanChangeDetector`.
     """
     from topolog.descriptors import GIST_DIMENSION_BANDS
 
@@ -36,9 +38,11 @@ def kalman_kwargs(params: Parameters) -> dict[str, Any]:
 
 
 def bubble_detector_kwargs(params: Parameters) -> dict[str, Any]:
-    """Keyword arguments of the bubble method's :class:`~topolog.detectors.BubblePlaceDetector`:
-    the ``bubble_detector`` stage parameters, with ``feature_names`` the bubble descriptor's
-    features unless set (:data:`topolog.descriptors.bubble.FEATURE_NAMES`).
+    """Return the keyword arguments of the bubble method's place detector.
+
+    They are the ``bubble_detector`` stage parameters of ``params``, with ``feature_names`` the
+    bubble descriptor's features unless set (:data:`topolog.descriptors.bubble.FEATURE_NAMES`), for
+    a :class:`~topolog.detectors.BubblePlaceDetector`.
     """
     from topolog.descriptors.bubble import FEATURE_NAMES
 
@@ -199,6 +203,22 @@ class Detectors:
                 self.traces["bubble"].append(self.bubble.trace())
 
     def finish(self, n: int, log_times: np.ndarray) -> dict[str, MethodResult]:
+        """End the stream: finish every detector and build each method's result.
+
+        With offline normalisation the Kalman detector is fed the whole GIST sequence here.
+
+        Parameters
+        ----------
+        n : int
+            Frames fed (positions ``0 .. n - 1``).
+        log_times : (n,) int64
+            Log time of each position, ns.
+
+        Returns
+        -------
+        dict of str to MethodResult
+            By method name (``gist``, ``bubble``).
+        """
         results: dict[str, MethodResult] = {}
         if self.kalman is not None:
             gist = _stack(self.gist_rows, 18)
@@ -361,7 +381,7 @@ def _detect_arrays(
 
 
 def graph_vectors(descriptors: np.ndarray) -> np.ndarray:
-    """The descriptors on the scale the place graph compares signatures on.
+    """Put the descriptors on the scale the place graph compares signatures on.
 
     Parameters
     ----------

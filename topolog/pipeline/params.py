@@ -99,7 +99,10 @@ def _jsonable(value: Any) -> Any:
 
 
 def stage_defaults(stage: str) -> dict[str, Any]:
-    """The keyword parameters of a stage and their defaults, read from its constructor."""
+    """Return the keyword parameters of a stage and the defaults the pipeline runs it with.
+
+    The defaults are read from its constructor, with :data:`PIPELINE_DEFAULTS` over them.
+    """
     signature = inspect.signature(stage_class(stage))
     defaults = {
         name: p.default
@@ -111,7 +114,7 @@ def stage_defaults(stage: str) -> dict[str, Any]:
 
 
 def stage_types(stage: str) -> dict[str, Any]:
-    """The declared type of each keyword parameter of a stage (from its annotations)."""
+    """Return the declared type of each keyword parameter of a stage (from its annotations)."""
     cls = stage_class(stage)
     init = vars(cls).get("__init__")
     # a dataclass declares its fields on the class; any other stage on its __init__
@@ -193,9 +196,7 @@ def check_value(stage: str, name: str, value: Any) -> None:
 
 
 def _coerce(text: str, default: Any, where: str) -> Any:
-    """Parse a flag value to the type of the default (JSON for lists/dicts, TOML-like for
-    scalars).
-    """
+    """Parse a flag value to the type of the default (JSON for lists/dicts; scalars TOML-like)."""
     if isinstance(default, bool):
         if text.lower() in ("1", "true", "yes", "on"):
             return True
@@ -232,16 +233,29 @@ class Parameters:
     overrides: dict[str, dict[str, Any]] = field(default_factory=dict)
 
     def kwargs(self, stage: str) -> dict[str, Any]:
-        """Keyword arguments to build ``stage`` with: the pipeline's own defaults
-        (:data:`PIPELINE_DEFAULTS`) and the overridden values.
+        """Return the keyword arguments to build ``stage`` with.
+
+        They are the pipeline's own defaults (:data:`PIPELINE_DEFAULTS`) and the overridden values;
+        the constructor's defaults stand for the rest.
         """
         return {**_pipeline_defaults(stage), **self.overrides.get(stage, {})}
 
     def resolved(
         self, stages: list[str] | None = None, *, execution: bool = True
     ) -> dict[str, dict[str, Any]]:
-        """Every parameter of the given stages (all by default) with the value in force,
-        JSON-able; ``execution=False`` leaves out :data:`EXECUTION_OPTIONS`.
+        """Return every parameter of the given stages with the value in force, JSON-able.
+
+        Parameters
+        ----------
+        stages : list of str, optional
+            Stage names; all of :data:`STAGES` by default.
+        execution : bool
+            False leaves out :data:`EXECUTION_OPTIONS`.
+
+        Returns
+        -------
+        dict of str to dict
+            ``{stage: {name: value}}``, names sorted.
         """
         out: dict[str, dict[str, Any]] = {}
         for stage in stages or list(STAGES):
@@ -254,7 +268,14 @@ class Parameters:
         return out
 
     def with_values(self, values: Mapping[str, Mapping[str, Any]]) -> Parameters:
-        """A copy with ``{stage: {name: value}}`` set (names checked)."""
+        """Return a copy with ``{stage: {name: value}}`` set (names and values checked).
+
+        Raises
+        ------
+        ParameterError
+            An unknown stage or parameter, or a value that does not fit the parameter's declared
+            type or is not finite.
+        """
         merged = {stage: dict(v) for stage, v in self.overrides.items()}
         for stage, items in values.items():
             if stage not in STAGES:
@@ -291,7 +312,16 @@ class Parameters:
                 raise ParameterError(f"[{stage}] {error}") from None
 
     def with_flags(self, flags: list[str]) -> Parameters:
-        """A copy with ``stage.name=value`` or ``name=value`` flags applied."""
+        """Return a copy with ``stage.name=value`` or ``name=value`` flags applied.
+
+        Each value is parsed to the type of the parameter's default (JSON for lists and dicts).
+
+        Raises
+        ------
+        ParameterError
+            A flag without ``=``, a name that is unknown or belongs to several stages, or a value
+            that does not parse or fit.
+        """
         values: dict[str, dict[str, Any]] = {}
         for flag in flags:
             key, sep, text = flag.partition("=")

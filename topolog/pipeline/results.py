@@ -48,14 +48,17 @@ class MethodResult:
 
     @property
     def change_points(self) -> list[ChangePoint]:
+        """The :class:`ChangePoint` events, in emission order."""
         return [e for e in self.events if isinstance(e, ChangePoint)]
 
     @property
     def transitions(self) -> list[Transition]:
+        """The :class:`Transition` events, in emission order."""
         return [e for e in self.events if isinstance(e, Transition)]
 
     @property
     def ignored(self) -> list[Ignored]:
+        """The :class:`Ignored` events (frames the detector left out), in emission order."""
         return [e for e in self.events if isinstance(e, Ignored)]
 
 
@@ -80,9 +83,18 @@ class RealtimeReport:
 
     @property
     def kept_up(self) -> bool:
+        """Whether no frame arrived while the pipeline was busy with an earlier one."""
         return self.busy_arrivals == 0
 
     def summary(self) -> dict[str, float]:
+        """Return the report as a JSON-able dict.
+
+        Returns
+        -------
+        dict
+            ``latency_median_ms`` and ``latency_p99_ms`` (0 without frames), ``busy_arrivals``,
+            ``kept_up`` and ``speed``.
+        """
         lat = self.latencies_ns / 1e6 if self.latencies_ns.size else np.zeros(1)
         return {
             "latency_median_ms": float(np.median(lat)),
@@ -130,6 +142,7 @@ class StreamResult:
 
     @property
     def n_frames(self) -> int:
+        """Number of decoded frames."""
         return int(self.log_times.size)
 
     @property

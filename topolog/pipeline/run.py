@@ -43,7 +43,11 @@ def _single_threaded_opencv() -> None:
 
 
 def _reduce_factor(info: StreamInfo, options: PipelineOptions, gist_size: tuple[int, int]) -> int:
-    """The largest decode reduction that keeps the image at least the working size."""
+    """Return the decode reduction factor: ``options.reduce`` when set, else the largest that fits.
+
+    That is the largest of 1, 2, 4 and 8 that keeps the image at least the working size (1 when the
+    stream's size is unknown).
+    """
     if options.reduce:
         return options.reduce
     if not info.width or not info.height:
@@ -96,8 +100,10 @@ def _with_descriptors(
     ahead: Iterator[tuple[Frame, _T]] | None,
     compute: Callable[[Frame], _T],
 ) -> Iterator[tuple[Frame, float | None, _T]]:
-    """``(frame, release time, compute(frame))``: from the pool when there is one, else computed
-    here (real time: the computation then counts in the frame's latency).
+    """Yield ``(frame, release time, compute(frame))``, from the pool when there is one.
+
+    Without a pool the value is computed here (real time: the computation then counts in the
+    frame's latency); with one the release time is None.
     """
     if ahead is None:
         for frame, release in source:
@@ -110,8 +116,9 @@ def _with_descriptors(
 def _computed_ahead(
     frames: Iterator[Frame], compute: Callable[[Frame], _T], workers: int
 ) -> Iterator[tuple[Frame, _T]]:
-    """``(frame, compute(frame))`` in stream order, computed up to ``4 * workers`` frames ahead in
-    a thread pool.
+    """Yield ``(frame, compute(frame))`` in stream order, computed ahead in a thread pool.
+
+    Up to ``4 * workers`` frames are computed ahead.
 
     The descriptors' resizes, DFTs and products release the GIL, so on two cores they overlap
     with the decode thread and with the detectors in the calling thread. An exception of
@@ -293,7 +300,7 @@ def run_stream(
 
 
 def _counters(recording: Recording) -> dict[str, int]:
-    """The reader's integer counters (messages read, frames decoded/skipped, depth unmatched)."""
+    """Return the reader's integer counters, with ``corrupt_chunks`` as a count of chunks."""
     stats = recording.stats
     out = {k: v for k, v in vars(stats).items() if isinstance(v, int) and not isinstance(v, bool)}
     out["corrupt_chunks"] = len(stats.corrupt_chunks)
