@@ -40,7 +40,7 @@ class BaselineResult:
     n_detections: int
 
     def to_dict(self) -> dict[str, float | int]:
-        """A JSON-ready dict."""
+        """Return the result as a JSON-ready dict."""
         return {
             "mean_f1": self.mean_f1,
             "p80_f1": self.p80_f1,

@@ -56,7 +56,15 @@ class Margins:
 
     @classmethod
     def from_options(cls, frames: int | None, seconds: float | None) -> Margins:
-        """The command line's rule: 5 frames unless only ``--margin-s`` is given.
+        """Apply the command line's rule: 5 frames unless only ``--margin-s`` is given.
+
+        Parameters
+        ----------
+        frames : int or None
+            ``--margin-frames``.
+        seconds : float or None
+            ``--margin-s``.
+
 
         Raises
         ------
@@ -90,7 +98,7 @@ class MethodEvaluation:
     baseline: BaselineResult
 
     def to_dict(self) -> dict[str, Any]:
-        """A JSON-ready dict."""
+        """Return the metrics and the random baseline as a JSON-ready dict."""
         return {**self.metrics.to_dict(), "random_baseline": self.baseline.to_dict()}
 
 
@@ -130,7 +138,7 @@ class LogEvaluation:
     cameras: dict[str, CameraEvaluation]
 
     def to_dict(self) -> dict[str, Any]:
-        """A JSON-ready dict (``--json``)."""
+        """Return the evaluation as a JSON-ready dict (what ``--json`` prints)."""
         return {
             "log": str(self.log),
             "truth": self.truth,
@@ -199,7 +207,7 @@ def truth_from_channel(recording: Recording, topic: str = TRUTH_TOPIC) -> Truth:
 
 
 def load_truth(spec: str | Path | None, log_path: str | Path) -> Truth:
-    """The truth a command names: a CSV file, or ``channel`` / None for the log's own channel.
+    """Load the truth a command names: a CSV file, or ``channel`` / None for the log's own channel.
 
     Parameters
     ----------
@@ -243,7 +251,7 @@ class LoadedResults:
 
 
 def load_results(log_path: str | Path, spec: RunSpec | None = None) -> LoadedResults:
-    """A log's per-camera results: read back when annotated, else computed in memory.
+    """Load a log's per-camera results: read back when annotated, else computed in memory.
 
     Every command that scores or shows results (``evaluate``, ``sweep``, ``report``) takes them
     from here, so a log gives the same results before and after ``annotate``.

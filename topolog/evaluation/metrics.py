@@ -281,7 +281,7 @@ def transition_detection_rate(
 
 
 def runs(labels: npt.ArrayLike) -> npt.NDArray[np.int64]:
-    """Number the maximal runs of equal consecutive values.
+    """Label the maximal runs of equal consecutive values with their run number.
 
     Parameters
     ----------
@@ -390,7 +390,10 @@ def _comb2(x: npt.NDArray[np.int64]) -> float:
 
 
 def adjusted_rand_index(labels_true: npt.ArrayLike, labels_pred: npt.ArrayLike) -> float:
-    """Adjusted Rand index of two partitions (Hubert and Arabie, J. Classification 2(1), 1985).
+    """Compute the adjusted Rand index of two partitions (Hubert and Arabie, J. Classif. 1985).
+
+    The reference: Hubert and Arabie, "Comparing partitions", J. Classification 2(1), 1985.
+
 
     ``ARI = (sum_ij C(n_ij, 2) - E) / (0.5 * (sum_i C(a_i, 2) + sum_j C(b_j, 2)) - E)`` with ``E =
     sum_i C(a_i, 2) * sum_j C(b_j, 2) / C(n, 2)``, from the contingency table ``n_ij``. Invariant to
@@ -480,7 +483,7 @@ def revisit_accuracy(truth: FrameTruth, node_ids: npt.ArrayLike) -> float | None
 
 
 def node_rand_index(truth: FrameTruth, node_ids: npt.ArrayLike) -> float | None:
-    """Adjusted Rand index of graph node vs true place, over frames that have both.
+    """Compute the adjusted Rand index of graph node vs true place, over frames that have both.
 
     Parameters
     ----------

@@ -14,8 +14,9 @@ from topolog.errors import ParameterError
 
 @dataclass(frozen=True)
 class MethodOutput:
-    """One method's detections on ``N`` frames, ready for
-    :func:`~topolog.evaluation.scores.evaluate_method`.
+    """One method's detections on ``N`` frames, ready for scoring.
+
+    :func:`~topolog.evaluation.scores.evaluate_method` takes them (see :meth:`as_kwargs`).
 
     Attributes
     ----------
@@ -35,7 +36,7 @@ class MethodOutput:
     incoherent: npt.NDArray[np.bool_]
 
     def as_kwargs(self) -> dict[str, npt.NDArray[np.int64] | npt.NDArray[np.bool_] | None]:
-        """Keyword arguments for :func:`~topolog.evaluation.evaluate_method`."""
+        """Return the keyword arguments for :func:`~topolog.evaluation.evaluate_method`."""
         return {
             "change_points": self.change_points,
             "windows": self.windows,

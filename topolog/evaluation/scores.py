@@ -75,7 +75,7 @@ class Metrics:
     margin_s: float | None
 
     def to_dict(self) -> dict[str, int | float | None]:
-        """A JSON-ready dict (NaN becomes None)."""
+        """Return the metrics as a JSON-ready dict (NaN becomes None)."""
         out: dict[str, int | float | None] = {}
         for key, value in asdict(self).items():
             out[key] = None if isinstance(value, float) and math.isnan(value) else value
@@ -196,7 +196,7 @@ _COLUMNS: tuple[tuple[str, str, str], ...] = (
 
 
 def format_table(rows: dict[str, Metrics]) -> str:
-    """A plain-text table, one row per method, ``-`` where a metric does not apply.
+    """Format a plain-text table, one row per method, ``-`` where a metric does not apply.
 
     Parameters
     ----------

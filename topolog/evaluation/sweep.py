@@ -106,7 +106,13 @@ def parse_axis(spec: str) -> Axis:
 
 
 def settings(axes: Sequence[Axis]) -> list[dict[str, str]]:
-    """Every combination of the axes' values, as ``{stage.name: value}``, first axis slowest."""
+    """Return every combination of the axes' values, as ``{stage.name: value}``, first axis slowest.
+
+    Raises
+    ------
+    ParameterError
+        More than :data:`MAX_SETTINGS` combinations, or a parameter given by two axes.
+    """
     count = math.prod(len(a.values) for a in axes)
     if count > MAX_SETTINGS:
         raise ParameterError(f"{count} settings is more than {MAX_SETTINGS}; sweep fewer values")
@@ -164,7 +170,7 @@ class SweepResult:
     baselines: dict[str, BaselineResult]
 
     def best(self) -> dict[str, SweepRow]:
-        """Each method's best setting: highest F1, then detection rate, then first."""
+        """Return each method's best setting: highest F1, then detection rate, then first."""
         out: dict[str, SweepRow] = {}
         for row in self.rows:
             held = out.get(row.method)
@@ -173,7 +179,7 @@ class SweepResult:
         return out
 
     def to_dict(self) -> dict[str, Any]:
-        """A JSON-ready dict."""
+        """Return the sweep as a JSON-ready dict."""
         return {
             "camera": self.camera,
             "frames": self.n_frames,
@@ -195,7 +201,10 @@ class SweepResult:
         }
 
     def format(self) -> str:
-        """The table (like Table II of the bubble-space paper) and the best setting per method."""
+        """Return the sweep as text: the table and the best setting per method.
+
+        The table is like Table II of the bubble-space paper.
+        """
         header = [*self.keys, "method", "det", "incoh%", "correct%", "P", "R", "F1"]
         body = []
         for row in self.rows:
@@ -272,7 +281,7 @@ def _fmt(value: float | None, fmt: str) -> str:
 
 
 def _relevant(params: Parameters, method: str) -> str:
-    """The parameter values ``method``'s detection depends on, as a cache key."""
+    """Return the parameter values ``method``'s detection depends on, as a cache key."""
     resolved = params.resolved([d for d in DEPENDS_ON[method] if "." not in d] + ["pipeline"])
     picked: dict[str, Any] = {}
     for dep in DEPENDS_ON[method]:

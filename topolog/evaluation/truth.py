@@ -202,7 +202,7 @@ class Truth:
         return FrameTruth(times, segment, kinds, tuple(labels), place_ids, regions)
 
     def _regions(self, pos: npt.NDArray[np.int64]) -> npt.NDArray[np.int64]:
-        """True change regions ``[s, e]`` in frame indices (see :class:`FrameTruth`)."""
+        """Return the true change regions ``[s, e]`` in frame indices (see :class:`FrameTruth`)."""
         regions: list[tuple[int, int]] = []
         previous: str | None = None  # label of the last place that had frames
         after_transition = False  # a transition region was emitted since that place
