@@ -196,8 +196,23 @@ def write_report(
 
 
 def report_truth(spec: str | Path | None, log_path: Path) -> tuple[Truth | None, str | None]:
-    """The truth to report against and where it came from: ``spec`` if given (a CSV or
-    ``channel``), else the log's ``/ground_truth/place`` channel when it has one, else none.
+    """Load the truth to report against, and say where it came from.
+
+    The truth is ``spec`` if given (a CSV or ``channel``), else the log's ``/ground_truth/place``
+    channel when it has one, else none.
+
+    Parameters
+    ----------
+    spec : str, Path or None
+        ``--truth``: a truth CSV, the literal ``channel``, or None.
+    log_path : Path
+        The log (opened for its channel).
+
+    Returns
+    -------
+    truth : Truth or None
+    source : str or None
+        The CSV, or ``<log>:/ground_truth/place``; None without a truth.
     """
     from topolog.evaluation.logs import TRUTH_TOPIC, load_truth, truth_from_channel
     from topolog.recording import open_recording
@@ -286,8 +301,10 @@ def load_stream(log_path: Path, spec: RunSpec) -> LoadedStream:
 def _check_same_events(
     methods: dict[str, MethodResult], results: CameraResults, path: Path
 ) -> None:
-    """Warn when re-running the detectors does not give the events the log stores (a log
-    annotated by another version or in real time): the plots then show the re-run.
+    """Warn when re-running the detectors does not give the events the log stores.
+
+    That happens for a log annotated by another version or in real time: the plots then show the
+    re-run.
     """
     for name, method in methods.items():
         rerun = sorted(_event_frames(method.events))
@@ -303,8 +320,9 @@ def _event_frames(events: Sequence[Event]) -> list[tuple[str, int]]:
 
 
 def shown_frames(method: MethodResult) -> list[int]:
-    """Stream positions shown on the contact sheet for one method: per place (at most
-    :data:`MAX_PLACES_SHOWN`), its keyframe and the middle frame of up to
+    """Return the stream positions shown on the contact sheet for one method.
+
+    Per place (at most :data:`MAX_PLACES_SHOWN`), its keyframe and the middle frame of up to
     ``MAX_THUMBS_PER_PLACE - 1`` later visits.
     """
     positions = []
@@ -365,7 +383,7 @@ def render_report(
     thumbnails: dict[int, np.ndarray] | None = None,
     source: str = "",
 ) -> tuple[str, int]:
-    """The HTML page for one stream's results.
+    """Render the HTML page for one stream's results.
 
     Parameters
     ----------
@@ -469,7 +487,20 @@ def render_report(
 
 # ------------------------------------------------------------------------------------ data views
 def truth_marks(truth: FrameTruth, times_s: np.ndarray) -> TruthMarks:
-    """The true change regions of a FrameTruth as :class:`~topolog.report.plots.TruthMarks`."""
+    """Return the true change regions of a FrameTruth as :class:`~topolog.report.plots.TruthMarks`.
+
+    Parameters
+    ----------
+    truth : FrameTruth
+    times_s : (N,) float64
+        Time of each frame, s.
+
+    Returns
+    -------
+    TruthMarks
+        A point for a one-frame region that is not a transition, else a span running to the
+        next frame's time.
+    """
     from topolog.report.plots import TruthMarks
 
     spans, points = [], []
@@ -492,7 +523,10 @@ def _normalized(descriptors: np.ndarray) -> np.ndarray | None:
 
 
 def voting_dims(method: MethodResult, count: int = N_LINE_DIMS) -> list[int]:
-    """The GIST dimensions named most often by the change points (first dimensions if none)."""
+    """Return the GIST dimensions named most often by the change points (first ones if none).
+
+    Fewer votes than ``count`` are topped up with the first dimensions not yet chosen.
+    """
     votes = Counter(d for c in method.change_points for d in c.dimensions)
     dims = [d for d, _ in sorted(votes.items(), key=lambda kv: (-kv[1], kv[0]))][:count]
     width = method.descriptors.shape[1] if method.descriptors.ndim == 2 else 0
@@ -505,8 +539,14 @@ def voting_dims(method: MethodResult, count: int = N_LINE_DIMS) -> list[int]:
 
 
 def kalman_curves(method: MethodResult, n: int) -> tuple[np.ndarray, float]:
-    """``k`` per frame from the detector's traces, ``(n, D) float64`` (NaN until the window is
-    full), and the threshold ``nu`` (NaN if no trace has it).
+    """Return ``k`` per frame from the detector's traces, and the threshold ``nu``.
+
+    Returns
+    -------
+    k : (n, D) float64
+        NaN until the window is full.
+    nu : float
+        NaN if no trace has it.
     """
     dim = method.descriptors.shape[1] if method.descriptors.ndim == 2 else 0
     k = np.full((n, dim), np.nan)
@@ -521,8 +561,12 @@ def kalman_curves(method: MethodResult, n: int) -> tuple[np.ndarray, float]:
 
 
 def bubble_curves(method: MethodResult, n: int) -> tuple[np.ndarray, np.ndarray]:
-    """Chi-square ``distance`` and ``tau_3`` per frame from the bubble detector's traces,
-    ``(n,) float64`` each (NaN where a frame has no trace).
+    """Return the chi-square ``distance`` and ``tau_3`` per frame from the bubble detector's traces.
+
+    Returns
+    -------
+    distance, tau_3 : (n,) float64
+        NaN where a frame has no trace.
     """
     distance = np.full(n, np.nan)
     tau_3 = np.full(n, np.nan)

@@ -50,7 +50,7 @@ class TruthMarks:
 
 
 def matplotlib_figure(width: float, height: float, **margins: float) -> Any:
-    """A new matplotlib ``Figure`` of ``width`` x ``height`` inches on the Agg canvas.
+    """Make a new matplotlib ``Figure`` of ``width`` x ``height`` inches on the Agg canvas.
 
     ``margins`` go to ``subplots_adjust`` (fractions of the figure). Margins are fixed rather
     than computed by a layout engine: constrained layout took half of the report's time.
@@ -79,8 +79,9 @@ RIGHT = 0.85
 
 
 def _colorbar(fig: Any, ax: Any, image: Any, label: str) -> None:
-    """A colour bar in the right margin beside ``ax`` (not taken from ``ax``, so stacked panels
-    keep the same time axis).
+    """Add a colour bar in the right margin beside ``ax``.
+
+    It is not taken from ``ax``, so stacked panels keep the same time axis.
     """
     box = ax.get_position()
     cax = fig.add_axes((RIGHT + 0.01, box.y0, 0.012, box.height))
@@ -93,7 +94,7 @@ def require_matplotlib() -> None:
 
 
 def figure_png(fig: Any) -> bytes:
-    """The figure as PNG bytes (no metadata, so the bytes carry no URL or version text)."""
+    """Return the figure as PNG bytes (no metadata, so the bytes carry no URL or version text)."""
     buffer = io.BytesIO()
     fig.savefig(buffer, format="png", dpi=DPI, metadata={"Software": None})
     return buffer.getvalue()
@@ -117,8 +118,9 @@ def _mark_changes(ax: Any, change_times: Sequence[float], *, label: bool) -> Non
 
 
 def _legend(ax: Any, *, right: bool = False) -> None:
-    """Legend outside the axes (under them, or on the right in a stack of panels), so it never
-    hides a curve or a mark.
+    """Put the legend outside the axes, so it never hides a curve or a mark.
+
+    It goes under them, or on the right (``right``) in a stack of panels.
     """
     handles, labels = ax.get_legend_handles_labels()
     if not handles:
@@ -220,7 +222,7 @@ def kalman_png(
     declared_times: Sequence[float] = (),
     truth: TruthMarks | None = None,
 ) -> bytes:
-    """The Kalman detector's ``k`` curves (``mu_0 - mu_1`` per dimension) with ``±nu``.
+    """Plot the Kalman detector's ``k`` curves (``mu_0 - mu_1`` per dimension) with ``±nu``.
 
     Parameters
     ----------
@@ -268,7 +270,7 @@ def bubble_png(
     incoherent: np.ndarray | None = None,
     truth: TruthMarks | None = None,
 ) -> bytes:
-    """The bubble detector's chi-square distance with ``tau_3`` and its transition windows.
+    """Plot the bubble detector's chi-square distance with ``tau_3`` and its transition windows.
 
     Parameters
     ----------
@@ -353,7 +355,7 @@ def graph_png(
     *,
     title: str = "Place graph",
 ) -> bytes:
-    """The place graph on a circle, in order of node creation.
+    """Draw the place graph on a circle, in order of node creation.
 
     Parameters
     ----------
@@ -410,7 +412,7 @@ def graph_png(
 
 
 def thumbnail_png(image: np.ndarray, *, max_width: int = 256) -> bytes:
-    """A keyframe as PNG, shrunk to at most ``max_width`` pixels wide (never enlarged).
+    """Encode a keyframe as PNG, shrunk to at most ``max_width`` pixels wide (never enlarged).
 
     Parameters
     ----------
