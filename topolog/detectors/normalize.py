@@ -87,7 +87,24 @@ class OfflineNormalizer:
         return _log(array, self.eps) if self.log else array
 
     def fit(self, values: np.ndarray) -> OfflineNormalizer:
-        """Fit the statistics on ``values : (N, D)`` (non-finite rows are ignored)."""
+        """Fit the statistics on ``values : (N, D)`` (non-finite rows are ignored).
+
+        Parameters
+        ----------
+        values : (N, D) float
+            Non-negative when ``log``.
+
+        Returns
+        -------
+        OfflineNormalizer
+            ``self``, fitted.
+
+        Raises
+        ------
+        DetectorError
+            ``values`` is not a non-empty 2-D array, is negative somewhere with ``log``, or has no
+            finite row.
+        """
         prepared = self._prepare(values)
         finite = np.all(np.isfinite(prepared), axis=1)
         if not np.any(finite):
@@ -96,7 +113,14 @@ class OfflineNormalizer:
         return self
 
     def transform(self, values: np.ndarray) -> np.ndarray:
-        """Normalise ``values : (N, D)`` with the fitted statistics; returns ``(N, D) float64``."""
+        """Normalise ``values : (N, D)`` with the fitted statistics; returns ``(N, D) float64``.
+
+        Raises
+        ------
+        DetectorError
+            Called before :meth:`fit`, or ``values`` does not have the fitted ``D`` (or is not a
+            valid input of :meth:`fit`).
+        """
         if self.center is None or self.scale is None:
             raise DetectorError("OfflineNormalizer.transform called before fit")
         prepared = self._prepare(values)

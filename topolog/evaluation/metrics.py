@@ -175,7 +175,20 @@ def match_change_points(
 
 
 def precision_recall_f1(tp: int, n_detected: int, n_true: int) -> tuple[float, float, float]:
-    """Precision, recall and F1 from counts (conventions of :class:`ChangePointScores`)."""
+    """Compute precision, recall and F1 from counts (conventions of :class:`ChangePointScores`).
+
+    Parameters
+    ----------
+    tp : int
+        True positives.
+    n_detected, n_true : int
+        Detections, and true changes.
+
+    Returns
+    -------
+    precision, recall, f1 : float
+        Precision is 1 without detections, recall 1 without true changes, F1 0 when both are 0.
+    """
     precision = tp / n_detected if n_detected else 1.0
     recall = tp / n_true if n_true else 1.0
     total = precision + recall
@@ -336,7 +349,23 @@ def segment_ids(
 
 
 def window_mask(n_frames: int, windows: npt.ArrayLike | None) -> npt.NDArray[np.bool_]:
-    """(N,) bool: frames inside any detected transition window."""
+    """Mark the frames inside any detected transition window.
+
+    Parameters
+    ----------
+    n_frames : int
+    windows : (W, 2) int or None
+        Inclusive ``[start, end]`` frame ranges.
+
+    Returns
+    -------
+    (N,) bool
+
+    Raises
+    ------
+    ParameterError
+        ``windows`` is not a ``(W, 2)`` integer array of ranges within the stream.
+    """
     wins = _as_windows(windows, n_frames)
     mask = np.zeros(n_frames, bool)
     for s, e in wins:

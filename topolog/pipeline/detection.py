@@ -184,7 +184,21 @@ class Detectors:
         eta00: np.ndarray | None = None,
         variance: np.ndarray | None = None,
     ) -> None:
-        """Feed one frame (its position in the stream, log time, and each method's values)."""
+        """Feed one frame (its position in the stream, log time, and each method's values).
+
+        Parameters
+        ----------
+        position : int
+            Position of the frame in the stream.
+        log_time : int
+            Log time, ns.
+        gist : (18,) float32, optional
+            The frame's GIST (kept; fed now only with causal normalisation).
+        bubble : (D,) float32, optional
+            The frame's bubble invariants.
+        eta00, variance : (8,) float32, optional
+            The bubble features' mean deformations and variances, for the informativeness check.
+        """
         if self.kalman is not None and gist is not None:
             self.gist_rows.append(gist)
             if self.online_gist:
