@@ -1,5 +1,6 @@
-"""Where the bubble detector's tau_3 sits on topolog's bubble descriptor: consecutive chi-square
-distances on real sequences.
+"""Where the bubble detector's tau_3 sits on topolog's bubble descriptor, on real sequences.
+
+It measures the chi-square distances between consecutive frames.
 
 Usage::
 
@@ -48,8 +49,9 @@ CACHE = Path("/tmp/topolog-bench-bubble")
 def bubble_of(
     paths: list[Path], key: str, depth_suffix: str | None = None
 ) -> dict[str, np.ndarray]:
-    """Invariants, eta00 and variance of image files (cached under /tmp by key and the files'
-    state).
+    """Compute invariants, eta00 and variance of image files.
+
+    They are cached under /tmp by ``key`` and the files' state.
     """
     CACHE.mkdir(exist_ok=True)
     cache = CACHE / f"{key}-{cache_key(*paths)}.npz"

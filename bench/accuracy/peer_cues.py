@@ -1,4 +1,4 @@
-"""Do histogram cues help topolog's GIST change points? (The experiment behind README "Accuracy".)
+"""Whether histogram cues help topolog's GIST change points: the README "Accuracy" experiment.
 
 Usage::
 

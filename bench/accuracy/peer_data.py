@@ -1,5 +1,7 @@
-"""The data of the accuracy benches: where each sequence is, and (for ``peers.py`` and
-``peer_cues.py``) its frames, truth and topolog's descriptors, cached in /tmp.
+"""The data of the accuracy benches: where each sequence is, its frames, truth and descriptors.
+
+The frames, truth and topolog's descriptors are for ``peers.py`` and ``peer_cues.py``, cached in
+/tmp.
 
 The scripts beside this file import it as ``peer_data``: Python puts a script's own folder first on
 ``sys.path``, so ``python bench/accuracy/<script>.py`` finds it from any working directory (run the
@@ -68,8 +70,9 @@ def add_data_argument(parser: argparse.ArgumentParser, *, required: bool = False
 
 
 def data_folder(data: Path | None, *, required: bool = False) -> Path | None:
-    """``--data`` checked: a folder holding at least one of the external sequences (one line and
-    exit 2 otherwise, or when it is ``required`` and not given).
+    """Check ``--data``: a folder holding at least one of the external sequences.
+
+    Otherwise, or when it is ``required`` and not given, print one line and exit 2.
     """
     if data is None:
         if required:
@@ -83,13 +86,14 @@ def data_folder(data: Path | None, *, required: bool = False) -> Path | None:
 
 
 def images(folder: Path, pattern: str) -> list[Path]:
-    """The files of ``folder`` matching ``pattern``, in the order of the last number in the name."""
+    """Return the files of ``folder`` matching ``pattern``, by the last number in the name."""
     return sorted(folder.glob(pattern), key=number)
 
 
 def read_rgb(path: Path) -> np.ndarray:
-    """An image file as RGB (H, W, 3) uint8, as OpenCV decodes it (one line and exit 2 when it
-    cannot).
+    """Read an image file as RGB (H, W, 3) uint8, as OpenCV decodes it.
+
+    When it cannot, print one line and exit 2.
     """
     bgr = cv2.imread(str(path), cv2.IMREAD_COLOR)
     if bgr is None:
@@ -102,8 +106,9 @@ def rtabmap_images() -> list[Path]:
 
 
 def tmap_loop_edges(data: Path | None) -> list[list[Path]]:
-    """The keyframes of the Pepper map loop's 7 edges, edge by edge in loop order (none without
-    ``data``).
+    """Return the keyframes of the Pepper map loop's 7 edges, edge by edge in loop order.
+
+    Empty without ``data``; an edge without keyframes is left out.
     """
     if data is None:
         return []
@@ -201,8 +206,9 @@ def _imported(name: str, folder: Path, **options: object) -> Path:
 
 
 def _tmap_folder(data: Path | None) -> Path | None:
-    """The 7 loop edges' keyframes in loop order, as numbered links in one folder (file numbers
-    restart in every edge, so they cannot be imported edge folder by edge folder).
+    """Link the 7 loop edges' keyframes, in loop order, as numbered files in one folder.
+
+    File numbers restart in every edge, so they cannot be imported edge folder by edge folder.
     """
     files = [f for edge in tmap_loop_edges(data) for f in edge]
     if not files:
@@ -242,8 +248,10 @@ def _sequence(
 
 
 def load_sequences(data: Path | None, *, sim: bool = True) -> list[Sequence]:
-    """Every sequence whose files exist: the bundled ones (the sim fixtures unless ``sim`` is
-    false, the rtabmap corridor), and the Pepper and 7-Scenes ones under ``data`` when given.
+    """Load every sequence whose files exist.
+
+    These are the bundled ones (the sim fixtures unless ``sim`` is false, the rtabmap corridor), and
+    the Pepper and 7-Scenes ones under ``data`` when given.
     """
     out: list[Sequence] = []
     if sim:

@@ -132,7 +132,7 @@ RUPTURES: dict[str, tuple[tuple[str, str], Setting, list[Setting]]] = {
 
 
 def peers() -> dict[str, tuple[Runner, Setting, list[Setting]]]:
-    """name -> (runner, default setting, sweep grid)."""
+    """Return the peer methods: ``name -> (runner, default setting, sweep grid)``."""
     out: dict[str, tuple[Runner, Setting, list[Setting]]] = {}
     for name, (default, grid) in SCENEDETECT.items():
         out[f"scenedetect_{name}"] = (_scenedetect(name), default, grid)

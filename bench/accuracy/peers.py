@@ -75,7 +75,7 @@ FIXED_SCALE_BUBBLE: Setting = {"distance_scale": 10_000.0, "tau_3": 10.0, "tau_w
 
 
 def methods() -> dict[str, tuple[Any, Setting, list[Setting]]]:
-    """name -> (runner returning an Output, default setting, sweep grid)."""
+    """Return the methods: ``name -> (runner returning an Output, default setting, sweep grid)``."""
     out: dict[str, tuple[Any, Setting, list[Setting]]] = {
         "topolog_gist": (_topolog("gist"), {}, KALMAN_GRID),
         "topolog_gist_causal": (_topolog("gist", "causal"), {}, KALMAN_GRID),

@@ -63,7 +63,10 @@ def gist_of(paths: list[Path], name: str) -> np.ndarray:
 
 
 def sequences(data: Path) -> dict[str, tuple[np.ndarray, list[int] | None, int]]:
-    """name -> (descriptors, true change frames or None for a negative control, margin)."""
+    """Return the sequences under ``data`` as ``name -> (descriptors, true changes, margin)``.
+
+    The true change frames are None for a negative control.
+    """
     out: dict[str, tuple[np.ndarray, list[int] | None, int]] = {}
     imgs = images(data / PEPPER / "imgs", "*.png")
     if imgs:

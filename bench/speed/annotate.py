@@ -54,7 +54,10 @@ GIST_SIZE = (128, 256)  # rows, cols: PanoramicGist's default working size
 
 
 def jpeg_of(cdr: bytes) -> memoryview:
-    """The ``data`` field of a CDR ``sensor_msgs/msg/CompressedImage`` (header, format, data)."""
+    """Return the ``data`` field of a CDR ``sensor_msgs/msg/CompressedImage``.
+
+    The message holds a header, a format and the data.
+    """
     mv = memoryview(cdr)
     offset = 4 + 8  # encapsulation header, stamp
     (n,) = struct.unpack_from("<I", mv, offset)  # frame_id
@@ -81,8 +84,9 @@ def floor(path: Path, mode: str) -> tuple[int, float]:
 
 
 def annotate(path: Path, out: Path, workers: int | None = None) -> tuple[int, float]:
-    """Frames and seconds of ``annotate_log(method="gist")`` into ``out``; ``workers`` sets
-    ``pipeline.decode_workers`` (0: everything in the calling thread).
+    """Time ``annotate_log(method="gist")`` into ``out``; return frames and seconds.
+
+    ``workers`` sets ``pipeline.decode_workers`` (0: everything in the calling thread).
     """
     params = Parameters()
     if workers is not None:

@@ -45,7 +45,7 @@ class _Nothing:
 
 
 def annotate_nothing(path: Path, **_: Any) -> _Nothing:
-    """A per-log function that does no work: what is left is the local engine's own cost."""
+    """Do no work for a log: what is left of a batch is the local engine's own cost."""
     return _Nothing(path)
 
 
@@ -77,8 +77,9 @@ def _once(folder: Path, engine: str, workers: int, method: str) -> tuple[float, 
 
 
 def _runs(folder: Path, engine: str, repeat: int, method: str) -> dict[str, Any]:
-    """1 and 2 workers, alternated ``repeat`` times so that both see the same load on the shared
-    machine; the fastest run of each is its cost.
+    """Time a batch on 1 and 2 workers, ``repeat`` times each; the fastest run of each is its cost.
+
+    The two are alternated so that both see the same load on the shared machine.
     """
     walls: dict[int, list[float]] = {1: [], 2: []}
     counts = (0, 0)

@@ -82,9 +82,11 @@ def write_jpeg_log(
     compression: Any = None,
     filler_bytes: int = 0,
 ) -> None:
-    """Write ``frames`` JPEG ``sensor_msgs/msg/CompressedImage`` frames at 30 Hz on
-    :data:`JPEG_TOPIC`, plus ``filler_bytes`` of messages on another topic in chunks of their own,
-    and fsync the file (the benches time reading or appending, not the flush of a fresh log).
+    """Write ``frames`` JPEG ``sensor_msgs/msg/CompressedImage`` frames at 30 Hz and fsync the file.
+
+    They go on :data:`JPEG_TOPIC`, plus ``filler_bytes`` of messages on another topic in chunks of
+    their own. The file is synced because the benches time reading or appending, not the flush of a
+    fresh log.
 
     ``compression``: an ``mcap.writer.CompressionType`` for the chunks (default: uncompressed, as
     ``ros2 bag`` records JPEG streams).
@@ -121,8 +123,10 @@ def write_jpeg_log(
 def best_of(
     fn: Callable[[], Any], repeat: int = 5, *, number: int = 1, warm: bool = False
 ) -> tuple[float, Any]:
-    """Fastest mean seconds per call over ``repeat`` runs of ``number`` calls (the least disturbed
-    by other load), and the last call's result. ``warm``: one untimed call first.
+    """Return the fastest mean seconds per call over ``repeat`` runs, and the last call's result.
+
+    Each run makes ``number`` calls; the fastest is the least disturbed by other load. ``warm``:
+    one untimed call first.
     """
     result = fn() if warm else None
     best = float("inf")

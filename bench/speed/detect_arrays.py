@@ -95,8 +95,10 @@ def compare(
     sweep: Callable[[], int],
     repeat: int,
 ) -> dict[str, Any]:
-    """One detector's online run (best of 2), whole-array run, shared part, run given the shared
-    part, and 100-setting sweep (once), in that order; the events of all three runs compared.
+    """Time one detector's online, whole-array and sweep runs; compare the events of three runs.
+
+    In order: the online run (best of 2), the whole-array run, the shared part, the run given the
+    shared part, and the 100-setting sweep (once).
     """
     online_ms, expected = best_ms(online, 2)
     batch_ms, got = best_ms(batch, repeat)

@@ -35,7 +35,7 @@ from topolog.sim.trajectory import make_trajectory  # noqa: E402
 
 
 def _render_rate(r: Renderer, traj: object, n: int, depth: bool = True) -> float:
-    """Views rendered per second along a trajectory's poses."""
+    """Return the views rendered per second along a trajectory's poses."""
     x, y, yaw = traj.x, traj.y, traj.yaw  # type: ignore[attr-defined]
     return _rate(lambda i: r.render(float(x[i]), float(y[i]), float(yaw[i]), depth=depth), n)
 
@@ -49,8 +49,9 @@ def _rate(func, n: int) -> float:
 
 
 class _McapRos2SupportWriter:
-    """The writer before the whole-log work: mcap-ros2-support's per-field CDR serialiser (the
-    same schemas, chunks and indexes), kept here as the same-run baseline of ``whole_log``.
+    """The writer before the whole-log work, kept as the same-run baseline of ``whole_log``.
+
+    It is mcap-ros2-support's per-field CDR serialiser (the same schemas, chunks and indexes).
     """
 
     def __init__(self, path: Path, metadata: dict[str, str] | None = None) -> None:
@@ -83,9 +84,10 @@ class _McapRos2SupportWriter:
 
 
 def _simulate_ms(tmp: Path, name: str, n: int) -> tuple[float, float]:
-    """Wall and CPU milliseconds per frame of one whole ``simulate`` run (panoramic 256x512, JPEG,
-    depth). CPU time is the one-core figure: on the shared machine, wall time also counts the
-    time the process waited for a core.
+    """Return wall and CPU milliseconds per frame of one whole ``simulate`` run.
+
+    The run is panoramic 256x512, JPEG, with depth. CPU time is the one-core figure: on the shared
+    machine, wall time also counts the time the process waited for a core.
     """
     t, c = time.perf_counter(), time.process_time()
     simulate(tmp / name, SimConfig(frames=n, compressed=True))
@@ -93,7 +95,7 @@ def _simulate_ms(tmp: Path, name: str, n: int) -> tuple[float, float]:
 
 
 def _whole_log(n: int, blur_rate: float, repeats: int = 3) -> dict[str, float]:
-    """A whole ``simulate`` run per frame, against the mcap-ros2-support writer in the same run.
+    """Time a whole ``simulate`` run per frame, against the mcap-ros2-support writer, in one run.
 
     The two are alternated (baseline, ours, baseline, ours, ...) and the fastest run of each kept,
     so a load spike on the shared machine does not land on one side only.
