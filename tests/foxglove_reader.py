@@ -22,7 +22,7 @@ DEFAULT = ROOT.parent / "shared" / "tools" / "mcap-validate" / "run.sh"
 
 
 def validator() -> Path:
-    """The validator script the tests use."""
+    """Return the validator script the tests use."""
     return Path(os.environ.get(ENV) or DEFAULT)
 
 

@@ -40,7 +40,7 @@ def _records(path: Path) -> dict[str, object]:
 
 
 def _originals(records: dict[str, object]) -> dict[str, object]:
-    """The records that are not topolog's own."""
+    """Keep the records that are not topolog's own."""
     out = dict(records)
     out["messages"] = sorted(m for m in records["messages"] if not m[0].startswith("/topolog/"))
     out["channels"] = {c for c in records["channels"] if not c[0].startswith("/topolog/")}
@@ -141,7 +141,7 @@ def test_output_copy_leaves_the_input_untouched_and_records_parameters(
 def annotated_bag(
     request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory
 ) -> tuple[Path, dict[Path, bytes], Path]:
-    """A bag (ROS 1 file or rosbag2 folder) annotated once: (bag, its files before, output)."""
+    """Annotate a bag (ROS 1 file or rosbag2 folder) once: (bag, its files before, output)."""
     name = request.param
     source = FIXTURES / name
     log = tmp_path_factory.mktemp("bag") / name

@@ -47,7 +47,7 @@ def _topolog(*args: str, env: dict[str, str] | None = None) -> subprocess.Comple
 
 @pytest.fixture(scope="module")
 def logs(tmp_path_factory: pytest.TempPathFactory) -> tuple[bytes, bytes]:
-    """(a small simulated log, the same log annotated to the end)."""
+    """Make a small simulated log and annotate it to the end: (original bytes, annotated bytes)."""
     d = tmp_path_factory.mktemp("annotate_kill")
     made = _topolog("sim", str(d / "run.mcap"), "--frames", "40", "--size", "128x64", "--seed", "3")
     assert made.returncode == 0, made.stderr

@@ -57,7 +57,7 @@ def annotate_log(path: Path, spec: Any, **kwargs: Any) -> FakeResult:
 
 
 def calls(path: Path) -> list[dict[str, Any]]:
-    """The recorded calls for one log."""
+    """Return the recorded calls for one log."""
     target = Path(str(path) + ".calls")
     if not target.exists():
         return []

@@ -1,7 +1,9 @@
-"""The batch driver and the local engine, with a stand-in per-log function where the real one cannot
-do what is tested (a worker process dying, an unexpected exception, an interruption).
+"""The batch driver and the local engine, with a stand-in per-log function.
 
-The same checks on the real ``annotate_log`` and real fixtures are in ``test_batch_real.py``.
+The stand-in is used where the real one cannot do what is tested (a worker process dying, an
+unexpected exception, an interruption).
+
+The same checks on the real ``annotate_log`` and real fixtures are in ``test_run.py``.
 """
 
 from __future__ import annotations

@@ -44,7 +44,7 @@ def _digest(path: Path) -> str:
 
 
 def _corrupt(target: Path) -> Path:
-    """An MCAP cut short and with flipped bytes: the magic is right, nothing after it is usable."""
+    """Write an MCAP cut short, with flipped bytes: the magic is right, nothing usable after it."""
     data = bytearray(MCAP.read_bytes()[:4096])
     for i in range(16, len(data), 7):
         data[i] ^= 0xA5
@@ -66,7 +66,10 @@ def _annotate(path: Path, *args: str) -> dict[str, Any]:
 
 @pytest.fixture(autouse=True)
 def _keep_logging() -> Iterator[None]:
-    """The CLI points logging at the runner's stream; give later tests their handlers back."""
+    """Give later tests their logging handlers back.
+
+    The CLI points logging at the runner's stream.
+    """
     root = logging.getLogger()
     handlers, level = root.handlers[:], root.level
     yield
@@ -88,7 +91,7 @@ def reference(tmp_path_factory: pytest.TempPathFactory) -> dict[str, dict[str, o
 
 
 def _fleet(root: Path, reference: dict[str, dict[str, object]]) -> dict[str, Path]:
-    """Copies of the fixtures (never annotate the committed files in place)."""
+    """Copy the fixtures into ``root`` (never annotate the committed files in place)."""
     root.mkdir(parents=True)
     annotated = reference["mcap"]["annotated"]
     assert isinstance(annotated, Path)

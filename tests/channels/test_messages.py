@@ -188,7 +188,7 @@ CAM = "/cam/image"
 
 
 def _log_with_every_channel(path: Path) -> Path:
-    """A small log with a few messages on every topolog channel of one camera."""
+    """Write a small log with a few messages on every topolog channel of one camera."""
     make_plain_mcap(path, n=20)
     with AnnotationSink.open(path) as sink:
         ids = {s: spec.add_to(sink, CAM) for s, spec in CHANNELS.items()}

@@ -1,5 +1,4 @@
-"""The CLI contract: version, every command's help, and TopologError mapped to exit 2 with one line.
-"""
+"""The CLI contract: version, every command's help, TopologError as exit 2 with one line."""
 
 from __future__ import annotations
 

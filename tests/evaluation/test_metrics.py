@@ -33,7 +33,7 @@ MS = 1_000_000
 def frame_truth(
     rows: list[tuple[int, int, str, str]], n: int, period_ns: int = 100 * MS
 ) -> FrameTruth:
-    """A frame-index truth on ``n`` frames at a regular period."""
+    """Build a frame-index truth on ``n`` frames at a regular period."""
     segments = tuple(TruthSegment(s, e, label, kind) for s, e, label, kind in rows)  # type: ignore[arg-type]
     return Truth(segments, unit="frame").at(np.arange(n, dtype=np.int64) * period_ns)
 

@@ -29,7 +29,7 @@ T0 = 1_700_000_000_000_000_000
 
 
 def make_ros2_mcap(path: Path, *, n_images: int = 30, seed: int = 0) -> Path:
-    """A ROS 2 log: compressed images, a string topic, two attachments, two metadata records."""
+    """Write a ROS 2 log: compressed images, a string topic, 2 attachments, 2 metadata records."""
     from mcap_ros2.writer import Writer as Ros2Writer
 
     rng = np.random.default_rng(seed)
@@ -86,7 +86,7 @@ def make_plain_mcap(
     chunk_size: int = 4096,
     seed: int = 1,
 ) -> Path:
-    """A plain JSON log written by the mcap Writer with zstd, lz4 or uncompressed chunks."""
+    """Write a plain JSON log with the mcap Writer, in zstd, lz4 or uncompressed chunks."""
     kinds = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none": CompressionType.NONE}
     rng = np.random.default_rng(seed)
     with open(path, "wb") as f:
@@ -111,7 +111,7 @@ def make_plain_mcap(
 
 
 def make_unindexed_mcap(path: Path) -> Path:
-    """An MCAP written without a summary section (no indexes)."""
+    """Write an MCAP without a summary section (no indexes)."""
     with open(path, "wb") as f:
         w = Writer(
             f,

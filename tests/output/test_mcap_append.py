@@ -53,7 +53,7 @@ def annotate(
     force: bool = False,
     topics: tuple[str, ...] = ("gist", "place"),
 ) -> Path:
-    """A real append of a few JSON channels, as the pipeline does it."""
+    """Append a few JSON channels for real, as the pipeline does it."""
     with AnnotationSink.open(path, output=output, force=force) as sink:
         ids = [
             sink.add_channel(
@@ -269,7 +269,7 @@ def test_unusable_inputs_are_refused_and_never_written(tmp_path: Path, make, mes
 
 
 def _metadata_only(path: Path) -> Path:
-    """An append of one channel without messages and the metadata record."""
+    """Append one channel without messages, and the metadata record."""
     with AnnotationSink.open(path) as sink:
         sink.add_channel("/topolog/empty", schema_name="t", schema_data=GIST_SCHEMA)
         sink.set_metadata("topolog", {"version": "x"})

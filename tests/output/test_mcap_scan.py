@@ -152,7 +152,10 @@ def test_a_truncated_log_copy_passes_the_foxglove_reader(
 
 
 def _without_repeated_channels(path: Path) -> tuple[Path, list[int]]:
-    """A log whose summary has no channel or schema records (the writer did not repeat them)."""
+    """Write a log whose summary has no channel or schema records.
+
+    The writer does not repeat them there.
+    """
     with open(path, "wb") as f:
         w = Writer(f, repeat_channels=False, repeat_schemas=False, chunk_size=1000)
         w.start()

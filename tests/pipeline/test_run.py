@@ -1,5 +1,7 @@
-"""The pipeline's fast GIST path (gray reduced decode, descriptors computed ahead in a pool) gives
-the same results as the plain per-frame path, and surfaces a descriptor error at its frame.
+"""The pipeline's fast GIST path: the plain path's results, and a descriptor error at its frame.
+
+The fast path is the gray reduced decode with descriptors computed ahead in a pool; the plain one
+goes frame by frame.
 """
 
 from __future__ import annotations

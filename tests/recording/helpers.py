@@ -14,7 +14,7 @@ SHARED_ENV = "TOPOLOG_SHARED_DATA"
 
 
 def shared(*parts: str) -> Path:
-    """A path under the shared data folder, skipping the test when it is absent."""
+    """Return a path under the shared data folder, skipping the test when it is absent."""
     path = Path(os.environ.get(SHARED_ENV) or ROOT.parent / "shared" / "data").joinpath(*parts)
     if not path.exists():
         pytest.skip(f"shared data {path} is not on this machine (set {SHARED_ENV} to its folder)")

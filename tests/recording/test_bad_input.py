@@ -39,7 +39,7 @@ def _jpeg(i: int) -> bytes:
 
 def _log(path: Path, n: int = 40, bad: dict[int, W.Msg] | None = None,
          compression: CompressionType = CompressionType.ZSTD) -> Path:
-    """An MCAP of ``n`` JPEG frames in small chunks (several frames per chunk)."""
+    """Write an MCAP of ``n`` JPEG frames in small chunks (several frames per chunk)."""
     msgs = [W.compressed_msg(TOPIC, T0 + i * DT, "jpeg", _jpeg(i)) for i in range(n)]
     for i, msg in (bad or {}).items():
         msgs[i] = msg

@@ -1,5 +1,6 @@
-"""``Recording.frames(gray=True)``: colour streams come out as luma, at any reduce factor, in the
-calling thread or the decode pool, matching a colour decode converted to gray.
+"""``Recording.frames(gray=True)``: colour streams come out as luma, as a colour decode made gray.
+
+That holds at any reduce factor, in the calling thread or the decode pool.
 """
 
 from __future__ import annotations

@@ -44,7 +44,7 @@ def _folder(tmp_path: Path, n: int = 6) -> tuple[Path, list[np.ndarray], list[np
 def _imported(
     tmp_path: Path, compressed: bool
 ) -> tuple[Path, ImportResult, list[np.ndarray], list[np.ndarray]]:
-    """The test folder imported with depth and intrinsics: (log, result, colours, depths)."""
+    """Import the test folder with depth and intrinsics: (log, result, colours, depths)."""
     folder, colours, depths = _folder(tmp_path)
     (tmp_path / "k.txt").write_text(K_TEXT)
     out = tmp_path / "out.mcap"

@@ -26,8 +26,9 @@ def _frames(bag: str) -> dict[str, np.ndarray]:
 
 
 def _depth_only(bag: str) -> np.ndarray:
-    """The depth image of a Spot bag's depth stream, decoded through the library's decoders
-    (compressedDepth.bag has no image stream to pair it with).
+    """Decode the depth image of a Spot bag's depth stream through the library's decoders.
+
+    compressedDepth.bag has no image stream to pair it with.
     """
     from topolog.recording import images, wire
 

@@ -1,5 +1,7 @@
-"""Write small logs with the real third-party writers (mcap-ros2-support, mcap-ros1-support, mcap,
-rosbags) so that the readers are tested against files they did not write themselves.
+"""Write small logs with the real third-party writers, to test the readers on others' files.
+
+The writers are mcap-ros2-support, mcap-ros1-support, mcap and rosbags, so that the readers are
+tested against files they did not write themselves.
 """
 
 from __future__ import annotations
@@ -30,7 +32,7 @@ class Msg:
 
 def raw_msg(topic: str, t: int, encoding: str, array: np.ndarray, *, step_pad: int = 0,
             bigendian: bool = False, stamp: int | None = None) -> Msg:
-    """A raw Image message of ``array`` (already in the encoding's byte layout)."""
+    """Build a raw Image message of ``array`` (already in the encoding's byte layout)."""
     a = np.ascontiguousarray(array)
     if bigendian and a.dtype.itemsize > 1:
         a = a.astype(a.dtype.newbyteorder(">"))
@@ -154,8 +156,9 @@ def pb_compressed(m: Msg) -> bytes:
 
 
 def write_foxglove_mcap(path: Path, msgs: Sequence[Msg], encoding: str) -> Path:
-    """MCAP with foxglove.RawImage / foxglove.CompressedImage in ``protobuf`` or ``json``,
-    written by the mcap Writer (schema bytes are placeholders: topolog does not read them).
+    """Write an MCAP of foxglove.RawImage / foxglove.CompressedImage in ``protobuf`` or ``json``.
+
+    It is written by the mcap Writer; schema bytes are placeholders (topolog does not read them).
     """
     from mcap.writer import Writer
 
@@ -187,7 +190,7 @@ def write_foxglove_mcap(path: Path, msgs: Sequence[Msg], encoding: str) -> Path:
 
 
 def write_rosbags(path: Path, msgs: Sequence[Msg], version: int, **kw: object) -> Path:
-    """A ROS 1 bag (``version=1``) or rosbag2 folder (``version=2``) written by rosbags."""
+    """Write a ROS 1 bag (``version=1``) or rosbag2 folder (``version=2``) with rosbags."""
     from rosbags.typesys import Stores, get_typestore
 
     store = get_typestore(Stores.ROS1_NOETIC if version == 1 else Stores.ROS2_HUMBLE)

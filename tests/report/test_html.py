@@ -1,5 +1,7 @@
-"""topolog report: one self-contained HTML file, every section, PNGs that decode, the log untouched,
-annotated logs read back, a clear message without matplotlib, and exit 2 on bad input.
+"""topolog report: one self-contained HTML file with every section, and the log untouched.
+
+Also: PNGs that decode, annotated logs read back, a clear message without matplotlib, and exit 2
+on bad input.
 
 Logs are made by the test with ``topolog.sim`` (small, seeded), so nothing here needs
 ``../shared``.
@@ -72,7 +74,7 @@ def _digest(path: Path) -> str:
 
 @pytest.fixture(scope="module")
 def sim_log(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """A small panoramic office run with depth, its truth CSV and /ground_truth/place channel."""
+    """Simulate a small panoramic office run with depth, its truth CSV and truth channel."""
     from topolog.sim import SimConfig, simulate
 
     folder = tmp_path_factory.mktemp("report")
@@ -85,7 +87,10 @@ def sim_log(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 @pytest.fixture(scope="module")
 def computed(sim_log: Path) -> Iterator[tuple[ReportResult, str]]:
-    """The report of the (unannotated) sim log, run in memory, and the log's digest before."""
+    """Write the report of the (unannotated) sim log, run in memory.
+
+    Yield it and the log's digest from before.
+    """
     pytest.importorskip("matplotlib", reason="matplotlib (the 'report' extra) is not installed")
     before = _digest(sim_log)
     result = write_report(sim_log, sim_log.parent / "computed.html",

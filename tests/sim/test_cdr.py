@@ -1,5 +1,7 @@
-"""The simulator's packed CDR bytes equal mcap-ros2-support's serialisation of the same dicts, and
-the fast panoramic depth conversion equals the plain quantisation formula.
+"""The simulator's packed CDR bytes and fast depth conversion equal their plain references.
+
+The CDR bytes equal mcap-ros2-support's serialisation of the same dicts, and the fast panoramic
+depth conversion equals the plain quantisation formula.
 """
 
 from __future__ import annotations
@@ -27,7 +29,7 @@ from topolog.sim.writers import _typestore
 
 
 def _reference(msgtype: str, message: dict[str, Any]) -> bytes:
-    """What mcap-ros2-support's Writer stores for ``message`` (through its public API)."""
+    """Return what mcap-ros2-support's Writer stores for ``message`` (through its public API)."""
     from mcap.reader import make_reader
     from mcap_ros2.writer import Writer
 
@@ -111,7 +113,7 @@ def test_unknown_type_and_unpackable_camera_info_are_refused() -> None:
 
 
 def _plain_panorama_mm(depth: np.ndarray, cam: CameraSpec) -> np.ndarray:
-    """The quantisation written out step by step (the formula the fast path must equal)."""
+    """Quantise depth step by step: the formula the fast path must equal, written out."""
     valid = (depth > cam.min_depth) & (depth < min(cam.max_depth, 65.0))
     safe = np.where(valid, depth, 1.0)
     metres = np.rint(safe / PANORAMA_DEPTH_STEP) * PANORAMA_DEPTH_STEP

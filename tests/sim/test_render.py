@@ -56,7 +56,7 @@ def test_turning_a_panorama_by_whole_columns_rolls_the_image(pano: Renderer, k: 
 
 
 def _orientation_signature(image: np.ndarray) -> np.ndarray:
-    """A small GIST-like statistic: gradient energy by orientation and image band."""
+    """Compute a small GIST-like statistic: gradient energy by orientation and image band."""
     g = cv2.cvtColor(image, cv2.COLOR_RGB2GRAY).astype(np.float32)
     gx, gy = cv2.Sobel(g, cv2.CV_32F, 1, 0), cv2.Sobel(g, cv2.CV_32F, 0, 1)
     mag, ang = np.hypot(gx, gy), np.mod(np.arctan2(gy, gx), np.pi)
