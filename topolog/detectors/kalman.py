@@ -1,5 +1,6 @@
-"""Change points on a descriptor stream: per-dimension Kalman mean-shift estimates with a
-Neyman-Pearson peak rule, fused across dimensions (Chapoulie, Rives, Filliat, IROS 2012).
+"""Change points on a descriptor stream (Chapoulie, Rives, Filliat, IROS 2012).
+
+Per-dimension Kalman mean-shift estimates with a Neyman-Pearson peak rule, fused across dimensions.
 
 Per dimension, over a sliding window of ``w`` frames, a discrete Kalman filter (identity transition,
 no control) estimates ``x = [mu_0, mu_1]``, the means of the first and second half of the window.
@@ -18,8 +19,8 @@ Every update is vectorised over the dimensions and costs constant time and memor
 The whole-array form :func:`topolog.detectors.arrays.kalman.kalman_events` returns exactly the
 events this detector returns for the same input; both apply the rules of
 :mod:`topolog.detectors.kalman_rules` (non-finite vectors, the frames remembered, the fusion of
-per-dimension votes), and ``tests/detectors/test_detectors_batch.py`` checks the equality on random
-sequences (hypothesis) and on the fixtures' descriptors.
+per-dimension votes), and ``tests/detectors/arrays/test_match_online.py`` checks the equality on
+random sequences (hypothesis) and on the fixtures' descriptors.
 """
 
 from __future__ import annotations
@@ -131,15 +132,19 @@ class FilterSetting:
 
     @property
     def key(self) -> tuple[int, bytes, bytes]:
-        """``(window, process variance bytes, measurement variance bytes)``: equal keys, the same
-        filter output bit for bit."""
+        """Identity of the filter: equal keys, the same filter output bit for bit.
+
+        The key is ``(window, process variance bytes, measurement variance bytes)``.
+        """
         return (self.window, self.process_var.tobytes(), self.measurement_var.tobytes())
 
     @property
     def keep(self) -> int:
-        """Internal positions whose frame index and log time are remembered (the memory rule of
-        :func:`~topolog.detectors.kalman_rules.remembered`): change instants lie in the past, by
-        up to the delay plus the hold."""
+        """Internal positions whose frame index and log time are remembered (the memory rule).
+
+        The rule is :func:`~topolog.detectors.kalman_rules.remembered`: change instants lie in the
+        past, by up to the delay plus the hold.
+        """
         return 4 * self.window + int(self.delay.max())
 
 
@@ -148,7 +153,7 @@ class KalmanChangeDetector:
 
     Returns exactly the events that the whole-array form
     :func:`topolog.detectors.arrays.kalman.kalman_events` returns for the same input (tested by
-    ``tests/detectors/test_detectors_batch.py``, with hypothesis); the rules both apply are in
+    ``tests/detectors/arrays/test_match_online.py``, with hypothesis); the rules both apply are in
     :mod:`topolog.detectors.kalman_rules`.
 
     Parameters
@@ -230,7 +235,16 @@ class KalmanChangeDetector:
         return not self._finished and self._dim is None
 
     def filter_setting(self, dim: int) -> FilterSetting:
-        """The filter this detector runs on ``dim``-dimensional vectors (the same floats).
+        """Return the filter this detector runs on ``dim``-dimensional vectors (the same floats).
+
+        Parameters
+        ----------
+        dim : int
+            Dimensions of the vectors.
+
+        Returns
+        -------
+        FilterSetting
 
         Raises
         ------
@@ -242,8 +256,10 @@ class KalmanChangeDetector:
         return FilterSetting(self.window, q, r, _cached_step_peak_delay(self.window, q, r))
 
     def vote_fusion(self) -> VoteFusion:
-        """A fresh fusion rule with this detector's ``window``, ``min_dimensions``, ``agreement``
-        and ``separation`` (half a window)."""
+        """Return a fresh fusion rule with this detector's settings.
+
+        They are ``window``, ``min_dimensions``, ``agreement`` and ``separation`` (half a window).
+        """
         return VoteFusion(
             window=self.window,
             min_dimensions=self.min_dimensions,
@@ -354,7 +370,7 @@ class KalmanChangeDetector:
         return self._fuse(votes, self._t - 1, self._last_index or 0)
 
     def trace(self) -> dict[str, object]:
-        """Internal values for the frame just updated, for a plottable channel.
+        """Return internal values for the frame just updated, for a plottable channel.
 
         Returns
         -------
@@ -425,8 +441,7 @@ class KalmanChangeDetector:
         self._sum1 = self._buffer[positions[half:]].sum(axis=0)
 
     def _peaks(self, t: int) -> list[Vote]:
-        """Update the per-dimension excursions of |k| above nu; return the peaks that became
-        final."""
+        """Track each dimension's excursion of |k| above nu; return the peaks that became final."""
         a = np.abs(self._k)
         sign = np.sign(self._k)
         above = a > self.nu

@@ -175,7 +175,20 @@ def match_change_points(
 
 
 def precision_recall_f1(tp: int, n_detected: int, n_true: int) -> tuple[float, float, float]:
-    """Precision, recall and F1 from counts (conventions of :class:`ChangePointScores`)."""
+    """Compute precision, recall and F1 from counts (conventions of :class:`ChangePointScores`).
+
+    Parameters
+    ----------
+    tp : int
+        True positives.
+    n_detected, n_true : int
+        Detections, and true changes.
+
+    Returns
+    -------
+    precision, recall, f1 : float
+        Precision is 1 without detections, recall 1 without true changes, F1 0 when both are 0.
+    """
     precision = tp / n_detected if n_detected else 1.0
     recall = tp / n_true if n_true else 1.0
     total = precision + recall
@@ -281,7 +294,7 @@ def transition_detection_rate(
 
 
 def runs(labels: npt.ArrayLike) -> npt.NDArray[np.int64]:
-    """Number the maximal runs of equal consecutive values.
+    """Label the maximal runs of equal consecutive values with their run number.
 
     Parameters
     ----------
@@ -336,7 +349,23 @@ def segment_ids(
 
 
 def window_mask(n_frames: int, windows: npt.ArrayLike | None) -> npt.NDArray[np.bool_]:
-    """(N,) bool: frames inside any detected transition window."""
+    """Mark the frames inside any detected transition window.
+
+    Parameters
+    ----------
+    n_frames : int
+    windows : (W, 2) int or None
+        Inclusive ``[start, end]`` frame ranges.
+
+    Returns
+    -------
+    (N,) bool
+
+    Raises
+    ------
+    ParameterError
+        ``windows`` is not a ``(W, 2)`` integer array of ranges within the stream.
+    """
     wins = _as_windows(windows, n_frames)
     mask = np.zeros(n_frames, bool)
     for s, e in wins:
@@ -390,7 +419,10 @@ def _comb2(x: npt.NDArray[np.int64]) -> float:
 
 
 def adjusted_rand_index(labels_true: npt.ArrayLike, labels_pred: npt.ArrayLike) -> float:
-    """Adjusted Rand index of two partitions (Hubert and Arabie, J. Classification 2(1), 1985).
+    """Compute the adjusted Rand index of two partitions (Hubert and Arabie, J. Classif. 1985).
+
+    The reference: Hubert and Arabie, "Comparing partitions", J. Classification 2(1), 1985.
+
 
     ``ARI = (sum_ij C(n_ij, 2) - E) / (0.5 * (sum_i C(a_i, 2) + sum_j C(b_j, 2)) - E)`` with ``E =
     sum_i C(a_i, 2) * sum_j C(b_j, 2) / C(n, 2)``, from the contingency table ``n_ij``. Invariant to
@@ -480,7 +512,7 @@ def revisit_accuracy(truth: FrameTruth, node_ids: npt.ArrayLike) -> float | None
 
 
 def node_rand_index(truth: FrameTruth, node_ids: npt.ArrayLike) -> float | None:
-    """Adjusted Rand index of graph node vs true place, over frames that have both.
+    """Compute the adjusted Rand index of graph node vs true place, over frames that have both.
 
     Parameters
     ----------
