@@ -336,7 +336,7 @@ def _fields(
 
 
 def make_recipe(case: dict[str, Any]) -> Recipe:
-    """The input of ``case``: its seed, mutated by its family with ``random.Random(mseed)``."""
+    """Build the input of ``case``: its seed, mutated by its family (``Random(mseed)``)."""
     assert CFG is not None
     rng = random.Random(case["mseed"])
     family, sname = case["family"], case["seed"]
@@ -600,8 +600,11 @@ def mut_chunk_data(rng: random.Random, data: bytearray, s: dict[str, Any]):
 
 
 def mut_chunk_inner(rng: random.Random, data: bytearray, s: dict[str, Any]):
-    """Decompress one chunk, lie in one field of a record inside it, compress it again and fix
-    every offset and size outside (the chunk CRC recomputed or not)."""
+    """Lie in one field of a record inside a chunk, keeping every offset outside consistent.
+
+    The chunk is decompressed, edited, compressed again, and every offset and size outside it is
+    fixed (the chunk CRC recomputed or not).
+    """
     lay = _lay(data)
     idx = [i for i, r in enumerate(lay.recs) if r.op == 0x06 and r.complete]
     if not idx:
@@ -688,8 +691,10 @@ def mut_statistics(rng: random.Random, data: bytearray, s: dict[str, Any]):
 
 
 def mut_topolog_metadata(rng: random.Random, data: bytearray, s: dict[str, Any]):
-    """Edit one value of the ``topolog`` metadata record of an annotated log (any length:
-    the log is rebuilt with its offsets fixed)."""
+    """Edit one value of the ``topolog`` metadata record of an annotated log.
+
+    Any length: the log is rebuilt with its offsets fixed.
+    """
     raw = bytes(data)
     lay = M.parse_top(raw)
     idx = None
@@ -1250,7 +1255,7 @@ def lay_out(recipe: Recipe, folder: Path) -> Path:
 
 
 def input_digest(path: Path) -> str:
-    """A digest of what the command was given (a FIFO is never opened)."""
+    """Digest what the command was given (a FIFO is never opened)."""
     try:
         st = os.lstat(path)
     except FileNotFoundError:
@@ -1707,7 +1712,7 @@ def input_digest_bytes(data: bytes, like: Path) -> str:
 
 
 def _check_prefix(recipe: Recipe, path: Path, flags: list[tuple[str, str]]) -> None:
-    """The bytes before the recorded original data end must be the input's."""
+    """Check that the bytes before the recorded original data end are the input's."""
     if recipe.kind not in ("bytes", "symlink") or not path.is_file():
         return
     if os.path.getsize(path) > BIG:
@@ -1746,8 +1751,10 @@ def _journal_case(
     before: dict[str, set[M.MessageKey]] | None,
     image_topic: str,
 ) -> None:
-    """SIGKILL an in-place annotate at a protocol step, damage the journal, then recover and
-    annotate again: the log must come back whole."""
+    """Kill an in-place annotate at a protocol step, damage the journal, recover, annotate again.
+
+    The log must come back whole.
+    """
     assert CFG is not None
     step, damage, salt = recipe.journal.split(":")
     rng = random.Random(int(salt))
@@ -1890,7 +1897,7 @@ def _norm(text: str) -> str:
 
 
 def variant_of(r: dict[str, Any]) -> str:
-    """A short name for what a case did, to group failures by cause rather than by bytes."""
+    """Name what a case did, shortly, to group failures by cause rather than by bytes."""
     fam, desc = r["family"], r.get("desc", "")
     if r.get("hostile"):
         return r["hostile"]
@@ -1930,8 +1937,11 @@ def _loss_sig(detail: str) -> str:
 
 
 def catalogue(results: list[dict[str, Any]]) -> list[dict[str, Any]]:
-    """Failures grouped by cause: tracebacks by exception and innermost topolog frame, index losses
-    by the seed's kind and which reader lost what, the rest by family and variant."""
+    """Group failures by cause.
+
+    Tracebacks by exception and innermost topolog frame, index losses by the seed's kind and which
+    reader lost what, the rest by family and variant.
+    """
     groups: dict[tuple[str, ...], dict[str, Any]] = {}
     for r in results:
         for run in r["runs"]:

@@ -281,7 +281,7 @@ def _body_fields(c: _Cur, op: int) -> None:
 
 # ------------------------------------------------------------------------------ chunk payloads
 def chunk_parts(data: bytes, r: Rec) -> dict[str, Any]:
-    """The fields of chunk record ``r`` and where its compressed records sit."""
+    """Return the fields of chunk record ``r`` and where its compressed records sit."""
     p = r.body
     t0, t1, usize, crc = struct.unpack_from("<QQQI", data, p)
     p += 28
@@ -332,7 +332,7 @@ def compress(compression: str, raw: bytes) -> bytes:
 def chunk_body(
     parts: dict[str, Any], raw: bytes, *, fix_crc: bool = True, usize: int | None = None
 ) -> bytes:
-    """A chunk body holding ``raw`` (compressed as the original chunk was)."""
+    """Build a chunk body holding ``raw`` (compressed as the original chunk was)."""
     packed = compress(parts["compression"], raw)
     comp = parts["compression"].encode()
     crc = zlib.crc32(raw) if fix_crc else parts["crc"]
@@ -602,7 +602,7 @@ def parse_cdr_compressed(b: bytes) -> dict[str, Any]:
 
 
 def jpeg_set_size(jpeg: bytes, width: int, height: int) -> bytes:
-    """The JPEG with its SOF marker claiming ``width`` x ``height`` (the scan data unchanged)."""
+    """Return the JPEG with its SOF marker claiming ``width`` x ``height`` (scan data kept)."""
     b = bytearray(jpeg)
     p = 2
     while p + 4 <= len(b):
@@ -759,7 +759,7 @@ def write_content(
 
 
 def strip_summary(data: bytes) -> bytes:
-    """The log without its summary section (footer summary_start = 0), as some recorders write."""
+    """Return the log without its summary section (summary_start 0), as some recorders write."""
     lay = parse_top(data)
     if not lay.summary_start:
         return data
@@ -782,7 +782,7 @@ class Seed:
 
 
 def _first_frames(content: LogContent, image_topic: str, n: int) -> LogContent:
-    """The messages of the first ``n`` frames of ``image_topic`` (all topics up to that time)."""
+    """Return the messages of the first ``n`` frames of ``image_topic`` (all topics till then)."""
     cid = next(i for i, c in content.channels.items() if c[0] == image_topic)
     times = [m[2] for m in content.messages if m[0] == cid]
     limit = times[min(n, len(times)) - 1] if times else 0
@@ -877,8 +877,10 @@ def _raw_from_compressed(
 
 
 def build_seeds(fixtures: Path, out: Path, frames: int = 24) -> list[Seed]:
-    """Write the seed logs into ``out``; returns their descriptions (topolog-annotated seeds are
-    added by the harness, which runs topolog)."""
+    """Write the seed logs into ``out`` and return their descriptions.
+
+    The topolog-annotated seeds are added by the harness, which runs topolog.
+    """
     out.mkdir(parents=True, exist_ok=True)
     seeds: list[Seed] = []
     comp_topic = "/camera/image/compressed"
@@ -1004,8 +1006,11 @@ def _collect(it: Iterable[Any]) -> tuple[set[MessageKey], str]:
 
 
 def message_sets(data: bytes) -> dict[str, Any]:
-    """Messages readable by the indexed route (``make_reader`` on a seekable stream: summary and
-    chunk indexes, falling back to a scan when there is none) and by a linear scan."""
+    """Return the messages readable by the indexed route and by a linear scan.
+
+    The indexed route is ``make_reader`` on a seekable stream: summary and chunk indexes, falling
+    back to a scan when there is none.
+    """
     from mcap.reader import NonSeekingReader, SeekingReader
 
     out: dict[str, Any] = {}

@@ -82,7 +82,7 @@ def assert_clean_error(outcome: Outcome, names: str | Path | None = None) -> Non
 
 
 def messages(path: Path) -> tuple[set[Message], set[Message]]:
-    """The messages readable through the index (``SeekingReader``) and by a linear scan.
+    """Return the messages readable through the index (``SeekingReader``) and by a linear scan.
 
     A reader that fails part-way keeps what it read before the failure.
     """
