@@ -8,7 +8,8 @@ checkout is on ``sys.path``, which spawned children inherit). Behaviour by file 
 * ``boom``: an unexpected ``ValueError``.
 * ``bad``: a ``RecordingError`` (what a corrupt log raises).
 * ``interrupt``: ``KeyboardInterrupt`` (the user stopping the batch while this log runs).
-* otherwise: success, with a frame count read from the file's size.
+* otherwise: success, with a frame count read from the file's size; when the batch asks for
+  progress (``on_frame``), it first reports 100, 200 and 300 frames, 0.3 s apart.
 
 Every call is appended to ``<log>.calls`` as one JSON line of its arguments, so tests can check what
 the batch asked for and how often a log was attempted.
@@ -18,6 +19,7 @@ from __future__ import annotations
 
 import json
 import os
+import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -38,7 +40,9 @@ class FakeResult:
 
 
 def annotate_log(path: Path, spec: Any, **kwargs: Any) -> FakeResult:
+    on_frame = kwargs.pop("on_frame", None)
     record = {k: (str(v) if isinstance(v, Path) else v) for k, v in kwargs.items()}
+    record["reports_progress"] = on_frame is not None
     record.update(cameras=list(spec.cameras), depth=spec.depth, method=spec.method,
                   params=spec.params.overrides)
     with open(str(path) + ".calls", "a", encoding="utf-8") as handle:
@@ -53,6 +57,10 @@ def annotate_log(path: Path, spec: Any, **kwargs: Any) -> FakeResult:
     if "bad" in name:
         raise RecordingError("is corrupt", path)
     output = Path(kwargs["output"]) if kwargs.get("output") else path
+    if on_frame is not None:
+        for frames in (100, 200, 300):
+            on_frame(frames)
+            time.sleep(0.3)
     return FakeResult(path, output, frames=path.stat().st_size)
 
 

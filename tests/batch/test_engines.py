@@ -11,6 +11,7 @@ from __future__ import annotations
 import io
 import json
 import logging
+import re
 import sys
 from pathlib import Path
 from typing import Any
@@ -160,6 +161,34 @@ def test_cli_usage_errors_exit_2(tmp_path: Path) -> None:
         assert result.exit_code == 2, (args, result.output)
         assert message in result.output
     assert fakes.calls(a) == []
+
+
+def test_the_bar_moves_per_frame_while_logs_run(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    (a, b) = _logs(tmp_path, ["a.mcap", "b.mcap"])
+    result = run_batch([a, b], jobs=2, task=FAKE, progress=True)
+    assert result.exit_code == 0
+    assert all(call["reports_progress"] for p in (a, b) for call in fakes.calls(p))
+    drawn = [int(m) for m in re.findall(r"logs \([^)]*\)  (\d+) frames", capsys.readouterr().err)]
+    # the fakes report 100, 200, 300 frames each before finishing with their file size
+    final = a.stat().st_size + b.stat().st_size
+    assert drawn[-1] == final
+    assert any(0 < n < final and n % 100 == 0 for n in drawn), drawn
+    quiet = run_batch([a], jobs=1, task=FAKE, progress=False)
+    assert quiet.exit_code == 0 and not fakes.calls(a)[-1]["reports_progress"]
+
+
+def test_ray_tasks_report_frames_through_an_actor(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    pytest.importorskip("ray", reason="Ray is not installed (pip install 'topolog[ray]')")
+    (a,) = _logs(tmp_path, ["a.mcap"])
+    result = run_batch([a], engine="ray", jobs=1, task=FAKE, progress=True)
+    assert result.exit_code == 0
+    drawn = [int(m) for m in re.findall(r"logs \([^)]*\)  (\d+) frames", capsys.readouterr().err)]
+    assert drawn[-1] == a.stat().st_size
+    assert any(n in (100, 200, 300) for n in drawn), drawn
 
 
 def test_progress_bar_counts_logs_and_lets_log_lines_through() -> None:

@@ -17,6 +17,7 @@ import hashlib
 import json
 import logging
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -200,13 +201,17 @@ def test_cli_exit_codes_and_totals(
 
 
 def test_ray_engine_equals_single_runs(
-    tmp_path: Path, reference: dict[str, dict[str, object]]
+    tmp_path: Path, reference: dict[str, dict[str, object]], capsys: pytest.CaptureFixture[str]
 ) -> None:
     ray = pytest.importorskip("ray", reason="Ray is not installed (pip install 'topolog[ray]')")
     logs = _fleet(tmp_path / "fleet", reference)
     summary = tmp_path / "rows.jsonl"
+    # with the bar on, the tasks report their frames as they go (through a Ray actor)
     result = run_batch([tmp_path / "fleet"], SPEC, engine="ray", jobs=2, summary=summary,
-                       progress=False)
+                       progress=True)
     _check(result, logs, reference)
+    bar = capsys.readouterr().err
+    drawn = [int(m) for m in re.findall(r"\] \d+/\d+ logs \([^)]*\)  (\d+) frames", bar)]
+    assert drawn and drawn[-1] == result.totals()["frames"] and drawn == sorted(drawn)
     assert len(summary.read_text().splitlines()) == 4
     assert not ray.is_initialized()  # the local Ray the batch started is shut down

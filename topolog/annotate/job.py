@@ -101,6 +101,7 @@ def annotate_log(
     overwrite: bool = False,
     progress: bool | None = None,
     skip_if_current: bool = False,
+    on_frame: Callable[[int], None] | None = None,
 ) -> AnnotateResult:
     """Annotate one log: every (or the chosen) camera stream with every method its data allows.
 
@@ -118,6 +119,9 @@ def annotate_log(
         Draw a progress bar (None: when stderr is a terminal).
     skip_if_current : bool
         Do nothing when the log already carries annotations of this version and parameters.
+    on_frame : callable(frames), optional
+        Called after each frame with the number of frames done so far in this log (all streams),
+        e.g. a batch worker reporting progress.
 
     Returns
     -------
@@ -160,6 +164,7 @@ def annotate_log(
 
         with AnnotationTarget(source, recording.format, target, overwrite) as (sink_in, sink_out):
             with AnnotationSink.open(sink_in, output=sink_out, force=True) as sink:
+                done = 0
                 for info in streams:
                     methods, notes = choose_methods(info, spec.method)
                     result.notes += notes
@@ -168,8 +173,10 @@ def annotate_log(
                     with Progress(max(int(info.duration_ns), 1), info.topic,
                                   enabled=progress) as bar:
                         stream = run_stream(
-                            recording, info, spec, methods=methods, on_frame=_ticker(bar)
+                            recording, info, spec, methods=methods,
+                            on_frame=_ticker(bar, on_frame, done),
                         )
+                    done += stream.n_frames
                     result.streams.append(stream)
                     write_annotations(sink, stream)
                 sink.set_metadata(
@@ -188,14 +195,22 @@ def annotate_log(
     return result
 
 
-def _ticker(bar: Progress) -> Callable[[int, int], None]:
-    """A ``run_stream`` frame callback that moves ``bar`` by log time since the first frame."""
+def _ticker(
+    bar: Progress, on_frame: Callable[[int], None] | None, before: int
+) -> Callable[[int, int], None]:
+    """Build a ``run_stream`` frame callback: move ``bar``, and report the log's frames so far.
+
+    ``bar`` moves by log time since the stream's first frame; ``on_frame`` gets ``before`` (the
+    frames of the log's earlier streams) plus this stream's count.
+    """
     first: list[int] = []
 
     def tick(log_time: int, n: int) -> None:
         if not first:
             first.append(log_time)
         bar.update(log_time - first[0])
+        if on_frame is not None:
+            on_frame(before + n)
 
     return tick
 

@@ -18,7 +18,9 @@
     cluster, or a local Ray with ``num_cpus=jobs`` starts (and is shut down at the end). Ray is an
     optional extra, imported only here.
 
-Frame counts reach the driver when a log completes (the per-log function has no frame callback).
+Frame progress: each worker reports its log's frames done so far, a few times a second
+(:data:`topolog.batch.task.REPORT_INTERVAL_S`), through a queue (``local``) or a small Ray actor
+(``ray``); the driver hands them to ``on_progress``, so a bar moves per frame, not per log.
 """
 
 from __future__ import annotations
@@ -28,8 +30,9 @@ import logging.handlers
 import multiprocessing
 import os
 import sys
+import threading
 from collections import deque
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 from typing import Any
@@ -65,8 +68,17 @@ class _Relay(logging.Handler):
 THREAD_VARIABLES = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
 
 
-def _init_worker(queue: Any, level: int) -> None:
-    """Worker side: one math thread, and every log record at ``level`` and above to the driver."""
+#: Called with ``(path, frames done so far)`` while a log runs.
+ProgressCallback = Callable[[str, int], None]
+
+#: worker side: where this worker's progress reports go (set by :func:`_init_worker`)
+_progress_queue: Any = None
+
+
+def _init_worker(queue: Any, level: int, progress: Any = None) -> None:
+    """Set up a worker: one math thread; log records and progress reports go to the driver."""
+    global _progress_queue
+    _progress_queue = progress
     for name in THREAD_VARIABLES:
         os.environ.setdefault(name, "1")  # read when numpy loads, which is after this (lazily)
     root = logging.getLogger()
@@ -76,8 +88,30 @@ def _init_worker(queue: Any, level: int) -> None:
         logging.getLogger(__name__).debug("numpy loaded before the worker set its thread count")
 
 
+def _report(path: str, frames: int) -> None:
+    _progress_queue.put((path, frames))
+
+
+def _run_reporting(job: dict[str, Any]) -> dict[str, Any]:
+    """Worker side: :func:`run_log` with its progress sent to the driver's queue."""
+    return run_log(job, _report if _progress_queue is not None else None)
+
+
+def _relay_progress(progress: Any, on_progress: ProgressCallback) -> None:
+    """Driver side: hand the workers' progress reports to ``on_progress`` until told to stop."""
+    while True:
+        item = progress.get()
+        if item is None:
+            return
+        on_progress(*item)
+
+
 def run_local(
-    jobs: list[dict[str, Any]], *, workers: int, max_retries: int = 2
+    jobs: list[dict[str, Any]],
+    *,
+    workers: int,
+    max_retries: int = 2,
+    on_progress: ProgressCallback | None = None,
 ) -> Iterator[dict[str, Any]]:
     """Run jobs on a pool of ``workers`` spawned processes; yield each row when it completes.
 
@@ -89,6 +123,8 @@ def run_local(
         Number of worker processes (at least 1).
     max_retries : int
         Reruns of a job whose worker process died, before it is a failed row.
+    on_progress : callable(path, frames), optional
+        Called (from a driver thread) with each log's frames done so far while it runs.
 
     Yields
     ------
@@ -99,6 +135,12 @@ def run_local(
     queue = context.Queue()
     listener = logging.handlers.QueueListener(queue, _Relay())
     listener.start()
+    progress = context.Queue() if on_progress is not None else None
+    relay = None
+    if progress is not None and on_progress is not None:
+        relay = threading.Thread(target=_relay_progress, args=(progress, on_progress),
+                                 name="topolog-batch-progress", daemon=True)
+        relay.start()
     level = logging.getLogger().getEffectiveLevel()
     pending = deque(range(len(jobs)))
     suspects: deque[int] = deque()
@@ -110,7 +152,7 @@ def run_local(
             if executor is None:
                 executor = ProcessPoolExecutor(
                     max_workers=workers, mp_context=context, initializer=_init_worker,
-                    initargs=(queue, level),
+                    initargs=(queue, level, progress),
                 )
             while len(running) < workers:
                 if suspects:
@@ -122,7 +164,7 @@ def run_local(
                 else:
                     break
                 try:
-                    running[executor.submit(run_log, jobs[index])] = index
+                    running[executor.submit(_run_reporting, jobs[index])] = index
                 except BrokenProcessPool:  # a worker died while idle: not this job's doing
                     (suspects if crashes[index] else pending).appendleft(index)
                     if not running:
@@ -163,6 +205,10 @@ def run_local(
             executor.shutdown(wait=True, cancel_futures=True)
         listener.stop()
         queue.close()
+        if progress is not None and relay is not None:
+            progress.put(None)
+            relay.join(timeout=5)
+            progress.close()
 
 
 # ------------------------------------------------------------------------------------------ ray
@@ -174,12 +220,35 @@ def _import_ray() -> Any:
     return ray
 
 
+class _ProgressBox:
+    """A Ray actor holding each running log's latest frame count (newest report wins)."""
+
+    def __init__(self) -> None:
+        self.latest: dict[str, int] = {}
+
+    def report(self, path: str, frames: int) -> None:
+        """Store a log's frames done so far."""
+        self.latest[path] = frames
+
+    def take(self) -> dict[str, int]:
+        """Return the reports since the last call and forget them."""
+        out, self.latest = self.latest, {}
+        return out
+
+
+def _run_ray_job(job: dict[str, Any], box: Any) -> dict[str, Any]:
+    """Ray task side: :func:`run_log` with its progress sent to the driver's actor."""
+    report = None if box is None else (lambda path, frames: box.report.remote(path, frames))
+    return run_log(job, report)
+
+
 def run_ray(
     jobs: list[dict[str, Any]],
     *,
     workers: int,
     address: str | None = None,
     max_retries: int = 2,
+    on_progress: ProgressCallback | None = None,
 ) -> Iterator[dict[str, Any]]:
     """Run one Ray task per job; yield each row when it completes.
 
@@ -194,6 +263,8 @@ def run_ray(
         A Ray cluster (``ray://head:10001`` or ``auto``); a local Ray is started when None.
     max_retries : int
         Ray reruns of a task whose worker died.
+    on_progress : callable(path, frames), optional
+        Called with each log's frames done so far while it runs (polled twice a second).
 
     Yields
     ------
@@ -218,15 +289,19 @@ def run_ray(
         except Exception as error:
             where = f"the Ray cluster at {address}" if address else "a local Ray"
             raise TopologError(f"cannot start {where}: {type(error).__name__}: {error}") from None
-    task = ray.remote(num_cpus=1, max_retries=max_retries)(run_log)
+    task = ray.remote(num_cpus=1, max_retries=max_retries)(_run_ray_job)
+    box = ray.remote(num_cpus=0)(_ProgressBox).remote() if on_progress is not None else None
     pending = deque(range(len(jobs)))
     running: dict[Any, int] = {}
     try:
         while pending or running:
             while pending and len(running) < workers:
                 index = pending.popleft()
-                running[task.remote(jobs[index])] = index
-            ready, _ = ray.wait(list(running), num_returns=1)
+                running[task.remote(jobs[index], box)] = index
+            ready, _ = ray.wait(list(running), num_returns=1, timeout=0.5)
+            if box is not None and on_progress is not None:
+                for path, frames in ray.get(box.take.remote()).items():
+                    on_progress(path, frames)
             for ref in ready:
                 index = running.pop(ref)
                 try:

@@ -251,20 +251,23 @@ def run_batch(
         make_job(p, output=o, spec=spec, reannotate=reannotate, task=task, threads=threads)
         for p, o in zip(logs, outputs, strict=True)
     ]
-    if engine == "local":
-        workers = min(cpus, len(job_list))
-        rows_iter = run_local(job_list, workers=workers, max_retries=max_retries)
-    else:
-        # On a cluster Ray knows the CPUs; without --jobs every task is submitted at once.
-        workers = cpus if (jobs or not address) else len(job_list)
-        rows_iter = run_ray(job_list, workers=workers, address=address, max_retries=max_retries)
-
     summary_path = None if summary is None else Path(summary)
     handle = _open_summary(summary_path)
     done: dict[str, LogRow] = {}
     started = time.perf_counter()
     try:
         with BatchProgress(len(job_list), enabled=progress) as bar:
+            # Workers report frames only when a bar shows them (each report is a message).
+            on_progress = bar.log_progress if bar.enabled else None
+            if engine == "local":
+                workers = min(cpus, len(job_list))
+                rows_iter = run_local(job_list, workers=workers, max_retries=max_retries,
+                                      on_progress=on_progress)
+            else:
+                # On a cluster Ray knows the CPUs; without --jobs every task is submitted at once.
+                workers = cpus if (jobs or not address) else len(job_list)
+                rows_iter = run_ray(job_list, workers=workers, address=address,
+                                    max_retries=max_retries, on_progress=on_progress)
             for raw in rows_iter:
                 if "traceback" in raw:
                     log.debug("%s:\n%s", raw["path"], raw["traceback"])

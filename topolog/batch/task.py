@@ -112,13 +112,35 @@ def _resolve(task: str) -> Callable[..., Any]:
     return getattr(importlib.import_module(module), name)  # type: ignore[no-any-return]
 
 
-def run_log(job: dict[str, Any]) -> dict[str, Any]:
+#: seconds between two progress reports of one log (each report is a message to the driver)
+REPORT_INTERVAL_S = 0.25
+
+
+def _throttled(path: str, report: Callable[[str, int], None]) -> Callable[[int], None]:
+    """Wrap ``report(path, frames)`` into an ``on_frame`` callback called at most every 0.25 s."""
+    last = [0.0]
+
+    def on_frame(frames: int) -> None:
+        now = time.monotonic()
+        if now - last[0] >= REPORT_INTERVAL_S:
+            last[0] = now
+            report(path, frames)
+
+    return on_frame
+
+
+def run_log(
+    job: dict[str, Any], report: Callable[[str, int], None] | None = None
+) -> dict[str, Any]:
     """Annotate one log as :func:`topolog.annotate.annotate_log` does and describe the outcome.
 
     Parameters
     ----------
     job : dict
         From :func:`make_job`.
+    report : callable(path, frames), optional
+        Told the log's frames done so far while it runs (at most every
+        :data:`REPORT_INTERVAL_S`), for a progress bar that moves per frame.
 
     Returns
     -------
@@ -131,6 +153,7 @@ def run_log(job: dict[str, Any]) -> dict[str, Any]:
     row = empty_row(job)
     try:
         annotate_log = _resolve(job["task"])
+        extra = {} if report is None else {"on_frame": _throttled(job["path"], report)}
         result = annotate_log(
             Path(job["abspath"]),
             job_spec(job),
@@ -141,6 +164,7 @@ def run_log(job: dict[str, Any]) -> dict[str, Any]:
             # in-place re-annotation replaces its previous topolog data.
             overwrite=True,
             skip_if_current=not job["reannotate"],
+            **extra,
         )
         totals = result.totals()
         row.update({k: totals[k] for k in
