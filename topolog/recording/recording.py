@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import logging
 from collections import deque
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Collection, Iterator
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
 from functools import lru_cache
@@ -19,7 +19,7 @@ from topolog.recording import images, wire
 from topolog.recording.frames import CameraModel, Frame, StreamInfo
 from topolog.recording.pairing import pair_camera_info, pair_depth
 from topolog.recording.source import Source
-from topolog.recording.stats import ReadStats
+from topolog.recording.stats import ReadStats, SkippedFrame
 
 log = logging.getLogger(__name__)
 
@@ -232,6 +232,41 @@ class Recording:
                 continue
             yield log_time, obj
 
+    def decoded(self, topics: Collection[str], start: int | None = None,
+                end: int | None = None) -> Iterator[tuple[str, int, object]]:
+        """Decode the messages of several topics in one pass: ``(topic, log_time ns, object)``.
+
+        Like :meth:`messages` (the format's generic decoder; undecodable messages are skipped with
+        a warning), in log-time order across the topics. A topic whose messages this reader
+        cannot decode at all (e.g. protobuf of a type it has no parser for) is left out with one
+        warning.
+        """
+        known = self._source.topics()
+        decoders: dict[str, Callable[[memoryview], object]] = {}
+        for topic in topics:
+            if topic not in known:
+                raise RecordingError(f"no topic {topic!r}", self.path)
+            try:
+                decoders[topic] = self._source.decoder(topic)
+            except DecodeError as error:
+                log.warning("%s", error)
+        if not decoders:
+            return
+        warned: set[str] = set()
+        for topic, log_time, data in self._source.iter_raw(list(decoders), start, end):
+            if data is None:
+                continue
+            self.stats.messages_read += 1
+            try:
+                obj = decoders[topic](data)
+            except Exception as error:  # noqa: BLE001 - generic decoders raise anything on junk
+                if topic not in warned:
+                    warned.add(topic)
+                    log.warning("%s: %s: skipping undecodable messages (first at %d: %s)",
+                                self.path, topic, log_time, error)
+                continue
+            yield topic, log_time, obj
+
     # ------------------------------------------------------------------------------ frames
     def _resolve_depth(self, topic: str, depth: str | None) -> str | None:
         if depth is None:
@@ -380,6 +415,8 @@ class Recording:
         stats = self.stats
         if isinstance(image, DecodeError) or image.image is None:
             stats.frames_skipped += 1
+            stats.skipped_frames.append(SkippedFrame(task.topic, task.index, task.log_time,
+                                                     task.stamp))
             why = image if isinstance(image, DecodeError) else "it holds depth, not an image"
             log.warning("%s: skipping frame %d at %d: %s", self.path, task.index, task.log_time,
                         why)
@@ -457,11 +494,13 @@ class Recording:
                 index += 1
                 if data is None:  # lost with a corrupt chunk (already reported)
                     stats.frames_skipped += 1
+                    stats.skipped_frames.append(SkippedFrame(topic, index, log_time, log_time))
                     continue
                 try:
                     fields = wire.safe_call(parse_image, data, "image")
                 except DecodeError as error:
                     stats.frames_skipped += 1
+                    stats.skipped_frames.append(SkippedFrame(topic, index, log_time, log_time))
                     log.warning("%s: %s: skipping malformed message %d: %s", path, topic, index,
                                 error)
                     continue

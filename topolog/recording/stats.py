@@ -24,6 +24,9 @@ class ReadStats:
         File offsets of chunks skipped because their CRC or decompression failed.
     truncated : bool
         True when the file ends before its summary (read up to the last complete record).
+    skipped_frames : list of SkippedFrame
+        Every image frame :meth:`~topolog.recording.Recording.frames` could not yield, in stream
+        order (so that a writer can still give it an empty overlay at its own stamp).
     """
 
     messages_read: int = 0
@@ -32,3 +35,25 @@ class ReadStats:
     depth_unmatched: int = 0
     corrupt_chunks: list[int] = field(default_factory=list)
     truncated: bool = False
+    skipped_frames: list[SkippedFrame] = field(default_factory=list)
+
+
+@dataclass(frozen=True)
+class SkippedFrame:
+    """An image message that was read but not yielded as a frame.
+
+    Attributes
+    ----------
+    topic : str
+    index : int
+        Its position among the topic's messages (the gap it leaves in ``Frame.index``).
+    log_time : int
+    stamp : int
+        Header stamp when the message could be parsed and has one, else ``log_time`` (the key
+        frames are paired and matched by, as for a decoded frame).
+    """
+
+    topic: str
+    index: int
+    log_time: int
+    stamp: int
