@@ -4,9 +4,9 @@ mcap-ros2-support's dynamic serialiser walks every field in Python: ~0.33 ms for
 (its two 36-double covariances go one value at a time), ~0.54 ms for a panoramic frame's five
 messages; packing with ``struct`` and the raw pixel bytes costs ~0.1 ms (timeit, 256x512
 frame). The image types go through the reader engineer's encoders in
-:mod:`topolog.recording.ros2msgs`; ``nav_msgs/msg/Odometry`` and ``std_msgs/msg/String``
-are packed here. The bytes are exactly what mcap-ros2-support writes for the same dict
-(``tests/sim/test_sim_cdr.py`` compares them).
+:mod:`topolog.recording.ros2msgs`; ``nav_msgs/msg/Odometry``, ``tf2_msgs/msg/TFMessage`` and
+``std_msgs/msg/String`` are packed here. The bytes are exactly what mcap-ros2-support writes for
+the same dict (``tests/sim/test_sim_cdr.py`` compares them).
 """
 
 from __future__ import annotations
@@ -59,6 +59,30 @@ def encode_odometry(message: dict[str, Any]) -> bytes:
         lin["x"], lin["y"], lin["z"], ang["x"], ang["y"], ang["z"], *twist["covariance"],
     )
     return _ENCAPSULATION + head + child + pad + _ODOM_DOUBLES.pack(*values)
+
+
+_TRANSFORM_DOUBLES = struct.Struct("<7d")
+
+
+def encode_tf(message: dict[str, Any]) -> bytes:
+    """CDR bytes of a ``tf2_msgs/msg/TFMessage`` dict (``transforms``: a list of
+    ``geometry_msgs/msg/TransformStamped`` dicts)."""
+    transforms = message["transforms"]
+    out = [struct.pack("<I", len(transforms))]
+    size = 4
+    for item in transforms:
+        pad = b"\x00" * ((-size) % 4)
+        stamp = item["header"]["stamp"]
+        head = pad + struct.pack("<iI", int(stamp["sec"]), int(stamp["nanosec"]))
+        size += len(head)
+        frame, size = _string(item["header"]["frame_id"], size)
+        child, size = _string(item["child_frame_id"], size)
+        align = b"\x00" * ((-size) % 8)
+        t, q = item["transform"]["translation"], item["transform"]["rotation"]
+        body = _TRANSFORM_DOUBLES.pack(t["x"], t["y"], t["z"], q["x"], q["y"], q["z"], q["w"])
+        size += len(align) + len(body)
+        out += [head, frame, child, align, body]
+    return _ENCAPSULATION + b"".join(out)
 
 
 def encode_string(message: dict[str, Any]) -> bytes:
@@ -121,6 +145,7 @@ def encode_camera_info(message: dict[str, Any]) -> bytes:
 #: Message type -> encoder of its dict.
 ENCODERS: dict[str, Callable[[dict[str, Any]], bytes]] = {
     "nav_msgs/msg/Odometry": encode_odometry,
+    "tf2_msgs/msg/TFMessage": encode_tf,
     "std_msgs/msg/String": encode_string,
     "sensor_msgs/msg/Image": encode_image,
     "sensor_msgs/msg/CompressedImage": encode_compressed,

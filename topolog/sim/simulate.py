@@ -7,6 +7,7 @@ Topics (``/camera`` namespace, so readers pair image, depth and camera info)::
     /camera/depth               sensor_msgs/msg/Image 16UC1, millimetres, 0 = invalid
     /camera/camera_info         sensor_msgs/msg/CameraInfo
     /odom                       nav_msgs/msg/Odometry (odom -> base_link)
+    /tf                         tf2_msgs/msg/TFMessage (the same pose as odom -> base_link)
     /ground_truth/place         std_msgs/msg/String, one per frame
 
 Header stamps equal log times. A panorama's CameraInfo has ``distortion_model = "equirectangular"``,
@@ -42,6 +43,7 @@ COMPRESSED_TOPIC = "/camera/image/compressed"
 DEPTH_TOPIC = "/camera/depth"
 INFO_TOPIC = "/camera/camera_info"
 ODOM_TOPIC = "/odom"
+TF_TOPIC = "/tf"
 TRUTH_TOPIC = "/ground_truth/place"
 #: ``CameraInfo.distortion_model`` marking an equirectangular panorama.
 EQUIRECTANGULAR = "equirectangular"
@@ -185,6 +187,23 @@ def _odometry(ns: int, x: float, y: float, yaw: float, v: float, omega: float) -
             "twist": {"linear": {"x": v, "y": 0.0, "z": 0.0}, "angular": {**zero, "z": omega}},
             "covariance": [0.0] * 36,
         },
+    }
+
+
+def _tf(ns: int, x: float, y: float, yaw: float) -> dict[str, Any]:
+    """``odom -> base_link`` as a ``tf2_msgs/msg/TFMessage`` (the pose of :func:`_odometry`)."""
+    return {
+        "transforms": [
+            {
+                "header": _header(ns, "odom"),
+                "child_frame_id": "base_link",
+                "transform": {
+                    "translation": {"x": x, "y": y, "z": 0.0},
+                    "rotation": {"x": 0.0, "y": 0.0, "z": math.sin(yaw / 2),
+                                 "w": math.cos(yaw / 2)},
+                },
+            }
+        ]
     }
 
 
@@ -333,6 +352,7 @@ def _write_frames(
             _odometry(ns, x, y, yaw, float(speed[k]), float(traj.omega[k])),
             ns,
         )
+        writer.write(TF_TOPIC, "tf2_msgs/msg/TFMessage", _tf(ns, x, y, yaw), ns)
         writer.write(TRUTH_TOPIC, "std_msgs/msg/String", {"data": traj.labels[k]}, ns)
         if plan.dropped[k]:
             dropped += 1

@@ -30,9 +30,15 @@ class RecordingWriter(Protocol):
 
 
 def _typestore(ros1: bool) -> Any:
-    from rosbags.typesys import Stores, get_typestore
+    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
-    return get_typestore(Stores.ROS1_NOETIC if ros1 else Stores.ROS2_HUMBLE)
+    store = get_typestore(Stores.ROS1_NOETIC if ros1 else Stores.ROS2_HUMBLE)
+    if "tf2_msgs/msg/TFMessage" not in store.types:
+        # rosbags' Noetic store has geometry_msgs but not tf2_msgs (a ROS 1 bag carries the
+        # definition of each type it holds, so readers need nothing more).
+        tf = "geometry_msgs/TransformStamped[] transforms"
+        store.register(get_types_from_msg(tf, "tf2_msgs/msg/TFMessage"))
+    return store
 
 
 class McapRos2Writer:
