@@ -95,15 +95,17 @@ def test_vendored_foxglove_schemas_match_the_npm_package() -> None:
 
 
 @given(arrays(np.float32, st.integers(1, 64), elements=st.floats(width=32, allow_nan=True)))
-def test_float32_descriptors_round_trip_exactly_and_non_finite_becomes_null(v: np.ndarray) -> None:
+def test_float32_descriptors_round_trip_exactly_and_non_finite_is_listed(v: np.ndarray) -> None:
     msg = json.loads(descriptor_message(v, frame=3, stamp=T0 + 5, descriptor="gist18"))
     assert msg["timestamp"] == {"sec": T0 // 10**9, "nsec": 5}
     assert msg["frame"] == 3 and msg["descriptor"] == "gist18"
+    bad = [i for i, x in enumerate(v.tolist()) if not math.isfinite(x)]
+    assert msg["finite"] is (not bad) and msg.get("nonfinite", []) == bad
     for got, want in zip(msg["values"], v.tolist(), strict=True):
         if math.isfinite(want):
             assert np.float32(got) == np.float32(want)
         else:
-            assert got is None
+            assert got == 0
 
 
 @given(st.lists(st.floats(allow_nan=False, allow_infinity=False), min_size=1, max_size=20))
@@ -121,21 +123,22 @@ def test_detector_message_holds_scalars_flags_and_curves() -> None:
     k = np.array([0.5, -1.25, np.nan])
     msg = json.loads(
         detector_message(
-            frame=7, stamp=9, detector="kalman", values={"k": k, "score": 2.5, "fired": True}
+            frame=7, stamp=9, detector="kalman", values={"k": k, "distance": 2.5, "ready": True}
         )
     )
     assert msg == {
         "timestamp": {"sec": 0, "nsec": 9},
         "frame": 7,
         "detector": "kalman",
-        "k": [0.5, -1.25, None],
-        "score": 2.5,
-        "fired": True,
+        "k": [0.5, -1.25, 0.0],
+        "distance": 2.5,
+        "ready": True,
+        "nonfinite": ["k[2]"],
     }
-    with pytest.raises(ValueError, match="reserved"):
+    with pytest.raises(ValueError, match="not a field"):
         detector_message(frame=0, stamp=0, detector="x", values={"frame": 1.0})
-    with pytest.raises(ValueError, match="string"):
-        detector_message(frame=0, stamp=0, detector="x", values={"s": "abc"})
+    with pytest.raises(ValueError, match="number"):
+        detector_message(frame=0, stamp=0, detector="x", values={"tau_3": "abc"})
 
 
 def test_event_messages_carry_each_event_kind() -> None:
@@ -151,8 +154,8 @@ def test_event_messages_carry_each_event_kind() -> None:
     assert (tr["kind"], tr["frame"], tr["end_frame"]) == ("transition", 3, 8)
     ig = json.loads(event_message(Ignored(4, "incoherent"), stamp=1))
     assert ig["reason"] == "incoherent"
-    ps = json.loads(event_message(PlaceStarted(5, 1, {"node": 2}), stamp=1))
-    assert ps["info"] == {"node": 2}
+    ps = json.loads(event_message(PlaceStarted(5, 1, {"declared_at": 2}), stamp=1))
+    assert ps["info"] == {"declared_at": 2}
     with pytest.raises(TypeError):
         event_message("nope", stamp=0)  # type: ignore[arg-type]
 
@@ -204,7 +207,7 @@ def test_a_log_with_every_channel_passes_the_foxglove_reader_and_schemas(tmp_pat
             sink.write(
                 ids["detector"],
                 t,
-                detector_message(frame=i, stamp=t, detector="k", values={"k": vec, "nu": 1.4}),
+                detector_message(frame=i, stamp=t, detector="k", values={"k": vec, "threshold": 1.4}),
             )
             sink.write(
                 ids["place"],

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import json
 import math
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -65,6 +65,13 @@ def topic_for(camera_topic: str, suffix: str) -> str:
 
 
 # --------------------------------------------------------------------------------------- schemas
+# Foxglove parses a channel's JSON Schema into its own message definition (for message paths,
+# Plot autocompletion, Raw Messages) and drops the whole channel when a schema uses anything it
+# does not know. Our schemas therefore stay inside the subset Foxglove supports: one string
+# ``type`` per field (no type arrays, no "null"), ``enum`` only with its ``type``, arrays with one
+# typed ``items`` schema, every object with its ``properties`` declared (never only through
+# ``additionalProperties``), no ``$ref``, ``anyOf``, ``allOf`` or ``oneOf``. JSON has no NaN:
+# a non-finite value is written as described in each field (tests/channels checks the subset).
 _TIME = {
     "type": "object",
     "title": "time",
@@ -74,8 +81,11 @@ _TIME = {
     },
     "required": ["sec", "nsec"],
 }
-_NUMBER_OR_NULL = {"type": ["number", "null"]}
 _FRAME = {"type": "integer", "minimum": 0, "description": "0-based frame index in the stream"}
+
+
+def _numbers(description: str) -> dict[str, object]:
+    return {"type": "array", "items": {"type": "number"}, "description": description}
 
 
 def _schema(
@@ -83,7 +93,6 @@ def _schema(
     description: str,
     properties: dict[str, object],
     required: Sequence[str],
-    additional: object = False,
 ) -> bytes:
     return json.dumps(
         {
@@ -92,7 +101,7 @@ def _schema(
             "type": "object",
             "properties": properties,
             "required": list(required),
-            "additionalProperties": additional,
+            "additionalProperties": False,
         },
         separators=(",", ":"),
         sort_keys=False,
@@ -101,38 +110,134 @@ def _schema(
 
 DESCRIPTOR_SCHEMA = _schema(
     "topolog.Descriptor",
-    "Global descriptor of one camera frame (plot values[i]); null marks a non-finite value",
+    "Global descriptor of one camera frame (plot values[i])",
     {
         "timestamp": {**_TIME, "description": "Image stamp (header stamp, else log time)"},
         "frame": _FRAME,
         "descriptor": {"type": "string", "description": "Descriptor name, e.g. gist18"},
-        "values": {"type": "array", "items": _NUMBER_OR_NULL},
+        "values": _numbers(
+            "The descriptor, every value; a non-finite value (NaN, inf) is written as 0 and its "
+            "index listed in nonfinite"
+        ),
+        "finite": {
+            "type": "boolean",
+            "description": "False when some value is not finite (plot with {finite==true})",
+        },
+        "nonfinite": {
+            "type": "array",
+            "items": {"type": "integer", "minimum": 0},
+            "description": "Indices of the values that are not finite (absent when there is none)",
+        },
     },
-    ["timestamp", "frame", "descriptor", "values"],
+    ["timestamp", "frame", "descriptor", "values", "finite"],
 )
+
+#: every field a detector state may carry: name -> (JSON Schema, kind of value). Kinds: "curve"
+#: (array of numbers), "number", "flag" (boolean).
+DETECTOR_FIELDS: dict[str, tuple[dict[str, object], str]] = {
+    "k": (
+        _numbers(
+            "GIST Kalman detector: mean shift mu_0 - mu_1 per GIST dimension, on the normalised "
+            "scale (all 0 until ready)"
+        ),
+        "curve",
+    ),
+    "abs_k_peak": (
+        _numbers("GIST Kalman detector: the open peak of |k| per dimension (0 when none)"),
+        "curve",
+    ),
+    "abs_k_max": (
+        {
+            "type": "number",
+            "description": "GIST Kalman detector's decision variable: max |k| over the "
+            "dimensions; a dimension votes for a change point where its |k| peaks above "
+            "threshold",
+        },
+        "number",
+    ),
+    "threshold": (
+        {"type": "number", "description": "GIST Kalman detector: nu, the threshold on |k|"},
+        "number",
+    ),
+    "ready": (
+        {"type": "boolean", "description": "GIST Kalman detector: its window is full"},
+        "flag",
+    ),
+    "distance": (
+        {
+            "type": "number",
+            "description": "Bubble detector's decision variable: scaled chi-square distance to "
+            "the previous informative frame; the frame is incoherent above tau_3",
+        },
+        "number",
+    ),
+    "tau_3": (
+        {"type": "number", "description": "Bubble detector: the coherency threshold on distance"},
+        "number",
+    ),
+    "informative": (
+        {"type": "boolean", "description": "Bubble detector: the frame passed the "
+         "informativeness check"},
+        "flag",
+    ),
+    "coherent": (
+        {"type": "boolean", "description": "Bubble detector: distance <= tau_3"},
+        "flag",
+    ),
+    "eta00": (
+        _numbers("Bubble features' mean deformation (FEATURE_NAMES order)"),
+        "curve",
+    ),
+    "variance": (
+        _numbers("Bubble features' surface variance (FEATURE_NAMES order)"),
+        "curve",
+    ),
+}
 DETECTOR_SCHEMA = _schema(
     "topolog.DetectorState",
-    "A detector's internals at one frame: named scalars (scores, thresholds) and curves (k)",
-    {"timestamp": _TIME, "frame": _FRAME, "detector": {"type": "string"}},
-    ["timestamp", "frame", "detector"],
-    additional={
-        "oneOf": [_NUMBER_OR_NULL, {"type": "array", "items": _NUMBER_OR_NULL}, {"type": "boolean"}]
+    "The detectors' internals at one frame: decision variables beside their thresholds, and "
+    "curves (plot abs_k_max with threshold, distance with tau_3, k[i])",
+    {
+        "timestamp": _TIME,
+        "frame": _FRAME,
+        "detector": {"type": "string", "description": "The detectors, e.g. gist+bubble"},
+        **{name: schema for name, (schema, _) in DETECTOR_FIELDS.items()},
+        "nonfinite": {
+            "type": "array",
+            "items": {"type": "string"},
+            "description": "Values that are not finite at this frame: a number is left out, a "
+            "curve entry is written as 0; each is named as name or name[i]",
+        },
     },
+    ["timestamp", "frame", "detector"],
 )
+EVENT_KINDS = ("change_point", "transition", "ignored", "place_started")
+#: what a PlaceStarted event's ``info`` may hold (name -> JSON Schema of an integer field)
+PLACE_STARTED_INFO: dict[str, dict[str, object]] = {
+    "declared_at": {
+        "type": "integer",
+        "minimum": 0,
+        "description": "Stream position at which the place was declared",
+    },
+}
 EVENT_SCHEMA = _schema(
     "topolog.Event",
     "A detector event: change point, transition, ignored frame or place start",
     {
         "timestamp": _TIME,
-        "kind": {"enum": ["change_point", "transition", "ignored", "place_started"]},
+        "kind": {"type": "string", "enum": list(EVENT_KINDS)},
         "frame": _FRAME,
         "end_frame": _FRAME,
         "declared_at": _FRAME,
         "delay_frames": {"type": "integer"},
-        "score": _NUMBER_OR_NULL,
+        "score": {"type": "number", "description": "Change point score (absent when not finite)"},
         "dimensions": {"type": "array", "items": {"type": "integer", "minimum": 0}},
         "reason": {"type": "string"},
-        "info": {"type": "object"},
+        "info": {
+            "type": "object",
+            "properties": PLACE_STARTED_INFO,
+            "additionalProperties": False,
+        },
     },
     ["timestamp", "kind", "frame"],
 )
@@ -208,13 +313,20 @@ def _time(ns: int) -> str:
 
 
 def _num(value: float) -> str:
-    # repr is the shortest text that round-trips a float64; JSON has no NaN/inf, so null.
+    # repr is the shortest text that round-trips a float64. JSON has no NaN or inf: callers say
+    # what a non-finite value becomes (left out, 0 and listed); geometry is always finite.
     v = float(value)
-    return repr(v) if math.isfinite(v) else "null"
+    if not math.isfinite(v):
+        raise ValueError(f"{v} has no JSON number; the caller must handle non-finite values")
+    return repr(v)
 
 
-def _nums(values: Iterable[float]) -> str:
-    return "[" + ",".join(_num(v) for v in values) + "]"
+def _finite_nums(values: Sequence[float]) -> tuple[str, list[int]]:
+    """``[v0,v1,...]`` with each non-finite value as 0, and the indices of those values."""
+    bad = [i for i, v in enumerate(values) if not math.isfinite(v)]
+    if bad:
+        values = [0.0 if not math.isfinite(v) else v for v in values]
+    return "[" + ",".join(repr(float(v)) for v in values) + "]", bad
 
 
 def _str(text: str) -> str:
@@ -233,7 +345,8 @@ def descriptor_message(values: np.ndarray, *, frame: int, stamp: int, descriptor
     ----------
     values : (dim,) float32 or float64
         The descriptor. float32 values are written with the shortest decimal that round-trips
-        float32 (9 significant digits: the file holds exactly the computed vector).
+        float32 (9 significant digits: the file holds exactly the computed vector). A non-finite
+        value is written as 0 and its index listed in ``nonfinite`` (``finite`` is then false).
     frame : int
         Frame index in the stream.
     stamp : int
@@ -244,19 +357,19 @@ def descriptor_message(values: np.ndarray, *, frame: int, stamp: int, descriptor
     arr = np.asarray(values)
     if arr.ndim != 1:
         raise ValueError(f"a descriptor is a (dim,) vector, got shape {arr.shape}")
+    finite = np.isfinite(arr)
+    bad = [] if finite.all() else np.flatnonzero(~finite).tolist()
+    if bad:
+        arr = np.where(finite, arr, 0).astype(arr.dtype)
     if arr.dtype == np.float32:
         # 9 significant digits round-trip any float32; "g" is ~2x faster than repr per value.
-        text = [format(v, ".9g") for v in arr.tolist()]
-        if not np.isfinite(arr).all():
-            text = [
-                t if math.isfinite(v) else "null" for t, v in zip(text, arr.tolist(), strict=True)
-            ]
-        body = "[" + ",".join(text) + "]"
+        body = "[" + ",".join(format(v, ".9g") for v in arr.tolist()) + "]"
     else:
-        body = _nums(arr.tolist())
+        body = "[" + ",".join(repr(float(v)) for v in arr.tolist()) + "]"
+    tail = f',"finite":false,"nonfinite":{json.dumps(bad)}' if bad else ',"finite":true'
     return (
         f'{{"timestamp":{_time(stamp)},"frame":{int(frame)},"descriptor":{_str(descriptor)},'
-        f'"values":{body}}}'
+        f'"values":{body}{tail}}}'
     ).encode()
 
 
@@ -267,32 +380,61 @@ def detector_message(
     detector: str,
     values: Mapping[str, float | bool | Sequence[float] | np.ndarray],
 ) -> bytes:
-    """Encode a detector's internals at one frame (``topolog.DetectorState``).
+    """Encode the detectors' internals at one frame (``topolog.DetectorState``).
 
     Parameters
     ----------
     values : mapping
-        Name -> scalar, bool, or curve (``(n,)`` array), e.g. ``{"k": k, "score": s,
-        "threshold": nu}``; plotted as ``…/detector.k[3]``, ``…/detector.score``.
+        Field name (one of :data:`DETECTOR_FIELDS`) -> number, flag or curve (``(n,)`` array),
+        e.g. ``{"k": k, "abs_k_max": m, "threshold": nu}``; plotted as ``…/detector.k[3]``,
+        ``…/detector.abs_k_max``. A non-finite number is left out, a non-finite curve entry
+        written as 0, and both are named in ``nonfinite`` (``"distance"``, ``"k[3]"``).
     """
     parts = [f'"timestamp":{_time(stamp)}', f'"frame":{int(frame)}', f'"detector":{_str(detector)}']
+    nonfinite: list[str] = []
     for name, value in values.items():
-        if name in ("timestamp", "frame", "detector"):
-            raise ValueError(f"detector value name {name!r} is reserved")
-        if isinstance(value, bool | np.bool_):
+        field = DETECTOR_FIELDS.get(name)
+        if field is None:
+            raise ValueError(
+                f"detector value {name!r} is not a field of topolog.DetectorState; declare it in "
+                f"channels.messages.DETECTOR_FIELDS (fields: {', '.join(DETECTOR_FIELDS)})"
+            )
+        kind = field[1]
+        if kind == "flag":
+            if not isinstance(value, bool | np.bool_):
+                raise ValueError(f"detector value {name!r} is a flag, got {value!r}")
             text = "true" if value else "false"
-        elif isinstance(value, str):
-            raise ValueError(f"detector value {name!r} is a string; values are numbers or curves")
-        elif isinstance(value, np.ndarray | Sequence):
-            text = _nums(np.asarray(value, dtype=np.float64).ravel().tolist())
+        elif kind == "curve":
+            if isinstance(value, str) or not isinstance(value, np.ndarray | Sequence):
+                raise ValueError(f"detector value {name!r} is a curve, got {value!r}")
+            text, bad = _finite_nums(np.asarray(value, dtype=np.float64).ravel().tolist())
+            nonfinite += [f"{name}[{i}]" for i in bad]
         else:
-            text = _num(value)
+            if isinstance(value, str | bool | np.bool_) or isinstance(value, np.ndarray | Sequence):
+                raise ValueError(f"detector value {name!r} is a number, got {value!r}")
+            v = float(value)
+            if not math.isfinite(v):
+                nonfinite.append(name)
+                continue
+            text = repr(v)
         parts.append(f"{_str(name)}:{text}")
+    if nonfinite:
+        parts.append(f'"nonfinite":{json.dumps(nonfinite)}')
     return ("{" + ",".join(parts) + "}").encode()
 
 
+def _integer(name: str, value: object) -> int:
+    if isinstance(value, bool) or not isinstance(value, int | np.integer):
+        raise ValueError(f"PlaceStarted info {name!r} must be an integer, got {value!r}")
+    return int(value)
+
+
 def event_message(event: Event, *, stamp: int) -> bytes:
-    """Encode a detector event (``topolog.Event``) stamped at ``stamp`` ns."""
+    """Encode a detector event (``topolog.Event``) stamped at ``stamp`` ns.
+
+    A change point's non-finite score is left out. A place start's ``info`` may only hold the
+    integer fields of :data:`PLACE_STARTED_INFO` (Foxglove needs every field declared).
+    """
     d: dict[str, object]
     if isinstance(event, ChangePoint):
         d = {
@@ -300,7 +442,7 @@ def event_message(event: Event, *, stamp: int) -> bytes:
             "frame": event.index,
             "declared_at": event.declared_at,
             "delay_frames": event.delay,
-            "score": event.score if math.isfinite(event.score) else None,
+            **({"score": float(event.score)} if math.isfinite(event.score) else {}),
             "dimensions": list(event.dimensions),
         }
     elif isinstance(event, Transition):
@@ -313,10 +455,16 @@ def event_message(event: Event, *, stamp: int) -> bytes:
     elif isinstance(event, Ignored):
         d = {"kind": "ignored", "frame": event.index, "reason": event.reason}
     elif isinstance(event, PlaceStarted):
+        unknown = sorted(set(event.info) - set(PLACE_STARTED_INFO))
+        if unknown:
+            raise ValueError(
+                f"PlaceStarted info {unknown} is not declared in topolog.Event; add it to "
+                "channels.messages.PLACE_STARTED_INFO"
+            )
         d = {
             "kind": "place_started",
             "frame": event.index,
-            "info": json.loads(json.dumps(event.info, default=str)),
+            "info": {k: _integer(k, v) for k, v in event.info.items()},
         }
     else:
         raise TypeError(f"not a detector event: {event!r}")
@@ -369,27 +517,52 @@ def place_message(
     ).encode()
 
 
+#: the overlay's text height as a fraction of the image height, and its bounds in pixels
+OVERLAY_TEXT_FRACTION = 0.07
+OVERLAY_TEXT_PX = (8.0, 40.0)
+
+
+def overlay_font_size(image_height: int) -> float:
+    """Text height (pixels of the image) of the overlay label on an image ``image_height`` tall.
+
+    7 % of the height, at least 8 px and at most 40 px: 9 px on a 128-row panorama, 34 px on a
+    480-row camera image.
+    """
+    low, high = OVERLAY_TEXT_PX
+    return float(min(high, max(low, round(OVERLAY_TEXT_FRACTION * max(int(image_height), 1)))))
+
+
 def overlay_message(
     *,
     stamp: int,
-    text: str,
-    x: float = 12.0,
-    y: float = 36.0,
-    font_size: float = 28.0,
+    text: str | None,
+    image_height: int = 480,
     text_color: Sequence[float] = (1.0, 1.0, 1.0, 1.0),
-    background_color: Sequence[float] = (0.0, 0.0, 0.0, 0.6),
+    background_color: Sequence[float] = (0.0, 0.0, 0.0, 0.5),
 ) -> bytes:
-    """Encode a text label on the camera image (``foxglove.ImageAnnotations``).
+    """Encode a corner label on the camera image (``foxglove.ImageAnnotations``).
+
+    The label sits in the upper-left corner, its text :func:`overlay_font_size` tall, so that it
+    covers a small corner of any image size. ``text=None`` gives an annotation message without a
+    label (for a frame that has no place, e.g. one that failed to decode): the Image panel, when it
+    synchronises annotations with images, then still finds one message per image.
 
     ``stamp`` must be the image's own stamp: the Image panel matches annotations to images by it.
     """
     t = _time(stamp)
-    label = (
-        f'{{"timestamp":{t},"position":{{"x":{_num(x)},"y":{_num(y)}}},"text":{_str(text)},'
-        f'"font_size":{_num(font_size)},"text_color":{_color(text_color)},'
-        f'"background_color":{_color(background_color)}}}'
-    )
-    return f'{{"timestamp":{t},"circles":[],"points":[],"texts":[{label}]}}'.encode()
+    texts = ""
+    if text is not None:
+        size = overlay_font_size(image_height)
+        margin = round(size * 0.5, 1)
+        texts = (
+            f'{{"timestamp":{t},"position":{{"x":{_num(margin)},"y":{_num(margin + size)}}},'
+            f'"text":{_str(text)},"font_size":{_num(size)},"text_color":{_color(text_color)},'
+            f'"background_color":{_color(background_color)}}}'
+        )
+    return f'{{"timestamp":{t},"circles":[],"points":[],"texts":[{texts}]}}'.encode()
+
+
+Point = tuple[float, float, float]
 
 
 @dataclass(frozen=True)
@@ -397,18 +570,65 @@ class GraphNode:
     """A place-graph node as drawn in the 3D panel (position in metres, in ``frame_id``)."""
 
     node_id: int
-    position: tuple[float, float, float]
+    position: Point
     label: str
     revisited: bool = False
 
 
+@dataclass(frozen=True)
+class GraphEdge:
+    """An edge drawn as a polyline from ``source`` to ``target`` through ``via`` (metres)."""
+
+    source: int
+    target: int
+    via: tuple[Point, ...] = ()
+
+
+@dataclass(frozen=True)
+class GraphMark:
+    """A labelled marker at a position: where a revisit happened."""
+
+    position: Point
+    label: str
+
+
 _IDENTITY_POSE = '{"position":{"x":0,"y":0,"z":0},"orientation":{"x":0,"y":0,"z":0,"w":1}}'
+#: node colours: first visit, revisited; revisit markers; edges; the robot's path
+NODE_COLOR = (0.2, 0.6, 1.0, 1.0)
+REVISITED_COLOR = (1.0, 0.55, 0.1, 1.0)
+EDGE_COLOR = (0.85, 0.85, 0.85, 1.0)
+PATH_COLOR = (0.55, 0.55, 0.6, 0.8)
+
+
+def _point(p: Sequence[float]) -> str:
+    return f'{{"x":{_num(p[0])},"y":{_num(p[1])},"z":{_num(p[2])}}}'
 
 
 def _pose(p: Sequence[float]) -> str:
+    return f'{{"position":{_point(p)},"orientation":{{"x":0,"y":0,"z":0,"w":1}}}}'
+
+
+def _entity(stamp: str, frame_id: str, entity_id: str, **shapes: list[str]) -> str:
+    kinds = ("arrows", "cubes", "spheres", "cylinders", "lines", "triangles", "texts", "models")
+    body = ",".join(f'"{k}":[{",".join(shapes.get(k, []))}]' for k in kinds)
     return (
-        f'{{"position":{{"x":{_num(p[0])},"y":{_num(p[1])},"z":{_num(p[2])}}},'
-        '"orientation":{"x":0,"y":0,"z":0,"w":1}}'
+        f'{{"timestamp":{stamp},"frame_id":{_str(frame_id)},"id":{_str(entity_id)},'
+        f'"lifetime":{{"sec":0,"nsec":0}},"frame_locked":false,"metadata":[],{body}}}'
+    )
+
+
+def _line_list(points: Sequence[Point], color: Sequence[float], thickness: float) -> str:
+    return (
+        f'{{"type":2,"pose":{_IDENTITY_POSE},"thickness":{_num(thickness)},"scale_invariant":true,'
+        f'"points":[{",".join(_point(p) for p in points)}],"color":{_color(color)},'
+        '"colors":[],"indices":[]}'
+    )
+
+
+def _label(p: Point, text: str, color: Sequence[float] = (1, 1, 1, 1)) -> str:
+    return (
+        f'{{"pose":{_pose(p)},"billboard":true,"font_size":14,"scale_invariant":true,'
+        f'"color":{_color(color)},"text":{_str(text)}}}'
     )
 
 
@@ -416,55 +636,79 @@ def scene_update_message(
     *,
     stamp: int,
     nodes: Sequence[GraphNode],
-    edges: Sequence[tuple[int, int]],
+    edges: Sequence[GraphEdge | tuple[int, int]],
+    marks: Sequence[GraphMark] = (),
     frame_id: str = "topolog_graph",
     entity_id: str = "place_graph",
     sphere_size: float = 0.6,
 ) -> bytes:
     """Encode the place graph as one ``foxglove.SceneUpdate`` entity.
 
-    A sphere and a label per node (revisited nodes in orange), and one line list for the edges.
+    A sphere and a label per node (revisited nodes in orange), one line list for the edges (each
+    edge a polyline through its ``via`` points), and a small orange sphere and label per mark.
     Republishing with the same ``entity_id`` replaces the previous graph in the 3D panel.
 
     Parameters
     ----------
     nodes : sequence of GraphNode
-    edges : sequence of (int, int)
+    edges : sequence of GraphEdge or (int, int)
         Node ids joined by a traversal; unknown ids raise ``ValueError``.
+    marks : sequence of GraphMark
     """
     where = {n.node_id: n.position for n in nodes}
     t = _time(stamp)
     spheres, texts = [], []
+    s = _num(sphere_size)
     for n in nodes:
-        color = (1.0, 0.55, 0.1, 1.0) if n.revisited else (0.2, 0.6, 1.0, 1.0)
-        s = _num(sphere_size)
+        color = REVISITED_COLOR if n.revisited else NODE_COLOR
         spheres.append(
             f'{{"pose":{_pose(n.position)},"size":{{"x":{s},"y":{s},"z":{s}}},'
             f'"color":{_color(color)}}}'
         )
-        above = (n.position[0], n.position[1], n.position[2] + sphere_size)
-        texts.append(
-            f'{{"pose":{_pose(above)},"billboard":true,"font_size":14,'
-            f'"scale_invariant":true,"color":{_color((1, 1, 1, 1))},'
-            f'"text":{_str(n.label)}}}'
+        texts.append(_label((n.position[0], n.position[1], n.position[2] + sphere_size), n.label))
+    m = _num(sphere_size * 0.45)
+    for mark in marks:
+        spheres.append(
+            f'{{"pose":{_pose(mark.position)},"size":{{"x":{m},"y":{m},"z":{m}}},'
+            f'"color":{_color(REVISITED_COLOR)}}}'
         )
-    points = []
-    for a, b in edges:
-        if a not in where or b not in where:
-            raise ValueError(f"edge ({a}, {b}) joins a node that is not in the graph")
-        for p in (where[a], where[b]):
-            points.append(f'{{"x":{_num(p[0])},"y":{_num(p[1])},"z":{_num(p[2])}}}')
-    lines = []
-    if points:
-        lines.append(
-            f'{{"type":2,"pose":{_IDENTITY_POSE},"thickness":2,"scale_invariant":true,'
-            f'"points":[{",".join(points)}],"color":{_color((0.8, 0.8, 0.8, 1))},'
-            '"colors":[],"indices":[]}'
-        )
-    entity = (
-        f'{{"timestamp":{t},"frame_id":{_str(frame_id)},"id":{_str(entity_id)},'
-        '"lifetime":{"sec":0,"nsec":0},"frame_locked":false,"metadata":[],"arrows":[],'
-        f'"cubes":[],"spheres":[{",".join(spheres)}],"cylinders":[],"lines":[{",".join(lines)}],'
-        f'"triangles":[],"texts":[{",".join(texts)}],"models":[]}}'
-    )
+        above = (mark.position[0], mark.position[1], mark.position[2] + sphere_size * 0.6)
+        texts.append(_label(above, mark.label, REVISITED_COLOR))
+    points: list[Point] = []
+    for edge in edges:
+        e = edge if isinstance(edge, GraphEdge) else GraphEdge(*edge)
+        if e.source not in where or e.target not in where:
+            raise ValueError(f"edge ({e.source}, {e.target}) joins a node that is not in the graph")
+        line = [where[e.source], *e.via, where[e.target]]
+        for a, b in zip(line[:-1], line[1:], strict=True):
+            points += [a, b]
+    lines = [_line_list(points, EDGE_COLOR, 2)] if points else []
+    entity = _entity(t, frame_id, entity_id, spheres=spheres, lines=lines, texts=texts)
     return f'{{"deletions":[],"entities":[{entity}]}}'.encode()
+
+
+def path_message(
+    *,
+    stamp: int,
+    points: Sequence[Point],
+    frame_id: str,
+    entity_id: str = "robot_path",
+) -> bytes:
+    """Encode the robot's path as one ``foxglove.SceneUpdate`` entity (a thin grey line)."""
+    pairs: list[Point] = []
+    for a, b in zip(points[:-1], points[1:], strict=True):
+        pairs += [a, b]
+    lines = [_line_list(pairs, PATH_COLOR, 1)] if pairs else []
+    entity = _entity(_time(stamp), frame_id, entity_id, lines=lines)
+    return f'{{"deletions":[],"entities":[{entity}]}}'.encode()
+
+
+def frame_transform_message(
+    *, stamp: int, parent_frame_id: str, child_frame_id: str, translation: Point
+) -> bytes:
+    """Encode a ``foxglove.FrameTransform`` (no rotation) of ``child_frame_id`` in its parent."""
+    return (
+        f'{{"timestamp":{_time(stamp)},"parent_frame_id":{_str(parent_frame_id)},'
+        f'"child_frame_id":{_str(child_frame_id)},"translation":{_point(translation)},'
+        '"rotation":{"x":0,"y":0,"z":0,"w":1}}'
+    ).encode()

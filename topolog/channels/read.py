@@ -290,7 +290,7 @@ def _read_camera(
                 "method's; annotate the log again",
                 path,
             )
-        descriptors[method] = _matrix([m.get("values") for _, m in rows], dim, method, path)
+        descriptors[method] = _matrix([m for _, m in rows], dim, method, path)
     if frames is None:
         raise RecordingError(
             f"{camera}: no descriptor channel ({topic_for(camera, 'gist')} or "
@@ -344,13 +344,23 @@ def _positions(frames: npt.NDArray[np.int64]) -> dict[int, int]:
 
 
 def _matrix(rows: list[Any], dim: int, what: str, path: Path) -> npt.NDArray[np.float32]:
-    """JSON value lists → (N, dim) float32; ``null`` (a non-finite value) becomes NaN."""
-    if any(not isinstance(r, list) or len(r) != dim for r in rows):
+    """Descriptor messages -> (N, dim) float32, exactly the values written.
+
+    A value listed in a message's ``nonfinite`` (written as 0) becomes NaN, and so does a
+    ``null`` (how logs annotated before the Foxglove-compatible schema stored one).
+    """
+    values = [r.get("values") for r in rows]
+    if any(not isinstance(v, list) or len(v) != dim for v in values):
         raise RecordingError(f"{what} descriptors must be lists of {dim} values", path)
-    # float() of None fails; the encoder writes non-finite values as null.
-    if any(v is None for r in rows for v in r):
-        rows = [[np.nan if v is None else v for v in r] for r in rows]
-    return np.asarray(rows, dtype=np.float32).reshape(-1, dim)
+    # float() of None fails; earlier logs wrote non-finite values as null.
+    if any(v is None for r in values for v in r):
+        values = [[np.nan if v is None else v for v in r] for r in values]
+    out = np.asarray(values, dtype=np.float32).reshape(-1, dim)
+    for i, row in enumerate(rows):
+        bad = row.get("nonfinite")
+        if bad:
+            out[i, [int(j) for j in bad if 0 <= int(j) < dim]] = np.nan
+    return out
 
 
 def _bubble_extras(
@@ -368,11 +378,15 @@ def _bubble_extras(
         i = position.get(int(message.get("frame", -1)))
         if i is None or "eta00" not in message or "variance" not in message:
             continue
+        nonfinite = set(message.get("nonfinite") or ())
         for name in ("eta00", "variance"):
             values = message[name]
             if name not in found:
                 found[name] = np.full((n, len(values)), np.nan, np.float32)
-            found[name][i] = [np.nan if v is None else v for v in values]
+            found[name][i] = [
+                np.nan if v is None or f"{name}[{j}]" in nonfinite else v
+                for j, v in enumerate(values)
+            ]
         seen[i] = True
     if not found:
         return None, None
