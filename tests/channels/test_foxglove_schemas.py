@@ -121,7 +121,7 @@ def test_every_message_of_every_fixture_output_matches_its_schema(
     # @mcap/core (Foxglove's reader) and ajv: each message against its channel's schema, which for
     # foxglove.* channels is @foxglove/schemas' own (test below).
     out = validate_mcap(fixture_output(name))
-    assert "/place_overlay" in out
+    assert "/place_frame" in out and "/place_overlay" in out
 
 
 def test_vendored_foxglove_schemas_match_the_npm_package() -> None:

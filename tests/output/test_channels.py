@@ -25,6 +25,7 @@ from topolog.channels.messages import (
     descriptor_message,
     detector_message,
     event_message,
+    frame_transform_message,
     log_message,
     overlay_message,
     place_message,
@@ -234,6 +235,13 @@ def test_a_log_with_every_channel_passes_the_foxglove_reader_and_schemas(tmp_pat
             ids["place_graph"],
             cp.log_time,
             scene_update_message(stamp=cp.log_time, nodes=nodes, edges=[(0, 1)]),
+        )
+        sink.write(
+            ids["place_frame"],
+            cp.log_time,
+            frame_transform_message(
+                stamp=cp.log_time, parent_frame_id="g", child_frame_id="p", translation=(1, 0, 0)
+            ),
         )
     result = validate(path)
     assert result.returncode == 0, result.stdout + result.stderr

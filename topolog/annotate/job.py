@@ -131,6 +131,7 @@ def annotate_log(
     from topolog.channels.write import write_annotations
     from topolog.output import AnnotationSink, read_topolog_metadata, recover
     from topolog.recording import open_recording, select_cameras
+    from topolog.recording.poses import read_poses
 
     started = time.perf_counter()
     source = Path(path)
@@ -160,6 +161,9 @@ def annotate_log(
 
         with AnnotationTarget(source, recording.format, target, overwrite) as (sink_in, sink_out):
             with AnnotationSink.open(sink_in, output=sink_out, force=True) as sink:
+                # The robot's positions, to draw each place graph on its path (None: no poses).
+                poses = read_poses(recording)
+                graphs: dict[str, dict[str, Any]] = {}
                 for info in streams:
                     methods, notes = choose_methods(info, spec.method)
                     result.notes += notes
@@ -171,7 +175,13 @@ def annotate_log(
                             recording, info, spec, methods=methods, on_frame=_ticker(bar)
                         )
                     result.streams.append(stream)
-                    write_annotations(sink, stream)
+                    drawn = write_annotations(
+                        sink, stream, poses=poses, skipped=recording.stats.skipped_frames
+                    )
+                    if drawn is not None:
+                        graphs[info.topic] = {"frame_id": drawn.frame_id, "how": drawn.how,
+                                              "place_frame": drawn.place_frame,
+                                              "extent": list(drawn.extent)}
                 sink.set_metadata(
                     "topolog",
                     {
@@ -182,6 +192,7 @@ def annotate_log(
                         "cameras": json.dumps(topics),
                         "input": source.name,
                         "input_format": recording.format,
+                        "graph": json.dumps(graphs, sort_keys=True),
                     },
                 )
     result.wall_seconds = time.perf_counter() - started

@@ -38,6 +38,7 @@ SUFFIXES = (
     "place",
     "place_overlay",
     "place_graph",
+    "place_frame",
 )
 
 
@@ -301,6 +302,7 @@ CHANNELS: Mapping[str, ChannelSpec] = {
         "place_overlay", "foxglove.ImageAnnotations", schemas.IMAGE_ANNOTATIONS
     ),
     "place_graph": ChannelSpec("place_graph", "foxglove.SceneUpdate", schemas.SCENE_UPDATE),
+    "place_frame": ChannelSpec("place_frame", "foxglove.FrameTransform", schemas.FRAME_TRANSFORM),
 }
 
 

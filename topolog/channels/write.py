@@ -4,14 +4,24 @@ Channels per camera (``/topolog/<camera>/<suffix>``, see :mod:`topolog.channels.
 
 * ``gist``, ``bubble``: the raw descriptor of every frame (``values[i]`` is plottable).
 * ``detector``: one message per frame merging both detectors' internals: the Kalman ``k`` curves,
-  open ``|k|`` peaks and ``threshold`` (nu); the bubble ``distance`` (scaled chi-square), ``tau_3``,
-  ``informative``, ``coherent``, and the per-feature ``eta00`` and ``variance`` the
-  informativeness check reads (so a sweep can re-run it from the log).
+  open ``|k|`` peaks, their decision variable ``abs_k_max`` (max ``|k|``) and ``threshold`` (nu);
+  the bubble ``distance`` (scaled chi-square, its decision variable), ``tau_3``, ``informative``,
+  ``coherent``, and the per-feature ``eta00`` and ``variance`` the informativeness check reads (so
+  a sweep can re-run it from the log).
 * ``change_points`` (``foxglove.Log``) and ``change_point_events`` (every detector event, JSON).
-* ``place``: the primary method's place of every frame; ``place_overlay``: the same as text on the
-  image (stamped with the image's own stamp, so the Image panel pairs them).
+* ``place``: the primary method's place of every frame; ``place_overlay``: one
+  ``foxglove.ImageAnnotations`` per image message, stamped with the image's own stamp (so the
+  Image panel pairs them): a small corner label ``place N`` on every decoded frame, an empty
+  annotation on a frame that failed to decode.
 * ``place_graph``: the primary method's graph as ``foxglove.SceneUpdate``, republished each time a
-  segment starts (a new node appears or a revisit closes a loop).
+  segment starts (a new node appears or a revisit closes a loop), laid out by
+  :mod:`topolog.places.positions`: on the robot's path in the poses' frame when the log has poses,
+  else as an arc diagram in the frame ``topolog_graph``; plus, with poses, the robot's path (entity
+  ``robot_path``, published once).
+* ``place_frame``: a ``foxglove.FrameTransform`` putting the frame ``topolog_place_<camera>``
+  (:func:`place_frame_id`) at the current node, in the graph's frame, at the first frame and at
+  each segment start. It makes the graph's frame known to the 3D panel from the first message, and
+  shows where the robot is in the graph.
 
 Every message's log time is its frame's log time, so everything lines up with the raw data.
 """
@@ -19,29 +29,66 @@ Every message's log time is its frame's log time, so everything lines up with th
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
+from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from topolog.channels.messages import (
     CHANNELS,
+    GraphEdge,
+    GraphMark,
     GraphNode,
     change_point_log,
     descriptor_message,
     detector_message,
     event_message,
+    frame_transform_message,
     overlay_message,
+    path_message,
     place_message,
     scene_update_message,
 )
 from topolog.detectors.events import ChangePoint, Event, Ignored, PlaceStarted, Transition
 from topolog.pipeline.results import MethodResult, StreamResult
+from topolog.places.positions import GraphLayout, arc_layout, layout_on_path
 
 if TYPE_CHECKING:
     from topolog.output import AnnotationSink
+    from topolog.recording.poses import PoseTrack
+    from topolog.recording.stats import SkippedFrame
 
 #: descriptor names as written in the ``descriptor`` field
 DESCRIPTOR_NAMES = {"gist": "gist18", "bubble": "bubble700"}
+
+
+def place_frame_id(camera_topic: str) -> str:
+    """The frame ``place_frame`` moves to the current place (``topolog_place`` + the camera)."""
+    slug = "".join(c if c.isalnum() else "_" for c in camera_topic.strip("/"))
+    return f"topolog_place_{slug}" if slug else "topolog_place"
+
+
+@dataclass(frozen=True)
+class WrittenGraph:
+    """How one camera's place graph was drawn (recorded in the ``topolog`` metadata).
+
+    Attributes
+    ----------
+    frame_id : str
+        The frame of the graph (the poses' frame, or ``topolog_graph``).
+    how : str
+        How node positions were chosen.
+    place_frame : str
+        The child frame of ``place_frame``.
+    extent : (x0, y0, x1, y1)
+        Bounding box of the nodes and the path in ``frame_id``, metres.
+    """
+
+    frame_id: str
+    how: str
+    place_frame: str
+    extent: tuple[float, float, float, float]
 
 
 def _event_frame(event: Event) -> int:
@@ -57,8 +104,10 @@ def _detector_values(stream: StreamResult, position: int) -> dict[str, Any]:
     if gist is not None and position < len(gist.traces):
         trace = gist.traces[position]
         if trace:
-            values["k"] = trace.get("k", [])
+            k = np.asarray(trace.get("k", []), dtype=np.float64)
+            values["k"] = k
             values["abs_k_peak"] = trace.get("abs_k_peak", [])
+            values["abs_k_max"] = float(np.max(np.abs(k))) if k.size else math.nan
             values["threshold"] = float(trace.get("threshold", math.nan))
             values["ready"] = bool(trace.get("ready", False))
     bubble = stream.methods.get("bubble")
@@ -84,41 +133,80 @@ def _segments_in_order(method: MethodResult) -> list[tuple[int, int, int, bool]]
     return sorted(rows)
 
 
+def graph_layout(
+    method: MethodResult, stream: StreamResult, poses: PoseTrack | None
+) -> GraphLayout:
+    """Positions for the method's graph: on the robot's path when there are poses at its frames."""
+    if poses is not None and len(poses):
+        positions = poses.at(stream.stamps)
+        layout = layout_on_path(
+            method.graph,
+            positions,
+            poses.frame_id,
+            f"robot position from {poses.source}: each node at its medoid frame (the frame "
+            "nearest the mean position of the node's frames)",
+        )
+        if layout is not None:
+            return layout
+    return arc_layout(method.graph)
+
+
 def _graph_snapshots(
-    method: MethodResult,
-) -> list[tuple[int, list[GraphNode], list[tuple[int, int]]]]:
-    """The graph as it stood at the start of each segment: (position, nodes, edges)."""
+    method: MethodResult, layout: GraphLayout
+) -> list[tuple[int, int, list[GraphNode], list[GraphEdge], list[GraphMark]]]:
+    """The graph as it stood at the start of each segment: (position, current node, nodes,
+    edges, revisit marks)."""
     nodes_seen: list[int] = []
     visits: dict[int, int] = {}
-    edges: list[tuple[int, int]] = []
+    traversed: list[tuple[int, int]] = []
     previous: int | None = None
     snapshots = []
-    n_nodes = max(len(method.graph.nodes), 1)
-    radius = max(2.0, 0.6 * n_nodes)
+    marks = sorted(layout.marks)
     for start, _end, node_id, _revisit in _segments_in_order(method):
         if node_id not in visits:
             nodes_seen.append(node_id)
         visits[node_id] = visits.get(node_id, 0) + 1
-        if previous is not None and previous != node_id and (previous, node_id) not in edges:
-            edges.append((previous, node_id))
+        if previous is not None and previous != node_id:
+            pair = (previous, node_id)
+            if pair not in traversed and pair[::-1] not in traversed:
+                traversed.append(pair)
         previous = node_id
-        drawn = []
-        for node in nodes_seen:
-            angle = 2 * math.pi * node / n_nodes
-            drawn.append(
-                GraphNode(
-                    node_id=node,
-                    position=(radius * math.cos(angle), radius * math.sin(angle), 0.0),
-                    label=f"place {node}"
-                    + (f" ({visits[node]} visits)" if visits[node] > 1 else ""),
-                    revisited=visits[node] > 1,
-                )
+        drawn = [
+            GraphNode(
+                node_id=node,
+                position=layout.nodes[node],
+                label=f"place {node}" + (f" ({visits[node]} visits)" if visits[node] > 1 else ""),
+                revisited=visits[node] > 1,
             )
-        snapshots.append((start, drawn, list(edges)))
+            for node in nodes_seen
+        ]
+        edges = []
+        for a, b in traversed:
+            via = layout.edges.get((a, b))
+            if via is None:
+                rev = layout.edges.get((b, a))
+                a, b, via = (b, a, rev) if rev is not None else (a, b, ())
+            edges.append(GraphEdge(a, b, via))
+        shown = [
+            GraphMark(where, f"revisit: place {node}") for at, node, where in marks if at <= start
+        ]
+        snapshots.append((start, node_id, drawn, edges, shown))
     return snapshots
 
 
-def write_annotations(sink: AnnotationSink, stream: StreamResult) -> None:
+def _overlay_text(node: int, revisit: bool) -> str:
+    if node < 0:
+        return "transition"
+    return f"place {node}" + (" · revisit" if revisit else "")
+
+
+def write_annotations(
+    sink: AnnotationSink,
+    stream: StreamResult,
+    *,
+    poses: PoseTrack | None = None,
+    skipped: Sequence[SkippedFrame] = (),
+) -> WrittenGraph | None:
     """Declare the channels of one camera stream on ``sink`` and write every message.
 
     Parameters
@@ -127,6 +215,17 @@ def write_annotations(sink: AnnotationSink, stream: StreamResult) -> None:
         From :meth:`topolog.output.AnnotationSink.open`.
     stream : StreamResult
         The pipeline's result for one camera.
+    poses : PoseTrack, optional
+        The robot's positions (:func:`topolog.recording.poses.read_poses`): the graph is then
+        drawn on the robot's path.
+    skipped : sequence of SkippedFrame
+        The stream's frames that failed to decode (:attr:`ReadStats.skipped_frames`): each gets
+        an empty overlay at its own stamp, so every image message has one.
+
+    Returns
+    -------
+    WrittenGraph or None
+        How the graph was drawn; None when no method ran (no graph).
     """
     camera = stream.topic
     n = stream.n_frames
@@ -141,6 +240,7 @@ def write_annotations(sink: AnnotationSink, stream: StreamResult) -> None:
         "place",
         "place_overlay",
         "place_graph",
+        "place_frame",
     ):
         channel[suffix] = CHANNELS[suffix].add_to(sink, camera)
 
@@ -190,8 +290,23 @@ def write_annotations(sink: AnnotationSink, stream: StreamResult) -> None:
                 )
 
     primary = stream.primary
+    heights = stream.image_sizes[:, 0] if stream.image_sizes.size else np.zeros(0, np.int32)
+    typical_height = int(np.median(heights)) if heights.size else 480
+    for frame in skipped:
+        if frame.topic == camera:
+            sink.write(
+                channel["place_overlay"],
+                int(frame.log_time),
+                overlay_message(stamp=int(frame.stamp), text=None, image_height=typical_height),
+            )
     if primary is None:
-        return
+        for i in range(n):
+            sink.write(
+                channel["place_overlay"],
+                int(times[i]),
+                overlay_message(stamp=int(stamps[i]), text=None, image_height=typical_height),
+            )
+        return None
     place_of = np.full(n, -1, dtype=np.int64)
     revisit_of = np.zeros(n, dtype=bool)
     for ordinal, (start, end, _node, revisit) in enumerate(_segments_in_order(primary)):
@@ -200,7 +315,6 @@ def write_annotations(sink: AnnotationSink, stream: StreamResult) -> None:
     labels = primary.labels
     for i in range(n):
         node = int(labels[i])
-        in_place = node >= 0
         sink.write(
             channel["place"],
             int(times[i]),
@@ -210,23 +324,73 @@ def write_annotations(sink: AnnotationSink, stream: StreamResult) -> None:
                 place_id=int(place_of[i]),
                 node_id=node,
                 revisit=bool(revisit_of[i]),
-                transition=not in_place,
+                transition=node < 0,
             ),
         )
-        text = (
-            f"place {node}" + (" (revisit)" if revisit_of[i] else "") if in_place else "transition"
-        )
+        height = int(heights[i]) if i < heights.size else typical_height
         sink.write(
             channel["place_overlay"],
             int(times[i]),
-            overlay_message(stamp=int(stamps[i]), text=text),
+            overlay_message(
+                stamp=int(stamps[i]),
+                text=_overlay_text(node, bool(revisit_of[i])),
+                image_height=height,
+            ),
         )
-    for position, nodes, edges in _graph_snapshots(primary):
+
+    layout = graph_layout(primary, stream, poses)
+    child = place_frame_id(camera)
+    if n:
+        first = layout.nodes.get(int(labels[0])) if int(labels[0]) >= 0 else None
+        sink.write(
+            channel["place_frame"],
+            int(times[0]),
+            frame_transform_message(
+                stamp=int(stamps[0]),
+                parent_frame_id=layout.frame_id,
+                child_frame_id=child,
+                translation=first or (0.0, 0.0, 0.0),
+            ),
+        )
+        if layout.path:
+            sink.write(
+                channel["place_graph"],
+                int(times[0]),
+                path_message(stamp=int(stamps[0]), points=layout.path, frame_id=layout.frame_id),
+            )
+    for position, node_id, nodes, edges, marks in _graph_snapshots(primary, layout):
         sink.write(
             channel["place_graph"],
             int(times[position]),
-            scene_update_message(stamp=int(stamps[position]), nodes=nodes, edges=edges),
+            scene_update_message(
+                stamp=int(stamps[position]),
+                nodes=nodes,
+                edges=edges,
+                marks=marks,
+                frame_id=layout.frame_id,
+                sphere_size=layout.size,
+            ),
         )
+        if position > 0:
+            sink.write(
+                channel["place_frame"],
+                int(times[position]),
+                frame_transform_message(
+                    stamp=int(stamps[position]),
+                    parent_frame_id=layout.frame_id,
+                    child_frame_id=child,
+                    translation=layout.nodes[node_id],
+                ),
+            )
+    drawn = np.array([*layout.nodes.values(), *layout.path] or [(0.0, 0.0, 0.0)], dtype=float)
+    low, high = drawn[:, :2].min(axis=0), drawn[:, :2].max(axis=0)
+    extent = (
+        round(float(low[0]), 3),
+        round(float(low[1]), 3),
+        round(float(high[0]), 3),
+        round(float(high[1]), 3),
+    )
+    return WrittenGraph(layout.frame_id, layout.how, child, extent)
 
 
 def _framed(event: ChangePoint, frames: np.ndarray) -> ChangePoint:

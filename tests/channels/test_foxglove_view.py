@@ -1,0 +1,236 @@
+"""What a Foxglove user sees: one small overlay per image, a place graph on the robot's path (or a
+legible arc diagram without poses), and the frames the 3D panel needs."""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+from fixture_outputs import FIXTURES, OUTPUTS, fixture_output  # noqa: F401 - the fixture
+
+from topolog.annotate.job import annotate_log
+from topolog.channels.messages import overlay_font_size, topic_for
+from topolog.output import read_topolog_metadata
+from topolog.places.graph import PlaceGraph, PlaceNode, Revisit, Segment, Traversal
+from topolog.places.positions import ARC_SPACING, GRAPH_FRAME, arc_layout, layout_on_path
+
+CAMERA = "/camera/image/compressed"
+S = 1_000_000_000
+
+
+def _messages(path: Path, topics: set[str] | None = None) -> dict[str, list[tuple[int, Any]]]:
+    """topic -> [(log time, message)] with JSON decoded and other messages' raw bytes."""
+    from mcap.reader import make_reader
+
+    out: dict[str, list[tuple[int, Any]]] = {}
+    with open(path, "rb") as f:
+        for _, channel, message in make_reader(f).iter_messages(topics=topics):
+            body: Any = message.data
+            if channel.message_encoding == "json":
+                body = json.loads(message.data)
+            out.setdefault(channel.topic, []).append((message.log_time, body))
+    return out
+
+
+def _ns(stamp: dict[str, int]) -> int:
+    return stamp["sec"] * S + stamp["nsec"]
+
+
+def _image_stamps(path: Path, topic: str) -> list[int]:
+    """Header stamps of every message on an image topic (CDR: sec, nanosec after 4 bytes)."""
+    import struct
+
+    stamps = []
+    for _, data in _messages(path, {topic})[topic]:
+        sec, nsec = struct.unpack_from("<iI", data, 4)
+        stamps.append(sec * S + nsec)
+    return stamps
+
+
+def _camera(path: Path) -> str:
+    meta = read_topolog_metadata(path)
+    assert meta is not None
+    return str(json.loads(meta["cameras"])[0])
+
+
+@pytest.mark.parametrize("name", sorted(OUTPUTS))
+def test_one_overlay_per_image_message_at_its_stamp(
+    name: str, fixture_output: Callable[[str], Path]  # noqa: F811
+) -> None:
+    path = fixture_output(name)
+    camera = _camera(path)
+    overlays = _messages(path, {topic_for(camera, "place_overlay")})[
+        topic_for(camera, "place_overlay")
+    ]
+    images = _image_stamps(path, camera)
+    assert sorted(_ns(m["timestamp"]) for _, m in overlays) == sorted(images)
+    places = _messages(path, {topic_for(camera, "place")})[topic_for(camera, "place")]
+    labelled = [m for _, m in overlays if m["texts"]]
+    assert len(labelled) == len(places)  # every decoded frame has its label
+    empty = [m for _, m in overlays if not m["texts"]]
+    assert len(empty) == len(images) - len(places)  # and every frame that failed to decode none
+    if name == "office_rgbd.mcap":
+        assert len(empty) == 3  # the fixture's three corrupt JPEGs
+
+
+@pytest.mark.parametrize("name", sorted(OUTPUTS))
+def test_the_overlay_is_a_small_corner_label(
+    name: str, fixture_output: Callable[[str], Path]  # noqa: F811
+) -> None:
+    path = fixture_output(name)
+    camera = _camera(path)
+    topic = topic_for(camera, "place_overlay")
+    from topolog.recording import open_recording
+
+    with open_recording(path) as rec:
+        info = next(s for s in rec.streams() if s.topic == camera)
+    for _, message in _messages(path, {topic})[topic]:
+        for text in message["texts"]:
+            size = text["font_size"]
+            assert size == overlay_font_size(info.height)
+            assert size <= max(8.0, 0.075 * info.height)
+            # top-left corner, inside the image
+            assert text["position"]["x"] <= 0.05 * info.width + 1
+            assert text["position"]["y"] <= 2 * size
+            assert text["text"].startswith(("place ", "transition"))
+            assert len(text["text"]) <= 18
+
+
+@pytest.mark.parametrize("name", ["office_pano.mcap", "office_ros1.bag", "office_rosbag2"])
+def test_the_graph_sits_on_the_robots_path(
+    name: str, fixture_output: Callable[[str], Path]  # noqa: F811
+) -> None:
+    path = fixture_output(name)
+    camera = _camera(path)
+    meta = read_topolog_metadata(path)
+    assert meta is not None
+    graph = json.loads(meta["graph"])[camera]
+    assert graph["frame_id"] == "odom" and "/tf (base_link in odom)" in graph["how"]
+    from topolog.recording import open_recording
+    from topolog.recording.poses import read_poses
+
+    with open_recording(path) as rec:
+        track = read_poses(rec)
+    assert track is not None
+    on_path = {tuple(np.round(p, 6)) for p in track.xyz}
+    scenes = _messages(path, {topic_for(camera, "place_graph")})[topic_for(camera, "place_graph")]
+    entities = [e for _, m in scenes for e in m["entities"]]
+    assert {e["frame_id"] for e in entities} == {"odom"}
+    assert entities[0]["id"] == "robot_path" and entities[0]["lines"]
+    last = [e for e in entities if e["id"] == "place_graph"][-1]
+    nodes = [s["pose"]["position"] for s in last["spheres"]]
+    assert nodes
+    for p in nodes:  # each node is a position the robot had (its medoid frame)
+        assert (round(p["x"], 6), round(p["y"], 6), round(p["z"], 6)) in on_path
+    x0, y0, x1, y1 = graph["extent"]
+    assert all(x0 - 1e-3 <= p["x"] <= x1 + 1e-3 and y0 - 1e-3 <= p["y"] <= y1 + 1e-3
+               for p in nodes)
+    frames = _messages(path, {topic_for(camera, "place_frame")})[topic_for(camera, "place_frame")]
+    assert frames and {m["parent_frame_id"] for _, m in frames} == {"odom"}
+    assert frames[0][0] == min(t for t, _ in scenes)  # the frame exists from the first message
+
+
+def test_revisits_are_marked_where_they_happened(
+    fixture_output: Callable[[str], Path],  # noqa: F811
+) -> None:
+    path = fixture_output("office_pano.mcap")
+    scenes = _messages(path, {topic_for(CAMERA, "place_graph")})[topic_for(CAMERA, "place_graph")]
+    last = [e for _, m in scenes for e in m["entities"] if e["id"] == "place_graph"][-1]
+    marks = [t["text"] for t in last["texts"] if t["text"].startswith("revisit")]
+    assert marks  # the office loop revisits the corridor and the lab
+    assert any("visits)" in t["text"] for t in last["texts"])
+
+
+def _without_poses(source: Path, target: Path) -> Path:
+    """A copy of an MCAP fixture without its pose topics (/odom, /tf)."""
+    from mcap.reader import make_reader
+    from mcap.writer import Writer
+
+    with open(source, "rb") as f, open(target, "wb") as out:
+        reader = make_reader(f)
+        writer = Writer(out)
+        writer.start(profile=reader.get_header().profile, library="test")
+        schemas: dict[int, int] = {}
+        channels: dict[int, int] = {}
+        for schema, channel, message in reader.iter_messages():
+            if channel.topic in ("/odom", "/tf"):
+                continue
+            if channel.id not in channels:
+                if schema is not None and schema.id not in schemas:
+                    schemas[schema.id] = writer.register_schema(
+                        schema.name, schema.encoding, schema.data
+                    )
+                channels[channel.id] = writer.register_channel(
+                    channel.topic,
+                    channel.message_encoding,
+                    schemas.get(schema.id, 0) if schema is not None else 0,
+                )
+            writer.add_message(
+                channels[channel.id], message.log_time, message.data, message.publish_time
+            )
+        writer.finish()
+    return target
+
+
+def test_without_poses_the_graph_is_an_arc_diagram_in_its_own_frame(tmp_path: Path) -> None:
+    log = _without_poses(FIXTURES / "office_pano.mcap", tmp_path / "no_poses.mcap")
+    out = tmp_path / "annotated.mcap"
+    annotate_log(log, output=out, progress=False)
+    graph = json.loads((read_topolog_metadata(out) or {})["graph"])[CAMERA]
+    assert graph["frame_id"] == GRAPH_FRAME and graph["how"].startswith("arc diagram")
+    scenes = _messages(out, {topic_for(CAMERA, "place_graph")})[topic_for(CAMERA, "place_graph")]
+    entities = [e for _, m in scenes for e in m["entities"]]
+    assert {e["id"] for e in entities} == {"place_graph"}  # no robot path without poses
+    assert {e["frame_id"] for e in entities} == {GRAPH_FRAME}
+    last = entities[-1]
+    xs = sorted(s["pose"]["position"]["x"] for s in last["spheres"])
+    assert xs == [ARC_SPACING * k for k in range(len(xs))]
+    frames = _messages(out, {topic_for(CAMERA, "place_frame")})[topic_for(CAMERA, "place_frame")]
+    assert {m["parent_frame_id"] for _, m in frames} == {GRAPH_FRAME}
+
+
+def _graph() -> PlaceGraph:
+    """0 -> 1 -> 2 -> 1 (revisit) -> 3, over frames 0..39."""
+    seg = [Segment(0, 9), Segment(10, 19), Segment(20, 24), Segment(25, 29), Segment(30, 39)]
+    nodes = [
+        PlaceNode(0, [seg[0]], np.zeros(2), 0, 10),
+        PlaceNode(1, [seg[1], seg[3]], np.zeros(2), 10, 15),
+        PlaceNode(2, [seg[2]], np.zeros(2), 20, 5),
+        PlaceNode(3, [seg[4]], np.zeros(2), 30, 10),
+    ]
+    edges = [Traversal(0, 1, 10), Traversal(1, 2, 20), Traversal(2, 1, 25), Traversal(1, 3, 30)]
+    return PlaceGraph(nodes, edges, [Revisit(1, seg[3], 0.1)])
+
+
+def test_layout_on_path_uses_medoid_frames_and_follows_the_path() -> None:
+    graph = _graph()
+    # The robot drives along x, 1 m per frame, and back along y during frames 25..29.
+    xyz = np.array([[float(i), 0.0, 0.0] for i in range(40)])
+    xyz[25:30] = [[24.0, float(k + 1), 0.0] for k in range(5)]
+    xyz[12] = np.nan  # a frame without a pose
+    layout = layout_on_path(graph, xyz, "map", "test")
+    assert layout is not None and layout.on_path and layout.frame_id == "map"
+    assert layout.nodes[0] == (4.0, 0.0, 0.0) or layout.nodes[0] == (5.0, 0.0, 0.0)
+    # node 1 is frames 10..19 and 25..29: its medoid is one of those frames' positions
+    assert layout.nodes[1] in {tuple(p) for p in xyz[[*range(10, 20), *range(25, 30)]]}
+    assert set(layout.edges) == {(0, 1), (1, 2), (1, 3)}  # 2 -> 1 is the edge 1 -> 2 again
+    assert layout.edges[(0, 1)] == ((9.0, 0.0, 0.0), (10.0, 0.0, 0.0))
+    assert layout.marks == [(25, 1, (24.0, 1.0, 0.0))]
+    assert layout.path[0] == (0.0, 0.0, 0.0) and len(layout.path) == 39
+    assert layout_on_path(graph, np.full((40, 3), np.nan), "map", "test") is None
+
+
+def test_arc_layout_is_deterministic_and_keeps_returns_off_the_chain() -> None:
+    graph = _graph()
+    graph.edges.append(Traversal(3, 0, 40))
+    a, b = arc_layout(graph), arc_layout(graph)
+    assert a == b and a.frame_id == GRAPH_FRAME and not a.on_path
+    assert a.nodes == {k: (ARC_SPACING * k, 0.0, 0.0) for k in range(4)}
+    assert a.edges[(0, 1)] == () and a.edges[(1, 2)] == ()
+    arc = a.edges[(3, 0)]  # from x = 6 back to x = 0, as high as half its span
+    assert arc[0][0] > arc[-1][0] and max(y for _, y, _ in arc) == pytest.approx(3.0, abs=0.1)
+    assert all(y > 0 for _, y, _ in arc)
