@@ -1,4 +1,4 @@
-"""The simulator's ``/tf``: packed CDR equal to mcap-ros2-support's, and the same pose as ``/odom``."""
+"""The simulator's ``/tf``: CDR equal to mcap-ros2-support's, and the same pose as ``/odom``."""
 
 from __future__ import annotations
 
