@@ -208,7 +208,9 @@ def test_a_log_with_every_channel_passes_the_foxglove_reader_and_schemas(tmp_pat
             sink.write(
                 ids["detector"],
                 t,
-                detector_message(frame=i, stamp=t, detector="k", values={"k": vec, "threshold": 1.4}),
+                detector_message(
+                    frame=i, stamp=t, detector="k", values={"k": vec, "threshold": 1.4}
+                ),
             )
             sink.write(
                 ids["place"],

@@ -31,20 +31,20 @@ def _schema_fields(suffix: str) -> set[str]:
 
 
 def test_layout_shows_every_panel_once_on_the_camera_topics() -> None:
-    lay = foxglove_layout("/front/image", methods=("gist",), descriptor_dims=3, curve_dims=2)
+    lay = foxglove_layout("/front/image", methods=("gist",), descriptor_dims=3)
     assert sorted(_leaves(lay["layout"])) == sorted(lay["configById"])
     kinds = sorted(pid.split("!")[0] for pid in lay["configById"])
-    assert kinds == ["3D", "Image", "Plot", "Plot", "RosOut", "StateTransitions"]
+    assert kinds == ["3D", "ImageViewPanel", "Plot", "Plot", "RosOut", "StateTransitions"]
     by_kind = {pid.split("!")[0]: cfg for pid, cfg in lay["configById"].items()}
-    image = by_kind["Image"]["imageMode"]
-    assert image["imageTopic"] == "/front/image"
-    assert image["annotations"] == {topic_for("/front/image", "place_overlay"): {"visible": True}}
+    image = by_kind["ImageViewPanel"]
+    assert image["cameraTopic"] == "/front/image"
+    assert image["enabledMarkerTopics"] == [topic_for("/front/image", "place_overlay")]
     assert by_kind["RosOut"]["topicToRender"] == topic_for("/front/image", "change_points")
     assert by_kind["3D"]["topics"] == {topic_for("/front/image", "place_graph"): {"visible": True}}
     plots = [cfg for pid, cfg in lay["configById"].items() if pid.startswith("Plot!")]
     values = [p["value"] for cfg in plots for p in cfg["paths"]]
     assert f"{topic_for('/front/image', 'gist')}.values[2]" in values
-    assert f"{topic_for('/front/image', 'detector')}.k[1]" in values
+    assert f"{topic_for('/front/image', 'detector')}.abs_k_max" in values
     assert all(p["enabled"] and p["timestampMethod"] for cfg in plots for p in cfg["paths"])
     # State Transitions plots fields that the place schema defines.
     fields = {p["value"].rsplit(".", 1)[1] for p in by_kind["StateTransitions"]["paths"]}

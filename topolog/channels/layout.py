@@ -2,16 +2,32 @@
 
 The layout is the JSON Foxglove imports from "Layouts > Import from file": ``configById`` (one
 config per panel id ``<Type>!<name>``), and ``layout``, the mosaic tree splitting the window.
-Panels:
+Panels (each titled through ``foxglovePanelTitle``, the key Foxglove reads for a panel title):
 
-* Image: the camera with the ``place_overlay`` annotations drawn on it;
-* Plot: the first descriptor values (``…/gist.values[i]``, ``…/bubble.values[i]``);
-* Plot: the detector's curves and scalars (``…/detector.k[i]``, score, threshold);
+* Image (``ImageViewPanel``): the camera with the ``place_overlay`` corner label, synchronised
+  (one annotation message per image, so it never waits);
+* Plot "GIST descriptor": ``…/gist.values[i]`` (all of one scale, ~0.005-0.05);
+* Plot "bubble descriptor": ``…/bubble.values[100 k]``, the ``I_00`` invariant (mean radius
+  squared, ~1-2.5) of each of the seven bubble features: comparable scales, unlike the raw
+  700 values, whose higher harmonics are 1e-3 to 1e-30;
+* Plot "GIST detector": its decision variable ``…/detector.abs_k_max`` (max ``|k|``) beside its
+  threshold ``…/detector.threshold`` (nu);
+* Plot "bubble detector": ``…/detector.distance`` beside ``…/detector.tau_3``;
 * Log (``RosOut``): the change points (``foxglove.Log`` on ``…/change_points``);
 * State Transitions: the place and graph node of each frame (``…/place.place_id``, ``node_id``);
-* 3D: the place graph (``foxglove.SceneUpdate`` on ``…/place_graph``).
+* 3D: the place graph (``foxglove.SceneUpdate`` on ``…/place_graph``), following the graph's frame
+  when it is known (from an annotated log), seen from above.
 
-The layout names topics only, so it can be written before (or without) annotating a log.
+Panel types and keys are those of Foxglove Studio 1.48 (the last open-source Studio) and match the
+panel configs of Foxglove's published layout schema (``foxglove-sdk``'s ``foxglove.layouts``;
+``tests/channels/test_foxglove_layout.py``). The image panel is the one exception: its type is
+``ImageViewPanel`` with the legacy keys (``cameraTopic``, ``enabledMarkerTopics``,
+``synchronize``), which 1.48 renders and which later Foxglove versions turn into their ``Image``
+panel on load (``migrateLegacyToNewImagePanels``: ``imageMode.imageTopic``,
+``imageMode.annotations``). 1.48 only renders the ``Image`` type with an experimental setting.
+
+The layout names topics only, so it can be written before (or without) annotating a log; given
+an annotated log, the 3D panel follows the graph's frame recorded in it.
 """
 
 from __future__ import annotations
@@ -24,17 +40,76 @@ from typing import Any
 from topolog.channels.messages import topic_for
 from topolog.errors import OutputError
 
-#: frame id of the place graph's SceneUpdate (see channels.scene_update_message)
-GRAPH_FRAME = "topolog_graph"
+#: the bubble features whose ``I_00`` invariant (``values[100 k]``) the layout plots, in the
+#: descriptor's order (``topolog.descriptors.bubble.PAPER_FEATURES``)
+BUBBLE_FEATURES = ("depth", "hue", "cart0", "cart1", "hyp0", "hyp1", "hyp2")
 
 
-def _paths(values: Sequence[str], *, enabled: bool = True) -> list[dict[str, Any]]:
+def _paths(values: Sequence[str], labels: Sequence[str] | None = None) -> list[dict[str, Any]]:
     # Plot paths are used wholesale by Foxglove: each needs enabled and a timestamp method.
-    return [{"value": v, "enabled": enabled, "timestampMethod": "receiveTime"} for v in values]
+    out = []
+    for k, v in enumerate(values):
+        path: dict[str, Any] = {"value": v, "enabled": True, "timestampMethod": "receiveTime"}
+        if labels is not None:
+            path["label"] = labels[k]
+        out.append(path)
+    return out
 
 
 def _slug(topic: str) -> str:
     return "".join(c if c.isalnum() else "_" for c in topic.strip("/")) or "camera"
+
+
+def _plot(title: str, paths: list[dict[str, Any]], *, min_y: float | None = None) -> dict[str, Any]:
+    config: dict[str, Any] = {
+        "foxglovePanelTitle": title,
+        "paths": paths,
+        "showLegend": True,
+        "legendDisplay": "floating",
+        "xAxisVal": "timestamp",
+        "isSynced": True,
+    }
+    if min_y is not None:
+        config["minYValue"] = min_y
+    return config
+
+
+def _camera_state(extent: Sequence[float] | None) -> dict[str, Any]:
+    """A view from straight above, centred on the graph and wide enough to hold it."""
+    if extent is None:
+        return {"perspective": False, "phi": 0.0, "thetaOffset": 90.0, "distance": 30.0}
+    x0, y0, x1, y1 = (float(v) for v in extent)
+    span = max(x1 - x0, y1 - y0, 2.0)
+    return {
+        "perspective": False,
+        "phi": 0.0,
+        "thetaOffset": 90.0,
+        "distance": round(1.4 * span, 3),
+        "targetOffset": [round((x0 + x1) / 2, 3), round((y0 + y1) / 2, 3), 0.0],
+    }
+
+
+def _grid(extent: Sequence[float] | None) -> dict[str, Any]:
+    """A 1 m grid under the graph (in the followed frame), a little larger than the graph."""
+    size, centre = 20, [0.0, 0.0, 0.0]
+    if extent is not None:
+        x0, y0, x1, y1 = (float(v) for v in extent)
+        span = max(x1 - x0, y1 - y0, 2.0)
+        size = min(200, max(10, 10 * int(-(-1.3 * span // 10))))
+        centre = [round((x0 + x1) / 2), round((y0 + y1) / 2), 0.0]
+    return {
+        "visible": True,
+        "layerId": "foxglove.Grid",
+        "instanceId": "grid",
+        "label": "Grid (1 m)",
+        "size": size,
+        "divisions": size,
+        "lineWidth": 1,
+        "color": "#248eff40",
+        "position": centre,
+        "rotation": [0.0, 0.0, 0.0],
+        "order": 1,
+    }
 
 
 def foxglove_layout(
@@ -42,9 +117,8 @@ def foxglove_layout(
     *,
     methods: Sequence[str] = ("gist", "bubble"),
     descriptor_dims: int = 6,
-    curve: str = "k",
-    curve_dims: int = 6,
-    detector_scalars: Sequence[str] = ("score", "threshold"),
+    graph_frame: str | None = None,
+    graph_extent: Sequence[float] | None = None,
 ) -> dict[str, Any]:
     """Build the layout for one camera stream.
 
@@ -53,15 +127,15 @@ def foxglove_layout(
     camera_topic : str
         The image topic that was annotated.
     methods : sequence of str
-        Descriptor channels to plot (``gist``, ``bubble``).
+        Methods whose descriptor and detector are plotted (``gist``, ``bubble``).
     descriptor_dims : int
-        How many descriptor values to plot per method (Foxglove plots one path per line).
-    curve : str
-        Name of the detector's per-dimension curve field (the Kalman k statistic).
-    curve_dims : int
-        How many curve dimensions to plot.
-    detector_scalars : sequence of str
-        Scalar fields of the detector channel to plot beside the curve.
+        How many GIST values to plot (Foxglove plots one path per line; at most 18).
+    graph_frame : str, optional
+        The frame of the place graph (the poses' frame, or ``topolog_graph``); the 3D panel
+        follows it. None: the 3D panel picks the root frame itself (the graph's frame, which the
+        ``place_frame`` transform makes the root of topolog's frames).
+    graph_extent : (x0, y0, x1, y1), optional
+        The graph's bounding box in that frame, to frame the 3D view.
 
     Returns
     -------
@@ -71,92 +145,92 @@ def foxglove_layout(
     for m in methods:
         if m not in ("gist", "bubble"):
             raise ValueError(f"unknown method {m!r}: expected gist or bubble")
-    if descriptor_dims < 0 or curve_dims < 0:
-        raise ValueError("dimension counts must be >= 0")
+    if not 0 <= descriptor_dims <= 18:
+        raise ValueError("descriptor_dims must be 0..18")
     name = _slug(camera_topic)
     t = {
         s: topic_for(camera_topic, s)
-        for s in ("detector", "change_points", "place", "place_overlay", "place_graph")
+        for s in ("gist", "bubble", "detector", "change_points", "place", "place_overlay",
+                  "place_graph")
     }
-    ids = {
-        k: f"{kind}!topolog_{name}_{k}"
-        for k, kind in (
-            ("image", "Image"),
-            ("descriptors", "Plot"),
-            ("detector", "Plot"),
-            ("log", "RosOut"),
-            ("place", "StateTransitions"),
-            ("graph", "3D"),
-        )
+    config: dict[str, Any] = {}
+    image = f"ImageViewPanel!topolog_{name}_image"
+    config[image] = {
+        "foxglovePanelTitle": "camera + place",
+        "cameraTopic": "/" + camera_topic.strip("/"),
+        "enabledMarkerTopics": [t["place_overlay"]],
+        "synchronize": True,
+        "transformMarkers": False,
+        "mode": "fit",
     }
-    descriptor_paths = [
-        f"{topic_for(camera_topic, m)}.values[{i}]" for m in methods for i in range(descriptor_dims)
-    ]
-    detector_paths = [f"{t['detector']}.{curve}[{i}]" for i in range(curve_dims)]
-    detector_paths += [f"{t['detector']}.{s}" for s in detector_scalars]
-    config: dict[str, Any] = {
-        ids["image"]: {
-            "imageMode": {
-                "imageTopic": "/" + camera_topic.strip("/"),
-                "annotations": {t["place_overlay"]: {"visible": True}},
-            },
-        },
-        ids["descriptors"]: {
-            "title": "descriptors",
-            "paths": _paths(descriptor_paths),
-            "showLegend": True,
-            "xAxisVal": "timestamp",
-            "isSynced": True,
-        },
-        ids["detector"]: {
-            "title": "detector",
-            "paths": _paths(detector_paths),
-            "showLegend": True,
-            "xAxisVal": "timestamp",
-            "isSynced": True,
-        },
-        ids["log"]: {"topicToRender": t["change_points"], "searchTerms": [], "minLogLevel": 1},
-        ids["place"]: {
-            "paths": [
-                {
-                    "value": f"{t['place']}.place_id",
-                    "timestampMethod": "receiveTime",
-                    "label": "place",
-                },
-                {
-                    "value": f"{t['place']}.node_id",
-                    "timestampMethod": "receiveTime",
-                    "label": "graph node",
-                },
-            ],
-            "isSynced": True,
-        },
-        ids["graph"]: {
-            "followTf": GRAPH_FRAME,
-            "topics": {t["place_graph"]: {"visible": True}},
-            "layers": {},
-        },
+    plots = []
+    if "gist" in methods and descriptor_dims:
+        plots.append(("gist_descriptor", _plot("GIST descriptor", _paths(
+            [f"{t['gist']}.values[{i}]" for i in range(descriptor_dims)]))))
+    if "bubble" in methods:
+        plots.append(("bubble_descriptor", _plot("bubble descriptor: I00 of each feature", _paths(
+            [f"{t['bubble']}.values[{100 * k}]" for k in range(len(BUBBLE_FEATURES))],
+            [f"{f} I00" for f in BUBBLE_FEATURES]))))
+    if "gist" in methods:
+        plots.append(("gist_detector", _plot("GIST detector: max |k| vs nu", _paths(
+            [f"{t['detector']}.abs_k_max", f"{t['detector']}.threshold"],
+            ["max |k|", "threshold nu"]), min_y=0)))
+    if "bubble" in methods:
+        plots.append(("bubble_detector", _plot("bubble detector: distance vs tau_3", _paths(
+            [f"{t['detector']}.distance", f"{t['detector']}.tau_3"],
+            ["distance", "threshold tau_3"]), min_y=0)))
+    plot_ids = []
+    for key, plot in plots:
+        pid = f"Plot!topolog_{name}_{key}"
+        config[pid] = plot
+        plot_ids.append(pid)
+    log = f"RosOut!topolog_{name}_log"
+    config[log] = {
+        "foxglovePanelTitle": "change points",
+        "topicToRender": t["change_points"],
+        "searchTerms": [],
+        "minLogLevel": 1,
     }
+    place = f"StateTransitions!topolog_{name}_place"
+    config[place] = {
+        "foxglovePanelTitle": "place and graph node",
+        "paths": [
+            {"value": f"{t['place']}.place_id", "label": "place", "enabled": True,
+             "timestampMethod": "receiveTime"},
+            {"value": f"{t['place']}.node_id", "label": "graph node", "enabled": True,
+             "timestampMethod": "receiveTime"},
+        ],
+        "isSynced": True,
+    }
+    graph = f"3D!topolog_{name}_graph"
+    config[graph] = {
+        "foxglovePanelTitle": "place graph",
+        "cameraState": _camera_state(graph_extent),
+        "followMode": "follow-none",
+        "scene": {},
+        "transforms": {},
+        "topics": {t["place_graph"]: {"visible": True}},
+        "layers": {"grid": _grid(graph_extent)},
+        "publish": {},
+    }
+    if graph_frame is not None:
+        config[graph]["followTf"] = graph_frame
     mosaic = {
         "direction": "row",
-        "splitPercentage": 55,
+        "splitPercentage": 50,
         "first": {
             "direction": "column",
-            "splitPercentage": 60,
-            "first": ids["image"],
-            "second": {"direction": "row", "first": ids["graph"], "second": ids["log"]},
-        },
-        "second": {
-            "direction": "column",
-            "first": ids["descriptors"],
+            "splitPercentage": 45,
+            "first": image,
             "second": {
                 "direction": "column",
-                "first": ids["detector"],
-                "second": ids["place"],
-                "splitPercentage": 60,
+                "splitPercentage": 62,
+                "first": {"direction": "row", "splitPercentage": 60, "first": graph,
+                          "second": log},
+                "second": place,
             },
-            "splitPercentage": 40,
         },
+        "second": _stack(plot_ids) if plot_ids else place,
     }
     return {
         "configById": config,
@@ -164,6 +238,18 @@ def foxglove_layout(
         "userNodes": {},
         "playbackConfig": {"speed": 1},
         "layout": mosaic,
+    }
+
+
+def _stack(ids: Sequence[str]) -> Any:
+    """Panels stacked in a column, equal heights."""
+    if len(ids) == 1:
+        return ids[0]
+    return {
+        "direction": "column",
+        "splitPercentage": round(100 / len(ids), 3),
+        "first": ids[0],
+        "second": _stack(ids[1:]),
     }
 
 
@@ -181,6 +267,31 @@ def write_layout(path: str | Path, layout: dict[str, Any]) -> Path:
     except OSError as error:
         raise OutputError(f"cannot write the layout ({error.strerror})", path) from None
     return path
+
+
+def annotated_graph(log_path: str | Path, camera_topic: str) -> dict[str, Any]:
+    """``graph_frame`` and ``graph_extent`` of a camera's place graph in an annotated log, as
+    :func:`foxglove_layout` keywords (empty when the log does not record them).
+
+    Reads the ``topolog`` metadata record only.
+    """
+    from topolog.output import read_topolog_metadata
+
+    try:
+        metadata = read_topolog_metadata(Path(log_path)) or {}
+        graphs = json.loads(metadata.get("graph", "{}"))
+    except (OSError, ValueError):
+        return {}
+    entry = graphs.get("/" + camera_topic.strip("/")) if isinstance(graphs, dict) else None
+    if not isinstance(entry, dict):
+        return {}
+    out: dict[str, Any] = {}
+    if isinstance(entry.get("frame_id"), str):
+        out["graph_frame"] = entry["frame_id"]
+    extent = entry.get("extent")
+    if isinstance(extent, list) and len(extent) == 4:
+        out["graph_extent"] = [float(v) for v in extent]
+    return out
 
 
 def annotated_cameras(log_path: str | Path) -> dict[str, tuple[str, ...]]:

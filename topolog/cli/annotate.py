@@ -67,7 +67,12 @@ def layout(
     camera: str | None = typer.Option(None, "--camera", help="Camera topic (default: from LOG)."),
 ) -> None:
     """Write a Foxglove layout showing topolog's channels (import it in Foxglove)."""
-    from topolog.channels.layout import annotated_cameras, foxglove_layout, write_layout
+    from topolog.channels.layout import (
+        annotated_cameras,
+        annotated_graph,
+        foxglove_layout,
+        write_layout,
+    )
     from topolog.errors import ParameterError
 
     methods: tuple[str, ...] = ("gist", "bubble")
@@ -85,7 +90,8 @@ def layout(
             )
     elif log is not None:
         methods = annotated_cameras(log).get("/" + camera.strip("/"), methods) or methods
-    result = foxglove_layout(camera, methods=methods)
+    graph = annotated_graph(log, camera) if log is not None else {}
+    result = foxglove_layout(camera, methods=methods, **graph)
     if output is None:
         typer.echo(json.dumps(result, indent=2))
     else:
