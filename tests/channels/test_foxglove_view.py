@@ -13,7 +13,7 @@ import pytest
 from fixture_outputs import FIXTURES, OUTPUTS, fixture_output  # noqa: F401 - the fixture
 
 from topolog.annotate.job import annotate_log
-from topolog.channels.messages import overlay_font_size, topic_for
+from topolog.channels.messages import overlay_box, overlay_font_size, topic_for
 from topolog.output import read_topolog_metadata
 from topolog.places.graph import PlaceGraph, PlaceNode, Revisit, Segment, Traversal
 from topolog.places.positions import ARC_SPACING, GRAPH_FRAME, arc_layout, layout_on_path
@@ -69,12 +69,26 @@ def test_one_overlay_per_image_message_at_its_stamp(
     images = _image_stamps(path, camera)
     assert sorted(_ns(m["timestamp"]) for _, m in overlays) == sorted(images)
     places = _messages(path, {topic_for(camera, "place")})[topic_for(camera, "place")]
-    labelled = [m for _, m in overlays if m["texts"]]
+    labelled = [m for _, m in overlays if _label(m) is not None]
     assert len(labelled) == len(places)  # every decoded frame has its label
-    empty = [m for _, m in overlays if not m["texts"]]
+    empty = [m for _, m in overlays if _label(m) is None]
     assert len(empty) == len(images) - len(places)  # and every frame that failed to decode none
+    for m in empty:  # ... but an annotation at its stamp, which a synchronised panel waits for
+        assert [p["points"] for p in m["points"]] == [[]]
+        assert {_ns(p["timestamp"]) for p in m["points"]} == {_ns(m["timestamp"])}
     if name == "office_rgbd.mcap":
         assert len(empty) == 3  # the fixture's three corrupt JPEGs
+    for m in labelled:  # each annotation carries the image's stamp (1.48 groups them by it)
+        assert {_ns(p["timestamp"]) for p in m["points"]} == {_ns(m["timestamp"])}
+
+
+def _label(message: dict[str, Any]) -> str | None:
+    """The text of an overlay's label (the strokes' metadata), None for an empty overlay."""
+    for points in message["points"]:
+        for pair in points["metadata"]:
+            if pair["key"] == "text":
+                return str(pair["value"])
+    return None
 
 
 @pytest.mark.parametrize("name", sorted(OUTPUTS))
@@ -88,16 +102,28 @@ def test_the_overlay_is_a_small_corner_label(
 
     with open_recording(path) as rec:
         info = next(s for s in rec.streams() if s.topic == camera)
+    height, width = info.height, info.width
+    seen = set()
     for _, message in _messages(path, {topic})[topic]:
-        for text in message["texts"]:
-            size = text["font_size"]
-            assert size == overlay_font_size(info.height)
-            assert size <= max(8.0, 0.075 * info.height)
-            # top-left corner, inside the image
-            assert text["position"]["x"] <= 0.05 * info.width + 1
-            assert text["position"]["y"] <= 2 * size
-            assert text["text"].startswith(("place ", "transition"))
-            assert len(text["text"]) <= 18
+        text = _label(message)
+        if text is None:
+            continue
+        seen.add(text)
+        assert text.startswith("place ") or text == "transition"
+        box, strokes = message["points"]
+        assert box["type"] == 2 and box["fill_color"]["a"] > 0 and strokes["type"] == 4
+        xs = [p["x"] for p in box["points"]]
+        ys = [p["y"] for p in box["points"]]
+        assert (xs, ys) == (list(xs), list(ys))
+        x0, y0, x1, y1 = overlay_box(text, height)
+        assert (min(xs), min(ys), max(xs), max(ys)) == (x0, y0, x1, y1)
+        # a corner, not a third: 11 % of the height (more only on images under 86 rows, where the
+        # text keeps its 6 px minimum)
+        assert y1 <= max(0.115 * height, 1.6 * 6) and x1 <= 0.3 * width
+        # the strokes stay inside the box
+        assert all(x0 <= p["x"] <= x1 and y0 <= p["y"] <= y1 for p in strokes["points"])
+        assert overlay_font_size(height) <= max(6.0, 0.075 * height)
+    assert any(t.startswith("place ") for t in seen)
 
 
 @pytest.mark.parametrize("name", ["office_pano.mcap", "office_ros1.bag", "office_rosbag2"])
@@ -120,7 +146,10 @@ def test_the_graph_sits_on_the_robots_path(
     scenes = _messages(path, {topic_for(camera, "place_graph")})[topic_for(camera, "place_graph")]
     entities = [e for _, m in scenes for e in m["entities"]]
     assert {e["frame_id"] for e in entities} == {"odom"}
-    assert entities[0]["id"] == "robot_path" and entities[0]["lines"]
+    assert {e["id"] for e in entities} == {"place_graph", "robot_path"}
+    trails = [len(e["lines"][0]["points"]) if e["lines"] else 0
+              for e in entities if e["id"] == "robot_path"]
+    assert trails == sorted(trails) and trails[-1] > trails[0]  # the path as far as the robot came
     last = [e for e in entities if e["id"] == "place_graph"][-1]
     nodes = [s["pose"]["position"] for s in last["spheres"]]
     assert nodes
@@ -140,9 +169,9 @@ def test_revisits_are_marked_where_they_happened(
     path = fixture_output("office_pano.mcap")
     scenes = _messages(path, {topic_for(CAMERA, "place_graph")})[topic_for(CAMERA, "place_graph")]
     last = [e for _, m in scenes for e in m["entities"] if e["id"] == "place_graph"][-1]
-    marks = [t["text"] for t in last["texts"] if t["text"].startswith("revisit")]
+    marks = [t["text"] for t in last["texts"] if t["text"].startswith("back to ")]
     assert marks  # the office loop revisits the corridor and the lab
-    assert any("visits)" in t["text"] for t in last["texts"])
+    assert any(t["text"].endswith(" x2") for t in last["texts"])  # a node visited twice
 
 
 def _without_poses(source: Path, target: Path) -> Path:
@@ -221,6 +250,7 @@ def test_layout_on_path_uses_medoid_frames_and_follows_the_path() -> None:
     assert layout.edges[(0, 1)] == ((9.0, 0.0, 0.0), (10.0, 0.0, 0.0))
     assert layout.marks == [(25, 1, (24.0, 1.0, 0.0))]
     assert layout.path[0] == (0.0, 0.0, 0.0) and len(layout.path) == 39
+    assert layout.path_at == [i for i in range(40) if i != 12]
     assert layout_on_path(graph, np.full((40, 3), np.nan), "map", "test") is None
 
 

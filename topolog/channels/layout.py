@@ -65,7 +65,10 @@ def _plot(title: str, paths: list[dict[str, Any]], *, min_y: float | None = None
         "foxglovePanelTitle": title,
         "paths": paths,
         "showLegend": True,
-        "legendDisplay": "floating",
+        # labels in a narrow column left of the chart: a floating legend hides the data, one on
+        # top leaves no room for the chart in a small panel
+        "legendDisplay": "left",
+        "sidebarDimension": 112,
         "xAxisVal": "timestamp",
         "isSynced": True,
     }
@@ -75,16 +78,22 @@ def _plot(title: str, paths: list[dict[str, Any]], *, min_y: float | None = None
 
 
 def _camera_state(extent: Sequence[float] | None) -> dict[str, Any]:
-    """A view from straight above, centred on the graph and wide enough to hold it."""
+    """A view from straight above (x to the right, y up), centred on the graph and holding it.
+
+    Foxglove's top-down (orthographic) view shows ``distance`` metres vertically and ``distance``
+    times the panel's aspect ratio horizontally; the panel is assumed at least 1.3 times as wide as
+    high.
+    """
     if extent is None:
-        return {"perspective": False, "phi": 0.0, "thetaOffset": 90.0, "distance": 30.0}
+        return {"perspective": False, "phi": 0.0, "thetaOffset": 0.0, "distance": 30.0,
+                "targetOffset": [0.0, 0.0, 0.0]}
     x0, y0, x1, y1 = (float(v) for v in extent)
-    span = max(x1 - x0, y1 - y0, 2.0)
+    distance = 1.25 * max(y1 - y0, (x1 - x0) / 1.3, 2.0)
     return {
         "perspective": False,
         "phi": 0.0,
-        "thetaOffset": 90.0,
-        "distance": round(1.4 * span, 3),
+        "thetaOffset": 0.0,
+        "distance": round(distance, 3),
         "targetOffset": [round((x0 + x1) / 2, 3), round((y0 + y1) / 2, 3), 0.0],
     }
 
@@ -166,7 +175,8 @@ def foxglove_layout(
     plots = []
     if "gist" in methods and descriptor_dims:
         plots.append(("gist_descriptor", _plot("GIST descriptor", _paths(
-            [f"{t['gist']}.values[{i}]" for i in range(descriptor_dims)]))))
+            [f"{t['gist']}.values[{i}]" for i in range(descriptor_dims)],
+            [f"GIST {i}" for i in range(descriptor_dims)]))))
     if "bubble" in methods:
         plots.append(("bubble_descriptor", _plot("bubble descriptor: I00 of each feature", _paths(
             [f"{t['bubble']}.values[{100 * k}]" for k in range(len(BUBBLE_FEATURES))],
@@ -207,7 +217,8 @@ def foxglove_layout(
         "foxglovePanelTitle": "place graph",
         "cameraState": _camera_state(graph_extent),
         "followMode": "follow-none",
-        "scene": {},
+        # frames as small axes without names, their links faint: the graph stays in front
+        "scene": {"transforms": {"showLabel": False, "lineColor": "#8a8f9880"}},
         "transforms": {},
         "topics": {t["place_graph"]: {"visible": True}},
         "layers": {"grid": _grid(graph_extent)},

@@ -519,19 +519,89 @@ def place_message(
     ).encode()
 
 
-#: the overlay's text height as a fraction of the image height, and its bounds in pixels
+#: the overlay's text height (ascender to descender) as a fraction of the image height, and its
+#: bounds in pixels
 OVERLAY_TEXT_FRACTION = 0.07
-OVERLAY_TEXT_PX = (8.0, 40.0)
+OVERLAY_TEXT_PX = (6.0, 40.0)
+#: the label's background: a first visit, a revisit (the 3D panel's revisit orange), a transition
+OVERLAY_BACKGROUND = {
+    "place": (0.0, 0.0, 0.0, 0.55),
+    "revisit": (0.85, 0.42, 0.0, 0.8),
+    "transition": (0.25, 0.25, 0.25, 0.55),
+}
+
+# A stroke font for the overlay label, drawn as line segments: Foxglove Studio 1.48's image panel
+# draws the circles and points of foxglove.ImageAnnotations but not its texts, so a label made of
+# lines reads the same in every Foxglove image panel. Each glyph is polylines on a grid 3 units
+# wide: y = 0 is the top of a digit or of an l, 3 the x-height, 6 the baseline, 8 the bottom of a p.
+_GLYPHS: dict[str, tuple[tuple[tuple[float, float], ...], ...]] = {
+    "0": (((0, 0), (3, 0), (3, 6), (0, 6), (0, 0)),),
+    "1": (((0.5, 1), (1.5, 0), (1.5, 6)), ((0.5, 6), (2.5, 6))),
+    "2": (((0, 0), (3, 0), (3, 3), (0, 3), (0, 6), (3, 6)),),
+    "3": (((0, 0), (3, 0), (3, 6), (0, 6)), ((0, 3), (3, 3))),
+    "4": (((0, 0), (0, 3), (3, 3)), ((3, 0), (3, 6))),
+    "5": (((3, 0), (0, 0), (0, 3), (3, 3), (3, 6), (0, 6)),),
+    "6": (((3, 0), (0, 0), (0, 6), (3, 6), (3, 3), (0, 3)),),
+    "7": (((0, 0), (3, 0), (3, 6)),),
+    "8": (((0, 0), (3, 0), (3, 6), (0, 6), (0, 0)), ((0, 3), (3, 3))),
+    "9": (((0, 6), (3, 6), (3, 0), (0, 0), (0, 3), (3, 3)),),
+    "a": (((0, 3), (3, 3), (3, 6), (0, 6), (0, 4.5), (3, 4.5)),),
+    "c": (((3, 3), (0, 3), (0, 6), (3, 6)),),
+    "e": (((0, 4.5), (3, 4.5), (3, 3), (0, 3), (0, 6), (3, 6)),),
+    "i": (((1.5, 3), (1.5, 6)), ((1.5, 1.4), (1.5, 2.1))),
+    "l": (((1.5, 0), (1.5, 6)),),
+    "n": (((0, 6), (0, 3), (3, 3), (3, 6)),),
+    "o": (((0, 3), (3, 3), (3, 6), (0, 6), (0, 3)),),
+    "p": (((0, 8), (0, 3), (3, 3), (3, 6), (0, 6)),),
+    "r": (((0, 6), (0, 3), (3, 3)),),
+    "s": (((3, 3), (0, 3), (0, 4.5), (3, 4.5), (3, 6), (0, 6)),),
+    "t": (((1.5, 1), (1.5, 6), (3, 6)), ((0, 3), (3, 3))),
+    " ": (),
+}
+#: characters the overlay label can hold
+OVERLAY_CHARACTERS = frozenset(_GLYPHS)
 
 
 def overlay_font_size(image_height: int) -> float:
-    """Text height (pixels of the image) of the overlay label on an image ``image_height`` tall.
+    """Height (pixels of the image) of the overlay label's text on an image ``image_height`` tall.
 
-    7 % of the height, at least 8 px and at most 40 px: 9 px on a 128-row panorama, 34 px on a
+    7 % of the height, at least 6 px and at most 40 px: 9 px on a 128-row panorama, 34 px on a
     480-row camera image.
     """
     low, high = OVERLAY_TEXT_PX
     return float(min(high, max(low, round(OVERLAY_TEXT_FRACTION * max(int(image_height), 1)))))
+
+
+def overlay_box(text: str, image_height: int) -> tuple[float, float, float, float]:
+    """``(x0, y0, x1, y1)`` of the label's background in image pixels (top-left corner)."""
+    size = overlay_font_size(image_height)
+    unit = size / 8
+    pad = round(1.5 * unit, 2)
+    width = (4 * len(text) - 1) * unit
+    x0 = y0 = pad
+    return x0, y0, round(x0 + 2 * pad + width, 2), round(y0 + 2 * pad + size, 2)
+
+
+def _point2(x: float, y: float) -> str:
+    return f'{{"x":{_num(round(x, 2))},"y":{_num(round(y, 2))}}}'
+
+
+def _points_annotation(
+    stamp: str,
+    kind: int,
+    points: Sequence[tuple[float, float]],
+    *,
+    outline: Sequence[float],
+    fill: Sequence[float],
+    thickness: float,
+    text: str | None = None,
+) -> str:
+    metadata = f'[{{"key":"text","value":{_str(text)}}}]' if text is not None else "[]"
+    return (
+        f'{{"timestamp":{stamp},"type":{kind},"points":[{",".join(_point2(*p) for p in points)}],'
+        f'"outline_color":{_color(outline)},"outline_colors":[],"fill_color":{_color(fill)},'
+        f'"thickness":{_num(thickness)},"metadata":{metadata}}}'
+    )
 
 
 def overlay_message(
@@ -539,29 +609,52 @@ def overlay_message(
     stamp: int,
     text: str | None,
     image_height: int = 480,
-    text_color: Sequence[float] = (1.0, 1.0, 1.0, 1.0),
-    background_color: Sequence[float] = (0.0, 0.0, 0.0, 0.5),
+    style: str = "place",
 ) -> bytes:
     """Encode a corner label on the camera image (``foxglove.ImageAnnotations``).
 
-    The label sits in the upper-left corner, its text :func:`overlay_font_size` tall, so that it
-    covers a small corner of any image size. ``text=None`` gives an annotation message without a
-    label (for a frame that has no place, e.g. one that failed to decode): the Image panel, when it
-    synchronises annotations with images, then still finds one message per image.
+    The label sits in the upper-left corner, its text :func:`overlay_font_size` tall (7 % of the
+    image height), on a translucent box (:data:`OVERLAY_BACKGROUND` by ``style``: ``place``,
+    ``revisit``, ``transition``). It is drawn with points annotations: a filled ``LINE_LOOP`` box
+    and a white ``LINE_LIST`` of the text's strokes (a stroke font of
+    :data:`OVERLAY_CHARACTERS`), whose ``metadata`` holds the text. ``text=None`` gives an
+    annotation without a label (a frame that has no place, e.g. one that failed to decode): one
+    empty ``LINE_LIST`` at the image's stamp, so that an Image panel synchronising annotations
+    with images still finds one for every image.
 
     ``stamp`` must be the image's own stamp: the Image panel matches annotations to images by it.
     """
     t = _time(stamp)
-    texts = ""
-    if text is not None:
-        size = overlay_font_size(image_height)
-        margin = round(size * 0.5, 1)
-        texts = (
-            f'{{"timestamp":{t},"position":{{"x":{_num(margin)},"y":{_num(margin + size)}}},'
-            f'"text":{_str(text)},"font_size":{_num(size)},"text_color":{_color(text_color)},'
-            f'"background_color":{_color(background_color)}}}'
-        )
-    return f'{{"timestamp":{t},"circles":[],"points":[],"texts":[{texts}]}}'.encode()
+    white = (1.0, 1.0, 1.0, 1.0)
+    clear = (0.0, 0.0, 0.0, 0.0)
+    if text is None:
+        empty = _points_annotation(t, 4, [], outline=white, fill=clear, thickness=1)
+        return f'{{"timestamp":{t},"circles":[],"points":[{empty}],"texts":[]}}'.encode()
+    unknown = sorted(set(text) - OVERLAY_CHARACTERS)
+    if unknown:
+        raise ValueError(f"the overlay label cannot draw {unknown}; it draws {sorted(_GLYPHS)}")
+    if style not in OVERLAY_BACKGROUND:
+        raise ValueError(f"overlay style is one of {sorted(OVERLAY_BACKGROUND)}, got {style!r}")
+    size = overlay_font_size(image_height)
+    unit = size / 8
+    x0, y0, x1, y1 = overlay_box(text, image_height)
+    pad = x0
+    box = [(x0, y0), (x1, y0), (x1, y1), (x0, y1)]
+    strokes: list[tuple[float, float]] = []
+    for k, char in enumerate(text):
+        left = x0 + pad + 4 * k * unit
+        for line in _GLYPHS[char]:
+            for (ax, ay), (bx, by) in zip(line[:-1], line[1:], strict=True):
+                strokes += [(left + ax * unit, y0 + pad + ay * unit),
+                            (left + bx * unit, y0 + pad + by * unit)]
+    background = _points_annotation(
+        t, 2, box, outline=clear, fill=OVERLAY_BACKGROUND[style], thickness=0
+    )
+    letters = _points_annotation(
+        t, 4, strokes, outline=white, fill=clear, thickness=round(max(1.0, size / 9), 2),
+        text=text,
+    )
+    return f'{{"timestamp":{t},"circles":[],"points":[{background},{letters}],"texts":[]}}'.encode()
 
 
 Point = tuple[float, float, float]
@@ -595,11 +688,12 @@ class GraphMark:
 
 
 _IDENTITY_POSE = '{"position":{"x":0,"y":0,"z":0},"orientation":{"x":0,"y":0,"z":0,"w":1}}'
-#: node colours: first visit, revisited; revisit markers; edges; the robot's path
+#: node colours: first visit, revisited; revisit markers; edges; the robot's path (all readable on
+#: Foxglove's light and dark backgrounds)
 NODE_COLOR = (0.2, 0.6, 1.0, 1.0)
 REVISITED_COLOR = (1.0, 0.55, 0.1, 1.0)
-EDGE_COLOR = (0.85, 0.85, 0.85, 1.0)
-PATH_COLOR = (0.55, 0.55, 0.6, 0.8)
+EDGE_COLOR = (0.1, 0.45, 0.85, 1.0)
+PATH_COLOR = (0.5, 0.5, 0.55, 0.7)
 
 
 def _point(p: Sequence[float]) -> str:
@@ -629,7 +723,7 @@ def _line_list(points: Sequence[Point], color: Sequence[float], thickness: float
 
 def _label(p: Point, text: str, color: Sequence[float] = (1, 1, 1, 1)) -> str:
     return (
-        f'{{"pose":{_pose(p)},"billboard":true,"font_size":14,"scale_invariant":true,'
+        f'{{"pose":{_pose(p)},"billboard":true,"font_size":12,"scale_invariant":true,'
         f'"color":{_color(color)},"text":{_str(text)}}}'
     )
 
@@ -640,15 +734,19 @@ def scene_update_message(
     nodes: Sequence[GraphNode],
     edges: Sequence[GraphEdge | tuple[int, int]],
     marks: Sequence[GraphMark] = (),
+    path: Sequence[Point] = (),
     frame_id: str = "topolog_graph",
     entity_id: str = "place_graph",
     sphere_size: float = 0.6,
 ) -> bytes:
-    """Encode the place graph as one ``foxglove.SceneUpdate`` entity.
+    """Encode the place graph as a ``foxglove.SceneUpdate``: entity ``entity_id``, and the robot's
+    path as a second entity ``robot_path`` when ``path`` is given.
 
     A sphere and a label per node (revisited nodes in orange), one line list for the edges (each
-    edge a polyline through its ``via`` points), and a small orange sphere and label per mark.
-    Republishing with the same ``entity_id`` replaces the previous graph in the 3D panel.
+    edge a polyline through its ``via`` points), and a small orange sphere and label per mark; the
+    path is a thin grey line. Every message holds the whole picture: after a seek Foxglove's 3D
+    panel shows only the latest message of the topic. Republishing with the same ids replaces the
+    previous graph.
 
     Parameters
     ----------
@@ -656,6 +754,7 @@ def scene_update_message(
     edges : sequence of GraphEdge or (int, int)
         Node ids joined by a traversal; unknown ids raise ``ValueError``.
     marks : sequence of GraphMark
+    path : sequence of Point
     """
     where = {n.node_id: n.position for n in nodes}
     t = _time(stamp)
@@ -667,15 +766,18 @@ def scene_update_message(
             f'{{"pose":{_pose(n.position)},"size":{{"x":{s},"y":{s},"z":{s}}},'
             f'"color":{_color(color)}}}'
         )
-        texts.append(_label((n.position[0], n.position[1], n.position[2] + sphere_size), n.label))
+        # beside the sphere (a label right above it would hide it in a top-down view)
+        beside = (n.position[0] + sphere_size, n.position[1] + sphere_size, n.position[2])
+        texts.append(_label(beside, n.label))
     m = _num(sphere_size * 0.45)
     for mark in marks:
         spheres.append(
             f'{{"pose":{_pose(mark.position)},"size":{{"x":{m},"y":{m},"z":{m}}},'
             f'"color":{_color(REVISITED_COLOR)}}}'
         )
-        above = (mark.position[0], mark.position[1], mark.position[2] + sphere_size * 0.6)
-        texts.append(_label(above, mark.label, REVISITED_COLOR))
+        beside = (mark.position[0] + sphere_size * 0.6, mark.position[1] - sphere_size * 0.6,
+                  mark.position[2])
+        texts.append(_label(beside, mark.label, REVISITED_COLOR))
     points: list[Point] = []
     for edge in edges:
         e = edge if isinstance(edge, GraphEdge) else GraphEdge(*edge)
@@ -684,25 +786,15 @@ def scene_update_message(
         line = [where[e.source], *e.via, where[e.target]]
         for a, b in zip(line[:-1], line[1:], strict=True):
             points += [a, b]
-    lines = [_line_list(points, EDGE_COLOR, 2)] if points else []
-    entity = _entity(t, frame_id, entity_id, spheres=spheres, lines=lines, texts=texts)
-    return f'{{"deletions":[],"entities":[{entity}]}}'.encode()
-
-
-def path_message(
-    *,
-    stamp: int,
-    points: Sequence[Point],
-    frame_id: str,
-    entity_id: str = "robot_path",
-) -> bytes:
-    """Encode the robot's path as one ``foxglove.SceneUpdate`` entity (a thin grey line)."""
-    pairs: list[Point] = []
-    for a, b in zip(points[:-1], points[1:], strict=True):
-        pairs += [a, b]
-    lines = [_line_list(pairs, PATH_COLOR, 1)] if pairs else []
-    entity = _entity(_time(stamp), frame_id, entity_id, lines=lines)
-    return f'{{"deletions":[],"entities":[{entity}]}}'.encode()
+    lines = [_line_list(points, EDGE_COLOR, 3)] if points else []
+    entities = [_entity(t, frame_id, entity_id, spheres=spheres, lines=lines, texts=texts)]
+    if path:
+        pairs: list[Point] = []
+        for a, b in zip(path[:-1], path[1:], strict=True):
+            pairs += [a, b]
+        trail = [_line_list(pairs, PATH_COLOR, 1.5)] if pairs else []
+        entities.append(_entity(t, frame_id, "robot_path", lines=trail))
+    return f'{{"deletions":[],"entities":[{",".join(entities)}]}}'.encode()
 
 
 def frame_transform_message(

@@ -11,13 +11,13 @@ Channels per camera (``/topolog/<camera>/<suffix>``, see :mod:`topolog.channels.
 * ``change_points`` (``foxglove.Log``) and ``change_point_events`` (every detector event, JSON).
 * ``place``: the primary method's place of every frame; ``place_overlay``: one
   ``foxglove.ImageAnnotations`` per image message, stamped with the image's own stamp (so the
-  Image panel pairs them): a small corner label ``place N`` on every decoded frame, an empty
-  annotation on a frame that failed to decode.
+  Image panel pairs them): a small corner label ``place N`` (orange on a revisit) or
+  ``transition`` on every decoded frame, an empty annotation on a frame that failed to decode.
 * ``place_graph``: the primary method's graph as ``foxglove.SceneUpdate``, republished each time a
   segment starts (a new node appears or a revisit closes a loop), laid out by
   :mod:`topolog.places.positions`: on the robot's path in the poses' frame when the log has poses,
-  else as an arc diagram in the frame ``topolog_graph``; plus, with poses, the robot's path (entity
-  ``robot_path``, published once).
+  else as an arc diagram in the frame ``topolog_graph``; with poses, each message also holds the
+  robot's path so far (entity ``robot_path``).
 * ``place_frame``: a ``foxglove.FrameTransform`` putting the frame ``topolog_place_<camera>``
   (:func:`place_frame_id`) at the current node, in the graph's frame, at the first frame and at
   each segment start. It makes the graph's frame known to the 3D panel from the first message, and
@@ -46,7 +46,6 @@ from topolog.channels.messages import (
     event_message,
     frame_transform_message,
     overlay_message,
-    path_message,
     place_message,
     scene_update_message,
 )
@@ -175,7 +174,7 @@ def _graph_snapshots(
             GraphNode(
                 node_id=node,
                 position=layout.nodes[node],
-                label=f"place {node}" + (f" ({visits[node]} visits)" if visits[node] > 1 else ""),
+                label=f"place {node}" + (f" x{visits[node]}" if visits[node] > 1 else ""),
                 revisited=visits[node] > 1,
             )
             for node in nodes_seen
@@ -188,16 +187,17 @@ def _graph_snapshots(
                 a, b, via = (b, a, rev) if rev is not None else (a, b, ())
             edges.append(GraphEdge(a, b, via))
         shown = [
-            GraphMark(where, f"revisit: place {node}") for at, node, where in marks if at <= start
+            GraphMark(where, f"back to {node}") for at, node, where in marks if at <= start
         ]
         snapshots.append((start, node_id, drawn, edges, shown))
     return snapshots
 
 
-def _overlay_text(node: int, revisit: bool) -> str:
+def _overlay_label(node: int, revisit: bool) -> tuple[str, str]:
+    """(text, style) of a frame's corner label: ``place N`` on the node's colour, or transition."""
     if node < 0:
-        return "transition"
-    return f"place {node}" + (" · revisit" if revisit else "")
+        return "transition", "transition"
+    return f"place {node}", "revisit" if revisit else "place"
 
 
 def write_annotations(
@@ -328,14 +328,11 @@ def write_annotations(
             ),
         )
         height = int(heights[i]) if i < heights.size else typical_height
+        text, style = _overlay_label(node, bool(revisit_of[i]))
         sink.write(
             channel["place_overlay"],
             int(times[i]),
-            overlay_message(
-                stamp=int(stamps[i]),
-                text=_overlay_text(node, bool(revisit_of[i])),
-                image_height=height,
-            ),
+            overlay_message(stamp=int(stamps[i]), text=text, image_height=height, style=style),
         )
 
     layout = graph_layout(primary, stream, poses)
@@ -352,13 +349,9 @@ def write_annotations(
                 translation=first or (0.0, 0.0, 0.0),
             ),
         )
-        if layout.path:
-            sink.write(
-                channel["place_graph"],
-                int(times[0]),
-                path_message(stamp=int(stamps[0]), points=layout.path, frame_id=layout.frame_id),
-            )
     for position, node_id, nodes, edges, marks in _graph_snapshots(primary, layout):
+        # the path as far as the robot has come (at least its first point)
+        come = max(1, int(np.searchsorted(layout.path_at, position, side="right")))
         sink.write(
             channel["place_graph"],
             int(times[position]),
@@ -367,6 +360,7 @@ def write_annotations(
                 nodes=nodes,
                 edges=edges,
                 marks=marks,
+                path=layout.path[:come] if layout.path else (),
                 frame_id=layout.frame_id,
                 sphere_size=layout.size,
             ),

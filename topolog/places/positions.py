@@ -11,7 +11,8 @@ own fixed frame, e.g. ``odom`` or ``map``):
   the place it entered (through the doorway, and the transition frames between two places);
 * a revisit is marked where it happened: at the robot's position at the first frame of the
   segment that was merged into an earlier node;
-* the robot's whole path is drawn too (thinned to at most :data:`PATH_POINTS` points).
+* the robot's path is drawn too (thinned to at most :data:`PATH_POINTS` points), as far as the
+  robot has come at each moment the graph is published.
 
 Without poses (:func:`arc_layout`, frame :data:`GRAPH_FRAME`): an arc diagram. Nodes lie on the x
 axis in order of first visit, :data:`ARC_SPACING` metres apart (node ``k`` at ``x = 2 k``); an
@@ -23,6 +24,7 @@ The layout depends only on the graph, so the same graph is always drawn the same
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -36,7 +38,7 @@ GRAPH_FRAME = "topolog_graph"
 #: distance between consecutive nodes of the arc diagram, metres
 ARC_SPACING = 2.0
 #: at most this many points of the robot's path are drawn
-PATH_POINTS = 2000
+PATH_POINTS = 500
 #: at most this many points per edge polyline
 EDGE_POINTS = 24
 
@@ -63,6 +65,8 @@ class GraphLayout:
         ``(stream position, node, where)`` of each revisit.
     path : list of Point
         The robot's path (empty without poses).
+    path_at : list of int
+        The stream position of each point of ``path``.
     size : float
         A sphere size that suits the layout's extent, metres.
     """
@@ -74,6 +78,7 @@ class GraphLayout:
     edges: dict[tuple[int, int], tuple[Point, ...]] = field(default_factory=dict)
     marks: list[tuple[int, int, Point]] = field(default_factory=list)
     path: list[Point] = field(default_factory=list)
+    path_at: list[int] = field(default_factory=list)
     size: float = 0.6
 
 
@@ -81,7 +86,7 @@ def _pt(row: npt.NDArray[np.float64]) -> Point:
     return (float(row[0]), float(row[1]), float(row[2]))
 
 
-def _thin(points: npt.NDArray[np.float64], limit: int) -> npt.NDArray[np.float64]:
+def _thin(points: npt.NDArray[Any], limit: int) -> npt.NDArray[Any]:
     """At most ``limit`` points, evenly spaced in index, keeping the first and the last."""
     if len(points) <= limit:
         return points
@@ -158,9 +163,10 @@ def layout_on_path(
             marks.append((at, revisit.node, _pt(positions[at])))
     path = positions[finite]
     steps = np.r_[True, np.linalg.norm(np.diff(path, axis=0), axis=1) > 0.02]
-    path = _thin(path[steps], PATH_POINTS)
+    kept = _thin(known[steps], PATH_POINTS)
+    path = positions[kept]
     extent = float(np.ptp(path[:, :2], axis=0).max()) if len(path) > 1 else 0.0
-    size = float(min(0.6, max(0.15, 0.03 * extent)))
+    size = float(min(1.0, max(0.2, 0.05 * extent)))
     return GraphLayout(
         frame_id=frame_id,
         how=how,
@@ -169,6 +175,7 @@ def layout_on_path(
         edges=edges,
         marks=marks,
         path=[_pt(p) for p in path],
+        path_at=[int(i) for i in kept],
         size=size,
     )
 
