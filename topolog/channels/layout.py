@@ -231,12 +231,12 @@ def foxglove_layout(
         "splitPercentage": 50,
         "first": {
             "direction": "column",
-            "splitPercentage": 45,
+            "splitPercentage": 40,
             "first": image,
             "second": {
                 "direction": "column",
-                "splitPercentage": 62,
-                "first": {"direction": "row", "splitPercentage": 60, "first": graph,
+                "splitPercentage": 70,
+                "first": {"direction": "row", "splitPercentage": 72, "first": graph,
                           "second": log},
                 "second": place,
             },
