@@ -211,6 +211,7 @@ def test_without_poses_the_graph_is_an_arc_diagram_in_its_own_frame(tmp_path: Pa
     annotate_log(log, output=out, progress=False)
     graph = json.loads((read_topolog_metadata(out) or {})["graph"])[CAMERA]
     assert graph["frame_id"] == GRAPH_FRAME and graph["how"].startswith("arc diagram")
+    assert graph["extent"][3] > 0  # the arcs of the loop's returns are inside the 3D view
     scenes = _messages(out, {topic_for(CAMERA, "place_graph")})[topic_for(CAMERA, "place_graph")]
     entities = [e for _, m in scenes for e in m["entities"]]
     assert {e["id"] for e in entities} == {"place_graph"}  # no robot path without poses

@@ -376,7 +376,10 @@ def write_annotations(
                     translation=layout.nodes[node_id],
                 ),
             )
-    drawn = np.array([*layout.nodes.values(), *layout.path] or [(0.0, 0.0, 0.0)], dtype=float)
+    arcs = [p for via in layout.edges.values() for p in via]
+    drawn = np.array(
+        [*layout.nodes.values(), *layout.path, *arcs] or [(0.0, 0.0, 0.0)], dtype=float
+    )
     low, high = drawn[:, :2].min(axis=0), drawn[:, :2].max(axis=0)
     extent = (
         round(float(low[0]), 3),
