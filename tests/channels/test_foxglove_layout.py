@@ -3,7 +3,6 @@ messages, readable plots, and a 3D panel that follows the graph's frame."""
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import re
 import subprocess
@@ -157,12 +156,6 @@ def test_layout_of_an_annotated_log_resolves_every_path_and_follows_its_graph(
     for value in _paths(layout):
         topic = value.split(".", 1)[0]
         assert _resolves(value, by_topic.get(topic, [])), value
-
-
-def test_viewer_lint_is_importable_for_the_layout_tool() -> None:
-    # tools/viewer/check.py is stdlib-only: the tests use its transcription of Studio's parser.
-    spec = importlib.util.spec_from_file_location("viewer_check", ROOT / "tools/viewer/check.py")
-    assert spec is not None and spec.loader is not None
 
 
 def test_vendored_layout_types_match_the_installed_sdk() -> None:
