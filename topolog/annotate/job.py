@@ -135,6 +135,7 @@ def annotate_log(
     from topolog.channels.write import write_annotations
     from topolog.output import AnnotationSink, read_topolog_metadata, recover
     from topolog.recording import open_recording, select_cameras
+    from topolog.recording.poses import read_poses
 
     started = time.perf_counter()
     source = Path(path)
@@ -164,6 +165,9 @@ def annotate_log(
 
         with AnnotationTarget(source, recording.format, target, overwrite) as (sink_in, sink_out):
             with AnnotationSink.open(sink_in, output=sink_out, force=True) as sink:
+                # The robot's positions, to draw each place graph on its path (None: no poses).
+                poses = read_poses(recording)
+                graphs: dict[str, dict[str, Any]] = {}
                 done = 0
                 for info in streams:
                     methods, notes = choose_methods(info, spec.method)
@@ -178,7 +182,13 @@ def annotate_log(
                         )
                     done += stream.n_frames
                     result.streams.append(stream)
-                    write_annotations(sink, stream)
+                    drawn = write_annotations(
+                        sink, stream, poses=poses, skipped=recording.stats.skipped_frames
+                    )
+                    if drawn is not None:
+                        graphs[info.topic] = {"frame_id": drawn.frame_id, "how": drawn.how,
+                                              "place_frame": drawn.place_frame,
+                                              "extent": list(drawn.extent)}
                 sink.set_metadata(
                     "topolog",
                     {
@@ -189,6 +199,7 @@ def annotate_log(
                         "cameras": json.dumps(topics),
                         "input": source.name,
                         "input_format": recording.format,
+                        "graph": json.dumps(graphs, sort_keys=True),
                     },
                 )
     result.wall_seconds = time.perf_counter() - started
