@@ -122,7 +122,7 @@ def check_class(value: Any, name: str, where: str, extra: set[str] = frozenset()
 
 
 def migrated_image_config(legacy: dict[str, Any]) -> dict[str, Any]:
-    """Return the ``Image`` config Foxglove makes of an ``ImageViewPanel`` config (its migration)."""
+    """Return the ``Image`` config Foxglove migrates an ``ImageViewPanel`` config to."""
     mode: dict[str, Any] = {
         "imageTopic": legacy.get("cameraTopic"),
         "synchronize": legacy.get("synchronize"),

@@ -14,9 +14,9 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from fixture_outputs import OUTPUTS, fixture_output  # noqa: F401 - the fixture
-from foxglove_layout_check import layout_problems, migrated_image_config
 
+from tests.channels.fixture_outputs import OUTPUTS, fixture_output  # noqa: F401 - the fixture
+from tests.channels.foxglove_layout_check import layout_problems, migrated_image_config
 from topolog.channels.layout import (
     BUBBLE_FEATURES,
     annotated_cameras,

@@ -17,9 +17,9 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from fixture_outputs import OUTPUTS, fixture_output  # noqa: F401 - the fixture
-from foxglove_subset import subset_problems
 
+from tests.channels.fixture_outputs import OUTPUTS, fixture_output  # noqa: F401 - the fixture
+from tests.channels.foxglove_subset import subset_problems
 from topolog.channels import schemas
 from topolog.channels.messages import CHANNELS
 
@@ -112,15 +112,16 @@ def test_every_schema_of_every_fixture_output_fits(
         assert lint(schema, schema_name) == [], (topic, schema_name)
 
 
+@pytest.mark.foxglove_reader
 @pytest.mark.parametrize("name", sorted(OUTPUTS))
 def test_every_message_of_every_fixture_output_matches_its_schema(
     name: str,
     fixture_output: Callable[[str], Path],  # noqa: F811
-    validate_mcap: Callable[[Path], str],
+    foxglove_reader: Callable[..., subprocess.CompletedProcess[str]],
 ) -> None:
     # @mcap/core (Foxglove's reader) and ajv: each message against its channel's schema, which for
     # foxglove.* channels is @foxglove/schemas' own (test below).
-    out = validate_mcap(fixture_output(name))
+    out = foxglove_reader(fixture_output(name)).stdout
     assert "/place_frame" in out and "/place_overlay" in out
 
 

@@ -13,8 +13,8 @@ from typing import Any
 
 import numpy as np
 import pytest
-from fixture_outputs import FIXTURES, OUTPUTS, fixture_output  # noqa: F401 - the fixture
 
+from tests.channels.fixture_outputs import FIXTURES, OUTPUTS, fixture_output  # noqa: F401 - the fixture
 from topolog.annotate.job import annotate_log
 from topolog.channels.messages import overlay_box, overlay_font_size, topic_for
 from topolog.output import read_topolog_metadata
