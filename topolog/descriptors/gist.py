@@ -61,6 +61,21 @@ GIST_DIMENSION = N_SCALES * N_ORIENTATIONS
 GIST_DIMENSION_BANDS: tuple[str, ...] = tuple(
     band for band in ("high", "medium", "low") for _ in range(N_ORIENTATIONS)
 )
+#: Reference scale of the log of each GIST value (descriptor order): how much ``log(GIST)`` of one
+#: dimension typically moves within a recording. Measured once, not per log: for each of four real
+#: sequences (the Pepper drive, the Pepper topological-map keyframes, the rtabmap corridor and the
+#: 7-Scenes kitchen, as ``bench/accuracy/peers.py`` imports them and this class describes them),
+#: the robust spread ``1.4826 * MAD`` of ``log(GIST)`` per dimension; the constant is the median
+#: over the four, rounded to 4 digits (issue 14's research, ``calibrate.py`` of its round 1). One
+#: sequence left out moves a value by up to 24 %. The ``place`` method's detector
+#: (:class:`topolog.detectors.MeanShiftPlaceDetector`) measures a change in these units, so a log
+#: without a change keeps small statistics instead of being rescaled by its own spread; the pipeline
+#: passes it as ``place.reference_scale`` and every annotated log records it.
+GIST_REFERENCE_SCALE: tuple[float, ...] = (
+    0.2078, 0.1902, 0.1981, 0.1719, 0.1653, 0.2219,
+    0.1652, 0.1946, 0.2102, 0.1607, 0.1661, 0.2010,
+    0.1457, 0.1680, 0.1946, 0.1533, 0.1622, 0.1662,
+)
 _INTEGRATIONS = ("amplitude", "energy")
 
 

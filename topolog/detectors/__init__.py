@@ -2,6 +2,8 @@
 
 * :class:`KalmanChangeDetector`: change points on GIST (Chapoulie, Rives, Filliat, IROS 2012).
 * :class:`BubblePlaceDetector`: bubble-space places with reliability checks.
+* :class:`MeanShiftPlaceDetector`: topolog's own place changes, a median shift on a reference
+  scale with every duration in seconds (the ``place`` method).
 * :func:`coherency_places`: the pure temporal-window step of the bubble detector.
 * :class:`OfflineNormalizer`, :class:`CausalNormalizer`: descriptor normalisation before detection;
   :class:`NormalizedDetector` couples a causal normaliser with a detector.
@@ -11,6 +13,7 @@ from topolog.detectors.bubble import BubblePlaceDetector, chi_square_distance, c
 from topolog.detectors.coherency import CoherencyResult, CoherencyWindows, coherency_places
 from topolog.detectors.events import ChangePoint, Event, Ignored, PlaceStarted, Transition
 from topolog.detectors.kalman import NORMALIZED_NU, PAPER_NU, KalmanChangeDetector
+from topolog.detectors.meanshift import MeanShiftPlaceDetector, reference_units
 from topolog.detectors.normalize import CausalNormalizer, OfflineNormalizer
 from topolog.detectors.stream import NormalizedDetector, OnlineDetector, run_detector
 
@@ -25,6 +28,7 @@ __all__ = [
     "Event",
     "Ignored",
     "KalmanChangeDetector",
+    "MeanShiftPlaceDetector",
     "NormalizedDetector",
     "OfflineNormalizer",
     "OnlineDetector",
@@ -33,5 +37,6 @@ __all__ = [
     "chi_square_distance",
     "chi_square_rows",
     "coherency_places",
+    "reference_units",
     "run_detector",
 ]

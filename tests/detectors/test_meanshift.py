@@ -1,0 +1,283 @@
+"""The ``place`` method's detector: a median shift on the GIST reference scale, durations in s.
+
+Descriptors here are raw GIST-like vectors built on the reference scale: ``exp(z * scale)`` with
+``z`` in reference units, so a step of ``a`` in ``z`` is a change of size ``a`` to the detector.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from topolog.descriptors import GIST_DIMENSION_BANDS
+from topolog.descriptors.gist import GIST_REFERENCE_SCALE
+from topolog.detectors import ChangePoint, Ignored, MeanShiftPlaceDetector, run_detector
+from topolog.detectors.meanshift import (
+    REASON_BLURRED,
+    REASON_NONFINITE,
+    measured_interval,
+    sharpness_weights,
+)
+from topolog.errors import DetectorError
+
+SCALE = np.asarray(GIST_REFERENCE_SCALE)
+NS = 1_000_000_000
+
+
+def detector(**options: object) -> MeanShiftPlaceDetector:
+    settings: dict[str, object] = {
+        "reference_scale": GIST_REFERENCE_SCALE,
+        "bands": GIST_DIMENSION_BANDS,
+    }
+    settings.update(options)
+    return MeanShiftPlaceDetector(**settings)  # type: ignore[arg-type]
+
+
+def raw(z: np.ndarray) -> np.ndarray:
+    """Raw GIST whose reference-unit vector is ``z``."""
+    return np.exp(z * SCALE)
+
+
+def times(n: int, rate_hz: float) -> np.ndarray:
+    return np.round(np.arange(n) / rate_hz * NS).astype(np.int64)
+
+
+def change_points(events: list) -> list[ChangePoint]:
+    return [e for e in events if isinstance(e, ChangePoint)]
+
+
+def steps(seconds: float, rate_hz: float, at_s: list[float], amplitude: float, seed: int = 0):
+    """Noise of 0.5 reference units per dimension with steps of ``amplitude`` at ``at_s``."""
+    rng = np.random.default_rng(seed)
+    n = int(round(seconds * rate_hz))
+    z = rng.normal(0.0, 0.5, (n, 18))
+    for k, at in enumerate(at_s):
+        sign = 1.0 if k % 2 == 0 else -1.0  # alternate, so the steps do not add up
+        z[int(round(at * rate_hz)) :, :] += sign * amplitude
+    return z, times(n, rate_hz)
+
+
+# ------------------------------------------------------------------------------------ behaviour
+@pytest.mark.parametrize("spread", [0.5, 1.0, 2.0])
+def test_quiet_on_noise_at_the_reference_scale(spread: float) -> None:
+    # Stationary noise as wide as (or twice) a whole recording's spread: no change. A per-log
+    # z-score would stretch it to unit size and find changes in it.
+    rng = np.random.default_rng(1)
+    z = rng.normal(0.0, spread, (600, 18))
+    assert change_points(run_detector(detector(), raw(z), times(600, 10.0))) == []
+
+
+def test_a_step_below_the_absolute_threshold_is_not_a_change() -> None:
+    z, t = steps(120, 10.0, [60], 1.0)
+    assert change_points(run_detector(detector(), raw(z), t)) == []
+
+
+@pytest.mark.parametrize("rate_hz", [2.0, 10.0, 30.0])
+def test_a_real_step_fires_once_at_its_time_at_any_rate(rate_hz: float) -> None:
+    z, t = steps(60, rate_hz, [30], 2.0)
+    (cp,) = change_points(run_detector(detector(), raw(z), t))
+    assert abs(cp.log_time / NS - 30.0) <= max(0.25, 1.0 / rate_hz)
+    assert cp.score > 1.3
+    # declared once the windows after it have arrived: about latency_s later, never before
+    assert cp.declared_at > cp.index
+    assert (cp.declared_at - cp.index) / rate_hz >= 8.0
+
+
+def test_two_steps_closer_than_the_shortest_place_give_one_change() -> None:
+    z, t = steps(60, 10.0, [30, 32], 2.0)
+    assert len(change_points(run_detector(detector(), raw(z), t))) <= 1
+    z, t = steps(60, 5.0, [20, 40], 2.0)
+    assert len(change_points(run_detector(detector(), raw(z), t))) == 2
+
+
+def test_the_reversed_log_gives_the_same_change_points() -> None:
+    z, t = steps(180, 5.0, [40, 90, 130], 1.8, seed=3)
+    forward = [c.index for c in change_points(run_detector(detector(), raw(z), t))]
+    backward = change_points(run_detector(detector(), raw(z[::-1]), t[-1] - t[::-1]))
+    assert len(forward) == 3
+    # a change at the first frame after a boundary maps to the first frame after it reversed
+    assert sorted(z.shape[0] - c.index for c in backward) == forward
+
+
+def test_a_camera_that_sweeps_widely_raises_its_own_bar() -> None:
+    # Windows whose frames are spread wide (a camera sweeping a room) judge a moderate shift
+    # against that spread; the same shift between two steady views is a change.
+    rng = np.random.default_rng(4)
+    n = 600
+    shift = np.zeros((n, 18))
+    shift[n // 2 :] += 1.5
+    wide = shift + rng.normal(0.0, 1.5, (n, 18)) * rng.uniform(0.8, 1.2, (n, 1))
+    steady = shift + rng.normal(0.0, 0.3, (n, 18))
+    assert change_points(run_detector(detector(), raw(wide), times(n, 10.0))) == []
+    assert len(change_points(run_detector(detector(), raw(steady), times(n, 10.0)))) == 1
+    # the refinement off: the absolute bar alone fires on the wide sweep too
+    assert change_points(run_detector(detector(spread_ratio=0.0), raw(wide), times(n, 10.0)))
+
+
+def test_a_pause_of_repeated_frames_leaves_the_changes_where_they_were() -> None:
+    z, t = steps(120, 5.0, [40, 80], 2.0, seed=5)
+    base = [c.log_time for c in change_points(run_detector(detector(), raw(z), t))]
+    # insert 10 s of the frame at 60 s, repeated (the robot stands still)
+    at = 300
+    paused = np.concatenate([z[:at], np.repeat(z[at - 1 : at], 50, axis=0), z[at:]])
+    t_paused = np.concatenate([t[:at], t[at - 1] + np.arange(1, 51) * NS // 5, t[at:] + 10 * NS])
+    got = [c.log_time for c in change_points(run_detector(detector(), raw(paused), t_paused))]
+    assert len(base) == 2
+    assert got[0] == base[0] and got[1] == base[1] + 10 * NS
+
+
+def test_a_long_gap_is_cut_from_the_clock() -> None:
+    # photos every 30 s with a 2 h gap inside one place: no change; a change at the gap is found
+    rng = np.random.default_rng(6)
+    z = rng.normal(0.0, 0.3, (40, 18))
+    t = times(40, 1 / 30)
+    t[20:] += 7200 * NS
+    assert change_points(run_detector(detector(), raw(z), t)) == []
+    z[20:] += 2.0
+    (cp,) = change_points(run_detector(detector(), raw(z), t))
+    assert cp.index == 20
+
+
+def test_blurred_frames_are_skipped_and_said_so() -> None:
+    rng = np.random.default_rng(7)
+    logs = rng.normal(0.0, 0.05, (200, 18))
+    blurred = np.arange(100, 106)
+    w = sharpness_weights(GIST_DIMENSION_BANDS)
+    logs[blurred] -= 0.6 * np.sign(w)  # high band down, low band up: sharpness falls by ~1.2
+    events = run_detector(detector(), np.exp(logs), times(200, 10.0))
+    ignored = sorted(e.index for e in events if isinstance(e, Ignored))
+    assert ignored == list(blurred)
+    assert all(e.reason == REASON_BLURRED for e in events if isinstance(e, Ignored))
+    assert change_points(events) == []
+    # without the gate, the same frames are plain frames
+    plain = run_detector(detector(blur_drop=None), np.exp(logs), times(200, 10.0))
+    assert not [e for e in plain if isinstance(e, Ignored)]
+
+
+def test_a_vector_that_is_not_positive_and_finite_is_ignored() -> None:
+    z, t = steps(60, 10.0, [], 0.0)
+    g = raw(z)
+    g[10] = 0.0  # the GIST of a uniform image
+    g[20, 3] = np.nan
+    events = run_detector(detector(), g, t)
+    assert [(e.index, e.reason) for e in events if isinstance(e, Ignored)] == [
+        (10, REASON_NONFINITE),
+        (20, REASON_NONFINITE),
+    ]
+
+
+# --------------------------------------------------------------------- online = whole-array rule
+def whole_array(det: MeanShiftPlaceDetector, vectors: np.ndarray, log_times: np.ndarray):
+    """Apply the detector's rule to the whole log at once (the offline form): its change points."""
+    rule = det.rule
+    logs = np.log(np.asarray(vectors, np.float64))
+    ok = np.flatnonzero(np.all(np.isfinite(logs), axis=1))
+    t = np.maximum.accumulate(log_times[ok] - log_times[ok[0]])
+    z = logs[ok] / SCALE
+    h = logs[ok] @ sharpness_weights(GIST_DIMENSION_BANDS)
+    interval = measured_interval(t, 2 * rule.window)
+    kept, clock, gap = [], [], []
+    cut, prev, last = 0, 0, None
+    for i in range(t.size):
+        if not rule.sharp_enough(h, t, i):
+            continue
+        if last is not None and rule.static_distance is not None:
+            d = z[i] - z[last]
+            if math.sqrt(float(d @ d) / d.size) < rule.static_distance:
+                cut += int(t[i]) - prev
+                prev = int(t[i])
+                continue
+        g = rule.gap_cut(int(t[i]) - prev, interval) if last is not None else 0
+        cut += g
+        prev, last = int(t[i]), i
+        kept.append(i)
+        clock.append(int(t[i]) - cut)
+        gap.append(g > 0)
+    zk, tk = z[kept], np.asarray(clock, np.int64)
+    stat = np.full(len(kept), np.nan)
+    bar = np.full(len(kept), np.nan)
+    for c in range(1, len(kept)):
+        found = rule.statistic(zk, tk, c, interval, gap[c])
+        if found is not None:
+            stat[c], bar[c] = found[0], found[1]
+    mid2 = np.r_[2 * tk[:1], tk[1:] + tk[:-1]]
+    out = []
+    for c in range(1, len(kept)):
+        lo, hi = rule.peak_span(mid2, c)
+        if rule.is_change(stat, bar, lo, hi, c):
+            out.append(int(ok[kept[c]]))
+    return out
+
+
+@pytest.mark.parametrize("decide_every_s", [0.0, 0.5, 7.0])
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_online_decisions_equal_the_whole_array_rule(decide_every_s: float, seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    rate = [3.0, 10.0, 0.5][seed]
+    z, t = steps(400 / rate, rate, list(rng.uniform(5, 400 / rate - 5, 5)), 1.7, seed=seed)
+    t = t + rng.integers(0, NS // (4 * int(rate + 1)), t.size)  # jittered stamps
+    t.sort()
+    # a few blurred frames: sharpness down by 0.5 (high band down, low band up)
+    blur = 0.25 * np.sign(sharpness_weights(GIST_DIMENSION_BANDS)) / SCALE
+    z[rng.integers(0, z.shape[0], 8)] -= blur
+    z[50:60] = z[49]  # a pause
+    t[200:] += 3600 * NS  # a gap
+    events = run_detector(detector(decide_every_s=decide_every_s), raw(z), t)
+    online = [c.index for c in change_points(events)]
+    assert online == whole_array(detector(), raw(z), t)
+    assert len(online) >= 2  # the steps are found (the test compares something)
+
+
+def test_memory_is_bounded_whatever_the_log_length() -> None:
+    det = detector()
+    rng = np.random.default_rng(8)
+    held = []
+    for i in range(3000):  # 100 s at 30 Hz
+        det.update(i, i * NS // 30, raw(rng.normal(0.0, 0.5, 18)))
+        if i in (1500, 2999):
+            held.append(det.buffered_frames)
+    # about 2 x (blur reference + window + shortest place) of frames, not the whole log
+    assert held[1] <= held[0] + 30
+    assert held[1] < 2 * (det.latency_s + det.window_s) * 30
+
+
+# ----------------------------------------------------------------------------------- parameters
+@pytest.mark.parametrize(
+    "options",
+    [
+        {"window_s": 0.0},
+        {"threshold": -1.0},
+        {"min_window_frames": 0},
+        {"spread_ratio": -0.5},
+        {"min_place_s": -1.0},
+        {"blur_ref_s": 0.0},
+        {"max_window_frames": 1},
+        {"gap_s": 0.0},
+        {"gap_ratio": 0.5},
+        {"gap_factor": 0.0},
+        {"decide_every_s": -1.0},
+        {"static_distance": -0.1},
+        {"reference_scale": (0.2,) * 17 + (0.0,)},
+        {"reference_scale": (0.2,) * 17 + (float("nan"),)},
+        {"bands": ("high",) * 17 + ("ultra",)},
+        {"bands": ("high", "low")},
+    ],
+)
+def test_bad_parameters_are_refused_at_construction(options: dict[str, object]) -> None:
+    with pytest.raises(DetectorError):
+        detector(**options)
+
+
+def test_the_descriptor_must_fit_the_reference_scale() -> None:
+    with pytest.raises(DetectorError, match="reference scale"):
+        MeanShiftPlaceDetector(blur_drop=None).update(0, 0, np.ones(18))
+    with pytest.raises(DetectorError, match="18"):
+        detector().update(0, 0, np.ones(12))
+    det = detector()
+    det.update(0, 0, np.ones(18))
+    with pytest.raises(DetectorError, match="increase"):
+        det.update(0, NS, np.ones(18))
+    with pytest.raises(DetectorError):
+        det.update(1, NS, np.ones(17))

@@ -1,0 +1,780 @@
+"""Place changes as a shift of the median descriptor, judged on a reference scale (topolog's own).
+
+The ``place`` method's detector (issue 14: "places a person would agree with"). It takes positive
+descriptor vectors (the pipeline feeds GIST-18) and, per frame:
+
+Reference units
+    ``z = log(v) / reference_scale``: one constant per dimension, calibrated once across many
+    recordings (:data:`topolog.descriptors.gist.GIST_REFERENCE_SCALE` for GIST), never fitted to
+    the log at hand. A log in which nothing changes keeps small statistics and stays silent; a
+    per-log z-score would stretch its own noise to unit size and find changes in it. A vector
+    with a value that is not finite or not positive (GIST of a uniform image is all zeros) is
+    skipped (:class:`~topolog.detectors.events.Ignored`, ``non-finite descriptor``).
+Blur gate
+    A frame whose sharpness (mean log value of the ``high`` band minus that of the ``low`` band:
+    ``bands`` names each dimension's band) falls more than ``blur_drop`` below the median of the
+    frames within ``blur_ref_s`` seconds (and ``blur_ref_frames`` frames) is skipped
+    (``Ignored``, ``blurred``): motion blur, a smeared lens.
+Clock
+    A frame within RMS ``static_distance`` of the last kept frame repeats it (the robot stands
+    still): it is skipped and its interval cut from the detector's clock, so a pause of repeated
+    frames leaves the decisions as they were. An interval longer than ``gap_s`` and than
+    ``gap_ratio`` stream intervals (camera off, a night) is cut down to one stream interval, so
+    windows in seconds span it.
+Statistic
+    At each boundary between kept frames, around its midpoint ``m``: the root mean square over the
+    dimensions of the difference between the per-dimension medians of the frames in
+    ``(m - window_s, m)`` and in ``(m, m + window_s)``. A window holds at least
+    ``min_window_frames`` frames (the floor takes over on sparse streams: keyframes, photos) and
+    needs half the frames ``window_s`` holds at the stream's rate (measured on its first
+    ``2 window_s`` seconds), so the ends of a log wait instead of judging from a few frames.
+    Dense windows are thinned to ``max_window_frames`` frames evenly spread in time.
+Decision
+    A change point at the first frame after the boundary when the statistic exceeds its bar,
+    ``max(threshold, spread_ratio x spread)`` (``threshold x gap_factor`` across a gap), and is the
+    largest statistic within ``min_place_s`` seconds and ``min_place_frames`` boundaries on either
+    side. ``threshold`` is absolute (reference units); ``spread`` is the windows' own robust spread
+    (the median over dimensions of ``1.4826 x`` the median absolute deviation, averaged over the
+    two windows): a camera sweeping one room widens it and raises its bar, a clean change between
+    two steady views does not, and it can never lower the bar below ``threshold``.
+
+Causal and offline are one computation. The rule uses the frames within a fixed span of log time
+around a boundary, and nothing fitted to the whole log, so :class:`MeanShiftPlaceDetector` decides
+each boundary once those frames have arrived (:attr:`~MeanShiftPlaceDetector.latency_s` of log time
+later: ``blur_ref_s + window_s + min_place_s`` = 22 s at the defaults, more where the frame floors
+hold) and keeps only them: constant memory per frame. Fed a whole log it is the offline detector;
+fed live it gives the same change points (tests check it against a whole-array implementation of
+the rule). The rule is symmetric in time (midpoint windows, a symmetric statistic and maximum
+rule, mirrored thinning), so a reversed log gives the same change points.
+
+The defaults are topolog's own, chosen in issue 14's research on real recordings at their assumed
+frame rates (README, "Accuracy"): one set for every sequence, picked so that no setting fires on
+any of 16 one-place sequences (a kitchen at several rates, hard negatives: a hand-held camera
+rolling and panning at 31 Hz, blur bursts, a person walking past, lights, standing still), then by
+mean F1 over labelled sequences at three rates each and subsampled.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from topolog.detectors.events import ChangePoint, Event, Ignored
+from topolog.errors import DetectorError
+
+logger = logging.getLogger(__name__)
+
+#: Reason of the :class:`Ignored` event of a frame whose vector has a value that is not finite or
+#: not positive (no log).
+REASON_NONFINITE = "non-finite descriptor"
+#: Reason of the :class:`Ignored` event of a frame the blur gate skipped.
+REASON_BLURRED = "blurred"
+#: Tolerance on the frames-per-window count (a rate measured in whole nanoseconds: 3 Hz is
+#: 333333333 ns, and 8 s then holds 24.000000024 intervals, which is 24).
+_COUNT_SLACK = 1e-6
+_NS = 1_000_000_000
+
+
+def reference_units(vectors: np.ndarray, reference_scale: Sequence[float]) -> np.ndarray:
+    """Put positive descriptors on the detector's reference scale: ``log(v) / reference_scale``.
+
+    Parameters
+    ----------
+    vectors : (D,) or (N, D) float
+        Positive descriptor values (raw GIST energies).
+    reference_scale : sequence of D floats
+        The typical spread of ``log(v)`` per dimension.
+
+    Returns
+    -------
+    (D,) or (N, D) float64
+        NaN where a value is not finite or not positive.
+    """
+    values = np.asarray(vectors, dtype=np.float64)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        out = np.log(values) / np.asarray(reference_scale, dtype=np.float64)
+    out[~np.isfinite(out)] = np.nan
+    return out
+
+
+def measured_interval(log_times: np.ndarray, head_ns: int) -> int:
+    """Return the stream's typical frame interval, ns: the median positive interval at its start.
+
+    Parameters
+    ----------
+    log_times : (N,) int64
+        Non-decreasing log times (or clock times), ns.
+    head_ns : int
+        The frames within this span of the first one are used (at least the first three).
+
+    Returns
+    -------
+    int
+        The median interval, ns; 1 s when there is none (fewer than two distinct times).
+    """
+    t = np.asarray(log_times, dtype=np.int64)
+    if t.size == 0:
+        return _NS
+    head = t[t <= t[0] + head_ns]
+    dt = np.diff(head if head.size > 2 else t[:3])
+    dt = dt[dt > 0]
+    return int(round(float(np.median(dt)))) if dt.size else _NS
+
+
+# ------------------------------------------------------------------------------- the rule's pieces
+@dataclass(frozen=True)
+class MeanShiftRule:
+    """The detector's parameters in the units its computations use (times in integer ns).
+
+    Built by :class:`MeanShiftPlaceDetector`; shared with the whole-array reference in the tests.
+    """
+
+    window: int
+    min_window_frames: int
+    threshold: float
+    spread_ratio: float
+    min_place: int
+    min_place_frames: int
+    blur_drop: float | None
+    blur_ref: int
+    blur_ref_frames: int
+    max_window_frames: int
+    static_distance: float | None
+    gap: int | None
+    gap_ratio: float
+    gap_factor: float
+
+    def need(self, interval: int) -> int:
+        """Frames a window needs at a stream interval of ``interval`` ns."""
+        full = 0.5 * self.window / max(interval, 1)
+        return max(self.min_window_frames, math.ceil(full - _COUNT_SLACK))
+
+    def gap_cut(self, dt: int, interval: int) -> int:
+        """Nanoseconds of an interval ``dt`` that the gap rule cuts from the clock (0: no gap)."""
+        if self.gap is None or dt <= max(self.gap, self.gap_ratio * interval):
+            return 0
+        return dt - interval
+
+    def sharp_enough(self, h: np.ndarray, t: np.ndarray, i: int) -> bool:
+        """Whether frame ``i`` passes the blur gate, given its neighbours' sharpness ``h``."""
+        if self.blur_drop is None:
+            return True
+        n = t.size
+        half = self.blur_ref_frames // 2
+        lo = int(t.searchsorted(t[i] - self.blur_ref, side="left"))
+        hi = int(t.searchsorted(t[i] + self.blur_ref, side="right"))
+        lo, hi = min(lo, max(0, i - half)), max(hi, min(n, i + half + 1))
+        return bool(h[i] >= _median0(h[lo:hi]) - self.blur_drop)
+
+    def statistic(
+        self, z: np.ndarray, t: np.ndarray, c: int, interval: int, gap: bool
+    ) -> tuple[float, float, np.ndarray] | None:
+        """Return the statistic at the boundary before kept frame ``c``, its bar and the shift.
+
+        Parameters
+        ----------
+        z : (K, D) float64
+            Kept frames in reference units.
+        t : (K,) int64
+            Their clock times, ns.
+        c : int
+            The first frame after the boundary (``c >= 1``).
+        interval : int
+            The stream's interval, ns.
+        gap : bool
+            A gap precedes frame ``c`` (the bar is then ``threshold x gap_factor``).
+
+        Returns
+        -------
+        (statistic, bar, shift) or None
+            ``shift`` is the (D,) difference of the medians (after minus before); None when a
+            window has too few frames.
+        """
+        k = self.min_window_frames
+        m2 = int(t[c - 1]) + int(t[c])  # twice the midpoint: integer arithmetic, exact symmetry
+        t2 = 2 * t
+        lo = int(t2.searchsorted(m2 - 2 * self.window, side="left"))
+        hi = int(t2.searchsorted(m2 + 2 * self.window, side="right"))
+        lo, hi = min(lo, max(0, c - k)), max(hi, min(t.size, c + k))
+        need = self.need(interval)
+        if c - lo < need or hi - c < need:
+            return None
+        left = _thin(lo, c, t2, m2, -1, max(2 * self.window, m2 - int(t2[lo])),
+                     self.max_window_frames)
+        right = _thin(c, hi, t2, m2, +1, max(2 * self.window, int(t2[hi - 1]) - m2),
+                      self.max_window_frames)
+        zl, zr = z[left], z[right]
+        ml, mr = _median0(zl), _median0(zr)
+        shift = mr - ml
+        stat = float(np.sqrt(np.dot(shift, shift) / shift.size))
+        spread = 0.5 * 1.4826 * (
+            float(_median0(_median0(np.abs(zl - ml)))) + float(_median0(_median0(np.abs(zr - mr))))
+        )
+        floor = self.threshold * (self.gap_factor if gap else 1.0)
+        return stat, max(floor, self.spread_ratio * spread), shift
+
+    def peak_span(self, mid2: np.ndarray, c: int) -> tuple[int, int]:
+        """Boundaries compared with boundary ``c``: within ``min_place`` or ``min_place_frames``.
+
+        ``mid2`` holds twice each boundary's midpoint time (``mid2[0]`` is not a boundary).
+        """
+        n = mid2.size
+        j0 = int(mid2.searchsorted(mid2[c] - 2 * self.min_place, side="right"))
+        j1 = int(mid2.searchsorted(mid2[c] + 2 * self.min_place, side="left")) - 1
+        lo = max(1, min(j0, c - self.min_place_frames + 1))
+        hi = min(n - 1, max(j1, c + self.min_place_frames - 1))
+        return min(lo, c), max(hi, c)
+
+    @staticmethod
+    def is_change(stat: np.ndarray, bar: np.ndarray, lo: int, hi: int, c: int) -> bool:
+        """Whether boundary ``c`` is a change: above its bar and the largest in ``[lo, hi]``."""
+        v = stat[c]
+        if not np.isfinite(v) or v <= bar[c]:
+            return False
+        neighbours = stat[lo : hi + 1]
+        return bool(np.all(~np.isfinite(neighbours) | (neighbours <= v)))
+
+
+def _median0(a: np.ndarray) -> np.ndarray:
+    """``np.median(a, axis=0)`` without its per-call overhead (the same values)."""
+    n = a.shape[0]
+    k = n // 2
+    if n % 2:
+        return np.partition(a, k, axis=0)[k]
+    p = np.partition(a, (k - 1, k), axis=0)
+    return 0.5 * (p[k - 1] + p[k])
+
+
+def _thin(start: int, stop: int, t2: np.ndarray, m2: int, side: int, span2: int,
+          cap: int) -> np.ndarray:
+    """Frames ``start..stop-1`` of a window, at most ``cap`` of them.
+
+    When there are more, the ones nearest ``cap`` evenly spaced offsets from the midpoint, mirrored
+    on the two sides (with a mirrored tie rule), so that a reversed log picks the mirrored frames.
+    ``t2`` and ``m2`` are twice the times; ``span2`` twice the window's span.
+    """
+    if stop - start <= cap:
+        return np.arange(start, stop)
+    rel = (t2[start:stop] - m2).astype(np.float64)
+    offsets = side * (np.arange(cap) + 0.5) * (span2 / cap)
+    j = np.minimum(np.maximum(rel.searchsorted(offsets), 1), rel.size - 1)
+    before, after = np.abs(offsets - rel[j - 1]), np.abs(rel[j] - offsets)
+    take_before = before < after if side < 0 else before <= after
+    pick = np.where(take_before, j - 1, j)
+    if side < 0:
+        pick = pick[::-1]  # the offsets run away from the midpoint: make the frames ascend
+    # monotone picks: dropping repeats is np.unique without its sort
+    new = np.ones(pick.size, dtype=bool)
+    np.not_equal(pick[1:], pick[:-1], out=new[1:])
+    return start + pick[new]
+
+
+def sharpness_weights(bands: Sequence[str]) -> np.ndarray:
+    """Weights ``w`` with ``log_values @ w`` = mean log value of the ``high`` band minus ``low``.
+
+    Raises
+    ------
+    DetectorError
+        When no dimension is in the ``high`` or in the ``low`` band.
+    """
+    names = np.asarray(bands)
+    high, low = names == "high", names == "low"
+    if not high.any() or not low.any():
+        raise DetectorError("the blur gate needs dimensions of band 'high' and 'low'")
+    return high / high.sum() - low / low.sum()  # type: ignore[no-any-return]
+
+
+# ------------------------------------------------------------------------------------ the detector
+class _Rows:
+    """A growable array of rows, appended at the end and dropped from the front (a deque)."""
+
+    def __init__(self, shape: tuple[int, ...], dtype: type, fill: float = 0) -> None:
+        self._a: np.ndarray = np.full((64, *shape), fill, dtype=dtype)
+        self._fill = fill
+        self._lo = self._hi = 0
+
+    def __len__(self) -> int:
+        return self._hi - self._lo
+
+    @property
+    def view(self) -> np.ndarray:
+        """The rows held, oldest first (a view: valid until the next append)."""
+        return self._a[self._lo : self._hi]
+
+    def append(self, row: object) -> None:
+        if self._hi == self._a.shape[0]:
+            held = self._hi - self._lo
+            if held > self._a.shape[0] // 2:  # more than half full: grow
+                grown = np.full((2 * self._a.shape[0], *self._a.shape[1:]), self._fill,
+                                dtype=self._a.dtype)
+                grown[:held] = self._a[self._lo : self._hi]
+                self._a = grown
+            else:  # mostly dropped rows: move the rest to the front
+                self._a[:held] = self._a[self._lo : self._hi]
+                self._a[held:] = self._fill
+            self._lo, self._hi = 0, held
+        self._a[self._hi] = row
+        self._hi += 1
+
+    def drop(self, n: int) -> None:
+        """Forget the ``n`` oldest rows."""
+        self._lo += min(max(n, 0), len(self))
+
+
+class MeanShiftPlaceDetector:
+    """Online place-change detector: a shift of the median descriptor on a reference scale.
+
+    The rule is in the module docstring. Every duration is in seconds of log time and every floor
+    in frames, so the decisions do not depend on the frame rate (down to photo streams of one
+    frame every few seconds, where the frame floors take over).
+
+    Parameters
+    ----------
+    reference_scale : sequence of float, optional
+        Typical spread of ``log(v)`` of each dimension; required (the pipeline passes
+        :data:`topolog.descriptors.gist.GIST_REFERENCE_SCALE` as ``place.reference_scale``,
+        and records it). The first :meth:`update` raises :class:`~topolog.errors.DetectorError`
+        without one value per dimension.
+    bands : sequence of str, optional
+        Band of each dimension (``high``, ``medium``, ``low``), for the blur gate's sharpness
+        (``topolog.descriptors.GIST_DIMENSION_BANDS`` for GIST: what the pipeline passes; recorded
+        as ``null``). Required unless ``blur_drop`` is None.
+    window_s : float, default 8.0
+        Each window's span, seconds.
+    min_window_frames : int, default 4
+        Frames a window holds at least (sparse streams).
+    threshold : float, default 1.3
+        Absolute bar on the statistic, reference units.
+    spread_ratio : float, default 1.5
+        The bar is raised to this times the windows' own spread (0: off).
+    min_place_s : float, default 4.0
+        A change is the largest statistic within this many seconds on either side (the shortest
+        place) ...
+    min_place_frames : int, default 2
+        ... and within this many boundaries.
+    blur_drop : float or None, default 0.25
+        Sharpness drop (log units) that marks a blurred frame; None: no blur gate.
+    blur_ref_s : float, default 10.0
+        The blur gate compares with the median sharpness within this many seconds ...
+    blur_ref_frames : int, default 9
+        ... and of at least this many frames.
+    max_window_frames : int, default 48
+        Dense windows are thinned to this many frames (cost only).
+    static_distance : float or None, default 0.02
+        A frame within this RMS distance (reference units) of the last kept frame is a repeat;
+        None: no repeat rule.
+    gap_s : float or None, default 300.0
+        An interval longer than this and than ``gap_ratio`` stream intervals is a gap, cut from
+        the clock; None: no gap rule.
+    gap_ratio : float, default 5.0
+    gap_factor : float, default 1.0
+        The bar at a boundary across a gap is ``threshold x gap_factor`` (1: a gap is no evidence
+        either way).
+    decide_every_s : float, default 0.5
+        Decisions are taken at most this often, in seconds of log time (cost only: the change
+        points are the same, each declared up to this much later).
+
+    Notes
+    -----
+    Not from a paper: topolog's own method. How each default was chosen: README, "Accuracy".
+    """
+
+    def __init__(
+        self,
+        *,
+        reference_scale: Sequence[float] | None = None,
+        bands: Sequence[str] | None = None,
+        window_s: float = 8.0,
+        min_window_frames: int = 4,
+        threshold: float = 1.3,
+        spread_ratio: float = 1.5,
+        min_place_s: float = 4.0,
+        min_place_frames: int = 2,
+        blur_drop: float | None = 0.25,
+        blur_ref_s: float = 10.0,
+        blur_ref_frames: int = 9,
+        max_window_frames: int = 48,
+        static_distance: float | None = 0.02,
+        gap_s: float | None = 300.0,
+        gap_ratio: float = 5.0,
+        gap_factor: float = 1.0,
+        decide_every_s: float = 0.5,
+    ) -> None:
+        checks = [
+            (window_s > 0, f"window_s must be > 0, got {window_s}"),
+            (min_window_frames >= 1, f"min_window_frames must be >= 1, got {min_window_frames}"),
+            (threshold > 0, f"threshold must be > 0, got {threshold}"),
+            (spread_ratio >= 0, f"spread_ratio must be >= 0, got {spread_ratio}"),
+            (min_place_s >= 0, f"min_place_s must be >= 0, got {min_place_s}"),
+            (min_place_frames >= 1, f"min_place_frames must be >= 1, got {min_place_frames}"),
+            (blur_drop is None or blur_drop >= 0, f"blur_drop must be >= 0, got {blur_drop}"),
+            (blur_ref_s > 0, f"blur_ref_s must be > 0, got {blur_ref_s}"),
+            (blur_ref_frames >= 1, f"blur_ref_frames must be >= 1, got {blur_ref_frames}"),
+            (max_window_frames >= 2, f"max_window_frames must be >= 2, got {max_window_frames}"),
+            (static_distance is None or static_distance >= 0,
+             f"static_distance must be >= 0, got {static_distance}"),
+            (gap_s is None or gap_s > 0, f"gap_s must be > 0, got {gap_s}"),
+            (gap_ratio >= 1, f"gap_ratio must be >= 1, got {gap_ratio}"),
+            (gap_factor > 0, f"gap_factor must be > 0, got {gap_factor}"),
+            (decide_every_s >= 0, f"decide_every_s must be >= 0, got {decide_every_s}"),
+        ]
+        for ok, message in checks:
+            if not ok:
+                raise DetectorError(message)
+        self.reference_scale = None if reference_scale is None else tuple(reference_scale)
+        self.bands = None if bands is None else tuple(bands)
+        # what can be checked before the first vector (its length is known only then)
+        if self.reference_scale is not None and not all(
+            isinstance(v, (int, float)) and math.isfinite(v) and v > 0
+            for v in self.reference_scale
+        ):
+            raise DetectorError("every reference_scale value must be a positive number")
+        if self.bands is not None and not set(self.bands) <= {"high", "medium", "low"}:
+            raise DetectorError(f"bands must each be high, medium or low, got {self.bands}")
+        if (
+            self.reference_scale is not None
+            and self.bands is not None
+            and len(self.bands) != len(self.reference_scale)
+        ):
+            raise DetectorError(
+                f"reference_scale has {len(self.reference_scale)} values but bands "
+                f"{len(self.bands)}: give one of each per descriptor dimension"
+            )
+        self.window_s = float(window_s)
+        self.min_place_s = float(min_place_s)
+        self.blur_ref_s = float(blur_ref_s)
+        self.threshold = float(threshold)
+        self.decide_every_s = float(decide_every_s)
+        self.rule = MeanShiftRule(
+            window=_ns(window_s),
+            min_window_frames=int(min_window_frames),
+            threshold=float(threshold),
+            spread_ratio=float(spread_ratio),
+            min_place=_ns(min_place_s),
+            min_place_frames=int(min_place_frames),
+            blur_drop=None if blur_drop is None else float(blur_drop),
+            blur_ref=_ns(blur_ref_s),
+            blur_ref_frames=int(blur_ref_frames),
+            max_window_frames=int(max_window_frames),
+            static_distance=None if static_distance is None else float(static_distance),
+            gap=None if gap_s is None else _ns(gap_s),
+            gap_ratio=float(gap_ratio),
+            gap_factor=float(gap_factor),
+        )
+        self._scale: np.ndarray | None = None
+        self._sharpness = np.zeros(0)
+        self._first_ns: int | None = None
+        self._last_index: int | None = None
+        self._last_t = 0
+        self._last_step: int | None = None
+        self._seq = 0  # frames with a usable vector so far
+        self._frames: dict[str, _Rows] = {}  # not yet gated, and the gate's context (_setup)
+        self._frames_base = 0  # seq of the first of them
+        self._gated = 0  # frames with seq < _gated have had their gate decided
+        self._head: list[int] | None = []  # times of the first frames, until the rate is known
+        self._interval: int | None = None
+        self._kept: dict[str, _Rows] = {}  # frames past the gate and the repeat rule (_setup)
+        self._offset = 0  # kept position of the first of them
+        self._next_stat = 1  # kept positions before this have their statistic
+        self._next_peak = 1  # kept positions before this are decided
+        self._last_kept: np.ndarray | None = None  # for the repeat rule
+        self._prev_t = 0  # time of the previous gated-in frame (repeat and gap rules)
+        self._cut = 0  # ns cut from the clock so far
+        self._decided: list[tuple[int, float, float]] = []
+        self._finished = False
+
+    @property
+    def latency_s(self) -> float:
+        """Log time from a boundary to its decision, seconds (more where the frame floors hold)."""
+        return self.blur_ref_s + self.window_s + self.min_place_s
+
+    @property
+    def buffered_frames(self) -> int:
+        """Frames held in memory: bounded by the rule's span, whatever the log's length."""
+        return sum(len(rows) for rows in (self._frames.get("t"), self._kept.get("clock")) if rows)
+
+    # -- set-up ------------------------------------------------------------------------------------
+    def _setup(self, dim: int) -> None:
+        if self.reference_scale is None or len(self.reference_scale) != dim:
+            known = "none" if self.reference_scale is None else len(self.reference_scale)
+            raise DetectorError(
+                f"descriptor has {dim} values but the reference scale has {known}: pass "
+                "reference_scale=... with one value per dimension (GIST: "
+                "topolog.descriptors.gist.GIST_REFERENCE_SCALE)"
+            )
+        scale = np.asarray(self.reference_scale, dtype=np.float64)
+        if not np.all(np.isfinite(scale) & (scale > 0)):
+            raise DetectorError("every reference_scale value must be a positive number")
+        if self.rule.blur_drop is not None:
+            if self.bands is None or len(self.bands) != dim:
+                known = "none" if self.bands is None else len(self.bands)
+                raise DetectorError(
+                    f"the blur gate needs the band of each value: descriptor has {dim} values, "
+                    f"bands {known}; pass bands=... (GIST: topolog.descriptors."
+                    "GIST_DIMENSION_BANDS) or blur_drop=None"
+                )
+            self._sharpness = sharpness_weights(self.bands)
+        self._scale = scale
+        self._frames = {
+            "index": _Rows((), np.int64), "log_time": _Rows((), np.int64),
+            "t": _Rows((), np.int64), "h": _Rows((), np.float64), "z": _Rows((dim,), np.float64),
+        }
+        self._kept = {
+            "index": _Rows((), np.int64), "log_time": _Rows((), np.int64),
+            "clock": _Rows((), np.int64), "gap": _Rows((), np.bool_),
+            "z": _Rows((dim,), np.float64), "stat": _Rows((), np.float64, np.nan),
+            "bar": _Rows((), np.float64, np.nan), "shift": _Rows((dim,), np.float64, np.nan),
+        }
+
+    # -- the online interface ----------------------------------------------------------------------
+    def update(self, index: int, log_time: int, vector: np.ndarray) -> list[Event]:
+        """Feed one frame's descriptor.
+
+        Parameters
+        ----------
+        index : int
+            Frame index (increasing; gaps are allowed).
+        log_time : int
+            Log time, ns (a time earlier than the previous frame's is taken as equal to it).
+        vector : (D,) float
+            Positive descriptor values (raw GIST).
+
+        Returns
+        -------
+        list of Event
+            :class:`ChangePoint` events decided now (about :attr:`latency_s` after the change),
+            :class:`Ignored` for frames found blurred, or one ``Ignored`` for this frame when its
+            vector is not usable.
+        """
+        if self._finished:
+            raise DetectorError("update called after finish")
+        if self._last_index is not None and index <= self._last_index:
+            raise DetectorError(
+                f"frame indices must increase: got {index} after {self._last_index}"
+            )
+        self._last_index = index
+        self._decided = []
+        value = np.asarray(vector, dtype=np.float64).ravel()
+        if self._scale is None:
+            if value.size == 0:
+                raise DetectorError("empty descriptor vector")
+            self._setup(value.size)
+        assert self._scale is not None
+        if value.size != self._scale.size:
+            raise DetectorError(
+                f"descriptor has {value.size} values, earlier ones had {self._scale.size}"
+            )
+        with np.errstate(divide="ignore", invalid="ignore"):
+            logs = np.log(value)
+        if not np.all(np.isfinite(logs)):
+            logger.debug("frame %d: descriptor not finite and positive, skipped", index)
+            return [Ignored(index, REASON_NONFINITE)]
+        if self._first_ns is None:
+            self._first_ns = int(log_time)
+        t = max(int(log_time) - self._first_ns, self._last_t)
+        self._last_t = t
+        h = float(logs @ self._sharpness) if self.rule.blur_drop is not None else 0.0
+        frames = self._frames
+        frames["index"].append(index)
+        frames["log_time"].append(int(log_time))
+        frames["t"].append(t)
+        frames["h"].append(h)
+        frames["z"].append(logs / self._scale)
+        self._seq += 1
+        if self._head is not None:
+            self._head.append(t)
+        if self._last_step is not None and t - self._last_step < _ns(self.decide_every_s):
+            return []
+        self._last_step = t
+        return self._step(final=False)
+
+    def finish(self) -> list[Event]:
+        """End the stream: every boundary still open is decided now."""
+        if self._finished:
+            return []
+        self._finished = True
+        self._decided = []
+        return self._step(final=True) if self._seq else []
+
+    def trace(self) -> dict[str, object]:
+        """Return what the last :meth:`update` (or :meth:`finish`) decided, for plotting.
+
+        Returns
+        -------
+        dict
+            ``index`` (the frame just fed), ``threshold`` (the absolute bar) and ``statistics``:
+            ``[frame index, statistic, bar]`` for every boundary whose statistic became known at
+            that call (the frame index is the first frame after the boundary; the statistic is
+            known ``window_s`` plus the blur gate's delay after it). A boundary whose windows hold
+            too few frames (the ends of the log) has none.
+        """
+        return {
+            "index": self._last_index,
+            "threshold": self.threshold,
+            "statistics": [[i, s, b] for i, s, b in self._decided],
+        }
+
+    @property
+    def last_statistics(self) -> list[tuple[int, float, float]]:
+        """``(frame index, statistic, bar)`` of each boundary the last call computed (``trace``)."""
+        return list(self._decided)
+
+    # -- internals ---------------------------------------------------------------------------------
+    def _step(self, final: bool) -> list[Event]:
+        if self._interval is None:
+            head = self._head or []
+            if not head:
+                return []
+            if not final and (head[-1] - head[0] < 2 * self.rule.window or len(head) < 3):
+                return []
+            self._interval = measured_interval(np.asarray(head, np.int64), 2 * self.rule.window)
+            self._head = None
+        events: list[Event] = []
+        rule = self.rule
+        eps = rule.static_distance
+        frames, kept = self._frames, self._kept
+        for j, sharp in self._gate(final):
+            index = int(frames["index"].view[j])
+            if not sharp:
+                events.append(Ignored(index, REASON_BLURRED))
+                continue
+            t = int(frames["t"].view[j])
+            z = frames["z"].view[j].copy()
+            last = self._last_kept
+            if last is not None and eps is not None:
+                d = z - last
+                if math.sqrt(float(d @ d) / d.size) < eps:
+                    self._cut += t - self._prev_t  # a repeat: its interval leaves the clock
+                    self._prev_t = t
+                    continue
+            cut = rule.gap_cut(t - self._prev_t, self._interval) if last is not None else 0
+            self._cut += cut
+            self._prev_t = t
+            self._last_kept = z
+            row: dict[str, object] = {
+                "index": index, "log_time": int(frames["log_time"].view[j]),
+                "clock": t - self._cut, "gap": cut > 0, "z": z,
+                "stat": np.nan, "bar": np.nan, "shift": np.nan,
+            }
+            for name, value in row.items():
+                kept[name].append(value)
+        self._trim_frames()
+        return events + self._advance(final)
+
+    def _gate(self, final: bool) -> list[tuple[int, bool]]:
+        """Frames whose blur gate can be decided now (positions in the frame buffer), decided."""
+        rule = self.rule
+        half = rule.blur_ref_frames // 2
+        t, h = self._frames["t"].view, self._frames["h"].view
+        n = t.size
+        out = []
+        while self._gated < self._seq:
+            j = self._gated - self._frames_base
+            if not final and (t[-1] <= t[j] + rule.blur_ref or n - 1 - j < half):
+                break
+            out.append((j, rule.sharp_enough(h, t, j)))
+            self._gated += 1
+        return out
+
+    def _trim_frames(self) -> None:
+        """Drop the frames an undecided blur gate no longer needs.
+
+        An undecided gate needs the frames within ``blur_ref`` of the oldest undecided frame, and
+        half the frame floor before it.
+        """
+        t = self._frames["t"].view
+        if not t.size:
+            return
+        half = self.rule.blur_ref_frames // 2
+        base = self._frames_base
+        oldest = int(t[self._gated - base]) if self._gated < self._seq else int(t[-1])
+        by_time = int(t.searchsorted(oldest - self.rule.blur_ref, side="left"))
+        drop = max(0, min(by_time, self._gated - half - base))
+        for rows in self._frames.values():
+            rows.drop(drop)
+        self._frames_base += drop
+
+    def _advance(self, final: bool) -> list[Event]:
+        """Compute the statistics whose windows are complete, then decide the boundaries."""
+        kept = self._kept
+        n = len(kept["clock"])
+        if n < 2:
+            return []
+        rule = self.rule
+        assert self._interval is not None
+        base = self._offset
+        t = kept["clock"].view
+        z = kept["z"].view
+        stat, bar, shift = kept["stat"].view, kept["bar"].view, kept["shift"].view
+        gap, index = kept["gap"].view, kept["index"].view
+        need = rule.need(self._interval)
+        last2 = 2 * int(t[-1])
+        while self._next_stat - base < n:
+            c = self._next_stat - base
+            m2 = int(t[c - 1]) + int(t[c])
+            if not final and (last2 <= m2 + 2 * rule.window or n - c <= need):
+                break
+            found = rule.statistic(z, t, c, self._interval, bool(gap[c]))
+            if found is not None:
+                stat[c], bar[c], shift[c] = found
+                self._decided.append((int(index[c]), found[0], found[1]))
+            self._next_stat += 1
+        mid2 = np.empty(n, np.int64)
+        mid2[0] = 2 * t[0]
+        mid2[1:] = t[1:] + t[:-1]
+        events: list[Event] = []
+        while self._next_peak < self._next_stat:
+            c = self._next_peak - base
+            lo, hi = rule.peak_span(mid2, c)
+            if not final and (hi >= n - 1 or hi + base >= self._next_stat - 1):
+                break  # the boundaries beside it are not all known yet
+            if rule.is_change(stat, bar, lo, hi, c):
+                events.append(self._change_point(c))
+            self._next_peak += 1
+        self._trim_kept(t, mid2)
+        return events
+
+    def _change_point(self, c: int) -> ChangePoint:
+        """Return the change point at kept position ``c`` of the buffer."""
+        kept = self._kept
+        value = float(kept["stat"].view[c])
+        moved = np.flatnonzero(np.abs(kept["shift"].view[c]) >= value)
+        return ChangePoint(
+            index=int(kept["index"].view[c]),
+            log_time=int(kept["log_time"].view[c]),
+            score=value,
+            declared_at=int(self._last_index if self._last_index is not None else 0),
+            dimensions=tuple(int(d) for d in moved),
+        )
+
+    def _trim_kept(self, t: np.ndarray, mid2: np.ndarray) -> None:
+        """Drop the kept frames no undecided statistic or boundary can use any more.
+
+        A statistic at ``c`` reads the frames from ``window`` before its midpoint (and the frame
+        floor); a boundary ``c`` compares the statistics from ``min_place`` before its midpoint
+        (and ``min_place_frames``): the oldest undecided ones bound what is kept.
+        """
+        rule = self.rule
+        n = t.size
+        base = self._offset
+        c = self._next_stat - base  # the first statistic still to compute (n: a future frame)
+        m2 = int(t[c - 1]) + int(t[c]) if c < n else 2 * int(t[-1])
+        t2 = 2 * t
+        by_stat = min(int(t2.searchsorted(m2 - 2 * rule.window, side="left")),
+                      c - rule.min_window_frames)
+        p = self._next_peak - base  # the first boundary still to decide
+        centre = int(mid2[p]) if p < n else 2 * int(t[-1])
+        j0 = int(mid2.searchsorted(centre - 2 * rule.min_place, side="right"))
+        by_peak = min(j0, p - rule.min_place_frames + 1) - 1
+        drop = max(0, min(by_stat, by_peak, n - 2))
+        for rows in self._kept.values():
+            rows.drop(drop)
+        self._offset += drop
+
+
+def _ns(seconds: float) -> int:
+    return int(round(float(seconds) * _NS))
