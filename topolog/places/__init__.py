@@ -8,5 +8,12 @@ from topolog.places.graph import (
     Segment,
     segments_from_events,
 )
+from topolog.places.keyframes import KeyframeGraphBuilder
 
-__all__ = ["PlaceGraph", "PlaceGraphBuilder", "Segment", "segments_from_events"]
+__all__ = [
+    "KeyframeGraphBuilder",
+    "PlaceGraph",
+    "PlaceGraphBuilder",
+    "Segment",
+    "segments_from_events",
+]

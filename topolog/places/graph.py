@@ -230,18 +230,9 @@ class PlaceGraphBuilder:
             The node the segment joined (new or revisited), None when it was too short or had no
             finite descriptor.
         """
-        values = np.asarray(vectors, dtype=np.float64)
-        if values.ndim != 2:
-            raise DetectorError(f"segment descriptors must be (n, D), got shape {values.shape}")
-        rows = (
-            np.arange(segment.start, segment.start + values.shape[0])
-            if frames is None
-            else np.asarray(frames)
-        )
-        finite = np.all(np.isfinite(values), axis=1)
-        if segment.n_frames < self.min_frames or not np.any(finite):
+        values, rows, _ = finite_rows(segment, vectors, frames)
+        if segment.n_frames < self.min_frames or not values.shape[0]:
             return None
-        values, rows = values[finite], rows[finite]
         signature = np.median(values, axis=0)
         graph = self.graph
         best, best_distance = None, np.inf
@@ -259,13 +250,67 @@ class PlaceGraphBuilder:
             graph.revisits.append(Revisit(best.id, segment, best_distance))
             node_id = best.id
         else:
-            key = int(rows[np.argmin(np.sum((values - signature) ** 2, axis=1))])
-            node_id = len(graph.nodes)
-            graph.nodes.append(PlaceNode(node_id, [segment], signature, key, segment.n_frames))
+            node_id = new_node(graph, segment, values, rows, signature)
         if self._current is not None:
             graph.edges.append(Traversal(self._current, node_id, segment.start, segment.start_time))
         self._current = node_id
         return node_id
+
+
+def finite_rows(
+    segment: Segment, vectors: np.ndarray, frames: Sequence[int] | None = None
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Return a segment's finite descriptor rows, their frame indices and which rows were kept.
+
+    Parameters
+    ----------
+    segment : Segment
+    vectors : (n, D) float
+        Descriptors of (some of) its frames.
+    frames : sequence of int, optional
+        Frame index of each row; default ``segment.start, segment.start + 1, ...``.
+
+    Returns
+    -------
+    values : (m, D) float64
+        The rows without a non-finite value.
+    rows : (m,) int
+        Their frame indices.
+    finite : (n,) bool
+        Which input rows they are.
+
+    Raises
+    ------
+    DetectorError
+        ``vectors`` is not two-dimensional.
+    """
+    values = np.asarray(vectors, dtype=np.float64)
+    if values.ndim != 2:
+        raise DetectorError(f"segment descriptors must be (n, D), got shape {values.shape}")
+    rows = (
+        np.arange(segment.start, segment.start + values.shape[0])
+        if frames is None
+        else np.asarray(frames)
+    )
+    finite = np.all(np.isfinite(values), axis=1)
+    return values[finite], rows[finite], finite
+
+
+def new_node(
+    graph: PlaceGraph,
+    segment: Segment,
+    values: np.ndarray,
+    rows: np.ndarray,
+    signature: np.ndarray,
+) -> int:
+    """Add a node for a segment seen for the first time; return its id.
+
+    Its key frame is the row closest to ``signature`` (``values`` (m, D), ``rows`` (m,)).
+    """
+    key = int(rows[np.argmin(np.sum((values - signature) ** 2, axis=1))])
+    node_id = len(graph.nodes)
+    graph.nodes.append(PlaceNode(node_id, [segment], signature, key, segment.n_frames))
+    return node_id
 
 
 def build_place_graph(
