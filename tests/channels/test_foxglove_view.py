@@ -18,6 +18,7 @@ from tests.channels.fixture_outputs import FIXTURES, OUTPUTS, fixture_output  # 
 from topolog.annotate.job import annotate_log
 from topolog.channels.messages import overlay_box, overlay_font_size, topic_for
 from topolog.output import read_topolog_metadata
+from topolog.pipeline import RunSpec
 from topolog.places.graph import PlaceGraph, PlaceNode, Revisit, Segment, Traversal
 from topolog.places.positions import ARC_SPACING, GRAPH_FRAME, arc_layout, layout_on_path
 
@@ -152,9 +153,14 @@ def test_the_graph_sits_on_the_robots_path(
     assert {e["id"] for e in entities} == {"place_graph", "robot_path"}
     trails = [len(e["lines"][0]["points"]) if e["lines"] else 0
               for e in entities if e["id"] == "robot_path"]
-    assert trails == sorted(trails) and trails[-1] > trails[0]  # the path as far as the robot came
+    assert trails == sorted(trails)  # the path as far as the robot came
     last = [e for e in entities if e["id"] == "place_graph"][-1]
     nodes = [s["pose"]["position"] for s in last["spheres"]]
+    if name == "office_ros1.bag":
+        # one place by its truth (office_ros1.truth.csv): the default method draws one node, once
+        assert len(trails) == 1 and len(nodes) == 1
+    else:
+        assert trails[-1] > trails[0]
     assert nodes
     for p in nodes:  # each node is a position the robot had (its medoid frame)
         assert (round(p["x"], 6), round(p["y"], 6), round(p["z"], 6)) in on_path
@@ -211,7 +217,9 @@ def _without_poses(source: Path, target: Path) -> Path:
 def test_without_poses_the_graph_is_an_arc_diagram_in_its_own_frame(tmp_path: Path) -> None:
     log = _without_poses(FIXTURES / "office_pano.mcap", tmp_path / "no_poses.mcap")
     out = tmp_path / "annotated.mcap"
-    annotate_log(log, output=out, progress=False)
+    # the gist method's graph of the office loop returns to a node two places back (an arc); the
+    # place method's graph of it is a chain whose returns all go to a neighbour: no arc to draw
+    annotate_log(log, RunSpec(method="gist"), output=out, progress=False)
     graph = json.loads((read_topolog_metadata(out) or {})["graph"])[CAMERA]
     assert graph["frame_id"] == GRAPH_FRAME and graph["how"].startswith("arc diagram")
     assert graph["extent"][3] > 0  # the arcs of the loop's returns are inside the 3D view

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -10,10 +11,12 @@ import pytest
 from typer.testing import CliRunner
 
 from tests.output.mcapgen import make_plain_mcap
+from topolog.annotate.job import annotate_log
 from topolog.channels.layout import annotated_cameras, foxglove_layout
 from topolog.channels.messages import CHANNELS, topic_for
 from topolog.cli import app
 from topolog.output import AnnotationSink
+from topolog.pipeline import RunSpec
 
 runner = CliRunner()
 
@@ -65,9 +68,25 @@ def _annotated(tmp_path: Path, cameras: dict[str, tuple[str, ...]]) -> Path:
 
 
 def test_annotated_cameras_are_read_from_the_summary(tmp_path: Path) -> None:
+    # a log without the metadata's methods record: its descriptor channels, in pipeline order
     path = _annotated(tmp_path, {"/cam/a": ("gist",), "/cam/b": ("bubble", "gist")})
-    assert annotated_cameras(path) == {"/cam/a": ("gist",), "/cam/b": ("bubble", "gist")}
+    assert annotated_cameras(path) == {"/cam/a": ("gist",), "/cam/b": ("gist", "bubble")}
     assert annotated_cameras(make_plain_mcap(tmp_path / "plain.mcap", n=5)) == {}
+
+
+def test_the_methods_that_ran_are_read_from_the_metadata(
+    fixture_copy: Callable[[str], Path],
+) -> None:
+    # the place method writes the gist channel (it reads that descriptor): only the metadata
+    # tells it from the gist method
+    log = fixture_copy("office_pano.mcap")
+    result = annotate_log(log, RunSpec(method="place"), progress=False)
+    (camera,) = (s.topic for s in result.streams)
+    assert annotated_cameras(log) == {camera: ("place",)}
+    layout = foxglove_layout(camera, methods=annotated_cameras(log)[camera])
+    values = [p["value"] for cfg in layout["configById"].values() for p in cfg.get("paths", [])]
+    assert f"{topic_for(camera, 'detector')}.median_shift" in values
+    assert f"{topic_for(camera, 'detector')}.abs_k_max" not in values
 
 
 def test_layout_command_writes_a_file_or_stdout(tmp_path: Path) -> None:

@@ -38,7 +38,8 @@ def test_round_trip_equals_what_annotate_computed(annotated: tuple[Path, object]
     np.testing.assert_array_equal(back.frame_indices, stream.frame_indices)
     np.testing.assert_array_equal(back.log_times, stream.log_times)
     np.testing.assert_array_equal(back.stamps, stream.stamps)
-    assert back.methods == ("gist", "bubble")
+    assert back.methods == ("gist", "bubble", "place")
+    # gist and place both emit change points: each event names its method, so none is mixed up
     for name, method in stream.methods.items():
         # float32 is written with 9 significant digits: the exact vector comes back.
         np.testing.assert_array_equal(back.descriptors[name], method.descriptors)

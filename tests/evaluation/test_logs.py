@@ -47,11 +47,14 @@ def test_annotated_equals_on_the_fly_and_input_untouched(logs: tuple[Path, Path]
     assert stored["results_from"] == "channels" and fresh["results_from"] == "computed"
     assert stored["cameras"] == fresh["cameras"]
     methods = stored["cameras"][CAMERA]["methods"]
-    assert set(methods) == {"gist", "bubble"}
-    gist = methods["gist"]
+    assert set(methods) == {"gist", "bubble", "place"}
+    gist, place = methods["gist"], methods["place"]
     assert gist["n_frames"] == 210 and gist["n_true_changes"] > 0
-    # The primary method (gist) has graph nodes, so revisits are scored; gist flags no frame.
-    assert gist["adjusted_rand_index"] is not None and gist["uninformative_pct"] is None
+    # The primary method (place, the default) has graph nodes, so revisits are scored; the log
+    # stores no graph of the others; gist and place flag no frame uninformative.
+    assert place["adjusted_rand_index"] is not None and place["revisit_accuracy"] is not None
+    assert gist["adjusted_rand_index"] is None and gist["uninformative_pct"] is None
+    assert place["uninformative_pct"] is None
     assert methods["bubble"]["incoherent_pct"] is not None
     for row in methods.values():
         assert row["random_baseline"]["n_detections"] == row["n_detections"]
@@ -65,7 +68,8 @@ def test_table_shows_methods_and_the_random_floor(logs: tuple[Path, Path]) -> No
     lines = result.stdout.splitlines()
     assert any(line.startswith("gist ") for line in lines)
     assert any(line.startswith("bubble ") for line in lines)
-    assert sum(line.startswith("random ") for line in lines) == 2
+    assert any(line.startswith("place ") for line in lines)
+    assert sum(line.startswith("random ") for line in lines) == 3
 
 
 def test_truth_from_the_channel_by_default(logs: tuple[Path, Path]) -> None:

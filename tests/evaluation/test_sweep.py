@@ -179,11 +179,11 @@ def test_sweep_command_on_an_annotated_log(annotated: Path) -> None:
     )
     assert annotated.read_bytes() == before
     assert out["camera"] == CAMERA and out["frames"] == 210
-    assert len(out["rows"]) == 3 * 2 * 2  # settings x methods
-    assert out["detections"] == 3 + 2
+    assert len(out["rows"]) == 3 * 2 * 3  # settings x methods (gist, bubble, place)
+    assert out["detections"] == 3 + 2 + 1  # place depends on neither axis: detected once
     gist_f1 = {r["setting"]["kalman.nu"]: r["f1"] for r in out["rows"] if r["method"] == "gist"}
     assert len(set(gist_f1.values())) > 1
-    assert set(out["best"]) == {"gist", "bubble"}
+    assert set(out["best"]) == {"gist", "bubble", "place"}
     for method, best in out["best"].items():
         assert best["f1"] == max(r["f1"] for r in out["rows"] if r["method"] == method)
 
@@ -191,6 +191,7 @@ def test_sweep_command_on_an_annotated_log(annotated: Path) -> None:
 def test_sweep_at_the_stored_setting_matches_evaluate(annotated: Path) -> None:
     # The pipeline default the log was annotated with: the sweep re-runs exactly that.
     nu = Parameters().resolved()["kalman"]["nu"]
+    primary = Parameters().resolved()["pipeline"]["primary"]
     [out] = _sweep(str(annotated), "--truth", str(TRUTH), "-p", f"nu={nu}")
     result = runner.invoke(app, ["evaluate", str(annotated), "--truth", str(TRUTH), "--json"])
     stored = json.loads(result.stdout)["cameras"][CAMERA]["methods"]
@@ -198,7 +199,7 @@ def test_sweep_at_the_stored_setting_matches_evaluate(annotated: Path) -> None:
         expected = dict(stored[row["method"]])
         expected.pop("random_baseline")
         got = {k: v for k, v in row.items() if k not in ("setting", "method")}
-        if row["method"] == "bubble":  # the log holds graph nodes of the primary method only
+        if row["method"] != primary:  # the log holds graph nodes of the primary method only
             for key in ("revisit_accuracy", "adjusted_rand_index"):
                 got.pop(key), expected.pop(key)
         assert got == expected

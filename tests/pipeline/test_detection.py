@@ -16,21 +16,24 @@ def test_detect_from_arrays_equals_the_frame_pipeline() -> None:
     with open_recording(FIXTURE) as recording:
         info = next(s for s in recording.streams() if not s.is_depth)
         methods, notes = choose_methods(info, "all")
-        assert methods == ["gist", "bubble"] and notes == []
+        assert methods == ["gist", "bubble", "place"] and notes == []
         stream = run_stream(recording, info, methods=methods)
-    gist, bubble = stream.methods["gist"], stream.methods["bubble"]
+    gist, bubble, place = (stream.methods[m] for m in ("gist", "bubble", "place"))
+    # the place method reads the very GIST the gist method computed (one GIST pass)
+    assert np.array_equal(place.descriptors, gist.descriptors)
     again = detect(
         stream.log_times,
         gist=gist.descriptors,
         bubble=bubble.descriptors,
         eta00=bubble.extras["eta00"],
         variance=bubble.extras["variance"],
+        place=gist.descriptors,
     )
-    assert again["gist"].events == gist.events
-    assert again["bubble"].events == bubble.events
-    assert np.array_equal(again["gist"].labels, gist.labels)
-    assert np.array_equal(again["bubble"].labels, bubble.labels)
+    for method in (gist, bubble, place):
+        assert again[method.name].events == method.events
+        assert np.array_equal(again[method.name].labels, method.labels)
     assert gist.change_points, "the office loop has place changes"
+    assert place.change_points, "the office loop has place changes"
 
 
 def test_parameters_change_the_result_and_causal_differs_from_offline() -> None:

@@ -35,6 +35,13 @@ def test_unknown_method_and_depth_none() -> None:
         ("kalman.hold=1.5", "kalman.hold must be int | None"),
         ('kalman.measurement_std={"low": "x"}', "kalman.measurement_std must be"),
         ("normalizer.history=0", r"\[normalizer\] history"),
+        ("place.threshold=nan", "place.threshold must be a finite number"),
+        ("place.window_s=0", r"\[place\] window_s must be > 0"),
+        ("place.min_window_frames=2.5", "place.min_window_frames: expected int"),
+        ("place.blur_drop=-1", r"\[place\] blur_drop must be >= 0"),
+        ("place.reference_scale=[0.2,-1]", r"\[place\] every reference_scale value"),
+        ('place.reference_scale=["a"]', "place.reference_scale must be"),
+        ("keyframe_graph.revisit_fraction=2", r"\[keyframe_graph\] revisit_fraction"),
     ],
 )
 def test_nonsense_values_are_refused(flag: str, message: str) -> None:
@@ -60,6 +67,8 @@ def test_toml_values_are_type_checked(tmp_path: Path) -> None:
         ["--speed", "nan", "--realtime"],
         ["--speed", "1e-300", "--realtime"],
         ["--param", "nu=nan"],
+        ["--param", "place.threshold=-1"],
+        ["--method", "orb"],
     ],
 )
 def test_cli_refuses_bad_values_in_one_line_before_touching_the_log(
@@ -75,3 +84,14 @@ def test_cli_refuses_bad_values_in_one_line_before_touching_the_log(
     lines = [line for line in result.output.splitlines() if line.strip()]
     assert len(lines) == 1 and "Traceback" not in result.output, result.output
     assert log.read_bytes() == b"\x89MCAP0\r\n not really"
+
+
+def test_place_parameters_are_set_and_recorded_with_the_reference_scale() -> None:
+    from topolog.descriptors.gist import GIST_REFERENCE_SCALE
+
+    params = Parameters().with_flags(["place.threshold=1.4", "place.window_s=6"])
+    assert params.kwargs("place")["threshold"] == 1.4
+    resolved = RunSpec(params=params).parameters.resolved()
+    # what every change is judged against is in the parameters each log records
+    assert resolved["place"]["reference_scale"] == list(GIST_REFERENCE_SCALE)
+    assert resolved["place"]["window_s"] == 6 and resolved["pipeline"]["primary"] == "place"

@@ -168,6 +168,7 @@ def annotate_log(
                 # The robot's positions, to draw each place graph on its path (None: no poses).
                 poses = read_poses(recording)
                 graphs: dict[str, dict[str, Any]] = {}
+                ran: dict[str, list[str]] = {}
                 done = 0
                 for info in streams:
                     methods, notes = choose_methods(info, spec.method)
@@ -182,6 +183,7 @@ def annotate_log(
                         )
                     done += stream.n_frames
                     result.streams.append(stream)
+                    ran[info.topic] = list(stream.methods)
                     drawn = write_annotations(
                         sink, stream, poses=poses, skipped=recording.stats.skipped_frames
                     )
@@ -196,6 +198,7 @@ def annotate_log(
                         "run_digest": digest,
                         "parameters": json.dumps(resolved, sort_keys=True),
                         "method": spec.method,
+                        "methods": json.dumps(ran, sort_keys=True),
                         "cameras": json.dumps(topics),
                         "input": source.name,
                         "input_format": recording.format,

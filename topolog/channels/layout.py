@@ -10,6 +10,8 @@ Panels (each titled through ``foxglovePanelTitle``, the key Foxglove reads for a
 * Plot "bubble descriptor": ``…/bubble.values[100 k]``, the ``I_00`` invariant (mean radius
   squared, ~1-2.5) of each of the seven bubble features: comparable scales, unlike the raw
   700 values, whose higher harmonics are 1e-3 to 1e-30;
+* Plot "place detector": the ``place`` method's decision variable ``…/detector.median_shift``
+  beside its bar ``…/detector.median_shift_bar``;
 * Plot "GIST detector": its decision variable ``…/detector.abs_k_max`` (max ``|k|``) beside its
   threshold ``…/detector.threshold`` (nu);
 * Plot "bubble detector": ``…/detector.distance`` beside ``…/detector.tau_3``;
@@ -39,6 +41,7 @@ from typing import Any
 
 from topolog.channels.messages import topic_for
 from topolog.errors import OutputError
+from topolog.pipeline.options import DESCRIPTOR_OF, METHODS
 
 #: the bubble features whose ``I_00`` invariant (``values[100 k]``) the layout plots, in the
 #: descriptor's order (``topolog.descriptors.bubble.PAPER_FEATURES``)
@@ -124,7 +127,7 @@ def _grid(extent: Sequence[float] | None) -> dict[str, Any]:
 def foxglove_layout(
     camera_topic: str = "/camera/image",
     *,
-    methods: Sequence[str] = ("gist", "bubble"),
+    methods: Sequence[str] = METHODS,
     descriptor_dims: int = 6,
     graph_frame: str | None = None,
     graph_extent: Sequence[float] | None = None,
@@ -136,7 +139,7 @@ def foxglove_layout(
     camera_topic : str
         The image topic that was annotated.
     methods : sequence of str
-        Methods whose descriptor and detector are plotted (``gist``, ``bubble``).
+        Methods whose descriptor and detector are plotted (``gist``, ``bubble``, ``place``).
     descriptor_dims : int
         How many GIST values to plot (Foxglove plots one path per line; at most 18).
     graph_frame : str, optional
@@ -152,8 +155,9 @@ def foxglove_layout(
         The layout, ready for ``json.dump``.
     """
     for m in methods:
-        if m not in ("gist", "bubble"):
-            raise ValueError(f"unknown method {m!r}: expected gist or bubble")
+        if m not in METHODS:
+            raise ValueError(f"unknown method {m!r}: expected one of {', '.join(METHODS)}")
+    descriptors = {DESCRIPTOR_OF[m] for m in methods}
     if not 0 <= descriptor_dims <= 18:
         raise ValueError("descriptor_dims must be 0..18")
     name = _slug(camera_topic)
@@ -173,7 +177,7 @@ def foxglove_layout(
         "mode": "fit",
     }
     plots = []
-    if "gist" in methods and descriptor_dims:
+    if "gist" in descriptors and descriptor_dims:
         plots.append(("gist_descriptor", _plot("GIST descriptor", _paths(
             [f"{t['gist']}.values[{i}]" for i in range(descriptor_dims)],
             [f"GIST {i}" for i in range(descriptor_dims)]))))
@@ -181,6 +185,10 @@ def foxglove_layout(
         plots.append(("bubble_descriptor", _plot("bubble descriptor: I00 of each feature", _paths(
             [f"{t['bubble']}.values[{100 * k}]" for k in range(len(BUBBLE_FEATURES))],
             [f"{f} I00" for f in BUBBLE_FEATURES]))))
+    if "place" in methods:
+        plots.append(("place_detector", _plot("place detector: median shift vs bar", _paths(
+            [f"{t['detector']}.median_shift", f"{t['detector']}.median_shift_bar"],
+            ["median shift", "bar"]), min_y=0)))
     if "gist" in methods:
         plots.append(("gist_detector", _plot("GIST detector: max |k| vs nu", _paths(
             [f"{t['detector']}.abs_k_max", f"{t['detector']}.threshold"],
@@ -306,9 +314,10 @@ def annotated_graph(log_path: str | Path, camera_topic: str) -> dict[str, Any]:
 
 
 def annotated_cameras(log_path: str | Path) -> dict[str, tuple[str, ...]]:
-    """The camera topics an annotated MCAP carries topolog data for, with their descriptor methods.
+    """The camera topics an annotated MCAP carries topolog data for, with the methods that ran.
 
-    Reads only the summary (channel list), never the data.
+    Reads only the summary (channel list) and the ``topolog`` metadata (``methods``; a log
+    annotated before that record: the methods of its descriptor channels), never the data.
 
     Raises
     ------
@@ -333,4 +342,24 @@ def annotated_cameras(log_path: str | Path) -> dict[str, tuple[str, ...]]:
         camera = "/" + head[len("/topolog/") :]
         if camera in found and suffix in ("gist", "bubble"):
             found[camera].append(suffix)
-    return {camera: tuple(sorted(methods)) for camera, methods in sorted(found.items())}
+    ran = _methods_run(path)
+    for camera in found:
+        if camera in ran:
+            found[camera] = list(ran[camera])
+    return {
+        camera: tuple(m for m in METHODS if m in methods)
+        for camera, methods in sorted(found.items())
+    }
+
+
+def _methods_run(path: Path) -> dict[str, tuple[str, ...]]:
+    """Return the ``methods`` record of the log's ``topolog`` metadata (empty when absent)."""
+    from topolog.channels.read import methods_run
+    from topolog.errors import TopologError
+    from topolog.output import read_topolog_metadata
+
+    try:
+        metadata = read_topolog_metadata(path) or {}
+        return {"/" + k.strip("/"): v for k, v in methods_run(metadata, path).items()}
+    except (OSError, ValueError, TopologError):
+        return {}

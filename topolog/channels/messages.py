@@ -193,15 +193,38 @@ DETECTOR_FIELDS: dict[str, tuple[dict[str, object], str]] = {
         _numbers("Bubble features' surface variance (FEATURE_NAMES order)"),
         "curve",
     ),
+    "median_shift": (
+        {
+            "type": "number",
+            "description": "Place (mean-shift) detector's decision variable: RMS shift of the "
+            "per-dimension median GIST between the window_s before and after the boundary "
+            "before this frame, in reference units; a change point where it peaks above "
+            "median_shift_bar (absent where the windows hold too few frames, and on frames "
+            "the detector skipped: blurred, repeated)",
+        },
+        "number",
+    ),
+    "median_shift_bar": (
+        {
+            "type": "number",
+            "description": "Place (mean-shift) detector: the bar median_shift must exceed, "
+            "max(threshold, spread_ratio x the windows' own spread)",
+        },
+        "number",
+    ),
 }
 DETECTOR_SCHEMA = _schema(
     "topolog.DetectorState",
     "The detectors' internals at one frame: decision variables beside their thresholds, and "
-    "curves (plot abs_k_max with threshold, distance with tau_3, k[i])",
+    "curves (plot median_shift with median_shift_bar, abs_k_max with threshold, distance with "
+    "tau_3, k[i])",
     {
         "timestamp": _TIME,
         "frame": _FRAME,
-        "detector": {"type": "string", "description": "The detectors, e.g. gist+bubble"},
+        "detector": {
+            "type": "string",
+            "description": "The methods whose detectors ran, e.g. gist+bubble+place",
+        },
         **{name: schema for name, (schema, _) in DETECTOR_FIELDS.items()},
         "nonfinite": {
             "type": "array",
@@ -227,6 +250,11 @@ EVENT_SCHEMA = _schema(
     {
         "timestamp": _TIME,
         "kind": {"type": "string", "enum": list(EVENT_KINDS)},
+        "method": {
+            "type": "string",
+            "description": "The method whose detector emitted the event (gist, bubble, place); "
+            "absent in logs annotated before the place method, where the kind tells",
+        },
         "frame": _FRAME,
         "end_frame": _FRAME,
         "declared_at": _FRAME,
@@ -431,11 +459,12 @@ def _integer(name: str, value: object) -> int:
     return int(value)
 
 
-def event_message(event: Event, *, stamp: int) -> bytes:
+def event_message(event: Event, *, stamp: int, method: str | None = None) -> bytes:
     """Encode a detector event (``topolog.Event``) stamped at ``stamp`` ns.
 
-    A change point's non-finite score is left out. A place start's ``info`` may only hold the
-    integer fields of :data:`PLACE_STARTED_INFO` (Foxglove needs every field declared).
+    ``method`` names the method whose detector emitted it (several emit change points). A change
+    point's non-finite score is left out. A place start's ``info`` may only hold the integer
+    fields of :data:`PLACE_STARTED_INFO` (Foxglove needs every field declared).
     """
     d: dict[str, object]
     if isinstance(event, ChangePoint):
@@ -470,6 +499,8 @@ def event_message(event: Event, *, stamp: int) -> bytes:
         }
     else:
         raise TypeError(f"not a detector event: {event!r}")
+    if method is not None:
+        d = {"kind": d.pop("kind"), "method": method, **d}
     body = json.dumps(d, separators=(",", ":"), allow_nan=False)
     return ('{"timestamp":' + _time(stamp) + "," + body[1:]).encode()
 

@@ -7,9 +7,12 @@ image chunks are never opened) so that ``evaluate`` and ``sweep`` work on what `
 computed, without decoding a single image.
 
 Events are stored with the frames' own indices (``Frame.index``); here they are turned back into
-positions ``0..N-1`` in the stream, the convention of the detectors and of the metrics. The event
-channel does not name the method: the Kalman detector (``gist``) emits only change points and the
-bubble-space detector only transitions, ignored frames and place starts, so the kind tells.
+positions ``0..N-1`` in the stream, the convention of the detectors and of the metrics. Each event
+names the method that emitted it (``method``); a log annotated before the ``place`` method has no
+such field, and there the kind tells (the Kalman detector, ``gist``, emits only change points, the
+bubble-space detector only transitions, ignored frames and place starts). Which methods ran on a
+camera is in the ``topolog`` metadata (``methods``); an older log's are its descriptor channels.
+The ``place`` method's descriptors are the ``gist`` channel's.
 
 :func:`results_from_stream` builds the same record from an in-memory pipeline run, so a log that
 was never annotated is evaluated through the same code.
@@ -31,6 +34,7 @@ import numpy.typing as npt
 from topolog.channels.messages import topic_for
 from topolog.detectors.events import ChangePoint, Event, Ignored, PlaceStarted, Transition
 from topolog.errors import RecordingError
+from topolog.pipeline.options import DESCRIPTOR_OF, METHODS
 from topolog.pipeline.params import Parameters, stage_defaults
 
 if TYPE_CHECKING:
@@ -41,7 +45,7 @@ log = logging.getLogger(__name__)
 
 #: descriptor width per method (``gist18``, ``bubble700``)
 DESCRIPTOR_DIMS = {"gist": 18, "bubble": 700}
-#: which method emits which kind of event (see the module docstring)
+#: which method emits which kind of event, in logs whose events do not name it (module docstring)
 EVENT_METHOD = {
     "change_point": "gist",
     "transition": "bubble",
@@ -63,7 +67,8 @@ class CameraResults:
     log_times, stamps : (N,) int64
         Nanoseconds.
     descriptors : dict of str to (N, D) float32
-        Raw descriptor per frame, by method (``gist``: D = 18, ``bubble``: D = 700).
+        Raw descriptor per frame, by method that ran (``gist`` and ``place``: the GIST, D = 18;
+        ``bubble``: D = 700).
     eta00, variance : (N, 8) float32 or None
         The bubble features' mean deformation and surface variance (informativeness check).
     events : dict of str to list of Event
@@ -96,7 +101,7 @@ class CameraResults:
     @property
     def methods(self) -> tuple[str, ...]:
         """The methods that ran on this stream, in pipeline order."""
-        return tuple(m for m in DESCRIPTOR_DIMS if m in self.descriptors)
+        return tuple(m for m in METHODS if m in self.descriptors)
 
     @property
     def node_ids(self) -> npt.NDArray[np.int64] | None:
@@ -253,13 +258,49 @@ def read_results(path: str | Path, cameras: Sequence[str] = ()) -> LogResults:
             )
         chosen.append(match)
     params = stored_parameters(metadata.get("parameters", "{}"), p)
-    primary = str(params.kwargs("pipeline").get("primary", "gist"))
+    primary = str(params.resolved(["pipeline"])["pipeline"]["primary"])
+    ran = methods_run(metadata, p)
     out: dict[str, CameraResults] = {}
     with open_recording(p) as recording:
         topics = recording.topics()
         for camera in chosen or annotated:
-            out[camera] = _read_camera(recording, topics, camera, primary, p)
+            out[camera] = _read_camera(recording, topics, camera, primary, p, ran.get(camera))
     return LogResults(path=p, metadata=metadata, parameters=params, cameras=out)
+
+
+def methods_run(metadata: dict[str, str], path: str | Path) -> dict[str, tuple[str, ...]]:
+    """The methods that ran on each camera, from the ``topolog`` metadata's ``methods`` record.
+
+    Parameters
+    ----------
+    metadata : dict of str to str
+        The ``topolog`` metadata record.
+    path : str or Path
+        Named in errors.
+
+    Returns
+    -------
+    dict of str to tuple of str
+        By camera topic, in pipeline order; empty for a log annotated before the record existed
+        (its descriptor channels tell).
+
+    Raises
+    ------
+    RecordingError
+        The record is not a JSON object of method lists.
+    """
+    text = metadata.get("methods")
+    if text is None:
+        return {}
+    try:
+        value = json.loads(text)
+    except json.JSONDecodeError:
+        value = None
+    if not isinstance(value, dict) or not all(
+        isinstance(v, list) and all(isinstance(m, str) for m in v) for v in value.values()
+    ):
+        raise RecordingError("topolog metadata: methods is not a JSON object of lists", path)
+    return {str(k): tuple(m for m in METHODS if m in v) for k, v in value.items()}
 
 
 def _messages(recording: Recording, topics: dict[str, str], topic: str) -> list[tuple[int, Any]]:
@@ -269,14 +310,22 @@ def _messages(recording: Recording, topics: dict[str, str], topic: str) -> list[
 
 
 def _read_camera(
-    recording: Recording, topics: dict[str, str], camera: str, primary: str, path: Path
+    recording: Recording,
+    topics: dict[str, str],
+    camera: str,
+    primary: str,
+    path: Path,
+    ran: tuple[str, ...] | None = None,
 ) -> CameraResults:
-    """One camera's arrays, from its descriptor, detector, event and place channels."""
+    """One camera's arrays, from its descriptor, detector, event and place channels.
+
+    ``ran`` is the methods that ran (metadata); None: those with a descriptor channel.
+    """
     frames: npt.NDArray[np.int64] | None = None
     times = stamps = np.zeros(0, np.int64)
-    descriptors: dict[str, npt.NDArray[np.float32]] = {}
-    for method, dim in DESCRIPTOR_DIMS.items():
-        rows = _messages(recording, topics, topic_for(camera, method))
+    stored: dict[str, npt.NDArray[np.float32]] = {}
+    for name, dim in DESCRIPTOR_DIMS.items():
+        rows = _messages(recording, topics, topic_for(camera, name))
         if not rows:
             continue
         these = np.array([int(m["frame"]) for _, m in rows], np.int64)
@@ -286,11 +335,13 @@ def _read_camera(
             stamps = np.array([_ns(m.get("timestamp")) for _, m in rows], np.int64)
         elif not np.array_equal(frames, these):
             raise RecordingError(
-                f"{camera}: the {method} descriptors are for other frames than the first "
+                f"{camera}: the {name} descriptors are for other frames than the first "
                 "method's; annotate the log again",
                 path,
             )
-        descriptors[method] = _matrix([m for _, m in rows], dim, method, path)
+        stored[name] = _matrix([m for _, m in rows], dim, name, path)
+    methods = ran if ran is not None else tuple(m for m in METHODS if m in stored)
+    descriptors = {m: stored[DESCRIPTOR_OF[m]] for m in methods if DESCRIPTOR_OF[m] in stored}
     if frames is None:
         raise RecordingError(
             f"{camera}: no descriptor channel ({topic_for(camera, 'gist')} or "
@@ -303,7 +354,8 @@ def _read_camera(
         eta00, variance = _bubble_extras(recording, topics, camera, position, len(frames), path)
     events: dict[str, list[Event]] = {m: [] for m in descriptors}
     for _, message in _messages(recording, topics, topic_for(camera, "change_point_events")):
-        emitter = EVENT_METHOD.get(str(message.get("kind")))
+        named = message.get("method")
+        emitter = named if isinstance(named, str) else EVENT_METHOD.get(str(message.get("kind")))
         event = _event(message, position, times)
         if emitter in events and event is not None:
             events[emitter].append(event)

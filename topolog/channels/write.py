@@ -2,13 +2,16 @@
 
 Channels per camera (``/topolog/<camera>/<suffix>``, see :mod:`topolog.channels.messages`):
 
-* ``gist``, ``bubble``: the raw descriptor of every frame (``values[i]`` is plottable).
-* ``detector``: one message per frame merging both detectors' internals: the Kalman ``k`` curves,
+* ``gist``, ``bubble``: the raw descriptor of every frame (``values[i]`` is plottable); the
+  ``place`` method reads the ``gist`` one (written once when either method ran).
+* ``detector``: one message per frame merging the detectors' internals: the Kalman ``k`` curves,
   open ``|k|`` peaks, their decision variable ``abs_k_max`` (max ``|k|``) and ``threshold`` (nu);
   the bubble ``distance`` (scaled chi-square, its decision variable), ``tau_3``, ``informative``,
   ``coherent``, and the per-feature ``eta00`` and ``variance`` the informativeness check reads (so
-  a sweep can re-run it from the log).
-* ``change_points`` (``foxglove.Log``) and ``change_point_events`` (every detector event, JSON).
+  a sweep can re-run it from the log); the place detector's ``median_shift`` (its decision
+  variable at the boundary before the frame) and ``median_shift_bar``.
+* ``change_points`` (``foxglove.Log``) and ``change_point_events`` (every detector event, JSON,
+  with the ``method`` that emitted it).
 * ``place``: the primary method's place of every frame; ``place_overlay``: one
   ``foxglove.ImageAnnotations`` per image message, stamped with the image's own stamp (so the
   Image panel pairs them): a small corner label ``place N`` (orange on a revisit) or
@@ -50,6 +53,7 @@ from topolog.channels.messages import (
     scene_update_message,
 )
 from topolog.detectors.events import ChangePoint, Event, Ignored, PlaceStarted, Transition
+from topolog.pipeline.options import DESCRIPTOR_OF
 from topolog.pipeline.results import MethodResult, StreamResult
 from topolog.places.positions import GraphLayout, arc_layout, layout_on_path
 
@@ -97,7 +101,7 @@ def _event_frame(event: Event) -> int:
 
 
 def _detector_values(stream: StreamResult, position: int) -> dict[str, Any]:
-    """Both detectors' internals at one frame, flattened into one plottable message."""
+    """The detectors' internals at one frame, flattened into one plottable message."""
     values: dict[str, Any] = {}
     gist = stream.methods.get("gist")
     if gist is not None and position < len(gist.traces):
@@ -120,6 +124,9 @@ def _detector_values(stream: StreamResult, position: int) -> dict[str, Any]:
         for name, rows in bubble.extras.items():
             if position < rows.shape[0]:
                 values[name] = rows[position]
+    place = stream.methods.get("place")
+    if place is not None and position < len(place.traces):
+        values.update(place.traces[position])
     return values
 
 
@@ -231,7 +238,11 @@ def write_annotations(
     n = stream.n_frames
     times, stamps, frames = stream.log_times, stream.stamps, stream.frame_indices
     channel = {}
-    for name in stream.methods:
+    # one descriptor channel per descriptor, whichever of its methods ran (place reads gist's)
+    descriptors: dict[str, MethodResult] = {}
+    for method in stream.methods.values():
+        descriptors.setdefault(DESCRIPTOR_OF[method.name], method)
+    for name in descriptors:
         channel[name] = CHANNELS[name].add_to(sink, camera)
     for suffix in (
         "detector",
@@ -244,7 +255,7 @@ def write_annotations(
     ):
         channel[suffix] = CHANNELS[suffix].add_to(sink, camera)
 
-    for name, method in stream.methods.items():
+    for name, method in descriptors.items():
         label = DESCRIPTOR_NAMES[name]
         for i in range(min(n, method.descriptors.shape[0])):
             sink.write(
@@ -278,7 +289,7 @@ def write_annotations(
             sink.write(
                 channel["change_point_events"],
                 int(times[position]),
-                _frame_event(event, frames, stamp),
+                _frame_event(event, frames, stamp, name),
             )
             if isinstance(event, ChangePoint):
                 sink.write(
@@ -402,8 +413,9 @@ def _framed(event: ChangePoint, frames: np.ndarray) -> ChangePoint:
     )
 
 
-def _frame_event(event: Event, frames: np.ndarray, stamp: int) -> bytes:
-    """Encode an event with frame indices of the stream (positions mapped through ``frames``)."""
+def _frame_event(event: Event, frames: np.ndarray, stamp: int, method: str) -> bytes:
+    """Encode an event of ``method`` with the stream's frame indices (positions mapped through
+    ``frames``)."""
     import dataclasses
 
     last = frames.size - 1
@@ -423,4 +435,4 @@ def _frame_event(event: Event, frames: np.ndarray, stamp: int) -> bytes:
         mapped = dataclasses.replace(event, index=at(event.index))
     else:  # pragma: no cover - every event type is handled above
         mapped = event
-    return event_message(mapped, stamp=stamp)
+    return event_message(mapped, stamp=stamp, method=method)

@@ -74,8 +74,9 @@ def layout(
         write_layout,
     )
     from topolog.errors import ParameterError
+    from topolog.pipeline.options import METHODS
 
-    methods: tuple[str, ...] = ("gist", "bubble")
+    methods: tuple[str, ...] = METHODS
     if camera is None:
         if log is None:
             raise ParameterError("give --camera TOPIC or an annotated LOG to take it from")

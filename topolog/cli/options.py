@@ -17,7 +17,7 @@ CameraOption = Annotated[
 DepthOption = Annotated[
     str, typer.Option("--depth", help="Depth topic to pair, 'auto' (the camera's own) or 'none'.")
 ]
-MethodOption = Annotated[str, typer.Option("--method", "-m", help="gist, bubble or all.")]
+MethodOption = Annotated[str, typer.Option("--method", "-m", help="place, gist, bubble or all.")]
 ParamsFileOption = Annotated[
     Optional[Path],  # noqa: UP045
     typer.Option("--params", help="TOML parameter file, one table per stage."),

@@ -46,6 +46,7 @@ log = logging.getLogger(__name__)
 DEPENDS_ON: dict[str, tuple[str, ...]] = {
     "gist": ("kalman", "normalizer", "graph", "pipeline.normalization"),
     "bubble": ("bubble_detector", "graph"),
+    "place": ("place", "keyframe_graph"),
 }
 #: more settings than this is almost surely a typo (and hours of work)
 MAX_SETTINGS = 10_000
@@ -331,7 +332,7 @@ def sweep_results(
     started = time.perf_counter()
     # The graph's (and the offline Kalman input's) normalisation depends on no parameter; the
     # detectors keep what else does not (filter curves, distances) in one cache per method.
-    scaled = {m: graph_vectors(results.descriptors[m]) for m in chosen}
+    scaled = {m: graph_vectors(results.descriptors[m]) for m in chosen if m != "place"}
     detector_caches: dict[str, dict[Any, Any]] = {m: {} for m in chosen}
     cache: dict[tuple[str, str], Metrics] = {}
     rows: list[SweepRow] = []
@@ -349,7 +350,7 @@ def sweep_results(
                     params=params,
                     normalization=normalization,
                     keep_traces=False,
-                    graph_inputs={method: scaled[method]},
+                    graph_inputs={method: scaled[method]} if method in scaled else None,
                     cache=detector_caches[method],
                     **arrays,
                 )[method]

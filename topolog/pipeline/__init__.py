@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from topolog.pipeline.detection import detect
 from topolog.pipeline.options import (
+    DESCRIPTOR_OF,
     METHOD_CHOICES,
     METHODS,
     PipelineOptions,
@@ -20,6 +21,7 @@ from topolog.pipeline.results import MethodResult, RealtimeReport, StreamResult
 from topolog.pipeline.run import run_stream
 
 __all__ = [
+    "DESCRIPTOR_OF",
     "METHODS",
     "METHOD_CHOICES",
     "MethodResult",

@@ -5,9 +5,15 @@ on descriptors computed earlier (a sweep, ``evaluate`` of an annotated log).
 
 The detectors take vectors whatever made them; what they must know of the pipeline's descriptors
 (the frequency band of each GIST value, the names of the bubble features) is passed here, at
-construction (:func:`kalman_kwargs`, :func:`bubble_detector_kwargs`). The constructor keywords
-``bands`` and ``feature_names`` keep their default None in the parameters a run records, so a
-recorded ``null`` means "the descriptor's own"; a value a user sets is passed unchanged.
+construction (:func:`kalman_kwargs`, :func:`bubble_detector_kwargs`, :func:`meanshift_kwargs`).
+The constructor keywords ``bands`` and ``feature_names`` keep their default None in the parameters
+a run records, so a recorded ``null`` means "the descriptor's own"; a value a user sets is passed
+unchanged. The GIST reference scale of the ``place`` method's detector is a pipeline default
+(:data:`topolog.pipeline.params.PIPELINE_DEFAULTS`), so a run records its value.
+
+The ``place`` method gets the same raw GIST vector as ``gist`` (computed once per frame). Its
+detector needs no normalisation fitted to the log, so it runs frame by frame in both modes, and the
+offline and the real-time (causal) runs are the same computation.
 """
 
 from __future__ import annotations
@@ -20,6 +26,7 @@ import numpy as np
 from topolog.detectors.events import Event
 from topolog.pipeline.params import Parameters
 from topolog.pipeline.results import MethodResult
+from topolog.places.graph import PlaceGraph
 
 
 def kalman_kwargs(params: Parameters) -> dict[str, Any]:
@@ -52,11 +59,27 @@ def bubble_detector_kwargs(params: Parameters) -> dict[str, Any]:
     return kwargs
 
 
+def meanshift_kwargs(params: Parameters) -> dict[str, Any]:
+    """Return the keyword arguments of the ``place`` method's mean-shift detector.
+
+    They are the ``place`` stage parameters of ``params`` (``reference_scale``: the GIST
+    reference scale, a pipeline default), with ``bands`` the GIST bands unless set, for a
+    :class:`~topolog.detectors.MeanShiftPlaceDetector`.
+    """
+    from topolog.descriptors import GIST_DIMENSION_BANDS
+
+    kwargs = params.kwargs("place")
+    if kwargs.get("bands") is None:
+        kwargs["bands"] = GIST_DIMENSION_BANDS
+    return kwargs
+
+
 def detect(
     log_times: np.ndarray,
     *,
     gist: np.ndarray | None = None,
     bubble: np.ndarray | None = None,
+    place: np.ndarray | None = None,
     eta00: np.ndarray | None = None,
     variance: np.ndarray | None = None,
     params: Parameters | None = None,
@@ -97,6 +120,8 @@ def detect(
         The same events whatever ``keep_traces`` is: without traces the whole-array forms of the
         detectors run instead of the frame-by-frame ones (:mod:`topolog.detectors.arrays.kalman`,
         :mod:`~topolog.detectors.arrays.bubble`), which are tested to return identical events.
+        The ``place`` method's detector has no separate whole-array form: it keeps no state that
+        grows and fits nothing to the log, so it is fed frame by frame either way.
     """
     params = params or Parameters()
     times = np.asarray(log_times, dtype=np.int64)
@@ -105,6 +130,7 @@ def detect(
             times,
             gist=gist,
             bubble=bubble,
+            place=place,
             eta00=eta00,
             variance=variance,
             params=params,
@@ -112,7 +138,11 @@ def detect(
             graph_inputs=dict(graph_inputs or {}),
             cache={} if cache is None else cache,
         )
-    methods = [name for name, arr in (("gist", gist), ("bubble", bubble)) if arr is not None]
+    methods = [
+        name
+        for name, arr in (("gist", gist), ("bubble", bubble), ("place", place))
+        if arr is not None
+    ]
     detectors = Detectors(
         methods, params, normalization, keep_traces=keep_traces, graph_vectors=graph_inputs
     )
@@ -124,6 +154,7 @@ def detect(
             bubble=None if bubble is None else bubble[i],
             eta00=None if eta00 is None else eta00[i],
             variance=None if variance is None else variance[i],
+            place=None if place is None else place[i],
         )
     return detectors.finish(times.size, times)
 
@@ -133,7 +164,8 @@ class Detectors:
 
     Offline normalisation needs the whole GIST sequence, so in that mode the Kalman detector is fed
     at :meth:`finish`; the causal mode feeds it frame by frame through a
-    :class:`~topolog.detectors.NormalizedDetector`. Either way it is the same online detector.
+    :class:`~topolog.detectors.NormalizedDetector`. Either way it is the same online detector. The
+    ``place`` method's detector is fed frame by frame in both modes.
     """
 
     def __init__(
@@ -149,6 +181,7 @@ class Detectors:
             BubblePlaceDetector,
             CausalNormalizer,
             KalmanChangeDetector,
+            MeanShiftPlaceDetector,
             NormalizedDetector,
         )
 
@@ -173,6 +206,12 @@ class Detectors:
         self.bubble = (
             BubblePlaceDetector(**bubble_detector_kwargs(params)) if "bubble" in methods else None
         )
+        self.meanshift = (
+            MeanShiftPlaceDetector(**meanshift_kwargs(params)) if "place" in methods else None
+        )
+        self.place_rows: list[np.ndarray] = []
+        #: the mean-shift statistic and bar by stream position (known ~window_s after it)
+        self._place_values: dict[int, tuple[float, float]] = {}
 
     def update(
         self,
@@ -183,6 +222,7 @@ class Detectors:
         bubble: np.ndarray | None = None,
         eta00: np.ndarray | None = None,
         variance: np.ndarray | None = None,
+        place: np.ndarray | None = None,
     ) -> None:
         """Feed one frame (its position in the stream, log time, and each method's values).
 
@@ -198,6 +238,8 @@ class Detectors:
             The frame's bubble invariants.
         eta00, variance : (8,) float32, optional
             The bubble features' mean deformations and variances, for the informativeness check.
+        place : (18,) float32, optional
+            The frame's GIST, for the ``place`` method (the same vector as ``gist``).
         """
         if self.kalman is not None and gist is not None:
             self.gist_rows.append(gist)
@@ -215,6 +257,17 @@ class Detectors:
             )
             if self.keep_traces:
                 self.traces["bubble"].append(self.bubble.trace())
+        if self.meanshift is not None and place is not None:
+            self.place_rows.append(place)
+            self.events["place"] += self.meanshift.update(position, log_time, place)
+            if self.keep_traces:
+                self._keep_place_values()
+
+    def _keep_place_values(self) -> None:
+        """Remember the statistics the mean-shift detector computed at its last call."""
+        assert self.meanshift is not None
+        for position, statistic, bar in self.meanshift.last_statistics:
+            self._place_values[position] = (statistic, bar)
 
     def finish(self, n: int, log_times: np.ndarray) -> dict[str, MethodResult]:
         """End the stream: finish every detector and build each method's result.
@@ -231,7 +284,7 @@ class Detectors:
         Returns
         -------
         dict of str to MethodResult
-            By method name (``gist``, ``bubble``).
+            By method name (``gist``, ``bubble``, ``place``).
         """
         results: dict[str, MethodResult] = {}
         if self.kalman is not None:
@@ -256,6 +309,18 @@ class Detectors:
                     "eta00": _stack(self.eta00_rows, 8),
                     "variance": _stack(self.variance_rows, 8),
                 }
+        if self.meanshift is not None:
+            self.events["place"] += self.meanshift.finish()
+            if self.keep_traces:
+                self._keep_place_values()
+                values = self._place_values
+                self.traces["place"] = [
+                    {"median_shift": values[i][0], "median_shift_bar": values[i][1]}
+                    if i in values
+                    else {}
+                    for i in range(n)
+                ]
+            results["place"] = self._result("place", _stack(self.place_rows, 18), n, log_times)
         return results
 
     def _result(
@@ -302,14 +367,17 @@ def method_result(
     """
     from topolog.places.graph import PlaceGraphBuilder, segments_from_events
 
-    # Signatures are compared on the normalised scale (a distance of 1 = one robust std per
-    # dimension), whatever normalisation the detector used.
-    if normalized is None:
-        normalized = graph_vectors(descriptors)
-    builder = PlaceGraphBuilder(**params.kwargs("graph"))
-    for segment in segments_from_events(events, log_times):
-        builder.add_segment(segment, normalized[segment.start : segment.end + 1])
-    graph = builder.graph
+    if name == "place":
+        graph = keyframe_graph(descriptors, events, log_times, params)
+    else:
+        # Signatures are compared on the normalised scale (a distance of 1 = one robust std per
+        # dimension), whatever normalisation the detector used.
+        if normalized is None:
+            normalized = graph_vectors(descriptors)
+        builder = PlaceGraphBuilder(**params.kwargs("graph"))
+        for segment in segments_from_events(events, log_times):
+            builder.add_segment(segment, normalized[segment.start : segment.end + 1])
+        graph = builder.graph
     return MethodResult(
         name=name,
         descriptors=descriptors,
@@ -320,11 +388,46 @@ def method_result(
     )
 
 
+def keyframe_graph(
+    gist: np.ndarray, events: list[Event], log_times: np.ndarray, params: Parameters
+) -> PlaceGraph:
+    """Build the ``place`` method's graph: keyframe places on the detector's reference scale.
+
+    Parameters
+    ----------
+    gist : (N, 18) float32
+        Raw GIST of every frame.
+    events : list of Event
+        The mean-shift detector's events (its change points cut the stream).
+    log_times : (N,) int64
+    params : Parameters
+        ``place.reference_scale`` and the ``keyframe_graph`` stage.
+
+    Returns
+    -------
+    PlaceGraph
+    """
+    from topolog.detectors.meanshift import reference_units
+    from topolog.places.graph import segments_from_events
+    from topolog.places.keyframes import KeyframeGraphBuilder
+
+    scale = params.kwargs("place").get("reference_scale")
+    builder = KeyframeGraphBuilder(**params.kwargs("keyframe_graph"))
+    if gist.shape[0] == 0 or scale is None:
+        return builder.graph
+    z = reference_units(gist, scale)
+    for segment in segments_from_events(events, log_times):
+        rows = slice(segment.start, segment.end + 1)
+        builder.add_segment(segment, z[rows], log_times[rows])
+    return builder.graph
+
+
 def _detect_arrays(
     times: np.ndarray,
     *,
     gist: np.ndarray | None,
     bubble: np.ndarray | None,
+    place: np.ndarray | None,
     eta00: np.ndarray | None,
     variance: np.ndarray | None,
     params: Parameters,
@@ -391,6 +494,11 @@ def _detect_arrays(
         )
         if eta00 is not None and variance is not None:
             results["bubble"].extras = {"eta00": eta00, "variance": variance}
+    if place is not None:
+        from topolog.detectors import MeanShiftPlaceDetector, run_detector
+
+        events = run_detector(MeanShiftPlaceDetector(**meanshift_kwargs(params)), place, times)
+        results["place"] = method_result("place", place, events, times, params=params)
     return results
 
 

@@ -9,6 +9,14 @@ Methods
     Panoramic GIST-18 + the Kalman / Neyman-Pearson change-point detector (Chapoulie et al. 2012).
 ``bubble``
     Bubble-space descriptor + informativeness / coherency / plenitude checks (Erkent & Bozma).
+``place``
+    topolog's own (issue 14): the same GIST-18 (computed once per frame for ``gist`` and
+    ``place``) on a reference scale calibrated once, a median-shift detector with every duration
+    in seconds (:class:`~topolog.detectors.MeanShiftPlaceDetector`: causal, the same offline and in
+    real time) and a keyframe place model for revisits
+    (:class:`~topolog.places.keyframes.KeyframeGraphBuilder`). The default primary method: it is
+    silent in one room, where the two published methods keep finding changes (README,
+    "Accuracy").
 """
 
 from __future__ import annotations
@@ -22,7 +30,10 @@ from topolog.pipeline.params import Parameters
 from topolog.recording.frames import StreamInfo
 
 #: every method, in pipeline order
-METHODS = ("gist", "bubble")
+METHODS = ("gist", "bubble", "place")
+#: the descriptor each method works on (its channel ``/topolog/<camera>/<descriptor>``): ``place``
+#: reuses the GIST of ``gist``, computed once per frame
+DESCRIPTOR_OF = {"gist": "gist", "bubble": "bubble", "place": "gist"}
 #: what ``--method`` accepts: one method, or ``all`` of them
 METHOD_CHOICES = ("all", *METHODS)
 #: the slowest real-time replay accepted (1/1000 of the recorded pace)
@@ -48,15 +59,17 @@ class PipelineOptions:
         Decode at 1/reduce size (1, 2, 4 or 8); 0 picks the largest factor that keeps the decoded
         image at least the GIST working size (a reduced JPEG decode scales in the DCT domain, as
         good an anti-aliasing filter as the area-average halving it replaces).
-    primary : {"gist", "bubble"}
-        Which method's places drive the place channel, overlay and graph when both run.
+    primary : {"place", "gist", "bubble"}
+        Which method's places drive the place channel, overlay and graph when several run
+        (``place``: the one that stays silent in one room; when it does not run, the first
+        method that does).
     """
 
     normalization: str = "offline"
     depth_tolerance_ms: float = 20.0
     decode_workers: int = 1
     reduce: int = 0
-    primary: str = "gist"
+    primary: str = "place"
 
     def __post_init__(self) -> None:
         if self.normalization not in ("offline", "causal"):
@@ -69,6 +82,10 @@ class PipelineOptions:
             raise ParameterError(f"pipeline.primary must be one of {METHODS}, got {self.primary!r}")
 
 
+def _choices() -> str:
+    return ", ".join(METHODS) + " or all"
+
+
 def choose_methods(info: StreamInfo, requested: str) -> tuple[list[str], list[str]]:
     """Methods to run on a stream, and notes on what its data does not allow.
 
@@ -76,7 +93,7 @@ def choose_methods(info: StreamInfo, requested: str) -> tuple[list[str], list[st
     ----------
     info : StreamInfo
         The camera stream.
-    requested : {"gist", "bubble", "all"}
+    requested : {"all", "gist", "bubble", "place"}
 
     Returns
     -------
@@ -84,7 +101,7 @@ def choose_methods(info: StreamInfo, requested: str) -> tuple[list[str], list[st
     notes : list of str
     """
     if requested not in METHOD_CHOICES:
-        raise ParameterError(f"--method must be gist, bubble or all, got {requested!r}")
+        raise ParameterError(f"--method must be {_choices()}, got {requested!r}")
     methods = list(METHODS) if requested == "all" else [requested]
     notes = []
     if "bubble" in methods and info.depth_topic is None:
@@ -106,7 +123,7 @@ class RunSpec:
     depth : str or None
         Depth pairing: ``"auto"`` (the camera's own depth stream), a depth topic, or None (or
         ``"none"``) for no depth.
-    method : {"all", "gist", "bubble"}
+    method : {"all", "gist", "bubble", "place"}
     params : Parameters
         Every stage's parameters.
     realtime : bool
@@ -133,7 +150,7 @@ class RunSpec:
         if self.depth is not None and self.depth.lower() == "none":
             object.__setattr__(self, "depth", None)
         if self.method not in METHOD_CHOICES:
-            raise ParameterError(f"--method must be gist, bubble or all, got {self.method!r}")
+            raise ParameterError(f"--method must be {_choices()}, got {self.method!r}")
         if not (math.isfinite(self.speed) and self.speed >= MIN_SPEED):
             raise ParameterError(
                 f"--speed must be a number of at least {MIN_SPEED:g}, got {self.speed!r}"

@@ -18,10 +18,13 @@ A parameter file is TOML with one table per stage::
 Flags use ``stage.name=value`` (``kalman.nu=1.2``) or just ``name=value`` when the name belongs to
 one stage only.
 
-Two keywords describe a stage's input rather than set it: ``kalman.bands`` (the frequency band of
-each GIST value) and ``bubble_detector.feature_names``. Their default is None and is recorded as
-``null``; the pipeline passes the descriptors' own values at construction
-(:mod:`topolog.pipeline.detection`), and a value set here replaces them.
+Keywords that describe a stage's input rather than set it: ``kalman.bands`` and
+``place.bands`` (the frequency band of each GIST value) and ``bubble_detector.feature_names``.
+Their default is None and is recorded as ``null``; the pipeline passes the descriptors' own values
+at construction (:mod:`topolog.pipeline.detection`), and a value set here replaces them. The GIST
+reference scale of the mean-shift detector (``place.reference_scale``) is the one input
+description recorded by value: it is what every change's size is judged against
+(:data:`PIPELINE_DEFAULTS`).
 """
 
 from __future__ import annotations
@@ -39,6 +42,7 @@ from dataclasses import dataclass, field, is_dataclass
 from pathlib import Path
 from typing import Any
 
+from topolog.descriptors.gist import GIST_REFERENCE_SCALE
 from topolog.errors import ParameterError
 
 #: stage name -> "module:Class" whose keyword-only arguments are the stage's parameters.
@@ -48,7 +52,9 @@ STAGES: dict[str, str] = {
     "normalizer": "topolog.detectors:CausalNormalizer",
     "kalman": "topolog.detectors:KalmanChangeDetector",
     "bubble_detector": "topolog.detectors:BubblePlaceDetector",
+    "place": "topolog.detectors:MeanShiftPlaceDetector",
     "graph": "topolog.places.graph:PlaceGraphBuilder",
+    "keyframe_graph": "topolog.places.keyframes:KeyframeGraphBuilder",
     "pipeline": "topolog.pipeline.options:PipelineOptions",
 }
 
@@ -65,10 +71,15 @@ STAGES: dict[str, str] = {
 #: frames per second a doorway spans 2-4 frames, too few for the paper's tau_w = 3 (a window of at
 #: least 4 frames). (tau_3 5, tau_w 1) did best over the sim fixtures and the real sequences
 #: together (mean F1 on the three real ones 0.23 vs 0.11 for (10, 3); bubble space stays the weaker
-#: method there: see README "Accuracy").
+#: method there: see README "Accuracy"). Mean-shift ``reference_scale``: the detector takes vectors
+#: whatever made them and must be told their scale; the pipeline feeds it GIST, whose scale was
+#: calibrated once across real recordings (:data:`topolog.descriptors.gist.GIST_REFERENCE_SCALE`).
+#: It is a default here, not a value passed at construction like ``kalman.bands``, so that every
+#: log records the 18 numbers its changes were judged against.
 PIPELINE_DEFAULTS: dict[str, dict[str, Any]] = {
     "kalman": {"window": 10, "nu": 0.45},
     "bubble_detector": {"tau_3": 5.0, "tau_w": 1},
+    "place": {"reference_scale": GIST_REFERENCE_SCALE},
 }
 
 

@@ -19,13 +19,16 @@ class MethodResult:
     Attributes
     ----------
     name : str
-        ``gist`` or ``bubble``.
+        ``gist``, ``bubble`` or ``place``.
     descriptors : (N, D) float32
         Raw descriptor per decoded frame.
     events : list of Event
         Every event of the detector, in emission order.
     traces : list of dict
-        The detector's internal values after each frame (``detector.trace()``), one per frame.
+        The detector's internal values, one per frame: after each frame (``detector.trace()``)
+        for ``gist`` and ``bubble``; for ``place``, the statistic and bar of the boundary before
+        the frame (``median_shift``, ``median_shift_bar``; empty where none), which the detector
+        computes about ``window_s`` later.
     graph : PlaceGraph
         Places, traversals and revisits.
     labels : (N,) int64
@@ -138,7 +141,7 @@ class StreamResult:
     stats: dict[str, int]
     realtime: RealtimeReport | None = None
     wall_seconds: float = 0.0
-    primary_method: str = "gist"
+    primary_method: str = "place"
 
     @property
     def n_frames(self) -> int:

@@ -3,7 +3,8 @@
 One code path serves the CLI, batch jobs and tests. Offline and simulated real-time runs use the
 same online detectors: offline feeds every frame as fast as possible (and may normalise the GIST
 signal over the whole sequence first, since it has it); real time releases frames at their log-time
-pace, uses the causal normaliser, and measures per-frame latency.
+pace, uses the causal normaliser, and measures per-frame latency. The ``place`` method's detector
+normalises nothing, so it computes the same thing in both.
 """
 
 from __future__ import annotations
@@ -18,7 +19,7 @@ import numpy as np
 
 from topolog.errors import DescriptorError
 from topolog.pipeline.detection import Detectors
-from topolog.pipeline.options import PipelineOptions, RunSpec, choose_methods
+from topolog.pipeline.options import DESCRIPTOR_OF, PipelineOptions, RunSpec, choose_methods
 from topolog.pipeline.results import RealtimeReport, StreamResult
 from topolog.recording.frames import Frame, StreamInfo
 
@@ -186,7 +187,7 @@ def run_stream(
         The camera stream to process.
     spec : RunSpec, optional
         What to compute (methods, parameters, depth pairing, real time); the defaults when None.
-    methods : sequence of {"gist", "bubble"}, optional
+    methods : sequence of {"gist", "bubble", "place"}, optional
         The methods to run on this stream, when already chosen (:func:`choose_methods`);
         default: those ``spec.method`` names.
     on_frame : callable(log_time_ns, n_frames), optional
@@ -206,7 +207,9 @@ def run_stream(
     params, realtime, speed, depth = spec.parameters, spec.realtime, spec.speed, spec.depth
     options = PipelineOptions(**params.kwargs("pipeline"))
     normalization = options.normalization
-    gist = PanoramicGist(**params.kwargs("gist")) if "gist" in methods else None
+    # one GIST per frame, for both of the methods that read it
+    uses_gist = any(DESCRIPTOR_OF[m] == "gist" for m in methods)
+    gist = PanoramicGist(**params.kwargs("gist")) if uses_gist else None
     bubble = BubbleSpace(**params.kwargs("bubble")) if "bubble" in methods else None
     gist_size = tuple(getattr(gist, "size", (128, 256)))
     gist_reduce = _reduce_factor(info, options, gist_size)  # type: ignore[arg-type]
@@ -262,6 +265,7 @@ def run_stream(
             bubble=None if bubble_result is None else bubble_result.invariants,
             eta00=None if bubble_result is None else bubble_result.eta00,
             variance=None if bubble_result is None else bubble_result.variance,
+            place=gist_vector,
         )
         if release is not None:
             # Single-worker queue model: a frame starts when it is released or when the previous

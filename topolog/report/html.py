@@ -8,6 +8,8 @@ Sections (their ``id`` in the page is the name in :data:`SECTIONS`):
     Descriptor signals over time: the normalised GIST as a heatmap, the dimensions that voted most
     as lines, the bubble invariants as a heatmap; detected change points and true transitions
     marked (as in Chapoulie et al.'s figures).
+``place``
+    The place detector's median shift at each boundary beside its bar.
 ``kalman``
     The change-point detector's ``k`` curves with the threshold ``±nu``.
 ``bubble``
@@ -64,7 +66,8 @@ if TYPE_CHECKING:
 log = logging.getLogger(__name__)
 
 SECTIONS: tuple[str, ...] = (
-    "overview", "signals", "kalman", "bubble", "places", "graph", "metrics", "parameters",
+    "overview", "signals", "place", "kalman", "bubble", "places", "graph", "metrics",
+    "parameters",
 )
 
 #: Places per method shown on the contact sheet (each costs a decode); the rest are listed.
@@ -286,8 +289,8 @@ def load_stream(log_path: Path, spec: RunSpec) -> LoadedStream:
     normalization = str(loaded.parameters.kwargs("pipeline").get("normalization", "offline"))
     gist, bubble = results.descriptors.get("gist"), results.descriptors.get("bubble")
     methods = detect(results.log_times, gist=gist, bubble=bubble, eta00=results.eta00,
-                     variance=results.variance, params=loaded.parameters,
-                     normalization=normalization)
+                     variance=results.variance, place=results.descriptors.get("place"),
+                     params=loaded.parameters, normalization=normalization)
     _check_same_events(methods, results, log_path)
     stream = StreamResult(
         topic=results.camera, info=info, frame_indices=results.frame_indices,
@@ -416,22 +419,38 @@ def render_report(
     marks = truth_marks(truth, times_s) if truth is not None else None
     gist = stream.methods.get("gist")
     bubble = stream.methods.get("bubble")
+    place = stream.methods.get("place")
 
     page.section("overview", "Overview", _overview(stream, log_path, source, truth_source))
 
     body = []
-    gist_z = _normalized(gist.descriptors) if gist is not None else None
-    change_times = [float(times_s[c.index]) for c in gist.change_points] if gist else []
+    # the GIST signal with the change points of the method reading it that drives the places
+    marked = place if place is not None and (gist is None or stream.primary is place) else gist
+    gist_z = _normalized(marked.descriptors) if marked is not None else None
+    marked_times = [float(times_s[c.index]) for c in marked.change_points] if marked else []
     body.append(page.image(plots.signals_png(
         times_s, gist_z, bubble=bubble.descriptors if bubble is not None else None,
-        change_times=change_times, line_dims=voting_dims(gist) if gist else (), truth=marks,
+        change_times=marked_times, line_dims=voting_dims(marked) if marked else (), truth=marks,
     ), "descriptor signals over time"))
+    if marked is not None:
+        body.append(f"<p class=note>Change points marked: the {marked.name} method's.</p>")
     page.section("signals", "Descriptor signals", "".join(body))
+
+    if place is not None:
+        shift, bar = meanshift_curves(place, stream.n_frames)
+        place_times, declared = _detection_times(place, times_s)
+        content = page.image(plots.meanshift_png(
+            times_s, shift, bar, change_times=place_times, declared_times=declared,
+            truth=marks), "place detector median shift")
+        content += _change_point_list(place, times_s)
+    else:
+        content = "<p>The place method was not run (<code>--method</code>).</p>"
+    page.section("place", "Change points: place detector's median shift", content)
+
+    change_times, declared = _detection_times(gist, times_s) if gist else ([], [])
 
     if gist is not None:
         k, threshold = kalman_curves(gist, stream.n_frames)
-        declared = [float(times_s[min(c.declared_at, stream.n_frames - 1)])
-                    for c in gist.change_points]
         content = page.image(plots.kalman_png(
             times_s, k, threshold, change_times=change_times, declared_times=declared,
             truth=marks), "Kalman k curves")
@@ -558,6 +577,31 @@ def kalman_curves(method: MethodResult, n: int) -> tuple[np.ndarray, float]:
         if trace and "threshold" in trace:
             threshold = float(trace["threshold"])
     return k, threshold
+
+
+def _detection_times(method: MethodResult, times_s: np.ndarray) -> tuple[list[float], list[float]]:
+    """When each change point of ``method`` is dated and when it was declared (s)."""
+    last = times_s.size - 1
+    dated = [float(times_s[c.index]) for c in method.change_points]
+    declared = [float(times_s[min(c.declared_at, last)]) for c in method.change_points]
+    return dated, declared
+
+
+def meanshift_curves(method: MethodResult, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Return the place detector's ``median_shift`` and its bar per frame, from its traces.
+
+    Returns
+    -------
+    shift, bar : (n,) float64
+        NaN where a frame has no statistic (the ends of the log, skipped frames).
+    """
+    shift = np.full(n, np.nan)
+    bar = np.full(n, np.nan)
+    for position, trace in enumerate(method.traces[:n]):
+        if trace:
+            shift[position] = float(trace.get("median_shift", np.nan))
+            bar[position] = float(trace.get("median_shift_bar", np.nan))
+    return shift, bar
 
 
 def bubble_curves(method: MethodResult, n: int) -> tuple[np.ndarray, np.ndarray]:

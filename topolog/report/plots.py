@@ -248,13 +248,63 @@ def kalman_png(
         ax.axhline(threshold, color="k", ls="--", lw=1.2, label=f"threshold ±nu = {threshold:g}")
         ax.axhline(-threshold, color="k", ls="--", lw=1.2)
     _mark_truth(ax, truth, label=True)
-    _mark_changes(ax, change_times, label=True)
-    if declared_times:
-        top = np.nanmax(np.abs(k)) if k.size and np.isfinite(k).any() else 1.0
-        ax.plot(declared_times, [top] * len(declared_times), "v", color=CHANGE_COLOR, ms=6,
-                label="declared at")
+    top = float(np.nanmax(np.abs(k))) if k.size and np.isfinite(k).any() else 1.0
+    _mark_detections(ax, change_times, declared_times, top)
     ax.set_ylabel("k = mu0 - mu1")
     ax.set_title("Kalman / Neyman-Pearson: k curves of the 18 GIST dimensions")
+    _legend(ax)
+    _time_axis(ax, times_s)
+    return figure_png(fig)
+
+
+def _mark_detections(
+    ax: Any, change_times: Sequence[float], declared_times: Sequence[float], top: float
+) -> None:
+    """Mark change points (vertical lines) and when each was declared (triangles at ``top``)."""
+    _mark_changes(ax, change_times, label=True)
+    if declared_times:
+        ax.plot(declared_times, [top] * len(declared_times), "v", color=CHANGE_COLOR, ms=6,
+                label="declared at")
+
+
+def meanshift_png(
+    times_s: np.ndarray,
+    shift: np.ndarray,
+    bar: np.ndarray,
+    *,
+    change_times: Sequence[float] = (),
+    declared_times: Sequence[float] = (),
+    truth: TruthMarks | None = None,
+) -> bytes:
+    """Plot the place detector's median shift at each boundary beside its bar.
+
+    Parameters
+    ----------
+    times_s : (N,) float64
+    shift : (N,) float64
+        The statistic at the boundary before each frame, reference units (NaN where none).
+    bar : (N,) float64
+        The bar it must exceed there.
+    change_times, declared_times : sequence of float
+        When each change point is dated and when it was declared (s).
+    truth : TruthMarks, optional
+
+    Returns
+    -------
+    bytes
+        PNG.
+    """
+    fig = matplotlib_figure(WIDTH_IN, 4.0, left=LEFT, right=RIGHT, top=0.92, bottom=0.24)
+    ax = fig.subplots()
+    _mark_truth(ax, truth, label=True)
+    known = np.isfinite(shift)
+    ax.plot(times_s[known], shift[known], color="#1f77b4", lw=1.0, label="median shift")
+    ax.plot(times_s[known], bar[known], color="k", ls="--", lw=1.2, label="bar")
+    _mark_detections(ax, change_times, declared_times,
+                     float(np.nanmax(shift)) if known.any() else 1.0)
+    ax.set_ylim(bottom=0)
+    ax.set_ylabel("RMS median shift (reference units)")
+    ax.set_title("Place detector: shift of the median GIST between the windows either side")
     _legend(ax)
     _time_axis(ax, times_s)
     return figure_png(fig)

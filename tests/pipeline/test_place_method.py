@@ -1,0 +1,222 @@
+"""The ``place`` method on real frames: metamorphic checks and hard negatives (issue 14).
+
+The real sequence is the bundled rtabmap corridor (``fixtures/real/rtabmap``, 84 frames, imported
+at 1 Hz: about RTAB-Map's sample rate), with its hand-written truth
+(``bench/accuracy/truth/rtabmap_samples.csv``). GIST is computed once per frame by the pipeline;
+a variant (every 2nd frame, a pause, the reversed log) is the same frames' GIST at the variant's
+log times, which is what the pipeline would compute on the variant's log.
+
+The hard negatives are made from one real corridor frame: a camera panning or rolling in place,
+lights changing, blur bursts, sensor noise, a person walking past. Each is one place: the method
+must stay silent (the ``gist`` method fires on every one of them: 1 to 10 change points).
+"""
+
+from __future__ import annotations
+
+import shutil
+from collections.abc import Callable
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from tests.paths import FIXTURES, ROOT
+from topolog.evaluation.metrics import change_point_scores
+from topolog.evaluation.truth import read_truth_csv
+from topolog.pipeline import RunSpec, StreamResult, detect, run_stream
+from topolog.pipeline.results import MethodResult
+from topolog.recording import open_recording
+from topolog.recording.importer import import_folder
+
+RTABMAP = FIXTURES / "real" / "rtabmap" / "samples"
+TRUTH = ROOT / "bench" / "accuracy" / "truth" / "rtabmap_samples.csv"
+NS = 1_000_000_000
+#: the matching margin of the corridor (sparse frames, as the accuracy bench scores it)
+MARGIN = 3
+
+
+def _frames() -> list[Path]:
+    return sorted(RTABMAP.glob("*.jpg"), key=lambda p: int(p.stem))
+
+
+def _annotate(folder: Path, rate_hz: float, spec: RunSpec | None = None) -> StreamResult:
+    log = folder.with_suffix(".mcap")
+    import_folder(folder, log, rate_hz=rate_hz, compressed=True)
+    with open_recording(log) as recording:
+        info = next(s for s in recording.streams() if not s.is_depth)
+        return run_stream(recording, info, spec=spec, methods=["place"])
+
+
+@pytest.fixture(scope="module")
+def corridor(tmp_path_factory: pytest.TempPathFactory) -> StreamResult:
+    folder = tmp_path_factory.mktemp("corridor") / "samples"
+    shutil.copytree(RTABMAP, folder)
+    return _annotate(folder, 1.0)
+
+
+def _place(gist: np.ndarray, times: np.ndarray) -> MethodResult:
+    return detect(times, place=gist)["place"]
+
+
+def _cps(method: MethodResult) -> list[int]:
+    return [c.index for c in method.change_points]
+
+
+def agreement(found: list[int], reference: list[int], margin: int) -> float:
+    """F1 of ``found`` against ``reference`` change points, one-to-one within ``margin`` frames."""
+    if not found and not reference:
+        return 1.0
+    free = list(reference)
+    hits = 0
+    for f in found:
+        near = [r for r in free if abs(r - f) <= margin]
+        if near:
+            free.remove(min(near, key=lambda r: abs(r - f)))
+            hits += 1
+    return 2 * hits / (len(found) + len(reference))
+
+
+# ---------------------------------------------------------------------- the corridor, full rate
+def test_the_corridor_at_the_defaults(corridor: StreamResult) -> None:
+    place = corridor.methods["place"]
+    assert corridor.n_frames == 84
+    truth = read_truth_csv(TRUTH).at(corridor.log_times)
+    scores = change_point_scores(np.array(_cps(place)), truth, margin_frames=MARGIN)
+    # issue 14's research measured P 0.80 R 0.67 F1 0.73 here (target 4 asks R >= 0.8: not met)
+    assert scores.precision >= 0.75 and scores.recall >= 0.6, scores
+    # the second lap merges into the first: few nodes, revisits
+    assert len(place.graph.nodes) <= 4 and place.graph.revisits
+
+
+def test_the_reversed_corridor_gives_the_same_change_points(corridor: StreamResult) -> None:
+    gist, t = corridor.methods["place"].descriptors, corridor.log_times
+    forward = _cps(_place(gist, t))
+    backward = _cps(_place(gist[::-1], t[-1] - t[::-1]))
+    assert sorted(gist.shape[0] - c for c in backward) == forward
+
+
+def test_a_10_s_pause_leaves_the_places_as_they_were(corridor: StreamResult) -> None:
+    gist, t = corridor.methods["place"].descriptors, corridor.log_times
+    at = 30  # the robot stands still for 10 s at frame 29: the frame repeated at 1 Hz
+    paused_gist = np.concatenate([gist[:at], np.repeat(gist[at - 1 : at], 10, axis=0), gist[at:]])
+    paused_t = np.concatenate([t[:at], t[at - 1] + np.arange(1, 11) * NS, t[at:] + 10 * NS])
+    full, paused = _place(gist, t), _place(paused_gist, paused_t)
+    back = [c if c < at else c - 10 for c in _cps(paused)]
+    assert back == _cps(full)
+    # the same places: the frames outside the pause carry the same node
+    outside = np.r_[np.arange(at), np.arange(at + 10, at + 10 + gist.shape[0] - at)]
+    np.testing.assert_array_equal(paused.labels[outside], full.labels)
+
+
+@pytest.mark.parametrize(("step", "floor"), [(2, 0.6), (4, 0.45)])
+def test_subsampled_corridor_keeps_most_change_points(
+    corridor: StreamResult, step: int, floor: float
+) -> None:
+    # The frame floors of the windows take over at 0.5 and 0.25 Hz; the research measured 0.67
+    # and 0.57 agreement here. Issue 14 asks for the same places (agreement 1): see the xfail.
+    gist, t = corridor.methods["place"].descriptors, corridor.log_times
+    full = _cps(_place(gist, t))
+    sub = [c * step for c in _cps(_place(gist[::step], t[::step]))]
+    assert agreement(sub, full, MARGIN * step) >= floor, (sub, full)
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="issue 14 target 3 not met on the corridor: every 2nd frame agrees 0.67, every 4th "
+    "0.57 (README, 'Where topolog loses')",
+)
+@pytest.mark.parametrize("step", [2, 4])
+def test_subsampled_corridor_gives_the_same_change_points(
+    corridor: StreamResult, step: int
+) -> None:
+    gist, t = corridor.methods["place"].descriptors, corridor.log_times
+    full = _cps(_place(gist, t))
+    sub = [c * step for c in _cps(_place(gist[::step], t[::step]))]
+    assert agreement(sub, full, MARGIN * step) == 1.0
+
+
+def test_real_time_equals_offline(corridor: StreamResult, tmp_path: Path) -> None:
+    folder = tmp_path / "samples"
+    shutil.copytree(RTABMAP, folder)
+    live = _annotate(folder, 1.0, RunSpec(realtime=True, speed=1000.0))
+    assert live.realtime is not None
+    offline = corridor.methods["place"]
+    assert live.methods["place"].events == offline.events
+    np.testing.assert_array_equal(live.methods["place"].labels, offline.labels)
+
+
+@pytest.mark.parametrize(
+    ("first", "last"),
+    [
+        (0, 15),
+        (25, 40),
+        (40, 55),
+        pytest.param(
+            65,
+            80,
+            marks=pytest.mark.xfail(
+                strict=True,
+                reason="issue 14 target 1 not met on corridor C's second lap: 1 change point in "
+                "15 frames (README, 'Where topolog loses')",
+            ),
+        ),
+    ],
+)
+def test_one_corridor_cut_out_of_the_loop_is_one_place(
+    corridor: StreamResult, first: int, last: int
+) -> None:
+    gist, t = corridor.methods["place"].descriptors, corridor.log_times
+    place = _place(gist[first:last], t[first:last] - t[first])
+    assert _cps(place) == [] and len(place.graph.nodes) == 1 and not place.graph.revisits
+
+
+# ---------------------------------------------------------------- hard negatives of real frames
+def _pan(base: np.ndarray, i: int) -> np.ndarray:
+    h, w = base.shape[:2]
+    width = int(0.8 * w)
+    x = int((w - width) / 2 * (1 + np.sin(2 * np.pi * i / 100)))
+    return cv2.resize(base[:, x : x + width], (w, h))
+
+
+def _roll(base: np.ndarray, i: int) -> np.ndarray:
+    h, w = base.shape[:2]
+    turn = cv2.getRotationMatrix2D((w / 2, h / 2), 15 * np.sin(2 * np.pi * i / 80), 1.1)
+    return cv2.warpAffine(base, turn, (w, h))
+
+
+def _lights(base: np.ndarray, i: int) -> np.ndarray:
+    gain = 0.6 + 0.5 * (0.5 + 0.5 * np.sin(2 * np.pi * i / 150))
+    return np.clip(base * gain, 0, 255).astype(np.uint8)
+
+
+def _blur_bursts(base: np.ndarray, i: int) -> np.ndarray:
+    return cv2.GaussianBlur(base, (21, 21), 8) if (i // 20) % 3 == 1 else base
+
+
+def _noise(base: np.ndarray, i: int) -> np.ndarray:
+    noise = np.random.default_rng(i).normal(0, 6, base.shape)
+    return np.clip(base + noise, 0, 255).astype(np.uint8)
+
+
+def _person(base: np.ndarray, i: int) -> np.ndarray:
+    h, w = base.shape[:2]
+    out = base.copy()
+    if 50 <= i < 150:  # walks across the view in 10 s
+        x = int((i - 50) / 100 * w)
+        cv2.rectangle(out, (x, int(0.2 * h)), (x + w // 6, h), (40, 40, 60), -1)
+    return out
+
+
+@pytest.mark.parametrize("make", [_pan, _roll, _lights, _blur_bursts, _noise, _person])
+def test_a_hard_negative_of_real_frames_is_one_place(
+    make: Callable[[np.ndarray, int], np.ndarray], tmp_path: Path
+) -> None:
+    base = cv2.resize(cv2.imread(str(RTABMAP / "30.jpg")), (256, 192))  # GIST works at 128 x 256
+    folder = tmp_path / "frames"
+    folder.mkdir()
+    for i in range(200):  # 20 s at 10 Hz
+        cv2.imwrite(str(folder / f"{i:04d}.jpg"), make(base, i))
+    place = _annotate(folder, 10.0).methods["place"]
+    assert _cps(place) == []
+    assert len(place.graph.nodes) == 1 and not place.graph.revisits
