@@ -50,6 +50,16 @@ PEPPER = "pepper-qut-offlinetest"
 KITCHEN = "7scenes-redkitchen-every4th"
 CACHE = Path("/tmp/topolog-peers")
 RATE_HZ = 10.0
+#: The assumed real rate of each image folder (they carry no time stamps; the import writes
+#: RATE_HZ): what the ``place`` method, whose durations are in seconds, is given as its clock.
+#: Pepper drives at ~0.3 m/s (~35 m in 107 s at 3 Hz); the map keyframes are ~2 s apart; the
+#: rtabmap samples ~1 s; the 7-Scenes kitchen is 30 Hz with every 4th frame kept.
+REAL_RATE_HZ = {
+    "pepper_drive": 3.0,
+    "pepper_tmap_loop": 0.5,
+    "rtabmap_samples": 1.0,
+    "7scenes_redkitchen": 7.5,
+}
 TMAP_EDGES = ("Edge_01", "Edge_12", "Edge_23", "Edge_34", "Edge_45", "Edge_56", "Edge_60")
 
 
@@ -135,6 +145,9 @@ class Sequence:
         Matching margin in frames: 5 for 10 Hz streams (the evaluation default), 3 for sparse
         keyframes (~5-10 source frames apart).
     kind : {"sim", "real"}
+    rate_hz : float or None
+        The assumed real frame rate of an image folder (:data:`REAL_RATE_HZ`); None: the log
+        times are the real ones.
     """
 
     name: str
@@ -147,10 +160,17 @@ class Sequence:
     truth: FrameTruth | None
     margin: int
     kind: str
+    rate_hz: float | None = None
 
     @property
     def n(self) -> int:
         return int(self.log_times.size)
+
+    def clock(self) -> np.ndarray:
+        """Return the frames' times at the real rate, ns (the log times when it is known)."""
+        if self.rate_hz is None:
+            return self.log_times
+        return np.round(np.arange(self.n) * (1e9 / self.rate_hz)).astype(np.int64)
 
 
 def number(path: Path) -> int:
@@ -244,6 +264,7 @@ def _sequence(
         truth=frame_truth,
         margin=margin,
         kind=kind,
+        rate_hz=REAL_RATE_HZ.get(name),
     )
 
 

@@ -39,27 +39,49 @@ from topolog.evaluation.outputs import method_output
 from topolog.evaluation.scores import evaluate_method
 from topolog.pipeline import detect
 from topolog.pipeline.params import Parameters
+from topolog.pipeline.results import MethodResult
 
 # (change points or None, windows or None)
 Output = tuple[np.ndarray | None, np.ndarray | None]
 
 
-def _topolog(method: str, normalization: str = "offline") -> Any:
+#: the stage each topolog method's swept setting belongs to
+STAGE = {"gist": "kalman", "bubble": "bubble_detector", "place": "place"}
+
+
+def topolog_result(
+    method: str,
+    seq: Sequence,
+    setting: Setting,
+    normalization: str = "offline",
+    clock: str = "real",
+) -> MethodResult:
+    """Run one topolog method on a sequence's stored descriptors (``clock``: ``real`` or ``log``).
+
+    The ``place`` method measures durations in seconds: it gets the sequence's real clock
+    (``Sequence.clock``), unless ``clock="log"`` (the bench's 10 Hz import times).
+    """
+    params = Parameters().with_values({STAGE[method]: setting}) if setting else Parameters()
+    arrays: dict[str, np.ndarray] = {
+        "gist": {"gist": seq.gist},
+        "place": {"place": seq.gist},
+        "bubble": {"bubble": seq.bubble, "eta00": seq.eta00, "variance": seq.variance},
+    }[method]
+    times = seq.clock() if clock == "real" else seq.log_times
+    return detect(times, params=params, normalization=normalization, **arrays)[method]
+
+
+def _topolog(method: str, normalization: str = "offline", clock: str = "real") -> Any:
     def run(seq: Sequence, setting: Setting) -> Output:
-        stage = "kalman" if method == "gist" else "bubble_detector"
-        params = Parameters().with_values({stage: setting}) if setting else Parameters()
-        arrays: dict[str, np.ndarray] = (
-            {"gist": seq.gist}
-            if method == "gist"
-            else {"bubble": seq.bubble, "eta00": seq.eta00, "variance": seq.variance}
-        )
-        result = detect(seq.log_times, params=params, normalization=normalization, **arrays)
-        out = method_output(result[method].events, seq.n)
+        result = topolog_result(method, seq, setting, normalization, clock)
+        out = method_output(result.events, seq.n)
         return out.change_points, out.windows
 
     return run
 
 
+#: around the place method's defaults (threshold 1.3, window_s 8): what a per-sequence tuning buys
+PLACE_GRID = [{"threshold": t, "window_s": w} for w in (6.0, 8.0, 12.0) for t in (1.1, 1.3, 1.5)]
 KALMAN_GRID = [{"nu": nu, "window": w} for w in (10, 20) for nu in (0.3, 0.45, 0.6, 0.8, 1.0, 1.4)]
 #: the earlier defaults, kept for comparison: the paper's 20-frame window with nu 0.6
 PAPER_WINDOW_KALMAN: Setting = {"window": 20, "nu": 0.6}
@@ -77,6 +99,11 @@ FIXED_SCALE_BUBBLE: Setting = {"distance_scale": 10_000.0, "tau_3": 10.0, "tau_w
 def methods() -> dict[str, tuple[Any, Setting, list[Setting]]]:
     """Return the methods: ``name -> (runner returning an Output, default setting, sweep grid)``."""
     out: dict[str, tuple[Any, Setting, list[Setting]]] = {
+        # the default primary method; "causal" is what --realtime runs (the same computation)
+        "topolog_place": (_topolog("place"), {}, PLACE_GRID),
+        "topolog_place_causal": (_topolog("place", "causal"), {}, []),
+        # the place method fed the bench's 10 Hz import times instead of the real rate
+        "topolog_place_10hz": (_topolog("place", clock="log"), {}, []),
         "topolog_gist": (_topolog("gist"), {}, KALMAN_GRID),
         "topolog_gist_causal": (_topolog("gist", "causal"), {}, KALMAN_GRID),
         "topolog_bubble": (_topolog("bubble"), {}, BUBBLE_GRID),
@@ -266,12 +293,150 @@ def table(report: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
+#: the methods the variants are run with (the peers' grids on every variant would take hours)
+VARIANT_METHODS = ("topolog_place", "topolog_gist", "topolog_gist_causal", "topolog_bubble")
+
+
+def agreement(found: np.ndarray, reference: np.ndarray, margin: int) -> float:
+    """F1 of ``found`` against ``reference`` change points, matched one-to-one within ``margin``."""
+    if not len(found) and not len(reference):
+        return 1.0
+    free = [int(r) for r in reference]
+    hits = 0
+    for f in (int(x) for x in found):
+        near = [r for r in free if abs(r - f) <= margin]
+        if near:
+            free.remove(min(near, key=lambda r: abs(r - f)))
+            hits += 1
+    return 2 * hits / (len(found) + len(reference))
+
+
+def _points(output: Output) -> np.ndarray:
+    points, windows = output
+    if windows is not None and len(windows):
+        return np.asarray([w[0] for w in windows], np.int64)
+    return np.zeros(0, np.int64) if points is None else np.asarray(points, np.int64)
+
+
+def _to_base(name: str, points: np.ndarray, n_base: int, n_variant: int) -> np.ndarray:
+    """Map a variant's change points back to its base's frames (see peer_variants)."""
+    kind = name.rsplit("/", 1)[1]
+    if kind.startswith("every"):
+        return points * int(kind[len("every") :])
+    if kind == "pause10s":
+        at, extra = n_base // 3, n_variant - n_base
+        return np.where(points < at, points, points - extra)
+    return np.sort(n_base - points)  # reversed: the first frame after a boundary, mirrored
+
+
+def run_variants(seqs: list[Sequence], names: list[str] | None) -> dict[str, Any]:
+    """Run the single-room negatives and metamorphic variants at every method's defaults."""
+    from peer_variants import cuts, hard_negatives, metamorphic
+
+    real = [s for s in seqs if s.kind == "real"]
+    negatives = [s for s in real if s.truth is None]
+    for seq in real:
+        negatives += cuts(seq)
+        if seq.truth is None:
+            negatives += [v for v in metamorphic(seq) if not v.name.endswith("/reversed")]
+    negatives += hard_negatives()
+    chosen = [m for m in VARIANT_METHODS if not names or m in names]
+    table = methods()
+    out: dict[str, Any] = {"negatives": {}, "metamorphic": {}, "revisits": corridor_revisits()}
+    for name in chosen:
+        runner = table[name][0]
+        rows = {}
+        for seq in negatives:
+            rows[seq.name] = {"frames": seq.n, "detections": int(len(_points(runner(seq, {}))))}
+        total = sum(r["detections"] for r in rows.values())
+        frames = sum(r["frames"] for r in rows.values())
+        worst = max((500 * r["detections"] / r["frames"] for r in rows.values()), default=0.0)
+        out["negatives"][name] = {
+            "sequences": len(rows),
+            "firing": sum(r["detections"] > 0 for r in rows.values()),
+            "detections": total,
+            "per_500_frames": round(500.0 * total / max(frames, 1), 2),
+            "worst_per_500": round(worst, 1),
+            "per_sequence": rows,
+        }
+        meta = {}
+        for seq in (s for s in real if s.truth is not None):
+            base = _points(runner(seq, {}))
+            for variant in metamorphic(seq):
+                got = _points(runner(variant, {}))
+                step = int(variant.name.rsplit("every", 1)[1]) if "every" in variant.name else 1
+                mapped = _to_base(variant.name, got, seq.n, variant.n)
+                meta[variant.name] = {
+                    "agreement": round(agreement(mapped, base, seq.margin * step), 3),
+                    "f1": score(variant, (got, None))["f1"],
+                    "same": bool(np.array_equal(np.sort(mapped), np.sort(base))),
+                }
+        out["metamorphic"][name] = meta
+        logging.info("variants: %s done", name)
+    return out
+
+
+def corridor_revisits() -> dict[str, dict[str, float]]:
+    """Revisit pair precision / recall on the rtabmap loop (samples_GT.bmp) of gist and place."""
+    from peer_data import RTABMAP, rtabmap_images
+    from places_real import revisit_pairs
+
+    seq = next(
+        (s for s in load_sequences(None, sim=False) if s.name == "rtabmap_samples"), None
+    )
+    if seq is None or not rtabmap_images() or not (RTABMAP / "samples_GT.bmp").exists():
+        return {}
+    out = {}
+    for method in ("place", "gist"):
+        result = topolog_result(method, seq, {})
+        precision, recall = revisit_pairs(result.graph.frame_labels(seq.n))
+        out[f"topolog_{method}"] = {
+            "pair_precision": precision,
+            "pair_recall": recall,
+            "nodes": len(result.graph.nodes),
+            "revisits": len(result.graph.revisits),
+        }
+    return out
+
+
+def variants_table(report: dict[str, Any]) -> str:
+    """Format the negatives (change points) and the metamorphic agreement, a row per method."""
+    lines = ["", "single-room negatives (kitchen and variants, one-place cuts, hard negatives):"]
+    lines.append("method".ljust(28) + " seqs firing  cps  per500  worst/500")
+    for name, row in report["negatives"].items():
+        lines.append(
+            f"{name[:28].ljust(28)} {row['sequences']:4d} {row['firing']:6d} "
+            f"{row['detections']:4d} {row['per_500_frames']:7.2f} {row['worst_per_500']:10.1f}"
+        )
+    lines += ["", "metamorphic variants: agreement with the full-rate change points (F1 vs truth):"]
+    variants = sorted({v for rows in report["metamorphic"].values() for v in rows})
+    lines.append("method".ljust(28) + "".join(v[-22:].rjust(24) for v in variants))
+    for name, rows in report["metamorphic"].items():
+        cells = [
+            (f"{rows[v]['agreement']:.2f} ({rows[v]['f1']:.2f})" if v in rows else "-").rjust(24)
+            for v in variants
+        ]
+        lines.append(name[:28].ljust(28) + "".join(cells))
+    lines += ["", "corridor revisits (pairs vs samples_GT.bmp):"]
+    for name, row in report["revisits"].items():
+        lines.append(
+            f"{name[:28].ljust(28)} precision {row['pair_precision']:.2f} recall "
+            f"{row['pair_recall']:.2f}, {row['nodes']} nodes, {row['revisits']} revisits"
+        )
+    return "\n".join(lines)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     add_data_argument(parser)
     parser.add_argument("--no-sim", action="store_true", help="real sequences only")
     parser.add_argument("--json", type=Path, help="write every number to this file")
     parser.add_argument("--method", action="append", help="only these methods (repeatable)")
+    parser.add_argument(
+        "--variants",
+        action="store_true",
+        help="also the single-room negatives and metamorphic variants (topolog's methods only)",
+    )
     args = parser.parse_args()
     data = data_folder(args.data)
     logging.basicConfig(level=logging.INFO, format="%(message)s")
@@ -280,8 +445,12 @@ def main() -> None:
     started = time.perf_counter()
     seqs = load_sequences(data, sim=not args.no_sim)
     report = run_all(seqs, args.method)
+    if args.variants:
+        report["variants"] = run_variants(seqs, args.method)
     report["seconds"] = round(time.perf_counter() - started, 1)
     print(table(report))
+    if args.variants:
+        print(variants_table(report["variants"]))
     if args.json:
         args.json.write_text(json.dumps(report, indent=1))
         print(f"wrote {args.json}")

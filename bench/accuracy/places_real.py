@@ -35,28 +35,41 @@ def rtabmap() -> dict[str, object]:
     rows = [gist.compute(cv2.cvtColor(read_rgb(p), cv2.COLOR_RGB2GRAY)) for p in paths]
     z = OfflineNormalizer().fit_transform(np.asarray(rows, dtype=np.float64))
     n = z.shape[0]
+    events = run_detector(KalmanChangeDetector(nu=NORMALIZED_NU, bands=GIST_DIMENSION_BANDS), z)
+    segments = segments_from_events(events, np.arange(n))
+    out: dict[str, object] = {"segments": [[s.start, s.end] for s in segments]}
+    for threshold in THRESHOLDS:
+        graph = build_place_graph(segments, z, match_threshold=threshold)
+        precision, recall = revisit_pairs(graph.frame_labels(n))
+        out[f"match_threshold={threshold}"] = {
+            "nodes": len(graph.nodes),
+            "revisits": [[r.segment.start, r.node, round(r.distance, 3)] for r in graph.revisits],
+            "pair_precision": precision,
+            "pair_recall": recall,
+        }
+    return out
+
+
+def revisit_pairs(labels: np.ndarray) -> tuple[float, float]:
+    """Pair precision and recall of "same node" on the rtabmap loop against samples_GT.bmp.
+
+    ``labels`` is the (84,) node of each frame. Frames 41-84 revisit 1-44 (1-based): a claimed
+    pair (second-lap frame, first-lap frame in one node) is right when the truth has a loop
+    closure within 3 frames; recall counts the truth's pairs claimed exactly.
+    """
     gt = cv2.imread(str(RTABMAP / "samples_GT.bmp"), cv2.IMREAD_GRAYSCALE)
     assert gt is not None, "fixtures/real/rtabmap/samples_GT.bmp is part of the repository"
     truth: np.ndarray = gt > 0
     near = truth.copy()
     for s in range(1, 4):
         near |= np.roll(truth, s, axis=1) | np.roll(truth, -s, axis=1)
-    events = run_detector(KalmanChangeDetector(nu=NORMALIZED_NU, bands=GIST_DIMENSION_BANDS), z)
-    segments = segments_from_events(events, np.arange(n))
-    out: dict[str, object] = {"segments": [[s.start, s.end] for s in segments]}
-    for threshold in THRESHOLDS:
-        graph = build_place_graph(segments, z, match_threshold=threshold)
-        labels = graph.frame_labels(n)
-        same = (labels[:, None] == labels[None, :]) & (labels[:, None] >= 0)
-        claimed = np.zeros_like(truth)
-        claimed[40:, :40] = same[40:, :40]  # frames 41-84 revisit 1-44 (1-based)
-        out[f"match_threshold={threshold}"] = {
-            "nodes": len(graph.nodes),
-            "revisits": [[r.segment.start, r.node, round(r.distance, 3)] for r in graph.revisits],
-            "pair_precision": round(float((claimed & near).sum() / max(claimed.sum(), 1)), 3),
-            "pair_recall": round(float((claimed & truth).sum() / truth.sum()), 3),
-        }
-    return out
+    same = (labels[:, None] == labels[None, :]) & (labels[:, None] >= 0)
+    claimed = np.zeros_like(truth)
+    claimed[40:, :40] = same[40:, :40]
+    return (
+        round(float((claimed & near).sum() / max(claimed.sum(), 1)), 3),
+        round(float((claimed & truth).sum() / truth.sum()), 3),
+    )
 
 
 def fixture() -> dict[str, object]:

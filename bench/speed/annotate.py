@@ -9,8 +9,10 @@ measures in the same run:
   variants: ``full`` (``IMREAD_GRAYSCALE`` then ``INTER_AREA``) and ``reduced``
   (``IMREAD_REDUCED_GRAYSCALE_2`` then ``INTER_AREA``, the cheapest path to the working image);
   the ratio uses the faster of the two (the stricter floor);
-* ``annotate``: ``annotate_log(log, RunSpec(method="gist"), output=...)`` into a temporary file
-  (default parameters: one decode thread and one descriptor thread beside the calling thread),
+* ``annotate``: ``annotate_log(log, RunSpec(method=METHOD), output=...)`` into a temporary file,
+  ``--method`` ``place`` by default (GIST and the default primary method's detector; ``gist``:
+  GIST and the Kalman detector), default parameters (one decode thread and one descriptor thread
+  beside the calling thread),
   and ``annotate_one_thread`` with ``pipeline.decode_workers = 0`` (everything in one thread:
   what it costs above the floor per frame);
 * ``write phase``: the time inside ``AnnotationSink.commit`` of an in-place annotate (journal,
@@ -22,6 +24,7 @@ Each measurement is repeated (``--repeat``, default 3) interleaved, and the medi
 absolute figures drift with machine load, so read the ratios. Everything is deleted afterwards.
 
     python bench/speed/annotate.py [--frames 3000] [--big] [--repeat 3] [--profile] [--data DIR]
+                                   [--method place|gist]
 """
 
 from __future__ import annotations
@@ -83,8 +86,10 @@ def floor(path: Path, mode: str) -> tuple[int, float]:
     return n, time.perf_counter() - start
 
 
-def annotate(path: Path, out: Path, workers: int | None = None) -> tuple[int, float]:
-    """Time ``annotate_log(method="gist")`` into ``out``; return frames and seconds.
+def annotate(
+    path: Path, out: Path, workers: int | None = None, method: str = "place"
+) -> tuple[int, float]:
+    """Time ``annotate_log(method=method)`` into ``out``; return frames and seconds.
 
     ``workers`` sets ``pipeline.decode_workers`` (0: everything in the calling thread).
     """
@@ -93,7 +98,7 @@ def annotate(path: Path, out: Path, workers: int | None = None) -> tuple[int, fl
         params = params.with_values({"pipeline": {"decode_workers": workers}})
     start = time.perf_counter()
     result = annotate_log(
-        path, RunSpec(method="gist", params=params), output=out, progress=False, overwrite=True
+        path, RunSpec(method=method, params=params), output=out, progress=False, overwrite=True
     )
     return result.frames, time.perf_counter() - start
 
@@ -141,6 +146,9 @@ def main() -> None:
     parser.add_argument("--big", action="store_true", help="long log of 2 GB (default 256 MB)")
     parser.add_argument("--repeat", type=int, default=3, help="repeats (median reported)")
     parser.add_argument("--profile", action="store_true", help="cProfile one annotate (stderr)")
+    parser.add_argument(
+        "--method", choices=("place", "gist"), default="place", help="what annotate runs"
+    )
     add_data_argument(parser)
     args = parser.parse_args()
     logging.basicConfig(level=logging.WARNING)
@@ -156,7 +164,7 @@ def main() -> None:
 
             profiler = cProfile.Profile()
             profiler.enable()
-            annotate(log_path, tmp / "profiled.mcap")
+            annotate(log_path, tmp / "profiled.mcap", method=args.method)
             profiler.disable()
             pstats.Stats(profiler, stream=sys.stderr).sort_stats("cumulative").print_stats(40)
             pstats.Stats(profiler, stream=sys.stderr).sort_stats("tottime").print_stats(30)
@@ -172,10 +180,12 @@ def main() -> None:
             for mode in ("full", "reduced"):
                 frames[mode], seconds = floor(log_path, mode)
                 times[mode].append(seconds)
-            frames["annotate"], seconds = annotate(log_path, tmp / "out.mcap")
+            frames["annotate"], seconds = annotate(log_path, tmp / "out.mcap", None, args.method)
             times["annotate"].append(seconds)
             # The same run with no thread at all: the per-frame cost above the floor.
-            frames["annotate_one_thread"], seconds = annotate(log_path, tmp / "out.mcap", 0)
+            frames["annotate_one_thread"], seconds = annotate(
+                log_path, tmp / "out.mcap", 0, args.method
+            )
             times["annotate_one_thread"].append(seconds)
         fps = {k: frames[k] / statistics.median(v) for k, v in times.items()}
         floor_fps = max(fps["full"], fps["reduced"])
@@ -192,7 +202,8 @@ def main() -> None:
     print(
         json.dumps(
             {
-                "benchmark": "annotate_gist_throughput",
+                "benchmark": "annotate_throughput",
+                "method": args.method,
                 "source": origin,
                 "frames": frames["annotate"],
                 "repeat": args.repeat,

@@ -7,14 +7,15 @@ a variant (every 2nd frame, a pause, the reversed log) is the same frames' GIST 
 log times, which is what the pipeline would compute on the variant's log.
 
 The hard negatives are made from one real corridor frame: a camera panning or rolling in place,
-lights changing, blur bursts, sensor noise, a person walking past. Each is one place: the method
+lights changing, blur bursts, sensor noise, a person walking past (the generators of
+``bench/accuracy/peer_variants.py``). Each is one place: the method
 must stay silent (the ``gist`` method fires on every one of them: 1 to 10 change points).
 """
 
 from __future__ import annotations
 
 import shutil
-from collections.abc import Callable
+import sys
 from pathlib import Path
 
 import cv2
@@ -29,15 +30,14 @@ from topolog.pipeline.results import MethodResult
 from topolog.recording import open_recording
 from topolog.recording.importer import import_folder
 
+sys.path.insert(0, str(ROOT / "bench" / "accuracy"))
+from peer_variants import HARD_NEGATIVES  # noqa: E402 - a bench helper, found on its folder
+
 RTABMAP = FIXTURES / "real" / "rtabmap" / "samples"
 TRUTH = ROOT / "bench" / "accuracy" / "truth" / "rtabmap_samples.csv"
 NS = 1_000_000_000
 #: the matching margin of the corridor (sparse frames, as the accuracy bench scores it)
 MARGIN = 3
-
-
-def _frames() -> list[Path]:
-    return sorted(RTABMAP.glob("*.jpg"), key=lambda p: int(p.stem))
 
 
 def _annotate(folder: Path, rate_hz: float, spec: RunSpec | None = None) -> StreamResult:
@@ -109,12 +109,12 @@ def test_a_10_s_pause_leaves_the_places_as_they_were(corridor: StreamResult) -> 
     np.testing.assert_array_equal(paused.labels[outside], full.labels)
 
 
-@pytest.mark.parametrize(("step", "floor"), [(2, 0.6), (4, 0.45)])
+@pytest.mark.parametrize(("step", "floor"), [(2, 0.6), (4, 0.7)])
 def test_subsampled_corridor_keeps_most_change_points(
     corridor: StreamResult, step: int, floor: float
 ) -> None:
-    # The frame floors of the windows take over at 0.5 and 0.25 Hz; the research measured 0.67
-    # and 0.57 agreement here. Issue 14 asks for the same places (agreement 1): see the xfail.
+    # The frame floors of the windows take over at 0.5 and 0.25 Hz: agreement 0.67 and 0.75 here
+    # (bench/accuracy/peers.py --variants). Issue 14 asks for the same places: see the xfail.
     gist, t = corridor.methods["place"].descriptors, corridor.log_times
     full = _cps(_place(gist, t))
     sub = [c * step for c in _cps(_place(gist[::step], t[::step]))]
@@ -124,7 +124,7 @@ def test_subsampled_corridor_keeps_most_change_points(
 @pytest.mark.xfail(
     strict=True,
     reason="issue 14 target 3 not met on the corridor: every 2nd frame agrees 0.67, every 4th "
-    "0.57 (README, 'Where topolog loses')",
+    "0.75 (README, 'Where topolog loses')",
 )
 @pytest.mark.parametrize("step", [2, 4])
 def test_subsampled_corridor_gives_the_same_change_points(
@@ -172,46 +172,11 @@ def test_one_corridor_cut_out_of_the_loop_is_one_place(
 
 
 # ---------------------------------------------------------------- hard negatives of real frames
-def _pan(base: np.ndarray, i: int) -> np.ndarray:
-    h, w = base.shape[:2]
-    width = int(0.8 * w)
-    x = int((w - width) / 2 * (1 + np.sin(2 * np.pi * i / 100)))
-    return cv2.resize(base[:, x : x + width], (w, h))
-
-
-def _roll(base: np.ndarray, i: int) -> np.ndarray:
-    h, w = base.shape[:2]
-    turn = cv2.getRotationMatrix2D((w / 2, h / 2), 15 * np.sin(2 * np.pi * i / 80), 1.1)
-    return cv2.warpAffine(base, turn, (w, h))
-
-
-def _lights(base: np.ndarray, i: int) -> np.ndarray:
-    gain = 0.6 + 0.5 * (0.5 + 0.5 * np.sin(2 * np.pi * i / 150))
-    return np.clip(base * gain, 0, 255).astype(np.uint8)
-
-
-def _blur_bursts(base: np.ndarray, i: int) -> np.ndarray:
-    return cv2.GaussianBlur(base, (21, 21), 8) if (i // 20) % 3 == 1 else base
-
-
-def _noise(base: np.ndarray, i: int) -> np.ndarray:
-    noise = np.random.default_rng(i).normal(0, 6, base.shape)
-    return np.clip(base + noise, 0, 255).astype(np.uint8)
-
-
-def _person(base: np.ndarray, i: int) -> np.ndarray:
-    h, w = base.shape[:2]
-    out = base.copy()
-    if 50 <= i < 150:  # walks across the view in 10 s
-        x = int((i - 50) / 100 * w)
-        cv2.rectangle(out, (x, int(0.2 * h)), (x + w // 6, h), (40, 40, 60), -1)
-    return out
-
-
-@pytest.mark.parametrize("make", [_pan, _roll, _lights, _blur_bursts, _noise, _person])
-def test_a_hard_negative_of_real_frames_is_one_place(
-    make: Callable[[np.ndarray, int], np.ndarray], tmp_path: Path
-) -> None:
+# made by the accuracy bench's generators (bench/accuracy/peer_variants.py), so that the bench
+# measures what the tests check
+@pytest.mark.parametrize("kind", sorted(HARD_NEGATIVES))
+def test_a_hard_negative_of_real_frames_is_one_place(kind: str, tmp_path: Path) -> None:
+    make = HARD_NEGATIVES[kind]
     base = cv2.resize(cv2.imread(str(RTABMAP / "30.jpg")), (256, 192))  # GIST works at 128 x 256
     folder = tmp_path / "frames"
     folder.mkdir()

@@ -192,7 +192,8 @@ class MeanShiftRule:
         -------
         (statistic, bar, shift) or None
             ``shift`` is the (D,) difference of the medians (after minus before); None when a
-            window has too few frames.
+            window has too few frames. Where the statistic does not exceed ``threshold`` the bar
+            is given as ``threshold`` (the windows' spread could only raise it).
         """
         k = self.min_window_frames
         m2 = int(t[c - 1]) + int(t[c])  # twice the midpoint: integer arithmetic, exact symmetry
@@ -211,10 +212,14 @@ class MeanShiftRule:
         ml, mr = _median0(zl), _median0(zr)
         shift = mr - ml
         stat = float(np.sqrt(np.dot(shift, shift) / shift.size))
+        floor = self.threshold * (self.gap_factor if gap else 1.0)
+        if stat <= floor or not self.spread_ratio:
+            # below the absolute bar nothing the spread adds can make it a change: the spread
+            # (half the cost of a statistic) is computed only where it can decide
+            return stat, floor, shift
         spread = 0.5 * 1.4826 * (
             float(_median0(_median0(np.abs(zl - ml)))) + float(_median0(_median0(np.abs(zr - mr))))
         )
-        floor = self.threshold * (self.gap_factor if gap else 1.0)
         return stat, max(floor, self.spread_ratio * spread), shift
 
     def peak_span(self, mid2: np.ndarray, c: int) -> tuple[int, int]:

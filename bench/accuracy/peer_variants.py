@@ -1,0 +1,167 @@
+"""Single-room negatives and metamorphic variants of the real sequences, for ``peers.py``.
+
+Imported by ``peers.py`` as ``peer_variants`` (see ``bench/README.md``: scripts run as files).
+
+Every variant is a :class:`peer_data.Sequence` whose frames, descriptors and truth are those of a
+base sequence re-indexed (no descriptor is computed again: GIST is per frame, so the frames of a
+variant log would give the same vectors), with its own clock:
+
+* ``<base>/every2``, ``/every4``: every 2nd / 4th frame, at half / a quarter of the rate;
+* ``<base>/pause10s``: the frame at a third of the log repeated for 10 s (the robot stands still);
+* ``<base>/reversed``: the frames backwards (offline the change points must mirror);
+* ``cut:<base>:<label>@<first>``: one true place of a labelled sequence (a single room);
+* ``neg:<kind>``: hard negatives made from one real frame (rtabmap corridor frame 30, 20 s at
+  10 Hz): the camera panning or rolling in place, lights changing, blur bursts, sensor noise, a
+  person walking past. These go through ``topolog import`` and the pipeline like the others.
+
+The clock of a sequence is its assumed real rate (:data:`peer_data.REAL_RATE_HZ`): the image
+folders carry no time stamps, and the ``place`` method measures its windows in seconds.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable
+
+import cv2
+import numpy as np
+from peer_data import CACHE, RTABMAP, Sequence, _imported, _load_log, _sequence
+
+from topolog.evaluation.truth import truth_from_labels
+
+NS = 1_000_000_000
+
+
+def _labels(seq: Sequence) -> list[str]:
+    """Per-frame truth labels of ``seq`` (``transition:`` prefixed), as the simulator writes."""
+    assert seq.truth is not None
+    return [
+        ("transition:" + label if kind == "transition" else label)
+        for label, kind in zip(seq.truth.labels, seq.truth.kinds, strict=True)
+    ]
+
+
+def derive(
+    seq: Sequence, name: str, index: np.ndarray, clock: np.ndarray, margin: int | None = None
+) -> Sequence:
+    """Return ``seq`` re-indexed by ``index`` (frames of the base) with log times ``clock`` (ns)."""
+    truth = None
+    if seq.truth is not None:
+        labels = _labels(seq)
+        # distinct stamps for the truth rows: a repeated frame keeps its label
+        stamps = np.arange(index.size, dtype=np.int64) * NS
+        truth = truth_from_labels(stamps, [labels[i] for i in index]).at(stamps)
+    return dataclasses.replace(
+        seq,
+        name=name,
+        images=[seq.images[i] for i in index],
+        log_times=np.asarray(clock, np.int64),
+        gist=seq.gist[index],
+        bubble=seq.bubble[index],
+        eta00=seq.eta00[index],
+        variance=seq.variance[index],
+        truth=truth,
+        margin=seq.margin if margin is None else margin,
+        rate_hz=None,
+    )
+
+
+def metamorphic(seq: Sequence) -> list[Sequence]:
+    """Return the every-2nd, every-4th, 10 s pause and reversed variants of ``seq``."""
+    t = seq.clock()
+    n = seq.n
+    out = []
+    for step in (2, 4):
+        index = np.arange(0, n, step)
+        out.append(
+            derive(seq, f"{seq.name}/every{step}", index, t[index], -(-seq.margin // step))
+        )
+    at = n // 3
+    interval = int(np.median(np.diff(t)))
+    repeats = max(1, round(10 * NS / interval))
+    index = np.r_[np.arange(at), np.full(repeats, at - 1), np.arange(at, n)]
+    clock = np.r_[t[:at], t[at - 1] + interval * np.arange(1, repeats + 1), t[at:] + 10 * NS]
+    out.append(derive(seq, f"{seq.name}/pause10s", index, clock))
+    out.append(derive(seq, f"{seq.name}/reversed", np.arange(n)[::-1], t[-1] - t[::-1]))
+    return out
+
+
+def cuts(seq: Sequence) -> list[Sequence]:
+    """Return each true place of ``seq`` as a sequence of its own (a single room, no truth)."""
+    if seq.truth is None:
+        return []
+    t = seq.clock()
+    out = []
+    segment = seq.truth.segment
+    for row in np.unique(segment[segment >= 0]):
+        frames = np.flatnonzero(segment == row)
+        if seq.truth.kinds[frames[0]] != "place" or frames.size < 4:
+            continue
+        name = f"cut:{seq.name}:{seq.truth.labels[frames[0]]}@{frames[0]}"
+        cut = derive(seq, name, frames, t[frames] - t[frames[0]])
+        out.append(dataclasses.replace(cut, truth=None))
+    return out
+
+
+def _pan(base: np.ndarray, i: int) -> np.ndarray:
+    h, w = base.shape[:2]
+    width = int(0.8 * w)
+    x = int((w - width) / 2 * (1 + np.sin(2 * np.pi * i / 100)))
+    return cv2.resize(base[:, x : x + width], (w, h))
+
+
+def _roll(base: np.ndarray, i: int) -> np.ndarray:
+    h, w = base.shape[:2]
+    turn = cv2.getRotationMatrix2D((w / 2, h / 2), 15 * np.sin(2 * np.pi * i / 80), 1.1)
+    return cv2.warpAffine(base, turn, (w, h))
+
+
+def _lights(base: np.ndarray, i: int) -> np.ndarray:
+    return np.clip(base * (0.6 + 0.25 * (1 + np.sin(2 * np.pi * i / 150))), 0, 255).astype(
+        np.uint8
+    )
+
+
+def _blur(base: np.ndarray, i: int) -> np.ndarray:
+    return cv2.GaussianBlur(base, (21, 21), 8) if (i // 20) % 3 == 1 else base
+
+
+def _noise(base: np.ndarray, i: int) -> np.ndarray:
+    noise = np.random.default_rng(i).normal(0, 6, base.shape)
+    return np.clip(base + noise, 0, 255).astype(np.uint8)
+
+
+def _person(base: np.ndarray, i: int) -> np.ndarray:
+    h, w = base.shape[:2]
+    out = base.copy()
+    if 50 <= i < 150:
+        x = int((i - 50) / 100 * w)
+        cv2.rectangle(out, (x, int(0.2 * h)), (x + w // 6, h), (40, 40, 60), -1)
+    return out
+
+
+HARD_NEGATIVES: dict[str, Callable[[np.ndarray, int], np.ndarray]] = {
+    "pan": _pan,
+    "roll": _roll,
+    "lights": _lights,
+    "blur_bursts": _blur,
+    "noise": _noise,
+    "person": _person,
+}
+
+
+def hard_negatives() -> list[Sequence]:
+    """Return the hard negatives made from rtabmap corridor frame 30 (one place each)."""
+    base = cv2.resize(cv2.imread(str(RTABMAP / "samples" / "30.jpg")), (256, 192))
+    out = []
+    for kind, make in HARD_NEGATIVES.items():
+        folder = CACHE / f"neg_{kind}"
+        if not folder.is_dir():
+            folder.mkdir(parents=True)
+            for i in range(200):
+                cv2.imwrite(str(folder / f"{i:04d}.jpg"), make(base, i))
+        mcap = _imported(f"neg_{kind}", folder, image_glob="*.jpg")
+        seq = _sequence(f"neg:{kind}", _load_log(f"neg_{kind}", mcap), None, 5, "real")
+        # written at the bench's import rate, 10 Hz, which is what they are
+        out.append(dataclasses.replace(seq, rate_hz=None))
+    return out
