@@ -208,7 +208,8 @@ DETECTOR_FIELDS: dict[str, tuple[dict[str, object], str]] = {
         {
             "type": "number",
             "description": "Place (mean-shift) detector: the bar median_shift must exceed, "
-            "max(threshold, spread_ratio x the windows' own spread)",
+            "max(threshold, spread_ratio x the windows' own spread); threshold where "
+            "median_shift does not reach it (the spread is not computed there)",
         },
         "number",
     ),
