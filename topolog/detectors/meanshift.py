@@ -56,6 +56,7 @@ mean F1 over labelled sequences at three rates each and subsampled.
 
 from __future__ import annotations
 
+import functools
 import logging
 import math
 from collections.abc import Sequence
@@ -254,6 +255,14 @@ def _median0(a: np.ndarray) -> np.ndarray:
     return 0.5 * (p[k - 1] + p[k])
 
 
+@functools.lru_cache(maxsize=8)
+def _half_steps(side: int, cap: int) -> np.ndarray:
+    """``side * (k + 0.5)`` for ``k < cap`` (read-only: shared by every call)."""
+    steps = side * (np.arange(cap) + 0.5)
+    steps.flags.writeable = False
+    return steps
+
+
 def _thin(start: int, stop: int, t2: np.ndarray, m2: int, side: int, span2: int,
           cap: int) -> np.ndarray:
     """Frames ``start..stop-1`` of a window, at most ``cap`` of them.
@@ -265,8 +274,8 @@ def _thin(start: int, stop: int, t2: np.ndarray, m2: int, side: int, span2: int,
     if stop - start <= cap:
         return np.arange(start, stop)
     rel = (t2[start:stop] - m2).astype(np.float64)
-    offsets = side * (np.arange(cap) + 0.5) * (span2 / cap)
-    j = np.minimum(np.maximum(rel.searchsorted(offsets), 1), rel.size - 1)
+    offsets = _half_steps(side, cap) * (span2 / cap)
+    j = np.clip(rel.searchsorted(offsets), 1, rel.size - 1)
     before, after = np.abs(offsets - rel[j - 1]), np.abs(rel[j] - offsets)
     take_before = before < after if side < 0 else before <= after
     pick = np.where(take_before, j - 1, j)
