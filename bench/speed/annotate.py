@@ -24,7 +24,7 @@ Each measurement is repeated (``--repeat``, default 3) interleaved, and the medi
 absolute figures drift with machine load, so read the ratios. Everything is deleted afterwards.
 
     python bench/speed/annotate.py [--frames 3000] [--big] [--repeat 3] [--profile] [--data DIR]
-                                   [--method place|gist]
+                                   [--method place|gist] [--compare place|gist]
 """
 
 from __future__ import annotations
@@ -149,6 +149,12 @@ def main() -> None:
     parser.add_argument(
         "--method", choices=("place", "gist"), default="place", help="what annotate runs"
     )
+    parser.add_argument(
+        "--compare",
+        choices=("place", "gist"),
+        help="also time annotate with this method, interleaved in the same repeats (on a loaded "
+        "machine the only fair comparison)",
+    )
     add_data_argument(parser)
     args = parser.parse_args()
     logging.basicConfig(level=logging.WARNING)
@@ -187,6 +193,12 @@ def main() -> None:
                 log_path, tmp / "out.mcap", 0, args.method
             )
             times["annotate_one_thread"].append(seconds)
+            if args.compare:
+                for key, workers in (("compare", None), ("compare_one_thread", 0)):
+                    frames[key], seconds = annotate(
+                        log_path, tmp / "out.mcap", workers, args.compare
+                    )
+                    times.setdefault(key, []).append(seconds)
         fps = {k: frames[k] / statistics.median(v) for k, v in times.items()}
         floor_fps = max(fps["full"], fps["reduced"])
 
@@ -212,6 +224,13 @@ def main() -> None:
                 "ratio_to_floor": round(fps["annotate"] / floor_fps, 3),
                 "ratio_to_full_decode_floor": round(fps["annotate"] / fps["full"], 3),
                 "one_thread_ratio_to_floor": round(fps["annotate_one_thread"] / floor_fps, 3),
+                "compare": None
+                if not args.compare
+                else {
+                    "method": args.compare,
+                    "ratio_to_floor": round(fps["compare"] / floor_fps, 3),
+                    "one_thread_ratio_to_floor": round(fps["compare_one_thread"] / floor_fps, 3),
+                },
                 "target_ratio": 0.85,
                 "write_phase": {"short": short, "long": long},
                 "write_ratio": {
