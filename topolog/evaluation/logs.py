@@ -1,9 +1,10 @@
 """Evaluate a whole log: its per-camera results (read back or computed) against a truth.
 
-The log is either annotated (its topolog channels are read back, :mod:`topolog.channels.read`)
-or not (the pipeline runs in memory; the input is never modified). Both give the same
-:class:`~topolog.channels.read.CameraResults`, so a log scores the same before and after
-``annotate``.
+The log's annotations (:func:`annotations_of`: the log itself) are either there (its topolog
+channels are read back, :mod:`topolog.channels.read`) or not (the pipeline runs in memory; the
+input is never modified). Both give the same :class:`~topolog.channels.read.CameraResults`, so a
+log scores the same before and after ``annotate``. Its truth is the one named, else
+``<name>.truth.csv`` beside it, else its ``/ground_truth/place`` channel (:func:`find_truth`).
 Every method is shown next to what random change points of the same count score.
 """
 
@@ -206,24 +207,122 @@ def truth_from_channel(recording: Recording, topic: str = TRUTH_TOPIC) -> Truth:
     )
 
 
+def annotations_of(log_path: str | Path) -> Path:
+    """Return the file that holds a log's topolog annotations: for now, the log itself.
+
+    Every command that reads annotations back (``evaluate``, ``diff``, ``sweep``, ``report``
+    through :func:`load_results`) asks here, so a log whose annotations live in another file (a
+    ``LOG.topolog.mcap`` sidecar beside it) needs this one function to learn where to look. The
+    file returned may hold no annotations at all: callers check with
+    :func:`~topolog.channels.read.is_annotated`.
+
+    Parameters
+    ----------
+    log_path : str or Path
+        A recording, or an annotated MCAP named directly.
+
+    Returns
+    -------
+    Path
+    """
+    return Path(log_path)
+
+
+def truth_files(log_path: str | Path) -> list[Path]:
+    """Return where a log's truth CSV may be: ``<name>.truth.csv`` beside it.
+
+    ``<name>`` is the log's name without its recording suffix (``run.mcap``, ``run.bag``, a rosbag2
+    folder ``run/``); for topolog's own outputs (``run.topolog.mcap``: a converted bag, an
+    ``--output-dir`` copy, a sidecar) ``run.truth.csv`` is tried after ``run.topolog.truth.csv``.
+
+    Parameters
+    ----------
+    log_path : str or Path
+
+    Returns
+    -------
+    list of Path
+        Candidates in the order they are tried (they need not exist).
+    """
+    from topolog.batch.inputs import OUTPUT_SUFFIX, log_stem
+
+    path = Path(log_path)
+    stem = log_stem(path)
+    names = [stem]
+    if path.name.endswith(OUTPUT_SUFFIX) and len(path.name) > len(OUTPUT_SUFFIX):
+        names.append(path.name[: -len(OUTPUT_SUFFIX)])
+    return [path.parent / f"{name}.truth.csv" for name in names]
+
+
+def find_truth(log_path: str | Path) -> Truth | None:
+    """Find a log's own truth: ``<name>.truth.csv`` beside it, else its truth channel, else None.
+
+    Parameters
+    ----------
+    log_path : str or Path
+
+    Returns
+    -------
+    Truth or None
+        None when the log has neither (:func:`truth_files` says where the CSV was looked for).
+
+    Raises
+    ------
+    EvaluationError
+        A truth CSV is there but unusable, or the channel carries no place labels.
+    RecordingError
+        The log cannot be opened.
+    """
+    from topolog.recording import open_recording
+
+    for candidate in truth_files(log_path):
+        if candidate.is_file():
+            return read_truth(candidate)
+    with open_recording(log_path) as recording:
+        if TRUTH_TOPIC not in recording.topics():
+            return None
+        return truth_from_channel(recording)
+
+
+def no_truth_message(log_path: str | Path) -> str:
+    """Say where a log's truth was looked for, for a log that has none."""
+    looked = " or ".join(p.name for p in truth_files(log_path))
+    return f"no truth: no {looked} beside it and no {TRUTH_TOPIC} channel"
+
+
 def load_truth(spec: str | Path | None, log_path: str | Path) -> Truth:
-    """Load the truth a command names: a CSV file, or ``channel`` / None for the log's own channel.
+    """Load the truth a command names: a CSV file, ``channel``, or None for the log's own.
 
     Parameters
     ----------
     spec : str, Path or None
-        A truth CSV, the literal ``channel``, or None (the log's ``/ground_truth/place``).
+        A truth CSV, the literal ``channel`` (the log's ``/ground_truth/place``), or None: the
+        log's own truth, found by :func:`find_truth`.
     log_path : str or Path
         The log (read only for the channel).
 
     Returns
     -------
     Truth
+
+    Raises
+    ------
+    EvaluationError
+        The truth cannot be read, or (``spec`` None) the log has none.
     """
     if spec is not None and str(spec) != "channel":
         return read_truth(spec)
     from topolog.recording import open_recording
 
+    if spec is None:
+        found = find_truth(log_path)
+        if found is None:
+            raise EvaluationError(
+                f"{no_truth_message(log_path)}: pass --truth FILE (a start_ns,end_ns,label,kind "
+                "or start_frame,end_frame,label,kind CSV)",
+                log_path,
+            )
+        return found
     with open_recording(log_path) as recording:
         return truth_from_channel(recording)
 
@@ -272,14 +371,15 @@ def load_results(log_path: str | Path, spec: RunSpec | None = None) -> LoadedRes
     from topolog.recording import open_recording, select_cameras
 
     spec = spec or RunSpec()
-    if is_annotated(log_path):
+    annotations = annotations_of(log_path)
+    if is_annotated(annotations):
         if spec.params.overrides:
             log.warning(
                 "%s is annotated: its results are read as stored and the given parameters are "
                 "not used (annotate it again to change them)",
                 log_path,
             )
-        stored = read_results(log_path, spec.cameras)
+        stored = read_results(annotations, spec.cameras)
         return LoadedResults(list(stored.cameras.values()), stored.parameters, "channels")
     path = Path(log_path)
     streams: dict[str, StreamResult] = {}
@@ -346,24 +446,39 @@ def baseline_for(truth: FrameTruth, metrics: Metrics, margins: Margins) -> Basel
     return random_baseline(truth.n_frames, count, truth, margins.frames, margin_s=margins.seconds)
 
 
-def evaluate_camera(results: CameraResults, truth: Truth, margins: Margins) -> CameraEvaluation:
-    """Every method of one camera against the truth.
+def evaluate_camera(
+    results: CameraResults, truth: Truth, margins: Margins, method: str = "all"
+) -> CameraEvaluation:
+    """Every method (or the one named) of one camera against the truth.
 
     Parameters
     ----------
     results : CameraResults
     truth : Truth
     margins : Margins
+    method : {"all", "gist", "bubble"}
+        The method to score; ``all`` scores every method the results hold.
 
     Returns
     -------
     CameraEvaluation
+
+    Raises
+    ------
+    EvaluationError
+        No decoded frame, or the named method did not run on this camera.
     """
     if results.n_frames == 0:
         raise EvaluationError(f"{results.camera}: no decoded frames to evaluate")
+    chosen = results.methods if method == "all" else (method,)
+    if method != "all" and method not in results.methods:
+        raise EvaluationError(
+            f"{results.camera}: has no {method} results (methods: "
+            f"{', '.join(results.methods) or 'none'}); annotate with --method {method} or all"
+        )
     frame_truth = truth.at(results.log_times)
     methods: dict[str, MethodEvaluation] = {}
-    for method in results.methods:
+    for method in chosen:
         metrics = score_method(
             frame_truth,
             method,
@@ -377,7 +492,7 @@ def evaluate_camera(results: CameraResults, truth: Truth, margins: Margins) -> C
 
 def evaluate_log(
     log_path: str | Path,
-    truth: str | Path | None = None,
+    truth: str | Path | Truth | None = None,
     *,
     spec: RunSpec | None = None,
     margins: Margins = DEFAULT_MARGINS,
@@ -388,11 +503,14 @@ def evaluate_log(
     ----------
     log_path : str or Path
         An annotated MCAP (its channels are read) or any log (the pipeline runs in memory).
-    truth : str, Path or None
-        Truth CSV, ``channel``, or None for the log's ``/ground_truth/place`` channel.
+    truth : str, Path, Truth or None
+        Truth CSV, ``channel`` (the log's ``/ground_truth/place``), a truth already loaded, or
+        None for the log's own (:func:`find_truth`: ``<name>.truth.csv`` beside it, else the
+        channel).
     spec : RunSpec, optional
-        The cameras to evaluate (all when empty) and, when the log is not annotated, what to
-        compute (:func:`load_results`).
+        The cameras to evaluate (all when empty), the method (``spec.method``; ``all`` scores
+        every method the results hold) and, when the log is not annotated, what to compute
+        (:func:`load_results`).
     margins : Margins
 
     Returns
@@ -402,11 +520,15 @@ def evaluate_log(
     path = Path(log_path)
     if not path.exists():
         raise RecordingError("no such file or folder", path)
-    the_truth = load_truth(truth, path)  # before any work: a bad truth fails fast
+    # before any work: a bad truth fails fast
+    the_truth = truth if isinstance(truth, Truth) else load_truth(truth, path)
+    spec = spec or RunSpec()
     loaded = load_results(path, spec)
     return LogEvaluation(
         log=path,
         truth=the_truth.source,
         source=loaded.source,
-        cameras={r.camera: evaluate_camera(r, the_truth, margins) for r in loaded.cameras},
+        cameras={
+            r.camera: evaluate_camera(r, the_truth, margins, spec.method) for r in loaded.cameras
+        },
     )
