@@ -20,31 +20,124 @@ from topolog.cli.options import (
 
 _TRUTH_HELP = (
     "Truth CSV (start_ns,end_ns,label,kind or start_frame,end_frame,label,kind), or 'channel' "
-    "for the log's /ground_truth/place (the default)."
+    "for the log's /ground_truth/place. Default: <name>.truth.csv beside the log, else its channel."
 )
+
+
+_GATE_HELP = "names as evaluate --json prints them; repeatable"
 
 
 @app.command()
 def evaluate(
-    log: Path = typer.Argument(..., help="An annotated MCAP, or any log (annotated in memory)."),
-    truth: str | None = typer.Option(None, "--truth", "-t", help=_TRUTH_HELP),
+    logs: list[str] = typer.Argument(
+        ..., metavar="LOG",
+        help="Logs, folders or quoted globs ('fixtures/*.mcap'): annotated MCAPs, or any log "
+        "(annotated in memory).",
+    ),
+    truth: str | None = typer.Option(
+        None, "--truth", "-t",
+        help="Truth CSV (start_ns,end_ns,label,kind or start_frame,end_frame,label,kind; one log "
+        "only), or 'channel' for /ground_truth/place. Default: <name>.truth.csv beside each log, "
+        "else its channel.",
+    ),
     camera: CameraOption = None,
+    method: MethodOption = "all",
     margin_frames: MarginFramesOption = None,
     margin_s: MarginSOption = None,
     params_file: ParamsFileOption = None,
     param: ParamOption = None,
+    fail_under: list[str] | None = typer.Option(
+        None, "--fail-under", metavar="METRIC=MIN",
+        help=f"Exit 1 when METRIC of any log/camera/method is below MIN, e.g. f1=0.8 "
+        f"({_GATE_HELP}).",
+    ),
+    fail_over: list[str] | None = typer.Option(
+        None, "--fail-over", metavar="METRIC=MAX",
+        help="Exit 1 when METRIC of any log/camera/method is above MAX, e.g. false_positives=3 "
+        f"({_GATE_HELP}).",
+    ),
+    allow_missing_truth: bool = typer.Option(
+        False, "--allow-missing-truth",
+        help="With gates, skip logs that have no truth instead of failing on them.",
+    ),
+    junit: Path | None = typer.Option(
+        None, "--junit", metavar="FILE",
+        help="Write JUnit XML: one test case per log, camera and method, a failure per gate.",
+    ),
     as_json: bool = typer.Option(False, "--json", help="Print JSON instead of tables."),
 ) -> None:
-    """Score each method against ground truth, next to random detections of the same count."""
-    from topolog.evaluation.logs import Margins, evaluate_log
+    """Score each method against ground truth, next to random detections; gate a CI build.
 
-    result = evaluate_log(
-        log,
-        truth,
-        spec=run_spec(camera=camera, params_file=params_file, param=param),
-        margins=Margins.from_options(margin_frames, margin_s),
+    Exit 0, 1 when a gate (--fail-under, --fail-over) fails, 2 for bad input or usage.
+    """
+    from topolog.errors import EvaluationError, ParameterError
+    from topolog.evaluation.gates import check_gates, parse_gates
+    from topolog.evaluation.junit import write_junit
+    from topolog.evaluation.logs import Margins, evaluate_log
+    from topolog.evaluation.suite import SuiteEvaluation, evaluate_logs
+
+    gates = parse_gates(fail_under or (), fail_over or ())  # a bad gate fails before any work
+    spec = run_spec(camera=camera, method=method, params_file=params_file, param=param)
+    margins = Margins.from_options(margin_frames, margin_s)
+    single = _one_log(logs)
+    if truth is not None and truth != "channel" and single is None:
+        raise ParameterError(
+            "--truth FILE describes one log; with several logs each one's truth is found beside "
+            "it (<name>.truth.csv) or in its /ground_truth/place channel (--truth channel: the "
+            "channel only)"
+        )
+    if single is not None:
+        suite = SuiteEvaluation((evaluate_log(single, truth, spec=spec, margins=margins),))
+    else:
+        suite = evaluate_logs(logs, truth=truth, spec=spec, margins=margins)
+    report = (
+        check_gates(suite, gates, allow_missing_truth=allow_missing_truth, method=method)
+        if gates else None
     )
-    typer.echo(json.dumps(result.to_dict(), indent=2) if as_json else result.format())
+    if as_json:
+        if single is not None:
+            out = suite.logs[0].to_dict()
+            if report is not None:
+                out["gates"] = report.to_dict()
+        else:
+            out = suite.to_dict(report)
+        typer.echo(json.dumps(out, indent=2))
+    else:
+        text = suite.logs[0].format() if single is not None else suite.format()
+        typer.echo(text if report is None else f"{text}\n\n{report.format()}")
+    if junit is not None:
+        write_junit(junit, suite, report)
+    for unreadable in suite.errors:
+        typer.echo(f"topolog: {unreadable.reason}", err=True)
+    if not suite.logs:
+        raise EvaluationError(
+            f"nothing evaluated: of {len(suite.no_truth) + len(suite.errors)} logs, "
+            f"{len(suite.no_truth)} have no truth and {len(suite.errors)} could not be read"
+        )
+    if suite.errors:
+        raise typer.Exit(2)
+    if report is not None and not report.passed:
+        if as_json:  # stdout is the JSON: say why the exit code is 1 where a CI log shows it
+            for line in report.failure_lines():
+                typer.echo(f"topolog: gate failed: {line}", err=True)
+        raise typer.Exit(1)
+
+
+def _one_log(args: list[str]) -> Path | None:
+    """Return the log of a command line naming exactly one (a file, a rosbag2 folder), else None.
+
+    One log keeps ``evaluate``'s single-log output (and ``--json`` shape) and errors (a log without
+    truth is an error); globs, folders and several arguments give the several-logs output.
+    """
+    from topolog.batch.inputs import expand_inputs
+
+    if len(args) != 1 or any(c in args[0] for c in "*?["):
+        return None
+    path = Path(args[0])
+    if not path.exists():
+        return path  # evaluate_log says "no such file or folder", as before
+    found = expand_inputs([path])
+    return path if found == [path] else None
 
 
 @app.command()

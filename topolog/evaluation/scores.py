@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass
 
 import numpy as np
@@ -208,29 +209,59 @@ def format_table(rows: dict[str, Metrics]) -> str:
     str
         The table, with a legend line giving the margin(s), no trailing newline.
     """
-    header = ["method"] + [c[0] for c in _COLUMNS]
+    return format_rows(("method",), [((method,), metrics) for method, metrics in rows.items()])
+
+
+def format_rows(
+    keys: Sequence[str],
+    rows: Sequence[tuple[Sequence[str], Metrics]],
+    extra: Sequence[tuple[str, Sequence[str]]] = (),
+) -> str:
+    """Format a plain-text table of metrics whose rows are named by one or more key columns.
+
+    Parameters
+    ----------
+    keys : sequence of str
+        Headers of the key columns (``method``; ``log``, ``camera``, ``method``).
+    rows : sequence of (sequence of str, Metrics)
+        Each row's key cells and its metrics, in display order.
+    extra : sequence of (str, sequence of str)
+        More columns after the metrics: a header and one cell per row.
+
+    Returns
+    -------
+    str
+        The table, with a legend line giving the margin(s), no trailing newline.
+    """
+    header = [*keys] + [c[0] for c in _COLUMNS] + [name for name, _ in extra]
     body: list[list[str]] = []
-    for method, metrics in rows.items():
-        cells = [method]
+    for i, (names, metrics) in enumerate(rows):
+        cells = list(names)
         for _, field, fmt in _COLUMNS:
             value = getattr(metrics, field)
             nan = isinstance(value, float) and math.isnan(value)
             cells.append("-" if value is None or nan else fmt.format(value))
+        cells += [column[i] for _, column in extra]
         body.append(cells)
     widths = [max(len(r[i]) for r in [header, *body]) for i in range(len(header))]
+    n_keys = len(keys)
 
     def line(cells: list[str]) -> str:
-        first = cells[0].ljust(widths[0])
-        return "  ".join(
-            [first] + [c.rjust(w) for c, w in zip(cells[1:], widths[1:], strict=True)]
-        ).rstrip()
+        left = [c.ljust(w) for c, w in zip(cells[:n_keys], widths[:n_keys], strict=True)]
+        right = [c.rjust(w) for c, w in zip(cells[n_keys:], widths[n_keys:], strict=True)]
+        return "  ".join(left + right).rstrip()
 
     lines = [line(header), "  ".join("-" * w for w in widths)] + [line(r) for r in body]
-    margins = {(m.margin_frames, m.margin_s) for m in rows.values()}
+    margins = {(m.margin_frames, m.margin_s) for _, m in rows}
     if len(margins) == 1:
         frames, seconds = margins.pop()
-        parts = ([f"{frames} frames"] if frames is not None else []) + (
-            [f"{seconds:g} s"] if seconds is not None else []
-        )
-        lines.append(f"margin: {' and '.join(parts)}; TDR = transition detection rate")
+        lines.append(f"margin: {margin_text(frames, seconds)}; TDR = transition detection rate")
     return "\n".join(lines)
+
+
+def margin_text(frames: int | None, seconds: float | None) -> str:
+    """Say which margins are in force: ``5 frames``, ``0.5 s``, ``5 frames and 0.5 s``."""
+    parts = ([f"{frames} frames"] if frames is not None else []) + (
+        [f"{seconds:g} s"] if seconds is not None else []
+    )
+    return " and ".join(parts)

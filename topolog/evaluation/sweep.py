@@ -390,7 +390,8 @@ def sweep_log(
         An annotated MCAP (descriptors and parameters read from it) or any log (descriptors
         computed once in memory; the input is not modified).
     truth : str, Path or None
-        Truth CSV, ``channel``, or None for the log's ``/ground_truth/place``.
+        Truth CSV, ``channel``, or None for the log's own (``<name>.truth.csv`` beside it, else
+        its ``/ground_truth/place``: :func:`~topolog.evaluation.logs.find_truth`).
     grid : sequence of str
         ``--param`` values, ``name=v1,v2,...``.
     spec : RunSpec, optional
