@@ -13,8 +13,8 @@ from topolog.cli import app
 
 runner = CliRunner()
 
-COMMANDS = ["annotate", "batch", "evaluate", "import", "info", "layout", "recover", "report", "sim",
-            "sweep"]
+COMMANDS = ["annotate", "batch", "diff", "evaluate", "import", "info", "layout", "recover",
+            "report", "sim", "sweep"]
 
 
 def test_version() -> None:

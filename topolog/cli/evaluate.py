@@ -1,4 +1,4 @@
-"""``topolog evaluate``, ``sweep`` and ``report``: results against ground truth, and shown."""
+"""``topolog evaluate``, ``diff``, ``sweep``, ``report``: results against truth, compared, shown."""
 
 from __future__ import annotations
 
@@ -207,3 +207,38 @@ def report(
         f"{', '.join(result.methods)}; results {result.source}; {result.images} images, "
         f"{result.seconds:.1f} s)"
     )
+
+
+@app.command()
+def diff(
+    a: Path = typer.Argument(
+        ..., metavar="A", help="An annotated MCAP: the earlier run (the baseline)."
+    ),
+    b: Path = typer.Argument(
+        ..., metavar="B", help="An annotated MCAP of the same recording: the later run."
+    ),
+    camera: CameraOption = None,
+    margin_frames: MarginFramesOption = None,
+    margin_s: MarginSOption = None,
+    fail_on_change: bool = typer.Option(
+        False, "--fail-on-change",
+        help="Exit 1 when a detection, place or revisit changed beyond the margin.",
+    ),
+    as_json: bool = typer.Option(False, "--json", help="Print JSON instead of text."),
+) -> None:
+    """Compare two annotation runs of one recording: detections, places, parameters, version.
+
+    Exit 1 with --fail-on-change when results changed, 2 when A and B are not one recording's.
+    """
+    from topolog.evaluation.diff import diff_runs
+    from topolog.evaluation.logs import Margins
+
+    result = diff_runs(
+        a, b, cameras=camera or (), margins=Margins.from_options(margin_frames, margin_s)
+    )
+    typer.echo(json.dumps(result.to_dict(), indent=2) if as_json else result.format())
+    if fail_on_change and result.changed:
+        if as_json:
+            for line in result.changes():
+                typer.echo(f"topolog: changed: {line}", err=True)
+        raise typer.Exit(1)
