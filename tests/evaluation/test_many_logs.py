@@ -150,3 +150,15 @@ def test_an_unreadable_log_is_exit_2_and_the_others_still_count(
     assert [Path(e["log"]).name for e in out["errors"]] == ["broken.mcap"]
     assert "broken.mcap" in result.stderr
     assert len(list(ET.parse(junit).getroot().iter("error"))) == 1
+
+
+def test_one_unreadable_log_still_gets_its_junit_file(tmp_path: Path) -> None:
+    broken = tmp_path / "broken.mcap"
+    broken.write_bytes(b"\x89MCAP0\r\nnot really")
+    junit = tmp_path / "out.xml"
+    result = _run(str(broken), "--truth", str(FIXTURES / "office_pano.truth.csv"),
+                  "--junit", str(junit))
+    assert result.exit_code == 2 and result.stdout == ""
+    assert len(result.stderr.strip().splitlines()) == 1
+    errors = list(ET.parse(junit).getroot().iter("error"))
+    assert len(errors) == 1 and "broken.mcap" in (errors[0].get("message") or "")

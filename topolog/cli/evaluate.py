@@ -70,11 +70,11 @@ def evaluate(
 
     Exit 0, 1 when a gate (--fail-under, --fail-over) fails, 2 for bad input or usage.
     """
-    from topolog.errors import EvaluationError, ParameterError
+    from topolog.errors import EvaluationError, ParameterError, TopologError
     from topolog.evaluation.gates import check_gates, parse_gates
     from topolog.evaluation.junit import write_junit
     from topolog.evaluation.logs import Margins, evaluate_log
-    from topolog.evaluation.suite import SuiteEvaluation, evaluate_logs
+    from topolog.evaluation.suite import SuiteEvaluation, Unevaluated, evaluate_logs
 
     gates = parse_gates(fail_under or (), fail_over or ())  # a bad gate fails before any work
     spec = run_spec(camera=camera, method=method, params_file=params_file, param=param)
@@ -87,7 +87,13 @@ def evaluate(
             "channel only)"
         )
     if single is not None:
-        suite = SuiteEvaluation((evaluate_log(single, truth, spec=spec, margins=margins),))
+        try:
+            suite = SuiteEvaluation((evaluate_log(single, truth, spec=spec, margins=margins),))
+        except TopologError as error:  # one line on stderr as ever, and the CI server's file
+            if junit is not None:
+                failed = SuiteEvaluation((), errors=(Unevaluated(single, str(error)),))
+                write_junit(junit, failed, None)
+            raise
     else:
         suite = evaluate_logs(logs, truth=truth, spec=spec, margins=margins)
     report = (

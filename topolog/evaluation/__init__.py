@@ -1,8 +1,10 @@
 """Evaluation against ground truth: truths, metrics, scores, the random baseline, sweeps.
 
 ``truth`` reads truths, ``metrics`` holds the metric functions, ``scores`` the :class:`Metrics`
-record and its table, ``baseline`` the random baseline, ``logs`` evaluates a whole log and
-``sweep`` a grid of detector parameters. Typical use::
+record and its table, ``baseline`` the random baseline, ``logs`` evaluates a whole log, ``suite``
+a set of logs (per-log and pooled rows), ``gates`` checks floors and ceilings on them, ``junit``
+writes them for CI servers, ``diff`` compares two annotation runs of one recording and ``sweep``
+a grid of detector parameters. Typical use::
 
     truth = read_truth("run.truth.csv").at(log_times)          # log_times: (N,) int64 ns
     metrics = evaluate_method(truth, change_points=cps, node_ids=nodes)
