@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import BinaryIO
 
 from mcap.data_stream import ReadDataStream, RecordBuilder
+from mcap.exceptions import McapError
 from mcap.opcode import Opcode
 from mcap.records import (
     AttachmentIndex,
@@ -78,9 +79,25 @@ class McapLayout:
         Hex SHA-256 of bytes ``[data_end, size)`` (DataEnd, summary, footer, magic): a cheap
         identity of the file that never reads the data section.
     trailing_bytes : int
-        Bytes of an incomplete last record after ``data_end`` (a truncated file), else 0.
+        Bytes after ``data_end`` that are not kept (a truncated or damaged file), else 0.
     scanned : bool
         True when the summary was rebuilt by scanning the data section (mcap_scan).
+    loose : tuple of (offset, opcode, end)
+        The records of the data section that no index span covers (the header, schemas and
+        channels written outside chunks, records of unknown kinds), in file order. Filled in by
+        :func:`check_coverage` and by the scan.
+    complete : bool
+        True when every record of the data section was accounted for up to a DataEnd that the
+        footer agrees with: only then may the file be cut in place.
+    problem : str
+        Why ``complete`` is False (one phrase naming an offset), else "".
+    bridge : bytes
+        Message Index records rebuilt for the last chunk of a damaged file: a copy writes them
+        right after ``data_end`` (their offsets in the summary assume so). Empty otherwise.
+    rewrite : bool
+        True when no prefix of the file can be indexed completely (messages outside chunks,
+        chunks without message indexes or corrupt chunks before the end): a copy must rewrite
+        the messages into new chunks (:mod:`topolog.output.mcap_rewrite`).
     """
 
     size: int
@@ -91,14 +108,49 @@ class McapLayout:
     tail_sha256: str
     trailing_bytes: int = 0
     scanned: bool = False
+    loose: tuple[tuple[int, int, int], ...] = ()
+    complete: bool = True
+    problem: str = ""
+    bridge: bytes = b""
+    rewrite: bool = False
 
 
 class UnindexedError(OutputError):
-    """The file has no summary section (``truncated``: not even a footer)."""
+    """The file has no usable summary section (``truncated``: not even a footer)."""
 
     def __init__(self, message: str, path: str | Path, *, truncated: bool) -> None:
         super().__init__(message, path)
         self.truncated = truncated
+
+
+class CorruptSummaryError(UnindexedError):
+    """The footer and DataEnd are sound but the summary section does not parse.
+
+    ``data_end`` is where the DataEnd record sits: a scan that reaches exactly that record has
+    read the data section intact, and the summary can be rebuilt from it.
+    """
+
+    def __init__(self, message: str, path: str | Path, *, data_end: int) -> None:
+        super().__init__(message, path, truncated=False)
+        self.data_end = data_end
+
+
+#: exceptions that the mcap record parsers raise on bytes that lie about their lengths
+PARSE_ERRORS = (McapError, EOFError, struct.error, UnicodeDecodeError, ValueError, OverflowError)
+
+
+def describe(error: BaseException) -> str:
+    """What a parse error means, in words (many of them carry no message at all)."""
+    text = str(error).strip()
+    if type(error).__name__ == "EndOfFile" or (isinstance(error, EOFError) and not text):
+        return "a length field runs past the end of its record"
+    if isinstance(error, UnicodeDecodeError):
+        return "a string field is not valid UTF-8"
+    if isinstance(error, struct.error):
+        return "a record is shorter than its fixed fields"
+    if isinstance(error, OSError):
+        return error.strerror or type(error).__name__
+    return text or type(error).__name__
 
 
 def _pread(f: BinaryIO, offset: int, length: int) -> bytes:
@@ -163,7 +215,10 @@ def read_layout(f: BinaryIO, path: str | Path) -> McapLayout:
             path,
         )
     summary_bytes = _pread(f, summary_start, footer_start - summary_start)
-    summary = parse_summary(summary_bytes, path)
+    try:
+        summary = parse_summary(summary_bytes, path)
+    except OutputError as error:
+        raise CorruptSummaryError(error.message, path, data_end=data_end) from None
     digest = hashlib.sha256()
     digest.update(rec)
     digest.update(summary_bytes)
@@ -202,7 +257,7 @@ def parse_summary(data: bytes, path: str | Path) -> Summary:
             body_start = pos + 9
             end = body_start + length
             if end > len(data):
-                raise EOFError
+                raise EOFError("the record's length runs past the end of the summary")
             stream = ReadDataStream(io.BytesIO(data[body_start:end]))
             if opcode == Opcode.SCHEMA:
                 schemas.append(Schema.read(stream))
@@ -219,9 +274,10 @@ def parse_summary(data: bytes, path: str | Path) -> Summary:
             elif opcode != Opcode.SUMMARY_OFFSET:
                 other.append(data[pos:end])
             pos = end
-    except (EOFError, struct.error, UnicodeDecodeError) as error:
+    except PARSE_ERRORS as error:
         raise OutputError(
-            f"has a corrupt summary section (record at +{pos}: {error})", path
+            f"has a corrupt summary section (record at summary offset +{pos}: {describe(error)})",
+            path,
         ) from None
     return Summary(
         schemas=tuple(schemas),
@@ -247,13 +303,100 @@ def read_metadata_record(f: BinaryIO, index: MetadataIndex, path: str | Path) ->
     try:
         rec = _pread(f, index.offset, index.length)
         opcode, length = struct.unpack_from("<BQ", rec, 0)
-        if opcode != Opcode.METADATA or 9 + length > len(rec):
-            raise EOFError("not a metadata record")
+        if opcode != Opcode.METADATA:
+            raise ValueError("the index does not point at a metadata record")
+        if 9 + length > len(rec):
+            raise ValueError("the record is longer than its index says")
         return Metadata.read(ReadDataStream(io.BytesIO(rec[9 : 9 + length])))
-    except (EOFError, struct.error, UnicodeDecodeError) as error:
+    except PARSE_ERRORS as error:
         raise OutputError(
-            f"metadata {index.name!r} at offset {index.offset} is unreadable ({error})", path
+            f"metadata {index.name!r} at offset {index.offset} is unreadable ({describe(error)})",
+            path,
         ) from None
+
+
+#: opcodes a data section may hold outside chunks without hiding anything from an index
+_LOOSE_OK = frozenset({Opcode.HEADER, Opcode.SCHEMA, Opcode.CHANNEL})
+#: a gap between indexed records longer than this is not walked: it cannot be definitions only
+MAX_LOOSE_RECORDS = 1 << 16
+
+
+def check_coverage(f: BinaryIO, layout: McapLayout) -> McapLayout:
+    """Check that the summary's indexes account for every record of the data section.
+
+    The chunk, attachment and metadata indexes must tile the data section, in file order, without
+    overlapping; what lies between them is walked record by record (9-byte headers: a normal log
+    has only its header and a few definitions there) and may hold only the header, schemas,
+    channels and records of unknown kinds. A message or a chunk between them is data that an
+    append would hide behind the new summary, so the layout is then marked incomplete (the caller
+    rebuilds the index by a scan, or refuses).
+
+    Returns
+    -------
+    McapLayout
+        ``layout`` with ``loose`` filled in, or with ``complete=False`` and ``problem`` saying why.
+    """
+    s = layout.summary
+    spans: list[tuple[int, int, str]] = []
+    for c in s.chunk_indexes:
+        end = c.chunk_start_offset + c.chunk_length
+        if c.chunk_length < 9 or any(
+            not end <= offset < end + c.message_index_length
+            for offset in c.message_index_offsets.values()
+        ):
+            return _incomplete(
+                layout, f"its summary's index of the chunk at offset {c.chunk_start_offset} "
+                "does not match the chunk's message indexes"
+            )
+        spans.append((c.chunk_start_offset, end + c.message_index_length, "chunk"))
+    spans += [(a.offset, a.offset + a.length, "attachment") for a in s.attachment_indexes]
+    spans += [(m.offset, m.offset + m.length, "metadata") for m in s.metadata_indexes]
+    spans.sort()
+    loose: list[tuple[int, int, int]] = []
+    pos = len(MAGIC)
+    for start, end, kind in [*spans, (layout.data_end, layout.data_end, "DataEnd")]:
+        if start < pos or end > layout.data_end:
+            return _incomplete(
+                layout, f"its summary's {kind} index at offset {start} overlaps another record "
+                "or the end of the data"
+            )
+        problem = _walk_loose(f, pos, start, loose)
+        if problem:
+            return _incomplete(layout, problem)
+        pos = end
+    return McapLayout(**{**layout.__dict__, "loose": tuple(loose)})
+
+
+def _incomplete(layout: McapLayout, problem: str) -> McapLayout:
+    return McapLayout(**{**layout.__dict__, "complete": False, "problem": problem})
+
+
+def _walk_loose(f: BinaryIO, pos: int, stop: int, out: list[tuple[int, int, int]]) -> str:
+    """Walk the records in ``[pos, stop)``, appending them to ``out``; "" or what is wrong."""
+    while pos < stop:
+        if len(out) >= MAX_LOOSE_RECORDS:
+            return f"has more than {MAX_LOOSE_RECORDS} records outside its indexes"
+        head = _pread(f, pos, 9) if pos + 9 <= stop else b""
+        if not head:
+            return f"the record at offset {pos} runs into the next indexed record"
+        opcode, length = struct.unpack("<BQ", head)
+        end = pos + 9 + length
+        if end > stop:
+            return (
+                f"the record at offset {pos} runs into the next indexed record (the summary does "
+                "not match the data section)"
+            )
+        if opcode == Opcode.MESSAGE:
+            return f"has messages outside any chunk (the first at offset {pos})"
+        if opcode == Opcode.CHUNK:
+            return f"has a chunk at offset {pos} that its summary does not index"
+        if opcode in (Opcode.ATTACHMENT, Opcode.METADATA):
+            return f"has a record at offset {pos} that its summary does not index"
+        if opcode not in _LOOSE_OK and opcode < 0x80:
+            return f"has an unexpected record (opcode 0x{opcode:02x}) at offset {pos}"
+        out.append((pos, opcode, end))
+        pos = end
+    return ""
 
 
 def serialize(record: McapRecord) -> bytes:
