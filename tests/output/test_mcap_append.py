@@ -250,11 +250,10 @@ def test_damaged_journal_over_a_broken_log_is_refused(tmp_path: Path) -> None:
 @pytest.mark.parametrize(
     ("make", "message"),
     [
-        (lambda p: make_unindexed_mcap(p), "has no message index"),
         (lambda p: p.write_bytes(b"not an mcap at all, just text" * 10) and p, "not an MCAP"),
         (lambda p: p.write_bytes(b"") and p, "too small"),
     ],
-    ids=["unindexed", "not-mcap", "empty"],
+    ids=["not-mcap", "empty"],
 )
 def test_unusable_inputs_are_refused_and_never_written(tmp_path: Path, make, message: str) -> None:
     path = tmp_path / "bad.mcap"
@@ -266,6 +265,22 @@ def test_unusable_inputs_are_refused_and_never_written(tmp_path: Path, make, mes
         annotate(path, output=tmp_path / "out.mcap")
     assert path.read_bytes() == original
     assert not (tmp_path / "out.mcap").exists()
+
+
+def test_chunks_without_message_indexes_are_refused_in_place_and_rewritten_in_a_copy(
+    tmp_path: Path,
+) -> None:
+    path = make_unindexed_mcap(tmp_path / "bad.mcap")
+    original = path.read_bytes()
+    with pytest.raises(OutputError, match="has no message index.*never cuts"):
+        annotate(path)
+    assert path.read_bytes() == original
+    out = annotate(path, output=tmp_path / "out.mcap")
+    assert path.read_bytes() == original
+    snap = snapshot(out)  # through the new chunk and message indexes
+    assert [(m[0], m[2], m[5]) for m in snap.messages if m[0] == "/x"] == [
+        ("/x", T0 + i, b"{}") for i in range(5)
+    ]
 
 
 def _metadata_only(path: Path) -> Path:

@@ -50,6 +50,19 @@ def journal_temp_path(log_path: Path) -> Path:
     return log_path.with_name(log_path.name + ".topolog-journal.tmp")
 
 
+def pending_journal(log_path: str | Path) -> Path | None:
+    """The journal an interrupted append left for ``log_path`` (links resolved), or None.
+
+    While it exists the log may be cut short: ``topolog recover`` (or the next annotate) restores
+    it. A journal still under its temporary name is not reported: the log was never touched.
+    """
+    try:
+        final = journal_path(Path(os.path.realpath(log_path)))
+        return final if final.is_file() else None
+    except (OSError, ValueError):
+        return None
+
+
 def fsync_dir(path: Path) -> None:
     """fsync a directory so that a rename or unlink in it is durable."""
     fd = os.open(path, os.O_RDONLY)

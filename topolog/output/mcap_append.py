@@ -23,9 +23,11 @@ once. A file without a summary section gets its index rebuilt by one scan of its
 from __future__ import annotations
 
 import errno
+import io
 import json
 import logging
 import os
+import stat
 import struct
 import zlib
 from collections.abc import Mapping
@@ -35,6 +37,7 @@ from types import TracebackType
 from typing import BinaryIO
 
 import zstandard
+from mcap.data_stream import ReadDataStream
 from mcap.opcode import Opcode
 from mcap.records import (
     Channel,
@@ -49,6 +52,7 @@ from mcap.records import (
 
 from topolog.errors import OutputError
 from topolog.output.faults import checkpoint
+from topolog.output.interrupt import shielded
 from topolog.output.journal import (
     PIECE,
     fsync_dir,
@@ -60,15 +64,22 @@ from topolog.output.journal import (
 )
 from topolog.output.lock import LogLock
 from topolog.output.mcap_layout import (
+    DATA_END_RECORD_LEN,
+    FOOTER_RECORD_LEN,
     MAGIC,
+    PARSE_ERRORS,
+    CorruptSummaryError,
     McapLayout,
     Summary,
     UnindexedError,
+    check_coverage,
+    describe,
     read_layout,
     read_metadata_record,
     serialize,
 )
-from topolog.output.mcap_scan import scan_layout
+from topolog.output.mcap_rewrite import rewrite
+from topolog.output.mcap_scan import CorruptChunk, parse_chunk, scan_layout
 
 log = logging.getLogger(__name__)
 
@@ -97,11 +108,18 @@ _MESSAGE_HEAD = struct.Struct(
     "<BQHIQQ"
 )  # opcode, length, channel, sequence, log_time, publish_time
 _U64 = (1 << 64) - 1
+_U32 = (1 << 32) - 1
+_U16 = (1 << 16) - 1
 
 
 @dataclass(frozen=True)
 class _Base:
-    """What the new tail is built on: the original file's data end and summary."""
+    """What the new tail is built on: the original file's data end and summary.
+
+    ``cut`` is where the new tail starts in the written file. A copy of a damaged log keeps the
+    source's first ``prefix`` bytes and then ``bridge`` (message indexes rebuilt for its last
+    chunk), so that ``cut == prefix + len(bridge)``; otherwise ``prefix`` is -1 (= ``cut``).
+    """
 
     cut: int
     data_crc: int
@@ -110,6 +128,13 @@ class _Base:
     first_schema_id: int
     first_channel_id: int
     size: int
+    prefix: int = -1
+    bridge: bytes = b""
+
+    @property
+    def kept(self) -> int:
+        """Bytes of the source kept as they are."""
+        return self.cut if self.prefix < 0 else self.prefix
 
 
 def _stats_to_json(stats: Statistics | None) -> str:
@@ -132,74 +157,140 @@ def _stats_to_json(stats: Statistics | None) -> str:
 
 
 def _stats_from_json(text: str) -> Statistics | None:
+    """The original statistics a previous run recorded; ValueError when they are not sane."""
     if not text:
         return None
     values = json.loads(text)
+    if not isinstance(values, list) or len(values) != 9 or not isinstance(values[8], list):
+        raise ValueError("not a list of the nine statistics fields")
+
+    def number(v: object, bits: int) -> int:
+        if isinstance(v, bool) or not isinstance(v, int) or not 0 <= v < 1 << bits:
+            raise ValueError(f"{v!r} is not an unsigned {bits}-bit integer")
+        return v
+
+    counts: dict[int, int] = {}
+    for pair in values[8]:
+        if not isinstance(pair, list) or len(pair) != 2:
+            raise ValueError("a channel count is not a [channel, count] pair")
+        counts[number(pair[0], 16)] = number(pair[1], 64)
     return Statistics(
-        message_count=int(values[0]),
-        schema_count=int(values[1]),
-        channel_count=int(values[2]),
-        attachment_count=int(values[3]),
-        metadata_count=int(values[4]),
-        chunk_count=int(values[5]),
-        message_start_time=int(values[6]),
-        message_end_time=int(values[7]),
-        channel_message_counts={int(k): int(v) for k, v in values[8]},
+        message_count=number(values[0], 64),
+        schema_count=number(values[1], 16),
+        channel_count=number(values[2], 32),
+        attachment_count=number(values[3], 32),
+        metadata_count=number(values[4], 32),
+        chunk_count=number(values[5], 32),
+        message_start_time=number(values[6], 64),
+        message_end_time=number(values[7], 64),
+        channel_message_counts=counts,
     )
 
 
+def _first_free_ids(s: Summary) -> tuple[int, int]:
+    """The first schema and channel ids above every id the summary defines or uses."""
+    channels = {c.id for c in s.channels}
+    channels |= {cid for c in s.chunk_indexes for cid in c.message_index_offsets}
+    if s.statistics is not None:
+        channels |= set(s.statistics.channel_message_counts)
+    schemas = {x.id for x in s.schemas} | {c.schema_id for c in s.channels}
+    return max(schemas, default=0) + 1, max(channels, default=0) + 1
+
+
 def _base_of(
-    layout: McapLayout, topolog: Mapping[str, str] | None, topolog_offset: int, path: Path
+    f: BinaryIO,
+    layout: McapLayout,
+    topolog: Mapping[str, str] | None,
+    topolog_offset: int,
+    path: Path,
 ) -> _Base:
     """The original file under ``layout``: itself, or what was there before topolog appended."""
     s = layout.summary
     if topolog is None:
+        first_schema, first_channel = _first_free_ids(s)
+        cut = layout.data_end + len(layout.bridge)
         return _Base(
-            cut=layout.data_end,
+            cut=cut,
             data_crc=layout.data_crc,
             summary=s,
             identity={
-                "original_data_end": str(layout.data_end),
+                "original_data_end": str(cut),
                 "original_data_crc": str(layout.data_crc),
                 "original_size": str(layout.size),
                 "original_tail_sha256": layout.tail_sha256,
                 "original_statistics": _stats_to_json(s.statistics),
             },
-            first_schema_id=max((x.id for x in s.schemas), default=0) + 1,
-            first_channel_id=max((x.id for x in s.channels), default=0) + 1,
+            first_schema_id=first_schema,
+            first_channel_id=first_channel,
             size=layout.size,
+            prefix=layout.data_end,
+            bridge=layout.bridge,
         )
-    try:
-        cut = int(topolog["original_data_end"])
-        data_crc = int(topolog["original_data_crc"])
-        first_schema = int(topolog["first_schema_id"])
-        first_channel = int(topolog["first_channel_id"])
-        stats = _stats_from_json(topolog["original_statistics"])
-        identity = {k: topolog[k] for k in _IDENTITY_KEYS}
-    except (KeyError, ValueError, TypeError, IndexError) as error:
+    if layout.bridge:
         raise OutputError(
-            f"carries a topolog metadata record without a usable {error} field; annotate a copy "
-            "made by the tool that wrote it, or pass --output",
+            "is an annotated log whose end is damaged; recover it with `topolog recover`, or "
+            "annotate the log it was made from",
+            path,
+        )
+    return _previous_base(f, layout, topolog, topolog_offset, path)
+
+
+def _decimal(values: Mapping[str, str], key: str, low: int, high: int) -> int:
+    text = values[key]
+    if not (text.isascii() and text.isdigit()) or not low <= int(text) <= high:
+        raise ValueError(f"{key} is {text[:40]!r}, not a whole number in [{low}, {high}]")
+    return int(text)
+
+
+def _previous_base(
+    f: BinaryIO, layout: McapLayout, topolog: Mapping[str, str], topolog_offset: int, path: Path
+) -> _Base:
+    """What a previous topolog run appended to, after checking every field it recorded.
+
+    A wrong cut would destroy original data and a wrong first id would make new channels clash
+    with original ones, so nothing in the record is taken on trust: each field is checked against
+    the file, and any mismatch refuses the append (nothing is written).
+    """
+    s = layout.summary
+    try:
+        if topolog.get("append_format") != APPEND_FORMAT:
+            raise ValueError(
+                f"append format {topolog.get('append_format', '')[:20]!r} is not {APPEND_FORMAT!r}"
+                " (written by another topolog version?)"
+            )
+        cut = _decimal(topolog, "original_data_end", len(MAGIC) + 1, layout.data_end)
+        data_crc = _decimal(topolog, "original_data_crc", 0, 0xFFFFFFFF)
+        _decimal(topolog, "original_size", cut + 1, 1 << 63)
+        first_schema = _decimal(topolog, "first_schema_id", 1, 0x10000)
+        first_channel = _decimal(topolog, "first_channel_id", 1, 0x10000)
+        sha = topolog["original_tail_sha256"]
+        if len(sha) != 64 or any(c not in "0123456789abcdef" for c in sha):
+            raise ValueError("original_tail_sha256 is not a SHA-256 digest")
+        try:
+            stats = _stats_from_json(topolog["original_statistics"])
+        except (ValueError, RecursionError) as error:
+            raise ValueError(f"original_statistics is unusable ({describe(error)})") from None
+        identity = {k: topolog[k] for k in _IDENTITY_KEYS}
+    except KeyError as error:
+        raise OutputError(
+            f"carries a topolog metadata record without its {error} field; refusing to cut it "
+            "back (nothing written)",
             path,
         ) from None
-    # Truncating at a wrong offset would destroy data: check that everything past the recorded cut
-    # is ours (our channels' chunks, metadata) and everything before it ends before it.
-    ours = [c for c in s.chunk_indexes if c.chunk_start_offset >= cut]
-    foreign = (
-        not (0 < cut <= layout.data_end and cut < topolog_offset)
-        or any(
-            c.chunk_start_offset + c.chunk_length > cut
-            for c in s.chunk_indexes
-            if c.chunk_start_offset < cut
-        )
-        or any(ch < first_channel for c in ours for ch in c.message_index_offsets)
-        or any(a.offset >= cut for a in s.attachment_indexes)
-        or any(m.offset < cut and m.offset + m.length > cut for m in s.metadata_indexes)
-    )
-    if foreign:
+    except (ValueError, RecursionError) as error:
         raise OutputError(
-            "carries topolog metadata that does not match its layout (was it rewritten by another "
-            "tool after topolog annotated it?); refusing to cut it back",
+            f"carries a topolog metadata record whose {describe(error)}; refusing to cut it back "
+            "(nothing written)",
+            path,
+        ) from None
+    problem = _check_previous(f, layout, cut, first_schema, first_channel, data_crc, stats)
+    if not problem and not cut <= topolog_offset:
+        problem = "its own record lies before the original data end"
+    if problem:
+        raise OutputError(
+            f"carries topolog metadata that does not match its layout ({problem}: was it "
+            "rewritten by another tool after topolog annotated it?); refusing to cut it back "
+            "(nothing written)",
             path,
         )
     original = Summary(
@@ -214,6 +305,116 @@ def _base_of(
     return _Base(cut, data_crc, original, identity, first_schema, first_channel, layout.size)
 
 
+def _check_previous(
+    f: BinaryIO,
+    layout: McapLayout,
+    cut: int,
+    first_schema: int,
+    first_channel: int,
+    data_crc: int,
+    stats: Statistics | None,
+) -> str:
+    """"" when the file is an original data section ending at ``cut`` plus one topolog append
+    made with these first ids; else what does not match."""
+    s = layout.summary
+    before = [c for c in s.chunk_indexes if c.chunk_start_offset < cut]
+    after = [c for c in s.chunk_indexes if c.chunk_start_offset >= cut]
+    # The cut is a record boundary, with nothing original after it and nothing of ours before.
+    starts = {c.chunk_start_offset for c in s.chunk_indexes}
+    starts |= {m.offset for m in s.metadata_indexes} | {offset for offset, _, _ in layout.loose}
+    if cut not in starts:
+        return f"no record starts at the recorded original data end {cut}"
+    if any(c.chunk_start_offset + c.chunk_length + c.message_index_length > cut for c in before):
+        return "an original chunk runs past the recorded original data end"
+    if any(m.offset < cut < m.offset + m.length for m in s.metadata_indexes):
+        return "a metadata record runs across the recorded original data end"
+    if any(a.offset + a.length > cut for a in s.attachment_indexes):
+        return "an attachment lies after the recorded original data end"
+    loose_after = [(o, op, e) for o, op, e in layout.loose if o >= cut]
+    if any(op not in (Opcode.SCHEMA, Opcode.CHANNEL) for _, op, _ in loose_after):
+        return "a record after the recorded original data end is not one topolog writes"
+    # Channel and schema ids: the original ones below the first ids, ours at or above them.
+    used_before = {cid for c in before for cid in c.message_index_offsets}
+    if stats is not None:
+        used_before |= set(stats.channel_message_counts)
+    if any(cid >= first_channel for cid in used_before):
+        return f"an original channel has an id at or above first_channel_id {first_channel}"
+    if any(cid < first_channel for c in after for cid in c.message_index_offsets):
+        return f"a chunk of topolog's has a channel below first_channel_id {first_channel}"
+    original_channels = [c for c in s.channels if c.id < first_channel]
+    ours_channels = [c for c in s.channels if c.id >= first_channel]
+    expected_schema, expected_channel = _first_free_ids(
+        Summary(
+            schemas=tuple(x for x in s.schemas if x.id < first_schema),
+            channels=tuple(original_channels),
+            statistics=stats,
+            chunk_indexes=tuple(before),
+            attachment_indexes=(),
+            metadata_indexes=(),
+            other=(),
+        )
+    )
+    if expected_channel != first_channel:
+        return f"first_channel_id {first_channel} does not follow the original channel ids"
+    if expected_schema != first_schema:
+        return f"first_schema_id {first_schema} does not follow the original schema ids"
+    if any(c.schema_id >= first_schema for c in original_channels):
+        return f"an original channel uses a schema at or above first_schema_id {first_schema}"
+    if any(0 < c.schema_id < first_schema for c in ours_channels):
+        return f"a channel of topolog's uses a schema below first_schema_id {first_schema}"
+    # Every id at or above the first ids must be defined after the cut, by topolog's own records.
+    tail = _pread_exact(f, cut, layout.data_end - cut)
+    schemas, channels = _definitions_after(tail, cut, after, loose_after)
+    if schemas is None or channels is None:
+        return "a chunk of topolog's after the recorded original data end is unreadable"
+    if any(c.id not in channels for c in ours_channels) or any(
+        x.id not in schemas for x in s.schemas if x.id >= first_schema
+    ):
+        return "a channel or schema at or above the first ids is not defined by topolog's data"
+    if any(cid < first_channel for cid in channels) or any(sid < first_schema for sid in schemas):
+        return "topolog's data defines a channel or schema below the first ids"
+    expected = zlib.crc32(tail, data_crc) if data_crc else 0
+    if layout.data_crc != expected:
+        return "the data CRC does not continue original_data_crc"
+    return ""
+
+
+def _pread_exact(f: BinaryIO, offset: int, length: int) -> bytes:
+    f.seek(offset)
+    data = f.read(length)
+    if len(data) != length:
+        raise OutputError(f"ended early while being read (offset {offset})", getattr(f, "name", ""))
+    return data
+
+
+def _definitions_after(
+    tail: bytes,
+    cut: int,
+    chunks: list[ChunkIndex],
+    loose: list[tuple[int, int, int]],
+) -> tuple[set[int] | None, set[int] | None]:
+    """Schema and channel ids defined in ``tail`` (the bytes from ``cut``): in topolog's chunks
+    and its loose definitions; ``(None, None)`` when a chunk there cannot be read."""
+    schemas: set[int] = set()
+    channels: set[int] = set()
+    try:
+        for c in chunks:
+            start = c.chunk_start_offset - cut
+            chunk = parse_chunk(tail[start : start + c.chunk_length], c.chunk_start_offset)
+            schemas |= {x.id for x in chunk.schemas}
+            channels |= {x.id for x in chunk.channels}
+        for offset, opcode, end in loose:
+            body = tail[offset - cut + 9 : end - cut]
+            stream = ReadDataStream(io.BytesIO(body))
+            if opcode == Opcode.SCHEMA:
+                schemas.add(Schema.read(stream).id)
+            else:
+                channels.add(Channel.read(stream).id)
+    except (CorruptChunk, *PARSE_ERRORS):
+        return None, None
+    return schemas, channels
+
+
 def _defines_everything(summary: Summary) -> bool:
     """Whether the summary defines every channel its chunks index and every schema they use."""
     channels = {c.id for c in summary.channels}
@@ -226,27 +427,71 @@ def _defines_everything(summary: Summary) -> bool:
     )
 
 
-def _inspect(path: Path, *, in_place: bool = True) -> tuple[McapLayout, _Base]:
-    with open(path, "rb") as f:
-        try:
-            layout = read_layout(f, path)
-        except UnindexedError as error:
-            if error.truncated and in_place:
-                raise
-            # No summary: rebuild it from the data section (one pass over record headers).
-            layout = scan_layout(f, path)
-            log.warning("%s: has no summary section; rebuilt its index by scanning it", path)
-        if not _defines_everything(layout.summary):
-            # Written without repeated schemas/channels: new ids could clash with ids defined only
-            # inside chunks, and Foxglove could not name the original channels anyway.
-            layout = scan_layout(f, path)
-            log.warning("%s: its summary lacks channel or schema records; rebuilt it", path)
+def _index(f: BinaryIO, path: Path, *, in_place: bool) -> McapLayout:
+    """The layout of an MCAP whose index accounts for every record (rebuilt by a scan if need be).
+
+    Raises
+    ------
+    OutputError
+        In place, when the file cannot be indexed completely (it is then never cut).
+    """
+    footer_data_end: int | None = None
+    layout: McapLayout | None = None
+    try:
+        layout = read_layout(f, path)
+    except CorruptSummaryError as error:
+        log.warning("%s: %s; rebuilding its index by scanning it", path, error.message)
+        footer_data_end = error.data_end
+    except UnindexedError as error:
+        if error.truncated and in_place:
+            raise
+        if not error.truncated:
+            # No summary: the footer comes right after the DataEnd record.
+            f.seek(0, io.SEEK_END)
+            footer_data_end = f.tell() - FOOTER_RECORD_LEN - len(MAGIC) - DATA_END_RECORD_LEN
+            log.warning("%s: has no summary section; rebuilding its index by scanning it", path)
+    if layout is not None:
+        layout = check_coverage(f, layout)
+        if layout.complete and _defines_everything(layout.summary):
+            return layout
+        # Written without chunk indexes, or without repeated schemas/channels, or with records
+        # its index does not list: appending on that summary would hide original data (or let
+        # new ids clash with ids defined only inside chunks), so rebuild it from the data.
+        log.warning(
+            "%s: %s; rebuilding its index by scanning it",
+            path,
+            layout.problem or "its summary lacks channel or schema records",
+        )
+        footer_data_end = layout.data_end
+    scanned = scan_layout(f, path, footer_data_end=footer_data_end)
+    if in_place and not scanned.complete:
+        raise OutputError(
+            f"{scanned.problem}; topolog never cuts such a log in place (nothing written): "
+            "write a copy with --output",
+            path,
+        )
+    return scanned
+
+
+def _inspect(
+    path: Path, *, in_place: bool = True, shown: Path | None = None
+) -> tuple[McapLayout, _Base]:
+    """Read ``path``'s layout and what an append builds on; messages name ``shown``."""
+    real, path = path, path if shown is None else shown
+    with open(real, "rb") as f:
+        layout = _index(f, path, in_place=in_place)
         found = [m for m in layout.summary.metadata_indexes if m.name == TOPOLOG_METADATA]
         topolog = read_metadata_record(f, found[-1], path).metadata if found else None
-    if topolog is not None and "append_format" not in topolog:
-        # A "topolog" record that this sink did not write (no append keys) is original data.
-        topolog = None
-    return layout, _base_of(layout, topolog, found[-1].offset if found else 0, path)
+        if topolog is not None and "append_format" not in topolog:
+            # A "topolog" record that this sink did not write (no append keys) is original data.
+            topolog = None
+        if topolog is not None and layout.rewrite:
+            raise OutputError(
+                f"is an annotated log that cannot be copied as it is ({layout.problem}); nothing "
+                "written",
+                path,
+            )
+        return layout, _base_of(f, layout, topolog, found[-1].offset if found else 0, path)
 
 
 def read_topolog_metadata(path: str | Path) -> dict[str, str] | None:
@@ -267,38 +512,45 @@ def read_topolog_metadata(path: str | Path) -> dict[str, str] | None:
         raise OutputError(f"cannot read ({error.strerror})", path) from None
 
 
-def _recover_locked(path: Path) -> str:
-    final, temp = journal_path(path), journal_temp_path(path)
+def _real(path: Path) -> Path:
+    """The file ``path`` names, symbolic links resolved: the journal and the lock belong to it
+    (so that an append through a link and a recover of the real path, or the reverse, meet)."""
+    return Path(os.path.realpath(path))
+
+
+def _recover_locked(real: Path, shown: Path) -> str:
+    final, temp = journal_path(real), journal_temp_path(real)
     if final.exists():
         journal = read_journal(final)
         if journal is None:
             try:
-                _inspect(path)
+                _inspect(real)
             except OutputError:
                 raise OutputError(
                     f"has a damaged journal ({final.name}) and is itself incomplete; keep both "
                     "files and do not annotate it again",
-                    path,
+                    shown,
                 ) from None
             # The journal is renamed into place only once complete, so a damaged one over a complete
             # log is disk damage after a finished append: the log is the good copy.
             final.unlink()
             temp.unlink(missing_ok=True)
-            fsync_dir(path.parent)
+            fsync_dir(real.parent)
             return "discarded incomplete journal"
-        fd = os.open(path, os.O_RDWR | os.O_CLOEXEC)
-        try:
-            restore(path, fd, journal)
-        finally:
-            os.close(fd)
-        final.unlink()
-        temp.unlink(missing_ok=True)
-        fsync_dir(path.parent)
+        with shielded():
+            fd = os.open(real, os.O_RDWR | os.O_CLOEXEC)
+            try:
+                restore(real, fd, journal)
+            finally:
+                os.close(fd)
+            final.unlink()
+            temp.unlink(missing_ok=True)
+            fsync_dir(real.parent)
         return "restored original from journal"
     if temp.exists():
         # Never renamed into place, so the log was never touched by that append.
         temp.unlink()
-        fsync_dir(path.parent)
+        fsync_dir(real.parent)
         return "discarded incomplete journal"
     return "nothing to recover"
 
@@ -315,18 +567,46 @@ def recover(path: str | Path) -> str:
     Raises
     ------
     OutputError
-        When the log is being annotated right now, or the journal cannot be trusted.
+        When ``path`` is not an MCAP file, the log is being annotated right now, or the journal
+        cannot be trusted.
     """
     path = Path(path)
+    real = _real(path)
     if not path.exists():
         raise OutputError("does not exist", path)
-    lock = LogLock(path)
+    if not real.is_file():
+        raise OutputError("is not a file: recover takes an MCAP log", path)
     try:
-        return _recover_locked(path)
+        with open(real, "rb") as f:
+            magic = f.read(len(MAGIC))
     except OSError as error:
-        raise OutputError(f"cannot recover ({error.strerror})", path) from None
+        raise OutputError(f"cannot be read ({describe(error)})", path) from None
+    if magic != MAGIC:
+        kept = " (its journal is kept)" if journal_path(real).exists() else ""
+        raise OutputError(f"is not an MCAP log (no MCAP magic at its start){kept}", path)
+    lock = LogLock(real)
+    try:
+        return _recover_locked(real, path)
+    except OSError as error:
+        raise OutputError(f"cannot recover ({describe(error)})", path) from None
     finally:
         lock.release()
+
+
+def _check_writable(real: Path, shown: Path) -> None:
+    """Refuse to modify a file that is read-only, even for root (who may write it anyway)."""
+    mode = os.stat(real).st_mode
+    if not mode & stat.S_IWUSR or not os.access(real, os.W_OK):
+        raise OutputError(
+            f"is read-only (mode {stat.S_IMODE(mode):04o}); it is never modified: write a copy "
+            "with --output",
+            shown,
+        )
+
+
+def _copy_temp(target: Path) -> Path:
+    """The temporary name a copy is written under, beside ``target``."""
+    return target.with_name(f".{target.name}.topolog-tmp")
 
 
 def _copy_prefix(src: BinaryIO, dst: BinaryIO, length: int, path: Path) -> None:
@@ -390,6 +670,10 @@ class AnnotationSink:
         self._topics: set[str] = set()
         self._messages: list[tuple[int, int, int, int, bytes]] = []
         self._metadata: dict[str, dict[str, str]] = {}
+        #: the file written in place (``source`` with symbolic links resolved)
+        self._real = source
+        #: a rewritten copy of the source (module mcap_rewrite) that becomes ``output`` on commit
+        self._rewritten: Path | None = None
 
     # ------------------------------------------------------------------------------------- opening
     @classmethod
@@ -428,17 +712,18 @@ class AnnotationSink:
         source = Path(log_path)
         if not source.is_file():
             raise OutputError("does not exist or is not a file", source)
+        real = _real(source)
         target: Path | None = None if output is None else Path(output)
         if target is not None and target.exists() and os.path.samefile(target, source):
             target = None
-        lock = LogLock(source)
+        lock = LogLock(real)
+        rewritten: Path | None = None
         try:
-            pending = journal_path(source).exists() or journal_temp_path(source).exists()
+            pending = journal_path(real).exists() or journal_temp_path(real).exists()
             if target is None:
                 if pending:
-                    log.warning("%s: %s", source, _recover_locked(source))
-                if not os.access(source, os.W_OK):
-                    raise OutputError("is read-only; write a copy with --output", source)
+                    log.warning("%s: %s", source, _recover_locked(real, source))
+                _check_writable(real, source)
             else:
                 if pending:
                     raise OutputError(
@@ -449,14 +734,28 @@ class AnnotationSink:
                     raise OutputError("exists; pass --force to overwrite it", target)
                 if not target.parent.is_dir():
                     raise OutputError("has no such parent directory", target)
-            _, base = _inspect(source, in_place=target is None)
+            layout, base = _inspect(real, in_place=target is None, shown=source)
+            if target is not None and layout.rewrite:
+                rewritten = _copy_temp(target)
+                log.warning(
+                    "%s: %s; the copy rewrites its messages into new indexed chunks",
+                    source,
+                    layout.problem,
+                )
+                with open(real, "rb") as f, open(rewritten, "wb") as out:
+                    rewrite(f, source, layout, out)
+                _, base = _inspect(rewritten, shown=source)
         except OSError as error:
             lock.release()
-            raise OutputError(f"cannot read ({error.strerror})", source) from None
+            if rewritten is not None:
+                rewritten.unlink(missing_ok=True)
+            raise OutputError(f"cannot be read ({describe(error)})", source) from None
         except BaseException:
             lock.release()
+            if rewritten is not None:
+                rewritten.unlink(missing_ok=True)
             raise
-        return cls(
+        sink = cls(
             source=source,
             output=target,
             force=force,
@@ -465,6 +764,8 @@ class AnnotationSink:
             chunk_size=chunk_size,
             compression_level=compression_level,
         )
+        sink._real, sink._rewritten = real, rewritten
+        return sink
 
     @property
     def path(self) -> Path:
@@ -643,11 +944,13 @@ class AnnotationSink:
                 t0, t1 = o.statistics.message_start_time, o.statistics.message_end_time
             stats = replace(
                 o.statistics,
-                message_count=o.statistics.message_count + n,
-                schema_count=o.statistics.schema_count + len(self._schemas),
-                channel_count=o.statistics.channel_count + len(self._channels),
-                metadata_count=o.statistics.metadata_count + len(records),
-                chunk_count=o.statistics.chunk_count + len(chunk_indexes),
+                # (saturated: a count that would overflow its field is a lie of the original
+                # summary, kept as large as the field allows rather than wrapped)
+                message_count=min(o.statistics.message_count + n, _U64),
+                schema_count=min(o.statistics.schema_count + len(self._schemas), _U16),
+                channel_count=min(o.statistics.channel_count + len(self._channels), _U32),
+                metadata_count=min(o.statistics.metadata_count + len(records), _U32),
+                chunk_count=min(o.statistics.chunk_count + len(chunk_indexes), _U32),
                 message_start_time=t0,
                 message_end_time=t1,
                 channel_message_counts=dict(o.statistics.channel_message_counts)
@@ -703,6 +1006,8 @@ class AnnotationSink:
             tail = self.build_tail()
             if self.output is None:
                 self._commit_in_place(tail)
+            elif self._rewritten is not None:
+                self._commit_rewritten(tail, self._rewritten, self.output)
             else:
                 self._commit_copy(tail, self.output)
             log.debug(
@@ -726,18 +1031,21 @@ class AnnotationSink:
 
     def _close(self) -> None:
         self._messages = []
+        if self._rewritten is not None:
+            self._rewritten.unlink(missing_ok=True)  # (gone already once committed)
+            self._rewritten = None
         if self._lock is not None:
             self._lock.release()
             self._lock = None
 
     def _commit_in_place(self, tail: bytes) -> None:
-        path, cut = self.source, self._base.cut
+        shown, path, cut = self.source, self._real, self._base.cut
         fd = os.open(path, os.O_RDWR | os.O_CLOEXEC)
         try:
             size = os.fstat(fd).st_size
             if size != self._base.size:
                 raise OutputError(
-                    "changed size while it was being annotated; nothing written", path
+                    "changed size while it was being annotated; nothing written", shown
                 )
             try:
                 journal = write_journal(path, fd, original_size=size, cut=cut)
@@ -745,7 +1053,7 @@ class AnnotationSink:
                 journal_temp_path(path).unlink(missing_ok=True)
                 if isinstance(error, OSError):
                     raise OutputError(
-                        f"cannot write the journal ({error.strerror}); log untouched", path
+                        f"cannot write the journal ({describe(error)}); log untouched", shown
                     ) from None
                 raise
             try:
@@ -758,34 +1066,42 @@ class AnnotationSink:
                 os.fsync(fd)
                 checkpoint("tail_fsynced")
             except BaseException as error:
-                # Put the original bytes back now rather than leave it to the next run.
-                backup = read_journal(journal)
-                if backup is not None:
-                    restore(path, fd, backup)
-                    journal.unlink()
-                    fsync_dir(path.parent)
-                    log.warning("%s: append failed; original bytes restored", path)
+                # Put the original bytes back now rather than leave it to the next run; no signal
+                # may interrupt that (a second Ctrl-C, a SIGTERM: they are delivered after it).
+                with shielded():
+                    backup = read_journal(journal)
+                    if backup is not None:
+                        restore(path, fd, backup)
+                        journal.unlink()
+                        fsync_dir(path.parent)
+                        why = (
+                            "interrupted" if isinstance(error, (KeyboardInterrupt, SystemExit))
+                            else "failed"
+                        )
+                        log.warning("%s: append %s; original bytes restored", shown, why)
                 if isinstance(error, OSError):
                     raise OutputError(
-                        f"cannot append ({error.strerror}); original restored", path
+                        f"cannot append ({describe(error)}); original restored", shown
                     ) from None
                 raise
-            journal.unlink()
-            checkpoint("journal_unlinked")
-            fsync_dir(path.parent)
-            checkpoint("committed")
+            with shielded():  # the new tail is durable: finish the commit, then take a signal
+                journal.unlink()
+                checkpoint("journal_unlinked")
+                fsync_dir(path.parent)
+                checkpoint("committed")
         finally:
             os.close(fd)
 
     def _commit_copy(self, tail: bytes, target: Path) -> None:
-        cut = self._base.cut
-        temp = target.with_name(f".{target.name}.topolog-tmp")
+        b = self._base
+        temp = _copy_temp(target)
         try:
-            with open(self.source, "rb") as src, open(temp, "wb") as dst:
-                if os.fstat(src.fileno()).st_size != self._base.size:
+            with open(self._real, "rb") as src, open(temp, "wb") as dst:
+                if os.fstat(src.fileno()).st_size != b.size:
                     raise OutputError("changed size while it was being annotated", self.source)
-                _copy_prefix(src, dst, cut, self.source)
-                dst.seek(cut)
+                _copy_prefix(src, dst, b.kept, self.source)
+                dst.seek(b.kept)
+                dst.write(b.bridge)
                 dst.write(tail)
                 dst.flush()
                 os.fsync(dst.fileno())
@@ -794,8 +1110,24 @@ class AnnotationSink:
         except BaseException as error:
             temp.unlink(missing_ok=True)
             if isinstance(error, OSError):
-                raise OutputError(f"cannot write ({error.strerror})", target) from None
+                raise OutputError(f"cannot write ({describe(error)})", target) from None
             raise
+
+    def _commit_rewritten(self, tail: bytes, rewritten: Path, target: Path) -> None:
+        """Append ``tail`` to the rewritten copy (ours: no journal needed) and rename it."""
+        try:
+            with open(rewritten, "r+b") as dst:
+                if os.fstat(dst.fileno()).st_size != self._base.size:
+                    raise OutputError("changed size while it was being written", rewritten)
+                dst.truncate(self._base.cut)
+                dst.seek(self._base.cut)
+                dst.write(tail)
+                dst.flush()
+                os.fsync(dst.fileno())
+            os.replace(rewritten, target)
+            fsync_dir(target.parent)
+        except OSError as error:
+            raise OutputError(f"cannot write ({describe(error)})", target) from None
 
     def __enter__(self) -> AnnotationSink:
         return self

@@ -1,14 +1,21 @@
-"""Rebuild the summary of an MCAP file that has none, by one pass over its data section.
+"""Rebuild the summary of an MCAP file by one pass over its data section, verifying every record.
 
-Recorders killed mid-run leave logs without a footer, and some writers never write a summary. The
-appender needs the summary's indexes, so for such files this module walks the records from the
-start: it seeks over chunk bodies (reading only their headers), takes message counts from the
-Message Index records that follow each chunk, and decompresses a chunk only when it defines a
-channel not seen yet (schemas and channels usually live in the first chunk that uses them). Cost:
-one read of the record headers plus the few chunks that define channels, not a decode of the log.
+Recorders killed mid-run leave logs without a footer, some writers never write a summary, and a
+summary can be damaged or incomplete (no chunk indexes). The appender needs indexes it can trust,
+so for such files this module walks the records from the start and checks each one before it
+indexes it: a chunk's header must be consistent, the chunk must decompress (bounded) and its
+records parse, and the Message Index records after it must list exactly its messages. Cost: one
+read and decompression of the data section (the reader does the same for such files).
 
-Limits (refused with a clear error): messages outside chunks, and chunks without message indexes
-(Foxglove cannot read either through an index, and adding indexes would mean rewriting the log).
+The result says whether the scan accounted for every record up to a DataEnd that the footer agrees
+with (``complete``): only then may the file be cut in place. Otherwise it says what a copy can keep:
+
+* a prefix: everything before the first record that cannot be read (a truncation, a length that
+  lies, zero padding), the last complete chunk included with its message indexes rebuilt
+  (``bridge``) when they were cut off;
+* or nothing as is (``rewrite``): messages outside chunks, chunks without (or with wrong) message
+  indexes or corrupt chunks before the end cannot be indexed without rewriting them, which a copy
+  does (:mod:`topolog.output.mcap_rewrite`) and an in-place append never does.
 """
 
 from __future__ import annotations
@@ -17,6 +24,8 @@ import hashlib
 import io
 import logging
 import struct
+import zlib
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import BinaryIO
 
@@ -28,35 +37,210 @@ from mcap.records import (
     AttachmentIndex,
     Channel,
     ChunkIndex,
+    MessageIndex,
+    Metadata,
     MetadataIndex,
     Schema,
     Statistics,
 )
 
 from topolog.errors import OutputError
-from topolog.output.mcap_layout import MAGIC, McapLayout, Summary
+from topolog.output.mcap_layout import (
+    MAGIC,
+    PARSE_ERRORS,
+    McapLayout,
+    Summary,
+    describe,
+    serialize,
+)
 
 log = logging.getLogger(__name__)
 
 #: a chunk that claims to decompress to more than this is refused (bounded decompression)
 MAX_CHUNK_UNCOMPRESSED = 1 << 30
+#: a chunk record longer than this is refused before it is read (incompressible data grows a bit)
+MAX_CHUNK_RECORD = MAX_CHUNK_UNCOMPRESSED + (MAX_CHUNK_UNCOMPRESSED >> 6) + 4096
+#: a schema, channel or metadata record longer than this is refused before it is read
+MAX_DEFINITION = 64 << 20
+#: bytes of an attachment record read to index it (its data is never read)
+_ATTACHMENT_HEAD = 1 << 20
 _HEAD = struct.Struct("<BQ")
 _CHUNK_HEAD = struct.Struct("<QQQI")  # start, end, uncompressed size, uncompressed crc
+_MESSAGE = struct.Struct("<HIQQ")  # channel, sequence, log time, publish time
+#: opcodes that belong to the summary section: met in the data section, they end it
+_SUMMARY_OPS = frozenset(
+    {
+        Opcode.CHUNK_INDEX,
+        Opcode.ATTACHMENT_INDEX,
+        Opcode.METADATA_INDEX,
+        Opcode.STATISTICS,
+        Opcode.SUMMARY_OFFSET,
+    }
+)
 
 
-def _decompress(compression: str, data: bytes, size: int, path: str | Path, offset: int) -> bytes:
+class CorruptChunk(Exception):
+    """A chunk whose header, compression or records cannot be trusted."""
+
+
+def decompress(compression: str, data: bytes, size: int) -> bytes:
+    """The records of a chunk; raises :class:`CorruptChunk` (sizes are checked, never trusted)."""
     if size > MAX_CHUNK_UNCOMPRESSED:
-        raise OutputError(f"chunk at offset {offset} claims {size} bytes uncompressed", path)
+        raise CorruptChunk(f"it claims {size} bytes uncompressed")
     try:
         if compression == "zstd":
-            return bytes(zstandard.ZstdDecompressor().decompress(data, max_output_size=size))
-        if compression == "lz4":
-            return bytes(lz4.frame.decompress(data))
-        if compression == "":
-            return data
-    except (zstandard.ZstdError, RuntimeError) as error:
-        raise OutputError(f"chunk at offset {offset} does not decompress ({error})", path) from None
-    raise OutputError(f"chunk at offset {offset} uses unknown compression {compression!r}", path)
+            out = bytes(zstandard.ZstdDecompressor().decompress(data, max_output_size=size))
+        elif compression == "lz4":
+            out = bytes(lz4.frame.LZ4FrameDecompressor().decompress(data, max_length=size))
+        elif compression == "":
+            out = data
+        else:
+            raise CorruptChunk(f"it uses unknown compression {compression!r}")
+    except (zstandard.ZstdError, RuntimeError, ValueError) as error:
+        raise CorruptChunk(f"it does not decompress ({describe(error)})") from None
+    if len(out) != size:
+        raise CorruptChunk(f"it decompresses to {len(out)} bytes, not the {size} it claims")
+    return out
+
+
+@dataclass
+class ParsedChunk:
+    """A chunk record that passed every check."""
+
+    index: ChunkIndex  # message_index_offsets / message_index_length not filled in yet
+    crc: int
+    records: bytes
+    #: channel id -> [(log_time, offset in records)], in record order
+    entries: dict[int, list[tuple[int, int]]] = field(default_factory=dict)
+    schemas: list[Schema] = field(default_factory=list)
+    channels: list[Channel] = field(default_factory=list)
+
+
+def parse_chunk(raw: bytes, offset: int) -> ParsedChunk:
+    """Check and decompress one whole Chunk record (``raw`` starts at its opcode)."""
+    try:
+        start, end, usize, crc = _CHUNK_HEAD.unpack_from(raw, 9)
+        pos = 9 + _CHUNK_HEAD.size
+        (clen,) = struct.unpack_from("<I", raw, pos)
+        pos += 4
+        if pos + clen + 8 > len(raw):
+            raise CorruptChunk("its compression name runs past the record")
+        compression = raw[pos : pos + clen].decode("utf-8")
+        pos += clen
+        (packed,) = struct.unpack_from("<Q", raw, pos)
+        pos += 8
+    except (struct.error, UnicodeDecodeError) as error:
+        raise CorruptChunk(f"its header is unreadable ({describe(error)})") from None
+    if pos + packed > len(raw):
+        raise CorruptChunk(
+            f"its data is {packed} bytes but the record leaves {len(raw) - pos} for it"
+        )
+    records = decompress(compression, raw[pos : pos + packed], usize)
+    if crc and zlib.crc32(records) != crc:
+        raise CorruptChunk("its CRC does not match its records")
+    chunk = ParsedChunk(
+        index=ChunkIndex(
+            message_start_time=start,
+            message_end_time=end,
+            chunk_start_offset=offset,
+            chunk_length=len(raw),
+            message_index_offsets={},
+            message_index_length=0,
+            compression=compression,
+            compressed_size=packed,
+            uncompressed_size=usize,
+        ),
+        crc=crc,
+        records=records,
+    )
+    times: list[int] = []
+    at = 0
+    try:
+        while at < len(records):
+            opcode, length = _HEAD.unpack_from(records, at)
+            body = at + 9
+            if body + length > len(records):
+                raise CorruptChunk(f"its record at +{at} runs past the end of the chunk")
+            if opcode == Opcode.MESSAGE:
+                if length < _MESSAGE.size:
+                    raise CorruptChunk(f"its message at +{at} is shorter than a message header")
+                cid, _, log_time, _ = _MESSAGE.unpack_from(records, body)
+                chunk.entries.setdefault(cid, []).append((log_time, at))
+                times.append(log_time)
+            elif opcode == Opcode.SCHEMA:
+                chunk.schemas.append(_read(Schema, records[body : body + length]))
+            elif opcode == Opcode.CHANNEL:
+                chunk.channels.append(_read(Channel, records[body : body + length]))
+            at = body + length
+    except struct.error:
+        raise CorruptChunk(f"its records end inside a record header (+{at})") from None
+    except PARSE_ERRORS as error:
+        raise CorruptChunk(f"a definition in it is unreadable ({describe(error)})") from None
+    if times:
+        # The index gets the times the messages have, whatever the header says.
+        chunk.index.message_start_time, chunk.index.message_end_time = min(times), max(times)
+    return chunk
+
+
+#: the fields of the self-describing records: a fixed width, or "I"/"Q" for a u32/u64 length
+#: followed by that many bytes (strings, maps, byte arrays)
+_FIELDS: dict[int, tuple[int | str, ...]] = {
+    Opcode.HEADER: ("I", "I"),
+    Opcode.SCHEMA: (2, "I", "I", "I"),
+    Opcode.CHANNEL: (4, "I", "I", "I"),
+    Opcode.CHUNK: (28, "I", "Q"),
+    Opcode.MESSAGE_INDEX: (2, "I"),
+    Opcode.ATTACHMENT: (16, "I", "I", "Q", 4),
+    Opcode.METADATA: ("I", "I"),
+    Opcode.DATA_END: (4,),
+}
+
+
+def record_end(f: BinaryIO, pos: int, opcode: int, length: int, size: int) -> tuple[int, bool]:
+    """Where the record at ``pos`` ends, as a reader that parses its fields finds it.
+
+    A record whose fields run past its length field is read to the end of its fields (as the
+    reference StreamReader does: its length lies); bytes after its fields and before the length
+    field's end are padding (allowed: future versions may add fields).
+
+    Returns
+    -------
+    (end, lies)
+        ``end`` is -1 when the record does not fit in the file; ``lies`` is True when its
+        fields run past its length field.
+    """
+    declared = pos + 9 + length
+    at = pos + 9
+    for item in _FIELDS.get(opcode, ()):
+        if isinstance(item, int):
+            at += item
+        else:
+            width = 4 if item == "I" else 8
+            if at + width > size:
+                return -1, True
+            f.seek(at)
+            at += width + int.from_bytes(f.read(width), "little")
+        if at > size:
+            return -1, True
+    if at > declared:
+        return at, True
+    return (declared, False) if declared <= size else (-1, False)
+
+
+def _read(kind, body: bytes):  # type: ignore[no-untyped-def]
+    stream = ReadDataStream(io.BytesIO(body))
+    record = kind.read(stream)
+    return record
+
+
+def message_indexes(chunk: ParsedChunk, at: int) -> tuple[bytes, dict[int, int]]:
+    """Message Index records for ``chunk`` as the reference writer lays them out from ``at``."""
+    out = bytearray()
+    offsets: dict[int, int] = {}
+    for cid in sorted(chunk.entries):
+        offsets[cid] = at + len(out)
+        out.extend(serialize(MessageIndex(channel_id=cid, records=chunk.entries[cid])))
+    return bytes(out), offsets
 
 
 class _Scan:
@@ -70,181 +254,221 @@ class _Scan:
         self.attachments: list[AttachmentIndex] = []
         self.metadata: list[MetadataIndex] = []
         self.counts: dict[int, int] = {}
-        # the last chunk, until the next record that is not one of its message indexes
-        self.pending: ChunkIndex | None = None
-        self.pending_compression = ""
+        self.loose: list[tuple[int, int, int]] = []
+        #: the last chunk, until the next record that is not one of its message indexes
+        self.pending: ParsedChunk | None = None
+        self.pending_found: dict[int, tuple[int, list[tuple[int, int]]]] = {}
+        self.pending_end = 0
+        #: what keeps the scan from indexing everything in place (first problem only)
+        self.problem = ""
+        self.rewrite = False
 
     def read(self, offset: int, length: int) -> bytes:
         self.f.seek(offset)
         return self.f.read(length)
 
-    def definitions(self, data: bytes) -> None:
-        """Collect the Schema and Channel records in a decompressed chunk."""
-        pos = 0
-        while pos + 9 <= len(data):
-            opcode, length = _HEAD.unpack_from(data, pos)
-            body = data[pos + 9 : pos + 9 + length]
-            if opcode == Opcode.SCHEMA:
-                s = Schema.read(ReadDataStream(io.BytesIO(body)))
-                self.schemas.setdefault(s.id, s)
-            elif opcode == Opcode.CHANNEL:
-                c = Channel.read(ReadDataStream(io.BytesIO(body)))
-                self.channels.setdefault(c.id, c)
-            pos += 9 + length
+    def flag(self, problem: str, *, rewrite: bool) -> None:
+        if not self.problem:
+            self.problem = problem
+        self.rewrite = self.rewrite or rewrite
 
-    def close_chunk(self) -> None:
+    def define(self, schemas: list[Schema], channels: list[Channel]) -> None:
+        for x in schemas:
+            self.schemas.setdefault(x.id, x)
+        for c in channels:
+            self.channels.setdefault(c.id, c)
+
+    def close_chunk(self) -> bool:
+        """Index the pending chunk; False when its message indexes do not list its messages."""
         chunk = self.pending
         if chunk is None:
-            return
+            return True
         self.pending = None
-        if not chunk.message_index_offsets:
-            raise OutputError(
-                f"chunk at offset {chunk.chunk_start_offset} has no message index: Foxglove "
-                "cannot read its messages through an index; rewrite the log with `mcap recover`",
-                self.path,
-            )
-        if any(cid not in self.channels for cid in chunk.message_index_offsets):
-            raw = self.read(chunk.chunk_start_offset, chunk.chunk_length)
-            packed = _chunk_records(raw, chunk)
-            self.definitions(
-                _decompress(
-                    chunk.compression,
-                    packed,
-                    chunk.uncompressed_size,
-                    self.path,
-                    chunk.chunk_start_offset,
-                )
-            )
-        self.chunks.append(chunk)
+        found = self.pending_found
+        if set(found) != set(chunk.entries) or any(
+            sorted(found[cid][1]) != sorted(chunk.entries[cid]) for cid in chunk.entries
+        ):
+            return False
+        self.keep(chunk, {cid: at for cid, (at, _) in found.items()}, self.pending_end)
+        return True
+
+    def keep(self, chunk: ParsedChunk, offsets: dict[int, int], end: int) -> None:
+        index = chunk.index
+        index.message_index_offsets = offsets
+        index.message_index_length = end - (index.chunk_start_offset + index.chunk_length)
+        self.chunks.append(index)
+        self.define(chunk.schemas, chunk.channels)
+        for cid, entries in chunk.entries.items():
+            self.counts[cid] = self.counts.get(cid, 0) + len(entries)
 
 
-def scan_layout(f: BinaryIO, path: str | Path) -> McapLayout:
-    """Walk an MCAP data section and rebuild what its summary would say.
-
-    Raises
-    ------
-    OutputError
-        Messages outside chunks, chunks without message indexes, or a corrupt record.
+def scan_layout(f: BinaryIO, path: str | Path, *, footer_data_end: int | None = None) -> McapLayout:
+    """Walk an MCAP data section, check every record, and rebuild what its summary would say.
 
     Parameters
     ----------
     f : binary file
         Open for reading, seekable.
     path : str or Path
-        Named in error messages.
+        Named in messages.
+    footer_data_end : int, optional
+        Where the footer (and the DataEnd record before a damaged summary) says the data ends;
+        None when there is no trustworthy footer. The scan is complete only if it ends there.
 
     Returns
     -------
     McapLayout
-        ``data_end`` is the DataEnd record's offset, or, for a truncated file, the end of its last
-        complete record (``trailing_bytes`` then counts the incomplete bytes after it).
+        ``data_end`` is the DataEnd record's offset, or the end of the last record kept (a copy
+        keeps ``[0, data_end)`` and then ``bridge``); ``complete``, ``problem``, ``rewrite`` and
+        ``bridge`` say what may be done with the file (module docstring).
+
+    Raises
+    ------
+    OutputError
+        When nothing of the file can be used (no MCAP magic, or an unreadable file).
     """
     try:
-        return _scan_layout(f, path)
-    except (EOFError, struct.error, UnicodeDecodeError, KeyError) as error:
-        raise OutputError(f"has a corrupt record in its data section ({error!r})", path) from None
+        return _scan_layout(f, path, footer_data_end)
+    except OSError as error:
+        raise OutputError(f"cannot be read ({describe(error)})", path) from None
 
 
-def _scan_layout(f: BinaryIO, path: str | Path) -> McapLayout:
+def _scan_layout(f: BinaryIO, path: str | Path, footer_data_end: int | None) -> McapLayout:
     f.seek(0, io.SEEK_END)
     size = f.tell()
     scan = _Scan(f, path, size)
-    pos, data_end, data_crc = len(MAGIC), None, 0
-    while pos + 9 <= size:
+    if scan.read(0, len(MAGIC)) != MAGIC:
+        raise OutputError("is not an MCAP file (bad magic at the start)", path)
+    pos = len(MAGIC)
+    data_end: int | None = None
+    data_crc = 0
+    stop = ""  # why the walk ended before a DataEnd record
+    while True:
+        if pos + 9 > size:
+            stop = f"the file ends inside the record header at offset {pos}"
+            break
         head = scan.read(pos, 9)
         opcode, length = _HEAD.unpack(head)
-        end = pos + 9 + length
-        if end > size:
-            break  # an incomplete record: the file was cut here
-        if opcode == Opcode.MESSAGE_INDEX and scan.pending is not None:
-            cid = struct.unpack("<H", scan.read(pos + 9, 2))[0]
-            entries = struct.unpack("<I", scan.read(pos + 11, 4))[0] // 16
-            offsets = scan.pending.message_index_offsets
-            offsets[cid] = pos
-            scan.pending.message_index_length = end - (
-                scan.pending.chunk_start_offset + scan.pending.chunk_length
+        if opcode == 0:
+            stop = f"zero bytes from offset {pos} (padding, or a file cut short)"
+            break
+        end, lies = record_end(f, pos, opcode, length, size)
+        if end < 0:
+            stop = f"the record at offset {pos} runs past the end of the file"
+            break
+        length = end - pos - 9
+        if lies:
+            scan.flag(
+                f"the record at offset {pos} is longer than its length field says", rewrite=True
             )
-            scan.counts[cid] = scan.counts.get(cid, 0) + entries
+        if opcode == Opcode.MESSAGE_INDEX and scan.pending is not None:
+            entries = _message_index(scan.read(pos + 9, length))
+            if entries is None:
+                stop = f"the message index at offset {pos} is corrupt"
+                break
+            cid, records = entries
+            if cid in scan.pending_found:
+                stop = f"the message index at offset {pos} repeats channel {cid}"
+                break
+            scan.pending_found[cid] = (pos, records)
+            scan.pending_end = end
             pos = end
             continue
-        scan.close_chunk()
+        if scan.pending is not None:
+            offset = scan.pending.index.chunk_start_offset
+            if not scan.close_chunk():
+                scan.flag(
+                    f"the chunk at offset {offset} has no message index listing its messages",
+                    rewrite=True,
+                )
         if opcode == Opcode.DATA_END:
             data_end = pos
             data_crc = struct.unpack("<I", scan.read(pos + 9, 4))[0]
             break
-        if opcode == Opcode.FOOTER:
-            data_end = pos  # no DataEnd (not allowed by the spec, but be lenient)
+        if opcode == Opcode.FOOTER or opcode in _SUMMARY_OPS:
+            stop = f"the data section has no DataEnd record (a summary record at offset {pos})"
             break
         if opcode == Opcode.CHUNK:
-            fixed = scan.read(pos + 9, _CHUNK_HEAD.size + 4)
-            start, stop, usize, _crc = _CHUNK_HEAD.unpack_from(fixed)
-            clen = struct.unpack_from("<I", fixed, _CHUNK_HEAD.size)[0]
-            tail = scan.read(pos + 9 + _CHUNK_HEAD.size + 4, clen + 8)
-            compression = tail[:clen].decode("utf-8", "replace")
-            compressed = struct.unpack_from("<Q", tail, clen)[0]
-            scan.pending = ChunkIndex(
-                message_start_time=start,
-                message_end_time=stop,
-                chunk_start_offset=pos,
-                chunk_length=end - pos,
-                message_index_offsets={},
-                message_index_length=0,
-                compression=compression,
-                compressed_size=compressed,
-                uncompressed_size=usize,
-            )
+            try:
+                if end - pos > MAX_CHUNK_RECORD:
+                    raise CorruptChunk(f"its record claims {end - pos} bytes")
+                chunk = parse_chunk(scan.read(pos, end - pos), pos)
+            except CorruptChunk as error:
+                log.warning("%s: the chunk at offset %d is corrupt (%s)", path, pos, error)
+                scan.flag(f"the chunk at offset {pos} is corrupt ({error})", rewrite=True)
+            else:
+                scan.pending, scan.pending_found, scan.pending_end = chunk, {}, end
         elif opcode in (Opcode.SCHEMA, Opcode.CHANNEL):
-            scan.definitions(head + scan.read(pos + 9, length))
+            try:
+                if length > MAX_DEFINITION:
+                    raise ValueError(f"it claims {length} bytes")
+                record = _read(Schema if opcode == Opcode.SCHEMA else Channel,
+                               scan.read(pos + 9, length))
+            except PARSE_ERRORS as error:
+                stop = f"the definition at offset {pos} is corrupt ({describe(error)})"
+                break
+            if isinstance(record, Schema):
+                scan.define([record], [])
+            else:
+                scan.define([], [record])
+            scan.loose.append((pos, opcode, end))
         elif opcode == Opcode.MESSAGE:
-            raise OutputError(
-                f"has a message outside any chunk (offset {pos}); topolog appends only to chunked "
-                "MCAP files",
-                path,
+            if length < _MESSAGE.size:
+                stop = f"the message at offset {pos} is shorter than a message header"
+                break
+            scan.flag(
+                f"has messages outside any chunk (the first at offset {pos})",
+                rewrite=True,
             )
         elif opcode == Opcode.ATTACHMENT:
-            stream = ReadDataStream(io.BytesIO(scan.read(pos + 9, min(length, 1 << 16))))
-            log_time, create_time = stream.read8(), stream.read8()
-            name, media_type = stream.read_prefixed_string(), stream.read_prefixed_string()
-            scan.attachments.append(
-                AttachmentIndex(
-                    offset=pos,
-                    length=end - pos,
-                    log_time=log_time,
-                    create_time=create_time,
-                    data_size=stream.read8(),
-                    name=name,
-                    media_type=media_type,
-                )
-            )
+            attachment = _attachment(scan.read(pos + 9, min(length, _ATTACHMENT_HEAD)), pos, end)
+            if attachment is None:
+                log.warning("%s: the attachment at offset %d is unreadable; not indexed", path,
+                            pos)
+            else:
+                scan.attachments.append(attachment)
         elif opcode == Opcode.METADATA:
-            stream = ReadDataStream(io.BytesIO(scan.read(pos + 9, min(length, 1 << 16))))
-            scan.metadata.append(
-                MetadataIndex(offset=pos, length=end - pos, name=stream.read_prefixed_string())
-            )
+            try:
+                if length > MAX_DEFINITION:
+                    raise ValueError(f"it claims {length} bytes")
+                name = _read(Metadata, scan.read(pos + 9, length)).name
+            except PARSE_ERRORS:
+                log.warning("%s: the metadata record at offset %d is unreadable; not indexed",
+                            path, pos)
+            else:
+                scan.metadata.append(MetadataIndex(offset=pos, length=end - pos, name=name))
+        elif opcode != Opcode.MESSAGE_INDEX:  # (an orphan message index is dropped silently)
+            scan.loose.append((pos, opcode, end))
         pos = end
-    trailing = 0
+
+    bridge = b""
     if data_end is None:
-        # Truncated: the last chunk's message indexes may be cut short; keep it only if complete.
-        if scan.pending is not None:
-            chunk = scan.pending
-            raw = scan.read(chunk.chunk_start_offset, chunk.chunk_length)
-            data = _decompress(
-                chunk.compression,
-                _chunk_records(raw, chunk),
-                chunk.uncompressed_size,
-                path,
-                chunk.chunk_start_offset,
+        # The walk stopped at a record that cannot be read: keep everything before it. The last
+        # chunk is kept whole; its message indexes are rebuilt when they were cut off.
+        last = scan.pending
+        if last is not None:
+            chunk_end = last.index.chunk_start_offset + last.index.chunk_length
+            if scan.close_chunk():
+                pos = scan.pending_end
+            else:
+                bridge, offsets = message_indexes(last, chunk_end)
+                scan.keep(last, offsets, chunk_end + len(bridge))
+                pos = chunk_end
+        data_end = pos
+        scan.flag(stop, rewrite=False)
+        if size > data_end:
+            log.warning(
+                "%s: %s; a copy keeps the %d bytes before it (%d bytes after it are not kept)",
+                path, stop, data_end, size - data_end,
             )
-            if _message_count(data) != sum(_index_entries(scan, chunk)):
-                for cid, n in _index_entries_by_channel(scan, chunk).items():
-                    scan.counts[cid] -= n
-                pos = chunk.chunk_start_offset
-                scan.pending = None
-        scan.close_chunk()
-        data_end, trailing = pos, size - pos
+    elif footer_data_end is None or footer_data_end != data_end:
+        scan.flag(
+            f"its DataEnd record (offset {data_end}) is not where its footer says the data ends",
+            rewrite=False,
+        )
     if not scan.chunks and scan.counts:
         raise OutputError("has message indexes but no chunks", path)
-    starts = [c.message_start_time for c in scan.chunks]
+    starts = [c.message_start_time for c in scan.chunks if c.message_index_offsets]
     stats = Statistics(
         message_count=sum(scan.counts.values()),
         schema_count=len(scan.schemas),
@@ -253,7 +477,9 @@ def _scan_layout(f: BinaryIO, path: str | Path) -> McapLayout:
         metadata_count=len(scan.metadata),
         chunk_count=len(scan.chunks),
         message_start_time=min(starts) if starts else 0,
-        message_end_time=max((c.message_end_time for c in scan.chunks), default=0),
+        message_end_time=max(
+            (c.message_end_time for c in scan.chunks if c.message_index_offsets), default=0
+        ),
         channel_message_counts={k: scan.counts[k] for k in sorted(scan.counts) if scan.counts[k]},
     )
     summary = Summary(
@@ -265,47 +491,56 @@ def _scan_layout(f: BinaryIO, path: str | Path) -> McapLayout:
         metadata_indexes=tuple(scan.metadata),
         other=(),
     )
-    digest = hashlib.sha256(scan.read(data_end, size - data_end)).hexdigest()
-    if trailing:
-        log.warning(
-            "%s: %d bytes of an incomplete record after offset %d are not kept",
-            path,
-            trailing,
-            data_end,
-        )
+    complete = not scan.problem
+    digest = hashlib.sha256()
+    f.seek(data_end)
+    while block := f.read(1 << 20):
+        digest.update(block)
     return McapLayout(
         size=size,
         data_end=data_end,
-        data_crc=data_crc if trailing == 0 else 0,
+        data_crc=data_crc if complete else 0,
         summary_start=0,
         summary=summary,
-        tail_sha256=digest,
-        trailing_bytes=trailing,
+        tail_sha256=digest.hexdigest(),
+        trailing_bytes=0 if complete else size - data_end,
         scanned=True,
+        loose=tuple(scan.loose),
+        complete=complete,
+        problem=scan.problem,
+        bridge=bridge,
+        rewrite=scan.rewrite,
     )
 
 
-def _chunk_records(raw: bytes, chunk: ChunkIndex) -> bytes:
-    """The compressed records of a Chunk record (after its fixed fields and compression name)."""
-    start = 9 + _CHUNK_HEAD.size + 4 + len(chunk.compression.encode()) + 8
-    return raw[start : start + chunk.compressed_size]
+def _message_index(body: bytes) -> tuple[int, list[tuple[int, int]]] | None:
+    """``(channel, [(log_time, offset)])`` of a Message Index body, or None when it is corrupt."""
+    if len(body) < 6:
+        return None
+    cid, n = struct.unpack_from("<HI", body, 0)
+    if n > len(body) - 6 or n % 16:
+        return None
+    return cid, [struct.unpack_from("<QQ", body, 6 + k) for k in range(0, n, 16)]
 
 
-def _message_count(chunk_data: bytes) -> int:
-    n, pos = 0, 0
-    while pos + 9 <= len(chunk_data):
-        opcode, length = _HEAD.unpack_from(chunk_data, pos)
-        n += opcode == Opcode.MESSAGE
-        pos += 9 + length
-    return n
-
-
-def _index_entries_by_channel(scan: _Scan, chunk: ChunkIndex) -> dict[int, int]:
-    out = {}
-    for cid, offset in chunk.message_index_offsets.items():
-        out[cid] = struct.unpack("<I", scan.read(offset + 11, 4))[0] // 16
-    return out
-
-
-def _index_entries(scan: _Scan, chunk: ChunkIndex) -> list[int]:
-    return list(_index_entries_by_channel(scan, chunk).values())
+def _attachment(head: bytes, offset: int, end: int) -> AttachmentIndex | None:
+    """The index of an Attachment record from the first bytes of its body (None: corrupt)."""
+    try:
+        stream = ReadDataStream(io.BytesIO(head))
+        log_time, create_time = stream.read8(), stream.read8()
+        name, media_type = stream.read_prefixed_string(), stream.read_prefixed_string()
+        data_size = stream.read8()
+    except PARSE_ERRORS:
+        return None
+    fixed = 8 + 8 + 4 + len(name.encode()) + 4 + len(media_type.encode()) + 8 + 4
+    if data_size != end - offset - 9 - fixed:
+        return None
+    return AttachmentIndex(
+        offset=offset,
+        length=end - offset,
+        log_time=log_time,
+        create_time=create_time,
+        data_size=data_size,
+        name=name,
+        media_type=media_type,
+    )
