@@ -437,11 +437,11 @@ def _index(f: BinaryIO, path: Path, *, in_place: bool) -> McapLayout:
     """
     footer_data_end: int | None = None
     layout: McapLayout | None = None
+    why = ""
     try:
         layout = read_layout(f, path)
     except CorruptSummaryError as error:
-        log.warning("%s: %s; rebuilding its index by scanning it", path, error.message)
-        footer_data_end = error.data_end
+        why, footer_data_end = error.message, error.data_end
     except UnindexedError as error:
         if error.truncated and in_place:
             raise
@@ -449,7 +449,7 @@ def _index(f: BinaryIO, path: Path, *, in_place: bool) -> McapLayout:
             # No summary: the footer comes right after the DataEnd record.
             f.seek(0, io.SEEK_END)
             footer_data_end = f.tell() - FOOTER_RECORD_LEN - len(MAGIC) - DATA_END_RECORD_LEN
-            log.warning("%s: has no summary section; rebuilding its index by scanning it", path)
+            why = "has no summary section"
     if layout is not None:
         layout = check_coverage(f, layout)
         if layout.complete and _defines_everything(layout.summary):
@@ -457,19 +457,18 @@ def _index(f: BinaryIO, path: Path, *, in_place: bool) -> McapLayout:
         # Written without chunk indexes, or without repeated schemas/channels, or with records
         # its index does not list: appending on that summary would hide original data (or let
         # new ids clash with ids defined only inside chunks), so rebuild it from the data.
-        log.warning(
-            "%s: %s; rebuilding its index by scanning it",
-            path,
-            layout.problem or "its summary lacks channel or schema records",
-        )
+        why = layout.problem or "its summary lacks channel or schema records"
         footer_data_end = layout.data_end
-    scanned = scan_layout(f, path, footer_data_end=footer_data_end)
+    # (in place, a scan that finds a problem refuses: its error says it all, nothing to warn)
+    scanned = scan_layout(f, path, footer_data_end=footer_data_end, warn=not in_place)
     if in_place and not scanned.complete:
         raise OutputError(
             f"{scanned.problem}; topolog never cuts such a log in place (nothing written): "
             "write a copy with --output",
             path,
         )
+    if why:
+        log.warning("%s: %s; rebuilt its index by scanning it", path, why)
     return scanned
 
 

@@ -307,7 +307,7 @@ def read_metadata_record(f: BinaryIO, index: MetadataIndex, path: str | Path) ->
             raise ValueError("the index does not point at a metadata record")
         if 9 + length > len(rec):
             raise ValueError("the record is longer than its index says")
-        return Metadata.read(ReadDataStream(io.BytesIO(rec[9 : 9 + length])))
+        return parse_metadata(rec[9 : 9 + length])
     except PARSE_ERRORS as error:
         raise OutputError(
             f"metadata {index.name!r} at offset {index.offset} is unreadable ({describe(error)})",
@@ -397,6 +397,32 @@ def _walk_loose(f: BinaryIO, pos: int, stop: int, out: list[tuple[int, int, int]
         out.append((pos, opcode, end))
         pos = end
     return ""
+
+
+def parse_metadata(body: bytes) -> Metadata:
+    """A Metadata record body, parsed strictly: every length must fit exactly.
+
+    (The mcap parser reads a string past the end of its map as whatever bytes are there, so a
+    damaged record can come out as a record of other keys.)
+    """
+
+    def string(at: int, stop: int) -> tuple[str, int]:
+        (n,) = struct.unpack_from("<I", body, at)
+        if at + 4 + n > stop:
+            raise ValueError("a string runs past the end of its map")
+        return body[at + 4 : at + 4 + n].decode("utf-8"), at + 4 + n
+
+    name, at = string(0, len(body))
+    (size,) = struct.unpack_from("<I", body, at)
+    at += 4
+    stop = at + size
+    if stop > len(body):
+        raise ValueError("its map runs past the end of the record")
+    values: dict[str, str] = {}
+    while at < stop:
+        key, at = string(at, stop)
+        values[key], at = string(at, stop)
+    return Metadata(name=name, metadata=values)
 
 
 def serialize(record: McapRecord) -> bytes:

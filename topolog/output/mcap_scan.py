@@ -302,7 +302,9 @@ class _Scan:
             self.counts[cid] = self.counts.get(cid, 0) + len(entries)
 
 
-def scan_layout(f: BinaryIO, path: str | Path, *, footer_data_end: int | None = None) -> McapLayout:
+def scan_layout(
+    f: BinaryIO, path: str | Path, *, footer_data_end: int | None = None, warn: bool = True
+) -> McapLayout:
     """Walk an MCAP data section, check every record, and rebuild what its summary would say.
 
     Parameters
@@ -314,6 +316,8 @@ def scan_layout(f: BinaryIO, path: str | Path, *, footer_data_end: int | None = 
     footer_data_end : int, optional
         Where the footer (and the DataEnd record before a damaged summary) says the data ends;
         None when there is no trustworthy footer. The scan is complete only if it ends there.
+    warn : bool
+        Log a warning for each corrupt chunk and for the bytes a copy would not keep.
 
     Returns
     -------
@@ -328,12 +332,14 @@ def scan_layout(f: BinaryIO, path: str | Path, *, footer_data_end: int | None = 
         When nothing of the file can be used (no MCAP magic, or an unreadable file).
     """
     try:
-        return _scan_layout(f, path, footer_data_end)
+        return _scan_layout(f, path, footer_data_end, warn)
     except OSError as error:
         raise OutputError(f"cannot be read ({describe(error)})", path) from None
 
 
-def _scan_layout(f: BinaryIO, path: str | Path, footer_data_end: int | None) -> McapLayout:
+def _scan_layout(
+    f: BinaryIO, path: str | Path, footer_data_end: int | None, warn: bool
+) -> McapLayout:
     f.seek(0, io.SEEK_END)
     size = f.tell()
     scan = _Scan(f, path, size)
@@ -394,7 +400,8 @@ def _scan_layout(f: BinaryIO, path: str | Path, footer_data_end: int | None) -> 
                     raise CorruptChunk(f"its record claims {end - pos} bytes")
                 chunk = parse_chunk(scan.read(pos, end - pos), pos)
             except CorruptChunk as error:
-                log.warning("%s: the chunk at offset %d is corrupt (%s)", path, pos, error)
+                if warn:
+                    log.warning("%s: the chunk at offset %d is corrupt (%s)", path, pos, error)
                 scan.flag(f"the chunk at offset {pos} is corrupt ({error})", rewrite=True)
             else:
                 scan.pending, scan.pending_found, scan.pending_end = chunk, {}, end
@@ -422,19 +429,20 @@ def _scan_layout(f: BinaryIO, path: str | Path, footer_data_end: int | None) -> 
             )
         elif opcode == Opcode.ATTACHMENT:
             attachment = _attachment(scan.read(pos + 9, min(length, _ATTACHMENT_HEAD)), pos, end)
-            if attachment is None:
+            if attachment is not None:
+                scan.attachments.append(attachment)
+            elif warn:
                 log.warning("%s: the attachment at offset %d is unreadable; not indexed", path,
                             pos)
-            else:
-                scan.attachments.append(attachment)
         elif opcode == Opcode.METADATA:
             try:
                 if length > MAX_DEFINITION:
                     raise ValueError(f"it claims {length} bytes")
                 name = _read(Metadata, scan.read(pos + 9, length)).name
             except PARSE_ERRORS:
-                log.warning("%s: the metadata record at offset %d is unreadable; not indexed",
-                            path, pos)
+                if warn:
+                    log.warning("%s: the metadata record at offset %d is unreadable; not indexed",
+                                path, pos)
             else:
                 scan.metadata.append(MetadataIndex(offset=pos, length=end - pos, name=name))
         elif opcode != Opcode.MESSAGE_INDEX:  # (an orphan message index is dropped silently)
@@ -456,7 +464,7 @@ def _scan_layout(f: BinaryIO, path: str | Path, footer_data_end: int | None) -> 
                 pos = chunk_end
         data_end = pos
         scan.flag(stop, rewrite=False)
-        if size > data_end:
+        if size > data_end and warn:
             log.warning(
                 "%s: %s; a copy keeps the %d bytes before it (%d bytes after it are not kept)",
                 path, stop, data_end, size - data_end,
