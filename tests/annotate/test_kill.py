@@ -155,3 +155,42 @@ def test_the_complete_annotated_log_passes_the_foxglove_reader(
     path = tmp_path / "run.mcap"
     path.write_bytes(logs[1])
     foxglove_reader(path)
+
+
+@pytest.mark.parametrize(
+    ("signals", "code"),
+    [
+        ([signal.SIGTERM], 128 + signal.SIGTERM),
+        ([signal.SIGHUP], 128 + signal.SIGHUP),
+        ([signal.SIGINT], 128 + signal.SIGINT),
+        ([signal.SIGTERM, signal.SIGTERM], 128 + signal.SIGTERM),  # the second during the restore
+    ],
+    ids=["SIGTERM", "SIGHUP", "SIGINT", "SIGTERM-twice"],
+)
+def test_a_signal_while_the_log_is_cut_restores_it_at_once(
+    tmp_path: Path, logs: tuple[bytes, bytes], signals: list[int], code: int
+) -> None:
+    original, _ = logs
+    path = tmp_path / "run.mcap"
+    path.write_bytes(original)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "topolog.cli", "annotate", str(path), "--no-progress"],
+        env={**os.environ, SLOW_ENV: "0.25"},  # every checkpoint of the commit sleeps
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    deadline = time.monotonic() + 120
+    # wait until the log is cut short (the commit sleeps at its 'truncated' checkpoint)
+    while not (journal_path(path).exists() and path.stat().st_size < len(original)):
+        assert proc.poll() is None and time.monotonic() < deadline, proc.stderr
+        time.sleep(0.005)
+    for sig in signals:
+        proc.send_signal(sig)
+        time.sleep(0.1)  # (the second one lands in the restore's slowed checkpoints)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == code, err
+    assert "original bytes restored" in err
+    assert path.read_bytes() == original  # without `recover`
+    assert not journal_path(path).exists() and not journal_temp_path(path).exists()
+    assert "Traceback" not in err

@@ -3,14 +3,22 @@
 from __future__ import annotations
 
 import os
+import signal
+import subprocess
+import sys
 from pathlib import Path
 
+import pytest
 from typer.testing import CliRunner
 
 from tests.output.mcapgen import make_plain_mcap
 from topolog.cli import app
-from topolog.output import AnnotationSink
+from topolog.errors import OutputError
+from topolog.output import AnnotationSink, recover
+from topolog.output.faults import KILL_AT_ENV
 from topolog.output.journal import journal_path, write_journal
+
+DRIVER = Path(__file__).with_name("append_driver.py")
 
 runner = CliRunner()
 
@@ -42,3 +50,67 @@ def test_recover_command_refuses_a_log_being_annotated(tmp_path: Path) -> None:
         assert result.exit_code == 2 and "being annotated by another process" in result.output
     finally:
         sink.rollback()
+
+
+def _interrupted(path: Path, tail: int = 300) -> bytes:
+    """Leave ``path`` as a killed append does: journal written, log cut back."""
+    original = path.read_bytes()
+    fd = os.open(path, os.O_RDWR)
+    try:
+        write_journal(path, fd, original_size=len(original), cut=len(original) - tail)
+        os.ftruncate(fd, len(original) - tail)
+    finally:
+        os.close(fd)
+    return original
+
+
+def test_recover_refuses_what_is_not_an_mcap_log(tmp_path: Path) -> None:
+    toml = tmp_path / "params.toml"
+    toml.write_text("[gist]\nwindow = 10\n")
+    for target, words in [(tmp_path, "is not a file"), (toml, "is not an MCAP log")]:
+        result = runner.invoke(app, ["recover", str(target)])
+        assert result.exit_code == 2, result.output
+        assert words in result.output and "nothing to recover" not in result.output
+
+
+@pytest.mark.parametrize("through", ["link", "real"])
+def test_a_journal_written_through_a_symlink_belongs_to_the_real_file(
+    tmp_path: Path, through: str
+) -> None:
+    (tmp_path / "data").mkdir()
+    real = make_plain_mcap(tmp_path / "data" / "a.mcap", n=5)
+    link = tmp_path / "a.mcap"
+    link.symlink_to(real)
+    original = real.read_bytes()
+    # an append through the link, SIGKILLed after cutting the log
+    killed = subprocess.run(
+        [sys.executable, str(DRIVER), str(link), "1"],
+        env={**os.environ, KILL_AT_ENV: "truncated"}, capture_output=True, timeout=120,
+    )
+    assert killed.returncode == -signal.SIGKILL, killed.stderr
+    assert journal_path(real).exists() and not journal_path(link).exists()
+    assert real.read_bytes() != original  # cut short until recovered
+    assert recover(link if through == "link" else real) == "restored original from journal"
+    assert real.read_bytes() == original and link.is_symlink()
+    assert not journal_path(real).exists()
+
+
+def test_info_on_a_log_cut_short_by_an_interrupted_append_says_how_to_restore_it(
+    tmp_path: Path,
+) -> None:
+    path = make_plain_mcap(tmp_path / "a.mcap", n=5)
+    _interrupted(path)
+    result = runner.invoke(app, ["info", str(path)])
+    assert "a.mcap.topolog-journal" in result.output and "topolog recover" in result.output
+
+
+def test_a_read_only_log_is_never_modified_even_by_root(tmp_path: Path) -> None:
+    path = make_plain_mcap(tmp_path / "a.mcap", n=5)
+    original = path.read_bytes()
+    path.chmod(0o444)  # (the tests often run as root, for whom os.access says writable)
+    with pytest.raises(OutputError, match=r"is read-only \(mode 0444\).*--output"):
+        AnnotationSink.open(path)
+    assert path.read_bytes() == original and (path.stat().st_mode & 0o777) == 0o444
+    with AnnotationSink.open(path, output=tmp_path / "out.mcap") as sink:
+        sink.set_metadata("topolog", {"version": "x"})
+    assert (tmp_path / "out.mcap").exists() and path.read_bytes() == original

@@ -2,6 +2,8 @@
 
 Every command maps :class:`~topolog.errors.TopologError` to exit code 2 and a one-line message on
 stderr (``topolog: <file>: <problem>``); ``topolog --debug ...`` shows the traceback instead.
+SIGTERM and SIGHUP stop a command as Ctrl-C does (an append in progress is rolled back) and exit
+with 128 + the signal number.
 Commands keep their work in the library so that batch jobs and tests use the same code.
 """
 
@@ -32,13 +34,21 @@ class _Typer(typer.Typer):
         def decorator(func: F) -> F:
             @functools.wraps(func)
             def wrapper(*a: Any, **kw: Any) -> Any:
+                from topolog.output.interrupt import Terminated, terminate_as_exit
+
                 try:
-                    return func(*a, **kw)
+                    # SIGTERM and SIGHUP unwind like Ctrl-C: an append in progress puts the
+                    # original bytes back before the process exits (128 + the signal number).
+                    with terminate_as_exit():
+                        return func(*a, **kw)
                 except TopologError as error:
                     if _state["debug"]:
                         raise
                     typer.echo(f"topolog: {error}", err=True)
                     raise typer.Exit(error.exit_code) from None
+                except Terminated as stop:
+                    typer.echo(f"topolog: interrupted by {stop.name}", err=True)
+                    raise typer.Exit(128 + stop.signum) from None
 
             register(wrapper)
             return func

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import logging
 from pathlib import Path
 
 import typer
@@ -16,11 +17,27 @@ def info(
     as_json: bool = typer.Option(False, "--json", help="Print JSON instead of a table."),
 ) -> None:
     """List the image and depth streams of a recording."""
+    from topolog.errors import RecordingError, TopologError
+    from topolog.output.journal import pending_journal
     from topolog.recording import open_recording
 
-    with open_recording(log) as recording:
-        streams = recording.streams()
-        fmt = recording.format
+    journal = pending_journal(log)
+    hint = (
+        f"an interrupted topolog annotate left {journal.name} beside it, so the log may be cut "
+        f"short: run `topolog recover {log}` to restore it"
+        if journal is not None
+        else ""
+    )
+    try:
+        with open_recording(log) as recording:
+            streams = recording.streams()
+            fmt = recording.format
+    except TopologError as error:
+        if hint:
+            raise RecordingError(f"{error.message}; {hint}", error.path) from None
+        raise
+    if hint:
+        logging.getLogger("topolog").warning("%s: %s", log, hint)
     if as_json:
         rows = [
             {k: v for k, v in vars(s).items() if k != "extra"} | {"extra": s.extra} for s in streams
