@@ -16,8 +16,17 @@ The protocol (docs/design.md, "Never lose the user's data"):
 
 Everything written is a function of the original tail and the buffered messages only (no wall clock,
 no library version string, sorted messages), so annotating twice gives the same bytes as annotating
-once. A file without a summary section gets its index rebuilt by one scan of its data section
-(mcap_scan.py); a truncated file (no footer) is never cut in place, only copied with ``output``.
+once.
+
+Nothing the cut depends on is taken on trust (docs/design.md). The summary's indexes must cover
+every record of the data section (mcap_layout.check_coverage); otherwise, or when the summary is
+missing or does not parse, the index is rebuilt by one scan that checks every record
+(mcap_scan.py), and a file the scan cannot read and index to its end (truncated, a length that
+lies, a corrupt chunk, messages outside chunks) is never cut in place. A copy (``output``) keeps
+what it can: the prefix up to the last complete chunk, with that chunk's message indexes rebuilt
+when they were cut off, or, when no prefix can be indexed, a rewrite of every readable message
+into new chunks (mcap_rewrite.py). A previous run's ``topolog`` record is checked field by field
+against the layout (``_previous_base``) before its cut is used.
 """
 
 from __future__ import annotations
