@@ -16,10 +16,24 @@ import cv2
 import numpy as np
 
 from topolog.errors import DecodeError
+from topolog.recording.quote import quoted
 
 #: Hard cap on the pixel count of one image (100 Mpx): a header claiming more is refused
 #: before anything is allocated.
 MAX_PIXELS = 100_000_000
+
+#: Most pixels one byte of a Huffman-coded JPEG can stand for. Every 8x8 block of every component
+#: costs at least one bit (a DC code; an AC scan's end-of-block), so a grayscale JPEG cannot exceed
+#: 512 pixels per byte, colour ones far less (measured: an all-black 640x480 JPEG with optimised
+#: tables is 256 px/byte gray, 148 colour). Twice the bound: a header claiming more pixels than
+#: this times its payload is corrupt (a 4.8 KB JPEG whose SOF says 10000x10000 would otherwise
+#: allocate 300 MB). Arithmetic-coded JPEGs (SOF9-SOF15), which can go below a bit per block, are
+#: held to :data:`MAX_PIXELS` only.
+MAX_JPEG_PIXELS_PER_BYTE = 1024
+#: Most uncompressed bytes one byte of a PNG can stand for: deflate's ceiling is about 1032:1 (a
+#: 258-byte match coded in 2 bits); measured 1025 on an all-zero 2048x4096 RGB PNG. A header whose
+#: rows (filter byte included, bit depth and channels from IHDR) need more is corrupt.
+MAX_PNG_RATIO = 1040
 
 #: ``reduce`` factors accepted by :func:`decode_raw` and :func:`decode_compressed`.
 REDUCE_FACTORS = (1, 2, 4, 8)
@@ -111,6 +125,29 @@ def _check_pixels(width: int, height: int) -> None:
         )
 
 
+def _check_plausible(data: memoryview, size: tuple[int, int], what: str) -> None:
+    """Refuse a JPEG/PNG header claiming more pixels than its payload can encode (see
+    :data:`MAX_JPEG_PIXELS_PER_BYTE`, :data:`MAX_PNG_RATIO`): never allocate for a lie."""
+    width, height = size
+    n = len(data)
+    if _is_png(data):
+        bit_depth, colour = data[24], data[25]
+        channels = _PNG_CHANNELS.get(colour, 4)
+        row = 1 + -(-(width * channels * max(int(bit_depth), 1)) // 8)
+        if height * row > MAX_PNG_RATIO * n:
+            raise DecodeError(
+                f"{what} header claims {width}x{height} pixels, more than its {n} bytes can hold"
+            )
+        return
+    marker = _jpeg_sof(data)
+    if marker is not None and marker not in _JPEG_ARITHMETIC and (
+        width * height > MAX_JPEG_PIXELS_PER_BYTE * n
+    ):
+        raise DecodeError(
+            f"{what} header claims {width}x{height} pixels, more than its {n} bytes can hold"
+        )
+
+
 def reduced_size(width: int, height: int, reduce: int) -> tuple[int, int]:
     """Size ``(width, height)`` of an image decoded at 1/``reduce`` (rounded up like libjpeg)."""
     return -(-width // reduce), -(-height // reduce)
@@ -130,6 +167,36 @@ def _shrink_depth(depth: np.ndarray, reduce: int) -> np.ndarray:
     if reduce == 1:
         return depth
     return np.ascontiguousarray(depth[::reduce, ::reduce])
+
+
+#: Range in metres spanned by the gray levels of :func:`depth_image` (the bubble descriptor's
+#: default ``depth_max``, the range it maps to the full deformation).
+DEPTH_IMAGE_RANGE_M = 8.0
+
+
+def depth_image(depth: np.ndarray) -> np.ndarray:
+    """The image of a depth stream read on its own (a ToF or depth-only camera).
+
+    Gray levels are proximity on a fixed scale, the same for every frame of every stream, so that
+    a descriptor of it changes with the scene and not with the frame's own depth range:
+    ``255 * (1 - depth / DEPTH_IMAGE_RANGE_M)``, clipped to [0, 255]. Near is bright; invalid
+    depth (NaN, <= 0) and anything beyond :data:`DEPTH_IMAGE_RANGE_M` is black.
+
+    Parameters
+    ----------
+    depth : (H, W) float32
+        Metres, NaN where invalid.
+
+    Returns
+    -------
+    (H, W) uint8
+    """
+    d = np.asarray(depth, np.float32)
+    with np.errstate(invalid="ignore"):
+        valid = d > 0
+        level = np.float32(255.0) * (np.float32(1.0) - d / np.float32(DEPTH_IMAGE_RANGE_M))
+    level = np.where(valid & np.isfinite(level), level, np.float32(0.0))
+    return np.clip(level + np.float32(0.5), 0.0, 255.0).astype(np.uint8)
 
 
 def _mm_to_metres(raw: np.ndarray) -> np.ndarray:
@@ -187,9 +254,12 @@ def decode_raw(
     """
     layout = _RAW_LAYOUT.get(encoding)
     if layout is None:
-        raise DecodeError(f"unsupported image encoding {encoding!r}")
+        raise DecodeError(f"unsupported image encoding {quoted(encoding)}")
     bpp, channels = layout
     _check_pixels(width, height)
+    if encoding in _YUV and width % 2:
+        # 4:2:2 shares one chroma pair between two pixels: an odd width cannot be laid out.
+        raise DecodeError(f"{encoding} image width must be even, got {width}")
     row = width * bpp
     if step == 0:
         step = row
@@ -201,6 +271,18 @@ def decode_raw(
         raise DecodeError(
             f"{encoding} {width}x{height} image needs {need} bytes of data, message has {len(data)}"
         )
+    try:
+        return _decode_rows(encoding, width, height, step, row, need, bpp, channels,
+                            is_bigendian, data, reduce, gray)
+    except cv2.error as error:
+        raise DecodeError(
+            f"{encoding} {width}x{height} image could not be converted ({_cv_reason(error)})"
+        ) from None
+
+
+def _decode_rows(encoding: str, width: int, height: int, step: int, row: int, need: int,
+                 bpp: int, channels: int, is_bigendian: bool, data: bytes | memoryview,
+                 reduce: int, gray: bool) -> Decoded:
     buf = np.frombuffer(data, dtype=np.uint8, count=need)
     if step == row:
         rows = buf.reshape(height, row)
@@ -287,8 +369,19 @@ def parse_format(fmt: str) -> CompressedFormat:
     return CompressedFormat(codec, source, is_depth, supported)
 
 
-def _jpeg_size(data: memoryview) -> tuple[int, int] | None:
-    # Walk the marker segments up to the first SOFn frame header (a few hundred bytes in practice).
+# PNG colour type -> channels (gray, RGB, palette, gray + alpha, RGBA)
+_PNG_CHANNELS = {0: 1, 2: 3, 3: 1, 4: 2, 6: 4}
+# SOFn markers of arithmetic-coded JPEGs
+_JPEG_ARITHMETIC = frozenset({0xC9, 0xCA, 0xCB, 0xCD, 0xCE, 0xCF})
+
+
+def _is_png(data: memoryview) -> bool:
+    return len(data) >= 26 and bytes(data[:8]) == b"\x89PNG\r\n\x1a\n"
+
+
+def _jpeg_frame(data: memoryview) -> tuple[int, int, int] | None:
+    # Walk the marker segments up to the first SOFn frame header (a few hundred bytes in practice):
+    # (marker, width, height).
     n = len(data)
     i = 2
     while i + 9 < n:
@@ -300,10 +393,17 @@ def _jpeg_size(data: memoryview) -> tuple[int, int] | None:
             continue
         if 0xC0 <= marker <= 0xCF and marker not in (0xC4, 0xC8, 0xCC):
             height, width = struct.unpack_from(">HH", data, i + 5)
-            return width, height
+            return marker, width, height
         (length,) = struct.unpack_from(">H", data, i + 2)
         i += 2 + length
     return None
+
+
+def _jpeg_sof(data: memoryview) -> int | None:
+    if len(data) < 4 or data[0] != 0xFF or data[1] != 0xD8:
+        return None
+    frame = _jpeg_frame(data)
+    return None if frame is None else frame[0]
 
 
 def compressed_size(data: bytes | memoryview) -> tuple[int, int] | None:
@@ -313,18 +413,48 @@ def compressed_size(data: bytes | memoryview) -> tuple[int, int] | None:
         width, height = struct.unpack_from(">II", mv, 16)
         return width, height
     if len(mv) >= 4 and mv[0] == 0xFF and mv[1] == 0xD8:
-        return _jpeg_size(mv)
+        frame = _jpeg_frame(mv)
+        return None if frame is None else (frame[1], frame[2])
     return None
 
 
-def _imdecode(data: bytes | memoryview, flags: int, what: str) -> np.ndarray:
-    size = compressed_size(data)
+def check_header(data: bytes | memoryview, what: str = "image") -> tuple[int, int] | None:
+    """The ``(width, height)`` a JPEG/PNG header claims, after checking it is not absurd.
+
+    Raises
+    ------
+    DecodeError
+        An empty payload, a size of 0 or above :data:`MAX_PIXELS`, or more pixels than the payload
+        can encode (:data:`MAX_JPEG_PIXELS_PER_BYTE`, :data:`MAX_PNG_RATIO`).
+    """
+    mv = memoryview(data)
+    if len(mv) == 0:
+        raise DecodeError(f"empty {what} payload (0 bytes)")
+    size = compressed_size(mv)
     if size is not None:
         _check_pixels(*size)
-    out = cv2.imdecode(np.frombuffer(data, dtype=np.uint8), flags)
+        _check_plausible(mv, size, what)
+    return size
+
+
+def _imdecode(data: bytes | memoryview, flags: int, what: str) -> np.ndarray:
+    check_header(data, what)
+    try:
+        out = cv2.imdecode(np.frombuffer(data, dtype=np.uint8), flags)
+    except cv2.error as error:
+        raise DecodeError(
+            f"corrupt {what} data ({len(data)} bytes) could not be decoded ({_cv_reason(error)})"
+        ) from None
     if out is None:
         raise DecodeError(f"corrupt {what} data ({len(data)} bytes) could not be decoded")
     return out
+
+
+def _cv_reason(error: Exception) -> str:
+    """The one-line reason of an OpenCV error (its text spans lines and names C++ files)."""
+    text = str(error).strip().splitlines()
+    last = text[-1] if text else type(error).__name__
+    return last.split(") ", 1)[-1][:120] if "error: (" in last else last[:120]
 
 
 def _decode_compressed_depth(source: str, data: memoryview, reduce: int) -> np.ndarray:
@@ -381,7 +511,7 @@ def decode_compressed(fmt: str | CompressedFormat, data: bytes | memoryview, *,
     """
     parsed = parse_format(fmt) if isinstance(fmt, str) else fmt
     if not parsed.supported:
-        raise DecodeError(f"unsupported compressed image format {fmt!r}")
+        raise DecodeError(f"unsupported compressed image format {quoted(str(fmt))}")
     mv = memoryview(data)
     if parsed.codec == "compressedDepth":
         return Decoded(None, _decode_compressed_depth(parsed.source_encoding, mv, reduce))

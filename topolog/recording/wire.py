@@ -20,6 +20,7 @@ from typing import TypeVar
 import numpy as np
 
 from topolog.errors import DecodeError
+from topolog.recording.quote import quoted
 
 #: Message kinds topolog understands.
 RAW, COMPRESSED, CAMERA_INFO = "raw", "compressed", "camera_info"
@@ -475,7 +476,7 @@ def parse(message_encoding: str, kind: str, data: bytes | memoryview) -> ImageFi
     """Parse one message; raise :class:`DecodeError` (never another exception) if malformed."""
     fn = parser_for(message_encoding, kind)
     if fn is None:
-        raise DecodeError(f"cannot read {kind} messages encoded as {message_encoding!r}")
+        raise DecodeError(f"cannot read {kind} messages encoded as {quoted(message_encoding)}")
     return safe_call(fn, memoryview(data), kind)
 
 
