@@ -22,6 +22,7 @@ from collections.abc import Collection, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numpy as np
 from mcap.data_stream import ReadDataStream
 from mcap.exceptions import McapError
 from mcap.reader import SeekingReader
@@ -29,6 +30,7 @@ from mcap.records import Channel, Schema
 from mcap.summary import Summary
 
 from topolog.errors import RecordingError
+from topolog.recording.quote import quoted
 from topolog.recording.stats import ReadStats
 
 log = logging.getLogger(__name__)
@@ -41,6 +43,8 @@ MAX_CHUNK_BYTES = 1 << 31
 #: Unchunked messages are grouped into segments of about this size when scanning.
 _SEGMENT_BYTES = 4 << 20
 _MSG = struct.Struct("<HIQQ")
+#: Bytes read at a time when skipping a run of zero bytes (damage: no record has opcode 0).
+_ZERO_STEP = 8 << 20
 _REC = struct.Struct("<BQ")
 _CHUNK_HEAD = struct.Struct("<QQQII")
 
@@ -53,7 +57,7 @@ class _CorruptChunk(Exception):
 class ChunkRef:
     """Where a run of messages lives in the file.
 
-    ``compression`` is None for a *segment*: a run of records written outside any chunk.
+    ``segment`` is True for a run of records written outside any chunk (found by a scan).
     """
 
     offset: int
@@ -62,6 +66,7 @@ class ChunkRef:
     end: int
     channels: frozenset[int] | None
     message_index_offsets: dict[int, int] = field(default_factory=dict)
+    segment: bool = False
 
 
 @dataclass
@@ -96,7 +101,7 @@ def _decompress(compression: str, data: bytes, size: int) -> bytes:
         import lz4.frame
 
         return lz4.frame.LZ4FrameDecompressor().decompress(data, max_length=size)
-    raise _CorruptChunk(f"unsupported compression {compression!r}")
+    raise _CorruptChunk(f"unsupported compression {quoted(compression)}")
 
 
 class McapSource:
@@ -122,6 +127,7 @@ class McapSource:
         self.times: dict[int, ChannelTimes] | None = None
         self.indexed = False
         self.profile = ""
+        self._reported: set[int] = set()
         self._file = open(path, "rb")  # noqa: SIM115 - closed by close()
         try:
             self._open()
@@ -194,7 +200,7 @@ class McapSource:
             nonlocal seg_start, seg_first, seg_last
             if seg_start >= 0 and seg_channels:
                 self.chunks.append(ChunkRef(seg_start, end - seg_start, seg_first, seg_last,
-                                            frozenset(seg_channels)))
+                                            frozenset(seg_channels), segment=True))
             seg_start = -1
             seg_channels.clear()
             seg_first = seg_last = -1
@@ -205,6 +211,16 @@ class McapSource:
             if len(head) < 9:
                 break
             op, length = _REC.unpack(head)
+            if op == 0 and length == 0:
+                # No MCAP record has opcode 0: a run of zero bytes is damage (a preallocated or
+                # zero-filled file, a hole). Skip it in large steps, not 9 bytes at a time (a GiB
+                # of zeros was minutes of CPU), and read on from the first byte that is not zero.
+                close_segment(pos)
+                nxt = self._skip_zeros(pos, size)
+                log.warning("%s: %d zero bytes at offset %d are not MCAP records; skipped them",
+                            self.path, nxt - pos, pos)
+                pos = nxt
+                continue
             if pos + 9 + length > size:
                 break
             if op in (_OP_DATA_END, _OP_FOOTER):
@@ -213,14 +229,23 @@ class McapSource:
             if op == _OP_CHUNK:
                 close_segment(pos)
                 ref = ChunkRef(pos, 9 + length, 0, 0, None)
+                chunk_times: dict[int, ChannelTimes] = {}
                 try:
-                    records = self._chunk_records(ref)
+                    found = self._iter_records(self._chunk_records(ref), None, 0, 1 << 64,
+                                               chunk_times)
                 except _CorruptChunk as error:
                     self._report_corrupt(pos, str(error))
                 else:
+                    for cid, t in chunk_times.items():
+                        merged = times.setdefault(cid, ChannelTimes())
+                        merged.count += t.count
+                        for lt in (t.first, t.last):
+                            if lt >= 0:
+                                merged.first = lt if merged.first < 0 else min(merged.first, lt)
+                                merged.last = max(merged.last, lt)
                     chans: set[int] = set()
                     first = last = -1
-                    for cid, lt, _ in self._iter_records(records, None, 0, 1 << 64, times):
+                    for cid, lt, _ in found:
                         chans.add(cid)
                         first = lt if first < 0 or lt < first else first
                         last = max(last, lt)
@@ -232,14 +257,21 @@ class McapSource:
                 if seg_start < 0:
                     seg_start = pos
                 body = f.read(length)
-                if op == _OP_MESSAGE:
+                if op == _OP_MESSAGE and len(body) < _MSG.size:
+                    log.warning("%s: skipping a message record at offset %d: %d bytes is shorter "
+                                "than a message header", self.path, pos, len(body))
+                elif op == _OP_MESSAGE:
                     cid, _, lt, _ = _MSG.unpack_from(body)
                     seg_channels.add(cid)
                     seg_first = lt if seg_first < 0 else min(seg_first, lt)
                     seg_last = max(seg_last, lt)
                     times.setdefault(cid, ChannelTimes()).add(lt)
                 else:
-                    self._register(op, memoryview(body))
+                    try:
+                        self._register(op, memoryview(body))
+                    except _CorruptChunk as error:
+                        log.warning("%s: skipping the record at offset %d: %s", self.path, pos,
+                                    error)
                 if pos + 9 + length - seg_start > _SEGMENT_BYTES:
                     close_segment(pos + 9 + length)
             else:
@@ -255,18 +287,43 @@ class McapSource:
         self.chunks.sort(key=lambda c: (c.start, c.offset))
         self.times = times
 
+    def _skip_zeros(self, pos: int, size: int) -> int:
+        """Offset of the first byte that is not zero at or after ``pos`` (``size`` if none)."""
+        f = self._file
+        f.seek(pos)
+        buf = bytearray(_ZERO_STEP)
+        view = np.frombuffer(buf, np.uint8)
+        while pos < size:
+            n = f.readinto(buf)
+            if not n:
+                return size
+            block = view[:n]
+            if block.any():  # vectorised: about 1 s per GiB, where bytes.lstrip took 17
+                return pos + int(np.argmax(block != 0))
+            pos += n
+        return size
+
     # ------------------------------------------------------------------------------ records
     def _register(self, op: int, body: memoryview) -> None:
+        """Keep a schema or channel record; raises :class:`_CorruptChunk` when unreadable."""
         stream = ReadDataStream(io.BytesIO(bytes(body)))
-        if op == _OP_SCHEMA:
-            schema = Schema.read(stream)
-            self.schemas.setdefault(schema.id, schema)
-        else:
-            channel = Channel.read(stream)
-            self.channels.setdefault(channel.id, channel)
+        kind = "schema" if op == _OP_SCHEMA else "channel"
+        try:
+            if op == _OP_SCHEMA:
+                schema = Schema.read(stream)
+                self.schemas.setdefault(schema.id, schema)
+            else:
+                channel = Channel.read(stream)
+                self.channels.setdefault(channel.id, channel)
+        except (McapError, struct.error, UnicodeDecodeError, ValueError, EOFError) as error:
+            reason = str(error) or type(error).__name__
+            raise _CorruptChunk(f"unreadable {kind} record ({reason})") from None
 
     def _report_corrupt(self, offset: int, why: str) -> None:
         self.stats.corrupt_chunks.append(offset)
+        if offset in self._reported:  # read again (another topic): said once is enough
+            return
+        self._reported.add(offset)
         log.warning("%s: skipping corrupt chunk at offset %d (%s)", self.path, offset, why)
 
     def _chunk_records(self, ref: ChunkRef) -> memoryview:
@@ -281,7 +338,7 @@ class McapSource:
         if len(raw) < ref.length:
             raise _CorruptChunk("chunk runs past the end of the file")
         if raw[0] != _OP_CHUNK:
-            if ref.channels is not None and ref.message_index_offsets == {} and not self.indexed:
+            if ref.segment:
                 return memoryview(raw)  # a segment of unchunked records
             raise _CorruptChunk(f"expected a chunk record, found opcode 0x{raw[0]:02x}")
         try:
@@ -314,8 +371,13 @@ class McapSource:
         start: int,
         end: int,
         times: dict[int, ChannelTimes] | None = None,
+        segment: bool = False,
     ) -> list[tuple[int, int, memoryview | None]]:
-        """Messages ``(channel_id, log_time, data)`` of wanted channels in a run of records."""
+        """Messages ``(channel_id, log_time, data)`` of wanted channels in a run of records.
+
+        In a chunk a malformed record makes the chunk corrupt (:class:`_CorruptChunk`); in a
+        ``segment`` of unchunked records the scan already reported it, and it is skipped.
+        """
         out: list[tuple[int, int, memoryview | None]] = []
         pos = 0
         n = len(records)
@@ -328,20 +390,30 @@ class McapSource:
             if nxt > n:
                 raise _CorruptChunk(f"record at +{pos} runs past the end of the chunk")
             if op == _OP_MESSAGE:
+                if length < 22:
+                    if segment:
+                        pos = nxt
+                        continue
+                    raise _CorruptChunk(f"message record at +{pos} is shorter than its header")
                 cid, _, lt, _ = unpack_msg(records, body)
                 if times is not None:
                     times.setdefault(cid, ChannelTimes()).add(lt)
                 if (wanted is None or cid in wanted) and start <= lt <= end:
                     out.append((cid, lt, records[body + 22 : nxt]))
             elif op == _OP_SCHEMA or op == _OP_CHANNEL:
-                self._register(op, records[body:nxt])
+                try:
+                    self._register(op, records[body:nxt])
+                except _CorruptChunk:
+                    if not segment:
+                        raise
             pos = nxt
         return out
 
     def _load(self, ref: ChunkRef, wanted: Collection[int] | None, start: int,
               end: int) -> list[tuple[int, int, memoryview | None]]:
         try:
-            msgs = self._iter_records(self._chunk_records(ref), wanted, start, end)
+            msgs = self._iter_records(self._chunk_records(ref), wanted, start, end,
+                                      segment=ref.segment)
         except _CorruptChunk as error:
             self._report_corrupt(ref.offset, str(error))
             return self._lost(ref, wanted, start, end)
@@ -513,11 +585,11 @@ class McapFileSource:
                 kind = wire.message_kind(meta.message_type) or ""
                 return lambda data: wire.parse("protobuf", kind, data)
         except Exception as error:  # noqa: BLE001 - schema parsers raise many types on bad text
-            raise DecodeError(f"{topic}: unreadable {meta.message_type!r} schema ({error})",
+            raise DecodeError(f"{topic}: unreadable {quoted(meta.message_type)} schema ({error})",
                               self.path) from None
         if fn is None:
-            raise DecodeError(f"{topic}: cannot decode {meta.message_type!r} messages encoded as "
-                              f"{enc!r}", self.path)
+            raise DecodeError(f"{topic}: cannot decode {quoted(meta.message_type)} messages "
+                              f"encoded as {quoted(enc)}", self.path)
         return lambda data: fn(bytes(data))
 
     def count_before(self, topic: str, t: int) -> int:
