@@ -201,6 +201,8 @@ def _ticker(bar: Progress) -> Callable[[int, int], None]:
 
 
 def _is_mcap(path: Path) -> bool:
+    if not path.is_file():  # a FIFO would block open(); open_recording says what it is
+        return False
     try:
         with open(path, "rb") as handle:
             return handle.read(8) == b"\x89MCAP0\r\n"

@@ -8,6 +8,7 @@
 
 from __future__ import annotations
 
+import stat
 from pathlib import Path
 from typing import Any
 
@@ -24,26 +25,51 @@ _MCAP_MAGIC = b"\x89MCAP0\r\n"
 _BAG_MAGIC = b"#ROSBAG V2.0\n"
 
 
+def _kind(mode: int) -> str:
+    if stat.S_ISFIFO(mode):
+        return "a FIFO (named pipe)"
+    if stat.S_ISSOCK(mode):
+        return "a socket"
+    if stat.S_ISCHR(mode) or stat.S_ISBLK(mode):
+        return "a device"
+    return "a special file"
+
+
 def detect_format(path: str | Path) -> str:
     """``mcap``, ``ros1bag`` or ``rosbag2`` for a log path, by content first and suffix second.
+
+    Only a regular file or a rosbag2 folder is opened: a FIFO, socket or device is refused from
+    its ``stat`` (opening a FIFO would wait for a writer forever).
 
     Raises
     ------
     RecordingError
-        Missing path, empty file, or a file that is none of the three.
+        Missing path, empty file, a path that is not a regular file or folder, or a file that is
+        none of the three.
     """
     p = Path(path)
-    if not p.exists():
-        raise RecordingError("no such file or folder", p)
-    if p.is_dir():
+    try:
+        mode = p.stat().st_mode
+    except FileNotFoundError:
+        raise RecordingError("no such file or folder", p) from None
+    except OSError as error:
+        raise RecordingError(f"cannot read it ({error.strerror})", p) from None
+    if stat.S_ISDIR(mode):
         if (p / "metadata.yaml").exists():
             return "rosbag2"
         raise RecordingError("folder is not a rosbag2 bag (no metadata.yaml); pass the bag "
                              "folder, a .db3 or an .mcap file", p)
+    if not stat.S_ISREG(mode):
+        # Opening a FIFO blocks until a writer comes; a device never ends: refuse before opening.
+        raise RecordingError(f"is {_kind(mode)}, not a regular file; pass a log file or a rosbag2 "
+                             "folder", p)
     if p.stat().st_size == 0:
         raise RecordingError("the file is empty (0 bytes)", p)
-    with open(p, "rb") as f:
-        head = f.read(16)
+    try:
+        with open(p, "rb") as f:
+            head = f.read(16)
+    except OSError as error:
+        raise RecordingError(f"cannot read it ({error.strerror})", p) from None
     if head.startswith(_MCAP_MAGIC):
         return "mcap"
     if head.startswith(_BAG_MAGIC):

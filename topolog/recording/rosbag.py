@@ -23,6 +23,29 @@ def _reader_error(path: Path, error: Exception) -> RecordingError:
     return RecordingError(f"cannot read this bag: {text}", path)
 
 
+def _named_for_rosbags(path: Path, is_ros1: bool) -> Path:
+    """``path`` as rosbags must see it: it chooses ROS 1 or rosbag2 (and a rosbag2 file's storage)
+    by the suffix. A file whose suffix disagrees with its content gets a path object that reports
+    the right suffix and opens the same file."""
+    if path.is_dir():
+        return path
+    want = ".bag" if is_ros1 else ".db3"
+    if path.suffix == want:
+        return path
+    return _with_suffix_of(want)(path)
+
+
+def _with_suffix_of(suffix: str) -> type[Path]:
+    base: type[Path] = type(Path())
+
+    class _Named(base):  # type: ignore[valid-type,misc]
+        @property
+        def suffix(self) -> str:  # noqa: D102 - only what rosbags reads
+            return suffix
+
+    return _Named
+
+
 class RosbagSource:
     """:class:`~topolog.recording.source.Source` over a ROS 1 bag or a rosbag2 bag."""
 
@@ -30,16 +53,22 @@ class RosbagSource:
         from rosbags.highlevel import AnyReader
         from rosbags.typesys import Stores, get_typestore
 
+        from topolog.recording import detect_format
+
         self.path = path
         self.stats = stats
-        is_ros1 = path.is_file() and path.suffix == ".bag"
-        self.format = "ros1bag" if is_ros1 else "rosbag2"
-        if path.is_file() and path.stat().st_size == 0:
-            raise RecordingError("the file is empty (0 bytes)", path)
+        # By content, never by name: rosbags picks its reader from the suffix, so a ROS 1 bag named
+        # .mcap (or a bare rosbag2 .db3 named .bag) is handed to it under the suffix it needs.
+        fmt = detect_format(path)
+        if fmt == "mcap":
+            raise RecordingError("is an MCAP file, not a ROS bag", path)
+        is_ros1 = fmt == "ros1bag"
+        self.format = fmt
         # rosbag2 bags written before message definitions were stored need a default type store
         store = None if is_ros1 else get_typestore(Stores.ROS2_HUMBLE)
         try:
-            self.reader: Any = AnyReader([path], default_typestore=store)
+            self.reader: Any = AnyReader([_named_for_rosbags(path, is_ros1)],
+                                         default_typestore=store)
             self.reader.open()
         except Exception as error:  # noqa: BLE001 - rosbags raises many types for bad input
             raise _reader_error(path, error) from None
