@@ -2,12 +2,13 @@
 
 from __future__ import annotations
 
+import functools
 import logging
+import threading
 from collections import deque
 from collections.abc import Callable, Iterator
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
-from functools import lru_cache
 from pathlib import Path
 from types import TracebackType
 from typing import Any
@@ -19,6 +20,7 @@ from topolog.errors import DecodeError, RecordingError
 from topolog.recording import images, wire
 from topolog.recording.frames import Frame, StreamInfo
 from topolog.recording.pairing import pair_camera_info, pair_depth
+from topolog.recording.quote import quoted
 from topolog.recording.source import Source
 from topolog.recording.stats import ReadStats
 
@@ -26,10 +28,22 @@ log = logging.getLogger(__name__)
 
 #: An image waits at most this long (log time) for its depth partner before it is emitted unpaired.
 _PAIR_HORIZON_NS = 1_000_000_000
-#: Messages inspected per stream by :meth:`Recording.streams` to find its encoding and size.
+#: Messages inspected per stream by :meth:`Recording.streams` to find its encoding and size: the
+#: first that parses, is supported and whose size is plausible sets them.
 _PEEK = 3
+#: Messages known lost (in corrupt chunks) :meth:`Recording.streams` passes over before it calls a
+#: stream unreadable.
+_PEEK_LOST = 1000
+#: A compressed frame whose header claims more than this many times the pixels of its stream's
+#: frames is corrupt (skipped before anything is allocated for it): a camera does not grow its
+#: frames 4x between two messages, a damaged or lying header does. The stream's size is that of
+#: its first plausible message (``StreamInfo.width``, ``height``), else of its first decoded frame.
+MAX_SIZE_JUMP = 4
+#: ... unless this many frames in a row claim the same larger size: then the camera really changed
+#: resolution, and that size becomes the stream's (the refused frames stay counted as skipped).
+ADOPT_AFTER = 5
 
-_parse_format = lru_cache(maxsize=128)(images.parse_format)
+_parse_format = functools.lru_cache(maxsize=128)(images.parse_format)
 
 
 def _key(stamp: int, log_time: int) -> int:
@@ -42,19 +56,100 @@ def _supported(fields: wire.ImageFields) -> tuple[bool, bool, str]:
     if fields.kind == wire.RAW:
         ok = images.is_supported_raw(fields.encoding)
         return ok, fields.encoding in images.DEPTH_ENCODINGS, (
-            "" if ok else f"unsupported encoding {fields.encoding!r}")
+            "" if ok else f"unsupported encoding {quoted(fields.encoding)}")
     fmt = _parse_format(fields.encoding)
     return fmt.supported, fmt.is_depth, "" if fmt.supported else (
-        f"unsupported compressed format {fields.encoding!r}")
+        f"unsupported compressed format {quoted(fields.encoding)}")
+
+
+def _payload(fields: wire.ImageFields) -> memoryview:
+    """The JPEG/PNG bytes of a compressed message (after compressedDepth's 12-byte header)."""
+    if _parse_format(fields.encoding).codec == "compressedDepth":
+        return fields.data[12:]
+    return fields.data
 
 
 def _size(fields: wire.ImageFields) -> tuple[int, int]:
+    """``(width, height)`` of an image message; raises :class:`DecodeError` when absurd."""
     if fields.kind == wire.RAW:
         return fields.width, fields.height
-    data = fields.data
-    if _parse_format(fields.encoding).codec == "compressedDepth":
-        data = data[12:]
-    return images.compressed_size(data) or (0, 0)
+    return images.check_header(_payload(fields)) or (0, 0)
+
+
+class _SizeGuard:
+    """Refuses, before decoding, a compressed frame far larger than its stream's frames
+    (:data:`MAX_SIZE_JUMP`, :data:`ADOPT_AFTER`). Raw frames carry their pixels in the message:
+    their size is checked against their data instead (:func:`images.decode_raw`)."""
+
+    def __init__(self, width: int, height: int) -> None:
+        self.size = (width, height)
+        self.pixels = width * height
+        self._claimed: tuple[int, int] | None = None
+        self._times = 0
+        self._lock = threading.Lock()
+
+    def check(self, fields: wire.ImageFields) -> None:
+        if fields.kind == wire.RAW:
+            return
+        claimed = images.compressed_size(_payload(fields))
+        if claimed is None:
+            return
+        with self._lock:
+            if not self.pixels or claimed[0] * claimed[1] <= MAX_SIZE_JUMP * self.pixels:
+                self._claimed, self._times = None, 0
+                return
+            self._times = self._times + 1 if claimed == self._claimed else 1
+            self._claimed = claimed
+            if self._times >= ADOPT_AFTER:
+                self.size, self.pixels = claimed, claimed[0] * claimed[1]
+                self._claimed, self._times = None, 0
+                return
+            width, height = self.size
+        raise DecodeError(
+            f"header claims {claimed[0]}x{claimed[1]} pixels, over {MAX_SIZE_JUMP}x the "
+            f"{width}x{height} of the stream's frames"
+        )
+
+    def decoded(self, fields: wire.ImageFields) -> None:
+        """A frame decoded: its size is the stream's when none was known."""
+        if self.pixels or fields.kind == wire.RAW:
+            return
+        size = images.compressed_size(_payload(fields))
+        if size is not None:
+            with self._lock:
+                if not self.pixels:
+                    self.size, self.pixels = size, size[0] * size[1]
+
+
+class _Warnings:
+    """Per-frame warnings of one stream, collapsed: the first of each kind is logged as it
+    happens, the others are counted and reported in one line when the stream ends."""
+
+    #: kind -> what the summary line says happened to the other frames
+    SUMMARY = {
+        "corrupt": "frames of {topic} skipped as corrupt",
+        "malformed": "malformed messages of {topic} skipped",
+        "depth": "frames of {topic} yielded without their corrupt depth",
+        "depth_malformed": "malformed depth messages of {topic} skipped",
+        "camera_info": "malformed CameraInfo messages of {topic} skipped",
+    }
+
+    def __init__(self, path: Path, topic: str) -> None:
+        self.path, self.topic = path, topic
+        self.counts: dict[str, int] = {}
+
+    def warn(self, kind: str, message: str, *args: object) -> None:
+        n = self.counts.get(kind, 0)
+        self.counts[kind] = n + 1
+        if n == 0:
+            log.warning(message, *args)
+
+    def flush(self) -> None:
+        for kind, n in self.counts.items():
+            if n > 1:
+                what = self.SUMMARY[kind].format(topic=self.topic)
+                log.warning("%s: ... %d more %s", self.path, n - 1, what)
+        self.counts.clear()
 
 
 def _decode(fields: wire.ImageFields, reduce: int, gray: bool = False) -> images.Decoded:
@@ -89,6 +184,8 @@ class _Mode:
     reduce: int
     gray: bool
     luma_reduce: int
+    depth_only: bool = False
+    guard: _SizeGuard | None = None
 
 
 class _Task:
@@ -176,25 +273,11 @@ class Recording:
             kind = self._image_topics()[topic]
             parser = wire.parser_for(meta.message_encoding, kind)
             if parser is None:
-                row.update(supported=False,
-                           reason=f"message encoding {meta.message_encoding!r} is not supported")
+                row.update(supported=False, reason=f"message encoding "
+                           f"{quoted(meta.message_encoding)} is not supported")
                 rows.append(row)
                 continue
-            for n, (_, _, data) in enumerate(self._source.iter_raw([topic], None, None)):
-                if n >= _PEEK:
-                    break
-                if data is None:
-                    continue
-                try:
-                    fields = wire.safe_call(parser, data, kind)
-                except DecodeError:
-                    continue
-                assert isinstance(fields, wire.ImageFields)
-                ok, is_depth, reason = _supported(fields)
-                width, height = _size(fields)
-                row.update(encoding=fields.encoding, supported=ok, is_depth=is_depth,
-                           reason=reason, width=width, height=height)
-                break
+            row.update(self._peek(topic, parser, kind, count))
             rows.append(row)
         depth_topics = [r["topic"] for r in rows if r.get("is_depth")]
         image_topics = [r["topic"] for r in rows if not r.get("is_depth")]
@@ -207,6 +290,47 @@ class Recording:
             out.append(StreamInfo(**row))
         self._streams = out
         return out
+
+    def _peek(self, topic: str, parser: Callable[[memoryview], Any], kind: str,
+              count: int) -> dict[str, Any]:
+        """Encoding, depth, support and size of a stream from its first readable messages.
+
+        A stream none of whose first messages can be read (lost in corrupt chunks, malformed,
+        absurd) is *unknown*: unsupported, with the reason, and never taken for a camera or for
+        depth on the strength of its name.
+        """
+        first: dict[str, Any] | None = None
+        why = "it has no messages" if count == 0 else "none of its messages could be read"
+        tried = lost = 0
+        for _, _, data in self._source.iter_raw([topic], None, None):
+            if data is None:
+                lost += 1
+                if lost >= _PEEK_LOST:
+                    break
+                continue
+            tried += 1
+            try:
+                fields = wire.safe_call(parser, data, kind)
+                assert isinstance(fields, wire.ImageFields)
+                ok, is_depth, reason = _supported(fields)
+                if ok:
+                    width, height = _size(fields)
+                else:
+                    raw = fields.kind == wire.RAW
+                    width, height = (fields.width, fields.height) if raw else (0, 0)
+            except DecodeError as error:
+                why = f"its first messages are unreadable ({error.message})"
+            else:
+                found = dict(encoding=fields.encoding, supported=ok, is_depth=is_depth,
+                             reason=reason, width=width, height=height)
+                if ok:
+                    return found
+                first = first or found
+            if tried >= _PEEK:
+                break
+        if first is not None:
+            return first
+        return dict(supported=False, reason=why)
 
     # ------------------------------------------------------------------------------ messages
     def messages(self, topic: str, start: int | None = None,
@@ -257,15 +381,19 @@ class Recording:
         gray: bool = False,
         luma_reduce: int = 0,
     ) -> Iterator[Frame]:
-        """Decoded frames of an image topic in log-time order.
+        """Decoded frames of an image or depth topic in log-time order.
 
         Parameters
         ----------
         topic : str
-            An image stream (see :meth:`streams`).
+            An image stream (see :meth:`streams`), or a depth stream read on its own (a ToF or
+            depth-only camera): each frame's :attr:`Frame.depth` is then the decoded depth and its
+            :attr:`Frame.image` the gray :func:`images.depth_image` of it (near is bright), for
+            display and for descriptors that need an image.
         depth : "auto", None or str
             ``"auto"`` pairs the stream's depth topic (:attr:`StreamInfo.depth_topic`), a topic name
-            pairs that one, None reads no depth.
+            pairs that one, None reads no depth. A depth stream carries its own depth: only
+            ``"auto"``, None or its own name are accepted for it.
         start, end : int, optional
             Log-time bounds in ns, inclusive.
         depth_tolerance_ns : int
@@ -288,7 +416,10 @@ class Recording:
         Frame
             ``index`` is the position of the message among all messages of the topic (also
             when ``start`` is given), so a corrupt frame (skipped, counted in :attr:`stats`)
-            leaves a gap.
+            leaves a gap. A frame is corrupt when it cannot be decoded, when its encoding is not
+            the stream's supported one, or when its header claims a size its bytes cannot hold or
+            far larger than the stream's frames (:data:`MAX_SIZE_JUMP`); the first of each kind
+            is logged, the others counted in one line at the end of the stream.
 
         Raises
         ------
@@ -300,16 +431,21 @@ class Recording:
         images.check_reduce(reduce)
         if luma_reduce:
             images.check_reduce(luma_reduce)
-        mode = _Mode(reduce, gray, luma_reduce)
         kinds = self._image_topics()
         if topic not in kinds:
             known = ", ".join(sorted(kinds)) or "none"
             raise RecordingError(f"no image topic {topic!r} (image topics: {known})", self.path)
-        depth_topic = self._resolve_depth(topic, depth)
         info = {s.topic: s for s in self.streams()}[topic]
         if info.is_depth:
-            raise RecordingError(f"{topic} is a depth stream; read it as depth= of its image topic",
-                                 self.path)
+            if depth not in (None, "auto") and depth.strip("/") != topic.strip("/"):
+                raise RecordingError(f"{topic} is a depth stream: it carries its own depth and "
+                                     f"cannot be paired with {depth!r}", self.path)
+            depth_topic = None
+        else:
+            depth_topic = self._resolve_depth(topic, depth)
+        if not info.supported and info.encoding:
+            raise DecodeError(f"{topic}: {info.reason}", self.path)
+        mode = _Mode(reduce, gray, luma_reduce, info.is_depth, _SizeGuard(info.width, info.height))
         info_topic = info.camera_info_topic
         metas = self._source.topics()
         parse_image = wire.parser_for(metas[topic].message_encoding, kinds[topic])
@@ -320,17 +456,23 @@ class Recording:
                        if depth_topic else None)
         parse_info = (wire.parser_for(metas[info_topic].message_encoding, wire.CAMERA_INFO)
                       if info_topic else None)
+        warnings = _Warnings(self.path, topic)
         tasks = self._tasks(topic, depth_topic, info_topic, parse_image, parse_depth, parse_info,
-                            start, end, depth_tolerance_ns, reduce)
-        if workers <= 0:
-            for task in tasks:
-                frame = self._finish(*self._decode_pair(task, mode))
-                if frame is not None:
-                    yield frame
-            return
-        yield from self._pooled(tasks, workers, mode)
+                            start, end, depth_tolerance_ns, reduce, info.is_depth, warnings)
+        finish = functools.partial(self._finish, mode=mode, warnings=warnings)
+        try:
+            if workers <= 0:
+                for task in tasks:
+                    frame = finish(*self._decode_pair(task, mode))
+                    if frame is not None:
+                        yield frame
+                return
+            yield from self._pooled(tasks, workers, mode, finish)
+        finally:
+            warnings.flush()
 
-    def _pooled(self, tasks: Iterator[_Task], workers: int, mode: _Mode) -> Iterator[Frame]:
+    def _pooled(self, tasks: Iterator[_Task], workers: int, mode: _Mode,
+                finish: Callable[..., Frame | None]) -> Iterator[Frame]:
         # Decoding runs in threads (OpenCV releases the GIL); results are taken in submission
         # order, with a bounded queue so memory stays flat however far ahead reading gets.
         pool = ThreadPoolExecutor(max_workers=workers, thread_name_prefix="topolog-decode")
@@ -342,11 +484,11 @@ class Recording:
             for task in tasks:
                 pending.append(pool.submit(self._decode_pair, task, mode))
                 if len(pending) >= limit:
-                    frame = self._finish(*pending.popleft().result())
+                    frame = finish(*pending.popleft().result())
                     if frame is not None:
                         yield frame
             while pending:
-                frame = self._finish(*pending.popleft().result())
+                frame = finish(*pending.popleft().result())
                 if frame is not None:
                     yield frame
         finally:
@@ -359,11 +501,20 @@ class Recording:
             _Task, images.Decoded | DecodeError, images.Decoded | DecodeError | None,
             np.ndarray | None]:
         try:
+            if mode.guard is not None:
+                mode.guard.check(task.image)
             decoded = _decode(task.image, mode.reduce, mode.gray)
             luma = None
-            if mode.luma_reduce:
+            if mode.depth_only:
+                if mode.luma_reduce:
+                    luma_depth = (decoded if mode.luma_reduce == mode.reduce
+                                  else _decode(task.image, mode.luma_reduce)).depth
+                    luma = None if luma_depth is None else images.depth_image(luma_depth)
+            elif mode.luma_reduce:
                 luma = (decoded.image if mode.gray and mode.luma_reduce == mode.reduce
                         else _decode(task.image, mode.luma_reduce, True).image)
+            if mode.guard is not None:
+                mode.guard.decoded(task.image)
         except DecodeError as error:
             return task, error, None, None
         image: images.Decoded | DecodeError = decoded
@@ -377,22 +528,37 @@ class Recording:
 
     def _finish(self, task: _Task, image: images.Decoded | DecodeError,
                 depth: images.Decoded | DecodeError | None,
-                luma: np.ndarray | None = None) -> Frame | None:
+                luma: np.ndarray | None = None, *, mode: _Mode,
+                warnings: _Warnings) -> Frame | None:
         stats = self.stats
-        if isinstance(image, DecodeError) or image.image is None:
+        why: object = None
+        if isinstance(image, DecodeError):
+            why = image.message
+        elif mode.depth_only and image.depth is None:
+            why = "it holds an image, not depth"
+        elif not mode.depth_only and image.image is None:
+            why = "it holds depth, not an image"
+        if why is not None:
             stats.frames_skipped += 1
-            why = image if isinstance(image, DecodeError) else "it holds depth, not an image"
-            log.warning("%s: skipping frame %d at %d: %s", self.path, task.index, task.log_time,
-                        why)
+            warnings.warn("corrupt", "%s: skipping frame %d at %d: %s", self.path, task.index,
+                          task.log_time, why)
             return None
+        assert not isinstance(image, DecodeError)
+        if mode.depth_only:
+            assert image.depth is not None
+            stats.frames_decoded += 1
+            return Frame(index=task.index, topic=task.topic, log_time=task.log_time,
+                         stamp=task.stamp, image=images.depth_image(image.depth),
+                         depth=image.depth, camera=task.camera, luma=luma)
         depth_array = None
         if isinstance(depth, DecodeError):
             stats.depth_unmatched += 1
-            log.warning("%s: frame %d has corrupt depth, yielded without: %s", self.path,
-                        task.index, depth)
+            warnings.warn("depth", "%s: frame %d has corrupt depth, yielded without: %s",
+                          self.path, task.index, depth.message)
         elif depth is not None:
             depth_array = depth.depth
         stats.frames_decoded += 1
+        assert image.image is not None
         return Frame(index=task.index, topic=task.topic, log_time=task.log_time, stamp=task.stamp,
                      image=image.image, depth=depth_array, camera=task.camera, luma=luma)
 
@@ -408,6 +574,8 @@ class Recording:
         end: int | None,
         tolerance: int,
         reduce: int,
+        depth_only: bool,
+        warnings: _Warnings,
     ) -> Iterator[_Task]:
         """Read the image, depth and camera-info topics in one pass; pair depth by stamp."""
         stats = self.stats
@@ -415,7 +583,7 @@ class Recording:
         camera: CameraModel | None = None
         if info_topic and parse_info is not None:
             camera = self._first_camera(info_topic, parse_info, reduce)
-        checked: dict[str, bool] = {}
+        checked: dict[str, str] = {}  # encoding -> why its frames are skipped ("" when not)
         index = -1
         if start is not None and start > 0:
             # Frame.index counts every message of the topic, also those before ``start``.
@@ -463,14 +631,23 @@ class Recording:
                     fields = wire.safe_call(parse_image, data, "image")
                 except DecodeError as error:
                     stats.frames_skipped += 1
-                    log.warning("%s: %s: skipping malformed message %d: %s", path, topic, index,
-                                error)
+                    warnings.warn("malformed", "%s: %s: skipping malformed message %d: %s", path,
+                                  topic, index, error.message)
                     continue
-                ok = checked.get(fields.encoding)
-                if ok is None:
-                    ok = checked[fields.encoding] = _supported(fields)[0]
-                    if not ok:
-                        raise DecodeError(f"{topic}: {_supported(fields)[2]}", path)
+                why = checked.get(fields.encoding)
+                if why is None:
+                    ok, is_depth, reason = _supported(fields)
+                    why = checked[fields.encoding] = (
+                        reason if not ok else "it holds depth, not an image"
+                        if is_depth and not depth_only else "it holds an image, not depth"
+                        if depth_only and not is_depth else "")
+                if why:
+                    # The stream's own encoding is supported (frames() checked): a message in
+                    # another one is a corrupt frame of it, not a reason to drop the stream.
+                    stats.frames_skipped += 1
+                    warnings.warn("corrupt", "%s: skipping frame %d at %d: %s", path, index,
+                                  log_time, why)
+                    continue
                 pending.append((index, log_time, _key(fields.stamp, log_time), fields, camera))
             elif data is None:
                 continue
@@ -478,15 +655,16 @@ class Recording:
                 try:
                     dfields = wire.safe_call(parse_depth, data, "depth")
                 except DecodeError as error:
-                    log.warning("%s: %s: skipping malformed depth message: %s", path, msg_topic,
-                                error)
+                    warnings.warn("depth_malformed", "%s: %s: skipping malformed depth message: %s",
+                                  path, msg_topic, error.message)
                     continue
                 depths.append((_key(dfields.stamp, log_time), dfields))
             elif msg_topic == info_topic and parse_info is not None:
                 try:
                     camera = _camera(wire.safe_call(parse_info, data, "camera_info"), reduce)
                 except DecodeError as error:
-                    log.warning("%s: %s: skipping malformed CameraInfo: %s", path, msg_topic, error)
+                    warnings.warn("camera_info", "%s: %s: skipping malformed CameraInfo: %s", path,
+                                  msg_topic, error.message)
                 continue
             yield from ready(log_time, False)
         yield from ready(0, True)
