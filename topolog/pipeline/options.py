@@ -81,12 +81,29 @@ def choose_methods(info: StreamInfo, requested: str) -> tuple[list[str], list[st
     Returns
     -------
     methods : list of str
+        Empty when the stream allows none of the requested methods (the caller skips it).
     notes : list of str
+
+    Notes
+    -----
+    A depth-only camera (a depth stream no image stream pairs with, read on its own:
+    :func:`topolog.recording.select_cameras`) runs bubble space only, on its depth surface. GIST
+    is not run on it: the spectrum of a depth image (:func:`topolog.recording.images.depth_image`)
+    describes range edges, not the texture and lighting the GIST-18 and its Kalman detector were
+    designed and tuned on, so its change points would not mean what they mean on a camera.
     """
     if requested not in METHOD_CHOICES:
         raise ParameterError(f"--method must be gist, bubble or all, got {requested!r}")
     methods = list(METHODS) if requested == "all" else [requested]
     notes = []
+    if info.is_depth:
+        if "gist" in methods:
+            methods.remove("gist")
+            notes.append(
+                f"{info.topic}: a depth-only camera: GIST is not computed on depth images"
+                + ("; bubble space runs on its depth" if methods else "; nothing to run")
+            )
+        return methods, notes
     if "bubble" in methods and info.depth_topic is None:
         notes.append(
             f"{info.topic}: no depth stream paired; bubble space runs on the visual features only"

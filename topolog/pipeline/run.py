@@ -217,7 +217,8 @@ def run_stream(
     workers = 0 if realtime else options.decode_workers
     frames = recording.frames(
         info.topic,
-        depth=depth if bubble is not None else None,
+        # a depth-only camera carries its own depth; bubble space reads it without pairing
+        depth=depth if bubble is not None and not info.is_depth else None,
         depth_tolerance_ns=int(options.depth_tolerance_ms * 1e6),
         workers=workers,
         reduce=reduce,

@@ -17,6 +17,17 @@ def same_topic(a: str, b: str) -> bool:
     return a.strip("/") == b.strip("/")
 
 
+def camera_streams(streams: Sequence[StreamInfo]) -> list[StreamInfo]:
+    """The streams that are cameras: every image stream, and every depth stream that no image
+    stream pairs with (a ToF or depth-only camera, read on its own: see
+    :meth:`Recording.frames`). A depth stream paired with an image stream is that camera's depth,
+    not a camera of its own. A stream whose messages could not be read is neither (it is
+    unsupported, with the reason: :meth:`Recording.streams`).
+    """
+    paired = {s.depth_topic for s in streams if not s.is_depth and s.depth_topic}
+    return [s for s in streams if not s.is_depth or s.topic not in paired]
+
+
 def select_cameras(
     streams: Sequence[StreamInfo], cameras: Sequence[str], path: str | Path
 ) -> list[StreamInfo]:
@@ -27,40 +38,45 @@ def select_cameras(
     streams : sequence of StreamInfo
         Every stream of the recording (``Recording.streams()``).
     cameras : sequence of str
-        Image topics asked for (a leading ``/`` is optional); empty for every supported one.
+        Topics asked for (a leading ``/`` is optional): image streams, or depth streams read on
+        their own; empty for every supported camera (:func:`camera_streams`).
     path : str or Path
         The recording, named in errors.
 
     Returns
     -------
     list of StreamInfo
-        The named streams in the order given, or every supported image stream in log order
-        (unsupported ones are skipped with a warning).
+        The named streams in the order given, or every supported camera stream in log order
+        (unsupported or unreadable ones are skipped with a warning).
 
     Raises
     ------
     RecordingError
         A named stream that does not exist or cannot be decoded, or no stream left.
     """
-    images = [s for s in streams if not s.is_depth]
+    candidates = camera_streams(streams)
     if cameras:
         chosen = []
         for name in cameras:
-            match = next((s for s in images if same_topic(s.topic, name)), None)
+            match = next((s for s in candidates if same_topic(s.topic, name)), None)
+            if match is None:  # a paired depth stream, named on purpose, is read on its own
+                match = next((s for s in streams if same_topic(s.topic, name)), None)
             if match is None:
-                known = ", ".join(s.topic for s in images) or "none"
+                known = ", ".join(s.topic for s in candidates) or "none"
                 raise RecordingError(f"has no image stream {name!r}; image streams: {known}", path)
             if not match.supported:
                 reason = match.reason or f"unsupported encoding {match.encoding}"
                 raise RecordingError(f"{match.topic}: {reason}", path)
             chosen.append(match)
         return chosen
-    if not images:
+    if not candidates:
         raise RecordingError("has no image stream to annotate (see `topolog info`)", path)
-    for s in images:
+    for s in candidates:
         if not s.supported:
             log.warning("%s: skipping %s: %s", path, s.topic, s.reason or s.encoding)
-    chosen = [s for s in images if s.supported]
+    chosen = [s for s in candidates if s.supported]
     if not chosen:
-        raise RecordingError("has no image stream topolog can decode", path)
+        why = "; ".join(f"{s.topic}: {s.reason or s.encoding}" for s in candidates[:3])
+        more = f"; {len(candidates) - 3} more" if len(candidates) > 3 else ""
+        raise RecordingError(f"has no image stream topolog can decode ({why}{more})", path)
     return chosen
