@@ -19,7 +19,7 @@ from typing import Any
 from topolog import __version__
 from topolog.annotate.progress import Progress
 from topolog.annotate.target import AnnotationTarget, default_output
-from topolog.errors import OutputError
+from topolog.errors import OutputError, RecordingError
 from topolog.pipeline import RunSpec, StreamResult, choose_methods, run_stream
 
 log = logging.getLogger(__name__)
@@ -160,18 +160,32 @@ def annotate_log(
 
         with AnnotationTarget(source, recording.format, target, overwrite) as (sink_in, sink_out):
             with AnnotationSink.open(sink_in, output=sink_out, force=True) as sink:
+                unused: list[str] = []  # why each camera stream gave nothing
                 for info in streams:
                     methods, notes = choose_methods(info, spec.method)
                     result.notes += notes
                     for note in notes:
                         log.info("%s", note)
+                    if not methods:
+                        unused += notes
+                        continue
                     with Progress(max(int(info.duration_ns), 1), info.topic,
                                   enabled=progress) as bar:
                         stream = run_stream(
                             recording, info, spec, methods=methods, on_frame=_ticker(bar)
                         )
+                    if stream.n_frames == 0:
+                        # Empty annotations would say "no places here", which nobody measured.
+                        log.warning("%s: %s: %s; nothing written for it", source, info.topic,
+                                    _nothing_decoded(stream))
+                        unused.append(f"{info.topic}: {_nothing_decoded(stream)}")
+                        result.notes.append(unused[-1])
+                        continue
                     result.streams.append(stream)
                     write_annotations(sink, stream)
+                if not result.streams:
+                    # Raised inside the sink: it rolls back, the log keeps its bytes.
+                    raise RecordingError(_nothing_left(unused, len(streams)), source)
                 sink.set_metadata(
                     "topolog",
                     {
@@ -179,13 +193,28 @@ def annotate_log(
                         "run_digest": digest,
                         "parameters": json.dumps(resolved, sort_keys=True),
                         "method": spec.method,
-                        "cameras": json.dumps(topics),
+                        "cameras": json.dumps([s.topic for s in result.streams]),
                         "input": source.name,
                         "input_format": recording.format,
                     },
                 )
     result.wall_seconds = time.perf_counter() - started
     return result
+
+
+def _nothing_decoded(stream: StreamResult) -> str:
+    """Why a stream produced no frame, from its read counters."""
+    skipped = int(stream.stats.get("frames_skipped", 0))
+    chunks = int(stream.stats.get("corrupt_chunks", 0))
+    what = f"none of its frames could be decoded ({skipped} skipped as corrupt"
+    return what + (f", {chunks} corrupt chunks)" if chunks else ")")
+
+
+def _nothing_left(notes: Sequence[str], n_streams: int) -> str:
+    """The one-line error of a run where no camera stream gave a frame."""
+    first = f" ({notes[0]}" + (f"; {len(notes) - 1} more" if len(notes) > 1 else "") + ")"
+    return (f"no frame of its {n_streams} camera stream{'s' if n_streams > 1 else ''} could be "
+            f"used{first if notes else ''}; nothing written")
 
 
 def _ticker(bar: Progress) -> Callable[[int, int], None]:
