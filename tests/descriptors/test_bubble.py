@@ -174,11 +174,28 @@ def test_class_protocol() -> None:
 
 @pytest.mark.parametrize(
     "kwargs",
-    [{"invariant_features": ("colour",)}, {"grid": (8, 16)}, {"rho_min": 2.0, "rho_max": 1.0}],
+    [
+        {"invariant_features": ("colour",)},
+        {"grid": (8, 16)},
+        {"rho_min": 2.0, "rho_max": 1.0},
+        # issue 11: a traceback (reshape), nonsense accepted, and an absurd cost
+        {"harmonics": -3},
+        {"harmonics": 0},
+        {"harmonics": 33, "grid": (128, 256)},
+        {"grid": (64, 127)},
+        {"grid": (4000, 8000)},
+    ],
 )
 def test_bad_parameters(kwargs: dict[str, object]) -> None:
     with pytest.raises(DescriptorError):
         BubbleSpace(**kwargs)  # type: ignore[arg-type]
+
+
+def test_the_largest_grid_and_harmonics_are_accepted() -> None:
+    from topolog.descriptors.bubble import MAX_GRID, MAX_HARMONICS
+
+    assert BubbleSpace(grid=MAX_GRID, harmonics=MAX_HARMONICS).dim == 33 * 33 * 7
+    assert BubbleSpace(harmonics=1).dim == 4 * 7
 
 
 def test_bad_image_is_a_descriptor_error() -> None:

@@ -200,6 +200,20 @@ def test_bad_input_is_a_descriptor_error(image: np.ndarray, kwargs: dict[str, ob
         panoramic_gist(image, **kwargs)  # type: ignore[arg-type]
 
 
+@pytest.mark.parametrize(
+    "kwargs",
+    [
+        {"size": (20_000, 40_000)},  # 3.9 GB of filter bank: refused at construction
+        {"size": (513, 1024)},
+        {"size": (512, 1024), "pad_factor": 8.0},
+        {"size": (4, 64)},
+    ],
+)
+def test_absurd_working_sizes_are_refused(kwargs: dict[str, object]) -> None:
+    with pytest.raises(DescriptorError, match="GIST"):
+        PanoramicGist(**kwargs)  # type: ignore[arg-type]
+
+
 def test_class_follows_protocol() -> None:
     rng = np.random.default_rng(4)
     descriptor = PanoramicGist()

@@ -170,7 +170,15 @@ def test_bad_parameters_and_inputs() -> None:
     with pytest.raises(DetectorError, match="no bands"):  # the default std is per band
         KalmanChangeDetector().update(0, 0, np.zeros(18))
     with pytest.raises(DetectorError, match="band"):
-        KalmanChangeDetector(bands=("odd",) * 3).update(0, 0, np.zeros(3))
+        KalmanChangeDetector(bands=("odd",) * 3, min_dimensions=2).update(0, 0, np.zeros(3))
+    # more agreeing dimensions than the descriptor has: no change point could ever be declared
+    with pytest.raises(DetectorError, match=r"min_dimensions \(19\) must be at most the 18"):
+        KalmanChangeDetector(bands=BANDS, min_dimensions=19)
+    # a window whose set-up cost (a step simulated over 14 windows) dwarfs any log
+    with pytest.raises(DetectorError, match="from 4 to 1000"):
+        KalmanChangeDetector(window=1_000_000)
+    with pytest.raises(DetectorError, match="hold"):
+        KalmanChangeDetector(hold=10**9)
     d = KalmanChangeDetector(measurement_std=3.0)
     d.update(0, 0, np.zeros(4))
     with pytest.raises(DetectorError):

@@ -95,6 +95,13 @@ FEATURE_NAMES: tuple[str, ...] = ("depth", "hue", *GRATING_NAMES, "intensity")
 PAPER_FEATURES: tuple[str, ...] = FEATURE_NAMES[:7]
 #: Field of view assumed for a perspective camera without intrinsics.
 DEFAULT_HFOV_DEG = 60.0
+#: Largest grid, (rows, cols): 8x the default per axis, 0.35 degrees per cell, far finer than the
+#: 9 harmonics of the papers (or :data:`MAX_HARMONICS`) can resolve; the cost of a frame grows with
+#: the cells.
+MAX_GRID = (512, 1024)
+#: Most harmonics ``H1 = H2`` (the papers use 9): (H + 1)^2 invariants per feature, 7,623 values
+#: per frame for the paper's 7 features at 32.
+MAX_HARMONICS = 32
 
 
 @dataclass(frozen=True)
@@ -355,8 +362,20 @@ class BubbleSpace:
                 f"bubble invariant_features must be a non-empty subset of {FEATURE_NAMES}, "
                 f"got {tuple(invariant_features)!r}"
             )
+        if not 1 <= harmonics <= MAX_HARMONICS:
+            raise DescriptorError(
+                f"bubble harmonics must be between 1 and {MAX_HARMONICS}, got {harmonics!r}"
+            )
         if len(grid) != 2 or grid[0] < 2 * harmonics + 2 or grid[1] < 2 * harmonics + 2:
             raise DescriptorError(f"bubble grid {grid!r} too coarse for {harmonics} harmonics")
+        if grid[0] > MAX_GRID[0] or grid[1] > MAX_GRID[1]:
+            raise DescriptorError(
+                f"bubble grid {tuple(grid)!r} is above the largest, {MAX_GRID!r} (rows, cols)"
+            )
+        if grid[1] % 2:
+            raise DescriptorError(
+                f"bubble grid needs an even number of azimuth columns, got {grid[1]}"
+            )
         if not rho_max > rho_min > 0 or rho_0 <= 0 or depth_max <= 0 or grating_saturation <= 0:
             raise DescriptorError(
                 "bubble parameters need rho_max > rho_min > 0, rho_0 > 0, depth_max > 0 and "

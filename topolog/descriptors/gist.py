@@ -62,6 +62,14 @@ GIST_DIMENSION_BANDS: tuple[str, ...] = tuple(
     band for band in ("high", "medium", "low") for _ in range(N_ORIENTATIONS)
 )
 _INTEGRATIONS = ("amplitude", "energy")
+#: Largest working size, (rows, cols): 4x the default per axis, 0.35 degrees per pixel on a
+#: panorama. The 18 filters are global; a larger working image only samples finer detail than any
+#: scene-level change needs, at a cost that grows with its pixels.
+MAX_SIZE = (512, 1024)
+#: Largest zero-padded DFT (rows x cols) of a working image: ``size`` and ``pad_factor`` together
+#: must stay under it (the cached filter bank of that size holds 18 float32 values per bin, 150 MB
+#: here; the default 128 x 256 at 1.5 pads to 192 x 384).
+MAX_DFT_CELLS = 1 << 22
 
 
 def _padded_shape(
@@ -336,6 +344,18 @@ class PanoramicGist:
         _check_options(integration, pad_factor)
         if len(size) != 2 or min(size) < 8:
             raise DescriptorError(f"GIST working size must be (rows, cols) >= 8, got {size!r}")
+        if size[0] > MAX_SIZE[0] or size[1] > MAX_SIZE[1]:
+            raise DescriptorError(
+                f"GIST working size {tuple(size)!r} is above the largest, {MAX_SIZE!r} "
+                "(rows, cols): the descriptor is global and needs no more"
+            )
+        rows, cols = _padded_shape(int(size[0]), int(size[1]), panoramic=False,
+                                   pad_factor=pad_factor)
+        if rows * cols > MAX_DFT_CELLS:
+            raise DescriptorError(
+                f"GIST size {tuple(size)!r} with pad_factor {pad_factor} pads to a {rows}x{cols} "
+                f"DFT, above {MAX_DFT_CELLS} cells: lower the size or the pad_factor"
+            )
         self.size = (int(size[0]), int(size[1]))
         self.integration = integration
         self.panoramic = panoramic

@@ -56,6 +56,9 @@ DISTANCE_SCALE = 10_000.0
 
 #: ``distance_scale`` value for distances relative to the recent median (see the module docs).
 RELATIVE = "relative"
+#: Most distances the relative scale keeps (50x the default 200): its median is taken at every
+#: frame, so the cost of a frame grows with the history.
+MAX_HISTORY = 10_000
 
 Thresholds = Mapping[str, float] | Sequence[float] | float | None
 
@@ -235,10 +238,10 @@ class BubblePlaceDetector:
                 )
         elif distance_scale <= 0:
             raise DetectorError(f"distance_scale must be > 0, got {distance_scale}")
-        if history < 1 or not 1 <= min_history <= history:
+        if not 1 <= history <= MAX_HISTORY or not 1 <= min_history <= history:
             raise DetectorError(
-                f"need 1 <= min_history <= history, got min_history={min_history}, "
-                f"history={history}"
+                f"need 1 <= min_history <= history <= {MAX_HISTORY}, got "
+                f"min_history={min_history}, history={history}"
             )
         self.tau_1 = tau_1
         self.tau_2 = tau_2

@@ -48,6 +48,10 @@ PAPER_NU = 0.35
 #: Kalman smoothing lowers the peak of |k| to ~0.75 of the step, 1.4 finds almost nothing on the
 #: drive.)
 NORMALIZED_NU = 0.6
+#: Longest window (and hold), frames: 100 s at 10 Hz, 33 s at 30 Hz, five times anything tuned on
+#: real logs (README, "Accuracy"). The filter's set-up simulates a step over 14 windows and keeps
+#: 4 windows of frames, so its cost grows with the window, not with the log.
+MAX_WINDOW = 1000
 
 
 def step_peak_delay(
@@ -194,14 +198,21 @@ class KalmanChangeDetector:
         agreement: int = 10,
         hold: int | None = None,
     ) -> None:
-        if window < 4 or window % 2:
-            raise DetectorError(f"window must be an even number of frames >= 4, got {window}")
+        if window < 4 or window % 2 or window > MAX_WINDOW:
+            raise DetectorError(
+                f"window must be an even number of frames from 4 to {MAX_WINDOW}, got {window}"
+            )
         if process_std <= 0:
             raise DetectorError(f"process_std must be > 0, got {process_std}")
         if nu <= 0:
             raise DetectorError(f"nu must be > 0, got {nu}")
         if min_dimensions < 1:
             raise DetectorError(f"min_dimensions must be >= 1, got {min_dimensions}")
+        if bands is not None and min_dimensions > len(bands):
+            raise DetectorError(
+                f"min_dimensions ({min_dimensions}) must be at most the {len(bands)} dimensions "
+                "of the descriptor: no change point could ever be declared"
+            )
         if agreement < 0:
             raise DetectorError(f"agreement must be >= 0, got {agreement}")
         self.window = window
@@ -213,8 +224,8 @@ class KalmanChangeDetector:
         self.min_dimensions = min_dimensions
         self.agreement = agreement
         self.hold = self.half if hold is None else int(hold)
-        if self.hold < 1:
-            raise DetectorError(f"hold must be >= 1 frame, got {hold}")
+        if not 1 <= self.hold <= MAX_WINDOW:
+            raise DetectorError(f"hold must be from 1 to {MAX_WINDOW} frames, got {hold}")
         self.separation = self.half
         self._dim: int | None = None
         self._t = 0  # internal position: number of finite vectors fed so far

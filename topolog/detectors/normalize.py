@@ -23,6 +23,9 @@ from topolog.errors import DetectorError
 
 #: Scale factor that makes the median absolute deviation a consistent estimate of a normal std.
 MAD_TO_STD = 1.4826
+#: Most frames a causal normaliser keeps (20x the default 512): its statistics are refitted on
+#: them at every frame, so the cost of a frame grows with the history.
+MAX_HISTORY = 10_000
 
 
 def _as_matrix(values: np.ndarray) -> np.ndarray:
@@ -156,6 +159,8 @@ class CausalNormalizer:
             raise DetectorError(f"warmup must be >= 2 frames, got {warmup}")
         if history < warmup:
             raise DetectorError(f"history ({history}) must be >= warmup ({warmup})")
+        if history > MAX_HISTORY:
+            raise DetectorError(f"history must be at most {MAX_HISTORY} frames, got {history}")
         self.warmup = warmup
         self.history = history
         self.log = log
