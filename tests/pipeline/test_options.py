@@ -35,11 +35,30 @@ def test_unknown_method_and_depth_none() -> None:
         ("kalman.hold=1.5", "kalman.hold must be int | None"),
         ('kalman.measurement_std={"low": "x"}', "kalman.measurement_std must be"),
         ("normalizer.history=0", r"\[normalizer\] history"),
+        # absurd costs, bounded in the constructors (issue 11)
+        ("kalman.window=1000000", r"\[kalman\] window must be an even number of frames from 4"),
+        ("kalman.hold=100000", r"\[kalman\] hold must be from 1 to 1000"),
+        ("gist.size=[20000,40000]", r"\[gist\] GIST working size .* above the largest"),
+        ("bubble.grid=[4000,8000]", r"\[bubble\] bubble grid .* above the largest"),
+        ("bubble.grid=[64,127]", r"\[bubble\] .* even number of azimuth columns"),
+        ("normalizer.history=1000000", r"\[normalizer\] history must be at most"),
+        ("bubble_detector.history=1000000", r"\[bubble_detector\] need 1 <= min_history"),
+        # nonsense accepted before
+        ("bubble.harmonics=-3", r"\[bubble\] bubble harmonics must be between 1 and 32"),
+        ("harmonics=0", r"\[bubble\] bubble harmonics must be between 1 and 32"),
+        ("kalman.min_dimensions=100", r"\[kalman\] min_dimensions \(100\) must be at most the 18"),
     ],
 )
 def test_nonsense_values_are_refused(flag: str, message: str) -> None:
     with pytest.raises(ParameterError, match=message):
         RunSpec(params=Parameters().with_flags([flag]))
+
+
+def test_the_gist_dft_is_bounded_by_size_and_padding_together() -> None:
+    assert RunSpec(params=Parameters().with_flags(["gist.size=[512,1024]"]))
+    assert RunSpec(params=Parameters().with_flags(["gist.pad_factor=8"]))
+    with pytest.raises(ParameterError, match=r"\[gist\] GIST size .* pads to a .* DFT"):
+        RunSpec(params=Parameters().with_flags(["gist.size=[512,1024]", "gist.pad_factor=8"]))
 
 
 def test_toml_values_are_type_checked(tmp_path: Path) -> None:

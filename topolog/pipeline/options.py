@@ -156,6 +156,7 @@ class RunSpec:
                 f"--speed must be a number of at least {MIN_SPEED:g}, got {self.speed!r}"
             )
         self.params.validate()  # a bad value fails here, before any file is opened
+        _check_as_built(self.params)
 
     @property
     def parameters(self) -> Parameters:
@@ -163,3 +164,30 @@ class RunSpec:
         if self.realtime:
             return self.params.with_values({"pipeline": {"normalization": "causal"}})
         return self.params
+
+
+def _check_as_built(params: Parameters) -> None:
+    """Build the detectors as the pipeline does, with what they know of the descriptors (the 18
+    GIST bands, the bubble feature names: :mod:`topolog.pipeline.detection`), so that a value
+    that only fails against them (``kalman.min_dimensions=100`` on 18 dimensions) fails here,
+    before a log is opened.
+
+    Raises
+    ------
+    ParameterError
+        Naming the stage and what its constructor refused.
+    """
+    from topolog.detectors import BubblePlaceDetector, KalmanChangeDetector
+    from topolog.errors import TopologError
+    from topolog.pipeline.detection import bubble_detector_kwargs, kalman_kwargs
+
+    for stage, build in (
+        ("kalman", lambda: KalmanChangeDetector(**kalman_kwargs(params))),
+        ("bubble_detector", lambda: BubblePlaceDetector(**bubble_detector_kwargs(params))),
+    ):
+        try:
+            build()
+        except TopologError as error:
+            raise ParameterError(f"[{stage}] {error.message}") from None
+        except (TypeError, ValueError) as error:
+            raise ParameterError(f"[{stage}] {error}") from None
