@@ -43,6 +43,7 @@ def test_unknown_method_and_depth_none() -> None:
         ("bubble.grid=[64,127]", r"\[bubble\] .* even number of azimuth columns"),
         ("normalizer.history=1000000", r"\[normalizer\] history must be at most"),
         ("bubble_detector.history=1000000", r"\[bubble_detector\] need 1 <= min_history"),
+        ("pipeline.max_gap_s=0", r"pipeline.max_gap_s must be a positive number"),
         # nonsense accepted before
         ("bubble.harmonics=-3", r"\[bubble\] bubble harmonics must be between 1 and 32"),
         ("harmonics=0", r"\[bubble\] bubble harmonics must be between 1 and 32"),
@@ -59,6 +60,12 @@ def test_the_gist_dft_is_bounded_by_size_and_padding_together() -> None:
     assert RunSpec(params=Parameters().with_flags(["gist.pad_factor=8"]))
     with pytest.raises(ParameterError, match=r"\[gist\] GIST size .* pads to a .* DFT"):
         RunSpec(params=Parameters().with_flags(["gist.size=[512,1024]", "gist.pad_factor=8"]))
+
+
+def test_max_gap_s_only_paces_and_is_not_recorded() -> None:
+    params = Parameters().with_flags(["pipeline.max_gap_s=1"])
+    assert "max_gap_s" not in params.resolved(execution=False)["pipeline"]
+    assert params.resolved()["pipeline"]["max_gap_s"] == 1
 
 
 def test_toml_values_are_type_checked(tmp_path: Path) -> None:

@@ -88,3 +88,29 @@ def test_a_slow_stage_queues_frames_and_is_counted(
     assert np.allclose(report.latencies_ns, expected, rtol=1e-3, atol=2e6)
     summary = report.summary()
     assert summary["latency_p99_ms"] > summary["latency_median_ms"] > cost * 1e3
+
+
+def test_a_long_gap_in_the_log_is_cut_to_max_gap_s(
+    clock: FakeClock, tmp_path: Any
+) -> None:
+    # Ten years between two frames at --speed 1000 would be 3.65 days of sleep.
+    from tests.recording import hostile as H
+
+    ten_years = 10 * 365 * 24 * 3600 * 10**9
+    msgs = [H.compressed(i) for i in range(6)]
+    msgs += [H.Message(m.topic, m.log_time + ten_years, m.kind, m.data)
+             for m in (H.compressed(i) for i in range(6, 12))]
+    path = tmp_path / "gap.mcap"
+    path.write_bytes(H.build(msgs))
+    with open_recording(path) as recording:
+        (info,) = recording.streams()
+        stream = pipeline.run_stream(
+            recording, info, RunSpec(realtime=True, speed=1000.0), methods=["gist"]
+        )
+    assert stream.n_frames == 12
+    report = stream.realtime
+    assert report is not None and report.gaps_cut == 1
+    paced = 10 * H.DT / 1e9 / 1000.0  # the other ten gaps, at their pace
+    assert clock.slept == pytest.approx(5.0 + paced, rel=1e-6)
+    assert report.gap_time_skipped_s == pytest.approx(ten_years / 1e9 + H.DT / 1e9 - 5000.0)
+    assert report.summary()["gaps_cut"] == 1

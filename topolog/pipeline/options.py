@@ -50,6 +50,12 @@ class PipelineOptions:
         good an anti-aliasing filter as the area-average halving it replaces).
     primary : {"gist", "bubble"}
         Which method's places drive the place channel, overlay and graph when both run.
+    max_gap_s : float
+        Real time only: the longest a run waits, in wall seconds, for the next frame across a gap
+        in the log (the recorder paused; a clock jumped: a 10-year gap at ``--speed 1000`` would
+        be 3.65 days of silence). A longer gap is cut to this, and the real-time report counts the
+        gaps cut and the log time skipped. It changes when frames are released, never what is
+        computed, so it is not recorded with the results.
     """
 
     normalization: str = "offline"
@@ -57,6 +63,7 @@ class PipelineOptions:
     decode_workers: int = 1
     reduce: int = 0
     primary: str = "gist"
+    max_gap_s: float = 5.0
 
     def __post_init__(self) -> None:
         if self.normalization not in ("offline", "causal"):
@@ -67,6 +74,10 @@ class PipelineOptions:
             raise ParameterError(f"pipeline.reduce must be 0, 1, 2, 4 or 8, got {self.reduce}")
         if self.primary not in METHODS:
             raise ParameterError(f"pipeline.primary must be one of {METHODS}, got {self.primary!r}")
+        if not (math.isfinite(self.max_gap_s) and self.max_gap_s > 0):
+            raise ParameterError(
+                f"pipeline.max_gap_s must be a positive number of seconds, got {self.max_gap_s!r}"
+            )
 
 
 def choose_methods(info: StreamInfo, requested: str) -> tuple[list[str], list[str]]:

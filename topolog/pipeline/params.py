@@ -73,9 +73,10 @@ PIPELINE_DEFAULTS: dict[str, dict[str, Any]] = {
 
 
 #: Options that change how fast a run is, never what it computes (tested: pooled and in-thread runs
-#: give bit-identical results). They are left out of the parameters recorded in the log and of
-#: the resume digest, so a batch worker may run single-threaded and still write the same file.
-EXECUTION_OPTIONS: dict[str, tuple[str, ...]] = {"pipeline": ("decode_workers",)}
+#: give bit-identical results; ``max_gap_s`` only moves real-time releases). They are left out of
+#: the parameters recorded in the log and of the resume digest, so a batch worker may run
+#: single-threaded and still write the same file.
+EXECUTION_OPTIONS: dict[str, tuple[str, ...]] = {"pipeline": ("decode_workers", "max_gap_s")}
 
 
 def _pipeline_defaults(stage: str) -> dict[str, Any]:

@@ -72,11 +72,17 @@ class RealtimeReport:
         Frames that arrived while the pipeline was still busy with an earlier frame (they queued;
         none is dropped).
     speed : float
+    gaps_cut : int
+        Gaps between frames longer than ``pipeline.max_gap_s`` of waiting, cut to it.
+    gap_time_skipped_s : float
+        Log time not waited for in those gaps, seconds.
     """
 
     latencies_ns: np.ndarray
     busy_arrivals: int
     speed: float
+    gaps_cut: int = 0
+    gap_time_skipped_s: float = 0.0
 
     @property
     def kept_up(self) -> bool:
@@ -90,6 +96,8 @@ class RealtimeReport:
             "busy_arrivals": int(self.busy_arrivals),
             "kept_up": bool(self.kept_up),
             "speed": float(self.speed),
+            "gaps_cut": int(self.gaps_cut),
+            "gap_time_skipped_s": float(self.gap_time_skipped_s),
         }
 
 

@@ -136,21 +136,34 @@ def _computed_ahead(
 
 
 def _paced(
-    frames: Iterator[Frame], speed: float, report: dict[str, Any]
+    frames: Iterator[Frame], speed: float, report: dict[str, Any], max_gap_s: float = 5.0
 ) -> Iterator[tuple[Frame, float]]:
-    """Release frames at their log-time pace; yields (frame, release time on the perf clock)."""
+    """Release frames at their log-time pace; yields (frame, release time on the perf clock).
+
+    A gap between two frames that would take more than ``max_gap_s`` wall seconds is cut to it
+    (counted in ``report["gaps_cut"]``, its log time in ``report["gap_skipped_ns"]``).
+    """
     wall_start: float | None = None
-    first_ns = 0
+    first_ns = previous_ns = skipped_ns = 0
+    longest_ns = max_gap_s * speed * 1e9  # log time of the longest wait
+    report.setdefault("gaps_cut", 0)
     while True:
         t0 = time.perf_counter()
         try:
             frame = next(frames)
         except StopIteration:
+            report["gap_skipped_ns"] = skipped_ns
             return
         decode_s = time.perf_counter() - t0
         if wall_start is None:
             wall_start, first_ns = t0, frame.log_time
-        release = wall_start + (frame.log_time - first_ns) / 1e9 / speed
+            previous_ns = frame.log_time
+        gap_ns = frame.log_time - previous_ns
+        if gap_ns > longest_ns:
+            skipped_ns += gap_ns - int(longest_ns)
+            report["gaps_cut"] += 1
+        previous_ns = frame.log_time
+        release = wall_start + (frame.log_time - first_ns - skipped_ns) / 1e9 / speed
         wait = release - time.perf_counter()
         if wait > 0:
             time.sleep(wait)
@@ -230,7 +243,7 @@ def run_stream(
     )
     pace: dict[str, Any] = {}
     source: Iterator[tuple[Frame, float | None]] = (
-        _paced(frames, speed, pace) if realtime else ((f, None) for f in frames)
+        _paced(frames, speed, pace, options.max_gap_s) if realtime else ((f, None) for f in frames)
     )
     compute = functools.partial(_descriptors_of, gist=gist, bubble=bubble)
     # Offline: descriptors computed in a pool, overlapped with decoding and detection (workers is
@@ -283,7 +296,13 @@ def run_stream(
         image_sizes=np.asarray(sizes, dtype=np.int32).reshape(-1, 2),
         methods=results,
         stats=stats,
-        realtime=RealtimeReport(np.asarray(latencies, dtype=np.int64), busy, speed)
+        realtime=RealtimeReport(
+            np.asarray(latencies, dtype=np.int64),
+            busy,
+            speed,
+            gaps_cut=int(pace.get("gaps_cut", 0)),
+            gap_time_skipped_s=pace.get("gap_skipped_ns", 0) / 1e9,
+        )
         if realtime
         else None,
         wall_seconds=time.perf_counter() - started,
