@@ -14,6 +14,7 @@ from collections.abc import Callable
 from typing import Any, TypeVar
 
 import typer
+from typer.core import TyperGroup
 
 from topolog import __version__
 from topolog.errors import TopologError
@@ -46,8 +47,62 @@ class _Typer(typer.Typer):
         return decorator
 
 
+class _Group(TyperGroup):
+    """The command group: a usage error (unknown option, bad value, missing argument) is one line
+    ``topolog: <command>: <problem> (see 'topolog <command> --help')`` and exit code 2, like every
+    other error, instead of click's usage box."""
+
+    def main(self, *args: Any, **kwargs: Any) -> Any:
+        if not kwargs.pop("standalone_mode", True):
+            return super().main(*args, standalone_mode=False, **kwargs)
+        try:
+            rv = super().main(*args, standalone_mode=False, **kwargs)
+        except _USAGE_ERRORS as error:
+            if type(error).__name__ == "NoArgsIsHelpError":
+                # `topolog` alone prints the help (and exits 2): let typer draw it as it does
+                return super().main(*args, **kwargs)
+            typer.echo(f"topolog: {_one_line(error)}", err=True)
+            sys.exit(getattr(error, "exit_code", 2))
+        except _ABORTS:
+            typer.echo("topolog: aborted", err=True)
+            sys.exit(1)
+        sys.exit(rv if isinstance(rv, int) else 0)
+
+
+def _exception_types(*names: tuple[str, str]) -> tuple[type[BaseException], ...]:
+    """The exception classes among ``(module, name)`` that exist: typer >= 0.22 carries its own
+    copy of click (``typer.TyperException`` is its errors' base), older ones use click's."""
+    import importlib
+
+    found: list[type[BaseException]] = []
+    for module, name in names:
+        try:
+            kind = getattr(importlib.import_module(module), name)
+        except (ImportError, AttributeError):
+            continue
+        if isinstance(kind, type) and issubclass(kind, BaseException) and kind not in found:
+            found.append(kind)
+    return tuple(found)
+
+
+_USAGE_ERRORS = _exception_types(("typer", "TyperException"), ("click", "ClickException"))
+_ABORTS = _exception_types(("typer", "Abort"), ("click.exceptions", "Abort"))
+
+
+def _one_line(error: BaseException) -> str:
+    """A click error as one line, naming the command and where its help is."""
+    text = error.format_message() if hasattr(error, "format_message") else str(error)
+    message = " ".join(text.split())
+    ctx = getattr(error, "ctx", None)
+    if ctx is None or ctx.parent is None:  # the top-level group itself
+        return f"{message} (see 'topolog --help')" if ctx is not None else message
+    command = " ".join(ctx.command_path.split()[len(ctx.find_root().command_path.split()):])
+    return f"{command}: {message} (see 'topolog {command} --help')"
+
+
 app = _Typer(
     name="topolog",
+    cls=_Group,
     help="Turn robot recordings into topological places, appended to the log for Foxglove.",
     no_args_is_help=True,
     add_completion=False,
