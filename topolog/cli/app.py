@@ -52,15 +52,19 @@ class _Group(TyperGroup):
     ``topolog: <command>: <problem> (see 'topolog <command> --help')`` and exit code 2, like every
     other error, instead of click's usage box."""
 
-    def main(self, *args: Any, **kwargs: Any) -> Any:
-        if not kwargs.pop("standalone_mode", True):
-            return super().main(*args, standalone_mode=False, **kwargs)
+    def main(  # type: ignore[override]
+        self, args: Any = None, prog_name: str | None = None, complete_var: str | None = None,
+        standalone_mode: bool = True, **extra: Any,
+    ) -> Any:
+        call = dict(args=args, prog_name=prog_name, complete_var=complete_var, **extra)
+        if not standalone_mode:
+            return super().main(**call, standalone_mode=False)
         try:
-            rv = super().main(*args, standalone_mode=False, **kwargs)
+            rv = super().main(**call, standalone_mode=False)
         except _USAGE_ERRORS as error:
             if type(error).__name__ == "NoArgsIsHelpError":
                 # `topolog` alone prints the help (and exits 2): let typer draw it as it does
-                return super().main(*args, **kwargs)
+                return super().main(**call)
             typer.echo(f"topolog: {_one_line(error)}", err=True)
             sys.exit(getattr(error, "exit_code", 2))
         except _ABORTS:
