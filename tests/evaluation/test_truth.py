@@ -127,8 +127,12 @@ def test_bad_csv_names_file_and_line(tmp_path: Path, text: str, needle: str) -> 
 def test_missing_file_and_log_given_as_truth(tmp_path: Path) -> None:
     with pytest.raises(EvaluationError, match="cannot read"):
         read_truth_csv(tmp_path / "absent.csv")
-    with pytest.raises(EvaluationError, match="truth_from_labels"):
+    # say what to pass, not which library function to call
+    with pytest.raises(EvaluationError, match="pass that log and --truth channel"):
         read_truth(tmp_path / "run.mcap")
+    with pytest.raises(EvaluationError, match="is a folder; the truth is a CSV file with the "
+                       "header start_ns,end_ns,label,kind or start_frame"):
+        read_truth(tmp_path)
 
 
 def test_header_with_bom_spaces_and_quoted_labels(tmp_path: Path) -> None:

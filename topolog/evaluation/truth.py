@@ -414,10 +414,17 @@ def read_truth(path: str | Path) -> Truth:
     Truth
     """
     path = Path(path)
-    if path.suffix.lower() in (".mcap", ".bag", ".db3") or path.is_dir():
+    csv_formats = f"{','.join(TIME_HEADER)} or {','.join(FRAME_HEADER)}"
+    if path.is_dir():
         raise EvaluationError(
-            "this reader takes the truth CSV formats; for a /ground_truth/place channel, read the "
-            "channel's (log_times, labels) and call topolog.evaluation.truth_from_labels",
+            f"is a folder; the truth is a CSV file with the header {csv_formats}, or 'channel' "
+            "for the log's own /ground_truth/place",
+            path,
+        )
+    if path.suffix.lower() in (".mcap", ".bag", ".db3"):
+        raise EvaluationError(
+            f"is a log, not a truth CSV ({csv_formats}); to score a log against its own "
+            "/ground_truth/place channel, pass that log and --truth channel (the default)",
             path,
         )
     return read_truth_csv(path)
