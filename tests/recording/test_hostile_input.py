@@ -211,13 +211,16 @@ def test_a_message_record_of_length_zero_is_skipped(tmp_path: Path) -> None:
     assert indices == list(range(9))
 
 
-@pytest.mark.parametrize("where", ["after_magic", "at_end"])
+@pytest.mark.parametrize("where", ["after_magic", "at_end", "before_the_summary"])
 def test_a_gigabyte_of_zeros_is_skipped_fast(tmp_path: Path, where: str) -> None:
-    data = _unchunked()
+    # before_the_summary: a complete log whose footer now points into the zeros (the mcap library
+    # walked them 9 bytes at a time)
+    data = (H.build([H.compressed(i) for i in range(10)]) if where == "before_the_summary"
+            else _unchunked())
     path = tmp_path / f"zeros_{where}.mcap"
     zeros = 1 << 30
     with open(path, "wb") as f:
-        if where == "after_magic":
+        if where in ("after_magic", "before_the_summary"):
             f.write(data[:8])
             f.truncate(8 + zeros)  # sparse: a GiB of zeros without writing it
             f.seek(8 + zeros)
@@ -229,6 +232,17 @@ def test_a_gigabyte_of_zeros_is_skipped_fast(tmp_path: Path, where: str) -> None
     indices, stats = _frames(path)
     assert time.perf_counter() - started < 30
     assert indices == list(range(10))  # every record before and after the zeros
+
+
+def test_a_summary_whose_crc_fails_is_not_trusted(
+    tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    data = bytearray(H.build([H.compressed(i) for i in range(10)]))
+    off, _ = H.first(bytes(data), 0x0B)  # statistics, in the summary section
+    struct.pack_into("<Q", data, off + 9, 10**12)  # message count: a lie the CRC catches
+    with caplog.at_level(logging.WARNING):
+        indices, _ = _frames(_write(tmp_path, "crc.mcap", bytes(data)))
+    assert indices == list(range(10)) and "summary CRC mismatch" in caplog.text
 
 
 def test_a_fifo_is_refused_without_opening_it(tmp_path: Path) -> None:

@@ -47,6 +47,10 @@ _MSG = struct.Struct("<HIQQ")
 _ZERO_STEP = 8 << 20
 _REC = struct.Struct("<BQ")
 _CHUNK_HEAD = struct.Struct("<QQQII")
+#: opcode, length, summary start, summary offset start, summary CRC
+_FOOTER = struct.Struct("<BQQQI")
+#: Records of a summary section without CRC walked before it is trusted (a chunk index per chunk)
+_MAX_SUMMARY_RECORDS = 1 << 22
 
 
 class _CorruptChunk(Exception):
@@ -174,6 +178,11 @@ class McapSource:
         self._file.seek(max(0, size - len(MAGIC)))
         if self._file.read(len(MAGIC)) != MAGIC:
             return None
+        why = self._summary_damage(size)
+        if why:
+            log.warning("%s: unusable MCAP summary (%s); scanning the file instead", self.path,
+                        why)
+            return None
         try:
             self._file.seek(0)
             return SeekingReader(self._file, record_size_limit=max(size, 4096)).get_summary()
@@ -185,6 +194,53 @@ class McapSource:
             log.warning("%s: unreadable MCAP summary (%s); scanning the file instead",
                         self.path, error)
             return None
+
+    def _summary_damage(self, size: int) -> str:
+        """Why the summary section the footer points to cannot be what it says ("" if it can).
+
+        Checked before the ``mcap`` library parses it: its summary CRC when the writer set one,
+        else that its records are records (a footer pointing into a run of zero bytes, e.g. after
+        zeros were inserted before it, would have the library walk them 9 bytes at a time).
+        """
+        f = self._file
+        footer_at = size - len(MAGIC) - _FOOTER.size
+        if footer_at < len(MAGIC):
+            return "no room for a footer"
+        f.seek(footer_at)
+        op, length, start, _, crc = _FOOTER.unpack(f.read(_FOOTER.size))
+        if op != _OP_FOOTER or length != _FOOTER.size - 9:
+            return "no footer record before the closing magic"
+        if start == 0:
+            return ""  # no summary section: the library says so
+        if not len(MAGIC) <= start <= footer_at:
+            return f"the footer's summary offset {start} is outside the file"
+        f.seek(start)
+        head = f.read(9)
+        if start < footer_at and (len(head) < 9 or head[0] == 0 or
+                                  start + 9 + _REC.unpack(head)[1] > footer_at):
+            return f"no summary record at offset {start}"
+        if crc:
+            f.seek(start)
+            actual, left = 0, footer_at + 9 + 16 - start  # up to the summary CRC field
+            while left > 0:
+                block = f.read(min(left, _ZERO_STEP))
+                if not block:
+                    break
+                actual, left = zlib.crc32(block, actual), left - len(block)
+            return "" if actual == crc else "summary CRC mismatch"
+        pos = start
+        for _ in range(_MAX_SUMMARY_RECORDS):
+            if pos == footer_at:
+                return ""
+            f.seek(pos)
+            head = f.read(9)
+            if len(head) < 9:
+                break
+            op, length = _REC.unpack(head)
+            if op == 0 or pos + 9 + length > footer_at:
+                return f"no summary record at offset {pos}"
+            pos += 9 + length
+        return "summary records do not end at the footer"
 
     def _scan(self, size: int) -> None:
         """Walk the data section record by record, indexing chunks and unchunked runs."""
