@@ -30,7 +30,22 @@ def _stamp(header: dict[str, Any]) -> int:
 
 
 def _string(text: str, size: int) -> tuple[bytes, int]:
-    """A CDR string (u32 length with the NUL, bytes, NUL) starting at ``size``, 4-aligned."""
+    """Pack ``text`` as a CDR string (u32 length with the NUL, bytes, NUL) starting at ``size``.
+
+    Parameters
+    ----------
+    text : str
+        The string to pack.
+    size : int
+        Bytes of the message body already packed before it, for the 4-byte alignment.
+
+    Returns
+    -------
+    bytes
+        Alignment padding, the length and the NUL-terminated UTF-8 bytes.
+    int
+        The body size after them.
+    """
     data = text.encode() + b"\x00"
     pad = b"\x00" * ((-size) % 4)
     out = pad + struct.pack("<I", len(data)) + data
@@ -46,8 +61,19 @@ def _header(header: dict[str, Any]) -> tuple[bytes, int]:
 
 
 def encode_odometry(message: dict[str, Any]) -> bytes:
-    """CDR bytes of a ``nav_msgs/msg/Odometry`` dict (``header``, ``child_frame_id``, ``pose``,
-    ``twist`` with their ``covariance`` lists of 36 floats)."""
+    """Pack a ``nav_msgs/msg/Odometry`` dict as CDR bytes.
+
+    Parameters
+    ----------
+    message : dict
+        ``header``, ``child_frame_id``, ``pose`` and ``twist``, each of the last two with its
+        ``covariance`` list of 36 floats.
+
+    Returns
+    -------
+    bytes
+        The encapsulation header and the message body.
+    """
     head, size = _header(message["header"])
     child, size = _string(message["child_frame_id"], size)
     pad = b"\x00" * ((-size) % 8)
@@ -65,8 +91,18 @@ _TRANSFORM_DOUBLES = struct.Struct("<7d")
 
 
 def encode_tf(message: dict[str, Any]) -> bytes:
-    """CDR bytes of a ``tf2_msgs/msg/TFMessage`` dict (``transforms``: a list of
-    ``geometry_msgs/msg/TransformStamped`` dicts)."""
+    """Pack a ``tf2_msgs/msg/TFMessage`` dict as CDR bytes.
+
+    Parameters
+    ----------
+    message : dict
+        ``transforms``: a list of ``geometry_msgs/msg/TransformStamped`` dicts.
+
+    Returns
+    -------
+    bytes
+        The encapsulation header and the message body.
+    """
     transforms = message["transforms"]
     out = [struct.pack("<I", len(transforms))]
     size = 4

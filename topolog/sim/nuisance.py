@@ -56,8 +56,25 @@ class Nuisances:
 
     @staticmethod
     def from_names(text: str) -> Nuisances:
-        """Parse ``none``, ``mild``, ``all`` or a comma list of :data:`NAMES`
-        (``dark,blur,noise``)."""
+        """Parse a nuisance selection from the command line.
+
+        Parameters
+        ----------
+        text : str
+            ``none`` (or empty), ``mild`` (blur, lighting, light noise), ``all``, or a comma list
+            of :data:`NAMES` such as ``dark,blur,noise``; case and spaces are ignored.
+
+        Returns
+        -------
+        Nuisances
+            The selection; a listed ``corrupt`` or ``dropped`` means 3 frames, ``noise`` 3 grey
+            levels.
+
+        Raises
+        ------
+        ParameterError
+            For a name not in :data:`NAMES`.
+        """
         text = text.strip().lower()
         if text in ("", "none"):
             return Nuisances()

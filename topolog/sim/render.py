@@ -66,8 +66,19 @@ class CameraSpec:
 
     @staticmethod
     def rgbd(width: int = 640, height: int = 480) -> CameraSpec:
-        """Kinect-like perspective RGB-D camera; fx = fy = 525 at 640x480, scaled for other
-        sizes."""
+        """Build a Kinect-like perspective RGB-D camera.
+
+        Parameters
+        ----------
+        width, height : int
+            Image size in pixels; fx = fy = 525 at 640x480, scaled with ``width`` for other sizes,
+            and the principal point is the image centre.
+
+        Returns
+        -------
+        CameraSpec
+            A ``rgbd`` camera seeing depth from 0.45 m to 8 m.
+        """
         f = 525.0 * width / 640.0
         return CameraSpec("rgbd", width, height, f, f, width / 2 - 0.5, height / 2 - 0.5, 8.0, 0.45)
 
@@ -347,8 +358,26 @@ class Renderer:
         mw: int,
         clip: bool = False,
     ) -> np.ndarray:
-        """Flat world-map index of the plane points at horizontal distances ``r`` (rows) per
-        column."""
+        """Return the flat floor/ceiling map index of the plane point seen by each pixel.
+
+        Parameters
+        ----------
+        r : (R,) float32
+            Per image row, the horizontal distance to the floor or ceiling plane point it sees.
+        cosb, sinb : (C,) float32
+            Per image column, the ray direction scaled to map texels per unit of ``r``.
+        ox, oy : float32
+            The camera position in map texels.
+        mw : int
+            Map width in texels (the row stride of the flat map).
+        clip : bool
+            Clamp the points to the map's edge (for ceiling points beyond a low wall).
+
+        Returns
+        -------
+        (R, C) int32
+            ``row * mw + column`` of each pixel's map texel.
+        """
         fx = np.multiply.outer(r, cosb)
         fx += ox
         fy = np.multiply.outer(r, sinb)
@@ -367,7 +396,20 @@ class Renderer:
 
 
 def _spec_seed(spec: TextureSpec, seed: int) -> int:
-    """A stable per-texture seed: the same spec gets the same texels wherever it is used."""
+    """Return a stable per-texture seed, so the same spec gets the same texels wherever used.
+
+    Parameters
+    ----------
+    spec : TextureSpec
+        The texture; its kind, colour, scale and parameters all enter the seed.
+    seed : int
+        The world's seed.
+
+    Returns
+    -------
+    int
+        A hash below ``2**61 - 1``, the same across runs (unlike :func:`hash` of a string).
+    """
     text = f"{spec.kind}|{spec.color}|{spec.scale}|{sorted(spec.params.items())}|{seed}"
     h = 0
     for ch in text.encode():
@@ -393,8 +435,22 @@ def _paint(
     grid: tuple[float, float, float, int, int],
     seed: int,
 ) -> None:
-    """Fill the map texels inside ``rect`` with ``spec`` tiled at its own scale, in world
-    coordinates."""
+    """Fill the map texels inside ``rect`` with ``spec``, tiled at its own scale in world metres.
+
+    Parameters
+    ----------
+    target : (H, W, 3) float32
+        The floor or ceiling map, painted in place.
+    spec : TextureSpec
+        The texture to tile.
+    rect : tuple of float
+        ``(x0, y0, x1, y1)`` in world metres.
+    grid : tuple
+        The map's ``(x0, y0, resolution, width, height)``: origin and metres per texel, size in
+        texels.
+    seed : int
+        The world's seed (see :func:`_spec_seed`).
+    """
     x0, y0, res, _, _ = grid
     cx0, cy0, cx1, cy1 = _texel_rect(rect, grid)
     if cx1 <= cx0 or cy1 <= cy0:

@@ -98,6 +98,18 @@ class SimConfig:
     route: tuple[str, ...] | None = None
 
     def camera_spec(self) -> CameraSpec:
+        """Build the camera of :attr:`camera_model` at :attr:`width` x :attr:`height`.
+
+        Returns
+        -------
+        CameraSpec
+            The camera; an unset width or height takes the model's default.
+
+        Raises
+        ------
+        ParameterError
+            For a camera model other than ``panoramic`` or ``rgbd``.
+        """
         if self.camera_model == "panoramic":
             return CameraSpec.panoramic(self.width or 512, self.height or 256)
         if self.camera_model == "rgbd":
@@ -151,7 +163,22 @@ def _header(ns: int, frame_id: str) -> dict[str, Any]:
 
 
 def camera_info(cam: CameraSpec, ns: int) -> dict[str, Any]:
-    """The ``sensor_msgs/msg/CameraInfo`` dict for ``cam`` at ``ns``."""
+    """Build the ``sensor_msgs/msg/CameraInfo`` dict of ``cam``.
+
+    Parameters
+    ----------
+    cam : CameraSpec
+        The simulated camera.
+    ns : int
+        The message stamp, nanoseconds.
+
+    Returns
+    -------
+    dict
+        The ROS2-shaped message: K from ``cam``, R = identity, P = [K | 0], no binning or ROI;
+        a panorama gets the equirectangular distortion model and no coefficients, a perspective
+        camera ``plumb_bob`` with five zeros.
+    """
     k = cam.K
     panoramic = cam.kind == "panoramic"
     p = np.zeros((3, 4))

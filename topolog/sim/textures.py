@@ -65,8 +65,22 @@ def blur_wrap(image: np.ndarray, sigma: float) -> np.ndarray:
 
 
 def _noise(rng: np.random.Generator, shape: tuple[int, int], blur: float) -> np.ndarray:
-    """Smooth noise in [-1, 1], ``(H, W) float32``, wrapping horizontally so tiles repeat
-    seamlessly."""
+    """Draw smooth noise in [-1, 1] that wraps around both edges, so its tiles repeat seamlessly.
+
+    Parameters
+    ----------
+    rng : numpy.random.Generator
+        The texture's generator.
+    shape : tuple of int
+        ``(H, W)``.
+    blur : float
+        Gaussian blur sigma in pixels (0 = white noise).
+
+    Returns
+    -------
+    (H, W) float32
+        The noise, scaled so its largest magnitude is 1.
+    """
     n = rng.standard_normal(shape).astype(np.float32)
     if blur > 0:
         n = blur_wrap(n, blur)

@@ -1,12 +1,12 @@
-"""A robot drive through a world: straight legs, turns on the spot, pauses, revisits; per-frame
-truth.
+"""A robot drive through a world, with its per-frame truth.
 
-The robot visits the world's route (consecutive places joined through the door graph), wandering to
-one or two random points in each place, and crosses every door straight along its normal. Every
-visit of a place draws new random points, so a revisit sees the same surfaces from a slightly
-different pose. Frames are sampled at a fixed rate on integer-nanosecond log times; each frame gets
-the name of the place the robot is in, or ``transition:<from>-><to>`` while it is within
-``door_zone`` metres of a door line it crosses.
+The drive is made of straight legs, turns on the spot, pauses and revisits. The robot visits the
+world's route (consecutive places joined through the door graph), wandering to one or two random
+points in each place, and crosses every door straight along its normal. Every visit of a place draws
+new random points, so a revisit sees the same surfaces from a slightly different pose. Frames are
+sampled at a fixed rate on integer-nanosecond log times; each frame gets the name of the place the
+robot is in, or ``transition:<from>-><to>`` while it is within ``door_zone`` metres of a door line
+it crosses.
 """
 
 from __future__ import annotations
@@ -120,7 +120,26 @@ def _path(world: World, a: str, b: str) -> list[str]:
 
 
 def _visits(world: World, route: tuple[str, ...]) -> Iterator[str]:
-    """The route expanded through the door graph, repeated for ever."""
+    """Yield the places visited along ``route``, through the door graph, for ever.
+
+    Parameters
+    ----------
+    world : World
+        The world whose doors join the places.
+    route : tuple of str
+        Place names; consecutive ones need not share a door (the shortest way between them is
+        taken), and after the last the drive goes on to the first and starts over.
+
+    Yields
+    ------
+    str
+        The name of each place entered, starting with ``route[0]``.
+
+    Raises
+    ------
+    ParameterError
+        For an empty route or places with no way through doors between them.
+    """
     if not route:
         raise ParameterError(f"world {world.name!r}: empty route")
     current = route[0]
@@ -274,7 +293,20 @@ def make_trajectory(
 
 
 def _pass_length(world: World, route: tuple[str, ...]) -> int:
-    """Number of place visits in one pass over the route, back to its first place."""
+    """Count the place visits in one pass over ``route``, from its first place to its last.
+
+    Parameters
+    ----------
+    world : World
+        The world whose doors join the places.
+    route : tuple of str
+        Place names (a world's route usually ends where it started).
+
+    Returns
+    -------
+    int
+        The route's places plus those crossed on the way between them.
+    """
     count = 1
     cur = route[0]
     for target in route[1:]:

@@ -75,7 +75,18 @@ def segments_from_labels(
 
 
 def format_truth_csv(segments: Sequence[TruthSegment]) -> str:
-    """The CSV text (``\\n`` line ends, header first) of ``segments``."""
+    r"""Format ``segments`` as CSV text.
+
+    Parameters
+    ----------
+    segments : sequence of TruthSegment
+        The truth, in time order.
+
+    Returns
+    -------
+    str
+        :data:`HEADER` then one row per segment, with ``\n`` line ends.
+    """
     buf = io.StringIO()
     writer = csv.writer(buf, lineterminator="\n")
     writer.writerow(HEADER)

@@ -1,5 +1,4 @@
-"""Floor plans: rectangular places joined by doors, with per-place surfaces; built-ins and
-JSON/TOML files.
+"""Floor plans of rectangular places joined by doors: built-in worlds and JSON/TOML world files.
 
 A world is a set of axis-aligned rectangular *places* (rooms, corridors, outdoor areas). Two places
 that share an edge are joined by *doors*: a gap of a given width in that edge (a door as wide as the
@@ -85,10 +84,22 @@ class Place:
 
     @property
     def center(self) -> tuple[float, float]:
+        """``(x, y)`` centre of :attr:`rect`, metres."""
         x0, y0, x1, y1 = self.rect
         return (0.5 * (x0 + x1), 0.5 * (y0 + y1))
 
     def contains(self, x: float, y: float) -> bool:
+        """Return whether the point ``(x, y)``, in metres, lies in the place (edges included).
+
+        Parameters
+        ----------
+        x, y : float
+            World coordinates in metres.
+
+        Returns
+        -------
+        bool
+        """
         x0, y0, x1, y1 = self.rect
         return x0 <= x <= x1 and y0 <= y <= y1
 
@@ -170,6 +181,22 @@ class World:
     walls: tuple[Wall, ...] = field(default=(), compare=False)
 
     def place(self, name: str) -> Place:
+        """Return the place named ``name``.
+
+        Parameters
+        ----------
+        name : str
+            A place name.
+
+        Returns
+        -------
+        Place
+
+        Raises
+        ------
+        ParameterError
+            For a name no place of this world has; the message names the world.
+        """
         for p in self.places:
             if p.name == name:
                 return p
@@ -183,6 +210,18 @@ class World:
         return None
 
     def bounds(self, margin: float = 1.0) -> tuple[float, float, float, float]:
+        """Return the bounding box of all walls, grown by ``margin``.
+
+        Parameters
+        ----------
+        margin : float
+            Metres added on every side.
+
+        Returns
+        -------
+        tuple of 4 float
+            ``(x0, y0, x1, y1)`` in metres.
+        """
         xs = [c for w in self.walls for c in (w.p0[0], w.p1[0])]
         ys = [c for w in self.walls for c in (w.p0[1], w.p1[1])]
         return (min(xs) - margin, min(ys) - margin, max(xs) + margin, max(ys) + margin)
@@ -598,15 +637,22 @@ BUILTIN_WORLDS: dict[str, dict[str, Any]] = {"office": OFFICE, "campus": CAMPUS}
 
 
 def get_world(name_or_path: str | Path) -> World:
-    """A built-in world by name (``office``, ``campus``) or a world file by path.
+    """Return a built-in world by name, or read a world file.
 
     Parameters
     ----------
     name_or_path : str or Path
+        A key of :data:`BUILTIN_WORLDS` (``office``, ``campus``), else a ``.json`` or ``.toml``
+        world file (see :func:`load_world`).
 
     Returns
     -------
     World
+
+    Raises
+    ------
+    ParameterError
+        When ``name_or_path`` is neither a built-in world nor an existing file.
     """
     key = str(name_or_path)
     if key in BUILTIN_WORLDS:

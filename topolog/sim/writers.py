@@ -42,11 +42,13 @@ def _typestore(ros1: bool) -> Any:
 
 
 class McapRos2Writer:
-    """MCAP with ROS2 CDR messages: dicts packed by :mod:`topolog.sim.cdr`, written through the
-    plain ``mcap`` Writer with its defaults kept (zstd chunks, message and chunk indexes,
-    statistics, repeated schemas and channels, which Foxglove needs) and the ``ros2msg`` schemas
-    ``rosbags`` generates, as mcap-ros2-support's Writer would (whose per-field serialiser cost
-    ~0.5 ms per frame, about a tenth of a whole frame).
+    """MCAP with ROS2 CDR messages, written as mcap-ros2-support's Writer would write them.
+
+    Dicts are packed by :mod:`topolog.sim.cdr` and written through the plain ``mcap`` Writer with
+    its defaults kept (zstd chunks, message and chunk indexes, statistics, repeated schemas and
+    channels, which Foxglove needs) and the ``ros2msg`` schemas ``rosbags`` generates.
+    mcap-ros2-support's own per-field serialiser cost ~0.5 ms per frame, about a tenth of a whole
+    frame.
 
     Parameters
     ----------
@@ -72,6 +74,19 @@ class McapRos2Writer:
             self._writer.add_metadata("topolog.sim", metadata)
 
     def write(self, topic: str, msgtype: str, message: dict[str, Any], log_time: int) -> None:
+        """Write one message, registering its schema and channel on first use.
+
+        Parameters
+        ----------
+        topic : str
+            The channel topic.
+        msgtype : str
+            The ROS2 type, like ``sensor_msgs/msg/Image``.
+        message : dict
+            The ROS2-shaped message (see :func:`topolog.sim.cdr.encode`).
+        log_time : int
+            Log and publish time, nanoseconds; the sequence number counts per topic from 0.
+        """
         channel = self._channels.get(topic)
         if channel is None:
             schema = self._schemas.get(msgtype)
@@ -90,6 +105,7 @@ class McapRos2Writer:
         )
 
     def close(self) -> None:
+        """Write the summary and footer, and close the file."""
         self._writer.finish()
         self._file.close()
 
