@@ -6,7 +6,7 @@ messages; packing with ``struct`` and the raw pixel bytes costs ~0.1 ms (timeit,
 frame). The image types go through the reader engineer's encoders in
 :mod:`topolog.recording.ros2msgs`; ``nav_msgs/msg/Odometry``, ``tf2_msgs/msg/TFMessage`` and
 ``std_msgs/msg/String`` are packed here. The bytes are exactly what mcap-ros2-support writes for
-the same dict (``tests/sim/test_sim_cdr.py`` compares them).
+the same dict (``tests/sim/test_cdr.py`` compares them).
 """
 
 from __future__ import annotations
