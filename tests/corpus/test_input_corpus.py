@@ -1,5 +1,6 @@
-"""The bad-input corpus, input half (issue 11): the real command line on every kind of bad input
-the fuzz harness found in reading, decoding, parameters and the command line.
+"""The bad-input corpus, input half (issue 11): the real command line on every kind of bad input.
+
+The kinds are those the fuzz harness found in reading, decoding, parameters and the command line.
 
 Each case builds its input here (small; ``tests/recording/hostile.py``), runs ``topolog`` in a
 subprocess under a time budget, and checks the exit code, that stderr holds exactly one line that is
@@ -59,8 +60,10 @@ def _warnings(outcome: Outcome) -> list[str]:
 
 
 def assert_refused(outcome: Outcome, name: str | Path, *, warnings: int = 0) -> None:
-    """Exit 2, one error line naming ``name`` (log lines aside), no traceback, and at most
-    ``warnings`` warning lines (per-frame warnings collapse)."""
+    """Assert exit 2, one error line naming ``name`` (log lines aside) and no traceback.
+
+    At most ``warnings`` warning lines are allowed (per-frame warnings collapse).
+    """
     assert not outcome.traceback, outcome.stderr[-3000:]
     assert outcome.exit_code == 2, (outcome.exit_code, outcome.stderr[-3000:])
     errors = _errors(outcome)
@@ -438,8 +441,10 @@ def test_a_depth_only_bag_annotates_with_bubble_space(tmp_path: Path) -> None:
 
 # ------------------------------------------------------------------------------------ helpers
 def _run_measured(args: list[str], cwd: Path) -> tuple[Outcome, float]:
-    """:func:`run`, also returning the run's peak resident memory in MB: a helper process runs
-    it as its only child, so ``RUSAGE_CHILDREN`` is that run's alone."""
+    """Do what :func:`run` does, also returning the run's peak resident memory in MB.
+
+    A helper process runs it as its only child, so ``RUSAGE_CHILDREN`` is that run's alone.
+    """
     code = (
         "import json, resource, subprocess, sys\n"
         "p = subprocess.run([sys.executable, '-m', 'topolog', *sys.argv[1:]], "

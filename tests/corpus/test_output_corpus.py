@@ -177,7 +177,7 @@ CASES = {
 
 @pytest.fixture(scope="module")
 def seeds(tmp_path_factory: pytest.TempPathFactory) -> tuple[bytes, bytes]:
-    """(a small camera log, the same log annotated by the command line)."""
+    """Return the bytes of a small camera log and of the same log annotated by the command line."""
     d = tmp_path_factory.mktemp("seeds")
     plain = camera_log(d / "plain.mcap").read_bytes()
     done = run(*ANNOTATE, d / "plain.mcap")
@@ -186,8 +186,10 @@ def seeds(tmp_path_factory: pytest.TempPathFactory) -> tuple[bytes, bytes]:
 
 
 def assert_one_line_error(outcome: Outcome, name: str | None) -> None:
-    """Exit 2 and one error line naming ``name``, besides the readers' own warnings (which say
-    what they skipped while reading, before the error)."""
+    """Assert exit 2 and one error line naming ``name``, besides the readers' own warnings.
+
+    Those say what the readers skipped while reading, before the error.
+    """
     lines = [x for x in outcome.error_lines
              if not x.startswith(("topolog: WARNING: ", "topolog: INFO: "))]
     assert_clean_error(Outcome(outcome.exit_code, outcome.stdout, "\n".join(lines),

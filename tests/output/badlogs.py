@@ -31,7 +31,7 @@ def camera_log(
     summary: bool = True,
     chunk_size: int = 32 * 1024,
 ) -> Path:
-    """The first ``frames`` camera frames (and camera infos) of campus_pano, written anew."""
+    """Write the first ``frames`` camera frames (and camera infos) of campus_pano anew."""
     with open(FIXTURES / "campus_pano.mcap", "rb") as f:
         reader = make_reader(f)
         src = reader.get_summary()
@@ -96,13 +96,13 @@ def footer(data: bytes) -> tuple[int, int]:
 
 
 def summary_records(data: bytes) -> list[tuple[int, int, int]]:
-    """The records of the summary section (absolute offsets)."""
+    """Return the records of the summary section (absolute offsets)."""
     start, _ = footer(data)
     return [r for r in records(data, start) if r[1] != 0x02]
 
 
 def set_length(data: bytes, offset: int, length: int) -> bytes:
-    """``data`` with the length field of the record at ``offset`` set to ``length``."""
+    """Return ``data`` with the length field of the record at ``offset`` set to ``length``."""
     out = bytearray(data)
     struct.pack_into("<Q", out, offset + 1, length)
     return bytes(out)
@@ -122,7 +122,7 @@ def replace_value(data: bytes, key: str, old: str, new: str) -> bytes:
 
 
 def insert_record(data: bytes, at: int, blob: bytes) -> bytes:
-    """``data`` with ``blob`` (whole records) inserted at ``at``, every offset after it fixed.
+    """Return ``data`` with ``blob`` (whole records) inserted at ``at``, later offsets fixed.
 
     Rebuilds the summary section (chunk, attachment and metadata indexes shifted; summary offsets
     dropped) and the footer: the file stays a valid MCAP whose records after ``at`` moved, as when
@@ -169,7 +169,7 @@ def messages_of(path: Path) -> list[tuple[str, int, bytes]]:
 
 
 def unknown_record(payload: bytes = b"abc", opcode: int = 0x80) -> bytes:
-    """A whole record of a user-defined (unknown) kind."""
+    """Return a whole record of a user-defined (unknown) kind."""
     return _HEAD.pack(opcode, len(payload)) + payload
 
 

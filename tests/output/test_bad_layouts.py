@@ -37,7 +37,7 @@ SCHEMA = b'{"title": "t", "type": "object"}'
 def annotate(
     path: Path, output: Path | None = None, *, lie: dict[str, object] | None = None
 ) -> Path:
-    """A small append; ``lie`` overrides what the record says (identity keys or first ids)."""
+    """Append a small annotation; ``lie`` overrides its record (identity keys, ``first_*`` ids)."""
     with AnnotationSink.open(path, output=output, force=True) as sink:
         a = sink.add_channel("/topolog/cam/place", schema_name="t", schema_data=SCHEMA)
         b = sink.add_channel("/topolog/cam/gist", schema_name="g", schema_data=SCHEMA + b" ")

@@ -1,5 +1,7 @@
-"""Build small hostile inputs in a test: MCAP logs from CDR messages (chunked or not, with or
-without a summary), their top-level records for byte edits, and images that lie about their size.
+"""Build small hostile inputs in a test: MCAP logs, their records, lying images.
+
+The logs are built from CDR messages, chunked or not, with or without a summary; their top-level
+records are listed for byte edits; the images lie about their size.
 
 Used by the recording and pipeline tests and by the bad-input corpus (``tests/corpus``); nothing
 here is large enough to be worth committing as a file.
@@ -41,7 +43,7 @@ class Message:
 
 
 def jpeg(i: int, shape: tuple[int, int] = (48, 64)) -> bytes:
-    """A small JPEG that differs with ``i`` (a gradient and a number)."""
+    """Encode a small JPEG that differs with ``i`` (a gradient and a number)."""
     img = np.zeros((*shape, 3), np.uint8)
     img[:] = np.linspace(0, 255, shape[1], dtype=np.uint8)[None, :, None]
     img[..., 1] = (i * 37) % 256
@@ -52,7 +54,10 @@ def jpeg(i: int, shape: tuple[int, int] = (48, 64)) -> bytes:
 
 
 def with_sof_size(data: bytes, width: int, height: int) -> bytes:
-    """A JPEG whose frame header (SOFn) claims ``width`` x ``height``; its data is unchanged."""
+    """Return JPEG ``data`` with its frame header (SOFn) claiming ``width`` x ``height``.
+
+    The compressed data is unchanged.
+    """
     out = bytearray(data)
     i = 2
     while i + 9 < len(out):
@@ -75,14 +80,14 @@ def compressed(i: int, payload: bytes | None = None, fmt: str = "jpeg",
 
 def raw(i: int, encoding: str, width: int, height: int, step: int, data: bytes,
         topic: str = RAW) -> Message:
-    """A raw Image message ``i`` with whatever header it is given."""
+    """Build the raw Image message ``i`` with whatever header it is given."""
     t = T0 + i * DT
     return Message(topic, t, "raw",
                    ros2msgs.encode_image(t, "cam", height, width, encoding, step, data))
 
 
 def depth16(i: int, shape: tuple[int, int] = (48, 64), topic: str = DEPTH) -> Message:
-    """A 16UC1 depth image in millimetres (a slope from 0.5 m to 4.5 m, a hole of zeros)."""
+    """Build a 16UC1 depth image in millimetres (a slope from 0.5 m to 4.5 m, a hole of zeros)."""
     mm = np.linspace(500, 4500, shape[1], dtype=np.uint16)[None, :].repeat(shape[0], axis=0)
     mm = np.roll(mm, i * 3, axis=1)
     mm[:4, :4] = 0
@@ -92,8 +97,11 @@ def depth16(i: int, shape: tuple[int, int] = (48, 64), topic: str = DEPTH) -> Me
 def build(messages: Sequence[Message], *, chunked: bool = True, summary: bool = True,
           chunk_size: int = 4096,
           compression: CompressionType = CompressionType.ZSTD) -> bytes:
-    """An MCAP (profile ros2) of ``messages``; ``summary=False`` ends it after the last message
-    record (what a writer killed mid-run leaves)."""
+    """Write an MCAP (profile ros2) of ``messages``.
+
+    ``summary=False`` cuts it at its DataEnd record, after the last message or chunk and its
+    indexes: what a writer killed mid-run leaves.
+    """
     out = io.BytesIO()
     writer = Writer(out, chunk_size=chunk_size, compression=compression, use_chunking=chunked)
     writer.start(profile="ros2", library="topolog tests")
