@@ -58,9 +58,12 @@ class _Typer(typer.Typer):
 
 
 class _Group(TyperGroup):
-    """The command group: a usage error (unknown option, bad value, missing argument) is one line
-    ``topolog: <command>: <problem> (see 'topolog <command> --help')`` and exit code 2, like every
-    other error, instead of click's usage box."""
+    """The command group, with usage errors reported like every other error.
+
+    A usage error (unknown option, bad value, missing argument) is one line
+    ``topolog: <command>: <problem> (see 'topolog <command> --help')`` and exit code 2, instead of
+    click's usage box.
+    """
 
     def main(  # type: ignore[override]
         self, args: Any = None, prog_name: str | None = None, complete_var: str | None = None,
@@ -84,8 +87,11 @@ class _Group(TyperGroup):
 
 
 def _exception_types(*names: tuple[str, str]) -> tuple[type[BaseException], ...]:
-    """The exception classes among ``(module, name)`` that exist: typer >= 0.22 carries its own
-    copy of click (``typer.TyperException`` is its errors' base), older ones use click's."""
+    """Return the exception classes among ``(module, name)`` that exist, each once.
+
+    typer >= 0.22 carries its own copy of click (``typer.TyperException`` is its errors' base),
+    older ones use click's.
+    """
     import importlib
 
     found: list[type[BaseException]] = []
@@ -104,7 +110,7 @@ _ABORTS = _exception_types(("typer", "Abort"), ("click.exceptions", "Abort"))
 
 
 def _one_line(error: BaseException) -> str:
-    """A click error as one line, naming the command and where its help is."""
+    """Format a click error as one line, naming the command and where its help is."""
     text = error.format_message() if hasattr(error, "format_message") else str(error)
     message = " ".join(text.split())
     ctx = getattr(error, "ctx", None)

@@ -178,10 +178,11 @@ class RunSpec:
 
 
 def _check_as_built(params: Parameters) -> None:
-    """Build the detectors as the pipeline does, with what they know of the descriptors (the 18
-    GIST bands, the bubble feature names: :mod:`topolog.pipeline.detection`), so that a value
-    that only fails against them (``kalman.min_dimensions=100`` on 18 dimensions) fails here,
-    before a log is opened.
+    """Build the detectors as the pipeline does, so that a bad value fails before a log is opened.
+
+    They are built with what they know of the descriptors (the 18 GIST bands, the bubble feature
+    names: :mod:`topolog.pipeline.detection`), so a value that only fails against them
+    (``kalman.min_dimensions=100`` on 18 dimensions) fails here.
 
     Raises
     ------
