@@ -1,6 +1,6 @@
 """A real append in its own process, for the fault-injection tests (run as a script).
 
-usage: python output_append_driver.py LOG SEED [hold]
+usage: python append_driver.py LOG SEED [hold]
 
 Prints ``commit`` just before the sink commits (so a test can kill it at a random moment of the
 commit), or with ``hold``, prints ``locked`` and keeps the lock until stdin closes.
