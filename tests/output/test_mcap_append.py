@@ -217,10 +217,14 @@ def test_second_writer_is_refused_while_the_first_holds_the_lock(tmp_path: Path)
             OutputError, match=rf"being annotated by another process \(pid {os.getpid()}\?\)"
         ):
             AnnotationSink.open(path)
+        assert recover(path) == "nothing to recover"  # no journal yet: nothing to do, no lock
+        journal_temp_path(path).write_bytes(b"TPLGJNL1 half")  # the appender's, being written
         with pytest.raises(OutputError, match="being annotated"):
             recover(path)
+        assert journal_temp_path(path).exists()
     finally:
         sink.rollback()
+        journal_temp_path(path).unlink(missing_ok=True)
     assert recover(path) == "nothing to recover"
 
 

@@ -44,12 +44,43 @@ def test_recover_command(tmp_path: Path) -> None:
 
 def test_recover_command_refuses_a_log_being_annotated(tmp_path: Path) -> None:
     path = make_plain_mcap(tmp_path / "a.mcap", n=5)
+    original = path.read_bytes()
     sink = AnnotationSink.open(path)
     try:
+        # Before the appender writes its journal there is nothing to restore, and no lock is taken.
+        result = runner.invoke(app, ["recover", str(path)])
+        assert result.exit_code == 0 and "nothing to recover" in result.stdout
+        # Once it has a journal, the journal is the appender's: recover refuses to touch it.
+        fd = os.open(path, os.O_RDWR)
+        try:
+            write_journal(path, fd, original_size=len(original), cut=len(original) - 300)
+        finally:
+            os.close(fd)
         result = runner.invoke(app, ["recover", str(path)])
         assert result.exit_code == 2 and "being annotated by another process" in result.output
+        assert journal_path(path).exists() and path.read_bytes() == original
     finally:
         sink.rollback()
+        journal_path(path).unlink(missing_ok=True)
+
+
+def test_copies_of_one_log_share_it_and_exclude_an_in_place_append(tmp_path: Path) -> None:
+    path = make_plain_mcap(tmp_path / "a.mcap", n=5)
+    first = AnnotationSink.open(path, output=tmp_path / "one.mcap")
+    try:
+        # Two copies of one log at once: both only read it (a fleet job and a CI job, say).
+        second = AnnotationSink.open(path, output=tmp_path / "two.mcap")
+        second.rollback()
+        with pytest.raises(OutputError, match="being annotated by another process"):
+            AnnotationSink.open(path)  # an in-place append would cut what the copies read
+    finally:
+        first.rollback()
+    in_place = AnnotationSink.open(path)
+    try:
+        with pytest.raises(OutputError, match="being annotated in place by another process"):
+            AnnotationSink.open(path, output=tmp_path / "three.mcap")
+    finally:
+        in_place.rollback()
 
 
 def _interrupted(path: Path, tail: int = 300) -> bytes:

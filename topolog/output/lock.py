@@ -1,4 +1,8 @@
-"""An exclusive, non-blocking lock on a log while topolog writes or recovers it.
+"""A non-blocking lock on a log while topolog writes, copies or recovers it.
+
+Exclusive while a log is changed in place or restored; shared while it is only read into a copy,
+so any number of ``--output`` runs of one log go together, and none of them reads a log that an
+in-place append is cutting.
 
 ``flock`` on the log itself: no lock file to leave behind, released by the kernel when the process
 dies (a SIGKILLed annotate never leaves a stale lock), and held per open file description, so the
@@ -31,7 +35,14 @@ def _holder_pid(fd: int) -> int | None:
 
 
 class LogLock:
-    """Holds ``flock(LOCK_EX | LOCK_NB)`` on ``path`` until :meth:`release`.
+    """Hold ``flock(LOCK_EX | LOCK_NB)`` (``LOCK_SH`` if ``shared``) on ``path`` until released.
+
+    Parameters
+    ----------
+    path : Path
+        The log (its resolved path: a lock through a symlink is the same lock).
+    shared : bool
+        Take a shared lock: the log is only read.
 
     Raises
     ------
@@ -39,20 +50,21 @@ class LogLock:
         When another process holds the lock, or the file cannot be opened.
     """
 
-    def __init__(self, path: Path) -> None:
+    def __init__(self, path: Path, *, shared: bool = False) -> None:
         self.path = path
         try:
             self.fd = os.open(path, os.O_RDONLY | os.O_CLOEXEC)
         except OSError as error:
             raise OutputError(f"cannot open ({error.strerror})", path) from None
         try:
-            fcntl.flock(self.fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            fcntl.flock(self.fd, (fcntl.LOCK_SH if shared else fcntl.LOCK_EX) | fcntl.LOCK_NB)
         except BlockingIOError:
             pid = _holder_pid(self.fd)
             os.close(self.fd)
             who = f"pid {pid}?" if pid is not None else "pid unknown"
+            what = "annotated in place" if shared else "annotated"
             raise OutputError(
-                f"is being annotated by another process ({who}); wait for it to finish", path
+                f"is being {what} by another process ({who}); wait for it to finish", path
             ) from None
 
     def release(self) -> None:

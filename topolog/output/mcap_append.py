@@ -592,6 +592,10 @@ def recover(path: str | Path) -> str:
     if magic != MAGIC:
         kept = " (its journal is kept)" if journal_path(real).exists() else ""
         raise OutputError(f"is not an MCAP log (no MCAP magic at its start){kept}", path)
+    if not journal_path(real).exists() and not journal_temp_path(real).exists():
+        # Only an appender holding the lock creates a journal: without one there is nothing to
+        # do, and no lock to take (it would refuse a log that other runs are copying).
+        return "nothing to recover"
     lock = LogLock(real)
     try:
         return _recover_locked(real, path)
@@ -724,7 +728,7 @@ class AnnotationSink:
         target: Path | None = None if output is None else Path(output)
         if target is not None and target.exists() and os.path.samefile(target, source):
             target = None
-        lock = LogLock(real)
+        lock = LogLock(real, shared=target is not None)
         rewritten: Path | None = None
         try:
             pending = journal_path(real).exists() or journal_temp_path(real).exists()
