@@ -317,7 +317,8 @@ def scan_layout(
         Where the footer (and the DataEnd record before a damaged summary) says the data ends;
         None when there is no trustworthy footer. The scan is complete only if it ends there.
     warn : bool
-        Log a warning for each corrupt chunk and for the bytes a copy would not keep.
+        Log a warning for each unreadable attachment or metadata record and for the bytes a copy
+        would not keep (a corrupt chunk is named by the rewrite it causes).
 
     Returns
     -------
@@ -400,8 +401,8 @@ def _scan_layout(
                     raise CorruptChunk(f"its record claims {end - pos} bytes")
                 chunk = parse_chunk(scan.read(pos, end - pos), pos)
             except CorruptChunk as error:
-                if warn:
-                    log.warning("%s: the chunk at offset %d is corrupt (%s)", path, pos, error)
+                # No warning here: a corrupt chunk makes the copy a rewrite, which names each
+                # chunk it skips.
                 scan.flag(f"the chunk at offset {pos} is corrupt ({error})", rewrite=True)
             else:
                 scan.pending, scan.pending_found, scan.pending_end = chunk, {}, end
