@@ -9,9 +9,15 @@ from subprocess import CompletedProcess
 from typing import Any
 
 import pytest
+from hypothesis import settings
 
 from tests import foxglove_reader as reader
 from tests.paths import FIXTURES
+
+# Property tests check values, never time: on a loaded 2-core CI machine hypothesis' 200 ms
+# per-example deadline failed tests whose code was correct.
+settings.register_profile("topolog", deadline=None)
+settings.load_profile("topolog")
 
 
 @pytest.fixture
