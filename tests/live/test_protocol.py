@@ -62,3 +62,17 @@ def test_requests_are_the_spec_json() -> None:
     with pytest.raises(ProtocolError):
         protocol.parse_text("{")
     assert protocol.parse_text('{"op": "status", "level": 0}')["op"] == "status"
+
+
+def test_a_missing_extra_names_it(monkeypatch: pytest.MonkeyPatch) -> None:
+    import sys
+
+    from topolog.errors import MissingExtraError
+    from topolog.live import LiveClient, LiveServer
+
+    monkeypatch.setitem(sys.modules, "foxglove", None)  # import foxglove -> ImportError
+    monkeypatch.setitem(sys.modules, "websockets.sync", None)
+    with pytest.raises(MissingExtraError, match=r"topolog\[live\]"):
+        LiveServer(port=0)
+    with pytest.raises(MissingExtraError, match=r"topolog\[live\]"):
+        LiveClient("ws://127.0.0.1:1")

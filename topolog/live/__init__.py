@@ -21,5 +21,7 @@ from __future__ import annotations
 from topolog.live.client import LiveClient, Message
 from topolog.live.protocol import ChannelInfo
 from topolog.live.server import LiveChannel, LiveServer
+from topolog.live.source import LiveSource, open_live, topolog_topics
 
-__all__ = ["ChannelInfo", "LiveChannel", "LiveClient", "LiveServer", "Message"]
+__all__ = ["ChannelInfo", "LiveChannel", "LiveClient", "LiveServer", "LiveSource", "Message",
+           "open_live", "topolog_topics"]

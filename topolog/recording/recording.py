@@ -113,14 +113,15 @@ class Recording:
 
     Attributes
     ----------
-    path : Path
+    path : Path or str
+        The log, or the URL of a live source (``topolog.live.open_live``).
     format : str
-        ``mcap``, ``ros1bag`` or ``rosbag2``.
+        ``mcap``, ``ros1bag``, ``rosbag2`` or ``live``.
     stats : ReadStats
         Counters updated while reading.
     """
 
-    def __init__(self, path: Path, source: Source, stats: ReadStats) -> None:
+    def __init__(self, path: Path | str, source: Source, stats: ReadStats) -> None:
         self.path = path
         self.format = source.format
         self.stats = stats
