@@ -152,7 +152,11 @@ class LiveServer:
         return f"ws://{host}:{self.port}"
 
     def close(self) -> None:
-        """Stop the server: clients are disconnected, later publishes are dropped."""
+        """Stop the server: clients are disconnected, later publishes are dropped.
+
+        Messages still in a client's queue are dropped too: a publisher that must deliver its
+        last messages waits a moment (a second on loopback) before closing.
+        """
         if self._closed:
             return
         self._closed = True
