@@ -229,3 +229,10 @@ def _masked_text(text: str) -> bytes:
     mask = b"\x01\x02\x03\x04"
     return bytes([0x81, 0x80 | len(payload)]) + mask + bytes(
         b ^ mask[i % 4] for i, b in enumerate(payload))
+
+
+def test_a_bad_url_stops_the_client_instead_of_retrying() -> None:
+    client = LiveClient("http://127.0.0.1:1/not-a-websocket")
+    client._thread.join(5)
+    assert client.closed and "InvalidURI" in client.last_error
+    assert list(client.messages()) == []

@@ -23,7 +23,7 @@ def foxglove() -> Any:
 
 
 def websockets_sync_client() -> Any:
-    """Import ``websockets.sync.client`` (websockets >= 12).
+    """Import ``websockets.sync.client`` (websockets >= 15: keep-alive pings in the sync client).
 
     Raises
     ------

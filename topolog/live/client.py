@@ -80,9 +80,10 @@ class LiveClient:
                  ping_interval: float | None = 5.0,
                  max_message_bytes: int = 256 << 20) -> None:
         self._ws_client = _deps.websockets_sync_client()
-        from websockets.exceptions import ConnectionClosed
+        from websockets.exceptions import ConnectionClosed, InvalidURI
 
         self._closed_error: type[Exception] = ConnectionClosed
+        self._fatal: tuple[type[Exception], ...] = (InvalidURI, TypeError, ValueError)
         self.url = url
         self._wanted = topics
         self._on_message = on_message
@@ -223,7 +224,11 @@ class LiveClient:
                     open_timeout=self._open_timeout, ping_interval=self._ping_interval,
                     ping_timeout=self._ping_interval and 2 * self._ping_interval,
                     close_timeout=1.0, max_size=self._max_bytes)
-            except Exception as error:  # noqa: BLE001 - OSError, handshake and URI errors alike
+            except self._fatal as error:  # a bad URL or option: retrying cannot help
+                self.last_error = f"{type(error).__name__}: {error}"
+                log.error("%s: cannot connect (%s)", self.url, self.last_error)
+                break
+            except Exception as error:  # noqa: BLE001 - OSError, TimeoutError, handshake errors
                 attempts += 1
                 self.last_error = f"{type(error).__name__}: {error}"
                 level = logging.WARNING if attempts == 1 else logging.DEBUG
