@@ -12,12 +12,15 @@ a pipeline) never share channels.
 
 from __future__ import annotations
 
+import logging
 import threading
 from types import TracebackType
 from typing import Any
 
 from topolog.errors import TopologError
 from topolog.live import _deps
+
+log = logging.getLogger(__name__)
 
 
 class _Subscriptions:
@@ -28,11 +31,13 @@ class _Subscriptions:
         self.by_channel: dict[int, set[int]] = {}
 
     def on_subscribe(self, client: Any, channel: Any) -> None:
+        log.info("client %d subscribed to %s", client.id, channel.topic)
         with self.lock:
             self.by_channel.setdefault(channel.id, set()).add(client.id)
             self.lock.notify_all()
 
     def on_unsubscribe(self, client: Any, channel: Any) -> None:
+        log.info("client %d unsubscribed from %s", client.id, channel.topic)
         with self.lock:
             self.by_channel.get(channel.id, set()).discard(client.id)
             self.lock.notify_all()
