@@ -17,6 +17,7 @@ import hashlib
 import json
 import logging
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -44,7 +45,7 @@ def _digest(path: Path) -> str:
 
 
 def _corrupt(target: Path) -> Path:
-    """An MCAP cut short and with flipped bytes: the magic is right, nothing after it is usable."""
+    """Write an MCAP cut short, with flipped bytes: the magic is right, nothing usable after it."""
     data = bytearray(MCAP.read_bytes()[:4096])
     for i in range(16, len(data), 7):
         data[i] ^= 0xA5
@@ -66,7 +67,10 @@ def _annotate(path: Path, *args: str) -> dict[str, Any]:
 
 @pytest.fixture(autouse=True)
 def _keep_logging() -> Iterator[None]:
-    """The CLI points logging at the runner's stream; give later tests their handlers back."""
+    """Give later tests their logging handlers back.
+
+    The CLI points logging at the runner's stream.
+    """
     root = logging.getLogger()
     handlers, level = root.handlers[:], root.level
     yield
@@ -88,7 +92,7 @@ def reference(tmp_path_factory: pytest.TempPathFactory) -> dict[str, dict[str, o
 
 
 def _fleet(root: Path, reference: dict[str, dict[str, object]]) -> dict[str, Path]:
-    """Copies of the fixtures (never annotate the committed files in place)."""
+    """Copy the fixtures into ``root`` (never annotate the committed files in place)."""
     root.mkdir(parents=True)
     annotated = reference["mcap"]["annotated"]
     assert isinstance(annotated, Path)
@@ -197,13 +201,17 @@ def test_cli_exit_codes_and_totals(
 
 
 def test_ray_engine_equals_single_runs(
-    tmp_path: Path, reference: dict[str, dict[str, object]]
+    tmp_path: Path, reference: dict[str, dict[str, object]], capsys: pytest.CaptureFixture[str]
 ) -> None:
     ray = pytest.importorskip("ray", reason="Ray is not installed (pip install 'topolog[ray]')")
     logs = _fleet(tmp_path / "fleet", reference)
     summary = tmp_path / "rows.jsonl"
+    # with the bar on, the tasks report their frames as they go (through a Ray actor)
     result = run_batch([tmp_path / "fleet"], SPEC, engine="ray", jobs=2, summary=summary,
-                       progress=False)
+                       progress=True)
     _check(result, logs, reference)
+    bar = capsys.readouterr().err
+    drawn = [int(m) for m in re.findall(r"\] \d+/\d+ logs \([^)]*\)  (\d+) frames", bar)]
+    assert drawn and drawn[-1] == result.totals()["frames"] and drawn == sorted(drawn)
     assert len(summary.read_text().splitlines()) == 4
     assert not ray.is_initialized()  # the local Ray the batch started is shut down

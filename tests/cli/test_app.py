@@ -1,5 +1,4 @@
-"""The CLI contract: version, every command's help, and TopologError mapped to exit 2 with one line.
-"""
+"""The CLI contract: version, every command's help, TopologError as exit 2 with one line."""
 
 from __future__ import annotations
 
@@ -14,8 +13,8 @@ from topolog.cli import app
 
 runner = CliRunner()
 
-COMMANDS = ["annotate", "batch", "evaluate", "import", "info", "layout", "recover", "report", "sim",
-            "sweep"]
+COMMANDS = ["annotate", "batch", "diff", "evaluate", "import", "info", "layout", "recover",
+            "report", "sim", "sweep"]
 
 
 def test_version() -> None:

@@ -4,7 +4,8 @@
 (:mod:`topolog.batch.engines`) and writes one summary row per log as it completes (flushed, so an
 interrupted batch keeps the rows it had). A rerun skips every log whose ``topolog`` metadata records
 the same version and parameters (unless ``reannotate``), so an interrupted batch rerun does only the
-rest."""
+rest.
+"""
 
 from __future__ import annotations
 
@@ -63,9 +64,22 @@ class LogRow:
 
     @classmethod
     def from_dict(cls, row: dict[str, Any]) -> LogRow:
+        """Build a row from a parsed summary line.
+
+        Parameters
+        ----------
+        row : dict
+            One line of the summary JSONL, parsed; keys that are not fields are ignored.
+
+        Raises
+        ------
+        KeyError
+            A field is missing from ``row``.
+        """
         return cls(**{name: row[name] for name in cls.__dataclass_fields__})
 
     def to_json(self) -> str:
+        """Return the row as one line of JSON, fields in declaration order."""
         return json.dumps(asdict(self), sort_keys=False)
 
 
@@ -91,6 +105,7 @@ class BatchResult:
     summary: Path | None = None
 
     def count(self, status: str) -> int:
+        """Return how many logs ended with ``status`` (one of :data:`STATUSES`)."""
         return sum(r.status == status for r in self.rows)
 
     @property
@@ -99,7 +114,7 @@ class BatchResult:
         return 1 if self.count("failed") else 0
 
     def totals(self) -> dict[str, Any]:
-        """Counts over the batch (JSON-able)."""
+        """Return counts over the batch (JSON-able): logs by status, summed totals, rates."""
         frames = sum(r.frames for r in self.rows)
         wall = max(self.wall_seconds, 1e-9)
         out: dict[str, Any] = {"logs": len(self.rows)}
@@ -118,7 +133,7 @@ class BatchResult:
 
 
 def format_totals(result: BatchResult) -> str:
-    """The end-of-batch lines for people: totals, then each failed log and its error."""
+    """Return the end-of-batch lines for people: totals, each failed log and its error."""
     t = result.totals()
     lines = [
         f"{t['logs']} logs: {t['ok']} ok, {t['skipped']} skipped, {t['failed']} failed; "
@@ -236,20 +251,23 @@ def run_batch(
         make_job(p, output=o, spec=spec, reannotate=reannotate, task=task, threads=threads)
         for p, o in zip(logs, outputs, strict=True)
     ]
-    if engine == "local":
-        workers = min(cpus, len(job_list))
-        rows_iter = run_local(job_list, workers=workers, max_retries=max_retries)
-    else:
-        # On a cluster Ray knows the CPUs; without --jobs every task is submitted at once.
-        workers = cpus if (jobs or not address) else len(job_list)
-        rows_iter = run_ray(job_list, workers=workers, address=address, max_retries=max_retries)
-
     summary_path = None if summary is None else Path(summary)
     handle = _open_summary(summary_path)
     done: dict[str, LogRow] = {}
     started = time.perf_counter()
     try:
         with BatchProgress(len(job_list), enabled=progress) as bar:
+            # Workers report frames only when a bar shows them (each report is a message).
+            on_progress = bar.log_progress if bar.enabled else None
+            if engine == "local":
+                workers = min(cpus, len(job_list))
+                rows_iter = run_local(job_list, workers=workers, max_retries=max_retries,
+                                      on_progress=on_progress)
+            else:
+                # On a cluster Ray knows the CPUs; without --jobs every task is submitted at once.
+                workers = cpus if (jobs or not address) else len(job_list)
+                rows_iter = run_ray(job_list, workers=workers, address=address,
+                                    max_retries=max_retries, on_progress=on_progress)
             for raw in rows_iter:
                 if "traceback" in raw:
                     log.debug("%s:\n%s", raw["path"], raw["traceback"])

@@ -4,7 +4,8 @@
 reference for a spawned process pool and for Ray. It never raises: a :class:`TopologError` becomes a
 failed row with its one-line message, any other exception a failed row with the exception type and
 message (the traceback travels in the row for the driver to log at debug level). A worker process
-that dies outright is the engine's business (retries; see :mod:`topolog.batch.engines`)."""
+that dies outright is the engine's business (retries; see :mod:`topolog.batch.engines`).
+"""
 
 from __future__ import annotations
 
@@ -33,12 +34,32 @@ def make_job(
     task: str = DEFAULT_TASK,
     threads: bool = True,
 ) -> dict[str, Any]:
-    """A job as a plain dict (paths as absolute strings: Ray workers run in another folder).
+    """Build a job as a plain dict (paths as absolute strings: Ray workers run in another folder).
 
     The run specification travels as its fields with the parameter overrides (plain data, so a
     job pickles the same way for a process pool and for Ray). ``threads=False`` runs the log
     without decode/descriptor threads (``pipeline.decode_workers`` 0), for workers that share the
     cores with other workers. It is an execution option: the output is the same bytes either way.
+
+    Parameters
+    ----------
+    path : Path
+        The log as the inputs named it (its summary row shows this; the worker opens it resolved).
+    output : Path or None
+        Where to write the annotated copy; None leaves it to :func:`~topolog.annotate.annotate_log`.
+    spec : RunSpec
+        Cameras, depth, method and parameter overrides (its ``realtime`` and ``speed`` stay behind).
+    reannotate : bool
+        Annotate again a log already annotated with this version and these parameters.
+    task : str
+        The per-log function, as ``module:name``.
+    threads : bool
+        Let the log use decode/descriptor threads.
+
+    Returns
+    -------
+    dict
+        The job, for :func:`run_log`.
     """
     return {
         "path": str(path),
@@ -55,7 +76,10 @@ def make_job(
 
 
 def job_spec(job: dict[str, Any]) -> RunSpec:
-    """The job's :class:`~topolog.pipeline.RunSpec` (single-threaded when ``threads`` is off)."""
+    """Rebuild the job's :class:`~topolog.pipeline.RunSpec` from its plain fields.
+
+    With ``threads`` off, ``pipeline.decode_workers`` is 0 unless the overrides set it.
+    """
     params = Parameters(job["overrides"])
     if not job.get("threads", True) and "decode_workers" not in job["overrides"].get(
         "pipeline", {}
@@ -67,7 +91,7 @@ def job_spec(job: dict[str, Any]) -> RunSpec:
 
 
 def empty_row(job: dict[str, Any]) -> dict[str, Any]:
-    """A row with every field, counts at zero (the shape of every summary line)."""
+    """Return a row with every field, status ``failed`` and counts at zero (every row's shape)."""
     return {
         "path": job["path"],
         "status": "failed",
@@ -88,13 +112,35 @@ def _resolve(task: str) -> Callable[..., Any]:
     return getattr(importlib.import_module(module), name)  # type: ignore[no-any-return]
 
 
-def run_log(job: dict[str, Any]) -> dict[str, Any]:
+#: seconds between two progress reports of one log (each report is a message to the driver)
+REPORT_INTERVAL_S = 0.25
+
+
+def _throttled(path: str, report: Callable[[str, int], None]) -> Callable[[int], None]:
+    """Wrap ``report(path, frames)`` into an ``on_frame`` callback called at most every 0.25 s."""
+    last = [0.0]
+
+    def on_frame(frames: int) -> None:
+        now = time.monotonic()
+        if now - last[0] >= REPORT_INTERVAL_S:
+            last[0] = now
+            report(path, frames)
+
+    return on_frame
+
+
+def run_log(
+    job: dict[str, Any], report: Callable[[str, int], None] | None = None
+) -> dict[str, Any]:
     """Annotate one log as :func:`topolog.annotate.annotate_log` does and describe the outcome.
 
     Parameters
     ----------
     job : dict
         From :func:`make_job`.
+    report : callable(path, frames), optional
+        Told the log's frames done so far while it runs (at most every
+        :data:`REPORT_INTERVAL_S`), for a progress bar that moves per frame.
 
     Returns
     -------
@@ -107,6 +153,7 @@ def run_log(job: dict[str, Any]) -> dict[str, Any]:
     row = empty_row(job)
     try:
         annotate_log = _resolve(job["task"])
+        extra = {} if report is None else {"on_frame": _throttled(job["path"], report)}
         result = annotate_log(
             Path(job["abspath"]),
             job_spec(job),
@@ -117,6 +164,7 @@ def run_log(job: dict[str, Any]) -> dict[str, Any]:
             # in-place re-annotation replaces its previous topolog data.
             overwrite=True,
             skip_if_current=not job["reannotate"],
+            **extra,
         )
         totals = result.totals()
         row.update({k: totals[k] for k in

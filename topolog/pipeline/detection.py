@@ -7,7 +7,8 @@ The detectors take vectors whatever made them; what they must know of the pipeli
 (the frequency band of each GIST value, the names of the bubble features) is passed here, at
 construction (:func:`kalman_kwargs`, :func:`bubble_detector_kwargs`). The constructor keywords
 ``bands`` and ``feature_names`` keep their default None in the parameters a run records, so a
-recorded ``null`` means "the descriptor's own"; a value a user sets is passed unchanged."""
+recorded ``null`` means "the descriptor's own"; a value a user sets is passed unchanged.
+"""
 
 from __future__ import annotations
 
@@ -22,9 +23,12 @@ from topolog.pipeline.results import MethodResult
 
 
 def kalman_kwargs(params: Parameters) -> dict[str, Any]:
-    """Keyword arguments of the GIST method's :class:`~topolog.detectors.KalmanChangeDetector`:
-    the ``kalman`` stage parameters, with ``bands`` the GIST bands unless set
-    (:data:`topolog.descriptors.GIST_DIMENSION_BANDS`)."""
+    """Return the keyword arguments of the GIST method's Kalman change-point detector.
+
+    They are the ``kalman`` stage parameters of ``params``, with ``bands`` the GIST bands unless set
+    (:data:`topolog.descriptors.GIST_DIMENSION_BANDS`), for a
+    :class:`~topolog.detectors.KalmanChangeDetector`.
+    """
     from topolog.descriptors import GIST_DIMENSION_BANDS
 
     kwargs = params.kwargs("kalman")
@@ -34,9 +38,12 @@ def kalman_kwargs(params: Parameters) -> dict[str, Any]:
 
 
 def bubble_detector_kwargs(params: Parameters) -> dict[str, Any]:
-    """Keyword arguments of the bubble method's :class:`~topolog.detectors.BubblePlaceDetector`:
-    the ``bubble_detector`` stage parameters, with ``feature_names`` the bubble descriptor's
-    features unless set (:data:`topolog.descriptors.bubble.FEATURE_NAMES`)."""
+    """Return the keyword arguments of the bubble method's place detector.
+
+    They are the ``bubble_detector`` stage parameters of ``params``, with ``feature_names`` the
+    bubble descriptor's features unless set (:data:`topolog.descriptors.bubble.FEATURE_NAMES`), for
+    a :class:`~topolog.detectors.BubblePlaceDetector`.
+    """
     from topolog.descriptors.bubble import FEATURE_NAMES
 
     kwargs = params.kwargs("bubble_detector")
@@ -177,7 +184,21 @@ class Detectors:
         eta00: np.ndarray | None = None,
         variance: np.ndarray | None = None,
     ) -> None:
-        """Feed one frame (its position in the stream, log time, and each method's values)."""
+        """Feed one frame (its position in the stream, log time, and each method's values).
+
+        Parameters
+        ----------
+        position : int
+            Position of the frame in the stream.
+        log_time : int
+            Log time, ns.
+        gist : (18,) float32, optional
+            The frame's GIST (kept; fed now only with causal normalisation).
+        bubble : (D,) float32, optional
+            The frame's bubble invariants.
+        eta00, variance : (8,) float32, optional
+            The bubble features' mean deformations and variances, for the informativeness check.
+        """
         if self.kalman is not None and gist is not None:
             self.gist_rows.append(gist)
             if self.online_gist:
@@ -196,6 +217,22 @@ class Detectors:
                 self.traces["bubble"].append(self.bubble.trace())
 
     def finish(self, n: int, log_times: np.ndarray) -> dict[str, MethodResult]:
+        """End the stream: finish every detector and build each method's result.
+
+        With offline normalisation the Kalman detector is fed the whole GIST sequence here.
+
+        Parameters
+        ----------
+        n : int
+            Frames fed (positions ``0 .. n - 1``).
+        log_times : (n,) int64
+            Log time of each position, ns.
+
+        Returns
+        -------
+        dict of str to MethodResult
+            By method name (``gist``, ``bubble``).
+        """
         results: dict[str, MethodResult] = {}
         if self.kalman is not None:
             gist = _stack(self.gist_rows, 18)
@@ -358,7 +395,7 @@ def _detect_arrays(
 
 
 def graph_vectors(descriptors: np.ndarray) -> np.ndarray:
-    """The descriptors on the scale the place graph compares signatures on.
+    """Put the descriptors on the scale the place graph compares signatures on.
 
     Parameters
     ----------
