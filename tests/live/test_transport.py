@@ -1,5 +1,7 @@
-"""LiveServer and LiveClient over loopback: advertisements, ordered intact messages, clients and
-servers that come and go."""
+"""LiveServer and LiveClient over loopback.
+
+Advertisements, ordered intact messages, clients and servers that come and go.
+"""
 
 from __future__ import annotations
 

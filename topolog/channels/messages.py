@@ -40,6 +40,8 @@ SUFFIXES = (
     "place_graph",
     "place_frame",
 )
+#: suffixes of the channels only a live run publishes (``topolog serve`` / ``live``), never a file
+LIVE_SUFFIXES = ("status",)
 
 
 def topic_for(camera_topic: str, suffix: str) -> str:
@@ -57,8 +59,9 @@ def topic_for(camera_topic: str, suffix: str) -> str:
     str
         ``/topolog/<camera topic>/<suffix>``, e.g. ``/topolog/cam/image_raw/gist``.
     """
-    if suffix not in SUFFIXES:
-        raise ValueError(f"unknown topolog topic suffix {suffix!r}; expected one of {SUFFIXES}")
+    if suffix not in SUFFIXES + LIVE_SUFFIXES:
+        raise ValueError(f"unknown topolog topic suffix {suffix!r}; expected one of "
+                         f"{SUFFIXES + LIVE_SUFFIXES}")
     camera = camera_topic.strip("/")
     if not camera:
         raise ValueError("the camera topic is empty")
@@ -257,6 +260,30 @@ PLACE_SCHEMA = _schema(
 )
 
 
+STATUS_SCHEMA = _schema(
+    "topolog.LiveStatus",
+    "How a live run keeps up, after each frame: queue, frames skipped by policy, latency",
+    {
+        "timestamp": _TIME,
+        "frame": _FRAME,
+        "queue": {"type": "integer", "minimum": 0,
+                  "description": "frames released and waiting for the pipeline"},
+        "max_queue": {"type": "integer", "minimum": 0, "description": "largest queue so far"},
+        "skipped": {"type": "integer", "minimum": 0,
+                    "description": "frames skipped so far by --drop-when-late"},
+        "source_dropped": {"type": "integer", "minimum": 0,
+                           "description": "messages the live source lost before topolog read them"},
+        "latency_ms": {"type": "number",
+                       "description": "this frame: release to the end of its detection"},
+        "latency_median_ms": {"type": "number", "description": "median so far"},
+        "latency_p99_ms": {"type": "number", "description": "99th percentile so far"},
+        "frames": {"type": "integer", "minimum": 0, "description": "frames detected so far"},
+    },
+    ["timestamp", "frame", "queue", "max_queue", "skipped", "source_dropped", "latency_ms",
+     "latency_median_ms", "latency_p99_ms", "frames"],
+)
+
+
 @dataclass(frozen=True)
 class ChannelSpec:
     """How one kind of derived data is declared in the MCAP file."""
@@ -304,6 +331,8 @@ CHANNELS: Mapping[str, ChannelSpec] = {
     "place_graph": ChannelSpec("place_graph", "foxglove.SceneUpdate", schemas.SCENE_UPDATE),
     "place_frame": ChannelSpec("place_frame", "foxglove.FrameTransform", schemas.FRAME_TRANSFORM),
 }
+#: the channel only a live run publishes (``/topolog/<camera>/status``)
+STATUS_CHANNEL = ChannelSpec("status", "topolog.LiveStatus", STATUS_SCHEMA)
 
 
 # -------------------------------------------------------------------------------------- encoders
@@ -516,6 +545,20 @@ def place_message(
         f'{{"timestamp":{_time(stamp)},"frame":{int(frame)},"place_id":{int(place_id)},'
         f'"node_id":{int(node_id)},"revisit":{"true" if revisit else "false"},'
         f'"transition":{"true" if transition else "false"}}}'
+    ).encode()
+
+
+def status_message(
+    *, frame: int, stamp: int, queue: int, max_queue: int, skipped: int, source_dropped: int,
+    latency_ms: float, latency_median_ms: float, latency_p99_ms: float, frames: int
+) -> bytes:
+    """Encode how a live run keeps up after one frame (``topolog.LiveStatus``)."""
+    return (
+        f'{{"timestamp":{_time(stamp)},"frame":{int(frame)},"queue":{int(queue)},'
+        f'"max_queue":{int(max_queue)},"skipped":{int(skipped)},'
+        f'"source_dropped":{int(source_dropped)},"latency_ms":{_num(latency_ms)},'
+        f'"latency_median_ms":{_num(latency_median_ms)},"latency_p99_ms":{_num(latency_p99_ms)},'
+        f'"frames":{int(frames)}}}'
     ).encode()
 
 

@@ -51,6 +51,8 @@ from topolog.channels.messages import (
 )
 from topolog.detectors.events import ChangePoint, Event, Ignored, PlaceStarted, Transition
 from topolog.pipeline.results import MethodResult, StreamResult
+from topolog.places.graph import PlaceGraph
+from topolog.places.online import place_rows, segments_in_order
 from topolog.places.positions import GraphLayout, arc_layout, layout_on_path
 
 if TYPE_CHECKING:
@@ -98,38 +100,50 @@ def _event_frame(event: Event) -> int:
 
 def _detector_values(stream: StreamResult, position: int) -> dict[str, Any]:
     """Both detectors' internals at one frame, flattened into one plottable message."""
-    values: dict[str, Any] = {}
     gist = stream.methods.get("gist")
-    if gist is not None and position < len(gist.traces):
-        trace = gist.traces[position]
-        if trace:
-            k = np.asarray(trace.get("k", []), dtype=np.float64)
-            values["k"] = k
-            values["abs_k_peak"] = trace.get("abs_k_peak", [])
-            values["abs_k_max"] = float(np.max(np.abs(k))) if k.size else math.nan
-            values["threshold"] = float(trace.get("threshold", math.nan))
-            values["ready"] = bool(trace.get("ready", False))
     bubble = stream.methods.get("bubble")
-    if bubble is not None and position < len(bubble.traces):
-        trace = bubble.traces[position]
-        if trace:
-            values["distance"] = float(trace.get("distance", math.nan))
-            values["tau_3"] = float(trace.get("tau_3", math.nan))
-            values["informative"] = bool(trace.get("informative", False))
-            values["coherent"] = bool(trace.get("coherent", False))
-        for name, rows in bubble.extras.items():
-            if position < rows.shape[0]:
-                values[name] = rows[position]
+    return detector_values(
+        gist.traces[position] if gist is not None and position < len(gist.traces) else None,
+        bubble.traces[position] if bubble is not None and position < len(bubble.traces) else None,
+        {name: rows[position] for name, rows in (bubble.extras if bubble else {}).items()
+         if position < rows.shape[0]},
+    )
+
+
+def detector_values(
+    gist_trace: dict[str, Any] | None,
+    bubble_trace: dict[str, Any] | None,
+    extras: dict[str, np.ndarray],
+) -> dict[str, Any]:
+    """The fields of one frame's ``detector`` message.
+
+    Parameters
+    ----------
+    gist_trace, bubble_trace : dict or None
+        Each detector's ``trace()`` after the frame (None: the method did not run).
+    extras : dict of str to (F,) float32
+        The bubble method's per-frame extras at the frame (``eta00``, ``variance``).
+
+    Returns
+    -------
+    dict
+        For :func:`~topolog.channels.messages.detector_message` (empty: nothing to write).
+    """
+    values: dict[str, Any] = {}
+    if gist_trace:
+        k = np.asarray(gist_trace.get("k", []), dtype=np.float64)
+        values["k"] = k
+        values["abs_k_peak"] = gist_trace.get("abs_k_peak", [])
+        values["abs_k_max"] = float(np.max(np.abs(k))) if k.size else math.nan
+        values["threshold"] = float(gist_trace.get("threshold", math.nan))
+        values["ready"] = bool(gist_trace.get("ready", False))
+    if bubble_trace:
+        values["distance"] = float(bubble_trace.get("distance", math.nan))
+        values["tau_3"] = float(bubble_trace.get("tau_3", math.nan))
+        values["informative"] = bool(bubble_trace.get("informative", False))
+        values["coherent"] = bool(bubble_trace.get("coherent", False))
+    values.update(extras)
     return values
-
-
-def _segments_in_order(method: MethodResult) -> list[tuple[int, int, int, bool]]:
-    """(start, end, node id, is revisit) of every segment of the graph, in stream order."""
-    rows = []
-    for node in method.graph.nodes:
-        for k, seg in enumerate(node.segments):
-            rows.append((seg.start, seg.end, node.id, k > 0))
-    return sorted(rows)
 
 
 def graph_layout(
@@ -150,18 +164,23 @@ def graph_layout(
     return arc_layout(method.graph)
 
 
-def _graph_snapshots(
-    method: MethodResult, layout: GraphLayout
+def graph_snapshots(
+    graph: PlaceGraph, layout: GraphLayout
 ) -> list[tuple[int, int, list[GraphNode], list[GraphEdge], list[GraphMark]]]:
-    """The graph as it stood at the start of each segment: (position, current node, nodes,
-    edges, revisit marks)."""
+    """Return the graph as it stood at the start of each segment.
+
+    Returns
+    -------
+    list of (position, current node, nodes, edges, revisit marks)
+        One per segment of ``graph``, in stream order.
+    """
     nodes_seen: list[int] = []
     visits: dict[int, int] = {}
     traversed: list[tuple[int, int]] = []
     previous: int | None = None
     snapshots = []
     marks = sorted(layout.marks)
-    for start, _end, node_id, _revisit in _segments_in_order(method):
+    for start, _end, node_id, _revisit in segments_in_order(graph):
         if node_id not in visits:
             nodes_seen.append(node_id)
         visits[node_id] = visits.get(node_id, 0) + 1
@@ -198,6 +217,62 @@ def _overlay_label(node: int, revisit: bool) -> tuple[str, str]:
     if node < 0:
         return "transition", "transition"
     return f"place {node}", "revisit" if revisit else "place"
+
+
+def place_messages(
+    *, frame: int, stamp: int, node: int, ordinal: int, revisit: bool, height: int
+) -> tuple[bytes, bytes]:
+    """Encode one frame's ``place`` and ``place_overlay`` messages.
+
+    Parameters
+    ----------
+    frame, stamp : int
+        The frame's index in its stream and its stamp (ns).
+    node, ordinal : int
+        Its graph node and its segment's ordinal (:func:`~topolog.places.online.place_rows`),
+        -1 in no place.
+    revisit : bool
+    height : int
+        The image's height in pixels (sizes the corner label).
+
+    Returns
+    -------
+    place, overlay : bytes
+    """
+    text, style = _overlay_label(node, revisit)
+    return (
+        place_message(frame=frame, stamp=stamp, place_id=ordinal, node_id=node, revisit=revisit,
+                      transition=node < 0),
+        overlay_message(stamp=stamp, text=text, image_height=height, style=style),
+    )
+
+
+def event_messages(
+    event: Event, frames: np.ndarray, stamps: np.ndarray, times: np.ndarray, label: str
+) -> list[tuple[str, int, bytes]]:
+    """Encode one detector event as ``(channel suffix, log time, message)`` rows.
+
+    Parameters
+    ----------
+    event : Event
+        With stream positions.
+    frames, stamps, times : (N,) int64
+        Frame index, stamp and log time of every position so far.
+    label : str
+        Names the camera and method in the ``change_points`` log, e.g. ``/cam (gist)``.
+
+    Returns
+    -------
+    list of (str, int, bytes)
+        Its ``change_point_events`` message, and for a change point its ``change_points`` one.
+    """
+    position = min(max(_event_frame(event), 0), frames.size - 1)
+    stamp, at = int(stamps[position]), int(times[position])
+    rows = [("change_point_events", at, _frame_event(event, frames, stamp))]
+    if isinstance(event, ChangePoint):
+        rows.append(("change_points", at,
+                     change_point_log(_framed(event, frames), stamp=stamp, camera_topic=label)))
+    return rows
 
 
 def write_annotations(
@@ -273,21 +348,9 @@ def write_annotations(
 
     for name, method in stream.methods.items():
         for event in method.events:
-            position = min(max(_event_frame(event), 0), n - 1)
-            stamp = int(stamps[position])
-            sink.write(
-                channel["change_point_events"],
-                int(times[position]),
-                _frame_event(event, frames, stamp),
-            )
-            if isinstance(event, ChangePoint):
-                sink.write(
-                    channel["change_points"],
-                    int(times[position]),
-                    change_point_log(
-                        _framed(event, frames), stamp=stamp, camera_topic=f"{camera} ({name})"
-                    ),
-                )
+            for suffix, at, data in event_messages(event, frames, stamps, times,
+                                                   f"{camera} ({name})"):
+                sink.write(channel[suffix], at, data)
 
     primary = stream.primary
     heights = stream.image_sizes[:, 0] if stream.image_sizes.size else np.zeros(0, np.int32)
@@ -307,33 +370,14 @@ def write_annotations(
                 overlay_message(stamp=int(stamps[i]), text=None, image_height=typical_height),
             )
         return None
-    place_of = np.full(n, -1, dtype=np.int64)
-    revisit_of = np.zeros(n, dtype=bool)
-    for ordinal, (start, end, _node, revisit) in enumerate(_segments_in_order(primary)):
-        place_of[start : end + 1] = ordinal
-        revisit_of[start : end + 1] = revisit
-    labels = primary.labels
+    labels, place_of, revisit_of = place_rows(primary.graph, n)
     for i in range(n):
-        node = int(labels[i])
-        sink.write(
-            channel["place"],
-            int(times[i]),
-            place_message(
-                frame=int(frames[i]),
-                stamp=int(stamps[i]),
-                place_id=int(place_of[i]),
-                node_id=node,
-                revisit=bool(revisit_of[i]),
-                transition=node < 0,
-            ),
-        )
         height = int(heights[i]) if i < heights.size else typical_height
-        text, style = _overlay_label(node, bool(revisit_of[i]))
-        sink.write(
-            channel["place_overlay"],
-            int(times[i]),
-            overlay_message(stamp=int(stamps[i]), text=text, image_height=height, style=style),
-        )
+        place, overlay = place_messages(frame=int(frames[i]), stamp=int(stamps[i]),
+                                        node=int(labels[i]), ordinal=int(place_of[i]),
+                                        revisit=bool(revisit_of[i]), height=height)
+        sink.write(channel["place"], int(times[i]), place)
+        sink.write(channel["place_overlay"], int(times[i]), overlay)
 
     layout = graph_layout(primary, stream, poses)
     child = place_frame_id(camera)
@@ -349,7 +393,7 @@ def write_annotations(
                 translation=first or (0.0, 0.0, 0.0),
             ),
         )
-    for position, node_id, nodes, edges, marks in _graph_snapshots(primary, layout):
+    for position, node_id, nodes, edges, marks in graph_snapshots(primary.graph, layout):
         # the path as far as the robot has come (at least its first point)
         come = max(1, int(np.searchsorted(layout.path_at, position, side="right")))
         sink.write(

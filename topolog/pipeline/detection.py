@@ -20,6 +20,8 @@ import numpy as np
 from topolog.detectors.events import Event
 from topolog.pipeline.params import Parameters
 from topolog.pipeline.results import MethodResult
+from topolog.places.graph import PlaceGraph
+from topolog.places.online import OnlinePlaces
 
 
 def kalman_kwargs(params: Parameters) -> dict[str, Any]:
@@ -134,6 +136,11 @@ class Detectors:
     Offline normalisation needs the whole GIST sequence, so in that mode the Kalman detector is fed
     at :meth:`finish`; the causal mode feeds it frame by frame through a
     :class:`~topolog.detectors.NormalizedDetector`. Either way it is the same online detector.
+
+    With ``online_places`` (a real-time run, causal normalisation) each method's place graph is
+    built as its segments close (:class:`~topolog.places.online.OnlinePlaces`, in :attr:`places`),
+    so a frame's place is known, for good, while the run goes on; otherwise the graph is built at
+    :meth:`finish` on the whole stream's scale.
     """
 
     def __init__(
@@ -144,6 +151,7 @@ class Detectors:
         *,
         keep_traces: bool = True,
         graph_vectors: dict[str, np.ndarray] | None = None,
+        online_places: bool = False,
     ) -> None:
         from topolog.detectors import (
             BubblePlaceDetector,
@@ -173,6 +181,13 @@ class Detectors:
         self.bubble = (
             BubblePlaceDetector(**bubble_detector_kwargs(params)) if "bubble" in methods else None
         )
+        #: Each method's causal place graph (``online_places``; needs causal normalisation).
+        self.places: dict[str, OnlinePlaces] = {}
+        if online_places and (self.kalman is None or self.online_gist):
+            from topolog.places.graph import PlaceGraphBuilder
+
+            self.places = {m: OnlinePlaces(PlaceGraphBuilder(**params.kwargs("graph")))
+                           for m in methods}
 
     def update(
         self,
@@ -202,19 +217,23 @@ class Detectors:
         if self.kalman is not None and gist is not None:
             self.gist_rows.append(gist)
             if self.online_gist:
-                self.events["gist"] += self.kalman.update(position, log_time, gist)
+                new = self.kalman.update(position, log_time, gist)
+                self.events["gist"] += new
                 if self.keep_traces:
                     self.traces["gist"].append(self.kalman.trace())
+                if "gist" in self.places:
+                    self.places["gist"].update(position, log_time, gist, new)
         if self.bubble is not None and bubble is not None:
             self.bubble_rows.append(bubble)
             if eta00 is not None and variance is not None:
                 self.eta00_rows.append(eta00)
                 self.variance_rows.append(variance)
-            self.events["bubble"] += self.bubble.update(
-                position, log_time, bubble, eta00=eta00, variance=variance
-            )
+            new = self.bubble.update(position, log_time, bubble, eta00=eta00, variance=variance)
+            self.events["bubble"] += new
             if self.keep_traces:
                 self.traces["bubble"].append(self.bubble.trace())
+            if "bubble" in self.places:
+                self.places["bubble"].update(position, log_time, bubble, new)
 
     def finish(self, n: int, log_times: np.ndarray) -> dict[str, MethodResult]:
         """End the stream: finish every detector and build each method's result.
@@ -245,10 +264,16 @@ class Detectors:
                     self.events["gist"] += self.kalman.update(i, int(log_times[i]), z[i])
                     if self.keep_traces:
                         self.traces["gist"].append(self.kalman.trace())
-            self.events["gist"] += self.kalman.finish()
+            last = self.kalman.finish()
+            self.events["gist"] += last
+            if "gist" in self.places:
+                self.places["gist"].finish(last)
             results["gist"] = self._result("gist", gist, n, log_times)
         if self.bubble is not None:
-            self.events["bubble"] += self.bubble.finish()
+            last = self.bubble.finish()
+            self.events["bubble"] += last
+            if "bubble" in self.places:
+                self.places["bubble"].finish(last)
             bubble = _stack(self.bubble_rows, 700)
             results["bubble"] = self._result("bubble", bubble, n, log_times)
             if self.eta00_rows:
@@ -270,6 +295,7 @@ class Detectors:
             params=self.params,
             normalized=normalized,
             traces=self.traces[name],
+            graph=self.places[name].graph if name in self.places else None,
         )
 
 
@@ -282,6 +308,7 @@ def method_result(
     params: Parameters,
     normalized: np.ndarray | None = None,
     traces: list[dict[str, Any]] | None = None,
+    graph: PlaceGraph | None = None,
 ) -> MethodResult:
     """Segments and place graph of one method's events.
 
@@ -299,17 +326,20 @@ def method_result(
         :func:`graph_vectors` of ``descriptors`` when already computed.
     traces : list of dict, optional
         The detector's per-frame internals.
+    graph : PlaceGraph, optional
+        The graph when already built (a causal run's :class:`~topolog.places.online.OnlinePlaces`).
     """
     from topolog.places.graph import PlaceGraphBuilder, segments_from_events
 
-    # Signatures are compared on the normalised scale (a distance of 1 = one robust std per
-    # dimension), whatever normalisation the detector used.
-    if normalized is None:
-        normalized = graph_vectors(descriptors)
-    builder = PlaceGraphBuilder(**params.kwargs("graph"))
-    for segment in segments_from_events(events, log_times):
-        builder.add_segment(segment, normalized[segment.start : segment.end + 1])
-    graph = builder.graph
+    if graph is None:
+        # Signatures are compared on the normalised scale (a distance of 1 = one robust std per
+        # dimension), whatever normalisation the detector used.
+        if normalized is None:
+            normalized = graph_vectors(descriptors)
+        builder = PlaceGraphBuilder(**params.kwargs("graph"))
+        for segment in segments_from_events(events, log_times):
+            builder.add_segment(segment, normalized[segment.start : segment.end + 1])
+        graph = builder.graph
     return MethodResult(
         name=name,
         descriptors=descriptors,

@@ -12,7 +12,7 @@ import functools
 import logging
 import time
 from collections.abc import Callable, Iterator, Sequence
-from typing import TYPE_CHECKING, Any, TypeVar
+from typing import TYPE_CHECKING, Any, Protocol, TypeVar
 
 import numpy as np
 
@@ -144,6 +144,29 @@ def _computed_ahead(
         pool.shutdown(wait=True)
 
 
+class StreamObserver(Protocol):
+    """Watches a real-time run frame by frame (``run_stream(observer=)``; e.g. a live publisher).
+
+    The run calls :meth:`start` once, then takes its frames from :meth:`paced`, calls :meth:`frame`
+    after each frame's detection, and :meth:`finish` with the result.
+    """
+
+    def start(self, info: StreamInfo, methods: Sequence[str], detectors: Detectors) -> None:
+        """Begin a stream: the detectors the run feeds (their state is read after each frame)."""
+
+    def paced(
+        self, frames: Iterator[Frame], speed: float, report: dict[str, Any]
+    ) -> Iterator[tuple[Frame, float]]:
+        """Release the frames at their pace, as :func:`_paced` does (same ``report`` keys)."""
+        ...
+
+    def frame(self, position: int, frame: Frame, gist: np.ndarray | None, bubble: Any) -> None:
+        """One frame went through the detectors (``gist``: its vector; ``bubble``: its result)."""
+
+    def finish(self, result: StreamResult) -> None:
+        """End the stream; ``result`` is what the run returns."""
+
+
 def _paced(
     frames: Iterator[Frame], speed: float, report: dict[str, Any]
 ) -> Iterator[tuple[Frame, float]]:
@@ -175,6 +198,7 @@ def run_stream(
     *,
     methods: Sequence[str] | None = None,
     on_frame: Callable[[int, int], None] | None = None,
+    observer: StreamObserver | None = None,
 ) -> StreamResult:
     """Run the spec's methods over one camera stream.
 
@@ -191,6 +215,9 @@ def run_stream(
         default: those ``spec.method`` names.
     on_frame : callable(log_time_ns, n_frames), optional
         Called after each frame (progress).
+    observer : StreamObserver, optional
+        With ``spec.realtime``: paces the frames and sees each one as it is detected (the live
+        publisher); the places are then built causally, while the run goes on.
 
     Returns
     -------
@@ -214,7 +241,8 @@ def run_stream(
     if bubble is not None:
         reduce = 1 if options.reduce == 0 else options.reduce  # bubble works on full-res depth
 
-    detectors = Detectors(methods, params, normalization)
+    # A real-time run builds its places as they close: what a live viewer sees is what is written.
+    detectors = Detectors(methods, params, normalization, online_places=realtime)
     frame_indices: list[int] = []
     log_times: list[int] = []
     stamps: list[int] = []
@@ -237,8 +265,13 @@ def run_stream(
         luma_reduce=gist_reduce if gist is not None else 0,
     )
     pace: dict[str, Any] = {}
+    if observer is not None and not realtime:
+        raise ValueError("an observer watches a real-time run (spec.realtime)")
+    if observer is not None:
+        observer.start(info, methods, detectors)
+    pacer = _paced if observer is None else observer.paced
     source: Iterator[tuple[Frame, float | None]] = (
-        _paced(frames, speed, pace) if realtime else ((f, None) for f in frames)
+        pacer(frames, speed, pace) if realtime else ((f, None) for f in frames)
     )
     compute = functools.partial(_descriptors_of, gist=gist, bubble=bubble)
     # Offline: descriptors computed in a pool, overlapped with decoding and detection (workers is
@@ -272,6 +305,8 @@ def run_stream(
                 busy += 1
             busy_until = start + service
             latencies.append(int((busy_until - release) * 1e9))
+        if observer is not None:
+            observer.frame(position, frame, gist_vector, bubble_result)
         if on_frame is not None:
             on_frame(frame.log_time, position + 1)
     n = len(log_times)
@@ -282,7 +317,7 @@ def run_stream(
         )
     after = _counters(recording)
     stats = {key: after[key] - before.get(key, 0) for key in after}
-    return StreamResult(
+    result = StreamResult(
         topic=info.topic,
         info=info,
         frame_indices=np.asarray(frame_indices, dtype=np.int64),
@@ -297,6 +332,9 @@ def run_stream(
         wall_seconds=time.perf_counter() - started,
         primary_method=options.primary,
     )
+    if observer is not None:
+        observer.finish(result)
+    return result
 
 
 def _counters(recording: Recording) -> dict[str, int]:
