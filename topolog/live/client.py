@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import logging
 import queue
+import re
 import threading
 import time
 from collections.abc import Callable, Collection, Iterator
@@ -34,6 +35,9 @@ Message = tuple[str, int, memoryview]
 TopicFilter = Collection[str] | Callable[[ChannelInfo], bool] | None
 
 _STATUS_LEVELS = {0: logging.INFO, 1: logging.WARNING, 2: logging.ERROR}
+_UNKNOWN_CHANNEL = re.compile(r"Unknown channel ID: (\d+)")
+#: Subscriptions retried per channel after an "Unknown channel ID" status (see _resubscribe).
+_MAX_RESUBSCRIBE = 10
 
 
 class LiveClient:
@@ -102,6 +106,7 @@ class LiveClient:
         self._sub_of: dict[int, int] = {}
         self._known: dict[str, ChannelInfo] = {}
         self._next_sub = 0
+        self._retries: dict[int, int] = {}
         #: ``serverInfo`` of the current (or last) connection.
         self.server_info: dict[str, Any] = {}
         #: The subprotocol the server chose (``foxglove.sdk.v1`` or ``foxglove.websocket.v1``).
@@ -271,6 +276,7 @@ class LiveClient:
             self._channels.clear()
             self._subs.clear()
             self._sub_of.clear()
+            self._retries.clear()
             self._cond.notify_all()
 
     def _serve(self, ws: Any) -> None:
@@ -314,10 +320,37 @@ class LiveClient:
                         self._subs.pop(sub, None)
                 self._cond.notify_all()
         elif op == "status":
+            text = str(msg.get("message", ""))
+            unknown = _UNKNOWN_CHANNEL.match(text)
+            if unknown is not None and self._resubscribe(ws, int(unknown.group(1))):
+                return
             level = _STATUS_LEVELS.get(msg.get("level", 0), logging.INFO)
-            log.log(level, "%s: server status: %s", self.url, msg.get("message", ""))
+            log.log(level, "%s: server status: %s", self.url, text)
         else:
             log.debug("%s: ignoring %s", self.url, op)
+
+    def _resubscribe(self, ws: Any, channel_id: int) -> bool:
+        """Subscribe again to an advertised channel the server called unknown; False: give up.
+
+        foxglove-sdk 0.30 can advertise a channel added while a client connects before that
+        client's session knows it, and then refuses the subscription ("Unknown channel ID").
+        """
+        with self._cond:
+            channel = self._channels.get(channel_id)
+            sub = self._sub_of.pop(channel_id, None)
+            if sub is not None:
+                self._subs.pop(sub, None)
+            tries = self._retries[channel_id] = self._retries.get(channel_id, 0) + 1
+            if channel is None or sub is None or tries > _MAX_RESUBSCRIBE:
+                return False
+            sub = self._next_sub
+            self._next_sub += 1
+            self._subs[sub] = channel
+            self._sub_of[channel_id] = sub
+        log.debug("%s: subscribing again to %s", self.url, channel.topic)
+        self._stop.wait(0.02 * tries)
+        ws.send(protocol.subscribe([(sub, channel_id)]))
+        return True
 
     def _wants(self, channel: ChannelInfo) -> bool:
         wanted = self._wanted
