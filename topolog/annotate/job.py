@@ -102,6 +102,7 @@ def annotate_log(
     progress: bool | None = None,
     skip_if_current: bool = False,
     on_frame: Callable[[int], None] | None = None,
+    live: Any = None,
 ) -> AnnotateResult:
     """Annotate one log: every (or the chosen) camera stream with every method its data allows.
 
@@ -122,6 +123,9 @@ def annotate_log(
     on_frame : callable(frames), optional
         Called after each frame with the number of frames done so far in this log (all streams),
         e.g. a batch worker reporting progress.
+    live : topolog.live.publish.LiveAnnotations, optional
+        With ``spec.realtime``: publish the run live as it goes (``annotate --realtime --live``),
+        the camera's messages and every channel the file gets.
 
     Returns
     -------
@@ -167,6 +171,12 @@ def annotate_log(
             with AnnotationSink.open(sink_in, output=sink_out, force=True) as sink:
                 # The robot's positions, to draw each place graph on its path (None: no poses).
                 poses = read_poses(recording)
+                if live is not None:
+                    from topolog.live.run import attach, mcap_schemas, raw_topics
+
+                    live.poses = poses
+                    attach(live, recording, streams,
+                           mcap_schemas(source, raw_topics(streams, depth=True)), spec.method)
                 graphs: dict[str, dict[str, Any]] = {}
                 done = 0
                 for info in streams:
@@ -178,7 +188,7 @@ def annotate_log(
                                   enabled=progress) as bar:
                         stream = run_stream(
                             recording, info, spec, methods=methods,
-                            on_frame=_ticker(bar, on_frame, done),
+                            on_frame=_ticker(bar, on_frame, done), observer=live,
                         )
                     done += stream.n_frames
                     result.streams.append(stream)

@@ -278,9 +278,11 @@ STATUS_SCHEMA = _schema(
         "latency_median_ms": {"type": "number", "description": "median so far"},
         "latency_p99_ms": {"type": "number", "description": "99th percentile so far"},
         "frames": {"type": "integer", "minimum": 0, "description": "frames detected so far"},
+        "final": {"type": "boolean",
+                  "description": "the stream ended: its last status, after its last places"},
     },
     ["timestamp", "frame", "queue", "max_queue", "skipped", "source_dropped", "latency_ms",
-     "latency_median_ms", "latency_p99_ms", "frames"],
+     "latency_median_ms", "latency_p99_ms", "frames", "final"],
 )
 
 
@@ -550,7 +552,8 @@ def place_message(
 
 def status_message(
     *, frame: int, stamp: int, queue: int, max_queue: int, skipped: int, source_dropped: int,
-    latency_ms: float, latency_median_ms: float, latency_p99_ms: float, frames: int
+    latency_ms: float, latency_median_ms: float, latency_p99_ms: float, frames: int,
+    final: bool = False,
 ) -> bytes:
     """Encode how a live run keeps up after one frame (``topolog.LiveStatus``)."""
     return (
@@ -558,7 +561,7 @@ def status_message(
         f'"max_queue":{int(max_queue)},"skipped":{int(skipped)},'
         f'"source_dropped":{int(source_dropped)},"latency_ms":{_num(latency_ms)},'
         f'"latency_median_ms":{_num(latency_median_ms)},"latency_p99_ms":{_num(latency_p99_ms)},'
-        f'"frames":{int(frames)}}}'
+        f'"frames":{int(frames)},"final":{"true" if final else "false"}}}'
     ).encode()
 
 

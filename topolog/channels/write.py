@@ -150,10 +150,15 @@ def graph_layout(
     method: MethodResult, stream: StreamResult, poses: PoseTrack | None
 ) -> GraphLayout:
     """Positions for the method's graph: on the robot's path when there are poses at its frames."""
+    return layout_graph(method.graph, stream.stamps, poses)
+
+
+def layout_graph(graph: PlaceGraph, stamps: np.ndarray, poses: PoseTrack | None) -> GraphLayout:
+    """Lay out ``graph`` on the robot's path at the frames' ``stamps : (N,)``, else as arcs."""
     if poses is not None and len(poses):
-        positions = poses.at(stream.stamps)
+        positions = poses.at(stamps)
         layout = layout_on_path(
-            method.graph,
+            graph,
             positions,
             poses.frame_id,
             f"robot position from {poses.source}: each node at its medoid frame (the frame "
@@ -161,7 +166,7 @@ def graph_layout(
         )
         if layout is not None:
             return layout
-    return arc_layout(method.graph)
+    return arc_layout(graph)
 
 
 def graph_snapshots(
@@ -210,6 +215,51 @@ def graph_snapshots(
         ]
         snapshots.append((start, node_id, drawn, edges, shown))
     return snapshots
+
+
+def snapshot_messages(
+    snapshot: tuple[int, int, list[GraphNode], list[GraphEdge], list[GraphMark]],
+    layout: GraphLayout,
+    child: str,
+    stamp: int,
+) -> tuple[bytes, bytes | None]:
+    """Encode one :func:`graph_snapshots` entry: its ``place_graph`` and ``place_frame`` messages.
+
+    Parameters
+    ----------
+    snapshot : tuple
+        ``(position, current node, nodes, edges, marks)``.
+    layout : GraphLayout
+    child : str
+        The ``place_frame`` child frame (:func:`place_frame_id`).
+    stamp : int
+        The stamp of the frame at ``position`` (ns).
+
+    Returns
+    -------
+    scene, transform : bytes, bytes or None
+        The transform is None at position 0 (the first ``place_frame`` is written on its own).
+    """
+    position, node_id, nodes, edges, marks = snapshot
+    # the path as far as the robot has come (at least its first point)
+    come = max(1, int(np.searchsorted(layout.path_at, position, side="right")))
+    scene = scene_update_message(
+        stamp=stamp,
+        nodes=nodes,
+        edges=edges,
+        marks=marks,
+        path=layout.path[:come] if layout.path else (),
+        frame_id=layout.frame_id,
+        sphere_size=layout.size,
+    )
+    if position == 0:
+        return scene, None
+    return scene, frame_transform_message(
+        stamp=stamp,
+        parent_frame_id=layout.frame_id,
+        child_frame_id=child,
+        translation=layout.nodes[node_id],
+    )
 
 
 def _overlay_label(node: int, revisit: bool) -> tuple[str, str]:
@@ -393,33 +443,12 @@ def write_annotations(
                 translation=first or (0.0, 0.0, 0.0),
             ),
         )
-    for position, node_id, nodes, edges, marks in graph_snapshots(primary.graph, layout):
-        # the path as far as the robot has come (at least its first point)
-        come = max(1, int(np.searchsorted(layout.path_at, position, side="right")))
-        sink.write(
-            channel["place_graph"],
-            int(times[position]),
-            scene_update_message(
-                stamp=int(stamps[position]),
-                nodes=nodes,
-                edges=edges,
-                marks=marks,
-                path=layout.path[:come] if layout.path else (),
-                frame_id=layout.frame_id,
-                sphere_size=layout.size,
-            ),
-        )
-        if position > 0:
-            sink.write(
-                channel["place_frame"],
-                int(times[position]),
-                frame_transform_message(
-                    stamp=int(stamps[position]),
-                    parent_frame_id=layout.frame_id,
-                    child_frame_id=child,
-                    translation=layout.nodes[node_id],
-                ),
-            )
+    for snapshot in graph_snapshots(primary.graph, layout):
+        at = int(times[snapshot[0]])
+        scene, transform = snapshot_messages(snapshot, layout, child, int(stamps[snapshot[0]]))
+        sink.write(channel["place_graph"], at, scene)
+        if transform is not None:
+            sink.write(channel["place_frame"], at, transform)
     arcs = [p for via in layout.edges.values() for p in via]
     drawn = np.array(
         [*layout.nodes.values(), *layout.path, *arcs] or [(0.0, 0.0, 0.0)], dtype=float

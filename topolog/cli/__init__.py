@@ -6,7 +6,14 @@ Every command maps :class:`~topolog.errors.TopologError` to exit code 2 and one 
 
 from __future__ import annotations
 
-from topolog.cli import annotate, batch, evaluate, recording, sim  # noqa: F401 - registers commands
+from topolog.cli import (  # noqa: F401 - registers commands
+    annotate,
+    batch,
+    evaluate,
+    live,
+    recording,
+    sim,
+)
 from topolog.cli.app import app
 
 __all__ = ["app"]

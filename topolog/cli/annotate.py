@@ -36,14 +36,39 @@ def annotate(
     progress: ProgressOption = None,
     force: bool = typer.Option(False, "--force", help="Overwrite an existing output file."),
     as_json: bool = typer.Option(False, "--json", help="Print the summary as JSON."),
+    live: bool = typer.Option(
+        False, "--live", help="With --realtime: also publish live over a Foxglove WebSocket."
+    ),
+    host: str = typer.Option("127.0.0.1", "--host", help="With --live: interface to serve on."),
+    port: int = typer.Option(8765, "--port", help="With --live: WebSocket port (0: any)."),
+    drop_when_late: bool = typer.Option(
+        False, "--drop-when-late", help="With --live: skip to the newest frame when late."
+    ),
 ) -> None:
     """Detect places in every camera stream and append them to the log for Foxglove."""
+    from contextlib import ExitStack
+
     from topolog.annotate.job import annotate_log
     from topolog.annotate.summary import format_summary, summary_dict
+    from topolog.errors import ParameterError
 
+    if live and not realtime:
+        raise ParameterError("--live publishes a real-time run: add --realtime")
     spec = run_spec(camera=camera, depth=depth, method=method, params_file=params_file,
                     param=param, realtime=realtime, speed=speed)
-    result = annotate_log(log, spec, output=output, overwrite=force, progress=progress)
+    with ExitStack() as stack:
+        publisher = None
+        if live:
+            from topolog.cli.live import start_server
+            from topolog.live.publish import LiveAnnotations, LiveSink
+
+            server = stack.enter_context(start_server(host, port, f"topolog annotate {log.name}"))
+            publisher = LiveAnnotations(LiveSink(server), drop_when_late=drop_when_late)
+        result = annotate_log(log, spec, output=output, overwrite=force, progress=progress,
+                              live=publisher)
+    if publisher is not None and not as_json:
+        for line in publisher.reports:
+            typer.echo(line.line())
     if as_json:
         typer.echo(json.dumps(summary_dict(result), indent=2))
     else:

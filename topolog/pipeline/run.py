@@ -151,8 +151,14 @@ class StreamObserver(Protocol):
     after each frame's detection, and :meth:`finish` with the result.
     """
 
-    def start(self, info: StreamInfo, methods: Sequence[str], detectors: Detectors) -> None:
-        """Begin a stream: the detectors the run feeds (their state is read after each frame)."""
+    def start(
+        self, info: StreamInfo, methods: Sequence[str], detectors: Detectors, reduce: int
+    ) -> None:
+        """Begin a stream.
+
+        ``detectors`` are those the run feeds (read them after each frame); a frame's full height
+        is its image's times ``reduce``.
+        """
 
     def paced(
         self, frames: Iterator[Frame], speed: float, report: dict[str, Any]
@@ -268,7 +274,7 @@ def run_stream(
     if observer is not None and not realtime:
         raise ValueError("an observer watches a real-time run (spec.realtime)")
     if observer is not None:
-        observer.start(info, methods, detectors)
+        observer.start(info, methods, detectors, reduce)
     pacer = _paced if observer is None else observer.paced
     source: Iterator[tuple[Frame, float | None]] = (
         pacer(frames, speed, pace) if realtime else ((f, None) for f in frames)

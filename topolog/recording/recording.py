@@ -129,6 +129,14 @@ class Recording:
         self._streams: list[StreamInfo] | None = None
 
     # ------------------------------------------------------------------------------ lifecycle
+    def tap(self, on_message: Callable[[str, int, memoryview | None], None]) -> None:
+        """Call ``on_message(topic, log_time, data)`` for each raw message read from now on.
+
+        A live run republishes the messages it reads this way (``data`` is None for a message
+        lost in a corrupt chunk).
+        """
+        self._source = _Tapped(self._source, on_message)
+
     def close(self) -> None:
         """Close the file."""
         self._source.close()
@@ -543,3 +551,34 @@ class Recording:
                 if n > _PEEK:
                     return None
         return None
+
+
+class _Tapped:
+    """A :class:`Source` that hands every raw message it yields to a callback first."""
+
+    def __init__(self, source: Source,
+                 on_message: Callable[[str, int, memoryview | None], None]) -> None:
+        self._inner = source
+        self._on_message = on_message
+        self.format = source.format
+
+    def __getattr__(self, name: str) -> Any:  # count_before and the like, when the source has them
+        return getattr(self._inner, name)
+
+    def topics(self) -> dict[str, Any]:
+        return self._inner.topics()
+
+    def times(self, topic: str) -> tuple[int, int, int]:
+        return self._inner.times(topic)
+
+    def decoder(self, topic: str) -> Callable[[memoryview], object]:
+        return self._inner.decoder(topic)
+
+    def close(self) -> None:
+        self._inner.close()
+
+    def iter_raw(self, topics: Collection[str], start: int | None,
+                 end: int | None) -> Iterator[tuple[str, int, memoryview | None]]:
+        for topic, log_time, data in self._inner.iter_raw(topics, start, end):
+            self._on_message(topic, log_time, data)
+            yield topic, log_time, data

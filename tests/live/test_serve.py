@@ -1,0 +1,113 @@
+"""``topolog serve`` through the real command line, watched by a protocol client.
+
+The places it publishes live must be exactly those the causal run writes to a file.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+from typer.testing import CliRunner
+
+pytest.importorskip("foxglove", reason="foxglove-sdk (the 'live' extra) is not installed")
+pytest.importorskip("websockets", reason="websockets (the 'live' extra) is not installed")
+
+from tests.live.cli import TIMEOUT_S, file_messages, run, running  # noqa: E402
+from tests.paths import FIXTURES  # noqa: E402
+from topolog.channels.messages import CHANNELS, topic_for  # noqa: E402
+from topolog.cli import app  # noqa: E402
+from topolog.live import LiveClient  # noqa: E402
+
+LOG = FIXTURES / "office_pano.mcap"
+CAMERA = "/camera/image/compressed"
+PLACE = topic_for(CAMERA, "place")
+STATUS = topic_for(CAMERA, "status")
+
+
+@pytest.fixture(scope="module")
+def causal_file(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("causal") / "causal.mcap"
+    done = run("annotate", str(LOG), "--method", "gist", "--realtime", "--speed", "1000",
+               "-o", str(out))
+    assert done.returncode == 0, done.stderr
+    return out
+
+
+@pytest.fixture(scope="module")
+def served() -> tuple[LiveClient, list[tuple[str, int, bytes]], str, str]:
+    with running("serve", str(LOG), "--method", "gist", "--speed", "30", "--port", "0",
+                 "--wait", "--linger", "1") as proc:
+        client = LiveClient(proc.wait_url(), min_backoff=0.05)
+        try:
+            assert client.wait_for_topics([PLACE, STATUS, CAMERA], TIMEOUT_S)
+            channels = client.channels()
+            messages = []
+            for topic, log_time, payload in client.messages(timeout=TIMEOUT_S):
+                messages.append((topic, log_time, bytes(payload)))
+                if topic == STATUS and json.loads(bytes(payload))["final"]:
+                    break
+            code, out, err = proc.finish()
+        finally:
+            client.close()
+    assert code == 0, err
+    client.channels_seen = channels  # type: ignore[attr-defined]
+    return client, messages, out, err
+
+
+def test_every_channel_is_advertised_with_a_json_schema(served: tuple) -> None:
+    client, _, _, _ = served
+    by_topic = {c.topic: c for c in client.channels_seen.values()}
+    wanted = {topic_for(CAMERA, s) for s in CHANNELS if s != "bubble"} | {STATUS, CAMERA}
+    assert wanted <= set(by_topic)
+    for topic in wanted - {CAMERA}:
+        channel = by_topic[topic]
+        assert channel.encoding == "json" and channel.schema_encoding == "jsonschema"
+        assert json.loads(channel.schema)["type"] == "object"
+    assert by_topic[CAMERA].schema_name == "sensor_msgs/msg/CompressedImage"
+
+
+def test_messages_arrive_in_log_time_order(served: tuple) -> None:
+    _, messages, _, _ = served
+    last: dict[str, int] = {}
+    for topic, log_time, _ in messages:
+        assert log_time >= last.get(topic, 0), topic
+        last[topic] = log_time
+    images = [m for m in messages if m[0] == CAMERA]
+    assert len(images) == 210
+
+
+def test_the_places_published_live_are_those_of_the_causal_file(
+    served: tuple, causal_file: Path
+) -> None:
+    _, messages, _, _ = served
+    live = [json.loads(data) for topic, _, data in messages if topic == PLACE]
+    assert live == file_messages(causal_file, PLACE)
+    for suffix in ("gist", "detector", "change_point_events", "place_overlay"):
+        topic = topic_for(CAMERA, suffix)
+        assert [json.loads(d) for t, _, d in messages if t == topic] == \
+            file_messages(causal_file, topic), suffix
+
+
+def test_status_and_the_final_report_say_how_the_run_kept_up(served: tuple) -> None:
+    _, messages, out, _ = served
+    status = [json.loads(d) for t, _, d in messages if t == STATUS]
+    assert status[-1]["final"] and not any(s["final"] for s in status[:-1])
+    assert status[-1]["frames"] == 210 and status[-1]["skipped"] == 0
+    assert all(s["queue"] >= 0 and s["latency_ms"] >= 0 for s in status)
+    assert "210 frames, 0 skipped by policy" in out
+
+
+@pytest.mark.parametrize("args, named", [
+    (["serve", "nope.mcap", "--port", "0"], "nope.mcap"),
+    (["serve", str(LOG), "--camera", "/no/such", "--port", "0"], "/no/such"),
+    (["serve", str(LOG), "--port", "99999"], "99999"),
+    (["serve", str(LOG), "--speed", "0", "--port", "0"], "--speed"),
+    (["annotate", str(LOG), "--live"], "--realtime"),
+])
+def test_bad_input_is_one_line_and_exit_2(args: list[str], named: str) -> None:
+    result = CliRunner().invoke(app, args)
+    assert result.exit_code == 2, result.output
+    assert result.exception is None or isinstance(result.exception, SystemExit)
+    assert named in result.output.strip().splitlines()[-1]
