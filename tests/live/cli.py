@@ -11,6 +11,7 @@ import threading
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
+from typing import Any
 
 from mcap.reader import make_reader
 
@@ -83,8 +84,8 @@ def run(*args: str) -> subprocess.CompletedProcess[str]:
                           timeout=TIMEOUT_S)
 
 
-def file_messages(path: Path, topic: str) -> list[dict[str, object]]:
-    """Read the JSON messages of ``topic`` in an MCAP file, in log-time order."""
+def file_messages(path: Path, topic: str, decode: bool = True) -> list[Any]:
+    """Read the messages of ``topic`` in an MCAP file in log-time order (JSON-decoded)."""
     with open(path, "rb") as f:
-        return [json.loads(m.data) for _, _, m in
+        return [json.loads(m.data) if decode else m.data for _, _, m in
                 make_reader(f).iter_messages(topics=[topic], log_time_order=True)]

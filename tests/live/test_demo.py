@@ -45,7 +45,7 @@ def test_replay_publishes_every_message_at_its_pace_with_its_schema() -> None:
 
 def test_the_demo_command_serves_a_log_to_a_client() -> None:
     proc = subprocess.Popen(
-        [sys.executable, "-m", "topolog.live.demo", "--port", "0", "--speed", "50", "--wait",
+        [sys.executable, "-m", "topolog.live.demo", "--port", "0", "--speed", "200", "--wait",
          "--topic", "/odom", str(LOG)], cwd=ROOT, stdout=subprocess.PIPE, text=True)
     try:
         assert proc.stdout is not None

@@ -6,6 +6,7 @@ The places it publishes live must be exactly those the causal run writes to a fi
 from __future__ import annotations
 
 import json
+import sys
 from pathlib import Path
 
 import pytest
@@ -14,7 +15,7 @@ from typer.testing import CliRunner
 pytest.importorskip("foxglove", reason="foxglove-sdk (the 'live' extra) is not installed")
 pytest.importorskip("websockets", reason="websockets (the 'live' extra) is not installed")
 
-from tests.live.cli import TIMEOUT_S, file_messages, run, running  # noqa: E402
+from tests.live.cli import TIMEOUT_S, file_messages, running  # noqa: E402
 from tests.paths import FIXTURES  # noqa: E402
 from topolog.channels.messages import CHANNELS, topic_for  # noqa: E402
 from topolog.cli import app  # noqa: E402
@@ -27,17 +28,8 @@ STATUS = topic_for(CAMERA, "status")
 
 
 @pytest.fixture(scope="module")
-def causal_file(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    out = tmp_path_factory.mktemp("causal") / "causal.mcap"
-    done = run("annotate", str(LOG), "--method", "gist", "--realtime", "--speed", "1000",
-               "-o", str(out))
-    assert done.returncode == 0, done.stderr
-    return out
-
-
-@pytest.fixture(scope="module")
 def served() -> tuple[LiveClient, list[tuple[str, int, bytes]], str, str]:
-    with running("serve", str(LOG), "--method", "gist", "--speed", "30", "--port", "0",
+    with running("serve", str(LOG), "--method", "gist", "--speed", "60", "--port", "0",
                  "--wait", "--linger", "1") as proc:
         client = LiveClient(proc.wait_url(), min_backoff=0.05)
         try:
@@ -105,9 +97,48 @@ def test_status_and_the_final_report_say_how_the_run_kept_up(served: tuple) -> N
     (["serve", str(LOG), "--port", "99999"], "99999"),
     (["serve", str(LOG), "--speed", "0", "--port", "0"], "--speed"),
     (["annotate", str(LOG), "--live"], "--realtime"),
+    (["live", "http://127.0.0.1:1", "--camera", CAMERA, "--port", "0"], "http://127.0.0.1:1"),
+    (["live", "ws://127.0.0.1:1", "--camera", CAMERA, "--port", "0", "--connect-timeout", "0.5"],
+     "ws://127.0.0.1:1"),
 ])
 def test_bad_input_is_one_line_and_exit_2(args: list[str], named: str) -> None:
     result = CliRunner().invoke(app, args)
     assert result.exit_code == 2, result.output
     assert result.exception is None or isinstance(result.exception, SystemExit)
     assert named in result.output.strip().splitlines()[-1]
+
+
+@pytest.mark.parametrize("args", [["serve", str(LOG), "--port", "0"],
+                                  ["live", "ws://127.0.0.1:1", "--camera", CAMERA]])
+def test_without_the_live_extra_a_live_command_names_it(
+    args: list[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setitem(sys.modules, "foxglove", None)  # import foxglove now fails
+    result = CliRunner().invoke(app, args)
+    assert result.exit_code == 2
+    assert "topolog[live]" in result.output.strip().splitlines()[-1]
+
+
+def test_without_the_live_extra_annotate_still_works(tmp_path: Path,
+                                                     monkeypatch: pytest.MonkeyPatch) -> None:
+    for name in ("foxglove", "websockets", "websockets.sync", "websockets.sync.client"):
+        monkeypatch.setitem(sys.modules, name, None)
+    out = tmp_path / "out.mcap"
+    result = CliRunner().invoke(app, ["annotate", str(FIXTURES / "office_rgbd.mcap"), "--method",
+                                      "gist", "-o", str(out)])
+    assert result.exit_code == 0, result.output
+    assert out.is_file()
+
+
+def test_live_against_a_server_without_the_camera_names_the_topic() -> None:
+    from topolog.live import LiveServer
+
+    with LiveServer("127.0.0.1", 0) as robot:
+        robot.add_channel("/other", message_encoding="json", schema_name="X",
+                          schema_encoding="jsonschema", schema=b"{}")
+        url = robot.url
+        result = CliRunner().invoke(app, ["live", url, "--camera", "/no/camera", "--port", "0",
+                                          "--connect-timeout", "1"])
+    assert result.exit_code == 2, result.output
+    last = result.output.strip().splitlines()[-1]
+    assert "/no/camera" in last and url in last
