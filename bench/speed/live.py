@@ -20,7 +20,8 @@ frame (``run_stream`` without real time, same log and method, best of 2). Printe
 ``detector_x_offline_frame`` (live latency in offline frame costs) and ``fastest_x_offline``
 (frames/s the live path sustains at the fastest speed, as a fraction of the offline frames/s).
 
-Run: ``python bench/speed/live.py [--log LOG] [--method all] [--clients 1 3] [--max-speed 64]``
+Run: ``python bench/speed/live.py [--log LOG] [--method all] [--clients 1 3] [--max-speed 64]
+[--no-1x] [--fastest S]``
 (default ``fixtures/office_pano.mcap``, 210 frames at 3 Hz: the 1x runs take 70 s each).
 """
 
@@ -151,6 +152,8 @@ def main() -> None:
     parser.add_argument("--clients", type=int, nargs="+", default=[1, 3])
     parser.add_argument("--max-speed", type=float, default=64.0)
     parser.add_argument("--no-1x", action="store_true", help="skip the (long) 1x runs")
+    parser.add_argument("--fastest", type=float,
+                        help="measure at this speed instead of searching for the fastest")
     args = parser.parse_args()
     if not args.log.is_file():
         fail(f"{args.log}: no such file")
@@ -167,6 +170,8 @@ def main() -> None:
         rate_hz = (frames - 1) / (info.duration_ns / 1e9) if info.duration_ns else 0.0
     runs = []
     fastest, speed = 1.0, 2.0
+    if args.fastest:
+        fastest, speed = args.fastest, args.max_speed + 1
     while speed <= args.max_speed:  # the fastest speed that keeps up, with the most clients
         run = one_run(args.log, args.method, speed, max(args.clients), rate_hz)
         runs.append(run)

@@ -246,7 +246,8 @@ class LiveAnnotations:
         self.reduce = reduce
         self.methods = [m for m in ("gist", "bubble") if m in methods]
         primary = PipelineOptions(**detectors.params.kwargs("pipeline")).primary
-        self.primary = primary if primary in self.methods else (self.methods or [None])[0]
+        self.primary: str | None = primary if primary in self.methods else next(
+            iter(self.methods), None)
         self.channel = self.declare(camera, self.methods)
         self.frames: list[int] = []
         self.times: list[int] = []
@@ -284,9 +285,9 @@ class LiveAnnotations:
         vectors = {"gist": gist, "bubble": None if bubble is None else bubble.invariants}
         for name in self.methods:
             if vectors[name] is not None:
-                values = np.asarray(vectors[name], dtype=np.float32)
+                row = np.asarray(vectors[name], dtype=np.float32)
                 sink.write(channel[name], at, descriptor_message(
-                    values, frame=int(frame.index), stamp=stamp, descriptor=DESCRIPTOR_NAMES[name]))
+                    row, frame=int(frame.index), stamp=stamp, descriptor=DESCRIPTOR_NAMES[name]))
         traces = self.detectors.traces
         extras = {} if bubble is None else {
             "eta00": np.asarray(bubble.eta00, dtype=np.float32),
