@@ -15,7 +15,7 @@ from typer.testing import CliRunner
 pytest.importorskip("foxglove", reason="foxglove-sdk (the 'live' extra) is not installed")
 pytest.importorskip("websockets", reason="websockets (the 'live' extra) is not installed")
 
-from tests.live.cli import TIMEOUT_S, file_messages, running  # noqa: E402
+from tests.live.cli import TIMEOUT_S, file_messages, run, running  # noqa: E402
 from tests.paths import FIXTURES  # noqa: E402
 from topolog.channels.messages import CHANNELS, topic_for  # noqa: E402
 from topolog.cli import app  # noqa: E402
@@ -142,3 +142,15 @@ def test_live_against_a_server_without_the_camera_names_the_topic() -> None:
     assert result.exit_code == 2, result.output
     last = result.output.strip().splitlines()[-1]
     assert "/no/camera" in last and url in last
+
+
+def test_annotate_realtime_live_writes_the_causal_file_and_reports(
+    tmp_path: Path, causal_file: Path
+) -> None:
+    out = tmp_path / "live.mcap"
+    done = run("annotate", str(LOG), "--method", "gist", "--realtime", "--speed", "1000",
+               "--live", "--port", "0", "-o", str(out))
+    assert done.returncode == 0, done.stderr
+    assert "serving on ws://127.0.0.1:" in done.stderr
+    assert "live: 210 frames, 0 skipped by policy" in done.stdout
+    assert file_messages(out, PLACE) == file_messages(causal_file, PLACE)
