@@ -6,6 +6,10 @@
 * :class:`LiveSource` / :func:`open_live`: a live robot as a
   :class:`~topolog.recording.source.Source`, so :class:`~topolog.recording.Recording` decodes live
   messages exactly as it decodes files.
+* :mod:`.publish` (:class:`~topolog.live.publish.LiveAnnotations`): a real-time run's channels
+  published as they are computed; :mod:`.pace`: the frame queue behind it (latency, queue length,
+  ``--drop-when-late``); :mod:`.run`: ``topolog serve``, ``topolog live`` and
+  ``annotate --realtime --live``.
 
 The dependencies are the ``live`` extra (``pip install 'topolog[live]'``), imported only when a
 server or client is made: importing this package needs neither.

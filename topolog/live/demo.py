@@ -6,8 +6,8 @@
 Every channel of the log (or the ``--topic`` ones) is advertised with its schema; messages go out
 in log-time order, each when ``(log time - first log time) / speed`` seconds have passed, with its
 original log time (``--loop`` replays the log again and again, each pass shifted by the log's
-duration so time keeps growing). A stand-in robot for ``topolog.live.open_live`` and for
-``tools/viewer/check.py --ws ws://127.0.0.1:PORT``; the core of ``topolog serve`` later.
+duration so time keeps growing). A stand-in robot for ``topolog live`` and
+``topolog.live.open_live``; ``topolog serve`` republishes a log *with* its places.
 """
 
 from __future__ import annotations

@@ -20,6 +20,7 @@ import time
 from collections.abc import Callable, Iterator
 from typing import Any
 
+from topolog.output.interrupt import Terminated
 from topolog.recording.frames import Frame
 
 _END = object()
@@ -43,7 +44,8 @@ class FrameQueue:
         End the stream when no frame came for this many seconds (a live source that went quiet);
         None: wait for ever.
     end_on_interrupt : bool
-        Ctrl-C ends the stream (its places are finished and written) instead of the run.
+        Ctrl-C, SIGTERM or SIGHUP while waiting for a frame ends the stream (its places are
+        finished and written) instead of the run.
 
     Attributes
     ----------
@@ -97,10 +99,11 @@ class FrameQueue:
                 except queue.Empty:
                     self.ended = "idle"
                     return
-                except KeyboardInterrupt:
+                except (KeyboardInterrupt, Terminated) as interrupt:
                     if not self.end_on_interrupt:
                         raise
-                    self.ended = "interrupted"
+                    self.ended = ("interrupted" if isinstance(interrupt, KeyboardInterrupt)
+                                  else f"stopped by {interrupt.name}")
                     return
                 if self.drop_when_late:
                     while item is not _END and not isinstance(item, BaseException):
