@@ -12,7 +12,7 @@ import functools
 import logging
 import time
 from collections.abc import Callable, Iterator, Sequence
-from typing import TYPE_CHECKING, Any, TypeVar
+from typing import TYPE_CHECKING, Any, Protocol, TypeVar
 
 import numpy as np
 
@@ -144,35 +144,91 @@ def _computed_ahead(
         pool.shutdown(wait=True)
 
 
+class StreamObserver(Protocol):
+    """Watches a real-time run frame by frame (``run_stream(observer=)``; e.g. a live publisher).
+
+    The run calls :meth:`start` once, then takes its frames from :meth:`paced`, calls :meth:`frame`
+    after each frame's detection, and :meth:`finish` with the result.
+    """
+
+    def start(
+        self, info: StreamInfo, methods: Sequence[str], detectors: Detectors, reduce: int
+    ) -> None:
+        """Begin a stream.
+
+        ``detectors`` are those the run feeds (read them after each frame); a frame's full height
+        is its image's times ``reduce``.
+        """
+
+    def paced(
+        self, frames: Iterator[Frame], speed: float, report: dict[str, Any], max_gap_s: float
+    ) -> Iterator[tuple[Frame, float]]:
+        """Release the frames at their pace, as :func:`_paced` does (same ``report`` keys)."""
+        ...
+
+    def frame(self, position: int, frame: Frame, gist: np.ndarray | None, bubble: Any) -> None:
+        """One frame went through the detectors (``gist``: its vector; ``bubble``: its result)."""
+
+    def finish(self, result: StreamResult) -> None:
+        """End the stream; ``result`` is what the run returns."""
+
+
+class PaceClock:
+    """When each frame of a real-time run is due, on the perf clock, with long gaps cut.
+
+    A gap between two frames that would take more than ``max_gap_s`` wall seconds is cut to it
+    (a 10-year gap at ``--speed 1000`` would otherwise wait 3.65 days); :attr:`gaps_cut` counts
+    them and :attr:`skipped_ns` is the log time skipped.
+
+    Parameters
+    ----------
+    speed : float
+        Log seconds per wall second.
+    max_gap_s : float
+        Longest wall-time wait between two frames.
+    """
+
+    def __init__(self, speed: float, max_gap_s: float = 5.0) -> None:
+        self.speed = speed
+        self.longest_ns = max_gap_s * speed * 1e9  # log time of the longest wait
+        self.gaps_cut = 0
+        self.skipped_ns = 0
+        self._start: float | None = None
+        self._first_ns = self._previous_ns = 0
+
+    def due(self, log_time: int, now: float) -> float:
+        """Return when the frame at ``log_time`` is due; the first frame is due at ``now``."""
+        if self._start is None:
+            self._start, self._first_ns = now, log_time
+            self._previous_ns = log_time
+        gap_ns = log_time - self._previous_ns
+        if gap_ns > self.longest_ns:
+            self.skipped_ns += gap_ns - int(self.longest_ns)
+            self.gaps_cut += 1
+        self._previous_ns = log_time
+        return self._start + (log_time - self._first_ns - self.skipped_ns) / 1e9 / self.speed
+
+
 def _paced(
     frames: Iterator[Frame], speed: float, report: dict[str, Any], max_gap_s: float = 5.0
 ) -> Iterator[tuple[Frame, float]]:
     """Release frames at their log-time pace; yields (frame, release time on the perf clock).
 
-    A gap between two frames that would take more than ``max_gap_s`` wall seconds is cut to it
-    (counted in ``report["gaps_cut"]``, its log time in ``report["gap_skipped_ns"]``).
+    Long gaps are cut as :class:`PaceClock` says (``report["gaps_cut"]``, and the log time skipped
+    in ``report["gap_skipped_ns"]``).
     """
-    wall_start: float | None = None
-    first_ns = previous_ns = skipped_ns = 0
-    longest_ns = max_gap_s * speed * 1e9  # log time of the longest wait
+    clock = PaceClock(speed, max_gap_s)
     report.setdefault("gaps_cut", 0)
     while True:
         t0 = time.perf_counter()
         try:
             frame = next(frames)
         except StopIteration:
-            report["gap_skipped_ns"] = skipped_ns
+            report["gap_skipped_ns"] = clock.skipped_ns
             return
         decode_s = time.perf_counter() - t0
-        if wall_start is None:
-            wall_start, first_ns = t0, frame.log_time
-            previous_ns = frame.log_time
-        gap_ns = frame.log_time - previous_ns
-        if gap_ns > longest_ns:
-            skipped_ns += gap_ns - int(longest_ns)
-            report["gaps_cut"] += 1
-        previous_ns = frame.log_time
-        release = wall_start + (frame.log_time - first_ns - skipped_ns) / 1e9 / speed
+        release = clock.due(frame.log_time, t0)
+        report["gaps_cut"] = clock.gaps_cut
         wait = release - time.perf_counter()
         if wait > 0:
             time.sleep(wait)
@@ -188,6 +244,7 @@ def run_stream(
     *,
     methods: Sequence[str] | None = None,
     on_frame: Callable[[int, int], None] | None = None,
+    observer: StreamObserver | None = None,
 ) -> StreamResult:
     """Run the spec's methods over one camera stream.
 
@@ -204,6 +261,9 @@ def run_stream(
         default: those ``spec.method`` names.
     on_frame : callable(log_time_ns, n_frames), optional
         Called after each frame (progress).
+    observer : StreamObserver, optional
+        With ``spec.realtime``: paces the frames and sees each one as it is detected (the live
+        publisher); the places are then built causally, while the run goes on.
 
     Returns
     -------
@@ -227,7 +287,8 @@ def run_stream(
     if bubble is not None:
         reduce = 1 if options.reduce == 0 else options.reduce  # bubble works on full-res depth
 
-    detectors = Detectors(methods, params, normalization)
+    # A real-time run builds its places as they close: what a live viewer sees is what is written.
+    detectors = Detectors(methods, params, normalization, online_places=realtime)
     frame_indices: list[int] = []
     log_times: list[int] = []
     stamps: list[int] = []
@@ -251,8 +312,13 @@ def run_stream(
         luma_reduce=gist_reduce if gist is not None else 0,
     )
     pace: dict[str, Any] = {}
+    if observer is not None and not realtime:
+        raise ValueError("an observer watches a real-time run (spec.realtime)")
+    if observer is not None:
+        observer.start(info, methods, detectors, reduce)
+    pacer = _paced if observer is None else observer.paced
     source: Iterator[tuple[Frame, float | None]] = (
-        _paced(frames, speed, pace, options.max_gap_s) if realtime else ((f, None) for f in frames)
+        pacer(frames, speed, pace, options.max_gap_s) if realtime else ((f, None) for f in frames)
     )
     compute = functools.partial(_descriptors_of, gist=gist, bubble=bubble)
     # Offline: descriptors computed in a pool, overlapped with decoding and detection (workers is
@@ -286,6 +352,8 @@ def run_stream(
                 busy += 1
             busy_until = start + service
             latencies.append(int((busy_until - release) * 1e9))
+        if observer is not None:
+            observer.frame(position, frame, gist_vector, bubble_result)
         if on_frame is not None:
             on_frame(frame.log_time, position + 1)
     n = len(log_times)
@@ -296,7 +364,7 @@ def run_stream(
         )
     after = _counters(recording)
     stats = {key: after[key] - before.get(key, 0) for key in after}
-    return StreamResult(
+    result = StreamResult(
         topic=info.topic,
         info=info,
         frame_indices=np.asarray(frame_indices, dtype=np.int64),
@@ -317,6 +385,9 @@ def run_stream(
         wall_seconds=time.perf_counter() - started,
         primary_method=options.primary,
     )
+    if observer is not None:
+        observer.finish(result)
+    return result
 
 
 def _counters(recording: Recording) -> dict[str, int]:
