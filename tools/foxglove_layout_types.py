@@ -53,6 +53,21 @@ def _names(expression: str) -> set[str]:
 
 
 def extract() -> dict[str, Any]:
+    """Walk ``foxglove.layouts`` from the panel configs in `PANELS` to every type they reach.
+
+    Returns
+    -------
+    dict
+        ``source`` (SDK and layout-schema versions), ``panels`` (`PANELS`), ``classes`` (per
+        dataclass: ``fields``, JSON key -> type expression; ``required``, the JSON keys without a
+        default; ``constant``, the keys ``_to_dict`` writes as a literal) and ``aliases`` (per
+        type alias, its expression), both sorted by name.
+
+    Raises
+    ------
+    ImportError
+        When foxglove-sdk is not installed.
+    """
     import foxglove.layouts as fl
 
     classes: dict[str, Any] = {}
@@ -107,6 +122,19 @@ def extract() -> dict[str, Any]:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Write the extracted types to ``--out``, or with ``--check`` compare them with it.
+
+    Parameters
+    ----------
+    argv
+        Command-line arguments; None reads ``sys.argv``.
+
+    Returns
+    -------
+    int
+        Exit status: 0 written or matching, 1 differs (``--check``; the ``source`` entry is not
+        compared), 2 foxglove-sdk is not installed.
+    """
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--check", action="store_true", help="compare instead of writing")
     parser.add_argument("--out", type=Path, default=OUT)

@@ -56,6 +56,29 @@ class CannotRun(Exception):
 
 
 def ensure_npm_deps(cache: Path, log) -> Path:
+    """Install the viewer's npm packages into `cache`, unless the install there is current.
+
+    It is current when studio-base's bundle is there and ``cache/.installed`` holds the SHA-256 of
+    this folder's package.json and package-lock.json; otherwise they are copied in and ``npm ci``
+    (``npm install`` without a lock file) runs there.
+
+    Parameters
+    ----------
+    cache
+        The npm install folder (``node_modules/`` ends up in it).
+    log
+        Called with one progress line (str) before a fresh install.
+
+    Returns
+    -------
+    Path
+        `cache`.
+
+    Raises
+    ------
+    CannotRun
+        npm is not on PATH, or the install failed or left no studio-base bundle.
+    """
     manifest = [HERE / "package.json"] + (
         [HERE / "package-lock.json"] if (HERE / "package-lock.json").exists() else []
     )
@@ -153,8 +176,24 @@ _MISSING = object()
 
 
 def lint_json_schema(schema, type_name: str) -> list[str]:
-    """Every place where studio-base 1.48's parseJsonSchema (mcap-support/src/parseJsonSchema.ts)
-    would throw; Studio itself stops at the first and drops the channel. Messages match Studio's."""
+    """List every place where studio-base 1.48's parseJsonSchema would throw on `schema`.
+
+    Studio's parser (mcap-support/src/parseJsonSchema.ts) stops at the first and drops the
+    channel; this goes through the whole schema. Messages match Studio's; where Studio fails with
+    a bare TypeError instead, the message names it in parentheses.
+
+    Parameters
+    ----------
+    schema
+        The channel's JSON schema, parsed.
+    type_name
+        The schema's name; nested object types are named ``type_name.key`` as Studio does.
+
+    Returns
+    -------
+    list of str
+        One message per problem; empty when Studio parses the schema.
+    """
     issues: list[str] = []
 
     def walk(sch, tname: str, keypath: list[str]) -> None:
@@ -222,6 +261,15 @@ def lint_json_schema(schema, type_name: str) -> list[str]:
 
 
 def lint_file_schemas(path: Path) -> list[dict]:
+    """Lint the schema of every json-encoded channel in an MCAP file (see `lint_json_schema`).
+
+    Returns
+    -------
+    list of dict
+        Per channel with issues, in channel-id order: ``channel`` (id), ``topic``, ``schema``
+        (name) and ``issues`` (messages). A schema encoding other than jsonschema, or schema data
+        that is not JSON, is an issue too; channels without a schema give nothing.
+    """
     out = []
     channels, schemas = mcap_summary(path)
     for cid, ch in sorted(channels.items()):
@@ -257,6 +305,17 @@ def _channel_refs(text: str) -> set[int]:
 
 
 class Attributor:
+    """Find the topics that a console or alert text is about, from topic names and channel ids.
+
+    Parameters
+    ----------
+    channels
+        Channel id -> topic, from the MCAP summary (may be empty).
+    texts
+        Studio's messages; the "topic X (channel N)" and "channel: N on topic: X" pairs in them
+        add the channel ids that `channels` lacks.
+    """
+
     def __init__(self, channels: dict[int, str], texts: list[str]):
         self.channels = dict(channels)
         # Studio's own messages name topic and channel together; learn from them as well.
@@ -267,6 +326,7 @@ class Attributor:
                 self.channels.setdefault(int(cid), topic)
 
     def topics_of(self, text: str) -> list[str]:
+        """Return, sorted, the ``/topolog`` topics `text` names and those of its channel ids."""
         # whole topic names only: Studio's logger cuts long values with "…"
         topics = {
             m.group(0)
@@ -279,6 +339,7 @@ class Attributor:
         return sorted(topics)
 
     def mentions_topolog(self, text: str) -> bool:
+        """Return whether `text` names ``/topolog`` or a channel of a ``/topolog`` topic."""
         return "/topolog" in text or any(t.startswith("/topolog") for t in self.topics_of(text))
 
 
@@ -294,7 +355,20 @@ IMAGE_MIN_NONBG_FRACTION = 0.02
 
 
 def panel_verdict(p: dict) -> tuple[bool, str]:
-    """Does this panel, at this moment, show data? (verdict, evidence)"""
+    """Decide whether a panel, at one moment, shows data.
+
+    Parameters
+    ----------
+    p
+        The panel as the page measured it: ``type`` and, as available, ``placeholders`` (texts
+        shown instead of data), ``pixels`` (``colored``, ``nonBackground``, ``counted``),
+        ``logRows`` and ``textSample``.
+
+    Returns
+    -------
+    tuple of (bool, str)
+        The verdict and its evidence, e.g. "412 coloured chart pixels" or a placeholder's text.
+    """
     ph = p.get("placeholders") or []
     hard = [
         x
@@ -329,7 +403,11 @@ def panel_verdict(p: dict) -> tuple[bool, str]:
 
 
 def _diff(a, b, prefix=""):
-    """Changes from a (the layout given) to b (the layout as Studio holds it)."""
+    """List the changes from `a` (the layout given) to `b` (the layout as Studio holds it).
+
+    One line per difference, at dotted key paths: "removed KEY", "added KEY = JSON" or
+    "changed KEY: OLD -> NEW" (JSON cut to 120 and 80 characters).
+    """
     out = []
     if isinstance(a, dict) and isinstance(b, dict):
         for k in sorted(set(a) | set(b), key=str):
@@ -346,6 +424,28 @@ def _diff(a, b, prefix=""):
 
 
 def analyse(raw: dict, *, file: Path | None, layout_path: Path | None, layout: dict | None) -> dict:
+    """Turn the page's raw record of a run into the report.
+
+    Parameters
+    ----------
+    raw
+        What check.mjs wrote to raw.json: problems, toasts, console messages, panel measurements
+        at load and at each seek, the layout as Studio holds it, and so on.
+    file
+        The MCAP opened, to name channel ids by topic and to lint its JSON schemas; None for --ws.
+    layout_path
+        The layout file given, as the report names it.
+    layout
+        That layout, parsed: each panel's config is compared with the one Studio holds (and
+        stands in for it when Studio holds none); None without --layout.
+
+    Returns
+    -------
+    dict
+        The report (what --json writes): alerts, console errors and warnings (deduplicated), page
+        errors, per-panel verdicts and series, seeks, screenshots, the schema lint, ``failures``
+        (the findings) and ``passed`` (no findings).
+    """
     problems = raw.get("allProblems") or []
     toasts = raw.get("toasts") or []
     reported = raw.get("reportedErrors") or []
@@ -554,6 +654,15 @@ def analyse(raw: dict, *, file: Path | None, layout_path: Path | None, layout: d
 
 
 def print_report(r: dict, out=sys.stdout) -> None:
+    """Print a report of `analyse` for a person to read.
+
+    Parameters
+    ----------
+    r
+        The report.
+    out
+        The text stream to print to.
+    """
     w = lambda s="": print(s, file=out)  # noqa: E731
     src = r["file"] or (r.get("dataSource") or {}).get("url")
     w(f"viewer check: {src}" + (f"  layout {r['layout']}" if r["layout"] else ""))
@@ -663,6 +772,18 @@ def print_report(r: dict, out=sys.stdout) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run the check from the command line (see the module docstring).
+
+    Parameters
+    ----------
+    argv
+        Command-line arguments; None reads ``sys.argv``.
+
+    Returns
+    -------
+    int
+        Exit status: 0 pass, 1 findings, 2 could not run.
+    """
     ap = argparse.ArgumentParser(
         description=__doc__.split("\n\n")[0],
         formatter_class=argparse.RawDescriptionHelpFormatter,

@@ -126,6 +126,20 @@ def _line(row: dict) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Check each fixture's output (all, or those of ``--only``) and print one line per output.
+
+    Writes ``--out``/summary.json, and with ``--readme-screenshots`` the README screenshots.
+
+    Parameters
+    ----------
+    argv
+        Command-line arguments; None reads ``sys.argv``.
+
+    Returns
+    -------
+    int
+        Exit status: 0 every output passes, 1 findings, 2 the check cannot run here.
+    """
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--out", type=Path,
                         default=Path(tempfile.gettempdir()) / "topolog-viewer-fixtures")

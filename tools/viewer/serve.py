@@ -36,8 +36,11 @@ _stripped_lock = threading.Lock()
 
 
 def _without_inline_source_map(path: Path) -> bytes | None:
-    """The studio-base bundle carries ~60% of its bytes as inline source maps, which Chromium still
-    has to scan; serve its .js files without that trailing comment (the code is unchanged)."""
+    """Return a studio-base .js file's bytes without its trailing inline source map comment.
+
+    The studio-base bundle carries ~60% of its bytes as inline source maps, which Chromium still
+    has to scan; the code is unchanged. Kept in memory per path until the file's mtime changes.
+    """
     mtime = path.stat().st_mtime_ns
     with _stripped_lock:
         hit = _stripped_cache.get(path)
@@ -83,6 +86,25 @@ def _safe_join(root: Path, rel: str) -> Path | None:
 
 
 class ViewerServer(ThreadingHTTPServer):
+    """HTTP server on 127.0.0.1 for the shell page, the npm modules and the given files.
+
+    Parameters
+    ----------
+    files
+        URL name -> file, served as ``/files/NAME``.
+    modules
+        The ``node_modules`` folder, served as ``/vendor/``.
+    port
+        Port to listen on; 0 picks a free one.
+    log
+        Called with each log line of the request handler; None logs nothing.
+
+    Attributes
+    ----------
+    requests
+        ``(method, path, status)`` of every request answered, in order.
+    """
+
     daemon_threads = True
     allow_reuse_address = True
 
@@ -94,6 +116,7 @@ class ViewerServer(ThreadingHTTPServer):
         super().__init__(("127.0.0.1", port), _Handler)
 
     def handle_error(self, request, client_address):
+        """Report a request's error as the base class does, unless the client dropped it."""
         # Studio aborts requests on purpose (its remote reader's first GET, cancelled reads).
         if isinstance(sys.exc_info()[1], (ConnectionResetError, BrokenPipeError)):
             return
@@ -101,12 +124,15 @@ class ViewerServer(ThreadingHTTPServer):
 
     @property
     def base_url(self) -> str:
+        """URL of the server, ``http://127.0.0.1:PORT``."""
         return f"http://127.0.0.1:{self.server_address[1]}"
 
     def file_url(self, name: str) -> str:
+        """Return the URL of the file served under `name` (a key of `files`)."""
         return f"{self.base_url}/files/{urllib.parse.quote(name)}"
 
     def start(self) -> ViewerServer:
+        """Serve in a daemon thread; return the server, so ``ViewerServer(...).start()`` chains."""
         threading.Thread(target=self.serve_forever, name="viewer-http", daemon=True).start()
         return self
 
@@ -224,6 +250,18 @@ class _Handler(BaseHTTPRequestHandler):
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Serve a file (and a layout) and print the URL that opens it in the shell, until Ctrl-C.
+
+    Parameters
+    ----------
+    argv
+        Command-line arguments; None reads ``sys.argv``.
+
+    Returns
+    -------
+    int
+        Exit status: 0 after Ctrl-C, 2 when the npm modules are not installed.
+    """
     ap = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )

@@ -43,6 +43,18 @@ def _rename(head: bytes, old: bytes, new: bytes) -> bytes:
 
 
 def serve(listen: int, host: str, port: int) -> None:
+    """Relay connections on a loopback port to a Foxglove SDK server, renaming the subprotocol.
+
+    Runs until interrupted.
+
+    Parameters
+    ----------
+    listen
+        The port to listen on, on 127.0.0.1.
+    host, port
+        The Foxglove SDK server.
+    """
+
     async def handle(client_r: asyncio.StreamReader, client_w: asyncio.StreamWriter) -> None:
         try:
             server_r, server_w = await asyncio.open_connection(host, port)
