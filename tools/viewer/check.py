@@ -125,11 +125,11 @@ def mcap_summary(path: Path) -> tuple[dict[int, dict], dict[int, dict]]:
             f.seek(0, os.SEEK_END)
             size = f.tell()
             if size < 8 + 37:
-                return {}
+                return {}, {}
             f.seek(size - 37)
             tail = f.read(37)
             if tail[-8:] != b"\x89MCAP0\r\n" or tail[0] != 0x02:
-                return {}
+                return {}, {}
             summary_start = struct.unpack_from("<Q", tail, 9)[0]
             if summary_start == 0:
                 return {}, {}
