@@ -18,9 +18,10 @@ from typing import Any
 
 from topolog import __version__
 from topolog.annotate.progress import Progress
-from topolog.annotate.target import AnnotationTarget, default_output
+from topolog.annotate.target import AnnotationTarget, current_sidecar, sidecar_target
 from topolog.errors import OutputError, RecordingError
 from topolog.pipeline import RunSpec, StreamResult, choose_methods, run_stream
+from topolog.recording.remote import describe_transfer
 
 log = logging.getLogger(__name__)
 
@@ -31,8 +32,9 @@ class AnnotateResult:
 
     Attributes
     ----------
-    input : Path
-    output : Path
+    input : Path or str
+        The log (a str for a URL).
+    output : Path or str
         The file that carries the annotations (the input itself for an in-place append).
     streams : list of StreamResult
     notes : list of str
@@ -41,14 +43,21 @@ class AnnotateResult:
     skipped : bool
         True when the log already carried annotations of this version and parameters and the run
         was skipped (batch resume).
+    sidecar : bool
+        True when ``output`` is a sidecar (:mod:`topolog.output.sidecar`).
+    transfer : dict or None
+        For a log in object storage, what reading it fetched
+        (:meth:`topolog.recording.remote.RemoteFile.transfer`).
     """
 
-    input: Path
-    output: Path
+    input: Path | str
+    output: Path | str
     streams: list[StreamResult] = field(default_factory=list)
     notes: list[str] = field(default_factory=list)
     wall_seconds: float = 0.0
     skipped: bool = False
+    sidecar: bool = False
+    transfer: dict[str, Any] | None = None
 
     @property
     def frames(self) -> int:
@@ -102,19 +111,23 @@ def annotate_log(
     progress: bool | None = None,
     skip_if_current: bool = False,
     on_frame: Callable[[int], None] | None = None,
+    sidecar: bool = False,
 ) -> AnnotateResult:
     """Annotate one log: every (or the chosen) camera stream with every method its data allows.
 
     Parameters
     ----------
     path : str or Path
-        MCAP file, ROS1 bag, or rosbag2 folder / file.
+        MCAP file, ROS1 bag, or rosbag2 folder / file; or the URL of an MCAP file in object
+        storage (``s3://bucket/run.mcap``: read by range requests, annotated into a sidecar).
     spec : RunSpec, optional
         What to compute (cameras, depth, method, parameters, real time); the defaults when None.
     output : str or Path, optional
-        Write a copy with the annotations there instead of appending in place.
+        Write a copy with the annotations there instead of appending in place (with ``sidecar``:
+        write the sidecar there, a local path or a URL).
     overwrite : bool
-        Replace an existing output file.
+        Replace an existing output file (with ``sidecar``: also a file that is not a sidecar; a
+        sidecar is always replaced, as an in-place append replaces its earlier annotations).
     progress : bool or None
         Draw a progress bar (None: when stderr is a terminal).
     skip_if_current : bool
@@ -122,6 +135,10 @@ def annotate_log(
     on_frame : callable(frames), optional
         Called after each frame with the number of frames done so far in this log (all streams),
         e.g. a batch worker reporting progress.
+    sidecar : bool
+        Leave an MCAP log untouched and write only topolog's channels into
+        ``<name>.topolog.mcap`` beside it (or ``output``); see :mod:`topolog.output.sidecar`. A
+        ROS bag is never modified anyway: it gets its converted copy as without ``sidecar``.
 
     Returns
     -------
@@ -133,16 +150,23 @@ def annotate_log(
         Unreadable input (nothing is written), no image stream, a locked log, bad parameters.
     """
     from topolog.channels.write import write_annotations
-    from topolog.output import AnnotationSink, read_topolog_metadata, recover
+    from topolog.output import read_topolog_metadata, recover
     from topolog.recording import open_recording, select_cameras
     from topolog.recording.poses import read_poses
+    from topolog.recording.remote import is_url, url_name
 
     started = time.perf_counter()
-    source = Path(path)
+    remote = is_url(path)
+    source: Path | str = str(path) if remote else Path(path)
+    if remote and not sidecar:
+        raise OutputError(
+            "is in object storage, where nothing is annotated in place (and a copy would fetch "
+            "all of it): pass --sidecar, or --output-dir to topolog batch", source,
+        )
     spec = spec or RunSpec()
     params = spec.parameters
     resolved = params.resolved(execution=False)
-    if _is_mcap(source):
+    if isinstance(source, Path) and _is_mcap(source):
         # An interrupted append leaves the log cut short until it is restored: restore it before
         # reading (this also refuses, with a clear message, a log another process is annotating).
         outcome = recover(source)
@@ -152,19 +176,23 @@ def annotate_log(
         streams = select_cameras(recording.streams(), spec.cameras, source)
         topics = [s.topic for s in streams]
         digest = run_digest(resolved, [spec.method], topics)
-        target = Path(output) if output is not None else default_output(source, recording.format)
-        result = AnnotateResult(input=source, output=target or source)
+        sidecar = sidecar and recording.format == "mcap"  # a bag is converted, never modified
+        target = sidecar_target(source, output, recording.format, sidecar)
+        result = AnnotateResult(input=source, output=target or source, sidecar=sidecar)
         if skip_if_current:
-            existing = _existing_metadata(target or source, read_topolog_metadata)
+            existing = (current_sidecar(target, source, recording.remote) if sidecar else
+                        _existing_metadata(Path(target or source), read_topolog_metadata))
             if existing is not None and existing.get("run_digest") == digest:
                 result.skipped = True
                 result.wall_seconds = time.perf_counter() - started
                 return result
-        if target is not None and target.exists() and not overwrite and recording.format == "mcap":
+        if (not sidecar and isinstance(target, Path) and target.exists() and not overwrite
+                and recording.format == "mcap"):
             raise OutputError("exists; pass --force to overwrite it", target)
 
-        with AnnotationTarget(source, recording.format, target, overwrite) as (sink_in, sink_out):
-            with AnnotationSink.open(sink_in, output=sink_out, force=True) as sink:
+        with AnnotationTarget(source, recording.format, target, overwrite, sidecar=sidecar,
+                              log_file=recording.remote) as open_sink:
+            with open_sink() as sink:
                 # The robot's positions, to draw each place graph on its path (None: no poses).
                 poses = read_poses(recording)
                 graphs: dict[str, dict[str, Any]] = {}
@@ -211,11 +239,14 @@ def annotate_log(
                         "parameters": json.dumps(resolved, sort_keys=True),
                         "method": spec.method,
                         "cameras": json.dumps([s.topic for s in result.streams]),
-                        "input": source.name,
+                        "input": url_name(str(source)) if remote else Path(source).name,
                         "input_format": recording.format,
                         "graph": json.dumps(graphs, sort_keys=True),
                     },
                 )
+        if recording.remote is not None:
+            result.transfer = recording.remote.transfer()
+            log.info("%s", describe_transfer(result.transfer))
     result.wall_seconds = time.perf_counter() - started
     return result
 

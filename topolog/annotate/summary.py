@@ -6,6 +6,7 @@ from typing import Any
 
 from topolog.annotate.job import AnnotateResult
 from topolog.pipeline.results import StreamResult
+from topolog.recording.remote import describe_transfer
 
 
 def _change_point_delays(stream: StreamResult) -> list[dict[str, Any]]:
@@ -54,11 +55,13 @@ def summary_dict(result: AnnotateResult) -> dict[str, Any]:
         if stream.realtime is not None:
             row["realtime"] = stream.realtime.summary()
         streams.append(row)
-    return {
+    remote = {} if result.transfer is None else {"remote": result.transfer}
+    return remote | {
         "input": str(result.input),
         "output": str(result.output),
         "in_place": result.output == result.input,
         "skipped": result.skipped,
+        "sidecar": result.sidecar,
         "notes": result.notes,
         "totals": result.totals(),
         "streams": streams,
@@ -102,6 +105,9 @@ def format_summary(result: AnnotateResult) -> str:
                     f"    {cp['method']} change at frame {cp['frame']}: declared "
                     f"{cp['delay_frames']} frames ({cp['delay_s']:.2f} s) later"
                 )
-    where = "appended in place to" if data["in_place"] else "written to"
+    where = ("appended in place to" if data["in_place"] else
+             "written to the sidecar" if result.sidecar else "written to")
+    if result.transfer is not None:
+        lines.append(describe_transfer(result.transfer))
     lines.append(f"annotations {where} {data['output']} in {result.wall_seconds:.1f} s")
     return "\n".join(lines)

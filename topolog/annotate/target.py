@@ -1,18 +1,25 @@
-"""Where one log's annotations go: in place, into a copy, or into a conversion of a bag.
+"""Where one log's annotations go: in place, into a copy, a sidecar, or a conversion of a bag.
 
 * An MCAP input is appended to in place (journaled; see :mod:`topolog.output.mcap_append`), or
   copied to ``output`` with the annotations when given.
+* With ``sidecar``, an MCAP input (a local file or a URL) is only read: topolog's channels go into
+  ``<file name>.topolog.mcap`` beside it, or ``output`` (:mod:`topolog.output.sidecar`).
 * A ROS1 bag or a rosbag2 input is never modified: its messages are converted into
   ``<name>.topolog.mcap`` beside it (or ``output``), and the annotations are appended to that file.
 """
 
 from __future__ import annotations
 
+import logging
 import os
+from collections.abc import Callable
 from pathlib import Path
 from types import TracebackType
+from typing import Any
 
 from topolog.errors import OutputError
+
+log = logging.getLogger(__name__)
 
 
 def default_output(path: Path, fmt: str) -> Path | None:
@@ -23,13 +30,60 @@ def default_output(path: Path, fmt: str) -> Path | None:
     return path.parent / f"{name}.topolog.mcap"
 
 
-class AnnotationTarget:
-    """Context giving ``(sink_input, sink_output)`` for the annotation sink.
+def sidecar_target(
+    source: Path | str, output: str | Path | None, fmt: str, sidecar: bool
+) -> Path | str | None:
+    """Return where annotations of ``source`` go: ``output``, its sidecar, or the default.
 
-    For an MCAP input that is ``(input, output)``. For a bag or rosbag2 input the recording is first
-    converted into a temporary MCAP beside the final output; the sink appends to it in place, and it
-    is renamed to the final name only once complete, so the final name never holds a half-written
-    file.
+    Parameters
+    ----------
+    source : Path or str
+        The log (a str for a URL).
+    output : str or Path or None
+        ``--output`` (a URL stays a str).
+    fmt : str
+        The log's format.
+    sidecar : bool
+        Write a sidecar (MCAP logs only).
+    """
+    from topolog.output.sidecar import sidecar_path
+    from topolog.recording.remote import local_or_url
+
+    if sidecar:
+        return sidecar_path(source) if output is None else local_or_url(output)
+    if output is not None:
+        return Path(output)
+    return default_output(Path(source), fmt)
+
+
+def current_sidecar(
+    target: Path | str | None, source: Path | str, log_file: Any
+) -> dict[str, str] | None:
+    """Return the ``topolog`` record of the sidecar at ``target`` if it belongs to the log as is.
+
+    A file there that is not a sidecar, or a sidecar of another version of the log, is not current
+    (said in a warning): it is annotated again.
+    """
+    from topolog.output.sidecar import check_sidecar, read_sidecar
+
+    if target is None:
+        return None
+    try:
+        metadata = read_sidecar(target)
+        return None if metadata is None else check_sidecar(target, source, metadata, log_file)
+    except OutputError as error:
+        log.warning("%s; annotating it again", error)
+        return None
+
+
+class AnnotationTarget:
+    """Context giving a function that opens the annotation sink for this log and target.
+
+    For an MCAP input the sink appends to it in place or copies it to ``target``; with ``sidecar``
+    it is a :class:`~topolog.output.sidecar.SidecarSink` writing ``target``. For a bag or rosbag2
+    input the recording is first converted into a temporary MCAP beside the final output; the sink
+    appends to it in place, and it is renamed to the final name only once complete, so the final
+    name never holds a half-written file.
 
     Parameters
     ----------
@@ -37,23 +91,40 @@ class AnnotationTarget:
         The input log.
     fmt : str
         Its format (``Recording.format``).
-    target : Path or None
-        The output file, None to append to an MCAP input in place.
+    target : Path, str or None
+        The output file (a str for a URL: sidecars only), None to append to an MCAP input in
+        place.
     overwrite : bool
         Replace an existing output file.
+    sidecar : bool
+        Write a sidecar at ``target`` (an MCAP input only).
+    log_file : binary file, optional
+        The log, open (a remote log's :class:`~topolog.recording.remote.RemoteFile`).
     """
 
-    def __init__(self, source: Path, fmt: str, target: Path | None, overwrite: bool) -> None:
+    def __init__(self, source: Path | str, fmt: str, target: Path | str | None, overwrite: bool,
+                 *, sidecar: bool = False, log_file: Any = None) -> None:
         self.source, self.format, self.target, self.overwrite = source, fmt, target, overwrite
+        self.sidecar, self.log_file = sidecar, log_file
         self.temporary: Path | None = None
 
-    def __enter__(self) -> tuple[Path, Path | None]:
+    def __enter__(self) -> Callable[[], Any]:
+        from topolog.output import AnnotationSink
+
+        if self.sidecar:
+            from topolog.output.sidecar import SidecarSink
+
+            assert self.target is not None
+            target = self.target
+            return lambda: SidecarSink.open_sidecar(self.source, target,
+                                                    replace_other=self.overwrite,
+                                                    log_file=self.log_file)
         if self.format == "mcap":
-            return self.source, self.target
+            return lambda: AnnotationSink.open(self.source, output=self.target, force=True)
         from topolog.output.journal import journal_path, journal_temp_path
         from topolog.recording.convert import to_mcap
 
-        assert self.target is not None
+        assert isinstance(self.target, Path) and isinstance(self.source, Path)
         if self.target.exists() and not self.overwrite:
             raise OutputError("exists; pass --force to overwrite it", self.target)
         self.temporary = self.target.with_name(self.target.name + ".tmp")
@@ -62,7 +133,8 @@ class AnnotationTarget:
         for leftover in (journal_path(self.temporary), journal_temp_path(self.temporary)):
             leftover.unlink(missing_ok=True)
         to_mcap(self.source, self.temporary)
-        return self.temporary, None
+        temporary = self.temporary
+        return lambda: AnnotationSink.open(temporary, output=None, force=True)
 
     def __exit__(
         self,
@@ -73,7 +145,7 @@ class AnnotationTarget:
         if self.temporary is None:
             return
         if exc_type is None:
-            assert self.target is not None
+            assert isinstance(self.target, Path)
             os.replace(self.temporary, self.target)
         else:
             self.temporary.unlink(missing_ok=True)

@@ -22,14 +22,21 @@ from topolog.cli.options import (
 
 @app.command()
 def annotate(
-    log: Path = typer.Argument(..., help="An MCAP file, a ROS1 .bag, or a rosbag2 folder / .db3."),
+    log: str = typer.Argument(
+        ..., help="An MCAP file, a ROS1 .bag, a rosbag2 folder / .db3, or an MCAP URL (s3://...)."
+    ),
     camera: CameraOption = None,
     depth: DepthOption = "auto",
     method: MethodOption = "all",
     params_file: ParamsFileOption = None,
     param: ParamOption = None,
-    output: Path | None = typer.Option(
-        None, "--output", "-o", help="Write a copy with the annotations here; input untouched."
+    output: str | None = typer.Option(
+        None, "--output", "-o", help="Write a copy with the annotations here; input untouched "
+        "(with --sidecar: write the sidecar here, a path or a URL)."
+    ),
+    sidecar: bool = typer.Option(
+        False, "--sidecar", help="Leave the log untouched; write only topolog's channels to "
+        "LOG.topolog.mcap beside it."
     ),
     realtime: bool = typer.Option(False, "--realtime", help="Release frames at log-time pace."),
     speed: float = typer.Option(1.0, "--speed", help="Real-time speed factor (with --realtime)."),
@@ -43,7 +50,8 @@ def annotate(
 
     spec = run_spec(camera=camera, depth=depth, method=method, params_file=params_file,
                     param=param, realtime=realtime, speed=speed)
-    result = annotate_log(log, spec, output=output, overwrite=force, progress=progress)
+    result = annotate_log(log, spec, output=output, overwrite=force, progress=progress,
+                          sidecar=sidecar)
     if as_json:
         typer.echo(json.dumps(summary_dict(result), indent=2))
     else:
@@ -74,8 +82,10 @@ def layout(
         write_layout,
     )
     from topolog.errors import ParameterError
+    from topolog.evaluation.logs import annotations_of
 
     methods: tuple[str, ...] = ("gist", "bubble")
+    log = None if log is None else annotations_of(log)  # its sidecar, when it has one
     if camera is None:
         if log is None:
             raise ParameterError("give --camera TOPIC or an annotated LOG to take it from")

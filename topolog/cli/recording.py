@@ -13,15 +13,18 @@ from topolog.cli.app import app
 
 @app.command()
 def info(
-    log: Path = typer.Argument(..., help="An MCAP file, a ROS1 .bag, or a rosbag2 folder / .db3."),
+    log: str = typer.Argument(
+        ..., help="An MCAP file, a ROS1 .bag, a rosbag2 folder / .db3, or an MCAP URL (s3://...)."
+    ),
     as_json: bool = typer.Option(False, "--json", help="Print JSON instead of a table."),
 ) -> None:
     """List the image and depth streams of a recording."""
     from topolog.errors import RecordingError, TopologError
     from topolog.output.journal import pending_journal
     from topolog.recording import open_recording
+    from topolog.recording.remote import describe_transfer, is_url
 
-    journal = pending_journal(log)
+    journal = None if is_url(log) else pending_journal(Path(log))
     hint = (
         f"an interrupted topolog annotate left {journal.name} beside it, so the log may be cut "
         f"short: run `topolog recover {log}` to restore it"
@@ -29,20 +32,24 @@ def info(
         else ""
     )
     try:
-        with open_recording(log) as recording:
+        with open_recording(log if is_url(log) else Path(log)) as recording:
             streams = recording.streams()
             fmt = recording.format
+            transfer = None if recording.remote is None else recording.remote.transfer()
     except TopologError as error:
         if hint:
             raise RecordingError(f"{error.message}; {hint}", error.path) from None
         raise
     if hint:
         logging.getLogger("topolog").warning("%s: %s", log, hint)
+    if transfer is not None:
+        logging.getLogger("topolog").info("%s", describe_transfer(transfer))
     if as_json:
         rows = [
             {k: v for k, v in vars(s).items() if k != "extra"} | {"extra": s.extra} for s in streams
         ]
-        typer.echo(json.dumps({"path": str(log), "format": fmt, "streams": rows}, indent=2))
+        shown = {"path": str(log), "format": fmt, "streams": rows}
+        typer.echo(json.dumps(shown | ({"remote": transfer} if transfer else {}), indent=2))
         return
     if not streams:
         typer.echo(f"{log}: no image or depth streams")

@@ -1,9 +1,10 @@
 """Evaluate a whole log: its per-camera results (read back or computed) against a truth.
 
-The log's annotations (:func:`annotations_of`: the log itself) are either there (its topolog
-channels are read back, :mod:`topolog.channels.read`) or not (the pipeline runs in memory; the
-input is never modified). Both give the same :class:`~topolog.channels.read.CameraResults`, so a
-log scores the same before and after ``annotate``. Its truth is the one named, else
+The log's annotations (:func:`annotations_of`: its sidecar, else the log itself) are either there
+(its topolog channels are read back, :mod:`topolog.channels.read`) or not (the pipeline runs in
+memory; the input is never modified). Both give the same
+:class:`~topolog.channels.read.CameraResults`, so a log scores the same before and after
+``annotate``. Its truth is the one named, else
 ``<name>.truth.csv`` beside it, else its ``/ground_truth/place`` channel (:func:`find_truth`).
 Every method is shown next to what random change points of the same count score.
 """
@@ -208,24 +209,37 @@ def truth_from_channel(recording: Recording, topic: str = TRUTH_TOPIC) -> Truth:
 
 
 def annotations_of(log_path: str | Path) -> Path:
-    """Return the file that holds a log's topolog annotations: for now, the log itself.
+    """Return the file that holds a log's topolog annotations: its sidecar, else the log itself.
 
     Every command that reads annotations back (``evaluate``, ``diff``, ``sweep``, ``report``
-    through :func:`load_results`) asks here, so a log whose annotations live in another file (a
-    ``LOG.topolog.mcap`` sidecar beside it) needs this one function to learn where to look. The
-    file returned may hold no annotations at all: callers check with
+    through :func:`load_results`, ``layout``) asks here. A sidecar ``<file name>.topolog.mcap``
+    beside the log (``topolog annotate --sidecar``) is used once its recorded size and digest are
+    the log's (:func:`topolog.output.sidecar.check_sidecar`); otherwise the log itself is
+    returned. The file returned may hold no annotations at all: callers check with
     :func:`~topolog.channels.read.is_annotated`.
 
     Parameters
     ----------
     log_path : str or Path
-        A recording, or an annotated MCAP named directly.
+        A recording, or an annotated MCAP (or a sidecar) named directly.
 
     Returns
     -------
     Path
+
+    Raises
+    ------
+    OutputError
+        A file at the sidecar's name that is not a sidecar of the log as it is now (the log
+        changed since it was annotated): refused, never read as its annotations.
     """
-    return Path(log_path)
+    from topolog.output.sidecar import find_sidecar
+
+    path = Path(log_path)
+    if not path.is_file():
+        return path
+    found = find_sidecar(path)
+    return path if found is None else Path(found)
 
 
 def truth_files(log_path: str | Path) -> list[Path]:

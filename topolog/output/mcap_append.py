@@ -211,7 +211,7 @@ def _base_of(
     layout: McapLayout,
     topolog: Mapping[str, str] | None,
     topolog_offset: int,
-    path: Path,
+    path: str | Path,
 ) -> _Base:
     """The original file under ``layout``: itself, or what was there before topolog appended."""
     s = layout.summary
@@ -252,7 +252,8 @@ def _decimal(values: Mapping[str, str], key: str, low: int, high: int) -> int:
 
 
 def _previous_base(
-    f: BinaryIO, layout: McapLayout, topolog: Mapping[str, str], topolog_offset: int, path: Path
+    f: BinaryIO, layout: McapLayout, topolog: Mapping[str, str], topolog_offset: int,
+    path: str | Path,
 ) -> _Base:
     """What a previous topolog run appended to, after checking every field it recorded.
 
@@ -436,7 +437,7 @@ def _defines_everything(summary: Summary) -> bool:
     )
 
 
-def _index(f: BinaryIO, path: Path, *, in_place: bool) -> McapLayout:
+def _index(f: BinaryIO, path: str | Path, *, in_place: bool) -> McapLayout:
     """The layout of an MCAP whose index accounts for every record (rebuilt by a scan if need be).
 
     Raises
@@ -487,19 +488,24 @@ def _inspect(
     """Read ``path``'s layout and what an append builds on; messages name ``shown``."""
     real, path = path, path if shown is None else shown
     with open(real, "rb") as f:
-        layout = _index(f, path, in_place=in_place)
-        found = [m for m in layout.summary.metadata_indexes if m.name == TOPOLOG_METADATA]
-        topolog = read_metadata_record(f, found[-1], path).metadata if found else None
-        if topolog is not None and "append_format" not in topolog:
-            # A "topolog" record that this sink did not write (no append keys) is original data.
-            topolog = None
-        if topolog is not None and layout.rewrite:
-            raise OutputError(
-                f"is an annotated log that cannot be copied as it is ({layout.problem}); nothing "
-                "written",
-                path,
-            )
-        return layout, _base_of(f, layout, topolog, found[-1].offset if found else 0, path)
+        return inspect_file(f, path, in_place=in_place)
+
+
+def inspect_file(f: BinaryIO, path: str | Path, *, in_place: bool) -> tuple[McapLayout, _Base]:
+    """:func:`_inspect` of an open file (a local one, or a remote one: topolog.output.sidecar)."""
+    layout = _index(f, path, in_place=in_place)
+    found = [m for m in layout.summary.metadata_indexes if m.name == TOPOLOG_METADATA]
+    topolog = read_metadata_record(f, found[-1], path).metadata if found else None
+    if topolog is not None and "append_format" not in topolog:
+        # A "topolog" record that this sink did not write (no append keys) is original data.
+        topolog = None
+    if topolog is not None and layout.rewrite:
+        raise OutputError(
+            f"is an annotated log that cannot be copied as it is ({layout.problem}); nothing "
+            "written",
+            path,
+        )
+    return layout, _base_of(f, layout, topolog, found[-1].offset if found else 0, path)
 
 
 def read_topolog_metadata(path: str | Path) -> dict[str, str] | None:
@@ -513,11 +519,16 @@ def read_topolog_metadata(path: str | Path) -> dict[str, str] | None:
     path = Path(path)
     try:
         with open(path, "rb") as f:
-            layout = read_layout(f, path)
-            found = [m for m in layout.summary.metadata_indexes if m.name == TOPOLOG_METADATA]
-            return dict(read_metadata_record(f, found[-1], path).metadata) if found else None
+            return topolog_metadata_in(f, path)
     except OSError as error:
         raise OutputError(f"cannot read ({error.strerror})", path) from None
+
+
+def topolog_metadata_in(f: BinaryIO, path: str | Path) -> dict[str, str] | None:
+    """:func:`read_topolog_metadata` of an open file (``path`` names it in errors)."""
+    layout = read_layout(f, path)
+    found = [m for m in layout.summary.metadata_indexes if m.name == TOPOLOG_METADATA]
+    return dict(read_metadata_record(f, found[-1], path).metadata) if found else None
 
 
 def _real(path: Path) -> Path:

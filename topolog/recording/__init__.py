@@ -88,9 +88,11 @@ def open_recording(path: str | Path, **options: Any) -> Recording:
     Parameters
     ----------
     path : str or Path
-        An ``.mcap`` file (any profile: ros2/CDR, ros1, foxglove protobuf or JSON), a ROS 1 ``.bag``
-        (uncompressed, bz2 or lz4 chunks), a rosbag2 folder (with ``metadata.yaml``, split bags
-        included) or a bare rosbag2 ``.db3``. A bare ``.mcap`` written by rosbag2 is read as MCAP.
+        A URL (``s3://bucket/run.mcap``: an MCAP file in object storage, read by range requests,
+        :mod:`topolog.recording.remote`), or an ``.mcap`` file (any profile: ros2/CDR, ros1,
+        foxglove protobuf or JSON), a ROS 1 ``.bag`` (uncompressed, bz2 or lz4 chunks), a rosbag2
+        folder (with ``metadata.yaml``, split bags included) or a bare rosbag2 ``.db3``. A bare
+        ``.mcap`` written by rosbag2 is read as MCAP.
     verify_crc : bool, optional
         MCAP only: check chunk CRCs (default True); corrupt chunks are skipped with a warning.
 
@@ -103,6 +105,11 @@ def open_recording(path: str | Path, **options: Any) -> Recording:
     RecordingError
         The file is missing, empty, of an unknown format, or unreadable; the message names it.
     """
+    if isinstance(path, str) and "://" in path:
+        from topolog.recording.remote import is_url, open_remote_recording
+
+        if is_url(path):
+            return open_remote_recording(path, **options)  # type: ignore[no-any-return]
     p = Path(path)
     fmt = detect_format(p)
     stats = ReadStats()

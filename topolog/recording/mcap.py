@@ -21,6 +21,7 @@ import zlib
 from collections.abc import Collection, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from mcap.data_stream import ReadDataStream
@@ -119,9 +120,14 @@ class McapSource:
         Updated with damage found (corrupt chunks, truncation).
     verify_crc : bool
         Check each chunk's CRC-32 before using it (about 3% of the cost of a JPEG decode).
+    file : binary file, optional
+        Read this open, seekable file instead of opening ``path`` (which then only names it in
+        messages): a :class:`~topolog.recording.remote.RemoteFile` over a URL. It is closed with
+        the source.
     """
 
-    def __init__(self, path: Path, stats: ReadStats, *, verify_crc: bool = True) -> None:
+    def __init__(self, path: Path | str, stats: ReadStats, *, verify_crc: bool = True,
+                 file: Any = None) -> None:
         self.path = path
         self.stats = stats
         self.verify_crc = verify_crc
@@ -132,7 +138,7 @@ class McapSource:
         self.indexed = False
         self.profile = ""
         self._reported: set[int] = set()
-        self._file = open(path, "rb")  # noqa: SIM115 - closed by close()
+        self._file: Any = open(path, "rb") if file is None else file  # noqa: SIM115 - close()
         try:
             self._open()
         except BaseException:
@@ -141,7 +147,9 @@ class McapSource:
 
     # ------------------------------------------------------------------------------ opening
     def _open(self) -> None:
-        size = self.size = os.fstat(self._file.fileno()).st_size
+        self._file.seek(0, os.SEEK_END)  # (not fstat: a remote file has no descriptor)
+        size = self.size = self._file.tell()
+        self._file.seek(0)
         if size == 0:
             raise RecordingError("the file is empty (0 bytes)", self.path)
         head = self._file.read(len(MAGIC))
@@ -575,10 +583,11 @@ class McapFileSource:
 
     format = "mcap"
 
-    def __init__(self, path: Path, stats: ReadStats, *, verify_crc: bool = True) -> None:
+    def __init__(self, path: Path | str, stats: ReadStats, *, verify_crc: bool = True,
+                 file: Any = None) -> None:
         from topolog.recording.source import TopicMeta
 
-        self.mcap = McapSource(path, stats, verify_crc=verify_crc)
+        self.mcap = McapSource(path, stats, verify_crc=verify_crc, file=file)
         self.path = path
         self._by_topic: dict[str, list[int]] = {}
         self._meta: dict[str, TopicMeta] = {}

@@ -134,7 +134,7 @@ class _Warnings:
         "camera_info": "malformed CameraInfo messages of {topic} skipped",
     }
 
-    def __init__(self, path: Path, topic: str) -> None:
+    def __init__(self, path: Path | str, topic: str) -> None:
         self.path, self.topic = path, topic
         self.counts: dict[str, int] = {}
 
@@ -210,17 +210,21 @@ class Recording:
 
     Attributes
     ----------
-    path : Path
+    path : Path or str
+        The log (a str for a URL: :mod:`topolog.recording.remote`).
     format : str
         ``mcap``, ``ros1bag`` or ``rosbag2``.
     stats : ReadStats
         Counters updated while reading.
+    remote : RemoteFile or None
+        For a log in object storage, the file it is read through (what it fetched).
     """
 
-    def __init__(self, path: Path, source: Source, stats: ReadStats) -> None:
+    def __init__(self, path: Path | str, source: Source, stats: ReadStats) -> None:
         self.path = path
         self.format = source.format
         self.stats = stats
+        self.remote: Any = None
         self._source = source
         self._streams: list[StreamInfo] | None = None
 

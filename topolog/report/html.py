@@ -264,7 +264,7 @@ def load_stream(log_path: Path, spec: RunSpec) -> LoadedStream:
         More than one camera asked for.
     """
     from topolog.channels.read import annotated_topics
-    from topolog.evaluation.logs import load_results
+    from topolog.evaluation.logs import annotations_of, load_results
     from topolog.pipeline import detect
     from topolog.recording import open_recording, select_cameras
 
@@ -272,7 +272,7 @@ def load_stream(log_path: Path, spec: RunSpec) -> LoadedStream:
         raise ParameterError("a report shows one camera: give --camera once")
     with open_recording(log_path) as recording:
         streams = recording.streams()
-    candidates = list(spec.cameras) or annotated_topics(log_path) or [
+    candidates = list(spec.cameras) or annotated_topics(annotations_of(log_path)) or [
         s.topic for s in select_cameras(streams, (), log_path)
     ]
     if len(candidates) > 1:

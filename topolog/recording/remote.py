@@ -1,0 +1,273 @@
+"""Logs in object storage: ``s3://``, ``gs://`` and other fsspec URLs, read by range requests.
+
+A URL is opened with fsspec (an optional extra, ``pip install 'topolog[remote]'``, imported only
+when a URL is met) in its read-ahead cache mode with small blocks: a read of ``n`` bytes fetches
+those bytes plus one block in one range request, and reads that fall inside the last fetch cost
+nothing. :class:`~topolog.recording.mcap.McapSource` reads a file from its end (footer, summary,
+chunk indexes) and then only the chunks that hold the wanted channels, so reading one stream of a
+log fetches the summary and that stream's chunks, never the whole object.
+:class:`RemoteFile` counts what was fetched (:meth:`RemoteFile.transfer`), for the summary lines.
+
+Where the object store's endpoint and credentials come from is the storage library's business:
+for S3, ``AWS_ENDPOINT_URL``, ``AWS_ACCESS_KEY_ID`` / ``AWS_SECRET_ACCESS_KEY``, ``AWS_PROFILE``
+or an instance role, as for every AWS tool; fsspec's own ``FSSPEC_S3_...`` variables work too.
+Every failure (no such bucket or object, no credentials, an unknown scheme, a missing storage
+package, the service unreachable) is a one-line :class:`~topolog.errors.TopologError` naming the
+URL.
+"""
+
+from __future__ import annotations
+
+import io
+import posixpath
+import re
+from pathlib import Path
+from typing import Any
+
+from topolog.errors import MissingExtraError, RecordingError, TopologError
+
+#: ``scheme://`` at the start of a location: a URL, not a local path
+_URL = re.compile(r"^[A-Za-z][A-Za-z0-9+.\-]*://")
+#: bytes fetched past each read (fsspec's read-ahead block): small, so that a footer, a summary
+#: or a message index costs one small request, and a chunk one request of its own size
+BLOCK_SIZE = 1 << 16
+#: the extra that installs fsspec and s3fs
+EXTRA = "remote"
+
+
+def is_url(location: object) -> bool:
+    """Return whether ``location`` is a URL (``s3://bucket/key``) rather than a local path.
+
+    Parameters
+    ----------
+    location : object
+        A command-line argument, a str or a Path (a Path is never a URL: ``Path`` folds ``//``).
+    """
+    return isinstance(location, str) and bool(_URL.match(location))
+
+
+def url_name(url: str) -> str:
+    """Return the last part of a URL's path (``s3://b/fleet/run.mcap`` -> ``run.mcap``)."""
+    return posixpath.basename(url.rstrip("/"))
+
+
+def url_join(folder: str, name: str) -> str:
+    """Return ``name`` inside the URL ``folder`` (one ``/`` between them)."""
+    return folder.rstrip("/") + "/" + name
+
+
+def url_parent(url: str) -> str:
+    """Return the URL of the folder (prefix) holding ``url``."""
+    return url.rstrip("/").rsplit("/", 1)[0]
+
+
+def _fsspec() -> Any:
+    try:
+        import fsspec
+    except ImportError:
+        raise MissingExtraError("fsspec", EXTRA) from None
+    return fsspec
+
+
+def explain(error: BaseException) -> str:
+    """Say in a phrase why a storage call failed (fsspec and its backends raise many kinds).
+
+    Parameters
+    ----------
+    error : BaseException
+        What fsspec, s3fs or botocore raised.
+
+    Returns
+    -------
+    str
+    """
+    name = type(error).__name__
+    text = " ".join(str(error).split())[:200]
+    if isinstance(error, FileNotFoundError):
+        return "no such bucket" if "bucket" in text.lower() else "no such object"
+    if "Credentials" in name:
+        return (f"no credentials for the object store ({text}): set AWS_ACCESS_KEY_ID and "
+                "AWS_SECRET_ACCESS_KEY, or AWS_PROFILE")
+    if isinstance(error, PermissionError):
+        return f"access denied ({text})"
+    if "EndpointConnection" in name or "ConnectTimeout" in name or isinstance(error,
+                                                                           ConnectionError):
+        return f"cannot reach the object store ({text})"
+    return f"{name}: {text}" if text else name
+
+
+def filesystem(url: str, error: type[TopologError] = RecordingError) -> tuple[Any, str]:
+    """Return ``(fsspec filesystem, path inside it)`` for a URL.
+
+    Parameters
+    ----------
+    url : str
+    error : type of TopologError
+        What to raise (:class:`RecordingError` for inputs, ``OutputError`` for outputs).
+
+    Raises
+    ------
+    MissingExtraError
+        fsspec is not installed.
+    TopologError
+        An unknown scheme, or a scheme whose storage package is missing (``s3fs``, ``gcsfs``).
+    """
+    fsspec = _fsspec()
+    scheme = url.split("://", 1)[0]
+    try:
+        return fsspec.core.url_to_fs(url)  # type: ignore[no-any-return]
+    except ImportError as missing:
+        hint = f"pip install 'topolog[{EXTRA}]'" if scheme in ("s3", "s3a") else str(missing)
+        raise error(f"{scheme}:// URLs need a storage package that is not installed ({hint})",
+                    url) from None
+    except ValueError as unknown:
+        raise error(f"unknown URL scheme {scheme!r} ({unknown})", url) from None
+    except Exception as other:  # noqa: BLE001 - a backend's constructor can raise anything
+        raise error(f"cannot open the object store ({explain(other)})", url) from None
+
+
+class RemoteFile:
+    """A read-only, seekable file over a URL that counts the bytes it fetched.
+
+    Parameters
+    ----------
+    url : str
+    block_size : int
+        fsspec's read-ahead block (:data:`BLOCK_SIZE`).
+
+    Raises
+    ------
+    RecordingError
+        The object cannot be opened (see :func:`explain`); a read that fails later raises it too.
+    """
+
+    def __init__(self, url: str, block_size: int = BLOCK_SIZE) -> None:
+        self.url = url
+        self.name = url
+        self.fetched = 0
+        self.requests = 0
+        fs, path = filesystem(url)
+        try:
+            self._handle = fs.open(path, "rb", block_size=block_size, cache_type="readahead")
+            self.size = int(self._handle.size)
+        except Exception as error:  # noqa: BLE001 - see explain()
+            raise RecordingError(f"cannot open ({explain(error)})", url) from None
+        cache: Any = getattr(self._handle, "cache", None)
+        self._counted = cache is not None and hasattr(cache, "fetcher")
+        if self._counted:
+            fetch = cache.fetcher
+
+            def counted(start: int, end: int) -> bytes:
+                data = fetch(start, end)
+                self.fetched += len(data)
+                self.requests += 1
+                return data  # type: ignore[no-any-return]
+
+            cache.fetcher = counted
+
+    def read(self, n: int = -1) -> bytes:
+        """Read up to ``n`` bytes (all to the end when negative)."""
+        try:
+            data = self._handle.read(n)
+        except Exception as error:  # noqa: BLE001 - a transfer can fail in many ways
+            raise RecordingError(f"cannot read ({explain(error)})", self.url) from None
+        if not self._counted:  # a backend without a cache (local files): count what was read
+            self.fetched += len(data)
+            self.requests += 1
+        return data  # type: ignore[no-any-return]
+
+    def readinto(self, buffer: bytearray | memoryview) -> int:
+        """Read into ``buffer``; return the bytes read."""
+        data = self.read(len(buffer))
+        memoryview(buffer)[: len(data)] = data
+        return len(data)
+
+    def seek(self, offset: int, whence: int = io.SEEK_SET) -> int:
+        """Move to ``offset`` (from the start, the current position or the end)."""
+        return int(self._handle.seek(offset, whence))
+
+    def tell(self) -> int:
+        """Return the current position."""
+        return int(self._handle.tell())
+
+    def seekable(self) -> bool:
+        """Return True: range requests make every position reachable."""
+        return True
+
+    def close(self) -> None:
+        """Close the handle (the counters stay readable)."""
+        self._handle.close()
+
+    def transfer(self) -> dict[str, Any]:
+        """Return what was fetched so far: ``{url, size, bytes_fetched, requests, fraction}``."""
+        return {
+            "url": self.url,
+            "size": self.size,
+            "bytes_fetched": self.fetched,
+            "requests": self.requests,
+            "fraction": round(self.fetched / self.size, 4) if self.size else 0.0,
+        }
+
+    def __enter__(self) -> RemoteFile:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def describe_transfer(transfer: dict[str, Any]) -> str:
+    """Return one line saying how much of a remote log was fetched."""
+    return (f"fetched {transfer['bytes_fetched']:,} of {transfer['size']:,} bytes "
+            f"({100 * transfer['fraction']:.1f} %) in {transfer['requests']} range requests from "
+            f"{transfer['url']}")
+
+
+def open_remote_recording(url: str, **options: Any) -> Any:
+    """Open an MCAP log in object storage for reading, as :func:`topolog.recording.open_recording`.
+
+    Parameters
+    ----------
+    url : str
+    **options
+        ``verify_crc`` (bool).
+
+    Returns
+    -------
+    Recording
+        Its ``remote`` attribute is the :class:`RemoteFile` it reads through.
+
+    Raises
+    ------
+    RecordingError
+        The object cannot be opened, is empty, or is not an MCAP file (ROS bags are read from
+        local files only).
+    """
+    from topolog.recording.mcap import MAGIC, McapFileSource
+    from topolog.recording.recording import Recording
+    from topolog.recording.stats import ReadStats
+
+    unknown = set(options) - {"verify_crc"}
+    if unknown:
+        raise RecordingError(f"unknown open_recording options {sorted(unknown)}", url)
+    handle = RemoteFile(url)
+    try:
+        if handle.size == 0:
+            raise RecordingError("the file is empty (0 bytes)", url)
+        if handle.read(len(MAGIC)) != MAGIC:
+            raise RecordingError("is not an MCAP file: only MCAP logs are read from object "
+                                 "storage (copy a ROS bag to a local disk first)", url)
+        handle.seek(0)
+        stats = ReadStats()
+        source: Any = McapFileSource(url, stats, verify_crc=bool(options.get("verify_crc", True)),
+                                file=handle)
+    except BaseException:
+        handle.close()
+        raise
+    recording = Recording(url, source, stats)
+    recording.remote = handle
+    return recording
+
+
+def local_or_url(location: str | Path) -> str | Path:
+    """Return a URL as it is and anything else as a :class:`Path`."""
+    return location if is_url(location) else Path(location)
