@@ -17,7 +17,9 @@ from collections import Counter
 from collections.abc import Iterable, Sequence
 from pathlib import Path
 
+from topolog.batch.remote_inputs import expand_url, wanted_name
 from topolog.errors import ParameterError
+from topolog.recording.remote import is_url, url_join, url_name
 
 #: File name endings of recordings found in folders and globs.
 LOG_SUFFIXES: tuple[str, ...] = (".mcap", ".bag", ".db3")
@@ -36,12 +38,8 @@ def _is_rosbag2(path: Path) -> bool:
 
 def _wanted(path: Path, *, keep_outputs: bool) -> bool:
     """Whether a file met in a folder or a glob is a recording to annotate."""
-    name = path.name
-    if name.startswith("."):  # temporary copies (``.x.topolog-tmp``) and other hidden files
-        return False
-    if name.endswith(OUTPUT_SUFFIX) and not keep_outputs:
-        return False
-    return name.endswith(LOG_SUFFIXES)
+    return wanted_name(path.name, keep_outputs=keep_outputs, suffixes=LOG_SUFFIXES,
+                       output_suffix=OUTPUT_SUFFIX)
 
 
 def _scan(folder: Path, *, keep_outputs: bool) -> list[Path]:
@@ -68,30 +66,43 @@ def _inside(path: Path, folders: Iterable[Path]) -> bool:
     return any(resolved == f or f in resolved.parents for f in folders)
 
 
-def expand_inputs(patterns: Sequence[str | Path], *, exclude: Sequence[Path] = ()) -> list[Path]:
-    """Return the logs named by paths, folders and globs, in the order given, each once.
+def expand_inputs(
+    patterns: Sequence[str | Path], *, exclude: Sequence[Path | str] = ()
+) -> list[Path | str]:
+    """Return the logs named by paths, folders, globs and URLs, in the order given, each once.
 
     Parameters
     ----------
     patterns : sequence of str or Path
-        Files, rosbag2 folders, folders to search recursively, or globs (``**`` allowed).
-    exclude : sequence of Path
-        Folders whose contents are never inputs (the batch's output folder).
+        Files, rosbag2 folders, folders to search recursively, or globs (``**`` allowed); or URLs
+        of MCAP objects, prefixes or globs in object storage (:func:`expand_url`).
+    exclude : sequence of Path or str
+        Folders (or URL prefixes) whose contents are never inputs (the batch's output folder).
 
     Returns
     -------
-    list of Path
+    list of Path or str
+        Local logs as paths, logs in object storage as URLs.
 
     Raises
     ------
     ParameterError
         A plain path that does not exist, or nothing matched at all.
+    RecordingError
+        A URL that cannot be listed (no such bucket, no credentials, ...).
     """
-    excluded = [Path(e).resolve() for e in exclude]
-    seen: set[Path] = set()
-    logs: list[Path] = []
+    excluded = [Path(e).resolve() for e in exclude if not is_url(e)]
+    excluded_urls = tuple(str(e) for e in exclude if is_url(e))
+    seen: set[Path | str] = set()
+    logs: list[Path | str] = []
     for pattern in patterns:
         text = str(pattern)
+        if is_url(pattern):
+            for url in expand_url(text, output_suffix=OUTPUT_SUFFIX, exclude=excluded_urls):
+                if url not in seen:
+                    seen.add(url)
+                    logs.append(url)
+            continue
         # Naming outputs on purpose (``out/*.topolog.mcap``) is the one way to re-annotate them.
         keep_outputs = OUTPUT_SUFFIX in text
         candidates: list[Path] = []
@@ -116,7 +127,7 @@ def expand_inputs(patterns: Sequence[str | Path], *, exclude: Sequence[Path] = (
         for p in candidates:
             if excluded and _inside(p, excluded):
                 continue
-            key = p.resolve()
+            key: Path | str = p.resolve()
             if key not in seen:
                 seen.add(key)
                 logs.append(p)
@@ -124,9 +135,25 @@ def expand_inputs(patterns: Sequence[str | Path], *, exclude: Sequence[Path] = (
         shown = " ".join(str(p) for p in patterns)
         raise ParameterError(
             f"no logs matched {shown!r} (looked for {', '.join(LOG_SUFFIXES)} files and rosbag2 "
-            f"folders; {OUTPUT_SUFFIX} outputs are left out unless named)"
+            f"folders, .mcap objects in object storage; {OUTPUT_SUFFIX} outputs are left out "
+            "unless named)"
         )
     return logs
+
+
+def local_inputs(patterns: Sequence[str | Path]) -> list[Path]:
+    """Return :func:`expand_inputs` of local patterns only (``evaluate`` reads local logs).
+
+    Raises
+    ------
+    ParameterError
+        A URL among the patterns, or what :func:`expand_inputs` raises.
+    """
+    for pattern in patterns:
+        if is_url(pattern):
+            raise ParameterError("is a URL: this command reads local logs (and their sidecars) "
+                                 "only; copy the log to a local disk first", pattern)
+    return [Path(p) for p in expand_inputs(patterns)]
 
 
 def log_stem(path: Path) -> str:
@@ -138,29 +165,44 @@ def log_stem(path: Path) -> str:
     return name
 
 
-def output_paths(logs: Sequence[Path], output_dir: Path) -> list[Path]:
+def output_paths(
+    logs: Sequence[Path | str], output_dir: Path | str, *, sidecars: Sequence[bool] = ()
+) -> list[Path | str]:
     """Where each log's annotated copy goes in ``output_dir``: ``<stem>.topolog.mcap``.
 
     Two logs with the same stem (``a/run.mcap`` and ``b/run.mcap``, or ``run.mcap`` and ``run.bag``)
     would overwrite each other; each of them gets ``<stem>-<8 hex>.topolog.mcap`` instead, the hex
-    being a digest of its absolute path, so the name is the same on every rerun of the same inputs.
+    being a digest of its absolute path (or URL), so the name is the same on every rerun of the
+    same inputs. A log whose entry in ``sidecars`` is true gets its sidecar's name there instead,
+    its whole file name before the suffix (``run.mcap.topolog.mcap``,
+    :mod:`topolog.output.sidecar`), disambiguated the same way.
 
     Parameters
     ----------
-    logs : sequence of Path
-    output_dir : Path
+    logs : sequence of Path or str
+        Local logs, or URLs.
+    output_dir : Path or str
+        A local folder, or a URL prefix.
+    sidecars : sequence of bool, optional
+        Per log, whether it gets a sidecar (default: none does).
 
     Returns
     -------
-    list of Path
-        One output per log, all distinct.
+    list of Path or str
+        One output per log, all distinct (URLs when ``output_dir`` is one).
     """
-    stems = [log_stem(p) for p in logs]
+    kinds = list(sidecars) or [False] * len(logs)
+    stems = [
+        (url_name(str(p)) if is_url(p) else Path(p).name) if side else log_stem(Path(p))
+        for p, side in zip(logs, kinds, strict=True)
+    ]
     counts = Counter(stems)
-    out: list[Path] = []
+    out: list[Path | str] = []
     for path, stem in zip(logs, stems, strict=True):
         if counts[stem] > 1:
-            digest = hashlib.sha1(str(path.resolve()).encode()).hexdigest()[:8]
-            stem = f"{stem}-{digest}"
-        out.append(output_dir / f"{stem}{OUTPUT_SUFFIX}")
+            where = str(path) if is_url(path) else str(Path(path).resolve())
+            stem = f"{stem}-{hashlib.sha1(where.encode()).hexdigest()[:8]}"
+        name = f"{stem}{OUTPUT_SUFFIX}"
+        out.append(url_join(str(output_dir), name) if is_url(output_dir) else
+                   Path(output_dir) / name)
     return out

@@ -24,6 +24,7 @@ from topolog.batch.inputs import expand_inputs, output_paths
 from topolog.batch.task import DEFAULT_TASK, make_job
 from topolog.errors import OutputError, ParameterError
 from topolog.pipeline.options import RunSpec
+from topolog.recording.remote import is_url, local_or_url
 
 log = logging.getLogger(__name__)
 
@@ -180,6 +181,7 @@ def run_batch(
     progress: bool | None = None,
     max_retries: int = 2,
     task: str = DEFAULT_TASK,
+    sidecar: bool = False,
 ) -> BatchResult:
     """Annotate every log the inputs name, each isolated from the others.
 
@@ -189,7 +191,8 @@ def run_batch(
     Parameters
     ----------
     inputs : sequence of str or Path
-        Log files, rosbag2 folders, folders to search, globs (see :func:`expand_inputs`).
+        Log files, rosbag2 folders, folders to search, globs, and URLs of MCAP objects, prefixes
+        or globs in object storage (see :func:`expand_inputs`).
     spec : RunSpec, optional
         What to compute on every log, as for :func:`topolog.annotate.annotate_log`.
     jobs : int, optional
@@ -201,7 +204,8 @@ def run_batch(
     output_dir : str or Path, optional
         Write ``<stem>.topolog.mcap`` copies there (see :func:`output_paths`) instead of appending
         to MCAP logs in place (ROS1 and rosbag2 logs otherwise get ``<name>.topolog.mcap``
-        beside them).
+        beside them); with ``sidecar``, and for logs in object storage, their sidecars. A local
+        folder or a URL prefix.
     reannotate : bool
         Annotate again the logs already annotated with this version and these parameters.
     summary : str or Path, optional
@@ -212,6 +216,10 @@ def run_batch(
         Reruns of a log whose worker process died (local) or whose Ray task failed.
     task : str
         ``module:function`` of the per-log function; the default is the only production value.
+    sidecar : bool
+        Leave MCAP logs untouched: write each one's sidecar (:mod:`topolog.output.sidecar`)
+        beside it, or into ``output_dir``. Logs in object storage always get a sidecar (there is
+        no in-place append there, and a copy would fetch the whole log).
 
     Returns
     -------
@@ -220,7 +228,10 @@ def run_batch(
     Raises
     ------
     ParameterError
-        No inputs matched, a missing path, bad ``jobs``, ``engine``, ``method`` or ``address``.
+        No inputs matched, a missing path, bad ``jobs``, ``engine``, ``method`` or ``address``;
+        a URL input with neither ``sidecar`` nor ``output_dir``.
+    RecordingError
+        A URL input that cannot be listed (no such bucket, no credentials, ...).
     MissingExtraError
         ``engine="ray"`` without Ray installed.
     """
@@ -232,12 +243,19 @@ def run_batch(
         raise ParameterError(f"--max-retries must be at least 0, got {max_retries}")
     if address and engine != "ray":
         raise ParameterError("--address is for --engine ray")
-    out_dir = None if output_dir is None else Path(output_dir)
+    out_dir = None if output_dir is None else local_or_url(output_dir)
+    remote = [str(p) for p in inputs if is_url(p)]
+    if remote and not sidecar and out_dir is None:
+        raise ParameterError("is in object storage, where nothing is annotated in place: pass "
+                             "--sidecar (beside each log) or --output-dir (local or a URL)",
+                             remote[0])
     logs = expand_inputs(inputs, exclude=[out_dir] if out_dir is not None else [])
-    outputs: list[Path | None] = (
-        list(output_paths(logs, out_dir)) if out_dir is not None else [None] * len(logs)
+    sidecars = [sidecar or is_url(p) for p in logs]
+    outputs: list[Path | str | None] = (
+        list(output_paths(logs, out_dir, sidecars=sidecars)) if out_dir is not None
+        else [None] * len(logs)
     )
-    if out_dir is not None:
+    if isinstance(out_dir, Path):
         try:
             out_dir.mkdir(parents=True, exist_ok=True)
         except OSError as error:
@@ -248,8 +266,9 @@ def run_batch(
     # Several logs at once already use every core: threads inside each worker only contend.
     threads = cpus == 1
     job_list = [
-        make_job(p, output=o, spec=spec, reannotate=reannotate, task=task, threads=threads)
-        for p, o in zip(logs, outputs, strict=True)
+        make_job(p, output=o, spec=spec, reannotate=reannotate, task=task, threads=threads,
+                 sidecar=s)
+        for p, o, s in zip(logs, outputs, sidecars, strict=True)
     ]
     summary_path = None if summary is None else Path(summary)
     handle = _open_summary(summary_path)

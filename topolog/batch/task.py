@@ -19,6 +19,7 @@ from typing import Any
 from topolog.errors import TopologError
 from topolog.pipeline.options import RunSpec
 from topolog.pipeline.params import Parameters
+from topolog.recording.remote import is_url, local_or_url
 
 #: The per-log function, as ``module:name``. The same function behind ``topolog annotate``; tests
 #: swap in a fake only to provoke worker crashes, which the real function cannot be made to do.
@@ -26,15 +27,19 @@ DEFAULT_TASK = "topolog.annotate.job:annotate_log"
 
 
 def make_job(
-    path: Path,
+    path: Path | str,
     *,
-    output: Path | None,
+    output: Path | str | None,
     spec: RunSpec,
     reannotate: bool,
     task: str = DEFAULT_TASK,
     threads: bool = True,
+    sidecar: bool = False,
 ) -> dict[str, Any]:
     """Build a job as a plain dict (paths as absolute strings: Ray workers run in another folder).
+
+    A log in object storage travels as its URL (and its output too, when it is one): each worker
+    reads the object itself, by range requests, wherever it runs.
 
     The run specification travels as its fields with the parameter overrides (plain data, so a
     job pickles the same way for a process pool and for Ray). ``threads=False`` runs the log
@@ -43,10 +48,12 @@ def make_job(
 
     Parameters
     ----------
-    path : Path
-        The log as the inputs named it (its summary row shows this; the worker opens it resolved).
-    output : Path or None
-        Where to write the annotated copy; None leaves it to :func:`~topolog.annotate.annotate_log`.
+    path : Path or str
+        The log as the inputs named it (its summary row shows this; the worker opens it resolved),
+        or its URL.
+    output : Path, str or None
+        Where to write the annotated copy or the sidecar (a URL stays one); None leaves it to
+        :func:`~topolog.annotate.annotate_log`.
     spec : RunSpec
         Cameras, depth, method and parameter overrides (its ``realtime`` and ``speed`` stay behind).
     reannotate : bool
@@ -55,6 +62,8 @@ def make_job(
         The per-log function, as ``module:name``.
     threads : bool
         Let the log use decode/descriptor threads.
+    sidecar : bool
+        Write the log's sidecar instead of appending to it or copying it.
 
     Returns
     -------
@@ -63,8 +72,9 @@ def make_job(
     """
     return {
         "path": str(path),
-        "abspath": str(path.resolve()),
-        "output": None if output is None else str(output.resolve()),
+        "abspath": _absolute(path),
+        "output": None if output is None else _absolute(output),
+        "sidecar": sidecar,
         "cameras": list(spec.cameras),
         "depth": spec.depth,
         "method": spec.method,
@@ -73,6 +83,12 @@ def make_job(
         "task": task,
         "threads": threads,
     }
+
+
+def _absolute(location: Path | str) -> str:
+    """Return a local path resolved, as a string; a URL as it is."""
+    return location if isinstance(location, str) and is_url(location) else str(
+        Path(location).resolve())
 
 
 def job_spec(job: dict[str, Any]) -> RunSpec:
@@ -153,16 +169,20 @@ def run_log(
     row = empty_row(job)
     try:
         annotate_log = _resolve(job["task"])
-        extra = {} if report is None else {"on_frame": _throttled(job["path"], report)}
+        extra: dict[str, Any] = {} if report is None else {
+            "on_frame": _throttled(job["path"], report)}
+        if job.get("sidecar"):
+            extra["sidecar"] = True
         result = annotate_log(
-            Path(job["abspath"]),
+            local_or_url(job["abspath"]),
             job_spec(job),
-            output=None if job["output"] is None else Path(job["output"]),
+            output=None if job["output"] is None else local_or_url(job["output"]),
             progress=False,
             # The batch owns the names it writes (DIR/<stem>.topolog.mcap, <bag>.topolog.mcap): an
             # existing one that is not current (other parameters, older version) is replaced, as an
-            # in-place re-annotation replaces its previous topolog data.
-            overwrite=True,
+            # in-place re-annotation replaces its previous topolog data. A sidecar replaces an
+            # earlier sidecar anyway, and a file of another kind at its name is never replaced.
+            overwrite=not job.get("sidecar"),
             skip_if_current=not job["reannotate"],
             **extra,
         )

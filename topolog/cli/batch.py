@@ -22,7 +22,8 @@ from topolog.cli.options import (
 @app.command()
 def batch(
     inputs: list[str] = typer.Argument(
-        ..., help="Logs, folders (searched recursively) or quoted globs ('fleet/**/*.mcap')."
+        ..., help="Logs, folders (searched recursively), quoted globs ('fleet/**/*.mcap'), or "
+        "URLs of MCAP objects, prefixes or globs (s3://bucket/fleet/)."
     ),
     jobs: int | None = typer.Option(
         None, "--jobs", "-j", help="Workers (local) or CPUs of a local Ray; default: all cores."
@@ -31,8 +32,13 @@ def batch(
     address: str | None = typer.Option(
         None, "--address", help="Ray cluster address (with --engine ray); default: a local Ray."
     ),
-    output_dir: Path | None = typer.Option(
-        None, "--output-dir", help="Write <name>.topolog.mcap copies here; inputs are untouched."
+    output_dir: str | None = typer.Option(
+        None, "--output-dir", help="Write <name>.topolog.mcap copies (with --sidecar, and for "
+        "URLs: sidecars) here, a folder or a URL; inputs are untouched."
+    ),
+    sidecar: bool = typer.Option(
+        False, "--sidecar", help="Leave MCAP logs untouched; write each one's topolog channels "
+        "to LOG.topolog.mcap beside it (or into --output-dir)."
     ),
     camera: CameraOption = None,
     depth: DepthOption = "auto",
@@ -66,6 +72,7 @@ def batch(
         summary=summary,
         progress=progress,
         max_retries=max_retries,
+        sidecar=sidecar,
     )
     typer.echo(json.dumps(result.totals()) if as_json else format_totals(result))
     if result.exit_code:

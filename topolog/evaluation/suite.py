@@ -298,12 +298,12 @@ def evaluate_logs(
     ParameterError
         An input path that does not exist, or nothing matched.
     """
-    from topolog.batch.inputs import expand_inputs
+    from topolog.batch.inputs import local_inputs
     from topolog.recording import open_recording, select_cameras
 
     if truth is not None and truth != "channel":
         raise ValueError("evaluate_logs takes truth=None or 'channel'; a truth file is one log's")
-    paths = expand_inputs(inputs)
+    paths = local_inputs(inputs)
     evaluated: list[LogEvaluation] = []
     no_truth: list[Unevaluated] = []
     errors: list[Unevaluated] = []
