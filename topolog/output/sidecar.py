@@ -11,12 +11,14 @@ topolog messages are byte for byte the in-place ones, and its channel and schema
 the log's (Foxglove opening both files never sees two channels with one id).
 
 Its ``topolog`` record says what it is and of what (:data:`IDENTITY_KEYS`): ``kind = sidecar``,
-``log`` (the log's file name), ``log_size`` (bytes) and ``log_tail_sha256``: the SHA-256 of the
-log's last ``log_digest_bytes`` bytes (1 MiB, or the whole log when smaller). An MCAP log ends in
-its summary and footer (every chunk's offset, size and time range, the message counts), so the
-digest changes when the log does, and computing it costs one 1 MiB read, also of a huge log in
-object storage. Whoever reads a sidecar (:func:`check_sidecar`) recomputes it and refuses a sidecar
-of another version of the log.
+``log`` (the log's file name), ``log_size`` (bytes) and ``log_tail_sha256``, the SHA-256 of the
+log's tail: with ``log_digest_of = summary``, the bytes from its DataEnd record to its end (DataEnd,
+summary, footer; the same digest an in-place append records as ``original_tail_sha256``), which
+list every chunk's offset, size and time range and the message counts, so the digest changes when
+the log does; for a log without a usable summary, ``log_digest_of = last N bytes``, its last
+1 MiB (or all of it when smaller). Either costs a read of the summary (or 1 MiB), never of the
+data, also for a huge log in object storage. Whoever reads a sidecar (:func:`check_sidecar`)
+recomputes it and refuses a sidecar of another version of the log.
 
 Writing is safe: a local sidecar is written under a temporary name, fsynced and renamed into place
 (:func:`topolog.output.atomic.atomic_output`); an object store shows an upload only once it is
@@ -47,7 +49,7 @@ from topolog.output.mcap_append import (
     inspect_file,
     topolog_metadata_in,
 )
-from topolog.output.mcap_layout import MAGIC, Summary, serialize
+from topolog.output.mcap_layout import MAGIC, Summary, read_layout, serialize
 from topolog.recording.remote import (
     RemoteFile,
     explain,
@@ -64,10 +66,10 @@ log = logging.getLogger(__name__)
 SIDECAR_SUFFIX = ".topolog.mcap"
 #: the ``kind`` of a sidecar's ``topolog`` record
 SIDECAR_KIND = "sidecar"
-#: bytes at the end of a log that its digest covers
+#: bytes at the end of a log without a usable summary that its digest covers
 DIGEST_TAIL_BYTES = 1 << 20
 #: the keys a sidecar's ``topolog`` record adds: what it is, and of which log
-IDENTITY_KEYS = ("kind", "log", "log_size", "log_tail_sha256", "log_digest_bytes")
+IDENTITY_KEYS = ("kind", "log", "log_size", "log_tail_sha256", "log_digest_of")
 
 Location = Path | str
 
@@ -109,10 +111,13 @@ def digest_of(f: Any) -> dict[str, str]:
     """
     f.seek(0, io.SEEK_END)
     size = f.tell()
-    covered = min(size, DIGEST_TAIL_BYTES)
-    f.seek(size - covered)
-    digest = hashlib.sha256(f.read(covered)).hexdigest()
-    return {"log_size": str(size), "log_tail_sha256": digest, "log_digest_bytes": str(covered)}
+    try:
+        digest, what = read_layout(f, "log").tail_sha256, "summary"
+    except (OutputError, EOFError):  # no usable summary: its last bytes
+        covered = min(size, DIGEST_TAIL_BYTES)
+        f.seek(size - covered)
+        digest, what = hashlib.sha256(f.read(covered)).hexdigest(), f"last {covered} bytes"
+    return {"log_size": str(size), "log_tail_sha256": digest, "log_digest_of": what}
 
 
 def _exists(location: Location) -> bool:
@@ -181,9 +186,7 @@ def check_sidecar(
             now = digest_of(f)
     else:
         now = digest_of(log_file)
-    if metadata.get("log_digest_bytes") != now["log_digest_bytes"] or any(
-        metadata.get(k) != now[k] for k in ("log_size", "log_tail_sha256")
-    ):
+    if any(metadata.get(k) != now[k] for k in ("log_size", "log_tail_sha256", "log_digest_of")):
         raise OutputError(
             f"is a topolog sidecar of another version of {log_path} (it records "
             f"{metadata.get('log_size', '?')} bytes and tail digest "

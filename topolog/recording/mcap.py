@@ -570,6 +570,32 @@ class McapSource:
                     out.add(lt)
         return out
 
+    def channel_span(self, channel_id: int) -> ChannelTimes:
+        """First and last log time of a channel from the fewest message indexes (count left 0).
+
+        Only the chunks that can hold an earlier first (or a later last) message than those
+        already read are opened: two message indexes for chunks that do not overlap in time,
+        instead of one per chunk (each one a range request for a log in object storage).
+        """
+        if self.times is not None:
+            found = self.times.get(channel_id, ChannelTimes())
+            return ChannelTimes(0, found.first, found.last)
+        refs = [r for r in self.chunks if channel_id in r.message_index_offsets]
+        out = ChannelTimes()
+        for ref in refs:  # by start time
+            if out.first >= 0 and ref.start >= out.first:
+                break
+            for lt in self._message_index(ref.message_index_offsets[channel_id]):
+                out.first = lt if out.first < 0 else min(out.first, lt)
+                out.last = max(out.last, lt)
+        for ref in sorted(refs, key=lambda r: r.end, reverse=True):
+            if out.last >= 0 and ref.end <= out.last:
+                break
+            for lt in self._message_index(ref.message_index_offsets[channel_id]):
+                out.first = lt if out.first < 0 else min(out.first, lt)
+                out.last = max(out.last, lt)
+        return out
+
     def close(self) -> None:
         self._file.close()
 
@@ -605,11 +631,12 @@ class McapFileSource:
         count, first, last = 0, -1, -1
         stats = getattr(getattr(self.mcap, "summary", None), "statistics", None)
         for cid in self._by_topic.get(topic, []):
-            t = self.mcap.channel_times(cid)
             counts = stats.channel_message_counts if stats is not None else {}
             if self.mcap.times is None and cid in counts:
+                t = self.mcap.channel_span(cid)  # counted by the statistics: times only
                 count += counts[cid]
             else:
+                t = self.mcap.channel_times(cid)
                 count += t.count
             if t.first >= 0:
                 first = t.first if first < 0 else min(first, t.first)

@@ -1,12 +1,15 @@
 """Logs in object storage: ``s3://``, ``gs://`` and other fsspec URLs, read by range requests.
 
 A URL is opened with fsspec (an optional extra, ``pip install 'topolog[remote]'``, imported only
-when a URL is met) in its read-ahead cache mode with small blocks: a read of ``n`` bytes fetches
-those bytes plus one block in one range request, and reads that fall inside the last fetch cost
-nothing. :class:`~topolog.recording.mcap.McapSource` reads a file from its end (footer, summary,
-chunk indexes) and then only the chunks that hold the wanted channels, so reading one stream of a
-log fetches the summary and that stream's chunks, never the whole object.
-:class:`RemoteFile` counts what was fetched (:meth:`RemoteFile.transfer`), for the summary lines.
+when a URL is met) in its block-cache mode with small blocks (:data:`BLOCK_SIZE`): the small reads
+of a header, a footer, a summary's records or a message index fetch the aligned block around
+them once (the last :data:`CACHED_BLOCKS` are kept), and a large read (a chunk,
+:data:`DIRECT_BYTES` or more) is one range request of exactly its bytes.
+:class:`~topolog.recording.mcap.McapSource` reads a file from its end (footer, summary, chunk
+indexes) and then only the chunks that hold the wanted channels, so reading one stream of a log
+fetches the summary and the chunks that hold that stream, never more. (A chunk holds whatever
+was recorded in its time span: in a log whose topics share chunks, one stream's chunks are most
+of the file.) :class:`RemoteFile` counts what was fetched (:meth:`RemoteFile.transfer`).
 
 Where the object store's endpoint and credentials come from is the storage library's business:
 for S3, ``AWS_ENDPOINT_URL``, ``AWS_ACCESS_KEY_ID`` / ``AWS_SECRET_ACCESS_KEY``, ``AWS_PROFILE``
@@ -19,6 +22,7 @@ URL.
 from __future__ import annotations
 
 import io
+import logging
 import posixpath
 import re
 from pathlib import Path
@@ -28,9 +32,12 @@ from topolog.errors import MissingExtraError, RecordingError, TopologError
 
 #: ``scheme://`` at the start of a location: a URL, not a local path
 _URL = re.compile(r"^[A-Za-z][A-Za-z0-9+.\-]*://")
-#: bytes fetched past each read (fsspec's read-ahead block): small, so that a footer, a summary
-#: or a message index costs one small request, and a chunk one request of its own size
-BLOCK_SIZE = 1 << 16
+#: bytes of one cached block: small, so that a footer or a message index costs one small request
+BLOCK_SIZE = 1 << 15
+#: blocks kept (a summary of up to 2 MiB is read from the cache once fetched)
+CACHED_BLOCKS = 64
+#: a read of this many bytes or more (a chunk) is one range request of exactly its bytes
+DIRECT_BYTES = 2 * BLOCK_SIZE
 #: the extra that installs fsspec and s3fs
 EXTRA = "remote"
 
@@ -61,11 +68,20 @@ def url_parent(url: str) -> str:
     return url.rstrip("/").rsplit("/", 1)[0]
 
 
+#: storage libraries whose INFO records (botocore: "Found endpoint for s3 via ...") are not
+#: topolog's to show: they log at WARNING and above unless configured otherwise
+_QUIET = ("botocore", "aiobotocore", "s3fs", "fsspec", "gcsfs", "urllib3")
+
+
 def _fsspec() -> Any:
     try:
         import fsspec
     except ImportError:
         raise MissingExtraError("fsspec", EXTRA) from None
+    for name in _QUIET:
+        logger = logging.getLogger(name)
+        if logger.level == logging.NOTSET:
+            logger.setLevel(logging.WARNING)
     return fsspec
 
 
@@ -84,7 +100,9 @@ def explain(error: BaseException) -> str:
     name = type(error).__name__
     text = " ".join(str(error).split())[:200]
     if isinstance(error, FileNotFoundError):
-        return "no such bucket" if "bucket" in text.lower() else "no such object"
+        # (s3fs: "The specified bucket does not exist"; a missing key's message is its path)
+        bucket = "specified bucket" in text.lower() or "nosuchbucket" in text.lower()
+        return "no such bucket" if bucket else "no such object"
     if "Credentials" in name:
         return (f"no credentials for the object store ({text}): set AWS_ACCESS_KEY_ID and "
                 "AWS_SECRET_ACCESS_KEY, or AWS_PROFILE")
@@ -133,7 +151,7 @@ class RemoteFile:
     ----------
     url : str
     block_size : int
-        fsspec's read-ahead block (:data:`BLOCK_SIZE`).
+        fsspec's cache block (:data:`BLOCK_SIZE`).
 
     Raises
     ------
@@ -148,13 +166,14 @@ class RemoteFile:
         self.requests = 0
         fs, path = filesystem(url)
         try:
-            self._handle = fs.open(path, "rb", block_size=block_size, cache_type="readahead")
+            self._handle = fs.open(path, "rb", block_size=block_size, cache_type="blockcache",
+                                   cache_options={"maxblocks": CACHED_BLOCKS})
             self.size = int(self._handle.size)
         except Exception as error:  # noqa: BLE001 - see explain()
             raise RecordingError(f"cannot open ({explain(error)})", url) from None
         cache: Any = getattr(self._handle, "cache", None)
-        self._counted = cache is not None and hasattr(cache, "fetcher")
-        if self._counted:
+        self._fetch: Any = None
+        if cache is not None and hasattr(cache, "fetcher"):
             fetch = cache.fetcher
 
             def counted(start: int, end: int) -> bytes:
@@ -163,18 +182,25 @@ class RemoteFile:
                 self.requests += 1
                 return data  # type: ignore[no-any-return]
 
-            cache.fetcher = counted
+            cache.fetcher = self._fetch = counted
 
     def read(self, n: int = -1) -> bytes:
         """Read up to ``n`` bytes (all to the end when negative)."""
         try:
-            data = self._handle.read(n)
+            if self._fetch is None:  # a backend without a cache (local files): count the reads
+                data = self._handle.read(n)
+                self.fetched += len(data)
+                self.requests += 1
+                return data  # type: ignore[no-any-return]
+            start = self._handle.tell()
+            end = self.size if n < 0 else min(self.size, start + n)
+            if end - start < DIRECT_BYTES:
+                return self._handle.read(end - start)  # type: ignore[no-any-return]
+            data = self._fetch(start, end) if end > start else b""
+            self._handle.seek(start + len(data))
+            return data  # type: ignore[no-any-return]
         except Exception as error:  # noqa: BLE001 - a transfer can fail in many ways
             raise RecordingError(f"cannot read ({explain(error)})", self.url) from None
-        if not self._counted:  # a backend without a cache (local files): count what was read
-            self.fetched += len(data)
-            self.requests += 1
-        return data  # type: ignore[no-any-return]
 
     def readinto(self, buffer: bytearray | memoryview) -> int:
         """Read into ``buffer``; return the bytes read."""
