@@ -68,7 +68,7 @@ def test_annotate_a_remote_log_into_its_sidecar(s3: S3, log: Path, tmp_path: Pat
     fetched, size = summary["remote"]["bytes_fetched"], summary["remote"]["size"]
     assert size == log.stat().st_size and fetched < 0.6 * size
     assert s3.fs.cat_file(f"{s3.bucket}/fleet/run.mcap") == before
-    assert sorted(s3.fs.ls(f"{s3.bucket}/fleet")) == [
+    assert sorted(s3.fs.ls(f"{s3.bucket}/fleet", refresh=True)) == [
         f"{s3.bucket}/fleet/run.mcap", f"{s3.bucket}/fleet/run.mcap.topolog.mcap"]
     # the same messages as the sidecar of a local copy, byte for byte
     local = tmp_path / "run.mcap"
@@ -90,7 +90,7 @@ def test_a_remote_log_is_never_annotated_in_place(s3: S3, log: Path) -> None:
         assert result.exit_code == 2
         line = one_line(result.output)
         assert url in line and "--sidecar" in line
-    assert s3.fs.ls(s3.bucket) == [f"{s3.bucket}/run.mcap"]
+    assert s3.fs.ls(s3.bucket, refresh=True) == [f"{s3.bucket}/run.mcap"]
 
 
 @pytest.mark.parametrize("url, problem", [
@@ -105,7 +105,7 @@ def test_bad_urls_are_one_line_errors(s3: S3, url: str, problem: str) -> None:
         assert result.exit_code == 2, result.output
         line = one_line(result.output)
         assert url in line and problem in line
-    assert s3.fs.ls(s3.bucket) == []
+    assert s3.fs.ls(s3.bucket, refresh=True) == []
 
 
 def test_no_credentials_is_a_one_line_error(s3: S3, log: Path, tmp_path: Path) -> None:
@@ -135,7 +135,7 @@ def test_batch_over_a_prefix_reports_a_corrupt_object_and_does_the_others(
     failed = next(r for r in result.rows if r.status == "failed")
     assert failed.error is not None and failed.error.startswith(s3.url("fleet/corrupt.mcap"))
     assert "\n" not in failed.error
-    assert sorted(s3.fs.ls(f"{s3.bucket}/fleet")) == sorted(
+    assert sorted(s3.fs.ls(f"{s3.bucket}/fleet", refresh=True)) == sorted(
         f"{s3.bucket}/fleet/{n}" for n in ("a.mcap", "a.mcap.topolog.mcap", "b.mcap",
                                            "b.mcap.topolog.mcap", "corrupt.mcap", "notes.txt"))
 
@@ -171,5 +171,5 @@ def test_a_batch_rerun_after_an_interruption_skips_the_logs_it_finished(
     # row not yet written, is too); the rest is annotated now
     assert {Path(r["path"]).name for r in done} <= skipped
     assert {n for n, s in status.items() if s == "ok"} == set(names) - skipped != set()
-    assert sorted(s3.fs.ls(f"{s3.bucket}/out")) == [
+    assert sorted(s3.fs.ls(f"{s3.bucket}/out", refresh=True)) == [
         f"{s3.bucket}/out/{n}.topolog.mcap" for n in names]

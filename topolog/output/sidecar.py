@@ -125,6 +125,7 @@ def _exists(location: Location) -> bool:
         return Path(location).exists()
     fs, path = filesystem(str(location), OutputError)
     try:
+        fs.invalidate_cache(path)  # another process (a batch worker) may have written it since
         return bool(fs.exists(path))
     except Exception as error:  # noqa: BLE001 - see explain()
         raise OutputError(f"cannot look it up ({explain(error)})", location) from None

@@ -9,7 +9,11 @@ them once (the last :data:`CACHED_BLOCKS` are kept), and a large read (a chunk,
 indexes) and then only the chunks that hold the wanted channels, so reading one stream of a log
 fetches the summary and the chunks that hold that stream, never more. (A chunk holds whatever
 was recorded in its time span: in a log whose topics share chunks, one stream's chunks are most
-of the file.) :class:`RemoteFile` counts what was fetched (:meth:`RemoteFile.transfer`).
+of the file.) Every large range fetched is kept in a sparse temporary file (:class:`_Fetched`,
+deleted on close): annotating reads the data twice (the robot's poses, then the frames), and the
+second pass then costs no transfer, so a log is fetched at most once, memory staying flat (the
+disk holds what was fetched, at most the log's size). :class:`RemoteFile` counts what was
+fetched (:meth:`RemoteFile.transfer`).
 
 Where the object store's endpoint and credentials come from is the storage library's business:
 for S3, ``AWS_ENDPOINT_URL``, ``AWS_ACCESS_KEY_ID`` / ``AWS_SECRET_ACCESS_KEY``, ``AWS_PROFILE``
@@ -25,6 +29,7 @@ import io
 import logging
 import posixpath
 import re
+import tempfile
 from pathlib import Path
 from typing import Any
 
@@ -144,6 +149,50 @@ def filesystem(url: str, error: type[TopologError] = RecordingError) -> tuple[An
         raise error(f"cannot open the object store ({explain(other)})", url) from None
 
 
+class _Fetched:
+    """The byte ranges of a remote file fetched so far, kept in a sparse temporary file."""
+
+    def __init__(self) -> None:
+        self.file = tempfile.TemporaryFile(prefix="topolog-fetched-")  # noqa: SIM115 - close()
+        self.ranges: list[tuple[int, int]] = []  # sorted, disjoint, merged
+
+    def missing(self, start: int, end: int) -> list[tuple[int, int]]:
+        """Return the parts of ``[start, end)`` not fetched yet."""
+        out, pos = [], start
+        for lo, hi in self.ranges:
+            if hi <= pos:
+                continue
+            if lo >= end:
+                break
+            if lo > pos:
+                out.append((pos, lo))
+            pos = max(pos, hi)
+        if pos < end:
+            out.append((pos, end))
+        return out
+
+    def put(self, start: int, data: bytes) -> None:
+        """Keep ``data``, fetched at ``start``."""
+        self.file.seek(start)
+        self.file.write(data)
+        merged: list[tuple[int, int]] = []
+        for lo, hi in sorted([*self.ranges, (start, start + len(data))]):
+            if merged and lo <= merged[-1][1]:
+                merged[-1] = (merged[-1][0], max(merged[-1][1], hi))
+            else:
+                merged.append((lo, hi))
+        self.ranges = merged
+
+    def get(self, start: int, end: int) -> bytes:
+        """Return ``[start, end)`` (fetched already)."""
+        self.file.seek(start)
+        return self.file.read(end - start)
+
+    def close(self) -> None:
+        """Delete the file."""
+        self.file.close()
+
+
 class RemoteFile:
     """A read-only, seekable file over a URL that counts the bytes it fetched.
 
@@ -183,6 +232,24 @@ class RemoteFile:
                 return data  # type: ignore[no-any-return]
 
             cache.fetcher = self._fetch = counted
+        self._kept: _Fetched | None = None
+
+    def _large(self, start: int, end: int) -> bytes:
+        """Return ``[start, end)``, fetching only what no earlier large read fetched."""
+        try:
+            if self._kept is None:
+                self._kept = _Fetched()
+            for lo, hi in self._kept.missing(start, end):
+                data = self._fetch(lo, hi)
+                self._kept.put(lo, data)
+                if len(data) < hi - lo:
+                    break  # the object ended early
+            return self._kept.get(start, end)
+        except OSError:  # no room on the local disk: fetch without keeping it
+            if self._kept is not None:
+                self._kept.close()
+            self._kept = None
+            return self._fetch(start, end)  # type: ignore[no-any-return]
 
     def read(self, n: int = -1) -> bytes:
         """Read up to ``n`` bytes (all to the end when negative)."""
@@ -196,7 +263,7 @@ class RemoteFile:
             end = self.size if n < 0 else min(self.size, start + n)
             if end - start < DIRECT_BYTES:
                 return self._handle.read(end - start)  # type: ignore[no-any-return]
-            data = self._fetch(start, end) if end > start else b""
+            data = self._large(start, end) if end > start else b""
             self._handle.seek(start + len(data))
             return data  # type: ignore[no-any-return]
         except Exception as error:  # noqa: BLE001 - a transfer can fail in many ways
@@ -221,8 +288,11 @@ class RemoteFile:
         return True
 
     def close(self) -> None:
-        """Close the handle (the counters stay readable)."""
+        """Close the handle and delete what was kept (the counters stay readable)."""
         self._handle.close()
+        if self._kept is not None:
+            self._kept.close()
+            self._kept = None
 
     def transfer(self) -> dict[str, Any]:
         """Return what was fetched so far: ``{url, size, bytes_fetched, requests, fraction}``."""
