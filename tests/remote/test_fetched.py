@@ -26,6 +26,7 @@ def test_missing_is_exactly_what_no_earlier_put_covered(reads: list[tuple[int, i
                 kept.put(lo, DATA[lo:hi])
                 have |= set(range(lo, hi))
             assert kept.get(start, end) == DATA[start:end]
-            assert all(h1 < l2 for (_, h1), (l2, _) in zip(kept.ranges, kept.ranges[1:]))
+            pairs = zip(kept.ranges, kept.ranges[1:], strict=False)
+            assert all(h1 < l2 for (_, h1), (l2, _) in pairs)
     finally:
         kept.close()
