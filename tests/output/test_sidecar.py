@@ -14,12 +14,14 @@ from typer.testing import CliRunner
 
 from tests.output.badlogs import camera_log
 from topolog.annotate.job import annotate_log
+from topolog.batch import run_batch
 from topolog.channels.read import read_results
 from topolog.cli import app
 from topolog.errors import OutputError
 from topolog.evaluation.logs import annotations_of, load_results
 from topolog.output import read_topolog_metadata
 from topolog.output.sidecar import IDENTITY_KEYS, sidecar_path
+from topolog.pipeline import RunSpec
 
 runner = CliRunner()
 
@@ -163,3 +165,21 @@ def test_the_sidecar_passes_the_foxglove_reader(
     annotated: dict[str, Path], foxglove_reader: Callable[..., CompletedProcess[str]],
 ) -> None:
     foxglove_reader(annotated["sidecar"])
+
+
+def test_batch_sidecars_into_an_output_folder_and_resume(tmp_path: Path) -> None:
+    fleet = tmp_path / "fleet"
+    fleet.mkdir()
+    for name in ("a", "b"):
+        camera_log(fleet / f"{name}.mcap", frames=12)
+    before = {p.name: p.read_bytes() for p in fleet.iterdir()}
+    out = tmp_path / "out"
+    first = run_batch([fleet], RunSpec(method="gist"), jobs=1, sidecar=True, output_dir=out,
+                      progress=False)
+    assert [r.status for r in first.rows] == ["ok", "ok"]
+    assert sorted(p.name for p in out.iterdir()) == ["a.mcap.topolog.mcap",
+                                                    "b.mcap.topolog.mcap"]
+    assert {p.name: p.read_bytes() for p in fleet.iterdir()} == before  # logs untouched
+    again = run_batch([fleet], RunSpec(method="gist"), jobs=1, sidecar=True, output_dir=out,
+                      progress=False)
+    assert [r.status for r in again.rows] == ["skipped", "skipped"]

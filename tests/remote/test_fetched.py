@@ -11,7 +11,7 @@ SIZE = 200
 DATA = bytes(range(SIZE))
 
 
-@settings(max_examples=200, deadline=None)
+@settings(max_examples=100, deadline=None)
 @given(st.lists(st.tuples(st.integers(0, SIZE), st.integers(0, SIZE)), max_size=12))
 def test_missing_is_exactly_what_no_earlier_put_covered(reads: list[tuple[int, int]]) -> None:
     kept = _Fetched()

@@ -25,6 +25,7 @@ URL.
 
 from __future__ import annotations
 
+import bisect
 import io
 import logging
 import posixpath
@@ -154,19 +155,26 @@ class _Fetched:
 
     def __init__(self) -> None:
         self.file = tempfile.TemporaryFile(prefix="topolog-fetched-")  # noqa: SIM115 - close()
-        self.ranges: list[tuple[int, int]] = []  # sorted, disjoint, merged
+        # the fetched ranges [starts[i], ends[i]): sorted, disjoint, touching ones merged (one
+        # per chunk read: bisected, a log of 10^5 chunks costs no quadratic walk)
+        self.starts: list[int] = []
+        self.ends: list[int] = []
+
+    @property
+    def ranges(self) -> list[tuple[int, int]]:
+        """Return the fetched ranges, in order."""
+        return list(zip(self.starts, self.ends, strict=True))
 
     def missing(self, start: int, end: int) -> list[tuple[int, int]]:
         """Return the parts of ``[start, end)`` not fetched yet."""
         out, pos = [], start
-        for lo, hi in self.ranges:
-            if hi <= pos:
-                continue
-            if lo >= end:
-                break
-            if lo > pos:
-                out.append((pos, lo))
-            pos = max(pos, hi)
+        i = max(bisect.bisect_right(self.starts, start) - 1, 0)
+        while i < len(self.starts) and self.starts[i] < end:
+            if self.ends[i] > pos:
+                if self.starts[i] > pos:
+                    out.append((pos, self.starts[i]))
+                pos = self.ends[i]
+            i += 1
         if pos < end:
             out.append((pos, end))
         return out
@@ -175,13 +183,15 @@ class _Fetched:
         """Keep ``data``, fetched at ``start``."""
         self.file.seek(start)
         self.file.write(data)
-        merged: list[tuple[int, int]] = []
-        for lo, hi in sorted([*self.ranges, (start, start + len(data))]):
-            if merged and lo <= merged[-1][1]:
-                merged[-1] = (merged[-1][0], max(merged[-1][1], hi))
-            else:
-                merged.append((lo, hi))
-        self.ranges = merged
+        end = start + len(data)
+        first = bisect.bisect_left(self.ends, start)  # the first range that ends at or after it
+        last = first
+        while last < len(self.starts) and self.starts[last] <= end:
+            last += 1
+        if last > first:  # overlapping or touching ranges merge into one
+            start, end = min(start, self.starts[first]), max(end, self.ends[last - 1])
+        self.starts[first:last] = [start]
+        self.ends[first:last] = [end]
 
     def get(self, start: int, end: int) -> bytes:
         """Return ``[start, end)`` (fetched already)."""
