@@ -20,6 +20,7 @@ from topolog.cli import app
 from topolog.errors import OutputError
 from topolog.evaluation.logs import annotations_of, load_results
 from topolog.output import read_topolog_metadata
+from topolog.output.journal import journal_path
 from topolog.output.sidecar import IDENTITY_KEYS, sidecar_path
 from topolog.pipeline import RunSpec
 
@@ -183,3 +184,15 @@ def test_batch_sidecars_into_an_output_folder_and_resume(tmp_path: Path) -> None
     again = run_batch([fleet], RunSpec(method="gist"), jobs=1, sidecar=True, output_dir=out,
                       progress=False)
     assert [r.status for r in again.rows] == ["skipped", "skipped"]
+
+
+def test_a_log_with_an_unfinished_append_is_refused_and_left_as_it_is(tmp_path: Path) -> None:
+    log = camera_log(tmp_path / "run.mcap", frames=12)
+    journal = journal_path(log)
+    journal.write_bytes(b"an interrupted append's journal")
+    before = log.read_bytes()
+    result = runner.invoke(app, ["annotate", str(log), "--sidecar", "--no-progress"])
+    assert result.exit_code == 2
+    assert "topolog recover" in one_line(result.output)
+    assert log.read_bytes() == before and journal.exists()  # a sidecar run never writes the log
+    assert not Path(sidecar_path(log)).exists()

@@ -166,9 +166,10 @@ def annotate_log(
     spec = spec or RunSpec()
     params = spec.parameters
     resolved = params.resolved(execution=False)
-    if isinstance(source, Path) and _is_mcap(source):
+    if isinstance(source, Path) and not sidecar and _is_mcap(source):
         # An interrupted append leaves the log cut short until it is restored: restore it before
         # reading (this also refuses, with a clear message, a log another process is annotating).
+        # A sidecar run never writes the log: its sink refuses one with a journal instead.
         outcome = recover(source)
         if not outcome.startswith("nothing"):
             log.warning("%s: %s", source, outcome)

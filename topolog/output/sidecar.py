@@ -270,7 +270,8 @@ class SidecarSink(AnnotationSink):
         Parameters
         ----------
         log_path : Path or str
-            An MCAP log (local or a URL); it is only read (a local one is locked meanwhile).
+            An MCAP log (local or a URL); it is only read (a local one holds a shared lock
+            meanwhile: no in-place append cuts it, other copies and sidecars may read it).
         target : Path or str
             Where the sidecar goes.
         replace_other : bool
@@ -288,7 +289,7 @@ class SidecarSink(AnnotationSink):
         lock: Any = _NoLock()
         if not is_url(log_path):
             real = _real(Path(log_path))
-            lock = LogLock(real)
+            lock = LogLock(real, shared=True)  # only read, as for a copy
         try:
             if not is_url(log_path) and (journal_path(real).exists() or
                                          journal_temp_path(real).exists()):
