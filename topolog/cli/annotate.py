@@ -22,14 +22,21 @@ from topolog.cli.options import (
 
 @app.command()
 def annotate(
-    log: Path = typer.Argument(..., help="An MCAP file, a ROS1 .bag, or a rosbag2 folder / .db3."),
+    log: str = typer.Argument(
+        ..., help="An MCAP file, a ROS1 .bag, a rosbag2 folder / .db3, or an MCAP URL (s3://...)."
+    ),
     camera: CameraOption = None,
     depth: DepthOption = "auto",
     method: MethodOption = "all",
     params_file: ParamsFileOption = None,
     param: ParamOption = None,
-    output: Path | None = typer.Option(
-        None, "--output", "-o", help="Write a copy with the annotations here; input untouched."
+    output: str | None = typer.Option(
+        None, "--output", "-o", help="Write a copy with the annotations here; input untouched "
+        "(with --sidecar: write the sidecar here, a path or a URL)."
+    ),
+    sidecar: bool = typer.Option(
+        False, "--sidecar", help="Leave the log untouched; write only topolog's channels to "
+        "LOG.topolog.mcap beside it."
     ),
     realtime: bool = typer.Option(False, "--realtime", help="Release frames at log-time pace."),
     speed: float = typer.Option(1.0, "--speed", help="Real-time speed factor (with --realtime)."),
@@ -62,10 +69,11 @@ def annotate(
             from topolog.cli.live import start_server
             from topolog.live.publish import LiveAnnotations, LiveSink
 
-            server = stack.enter_context(start_server(host, port, f"topolog annotate {log.name}"))
+            name = log.rstrip("/").rsplit("/", 1)[-1]
+            server = stack.enter_context(start_server(host, port, f"topolog annotate {name}"))
             publisher = LiveAnnotations(LiveSink(server), drop_when_late=drop_when_late)
         result = annotate_log(log, spec, output=output, overwrite=force, progress=progress,
-                              live=publisher)
+                              sidecar=sidecar, live=publisher)
     if publisher is not None and not as_json:
         for line in publisher.reports:
             typer.echo(line.line())
@@ -99,8 +107,10 @@ def layout(
         write_layout,
     )
     from topolog.errors import ParameterError
+    from topolog.evaluation.logs import annotations_of
 
     methods: tuple[str, ...] = ("gist", "bubble")
+    log = None if log is None else annotations_of(log)  # its sidecar, when it has one
     if camera is None:
         if log is None:
             raise ParameterError("give --camera TOPIC or an annotated LOG to take it from")

@@ -21,6 +21,7 @@ import zlib
 from collections.abc import Collection, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from mcap.data_stream import ReadDataStream
@@ -119,9 +120,14 @@ class McapSource:
         Updated with damage found (corrupt chunks, truncation).
     verify_crc : bool
         Check each chunk's CRC-32 before using it (about 3% of the cost of a JPEG decode).
+    file : binary file, optional
+        Read this open, seekable file instead of opening ``path`` (which then only names it in
+        messages): a :class:`~topolog.recording.remote.RemoteFile` over a URL. It is closed with
+        the source.
     """
 
-    def __init__(self, path: Path, stats: ReadStats, *, verify_crc: bool = True) -> None:
+    def __init__(self, path: Path | str, stats: ReadStats, *, verify_crc: bool = True,
+                 file: Any = None) -> None:
         self.path = path
         self.stats = stats
         self.verify_crc = verify_crc
@@ -132,7 +138,7 @@ class McapSource:
         self.indexed = False
         self.profile = ""
         self._reported: set[int] = set()
-        self._file = open(path, "rb")  # noqa: SIM115 - closed by close()
+        self._file: Any = open(path, "rb") if file is None else file  # noqa: SIM115 - close()
         try:
             self._open()
         except BaseException:
@@ -141,7 +147,9 @@ class McapSource:
 
     # ------------------------------------------------------------------------------ opening
     def _open(self) -> None:
-        size = self.size = os.fstat(self._file.fileno()).st_size
+        self._file.seek(0, os.SEEK_END)  # (not fstat: a remote file has no descriptor)
+        size = self.size = self._file.tell()
+        self._file.seek(0)
         if size == 0:
             raise RecordingError("the file is empty (0 bytes)", self.path)
         head = self._file.read(len(MAGIC))
@@ -562,6 +570,32 @@ class McapSource:
                     out.add(lt)
         return out
 
+    def channel_span(self, channel_id: int) -> ChannelTimes:
+        """First and last log time of a channel from the fewest message indexes (count left 0).
+
+        Only the chunks that can hold an earlier first (or a later last) message than those
+        already read are opened: two message indexes for chunks that do not overlap in time,
+        instead of one per chunk (each one a range request for a log in object storage).
+        """
+        if self.times is not None:
+            found = self.times.get(channel_id, ChannelTimes())
+            return ChannelTimes(0, found.first, found.last)
+        refs = [r for r in self.chunks if channel_id in r.message_index_offsets]
+        out = ChannelTimes()
+        for ref in refs:  # by start time
+            if out.first >= 0 and ref.start >= out.first:
+                break
+            for lt in self._message_index(ref.message_index_offsets[channel_id]):
+                out.first = lt if out.first < 0 else min(out.first, lt)
+                out.last = max(out.last, lt)
+        for ref in sorted(refs, key=lambda r: r.end, reverse=True):
+            if out.last >= 0 and ref.end <= out.last:
+                break
+            for lt in self._message_index(ref.message_index_offsets[channel_id]):
+                out.first = lt if out.first < 0 else min(out.first, lt)
+                out.last = max(out.last, lt)
+        return out
+
     def close(self) -> None:
         self._file.close()
 
@@ -575,10 +609,11 @@ class McapFileSource:
 
     format = "mcap"
 
-    def __init__(self, path: Path, stats: ReadStats, *, verify_crc: bool = True) -> None:
+    def __init__(self, path: Path | str, stats: ReadStats, *, verify_crc: bool = True,
+                 file: Any = None) -> None:
         from topolog.recording.source import TopicMeta
 
-        self.mcap = McapSource(path, stats, verify_crc=verify_crc)
+        self.mcap = McapSource(path, stats, verify_crc=verify_crc, file=file)
         self.path = path
         self._by_topic: dict[str, list[int]] = {}
         self._meta: dict[str, TopicMeta] = {}
@@ -596,11 +631,12 @@ class McapFileSource:
         count, first, last = 0, -1, -1
         stats = getattr(getattr(self.mcap, "summary", None), "statistics", None)
         for cid in self._by_topic.get(topic, []):
-            t = self.mcap.channel_times(cid)
             counts = stats.channel_message_counts if stats is not None else {}
             if self.mcap.times is None and cid in counts:
+                t = self.mcap.channel_span(cid)  # counted by the statistics: times only
                 count += counts[cid]
             else:
+                t = self.mcap.channel_times(cid)
                 count += t.count
             if t.first >= 0:
                 first = t.first if first < 0 else min(first, t.first)

@@ -211,17 +211,21 @@ class Recording:
     Attributes
     ----------
     path : Path or str
-        The log, or the URL of a live source (``topolog.live.open_live``).
+        The log (a str for a URL: :mod:`topolog.recording.remote`), or the URL of a live source
+        (``topolog.live.open_live``).
     format : str
         ``mcap``, ``ros1bag``, ``rosbag2`` or ``live``.
     stats : ReadStats
         Counters updated while reading.
+    remote : RemoteFile or None
+        For a log in object storage, the file it is read through (what it fetched).
     """
 
     def __init__(self, path: Path | str, source: Source, stats: ReadStats) -> None:
         self.path = path
         self.format = source.format
         self.stats = stats
+        self.remote: Any = None
         self._source = source
         self._streams: list[StreamInfo] | None = None
 
