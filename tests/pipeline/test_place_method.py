@@ -144,6 +144,12 @@ def test_real_time_equals_offline(corridor: StreamResult, tmp_path: Path) -> Non
     offline = corridor.methods["place"]
     assert live.methods["place"].events == offline.events
     np.testing.assert_array_equal(live.methods["place"].labels, offline.labels)
+    # The causal graph (built as segments close, what a live viewer is shown) is the offline one:
+    # same nodes, same segments, same revisits.
+    def nodes(graph: object) -> list[list[tuple[int, int]]]:
+        return [[(s.start, s.end) for s in n.segments] for n in graph.nodes]  # type: ignore[attr-defined]
+
+    assert nodes(live.methods["place"].graph) == nodes(offline.graph)
 
 
 @pytest.mark.parametrize(

@@ -22,28 +22,61 @@ from topolog.cli.options import (
 
 @app.command()
 def annotate(
-    log: Path = typer.Argument(..., help="An MCAP file, a ROS1 .bag, or a rosbag2 folder / .db3."),
+    log: str = typer.Argument(
+        ..., help="An MCAP file, a ROS1 .bag, a rosbag2 folder / .db3, or an MCAP URL (s3://...)."
+    ),
     camera: CameraOption = None,
     depth: DepthOption = "auto",
     method: MethodOption = "all",
     params_file: ParamsFileOption = None,
     param: ParamOption = None,
-    output: Path | None = typer.Option(
-        None, "--output", "-o", help="Write a copy with the annotations here; input untouched."
+    output: str | None = typer.Option(
+        None, "--output", "-o", help="Write a copy with the annotations here; input untouched "
+        "(with --sidecar: write the sidecar here, a path or a URL)."
+    ),
+    sidecar: bool = typer.Option(
+        False, "--sidecar", help="Leave the log untouched; write only topolog's channels to "
+        "LOG.topolog.mcap beside it."
     ),
     realtime: bool = typer.Option(False, "--realtime", help="Release frames at log-time pace."),
     speed: float = typer.Option(1.0, "--speed", help="Real-time speed factor (with --realtime)."),
     progress: ProgressOption = None,
     force: bool = typer.Option(False, "--force", help="Overwrite an existing output file."),
     as_json: bool = typer.Option(False, "--json", help="Print the summary as JSON."),
+    live: bool = typer.Option(
+        False, "--live", help="With --realtime: also publish live over a Foxglove WebSocket."
+    ),
+    host: str = typer.Option("127.0.0.1", "--host", help="With --live: interface to serve on."),
+    port: int = typer.Option(8765, "--port", help="With --live: WebSocket port (0: any)."),
+    drop_when_late: bool = typer.Option(
+        False, "--drop-when-late", help="With --live: skip to the newest frame when late."
+    ),
 ) -> None:
     """Detect places in every camera stream and append them to the log for Foxglove."""
+    from contextlib import ExitStack
+
     from topolog.annotate.job import annotate_log
     from topolog.annotate.summary import format_summary, summary_dict
+    from topolog.errors import ParameterError
 
+    if live and not realtime:
+        raise ParameterError("--live publishes a real-time run: add --realtime")
     spec = run_spec(camera=camera, depth=depth, method=method, params_file=params_file,
                     param=param, realtime=realtime, speed=speed)
-    result = annotate_log(log, spec, output=output, overwrite=force, progress=progress)
+    with ExitStack() as stack:
+        publisher = None
+        if live:
+            from topolog.cli.live import start_server
+            from topolog.live.publish import LiveAnnotations, LiveSink
+
+            name = log.rstrip("/").rsplit("/", 1)[-1]
+            server = stack.enter_context(start_server(host, port, f"topolog annotate {name}"))
+            publisher = LiveAnnotations(LiveSink(server), drop_when_late=drop_when_late)
+        result = annotate_log(log, spec, output=output, overwrite=force, progress=progress,
+                              sidecar=sidecar, live=publisher)
+    if publisher is not None and not as_json:
+        for line in publisher.reports:
+            typer.echo(line.line())
     if as_json:
         typer.echo(json.dumps(summary_dict(result), indent=2))
     else:
@@ -74,9 +107,11 @@ def layout(
         write_layout,
     )
     from topolog.errors import ParameterError
+    from topolog.evaluation.logs import annotations_of
     from topolog.pipeline.options import METHODS
 
     methods: tuple[str, ...] = METHODS
+    log = None if log is None else annotations_of(log)  # its sidecar, when it has one
     if camera is None:
         if log is None:
             raise ParameterError("give --camera TOPIC or an annotated LOG to take it from")

@@ -27,6 +27,7 @@ from topolog.detectors.events import Event
 from topolog.pipeline.params import Parameters
 from topolog.pipeline.results import MethodResult
 from topolog.places.graph import PlaceGraph
+from topolog.places.online import OnlineKeyframePlaces, OnlinePlaces
 
 
 def kalman_kwargs(params: Parameters) -> dict[str, Any]:
@@ -166,6 +167,12 @@ class Detectors:
     at :meth:`finish`; the causal mode feeds it frame by frame through a
     :class:`~topolog.detectors.NormalizedDetector`. Either way it is the same online detector. The
     ``place`` method's detector is fed frame by frame in both modes.
+
+    With ``online_places`` (a real-time run) each method's place graph is built as its segments
+    close (:class:`~topolog.places.online.OnlinePlaces`, in :attr:`places`; for gist and bubble
+    only with causal normalisation), so a frame's place is known, for good, while the run goes on;
+    otherwise the graph is built at :meth:`finish` on the whole stream's scale. The ``place``
+    method's graph is on a fixed scale, so its causal graph equals the offline one.
     """
 
     def __init__(
@@ -176,6 +183,7 @@ class Detectors:
         *,
         keep_traces: bool = True,
         graph_vectors: dict[str, np.ndarray] | None = None,
+        online_places: bool = False,
     ) -> None:
         from topolog.detectors import (
             BubblePlaceDetector,
@@ -212,6 +220,20 @@ class Detectors:
         self.place_rows: list[np.ndarray] = []
         #: the mean-shift statistic and bar by stream position (known ~window_s after it)
         self._place_values: dict[int, tuple[float, float]] = {}
+        #: Each method's causal place graph (``online_places``; needs causal normalisation).
+        self.places: dict[str, OnlinePlaces] = {}
+        if online_places and (self.kalman is None or self.online_gist):
+            from topolog.places.graph import PlaceGraphBuilder
+
+            self.places = {m: OnlinePlaces(PlaceGraphBuilder(**params.kwargs("graph")))
+                           for m in methods if m != "place"}
+        if online_places and self.meanshift is not None:
+            from topolog.places.keyframes import KeyframeGraphBuilder
+
+            self.places["place"] = OnlineKeyframePlaces(
+                KeyframeGraphBuilder(**params.kwargs("keyframe_graph")),
+                params.kwargs("place")["reference_scale"],
+            )
 
     def update(
         self,
@@ -244,22 +266,29 @@ class Detectors:
         if self.kalman is not None and gist is not None:
             self.gist_rows.append(gist)
             if self.online_gist:
-                self.events["gist"] += self.kalman.update(position, log_time, gist)
+                new = self.kalman.update(position, log_time, gist)
+                self.events["gist"] += new
                 if self.keep_traces:
                     self.traces["gist"].append(self.kalman.trace())
+                if "gist" in self.places:
+                    self.places["gist"].update(position, log_time, gist, new)
         if self.bubble is not None and bubble is not None:
             self.bubble_rows.append(bubble)
             if eta00 is not None and variance is not None:
                 self.eta00_rows.append(eta00)
                 self.variance_rows.append(variance)
-            self.events["bubble"] += self.bubble.update(
-                position, log_time, bubble, eta00=eta00, variance=variance
-            )
+            new = self.bubble.update(position, log_time, bubble, eta00=eta00, variance=variance)
+            self.events["bubble"] += new
             if self.keep_traces:
                 self.traces["bubble"].append(self.bubble.trace())
+            if "bubble" in self.places:
+                self.places["bubble"].update(position, log_time, bubble, new)
         if self.meanshift is not None and place is not None:
             self.place_rows.append(place)
-            self.events["place"] += self.meanshift.update(position, log_time, place)
+            new = self.meanshift.update(position, log_time, place)
+            self.events["place"] += new
+            if "place" in self.places:
+                self.places["place"].update(position, log_time, place, new)
             if self.keep_traces:
                 self._keep_place_values()
 
@@ -298,10 +327,16 @@ class Detectors:
                     self.events["gist"] += self.kalman.update(i, int(log_times[i]), z[i])
                     if self.keep_traces:
                         self.traces["gist"].append(self.kalman.trace())
-            self.events["gist"] += self.kalman.finish()
+            last = self.kalman.finish()
+            self.events["gist"] += last
+            if "gist" in self.places:
+                self.places["gist"].finish(last)
             results["gist"] = self._result("gist", gist, n, log_times)
         if self.bubble is not None:
-            self.events["bubble"] += self.bubble.finish()
+            last = self.bubble.finish()
+            self.events["bubble"] += last
+            if "bubble" in self.places:
+                self.places["bubble"].finish(last)
             bubble = _stack(self.bubble_rows, 700)
             results["bubble"] = self._result("bubble", bubble, n, log_times)
             if self.eta00_rows:
@@ -310,7 +345,10 @@ class Detectors:
                     "variance": _stack(self.variance_rows, 8),
                 }
         if self.meanshift is not None:
-            self.events["place"] += self.meanshift.finish()
+            last = self.meanshift.finish()
+            self.events["place"] += last
+            if "place" in self.places:
+                self.places["place"].finish(last)
             if self.keep_traces:
                 self._keep_place_values()
                 values = self._place_values
@@ -335,6 +373,7 @@ class Detectors:
             params=self.params,
             normalized=normalized,
             traces=self.traces[name],
+            graph=self.places[name].graph if name in self.places else None,
         )
 
 
@@ -347,6 +386,7 @@ def method_result(
     params: Parameters,
     normalized: np.ndarray | None = None,
     traces: list[dict[str, Any]] | None = None,
+    graph: PlaceGraph | None = None,
 ) -> MethodResult:
     """Segments and place graph of one method's events.
 
@@ -364,12 +404,14 @@ def method_result(
         :func:`graph_vectors` of ``descriptors`` when already computed.
     traces : list of dict, optional
         The detector's per-frame internals.
+    graph : PlaceGraph, optional
+        The graph when already built (a causal run's :class:`~topolog.places.online.OnlinePlaces`).
     """
     from topolog.places.graph import PlaceGraphBuilder, segments_from_events
 
-    if name == "place":
+    if graph is None and name == "place":
         graph = keyframe_graph(descriptors, events, log_times, params)
-    else:
+    elif graph is None:
         # Signatures are compared on the normalised scale (a distance of 1 = one robust std per
         # dimension), whatever normalisation the detector used.
         if normalized is None:

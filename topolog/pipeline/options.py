@@ -63,6 +63,12 @@ class PipelineOptions:
         Which method's places drive the place channel, overlay and graph when several run
         (``place``: the one that stays silent in one room; when it does not run, the first
         method that does).
+    max_gap_s : float
+        Real time only: the longest a run waits, in wall seconds, for the next frame across a gap
+        in the log (the recorder paused; a clock jumped: a 10-year gap at ``--speed 1000`` would
+        be 3.65 days of silence). A longer gap is cut to this, and the real-time report counts the
+        gaps cut and the log time skipped. It changes when frames are released, never what is
+        computed, so it is not recorded with the results.
     """
 
     normalization: str = "offline"
@@ -70,6 +76,7 @@ class PipelineOptions:
     decode_workers: int = 1
     reduce: int = 0
     primary: str = "place"
+    max_gap_s: float = 5.0
 
     def __post_init__(self) -> None:
         if self.normalization not in ("offline", "causal"):
@@ -80,6 +87,10 @@ class PipelineOptions:
             raise ParameterError(f"pipeline.reduce must be 0, 1, 2, 4 or 8, got {self.reduce}")
         if self.primary not in METHODS:
             raise ParameterError(f"pipeline.primary must be one of {METHODS}, got {self.primary!r}")
+        if not (math.isfinite(self.max_gap_s) and self.max_gap_s > 0):
+            raise ParameterError(
+                f"pipeline.max_gap_s must be a positive number of seconds, got {self.max_gap_s!r}"
+            )
 
 
 def _choices() -> str:
@@ -98,12 +109,29 @@ def choose_methods(info: StreamInfo, requested: str) -> tuple[list[str], list[st
     Returns
     -------
     methods : list of str
+        Empty when the stream allows none of the requested methods (the caller skips it).
     notes : list of str
+
+    Notes
+    -----
+    A depth-only camera (a depth stream no image stream pairs with, read on its own:
+    :func:`topolog.recording.select_cameras`) runs bubble space only, on its depth surface. GIST
+    is not run on it: the spectrum of a depth image (:func:`topolog.recording.images.depth_image`)
+    describes range edges, not the texture and lighting the GIST-18 and its Kalman detector were
+    designed and tuned on, so its change points would not mean what they mean on a camera.
     """
     if requested not in METHOD_CHOICES:
         raise ParameterError(f"--method must be {_choices()}, got {requested!r}")
     methods = list(METHODS) if requested == "all" else [requested]
     notes = []
+    if info.is_depth:
+        if "gist" in methods:
+            methods.remove("gist")
+            notes.append(
+                f"{info.topic}: a depth-only camera: GIST is not computed on depth images"
+                + ("; bubble space runs on its depth" if methods else "; nothing to run")
+            )
+        return methods, notes
     if "bubble" in methods and info.depth_topic is None:
         notes.append(
             f"{info.topic}: no depth stream paired; bubble space runs on the visual features only"
@@ -156,6 +184,7 @@ class RunSpec:
                 f"--speed must be a number of at least {MIN_SPEED:g}, got {self.speed!r}"
             )
         self.params.validate()  # a bad value fails here, before any file is opened
+        _check_as_built(self.params)
 
     @property
     def parameters(self) -> Parameters:
@@ -163,3 +192,31 @@ class RunSpec:
         if self.realtime:
             return self.params.with_values({"pipeline": {"normalization": "causal"}})
         return self.params
+
+
+def _check_as_built(params: Parameters) -> None:
+    """Build the detectors as the pipeline does, so that a bad value fails before a log is opened.
+
+    They are built with what they know of the descriptors (the 18 GIST bands, the bubble feature
+    names: :mod:`topolog.pipeline.detection`), so a value that only fails against them
+    (``kalman.min_dimensions=100`` on 18 dimensions) fails here.
+
+    Raises
+    ------
+    ParameterError
+        Naming the stage and what its constructor refused.
+    """
+    from topolog.detectors import BubblePlaceDetector, KalmanChangeDetector
+    from topolog.errors import TopologError
+    from topolog.pipeline.detection import bubble_detector_kwargs, kalman_kwargs
+
+    for stage, build in (
+        ("kalman", lambda: KalmanChangeDetector(**kalman_kwargs(params))),
+        ("bubble_detector", lambda: BubblePlaceDetector(**bubble_detector_kwargs(params))),
+    ):
+        try:
+            build()
+        except TopologError as error:
+            raise ParameterError(f"[{stage}] {error.message}") from None
+        except (TypeError, ValueError) as error:
+            raise ParameterError(f"[{stage}] {error}") from None
