@@ -349,6 +349,10 @@ def _norm_console(text: str) -> str:
 
 SETTINGS_ERROR = re.compile(r"^\[([A-Za-z]+(?: > [^\]]+)*)\] \S")
 PLOT_MIN_COLORED_PX = 30
+#: pixels of State Transitions' grey (its colour for a topic's first value) that make a bar: a log
+#: with one place shows only that (measured: ~9000 px for two rows, ~1600 of grey segments beside
+#: coloured ones on a log with many places)
+STATE_MIN_GREY_PX = 3000
 THREE_D_MIN_COLORED_PX = 20
 THREE_D_MIN_NONBG_PX = 300
 IMAGE_MIN_NONBG_FRACTION = 0.02
@@ -361,8 +365,8 @@ def panel_verdict(p: dict) -> tuple[bool, str]:
     ----------
     p
         The panel as the page measured it: ``type`` and, as available, ``placeholders`` (texts
-        shown instead of data), ``pixels`` (``colored``, ``nonBackground``, ``counted``),
-        ``logRows`` and ``textSample``.
+        shown instead of data), ``pixels`` (``colored``, ``stateGrey``, ``nonBackground``,
+        ``counted``), ``logRows`` and ``textSample``.
 
     Returns
     -------
@@ -382,7 +386,11 @@ def panel_verdict(p: dict) -> tuple[bool, str]:
     if t == "RosOut":
         n = p.get("logRows", 0)
         return n > 0, f"{n} log rows" + (f"; {ph[0]}" if ph else "")
-    if t in ("Plot", "StateTransitions"):
+    if t == "StateTransitions":
+        c, g = px.get("colored", 0), px.get("stateGrey", 0)
+        ok = c >= PLOT_MIN_COLORED_PX or g >= STATE_MIN_GREY_PX
+        return ok, f"{c} coloured / {g} state-grey chart pixels" + (f"; {ph[0]}" if ph else "")
+    if t == "Plot":
         c = px.get("colored", 0)
         return c >= PLOT_MIN_COLORED_PX, f"{c} coloured chart pixels" + (f"; {ph[0]}" if ph else "")
     if t == "3D":

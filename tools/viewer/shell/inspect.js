@@ -242,11 +242,16 @@
     const hist = new Map();
     let counted = 0;
     let colored = 0;
+    // State Transitions draws a topic's first value as a grey bar (~#b8b8b8): a log with one place
+    // is all grey, which the colour count alone reads as an empty panel.
+    let stateGrey = 0;
     for (let i = 0; i < mask.length; i++) {
       if (mask[i]) continue;
       const r = d[i * 4], gg = d[i * 4 + 1], b = d[i * 4 + 2];
       counted++;
-      if (Math.max(r, gg, b) - Math.min(r, gg, b) > 60) colored++;
+      const chroma = Math.max(r, gg, b) - Math.min(r, gg, b);
+      if (chroma > 60) colored++;
+      if (chroma <= 8 && r >= 176 && r <= 199) stateGrey++;
       const key = ((r >> 3) << 10) | ((gg >> 3) << 5) | (b >> 3);
       hist.set(key, (hist.get(key) ?? 0) + 1);
     }
@@ -260,6 +265,7 @@
       const diff = Math.abs(d[i * 4] - mr) + Math.abs(d[i * 4 + 1] - mg) + Math.abs(d[i * 4 + 2] - mb);
       if (diff > 48) nonBackground++;
     }
-    return { counted, colored, nonBackground, distinctColors: hist.size, background: [mr, mg, mb] };
+    return { counted, colored, stateGrey, nonBackground, distinctColors: hist.size,
+             background: [mr, mg, mb] };
   };
 })();
