@@ -112,7 +112,8 @@ def test_a_changed_parameter_is_named_and_what_moved_is_listed(runs: tuple[Path,
     assert bubble["changed"] and bubble["b"] < bubble["a"]
     assert len(bubble["removed"]) - len(bubble["added"]) == bubble["a"] - bubble["b"]
     assert all("window" in d and "time_s" in d for d in bubble["removed"])
-    assert camera["places"]["method"] == ["gist", "gist"]
+    assert not camera["methods"]["place"]["changed"]  # a bubble parameter leaves place alone
+    assert camera["places"]["method"] == ["place", "place"]  # the default primary method
     assert out["changed"] and any("bubble" in line for line in out["changes"])
     assert "topolog: changed:" in result.stderr
 

@@ -83,7 +83,8 @@ def test_one_log_keeps_its_json_shape_and_gets_gates_only_when_asked(fleet: Path
     assert set(_json(office)) == {"log", "truth", "results_from", "cameras"}
     gated = _json(office, "--fail-under", "recall=0.5")
     assert set(gated) == {"log", "truth", "results_from", "cameras", "gates"}
-    assert gated["gates"]["passed"] and gated["gates"]["checks"][0]["checked"] == 2
+    # one check per camera x method: gist, bubble and place (the default runs all three)
+    assert gated["gates"]["passed"] and gated["gates"]["checks"][0]["checked"] == 3
 
 
 def test_a_gate_passes_fails_and_names_the_row(fleet: Path, tmp_path: Path) -> None:
@@ -95,13 +96,14 @@ def test_a_gate_passes_fails_and_names_the_row(fleet: Path, tmp_path: Path) -> N
     bad = _run(glob, "--fail-under", "f1=0.9", "--fail-over", "false_positives=10",
                "--junit", str(junit))
     assert bad.exit_code == 1, bad.output
-    assert f"office.mcap {CAMERA} gist: f1 = 0.6667 < 0.9 (floor)" in bad.stdout
-    assert f"again.mcap {CAMERA} gist: f1 = 0.6667 < 0.9 (floor)" in bad.stdout
-    assert "bubble: f1" not in bad.stdout
+    for log in ("office", "again"):
+        assert f"{log}.mcap {CAMERA} gist: f1 = 0.6667 < 0.9 (floor)" in bad.stdout
+        assert f"{log}.mcap {CAMERA} place: f1 = 0.75 < 0.9 (floor)" in bad.stdout
+    assert "bubble: f1" not in bad.stdout  # bubble scores 1.0 here: no failure for it
     root = ET.parse(junit).getroot()
-    assert (root.get("tests"), root.get("failures")) == ("4", "2")
-    messages = [f.get("message") for f in root.iter("failure")]
-    assert messages == ["f1 = 0.6667 < 0.9 (floor)"] * 2
+    assert (root.get("tests"), root.get("failures")) == ("6", "4")  # 2 logs x 3 methods
+    messages = sorted(f.get("message") for f in root.iter("failure"))
+    assert messages == ["f1 = 0.6667 < 0.9 (floor)"] * 2 + ["f1 = 0.75 < 0.9 (floor)"] * 2
     as_json = _run(glob, "--fail-under", "f1=0.9", "--json")
     assert as_json.exit_code == 1
     assert not json.loads(as_json.stdout)["gates"]["passed"]

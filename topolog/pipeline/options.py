@@ -118,15 +118,18 @@ def choose_methods(info: StreamInfo, requested: str) -> tuple[list[str], list[st
     :func:`topolog.recording.select_cameras`) runs bubble space only, on its depth surface. GIST
     is not run on it: the spectrum of a depth image (:func:`topolog.recording.images.depth_image`)
     describes range edges, not the texture and lighting the GIST-18 and its Kalman detector were
-    designed and tuned on, so its change points would not mean what they mean on a camera.
+    designed and tuned on, so its change points would not mean what they mean on a camera. The
+    ``place`` method works on that same GIST, against a reference scale calibrated on camera
+    images, so it is not run either.
     """
     if requested not in METHOD_CHOICES:
         raise ParameterError(f"--method must be {_choices()}, got {requested!r}")
     methods = list(METHODS) if requested == "all" else [requested]
     notes = []
     if info.is_depth:
-        if "gist" in methods:
-            methods.remove("gist")
+        on_gist = [m for m in methods if DESCRIPTOR_OF[m] == "gist"]
+        if on_gist:
+            methods = [m for m in methods if m not in on_gist]
             notes.append(
                 f"{info.topic}: a depth-only camera: GIST is not computed on depth images"
                 + ("; bubble space runs on its depth" if methods else "; nothing to run")
