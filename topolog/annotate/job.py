@@ -61,10 +61,20 @@ class AnnotateResult:
 
     @property
     def frames(self) -> int:
+        """Return the number of frames read over all the run's camera streams."""
         return sum(s.n_frames for s in self.streams)
 
     def totals(self) -> dict[str, Any]:
-        """Counts for the summary line and the batch JSONL (JSON-able)."""
+        """Count what the run produced, for the summary line and the batch JSONL.
+
+        Returns
+        -------
+        dict of str to Any
+            JSON-able counts: ``frames`` and ``streams``; the ``places``, ``revisits``,
+            ``change_points``, ``transitions`` and ``ignored`` summed over every stream and
+            method; ``frames_skipped`` summed over the streams; and the wall time as
+            ``seconds``, rounded to the millisecond.
+        """
         out: dict[str, Any] = {"frames": self.frames, "streams": len(self.streams)}
         places = change_points = transitions = ignored = revisits = 0
         skipped = 0
@@ -89,7 +99,24 @@ class AnnotateResult:
 
 
 def run_digest(parameters: dict[str, Any], methods: Sequence[str], cameras: Sequence[str]) -> str:
-    """A short digest of what determines a run's output (version, parameters, methods, cameras)."""
+    """Digest what determines a run's output.
+
+    The digest covers the topolog version, the parameters, the methods and the cameras.
+
+    Parameters
+    ----------
+    parameters : dict of str to Any
+        The run's parameters; must be JSON-serialisable.
+    methods : sequence of str
+        The methods run, in order.
+    cameras : sequence of str
+        The camera streams used, in order.
+
+    Returns
+    -------
+    str
+        The first 16 hex digits of the SHA-256 of the four as sorted-key JSON.
+    """
     payload = json.dumps(
         {
             "version": __version__,
@@ -276,7 +303,20 @@ def _nothing_decoded(stream: StreamResult) -> str:
 
 
 def _nothing_left(notes: Sequence[str], n_streams: int) -> str:
-    """The one-line error of a run where no camera stream gave a frame."""
+    """Word the one-line error of a run where no camera stream gave a frame.
+
+    Parameters
+    ----------
+    notes : sequence of str
+        The run's notes; the first is quoted, and the rest are counted.
+    n_streams : int
+        The number of camera streams the run tried.
+
+    Returns
+    -------
+    str
+        The error message, ending with "nothing written".
+    """
     first = f" ({notes[0]}" + (f"; {len(notes) - 1} more" if len(notes) > 1 else "") + ")"
     return (f"no frame of its {n_streams} camera stream{'s' if n_streams > 1 else ''} could be "
             f"used{first if notes else ''}; nothing written")
