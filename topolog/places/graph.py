@@ -160,7 +160,13 @@ class PlaceGraph:
         return labels
 
     def has_cycle(self) -> bool:
-        """True when some traversal enters a node that was visited before (a loop was closed)."""
+        """Tell whether some traversal entered a node that was visited before.
+
+        Returns
+        -------
+        bool
+            True when the graph holds at least one revisit (a loop was closed).
+        """
         return bool(self.revisits)
 
     def to_dict(self) -> dict[str, object]:
@@ -180,8 +186,21 @@ class PlaceGraph:
 
 
 def signature_distance(a: np.ndarray, b: np.ndarray) -> float:
-    """Root-mean-square difference of two signatures (on the normalised descriptor scale: a
-    distance of 1 is one robust standard deviation per dimension)."""
+    """Return the root-mean-square difference of two signatures.
+
+    The distance is on the normalised descriptor scale: a distance of 1 is one robust standard
+    deviation per dimension.
+
+    Parameters
+    ----------
+    a, b : (D,) array_like
+        The two signatures, of the same length.
+
+    Returns
+    -------
+    float
+        The RMS of ``a - b``.
+    """
     return float(np.sqrt(np.mean((np.asarray(a) - np.asarray(b)) ** 2)))
 
 

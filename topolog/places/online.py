@@ -137,7 +137,18 @@ class OnlineKeyframePlaces(OnlinePlaces):
 
 
 def _fitted(values: np.ndarray) -> OfflineNormalizer | None:
-    """An :class:`OfflineNormalizer` fitted on ``values : (n, D)``; None without a finite row."""
+    """Fit an :class:`OfflineNormalizer` on some descriptor rows.
+
+    Parameters
+    ----------
+    values : (n, D) ndarray
+        The rows to fit on.
+
+    Returns
+    -------
+    OfflineNormalizer or None
+        The fitted normaliser, or None when fitting fails (no finite row).
+    """
     try:
         return OfflineNormalizer().fit(values)
     except DetectorError:

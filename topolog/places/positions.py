@@ -100,7 +100,21 @@ def _node_frames(graph: PlaceGraph, node: int, n: int) -> npt.NDArray[np.int64]:
 
 
 def medoid_position(frames_xyz: npt.NDArray[np.float64]) -> Point | None:
-    """The position nearest the mean of ``frames_xyz`` (``(n, 3)``, NaN rows ignored), or None."""
+    """Find the position nearest the mean of a set of positions.
+
+    Rows with a NaN (or any non-finite value) are ignored, both for the mean and as candidates.
+
+    Parameters
+    ----------
+    frames_xyz : (n, 3) float64
+        Positions, one row a frame.
+
+    Returns
+    -------
+    Point or None
+        The finite row nearest (in Euclidean distance) the mean of the finite rows, or None when
+        there is no finite row.
+    """
     xyz = frames_xyz[np.isfinite(frames_xyz).all(axis=1)]
     if not len(xyz):
         return None
@@ -181,7 +195,21 @@ def layout_on_path(
 
 
 def arc_layout(graph: PlaceGraph, frame_id: str = GRAPH_FRAME) -> GraphLayout:
-    """The arc diagram of the graph (see the module docstring)."""
+    """Lay the graph out as an arc diagram (see the module docstring).
+
+    Parameters
+    ----------
+    graph : PlaceGraph
+        The graph to draw.
+    frame_id : str, default GRAPH_FRAME
+        The frame the layout is in.
+
+    Returns
+    -------
+    GraphLayout
+        Nodes on the x axis in order of first visit, :data:`ARC_SPACING` apart; edges between
+        non-neighbours as arcs on the +y side.
+    """
     order = {node.id: k for k, node in enumerate(sorted(graph.nodes, key=lambda v: (
         min((s.start for s in v.segments), default=0), v.id)))}
     nodes = {nid: (ARC_SPACING * k, 0.0, 0.0) for nid, k in order.items()}
