@@ -81,11 +81,21 @@ def _plot(title: str, paths: list[dict[str, Any]], *, min_y: float | None = None
 
 
 def _camera_state(extent: Sequence[float] | None) -> dict[str, Any]:
-    """A view from straight above (x to the right, y up), centred on the graph and holding it.
+    """Build a view from straight above (x to the right, y up), centred on the graph and holding it.
 
     Foxglove's top-down (orthographic) view shows ``distance`` metres vertically and ``distance``
     times the panel's aspect ratio horizontally; the panel is assumed at least 1.3 times as wide as
     high.
+
+    Parameters
+    ----------
+    extent : (4,) sequence of float or None
+        ``x0, y0, x1, y1`` of the graph in metres; None for a fixed 30 m view of the origin.
+
+    Returns
+    -------
+    dict of str to Any
+        The 3D panel's camera state.
     """
     if extent is None:
         return {"perspective": False, "phi": 0.0, "thetaOffset": 0.0, "distance": 30.0,
@@ -102,7 +112,19 @@ def _camera_state(extent: Sequence[float] | None) -> dict[str, Any]:
 
 
 def _grid(extent: Sequence[float] | None) -> dict[str, Any]:
-    """A 1 m grid under the graph (in the followed frame), a little larger than the graph."""
+    """Build a 1 m grid under the graph (in the followed frame), a little larger than the graph.
+
+    Parameters
+    ----------
+    extent : (4,) sequence of float or None
+        ``x0, y0, x1, y1`` of the graph in metres; None for a 20 m grid at the origin.
+
+    Returns
+    -------
+    dict of str to Any
+        The 3D panel's grid layer: 1.3 times the graph's larger span rounded up to 10 m (at least
+        10 m, at most 200 m), centred on the graph to the nearest metre.
+    """
     size, centre = 20, [0.0, 0.0, 0.0]
     if extent is not None:
         x0, y0, x1, y1 = (float(v) for v in extent)
@@ -289,10 +311,23 @@ def write_layout(path: str | Path, layout: dict[str, Any]) -> Path:
 
 
 def annotated_graph(log_path: str | Path, camera_topic: str) -> dict[str, Any]:
-    """``graph_frame`` and ``graph_extent`` of a camera's place graph in an annotated log, as
-    :func:`foxglove_layout` keywords (empty when the log does not record them).
+    """Read where a camera's place graph is drawn in an annotated log.
 
     Reads the ``topolog`` metadata record only.
+
+    Parameters
+    ----------
+    log_path : str or Path
+        The annotated MCAP.
+    camera_topic : str
+        The camera's image topic (with or without the leading ``/``).
+
+    Returns
+    -------
+    dict of str to Any
+        ``graph_frame`` (str) and ``graph_extent`` (4 floats), as :func:`foxglove_layout`
+        keywords; either is left out, or the dict is empty, when the log does not record it or
+        its metadata cannot be read.
     """
     from topolog.output import read_topolog_metadata
 
@@ -314,10 +349,20 @@ def annotated_graph(log_path: str | Path, camera_topic: str) -> dict[str, Any]:
 
 
 def annotated_cameras(log_path: str | Path) -> dict[str, tuple[str, ...]]:
-    """The camera topics an annotated MCAP carries topolog data for, with the methods that ran.
+    """List the camera topics an annotated MCAP carries topolog data for, with the methods that ran.
 
     Reads only the summary (channel list) and the ``topolog`` metadata (``methods``; a log
     annotated before that record: the methods of its descriptor channels), never the data.
+
+    Parameters
+    ----------
+    log_path : str or Path
+        The annotated MCAP.
+
+    Returns
+    -------
+    dict of str to tuple of str
+        By camera topic (each with a ``place`` channel), its methods in :data:`METHODS` order.
 
     Raises
     ------

@@ -45,7 +45,7 @@ LIVE_SUFFIXES = ("status",)
 
 
 def topic_for(camera_topic: str, suffix: str) -> str:
-    """The topic of one kind of derived data for a camera stream.
+    """Name the topic of one kind of derived data for a camera stream.
 
     Parameters
     ----------
@@ -560,7 +560,22 @@ def log_message(
 
 
 def change_point_log(event: ChangePoint, *, stamp: int, camera_topic: str) -> bytes:
-    """A ``foxglove.Log`` line announcing a change point (frame, score, detection delay)."""
+    """Encode a ``foxglove.Log`` line announcing a change point (frame, score, detection delay).
+
+    Parameters
+    ----------
+    event : ChangePoint
+        The change point, with frame indices.
+    stamp : int
+        Image stamp of the event's frame, ns.
+    camera_topic : str
+        The camera's image topic, named in the log line's ``name``.
+
+    Returns
+    -------
+    bytes
+        The encoded ``foxglove.Log`` message.
+    """
     return log_message(
         stamp=stamp,
         message=(
@@ -817,8 +832,10 @@ def scene_update_message(
     entity_id: str = "place_graph",
     sphere_size: float = 0.6,
 ) -> bytes:
-    """Encode the place graph as a ``foxglove.SceneUpdate``: entity ``entity_id``, and the robot's
-    path as a second entity ``robot_path`` when ``path`` is given.
+    """Encode the place graph as a ``foxglove.SceneUpdate``.
+
+    The graph is entity ``entity_id``, and the robot's path a second entity ``robot_path`` when
+    ``path`` is given.
 
     A sphere and a label per node (revisited nodes in orange), one line list for the edges (each
     edge a polyline through its ``via`` points), and a small orange sphere and label per mark; the

@@ -132,7 +132,18 @@ class LogResults:
 
 
 def is_annotated(path: str | Path) -> bool:
-    """True when ``path`` is an MCAP file carrying a ``topolog`` metadata record.
+    """Tell whether ``path`` is an MCAP file carrying a ``topolog`` metadata record.
+
+    Parameters
+    ----------
+    path : str or Path
+        The file to look at; a file that cannot be opened, or does not start with the MCAP
+        magic, is not annotated.
+
+    Returns
+    -------
+    bool
+        True when the file is an MCAP with a ``topolog`` metadata record.
 
     Raises
     ------
@@ -152,7 +163,7 @@ def is_annotated(path: str | Path) -> bool:
 
 
 def stored_parameters(resolved_json: str, source: str | Path = "<metadata>") -> Parameters:
-    """Parameters from the ``parameters`` JSON that ``annotate`` stores.
+    """Rebuild the parameters from the ``parameters`` JSON that ``annotate`` stores.
 
     Values equal to today's defaults are left out, so that defaults keep their native types
     (tuples are stored as JSON lists); stages or names that no longer exist are skipped with a
@@ -167,7 +178,13 @@ def stored_parameters(resolved_json: str, source: str | Path = "<metadata>") -> 
 
     Returns
     -------
-    Parameters
+    params : Parameters
+        Today's defaults with the stored values that differ from them.
+
+    Raises
+    ------
+    RecordingError
+        The JSON cannot be parsed or is not an object.
     """
     try:
         resolved = json.loads(resolved_json)
@@ -193,7 +210,18 @@ def stored_parameters(resolved_json: str, source: str | Path = "<metadata>") -> 
 
 
 def annotated_topics(path: str | Path) -> list[str] | None:
-    """The camera topics an MCAP was annotated on, in log order; None when it is not annotated.
+    """List the camera topics an MCAP was annotated on, in log order.
+
+    Parameters
+    ----------
+    path : str or Path
+        The MCAP file.
+
+    Returns
+    -------
+    list of str or None
+        The topics from the ``topolog`` metadata's camera list; None when the file is not
+        annotated (:func:`is_annotated`).
 
     Raises
     ------
@@ -269,7 +297,7 @@ def read_results(path: str | Path, cameras: Sequence[str] = ()) -> LogResults:
 
 
 def methods_run(metadata: dict[str, str], path: str | Path) -> dict[str, tuple[str, ...]]:
-    """The methods that ran on each camera, from the ``topolog`` metadata's ``methods`` record.
+    """Read the methods that ran on each camera from the ``topolog`` metadata's ``methods`` record.
 
     Parameters
     ----------
@@ -423,7 +451,29 @@ def _bubble_extras(
     n: int,
     path: Path,
 ) -> tuple[npt.NDArray[np.float32] | None, npt.NDArray[np.float32] | None]:
-    """The per-frame ``eta00`` and ``variance`` the detector channel carries, or None."""
+    """Read the per-frame ``eta00`` and ``variance`` the detector channel carries.
+
+    Parameters
+    ----------
+    recording : Recording
+        The annotated log.
+    topics : dict of str to str
+        The log's topics (``Recording.topics()``); a missing detector channel gives None.
+    camera : str
+        The camera's image topic.
+    position : dict of int to int
+        Stream position of each ``Frame.index``.
+    n : int
+        Frames in the stream.
+    path : Path
+        Named in the warning about frames without the values.
+
+    Returns
+    -------
+    eta00, variance : (n, D) float32 ndarray or None
+        NaN where a frame has no message or a value was not finite; both None when the channel
+        carries neither.
+    """
     found: dict[str, npt.NDArray[np.float32]] = {}
     seen = np.zeros(n, bool)
     for _, message in _messages(recording, topics, topic_for(camera, "detector")):
@@ -450,7 +500,22 @@ def _bubble_extras(
 def _event(
     message: dict[str, Any], position: dict[int, int], times: npt.NDArray[np.int64]
 ) -> Event | None:
-    """A stored event (frames as ``Frame.index``) → the Event with stream positions."""
+    """Turn a stored event (frames as ``Frame.index``) into the Event with stream positions.
+
+    Parameters
+    ----------
+    message : dict of str to Any
+        The decoded event message.
+    position : dict of int to int
+        Stream position of each ``Frame.index``.
+    times : (n,) int64 ndarray
+        Log time of each stream position, nanoseconds.
+
+    Returns
+    -------
+    Event or None
+        None for an unknown kind or a frame not in the stream.
+    """
 
     def at(key: str) -> int | None:
         value = message.get(key)
@@ -508,7 +573,7 @@ def _clamped(events: Sequence[Event], n: int) -> list[Event]:
 
 
 def results_from_stream(stream: StreamResult) -> CameraResults:
-    """The same record from an in-memory pipeline run (:class:`~topolog.pipeline.StreamResult`).
+    """Build the same record from an in-memory run (:class:`~topolog.pipeline.StreamResult`).
 
     Parameters
     ----------

@@ -69,7 +69,19 @@ DESCRIPTOR_NAMES = {"gist": "gist18", "bubble": "bubble700"}
 
 
 def place_frame_id(camera_topic: str) -> str:
-    """The frame ``place_frame`` moves to the current place (``topolog_place`` + the camera)."""
+    """Name the frame ``place_frame`` moves to the current place (``topolog_place`` + the camera).
+
+    Parameters
+    ----------
+    camera_topic : str
+        The camera's image topic.
+
+    Returns
+    -------
+    str
+        ``topolog_place_<topic>`` with every non-alphanumeric character of the topic (leading and
+        trailing slashes dropped) replaced by ``_``; ``topolog_place`` for an empty topic.
+    """
     slug = "".join(c if c.isalnum() else "_" for c in camera_topic.strip("/"))
     return f"topolog_place_{slug}" if slug else "topolog_place"
 
@@ -103,7 +115,21 @@ def _event_frame(event: Event) -> int:
 
 
 def _detector_values(stream: StreamResult, position: int) -> dict[str, Any]:
-    """The detectors' internals at one frame, flattened into one plottable message."""
+    """Flatten the detectors' internals at one frame into one plottable message.
+
+    Parameters
+    ----------
+    stream : StreamResult
+        The pipeline run.
+    position : int
+        The frame's stream position.
+
+    Returns
+    -------
+    dict of str to Any
+        The :func:`detector_values` of the frame (methods that did not run, or hold no value at
+        ``position``, left out).
+    """
     gist = stream.methods.get("gist")
     bubble = stream.methods.get("bubble")
     place = stream.methods.get("place")
@@ -122,7 +148,7 @@ def detector_values(
     extras: dict[str, np.ndarray],
     place_trace: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
-    """The fields of one frame's ``detector`` message.
+    """Gather the fields of one frame's ``detector`` message.
 
     Parameters
     ----------
@@ -482,7 +508,20 @@ def write_annotations(
 
 
 def _framed(event: ChangePoint, frames: np.ndarray) -> ChangePoint:
-    """The change point with stream positions turned into the frames' own indices."""
+    """Turn a change point's stream positions into the frames' own indices.
+
+    Parameters
+    ----------
+    event : ChangePoint
+        The change point, in stream positions.
+    frames : (n,) ndarray of int
+        ``Frame.index`` of each stream position; positions past the end map to the last frame.
+
+    Returns
+    -------
+    ChangePoint
+        A copy with ``index`` and ``declared_at`` as frame indices.
+    """
     import dataclasses
 
     last = frames.size - 1
@@ -494,8 +533,26 @@ def _framed(event: ChangePoint, frames: np.ndarray) -> ChangePoint:
 
 
 def _frame_event(event: Event, frames: np.ndarray, stamp: int, method: str) -> bytes:
-    """Encode an event of ``method`` with the stream's frame indices (positions mapped through
-    ``frames``)."""
+    """Encode an event of ``method`` with the stream's frame indices.
+
+    Stream positions are mapped through ``frames`` (clamped to the stream).
+
+    Parameters
+    ----------
+    event : Event
+        The event, in stream positions.
+    frames : (n,) ndarray of int
+        ``Frame.index`` of each stream position.
+    stamp : int
+        Image stamp of the event's frame, ns.
+    method : str
+        The method that produced the event.
+
+    Returns
+    -------
+    bytes
+        The encoded event message (:func:`~topolog.channels.messages.event_message`).
+    """
     import dataclasses
 
     last = frames.size - 1
