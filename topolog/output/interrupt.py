@@ -70,8 +70,11 @@ def terminate_as_exit() -> Iterator[None]:
 
 @contextlib.contextmanager
 def shielded() -> Iterator[None]:
-    """Hold back SIGINT, SIGTERM and SIGHUP during the block; the first one that came is
-    delivered again (to the handler in force before) once the block is done."""
+    """Hold back SIGINT, SIGTERM and SIGHUP during the block.
+
+    The first signal that came is delivered again (to the handler in force before) once the block
+    is done. Outside the main thread the block runs unshielded.
+    """
     if not _in_main_thread():
         yield
         return

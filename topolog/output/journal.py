@@ -41,20 +41,54 @@ PIECE = 1 << 18
 
 
 def journal_path(log_path: Path) -> Path:
-    """The journal of ``log_path``: beside it, so that a rename is atomic (same file system)."""
+    """Name the journal of ``log_path``.
+
+    It lies beside the log, so that a rename is atomic (same file system).
+
+    Parameters
+    ----------
+    log_path : Path
+        The log being appended to.
+
+    Returns
+    -------
+    Path
+        ``<log name>.topolog-journal`` in the log's directory.
+    """
     return log_path.with_name(log_path.name + ".topolog-journal")
 
 
 def journal_temp_path(log_path: Path) -> Path:
-    """The temporary name a journal is written under before it is renamed into place."""
+    """Name the temporary file a journal is written under before it is renamed into place.
+
+    Parameters
+    ----------
+    log_path : Path
+        The log being appended to.
+
+    Returns
+    -------
+    Path
+        ``<log name>.topolog-journal.tmp`` in the log's directory.
+    """
     return log_path.with_name(log_path.name + ".topolog-journal.tmp")
 
 
 def pending_journal(log_path: str | Path) -> Path | None:
-    """The journal an interrupted append left for ``log_path`` (links resolved), or None.
+    """Find the journal an interrupted append left for ``log_path`` (links resolved).
 
     While it exists the log may be cut short: ``topolog recover`` (or the next annotate) restores
     it. A journal still under its temporary name is not reported: the log was never touched.
+
+    Parameters
+    ----------
+    log_path : str or Path
+        The log; a symbolic link is followed to the file it names.
+
+    Returns
+    -------
+    Path or None
+        The journal, or None when there is none (or the path cannot be resolved).
     """
     try:
         final = journal_path(Path(os.path.realpath(log_path)))
@@ -64,7 +98,7 @@ def pending_journal(log_path: str | Path) -> Path | None:
 
 
 def fsync_dir(path: Path) -> None:
-    """fsync a directory so that a rename or unlink in it is durable."""
+    """Flush a directory to disk (``fsync``) so that a rename or unlink in it is durable."""
     fd = os.open(path, os.O_RDONLY)
     try:
         os.fsync(fd)

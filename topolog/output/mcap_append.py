@@ -166,7 +166,23 @@ def _stats_to_json(stats: Statistics | None) -> str:
 
 
 def _stats_from_json(text: str) -> Statistics | None:
-    """The original statistics a previous run recorded; ValueError when they are not sane."""
+    """Parse the original statistics a previous run recorded.
+
+    Parameters
+    ----------
+    text : str
+        The JSON list of the nine Statistics fields (:func:`_stats_to_json`); empty for none.
+
+    Returns
+    -------
+    Statistics or None
+        None when ``text`` is empty.
+
+    Raises
+    ------
+    ValueError
+        When the fields are not sane (wrong shape, or a count out of its integer range).
+    """
     if not text:
         return None
     values = json.loads(text)
@@ -197,7 +213,18 @@ def _stats_from_json(text: str) -> Statistics | None:
 
 
 def _first_free_ids(s: Summary) -> tuple[int, int]:
-    """The first schema and channel ids above every id the summary defines or uses."""
+    """Find the first schema and channel ids above every id the summary defines or uses.
+
+    Parameters
+    ----------
+    s : Summary
+        The file's summary.
+
+    Returns
+    -------
+    first_schema, first_channel : int
+        One more than the largest schema id and channel id (1 when there is none).
+    """
     channels = {c.id for c in s.channels}
     channels |= {cid for c in s.chunk_indexes for cid in c.message_index_offsets}
     if s.statistics is not None:
@@ -213,7 +240,11 @@ def _base_of(
     topolog_offset: int,
     path: str | Path,
 ) -> _Base:
-    """The original file under ``layout``: itself, or what was there before topolog appended."""
+    """Describe the original file under ``layout``.
+
+    That is the file itself when it holds no ``topolog`` record, else what was there before
+    topolog appended (:func:`_previous_base`).
+    """
     s = layout.summary
     if topolog is None:
         first_schema, first_channel = _first_free_ids(s)
@@ -255,7 +286,7 @@ def _previous_base(
     f: BinaryIO, layout: McapLayout, topolog: Mapping[str, str], topolog_offset: int,
     path: str | Path,
 ) -> _Base:
-    """What a previous topolog run appended to, after checking every field it recorded.
+    """Rebuild what a previous topolog run appended to, after checking every field it recorded.
 
     A wrong cut would destroy original data and a wrong first id would make new channels clash
     with original ones, so nothing in the record is taken on trust: each field is checked against
@@ -324,8 +355,14 @@ def _check_previous(
     data_crc: int,
     stats: Statistics | None,
 ) -> str:
-    """"" when the file is an original data section ending at ``cut`` plus one topolog append
-    made with these first ids; else what does not match."""
+    """Check that the file is an original data section plus one topolog append.
+
+    Returns
+    -------
+    str
+        Empty when the file is an original data section ending at ``cut`` plus one topolog
+        append made with these first ids; else what does not match.
+    """
     s = layout.summary
     before = [c for c in s.chunk_indexes if c.chunk_start_offset < cut]
     after = [c for c in s.chunk_indexes if c.chunk_start_offset >= cut]
@@ -403,8 +440,15 @@ def _definitions_after(
     chunks: list[ChunkIndex],
     loose: list[tuple[int, int, int]],
 ) -> tuple[set[int] | None, set[int] | None]:
-    """Schema and channel ids defined in ``tail`` (the bytes from ``cut``): in topolog's chunks
-    and its loose definitions; ``(None, None)`` when a chunk there cannot be read."""
+    """Collect the schema and channel ids defined in ``tail`` (the bytes from ``cut``).
+
+    The ids come from topolog's chunks and its loose definitions.
+
+    Returns
+    -------
+    schemas, channels : set of int or None
+        ``(None, None)`` when a chunk there cannot be read.
+    """
     schemas: set[int] = set()
     channels: set[int] = set()
     try:
@@ -438,7 +482,9 @@ def _defines_everything(summary: Summary) -> bool:
 
 
 def _index(f: BinaryIO, path: str | Path, *, in_place: bool) -> McapLayout:
-    """The layout of an MCAP whose index accounts for every record (rebuilt by a scan if need be).
+    """Read the layout of an MCAP, with an index that accounts for every record.
+
+    The index is rebuilt by a scan if need be.
 
     Raises
     ------
@@ -509,7 +555,17 @@ def inspect_file(f: BinaryIO, path: str | Path, *, in_place: bool) -> tuple[Mcap
 
 
 def read_topolog_metadata(path: str | Path) -> dict[str, str] | None:
-    """The ``topolog`` metadata record of an annotated MCAP, or ``None`` when it has none.
+    """Read the ``topolog`` metadata record of an annotated MCAP.
+
+    Parameters
+    ----------
+    path : str or Path
+        The MCAP file.
+
+    Returns
+    -------
+    dict of str to str or None
+        The record's key-value pairs; None when the file has no such record.
 
     Raises
     ------
@@ -532,8 +588,11 @@ def topolog_metadata_in(f: BinaryIO, path: str | Path) -> dict[str, str] | None:
 
 
 def _real(path: Path) -> Path:
-    """The file ``path`` names, symbolic links resolved: the journal and the lock belong to it
-    (so that an append through a link and a recover of the real path, or the reverse, meet)."""
+    """Resolve the symbolic links of ``path`` to the file it names.
+
+    The journal and the lock belong to that file, so that an append through a link and a recover
+    of the real path, or the reverse, meet.
+    """
     return Path(os.path.realpath(path))
 
 
@@ -628,7 +687,18 @@ def _check_writable(real: Path, shown: Path) -> None:
 
 
 def _copy_temp(target: Path) -> Path:
-    """The temporary name a copy is written under, beside ``target``."""
+    """Name the temporary file a copy is written under, beside ``target``.
+
+    Parameters
+    ----------
+    target : Path
+        The copy's final path.
+
+    Returns
+    -------
+    Path
+        ``.<name>.topolog-tmp`` in the target's directory.
+    """
     return target.with_name(f".{target.name}.topolog-tmp")
 
 
@@ -858,8 +928,10 @@ class AnnotationSink:
         self._messages.append((log_time, channel_id, len(self._messages), publish, bytes(data)))
 
     def set_metadata(self, name: str, values: Mapping[str, str]) -> None:
-        """Set a metadata record (replacing an earlier one of that name). For ``topolog`` the
-        sink adds the original file's identity and data end itself."""
+        """Set a metadata record, replacing an earlier one of that name.
+
+        For ``topolog`` the sink adds the original file's identity and data end itself.
+        """
         self._check_open()
         record = {str(k): str(v) for k, v in values.items()}
         if name == TOPOLOG_METADATA and any(k in record for k in RESERVED_KEYS):

@@ -140,7 +140,18 @@ PARSE_ERRORS = (McapError, EOFError, struct.error, UnicodeDecodeError, ValueErro
 
 
 def describe(error: BaseException) -> str:
-    """What a parse error means, in words (many of them carry no message at all)."""
+    """Say what a parse error means, in words (many of them carry no message at all).
+
+    Parameters
+    ----------
+    error : BaseException
+        An error from :data:`PARSE_ERRORS`, or an ``OSError``.
+
+    Returns
+    -------
+    str
+        A short description for an error message.
+    """
     text = str(error).strip()
     if type(error).__name__ == "EndOfFile" or (isinstance(error, EOFError) and not text):
         return "a length field runs past the end of its record"
@@ -400,10 +411,25 @@ def _walk_loose(f: BinaryIO, pos: int, stop: int, out: list[tuple[int, int, int]
 
 
 def parse_metadata(body: bytes) -> Metadata:
-    """A Metadata record body, parsed strictly: every length must fit exactly.
+    """Parse a Metadata record body strictly: every length must fit exactly.
 
     (The mcap parser reads a string past the end of its map as whatever bytes are there, so a
     damaged record can come out as a record of other keys.)
+
+    Parameters
+    ----------
+    body : bytes
+        The record's body, without opcode and length.
+
+    Returns
+    -------
+    Metadata
+        The record's name and key-value pairs.
+
+    Raises
+    ------
+    ValueError
+        When a length does not fit (one of :data:`PARSE_ERRORS` for other damage).
     """
 
     def string(at: int, stop: int) -> tuple[str, int]:
@@ -426,7 +452,18 @@ def parse_metadata(body: bytes) -> Metadata:
 
 
 def serialize(record: McapRecord) -> bytes:
-    """The bytes of one MCAP record (opcode, length, body), laid out as the reference writer."""
+    """Serialise one MCAP record (opcode, length, body), laid out as the reference writer does.
+
+    Parameters
+    ----------
+    record : McapRecord
+        The record.
+
+    Returns
+    -------
+    bytes
+        The whole record.
+    """
     builder = RecordBuilder()
     record.write(builder)
     return bytes(builder.end())

@@ -85,7 +85,7 @@ class _Copy:
         self.messages += 1
 
     def records(self, data: bytes) -> None:
-        """The records of one decompressed chunk."""
+        """Feed the records of one decompressed chunk into the writer."""
         pos = 0
         while pos + 9 <= len(data):
             opcode, length = _HEAD.unpack_from(data, pos)

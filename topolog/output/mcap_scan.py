@@ -84,7 +84,27 @@ class CorruptChunk(Exception):
 
 
 def decompress(compression: str, data: bytes, size: int) -> bytes:
-    """The records of a chunk; raises :class:`CorruptChunk` (sizes are checked, never trusted)."""
+    """Decompress the records of a chunk (sizes are checked, never trusted).
+
+    Parameters
+    ----------
+    compression : str
+        ``"zstd"``, ``"lz4"`` or ``""`` (none).
+    data : bytes
+        The chunk's compressed records.
+    size : int
+        The uncompressed size the chunk claims.
+
+    Returns
+    -------
+    bytes
+        The chunk's records.
+
+    Raises
+    ------
+    CorruptChunk
+        When the size is too large or wrong, the compression unknown, or the data undecodable.
+    """
     if size > MAX_CHUNK_UNCOMPRESSED:
         raise CorruptChunk(f"it claims {size} bytes uncompressed")
     try:
@@ -533,7 +553,22 @@ def _message_index(body: bytes) -> tuple[int, list[tuple[int, int]]] | None:
 
 
 def _attachment(head: bytes, offset: int, end: int) -> AttachmentIndex | None:
-    """The index of an Attachment record from the first bytes of its body (None: corrupt)."""
+    """Build the index of an Attachment record from the first bytes of its body.
+
+    Parameters
+    ----------
+    head : bytes
+        The first bytes of the record's body.
+    offset : int
+        The record's offset in the file.
+    end : int
+        The offset just past the record.
+
+    Returns
+    -------
+    AttachmentIndex or None
+        None when the fields cannot be read or do not add up to the record's length.
+    """
     try:
         stream = ReadDataStream(io.BytesIO(head))
         log_time, create_time = stream.read8(), stream.read8()
