@@ -1,5 +1,6 @@
-"""The records that flow out of a recording: :class:`Frame` and :class:`StreamInfo` (the camera
-model a frame carries is :class:`topolog.camera.CameraModel`).
+"""Define the records that flow out of a recording: :class:`Frame` and :class:`StreamInfo`.
+
+The camera model a frame carries is :class:`topolog.camera.CameraModel`.
 
 Time is integer nanoseconds everywhere (``log_time`` is when the message was logged, ``stamp`` is
 the message header stamp, or ``log_time`` when the message has no header).
@@ -51,8 +52,11 @@ class Frame:
 
     @property
     def gray(self) -> np.ndarray:
-        """The image as ``(H, W) uint8`` grayscale: :attr:`luma` when decoded, else the image
-        itself when gray, else its luma (ITU-R BT.601 weights as in OpenCV)."""
+        """Return the image as ``(H, W) uint8`` grayscale.
+
+        That is :attr:`luma` when decoded, else the image itself when gray, else its luma
+        (ITU-R BT.601 weights as in OpenCV).
+        """
         if self.luma is not None:
             return self.luma
         if self.image.ndim == 2:

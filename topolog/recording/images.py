@@ -1,5 +1,6 @@
-"""Pixel decoding: raw ``sensor_msgs/Image`` buffers and compressed (JPEG, PNG, compressedDepth)
-payloads.
+"""Decode pixels: raw ``sensor_msgs/Image`` buffers and compressed payloads.
+
+The compressed payloads are JPEG, PNG and compressedDepth.
 
 Every function here works on bytes already cut out of a message (see
 :mod:`topolog.recording.wire`) and returns numpy arrays in topolog's conventions: colour images
@@ -106,7 +107,18 @@ class Decoded:
 
 
 def is_supported_raw(encoding: str) -> bool:
-    """True when :func:`decode_raw` can decode ``encoding``."""
+    """Tell whether :func:`decode_raw` can decode ``encoding``.
+
+    Parameters
+    ----------
+    encoding : str
+        A ``sensor_msgs/Image`` encoding, e.g. ``rgb8`` or ``16UC1``.
+
+    Returns
+    -------
+    bool
+        True when the encoding is one topolog decodes.
+    """
     return encoding in _RAW_LAYOUT
 
 
@@ -126,8 +138,16 @@ def _check_pixels(width: int, height: int) -> None:
 
 
 def _check_plausible(data: memoryview, size: tuple[int, int], what: str) -> None:
-    """Refuse a JPEG/PNG header claiming more pixels than its payload can encode (see
-    :data:`MAX_JPEG_PIXELS_PER_BYTE`, :data:`MAX_PNG_RATIO`): never allocate for a lie."""
+    """Refuse a JPEG/PNG header claiming more pixels than its payload can encode.
+
+    The limits are :data:`MAX_JPEG_PIXELS_PER_BYTE` and :data:`MAX_PNG_RATIO`: never allocate for
+    a lie.
+
+    Raises
+    ------
+    DecodeError
+        When the claimed size is beyond what the payload can hold.
+    """
     width, height = size
     n = len(data)
     if _is_png(data):
@@ -175,7 +195,7 @@ DEPTH_IMAGE_RANGE_M = 8.0
 
 
 def depth_image(depth: np.ndarray) -> np.ndarray:
-    """The image of a depth stream read on its own (a ToF or depth-only camera).
+    """Render the image of a depth stream read on its own (a ToF or depth-only camera).
 
     Gray levels are proximity on a fixed scale, the same for every frame of every stream, so that
     a descriptor of it changes with the scene and not with the frame's own depth range:
@@ -350,8 +370,20 @@ _CODECS = ("jpeg", "jpg", "png", "webp", "tiff", "bmp")
 
 
 def parse_format(fmt: str) -> CompressedFormat:
-    """Parse ``CompressedImage.format`` (``jpeg``, ``rgb8; jpeg compressed bgr8``,
-    ``16UC1; compressedDepth png``...) into a :class:`CompressedFormat`."""
+    """Parse ``CompressedImage.format`` into a :class:`CompressedFormat`.
+
+    Formats look like ``jpeg``, ``rgb8; jpeg compressed bgr8`` or ``16UC1; compressedDepth png``.
+
+    Parameters
+    ----------
+    fmt : str
+        The message's ``format`` string.
+
+    Returns
+    -------
+    CompressedFormat
+        The parsed format.
+    """
     text = fmt.strip()
     source, _, rest = text.partition(";")
     if not rest:
@@ -419,7 +451,19 @@ def compressed_size(data: bytes | memoryview) -> tuple[int, int] | None:
 
 
 def check_header(data: bytes | memoryview, what: str = "image") -> tuple[int, int] | None:
-    """The ``(width, height)`` a JPEG/PNG header claims, after checking it is not absurd.
+    """Read the ``(width, height)`` a JPEG/PNG header claims, after checking it is not absurd.
+
+    Parameters
+    ----------
+    data : bytes or memoryview
+        The compressed payload.
+    what : str, default "image"
+        Named in errors.
+
+    Returns
+    -------
+    (int, int) or None
+        ``(width, height)``; None when no JPEG/PNG header is found.
 
     Raises
     ------
@@ -451,7 +495,18 @@ def _imdecode(data: bytes | memoryview, flags: int, what: str) -> np.ndarray:
 
 
 def _cv_reason(error: Exception) -> str:
-    """The one-line reason of an OpenCV error (its text spans lines and names C++ files)."""
+    """Cut an OpenCV error down to a one-line reason (its text spans lines and names C++ files).
+
+    Parameters
+    ----------
+    error : Exception
+        The error ``cv2`` raised.
+
+    Returns
+    -------
+    str
+        The reason, at most 120 characters.
+    """
     text = str(error).strip().splitlines()
     last = text[-1] if text else type(error).__name__
     return last.split(") ", 1)[-1][:120] if "error: (" in last else last[:120]
@@ -482,8 +537,9 @@ def _decode_compressed_depth(source: str, data: memoryview, reduce: int) -> np.n
 
 def decode_compressed(fmt: str | CompressedFormat, data: bytes | memoryview, *,
                       reduce: int = 1, gray: bool = False) -> Decoded:
-    """Decode a compressed image payload (``sensor_msgs/CompressedImage``,
-    ``foxglove.CompressedImage``).
+    """Decode a compressed image payload.
+
+    The payload is that of a ``sensor_msgs/CompressedImage`` or a ``foxglove.CompressedImage``.
 
     Parameters
     ----------

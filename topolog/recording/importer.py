@@ -113,7 +113,20 @@ def _sorted(paths: list[Path]) -> list[Path]:
 
 
 def is_depth_png(path: Path) -> bool:
-    """True for a 16-bit single-channel PNG (read from its IHDR header: depth maps look so)."""
+    """Tell whether a file is a 16-bit single-channel PNG (depth maps look so).
+
+    Only the IHDR header is read.
+
+    Parameters
+    ----------
+    path : Path
+        The image file.
+
+    Returns
+    -------
+    bool
+        True for a 16-bit gray PNG; False for anything else, or a file that cannot be read.
+    """
     try:
         with open(path, "rb") as handle:
             head = handle.read(26)

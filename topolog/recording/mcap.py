@@ -83,6 +83,7 @@ class ChannelTimes:
     last: int = -1
 
     def add(self, log_time: int) -> None:
+        """Count one message logged at ``log_time`` (ns), widening the first/last times."""
         self.count += 1
         if self.first < 0 or log_time < self.first:
             self.first = log_time
@@ -391,7 +392,13 @@ class McapSource:
         log.warning("%s: skipping corrupt chunk at offset %d (%s)", self.path, offset, why)
 
     def _chunk_records(self, ref: ChunkRef) -> memoryview:
-        """The uncompressed records of a chunk (or segment); raises :class:`_CorruptChunk`."""
+        """Read the uncompressed records of a chunk (or segment).
+
+        Raises
+        ------
+        _CorruptChunk
+            When the chunk's lengths, compression or CRC cannot be trusted.
+        """
         f = self._file
         # lengths come from the file: never ask for more bytes than it has (a flipped length
         # would otherwise allocate petabytes)
@@ -597,6 +604,7 @@ class McapSource:
         return out
 
     def close(self) -> None:
+        """Close the file."""
         self._file.close()
 
 
@@ -625,9 +633,14 @@ class McapFileSource:
         self._decoders: dict[str, object] = {}
 
     def topics(self) -> dict[str, object]:
+        """Return every topic of the file, with its :class:`TopicMeta`."""
         return dict(self._meta)
 
     def times(self, topic: str) -> tuple[int, int, int]:
+        """Return ``(message count, first log time, last log time)`` of a topic.
+
+        The times are -1 when the topic has no message.
+        """
         count, first, last = 0, -1, -1
         stats = getattr(getattr(self.mcap, "summary", None), "statistics", None)
         for cid in self._by_topic.get(topic, []):
@@ -645,6 +658,10 @@ class McapFileSource:
 
     def iter_raw(self, topics: Collection[str], start: int | None,
                  end: int | None) -> Iterator[tuple[str, int, memoryview | None]]:
+        """Yield ``(topic, log_time, serialized message)`` in log-time order, ``start <= t <= end``.
+
+        The message is None when it is known to be lost (in a corrupt chunk).
+        """
         ids = {cid: topic for topic in topics for cid in self._by_topic.get(topic, [])}
         if not ids:
             return
@@ -652,6 +669,7 @@ class McapFileSource:
             yield ids[cid], lt, data
 
     def decoder(self, topic: str):  # type: ignore[no-untyped-def]
+        """Return a function turning one serialized message of ``topic`` into a Python object."""
         from topolog.errors import DecodeError
         from topolog.recording import wire
 
@@ -697,4 +715,5 @@ class McapFileSource:
         return n
 
     def close(self) -> None:
+        """Close the file."""
         self.mcap.close()

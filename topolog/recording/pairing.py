@@ -42,12 +42,26 @@ def _best(
 
 def pair_depth(image_topic: str, depth_topics: Sequence[str],
                image_topics: Sequence[str]) -> str | None:
-    """The depth topic of the camera that publishes ``image_topic``.
+    """Find the depth topic of the camera that publishes ``image_topic``.
 
     The one sharing most camera-name components (``/spot/camera/frontleft/image`` pairs with
     ``/spot/depth/frontleft/image``), ignoring components every stream has (the robot's name);
     when the log has exactly one image and one depth stream, they pair whatever their names.
     None when no unambiguous match exists.
+
+    Parameters
+    ----------
+    image_topic : str
+        The image stream to pair.
+    depth_topics : sequence of str
+        The log's depth streams.
+    image_topics : sequence of str
+        The log's image streams (``image_topic`` among them).
+
+    Returns
+    -------
+    str or None
+        The paired depth topic.
     """
     if not depth_topics:
         return None
@@ -59,8 +73,25 @@ def pair_depth(image_topic: str, depth_topics: Sequence[str],
 
 
 def pair_camera_info(topic: str, info_topics: Sequence[str], n_streams: int) -> str | None:
-    """The ``CameraInfo`` topic of ``topic``: ``<namespace>/camera_info`` walking up the topic's
-    namespaces, else the best-matching name, else the only one when there is a single stream."""
+    """Find the ``CameraInfo`` topic of ``topic``.
+
+    That is ``<namespace>/camera_info`` walking up the topic's namespaces, else the best-matching
+    name, else the only one when there is a single stream.
+
+    Parameters
+    ----------
+    topic : str
+        The image or depth stream.
+    info_topics : sequence of str
+        The log's ``CameraInfo`` topics.
+    n_streams : int
+        The number of image and depth streams in the log.
+
+    Returns
+    -------
+    str or None
+        The paired ``CameraInfo`` topic; None when there is no match.
+    """
     if not info_topics:
         return None
     parts = _parts(topic)

@@ -146,7 +146,7 @@ class _Track:
 
 
 def _get(obj: Any, *names: str) -> Any:
-    """The first of ``names`` that ``obj`` has (dict key or attribute), else None."""
+    """Get the first of ``names`` that ``obj`` has (dict key or attribute), else None."""
     for name in names:
         if isinstance(obj, dict):
             if name in obj:
@@ -219,9 +219,19 @@ def _normal_type(name: str) -> str:
 
 
 def pose_topics(topics: dict[str, str]) -> dict[str, str]:
-    """The topics of a log that :func:`read_poses` reads: topic -> normalised type name.
+    """Select the topics of a log that :func:`read_poses` reads.
 
     topolog's own channels (``/topolog/...``, e.g. its ``place_frame`` transforms) are not poses.
+
+    Parameters
+    ----------
+    topics : dict of str to str
+        Every topic of the log, with its message type.
+
+    Returns
+    -------
+    dict of str to str
+        Topic to normalised type name (one of :data:`POSE_TYPES`), sorted by topic.
     """
     return {t: _normal_type(m) for t, m in sorted(topics.items())
             if _normal_type(m) in POSE_TYPES and not t.startswith("/topolog/")}
@@ -239,7 +249,24 @@ def _rotate(q: npt.NDArray[np.float64], v: npt.NDArray[np.float64]) -> npt.NDArr
 
 def _sample(times: npt.NDArray[np.int64], rows: npt.NDArray[np.float64],
             at: npt.NDArray[np.int64]) -> npt.NDArray[np.float64]:
-    """The latest row at or before each of ``at`` (the first row before the first sample)."""
+    """Sample ``rows`` at the latest time at or before each of ``at``.
+
+    Before the first sample, the first row is used.
+
+    Parameters
+    ----------
+    times : (N,) int64
+        Sorted sample times, ns.
+    rows : (N, K) float64
+        The samples.
+    at : (M,) int64
+        The times to sample at, ns.
+
+    Returns
+    -------
+    (M, K) float64
+        One row of ``rows`` for each of ``at``.
+    """
     i = (np.searchsorted(times, at, side="right") - 1).clip(0, len(times) - 1)
     return rows[i]
 
@@ -257,7 +284,21 @@ class _Composed:
 
 
 def _compose_tf(edges: dict[tuple[str, str], _Track]) -> _Composed | None:
-    """The base frame's position in the top fixed frame it hangs from."""
+    """Compose the base frame's position in the top fixed frame it hangs from.
+
+    The base is the first of :data:`BASE_FRAMES` that is a child in ``edges``; its chain of
+    parents is followed up (at most 8 links, stopping at a cycle or a link without samples).
+
+    Parameters
+    ----------
+    edges : dict of (str, str) to _Track
+        The transform samples of each ``(parent, child)`` edge.
+
+    Returns
+    -------
+    _Composed or None
+        The composed track; None without a base frame or samples of its first link.
+    """
     parent_of = {child: parent for parent, child in edges}
     base = next((b for b in BASE_FRAMES if b in parent_of), None)
     if base is None:
@@ -290,7 +331,7 @@ def read_poses(
     min_interval_ns: int = 20_000_000,
     max_samples: int = 200_000,
 ) -> PoseTrack | None:
-    """The robot's position over time, from the log's pose topics, or None when it has none.
+    """Read the robot's position over time from the log's pose topics.
 
     Parameters
     ----------

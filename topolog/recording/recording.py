@@ -63,7 +63,18 @@ def _supported(fields: wire.ImageFields) -> tuple[bool, bool, str]:
 
 
 def _payload(fields: wire.ImageFields) -> memoryview:
-    """The JPEG/PNG bytes of a compressed message (after compressedDepth's 12-byte header)."""
+    """Cut the JPEG/PNG bytes out of a compressed message (after compressedDepth's 12-byte header).
+
+    Parameters
+    ----------
+    fields : wire.ImageFields
+        The parsed compressed-image message.
+
+    Returns
+    -------
+    memoryview
+        The image payload.
+    """
     if _parse_format(fields.encoding).codec == "compressedDepth":
         return fields.data[12:]
     return fields.data
@@ -77,9 +88,11 @@ def _size(fields: wire.ImageFields) -> tuple[int, int]:
 
 
 class _SizeGuard:
-    """Refuses, before decoding, a compressed frame far larger than its stream's frames
-    (:data:`MAX_SIZE_JUMP`, :data:`ADOPT_AFTER`). Raw frames carry their pixels in the message:
-    their size is checked against their data instead (:func:`images.decode_raw`)."""
+    """Refuse, before decoding, a compressed frame far larger than its stream's frames.
+
+    The limits are :data:`MAX_SIZE_JUMP` and :data:`ADOPT_AFTER`. Raw frames carry their pixels
+    in the message: their size is checked against their data instead (:func:`images.decode_raw`).
+    """
 
     def __init__(self, width: int, height: int) -> None:
         self.size = (width, height)
@@ -111,7 +124,7 @@ class _SizeGuard:
         )
 
     def decoded(self, fields: wire.ImageFields) -> None:
-        """A frame decoded: its size is the stream's when none was known."""
+        """Note a decoded frame: its size becomes the stream's when none was known."""
         if self.pixels or fields.kind == wire.RAW:
             return
         size = images.compressed_size(_payload(fields))
@@ -122,8 +135,11 @@ class _SizeGuard:
 
 
 class _Warnings:
-    """Per-frame warnings of one stream, collapsed: the first of each kind is logged as it
-    happens, the others are counted and reported in one line when the stream ends."""
+    """Collapse the per-frame warnings of one stream.
+
+    The first of each kind is logged as it happens, the others are counted and reported in one
+    line when the stream ends.
+    """
 
     #: kind -> what the summary line says happened to the other frames
     SUMMARY = {
@@ -263,7 +279,7 @@ class Recording:
                       if wire.message_kind(m.message_type) == wire.CAMERA_INFO)
 
     def streams(self) -> list[StreamInfo]:
-        """The image and depth streams, with the depth and camera-info topics paired to each.
+        """List the image and depth streams, with the depth and camera-info topics paired to each.
 
         Returns
         -------
@@ -306,7 +322,7 @@ class Recording:
 
     def _peek(self, topic: str, parser: Callable[[memoryview], Any], kind: str,
               count: int) -> dict[str, Any]:
-        """Encoding, depth, support and size of a stream from its first readable messages.
+        """Find the encoding, depth, support and size of a stream from its first readable messages.
 
         A stream none of whose first messages can be read (lost in corrupt chunks, malformed,
         absurd) is *unknown*: unsupported, with the reason, and never taken for a camera or for
@@ -429,7 +445,7 @@ class Recording:
         gray: bool = False,
         luma_reduce: int = 0,
     ) -> Iterator[Frame]:
-        """Decoded frames of an image or depth topic in log-time order.
+        """Yield the decoded frames of an image or depth topic in log-time order.
 
         Parameters
         ----------

@@ -24,9 +24,12 @@ def _reader_error(path: Path, error: Exception) -> RecordingError:
 
 
 def _named_for_rosbags(path: Path, is_ros1: bool) -> Path:
-    """``path`` as rosbags must see it: it chooses ROS 1 or rosbag2 (and a rosbag2 file's storage)
-    by the suffix. A file whose suffix disagrees with its content gets a path object that reports
-    the right suffix and opens the same file."""
+    """Name ``path`` as rosbags must see it.
+
+    Rosbags chooses ROS 1 or rosbag2 (and a rosbag2 file's storage) by the suffix. A file whose
+    suffix disagrees with its content gets a path object that reports the right suffix and opens
+    the same file.
+    """
     if path.is_dir():
         return path
     want = ".bag" if is_ros1 else ".db3"
@@ -81,9 +84,14 @@ class RosbagSource:
             self._meta.setdefault(conn.topic, TopicMeta(conn.topic, conn.msgtype, ext_enc))
 
     def topics(self) -> dict[str, TopicMeta]:
+        """Return every topic of the bag, with its :class:`TopicMeta`."""
         return dict(self._meta)
 
     def times(self, topic: str) -> tuple[int, int, int]:
+        """Return ``(message count, first log time, last log time)`` of a topic.
+
+        The times are -1 when the topic has no message.
+        """
         conns = self._conns.get(topic, [])
         count = sum(c.msgcount for c in conns)
         first = last = -1
@@ -100,6 +108,10 @@ class RosbagSource:
 
     def iter_raw(self, topics: Collection[str], start: int | None,
                  end: int | None) -> Iterator[tuple[str, int, memoryview | None]]:
+        """Yield ``(topic, log_time, serialized message)`` in log-time order.
+
+        Only messages with ``start <= log_time <= end`` are yielded (either bound None: open).
+        """
         conns = [c for t in topics for c in self._conns.get(t, [])]
         if not conns:
             return
@@ -133,13 +145,15 @@ class RosbagSource:
         self.close()
 
     def decoder(self, topic: str) -> Callable[[memoryview], object]:
+        """Return a function turning one serialized message of ``topic`` into a Python object."""
         msgtype = self._meta[topic].message_type
         reader = self.reader
         return lambda data: reader.deserialize(bytes(data), msgtype)
 
     def connections(self) -> list[Any]:
-        """rosbags ``Connection`` objects (for conversion)."""
+        """Rosbags ``Connection`` objects (for conversion)."""
         return list(self.reader.connections)
 
     def close(self) -> None:
+        """Close the bag."""
         self.reader.close()

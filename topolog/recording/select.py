@@ -13,16 +13,38 @@ log = logging.getLogger(__name__)
 
 
 def same_topic(a: str, b: str) -> bool:
-    """True when two topic names are the same topic (a leading ``/`` is optional in either)."""
+    """Tell whether two topic names are the same topic (a leading ``/`` is optional in either).
+
+    Parameters
+    ----------
+    a, b : str
+        The topic names.
+
+    Returns
+    -------
+    bool
+        True when they name the same topic.
+    """
     return a.strip("/") == b.strip("/")
 
 
 def camera_streams(streams: Sequence[StreamInfo]) -> list[StreamInfo]:
-    """The streams that are cameras: every image stream, and every depth stream that no image
-    stream pairs with (a ToF or depth-only camera, read on its own: see
-    :meth:`Recording.frames`). A depth stream paired with an image stream is that camera's depth,
-    not a camera of its own. A stream whose messages could not be read is neither (it is
-    unsupported, with the reason: :meth:`Recording.streams`).
+    """Select the streams that are cameras.
+
+    These are every image stream, and every depth stream that no image stream pairs with (a ToF
+    or depth-only camera, read on its own: see :meth:`Recording.frames`). A depth stream paired
+    with an image stream is that camera's depth, not a camera of its own. A stream whose messages
+    could not be read is neither (it is unsupported, with the reason: :meth:`Recording.streams`).
+
+    Parameters
+    ----------
+    streams : sequence of StreamInfo
+        Every stream of the recording (``Recording.streams()``).
+
+    Returns
+    -------
+    list of StreamInfo
+        The camera streams, in the order of ``streams``.
     """
     paired = {s.depth_topic for s in streams if not s.is_depth and s.depth_topic}
     return [s for s in streams if not s.is_depth or s.topic not in paired]
@@ -31,7 +53,7 @@ def camera_streams(streams: Sequence[StreamInfo]) -> list[StreamInfo]:
 def select_cameras(
     streams: Sequence[StreamInfo], cameras: Sequence[str], path: str | Path
 ) -> list[StreamInfo]:
-    """The camera streams a run processes.
+    """Select the camera streams a run processes.
 
     Parameters
     ----------

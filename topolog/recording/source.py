@@ -46,12 +46,14 @@ class Source(Protocol):
     def iter_raw(
         self, topics: Collection[str], start: int | None, end: int | None
     ) -> Iterator[tuple[str, int, memoryview | None]]:
-        """``(topic, log_time, serialized message)`` in log-time order, ``start <= t <= end``;
-        the message is None when it is known to be lost (in a corrupt chunk)."""
+        """Yield ``(topic, log_time, serialized message)`` in log-time order, ``start <= t <= end``.
+
+        The message is None when it is known to be lost (in a corrupt chunk).
+        """
         ...
 
     def decoder(self, topic: str) -> Callable[[memoryview], object]:
-        """A function turning one serialized message of ``topic`` into a Python object."""
+        """Return a function turning one serialized message of ``topic`` into a Python object."""
         ...
 
     def close(self) -> None:

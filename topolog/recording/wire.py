@@ -467,8 +467,22 @@ _PARSERS: dict[tuple[str, str], Callable[[memoryview], ImageFields | CameraField
 def parser_for(
     message_encoding: str, kind: str
 ) -> Callable[[memoryview], ImageFields | CameraFields] | None:
-    """The parser for messages of ``kind`` in ``message_encoding`` (``cdr``, ``ros1``, ``protobuf``,
-    ``json``), None when there is none. Look it up once per channel, not per message."""
+    """Look up the parser for messages of ``kind`` in ``message_encoding``.
+
+    Look it up once per channel, not per message.
+
+    Parameters
+    ----------
+    message_encoding : str
+        ``cdr``, ``ros1``, ``protobuf`` or ``json``.
+    kind : str
+        The message kind: :data:`RAW`, :data:`COMPRESSED` or :data:`CAMERA_INFO`.
+
+    Returns
+    -------
+    callable or None
+        The parser, taking the serialized message; None when there is none.
+    """
     return _PARSERS.get((message_encoding, kind))
 
 
