@@ -29,7 +29,6 @@ Times are what has been seen since the source started: ``times(topic)`` is (coun
 
 from __future__ import annotations
 
-import json
 import logging
 import threading
 import time
@@ -275,34 +274,12 @@ class LiveSource:
         channel = self.client.known_topics().get(topic)
         if channel is None:
             raise DecodeError(f"{topic}: not advertised", self.url)
-        enc = channel.encoding
-        if enc == "json":
-            return lambda data: json.loads(bytes(data))
         from mcap.records import Schema
 
         schema = Schema(id=1, name=channel.schema_name, encoding=channel.schema_encoding,
                         data=channel.schema)
-        fn = None
-        try:
-            if enc == "cdr":
-                from mcap_ros2.decoder import DecoderFactory as Ros2Factory
-
-                fn = Ros2Factory().decoder_for(enc, schema)
-            elif enc == "ros1":
-                from mcap_ros1.decoder import DecoderFactory as Ros1Factory
-
-                fn = Ros1Factory().decoder_for(enc, schema)
-            elif enc == "protobuf" and wire.message_kind(channel.schema_name):
-                kind = wire.message_kind(channel.schema_name) or ""
-                return lambda data: wire.parse("protobuf", kind, data)
-        except Exception as error:  # noqa: BLE001 - schema parsers raise many types on bad text
-            raise DecodeError(f"{topic}: unreadable {channel.schema_name!r} schema ({error})",
-                              self.url) from None
-        if fn is None:
-            raise DecodeError(f"{topic}: cannot decode {channel.schema_name!r} messages encoded "
-                              f"as {enc!r}", self.url)
-        decode = fn
-        return lambda data: decode(bytes(data))
+        return wire.message_decoder(topic, channel.encoding, channel.schema_name, schema,
+                                    self.url)
 
     def close(self) -> None:
         """Disconnect and end every iterator."""

@@ -670,37 +670,13 @@ class McapFileSource:
 
     def decoder(self, topic: str):  # type: ignore[no-untyped-def]
         """Return a function turning one serialized message of ``topic`` into a Python object."""
-        from topolog.errors import DecodeError
         from topolog.recording import wire
 
         meta = self._meta[topic]
         cid = self._by_topic[topic][0]
         schema = self.mcap.schemas.get(self.mcap.channels[cid].schema_id)
-        enc = meta.message_encoding
-        if enc == "json":
-            import json
-
-            return lambda data: json.loads(bytes(data))
-        fn = None
-        try:
-            if enc == "cdr":
-                from mcap_ros2.decoder import DecoderFactory as Ros2Factory
-
-                fn = Ros2Factory().decoder_for(enc, schema)
-            elif enc == "ros1":
-                from mcap_ros1.decoder import DecoderFactory as Ros1Factory
-
-                fn = Ros1Factory().decoder_for(enc, schema)
-            elif enc == "protobuf" and wire.message_kind(meta.message_type):
-                kind = wire.message_kind(meta.message_type) or ""
-                return lambda data: wire.parse("protobuf", kind, data)
-        except Exception as error:  # noqa: BLE001 - schema parsers raise many types on bad text
-            raise DecodeError(f"{topic}: unreadable {quoted(meta.message_type)} schema ({error})",
-                              self.path) from None
-        if fn is None:
-            raise DecodeError(f"{topic}: cannot decode {quoted(meta.message_type)} messages "
-                              f"encoded as {quoted(enc)}", self.path)
-        return lambda data: fn(bytes(data))
+        return wire.message_decoder(topic, meta.message_encoding, meta.message_type, schema,
+                                    self.path)
 
     def count_before(self, topic: str, t: int) -> int:
         """Messages of ``topic`` logged before ``t``, from message indexes when indexed."""

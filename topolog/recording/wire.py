@@ -15,12 +15,16 @@ import json
 import struct
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import TypeVar
+from pathlib import Path
+from typing import TYPE_CHECKING, TypeVar
 
 import numpy as np
 
 from topolog.errors import DecodeError
 from topolog.recording.quote import quoted
+
+if TYPE_CHECKING:
+    from mcap.records import Schema
 
 #: Message kinds topolog understands.
 RAW, COMPRESSED, CAMERA_INFO = "raw", "compressed", "camera_info"
@@ -505,3 +509,55 @@ def safe_call(fn: Callable[[memoryview], _T], data: memoryview, kind: str) -> _T
         raise
     except (struct.error, IndexError, ValueError, TypeError, KeyError, OverflowError) as error:
         raise _fail(kind, error) from None
+
+
+def message_decoder(
+    topic: str, encoding: str, type_name: str, schema: Schema | None, where: str | Path
+) -> Callable[[memoryview], object]:
+    """Return a function turning one serialized message into a Python object.
+
+    One factory for every reader (MCAP files, live WebSocket channels): ``json`` to a dict,
+    ``cdr`` with mcap-ros2-support, ``ros1`` with mcap-ros1-support (both from the schema text),
+    ``protobuf`` for the image and camera types topolog parses.
+
+    Parameters
+    ----------
+    topic : str
+        Named in errors.
+    encoding : str
+        The channel's message encoding.
+    type_name : str
+        The message type (schema name).
+    schema : mcap.records.Schema or None
+        The schema the ROS decoders are built from.
+    where : str or Path
+        The file or URL the messages come from, named in errors.
+
+    Raises
+    ------
+    DecodeError
+        An unreadable schema, or an encoding without a decoder.
+    """
+    if encoding == "json":
+        return lambda data: json.loads(bytes(data))
+    fn = None
+    try:
+        if encoding == "cdr":
+            from mcap_ros2.decoder import DecoderFactory as Ros2Factory
+
+            fn = Ros2Factory().decoder_for(encoding, schema)
+        elif encoding == "ros1":
+            from mcap_ros1.decoder import DecoderFactory as Ros1Factory
+
+            fn = Ros1Factory().decoder_for(encoding, schema)
+        elif encoding == "protobuf" and message_kind(type_name):
+            kind = message_kind(type_name) or ""
+            return lambda data: parse("protobuf", kind, data)
+    except Exception as error:  # noqa: BLE001 - schema parsers raise many types on bad text
+        raise DecodeError(f"{topic}: unreadable {quoted(type_name)} schema ({error})",
+                          where) from None
+    if fn is None:
+        raise DecodeError(f"{topic}: cannot decode {quoted(type_name)} messages encoded as "
+                          f"{quoted(encoding)}", where)
+    decode = fn
+    return lambda data: decode(bytes(data))
