@@ -291,3 +291,23 @@ def test_the_schema_check_catches_a_message_that_does_not_match(
         sink.write(cid, T0, b'{"timestamp":{"sec":1,"nsec":0},"texts":[]}')  # no circles/points
     result = foxglove_reader(path, expect_valid=False)
     assert result.returncode == 1 and "place_overlay" in result.stderr + result.stdout
+
+
+def test_overlays_of_one_label_differ_only_in_their_stamps() -> None:
+    # (the label is drawn once and cached; only the stamps are filled in per image)
+    a = json.loads(overlay_message(stamp=5_000_000_123, text="place 7", image_height=480))
+    b = json.loads(overlay_message(stamp=9_000_000_456, text="place 7", image_height=480))
+    for message, (sec, nsec) in ((a, (5, 123)), (b, (9, 456))):
+        stamps = [message["timestamp"]] + [p["timestamp"] for p in message["points"]]
+        assert stamps == [{"sec": sec, "nsec": nsec}] * 3
+    for message in (a, b):
+        message["timestamp"] = None
+        for points in message["points"]:
+            points["timestamp"] = None
+    assert a == b
+    other = json.loads(overlay_message(stamp=1, text="place 7", image_height=128))
+    assert other["points"][0]["points"] != a["points"][0]["points"]  # the size is in the key
+    with pytest.raises(ValueError, match="cannot draw"):  # errors are not cached away
+        overlay_message(stamp=1, text="place v")
+    with pytest.raises(ValueError, match="cannot draw"):
+        overlay_message(stamp=2, text="place v")

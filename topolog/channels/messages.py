@@ -17,6 +17,7 @@ Topics are ``/topolog/<camera topic>/<suffix>`` (docs/design.md); build them wit
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 from collections.abc import Mapping, Sequence
@@ -653,6 +654,8 @@ _GLYPHS: dict[str, tuple[tuple[tuple[float, float], ...], ...]] = {
 }
 #: characters the overlay label can hold
 OVERLAY_CHARACTERS = frozenset(_GLYPHS)
+#: where the stamp goes in a cached overlay (no JSON text that topolog writes holds a NUL)
+_STAMP = "\x00"
 
 
 def overlay_font_size(image_height: int) -> float:
@@ -717,12 +720,19 @@ def overlay_message(
 
     ``stamp`` must be the image's own stamp: the Image panel matches annotations to images by it.
     """
-    t = _time(stamp)
+    # Only the stamp differs between the frames of one place: the rest is drawn once per label.
+    return _time(stamp).join(_overlay_template(text, int(image_height), style)).encode()
+
+
+@functools.lru_cache(maxsize=1024)
+def _overlay_template(text: str | None, image_height: int, style: str) -> tuple[str, ...]:
+    """:func:`overlay_message`'s JSON split where the stamp goes (``_STAMP``)."""
+    t = _STAMP
     white = (1.0, 1.0, 1.0, 1.0)
     clear = (0.0, 0.0, 0.0, 0.0)
     if text is None:
         empty = _points_annotation(t, 4, [], outline=white, fill=clear, thickness=1)
-        return f'{{"timestamp":{t},"circles":[],"points":[{empty}],"texts":[]}}'.encode()
+        return tuple(f'{{"timestamp":{t},"circles":[],"points":[{empty}],"texts":[]}}'.split(t))
     unknown = sorted(set(text) - OVERLAY_CHARACTERS)
     if unknown:
         raise ValueError(f"the overlay label cannot draw {unknown}; it draws {sorted(_GLYPHS)}")
@@ -747,7 +757,8 @@ def overlay_message(
         t, 4, strokes, outline=white, fill=clear, thickness=round(max(1.0, size / 9), 2),
         text=text,
     )
-    return f'{{"timestamp":{t},"circles":[],"points":[{background},{letters}],"texts":[]}}'.encode()
+    message = f'{{"timestamp":{t},"circles":[],"points":[{background},{letters}],"texts":[]}}'
+    return tuple(message.split(t))
 
 
 Point = tuple[float, float, float]
