@@ -1,4 +1,4 @@
-"""``topolog annotate``, ``recover`` and ``layout``: places into a log, and how to see them."""
+"""``topolog annotate``, ``recover``, ``merge`` and ``layout``: places into a log, and seeing them."""
 
 from __future__ import annotations
 
@@ -91,6 +91,22 @@ def recover(
     from topolog.output import recover as recover_log
 
     typer.echo(f"{log}: {recover_log(log)}")
+
+
+@app.command()
+def merge(
+    log: Path = typer.Argument(..., help="An MCAP log that has a sidecar (annotate --sidecar)."),
+    output: Path = typer.Option(..., "--output", "-o", help="The annotated copy to write."),
+    sidecar: Path | None = typer.Option(
+        None, "--sidecar", help="The sidecar (default: LOG.topolog.mcap beside the log)."
+    ),
+    force: bool = typer.Option(False, "--force", help="Overwrite OUTPUT if it exists."),
+) -> None:
+    """Join a log and its sidecar into one annotated copy, for viewers that open one file."""
+    from topolog.output.merge import merge_sidecar
+
+    written = merge_sidecar(log, output, sidecar=sidecar, overwrite=force)
+    typer.echo(f"{log} and its sidecar joined into {written}")
 
 
 @app.command()
