@@ -1,4 +1,4 @@
-"""``topolog annotate``, ``recover``, ``merge`` and ``layout``: places into a log, and seeing them."""
+"""``topolog annotate``, ``recover``, ``merge`` and ``layout``: places into a log, and views."""
 
 from __future__ import annotations
 
