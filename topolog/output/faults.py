@@ -21,6 +21,9 @@ SLOW_ENV = "TOPOLOG_FAULT_SLOW"
 
 #: every checkpoint, in protocol order (tests iterate over these)
 STEPS = (
+    "spill_flushed",  # a channel's buffered messages written to its spill file (repeats)
+    "tail_piece_built",  # a chunk of the new tail written to its temporary file (repeats)
+    "tail_built",  # the whole new tail in its temporary file; the log not yet touched
     "journal_header",  # journal temp file: header written, payload not yet
     "journal_payload",  # payload piece written (repeats)
     "journal_fsynced",

@@ -7,12 +7,17 @@ The protocol (docs/design.md, "Never lose the user's data"):
    on the log's size). The cut offset is the original data end: the DataEnd record's position, or
    the one a previous topolog run recorded in its ``topolog`` metadata (re-annotation replaces
    that run's data).
-3. Buffer every message in memory. Nothing touches the file until commit.
-4. Commit: build the whole new tail in memory (own zstd chunks, their message indexes, metadata, a
-   new DataEnd, a summary = original records + new ones, merged statistics, summary offsets,
-   footer); back up bytes ``[cut, EOF)`` into a checksummed journal (temp name, fsync, rename,
-   fsync dir); truncate the log to the cut; write the tail; fsync; delete the journal; fsync the
-   directory.
+3. Buffer the messages: the first ``spill_bytes`` (4 MiB) in memory, every one after that in
+   unlinked temporary files beside the output (:mod:`topolog.output.spill`), so memory does not
+   grow with the log. Nothing touches the log until commit.
+4. Commit: write the whole new tail into an unlinked temporary file beside the output, one chunk
+   in memory at a time (:mod:`topolog.output.mcap_tail`: own zstd chunks, their message indexes,
+   metadata, a new DataEnd, a summary = original records + new ones, merged statistics, summary
+   offsets, footer); only then back up bytes ``[cut, EOF)`` into a checksummed journal (temp name,
+   fsync, rename, fsync dir); truncate the log to the cut; copy the tail in after it
+   (``copy_file_range``); fsync; delete the journal; fsync the directory. A kill before the
+   journal leaves the log untouched and the temporary files gone (the kernel frees unlinked
+   files); after it, the journal restores the original as before.
 
 Everything written is a function of the original tail and the buffered messages only (no wall clock,
 no library version string, sorted messages), so annotating twice gives the same bytes as annotating
@@ -37,26 +42,21 @@ import json
 import logging
 import os
 import stat
-import struct
+import tempfile
 import zlib
-from collections.abc import Mapping
-from dataclasses import dataclass, replace
+from collections.abc import Iterator, Mapping
+from dataclasses import dataclass
 from pathlib import Path
 from types import TracebackType
-from typing import BinaryIO
+from typing import IO, BinaryIO
 
-import zstandard
 from mcap.data_stream import ReadDataStream
 from mcap.opcode import Opcode
 from mcap.records import (
     Channel,
     ChunkIndex,
-    MessageIndex,
-    Metadata,
-    MetadataIndex,
     Schema,
     Statistics,
-    SummaryOffset,
 )
 
 from topolog.errors import OutputError
@@ -85,10 +85,11 @@ from topolog.output.mcap_layout import (
     describe,
     read_layout,
     read_metadata_record,
-    serialize,
 )
 from topolog.output.mcap_rewrite import rewrite
 from topolog.output.mcap_scan import CorruptChunk, parse_chunk, scan_layout
+from topolog.output.mcap_tail import TailPlan, write_tail
+from topolog.output.spill import MessageSpill
 
 log = logging.getLogger(__name__)
 
@@ -112,13 +113,12 @@ _IDENTITY_KEYS = RESERVED_KEYS[:5]
 DEFAULT_CHUNK_SIZE = 1 << 20
 #: zstd level of new chunks (zstd's default: fast, and derived JSON compresses ~10x anyway)
 DEFAULT_COMPRESSION_LEVEL = 3
+#: message bytes a sink keeps in memory before it spills them to disk
+DEFAULT_SPILL_BYTES = 4 << 20
+#: what a buffered message costs besides its data (tuple, ints, bytes header), for the threshold
+_PENDING_OVERHEAD = 200
 
-_MESSAGE_HEAD = struct.Struct(
-    "<BQHIQQ"
-)  # opcode, length, channel, sequence, log_time, publish_time
 _U64 = (1 << 64) - 1
-_U32 = (1 << 32) - 1
-_U16 = (1 << 16) - 1
 
 
 @dataclass(frozen=True)
@@ -648,6 +648,41 @@ def _pwrite_all(fd: int, data: bytes, offset: int) -> None:
         view, offset = view[written:], offset + written
 
 
+@dataclass(frozen=True)
+class _Tail:
+    """The new tail, in an open temporary file (``length`` bytes from its start)."""
+
+    fd: int
+    length: int
+
+    def copy_to(self, fd: int, offset: int, *, step: str = "") -> None:
+        """Write the tail into ``fd`` at ``offset``, a piece at a time, in the kernel where it
+        can; ``step`` names the checkpoint passed after each piece."""
+        done = 0
+        kernel = True
+        while done < self.length:
+            n = min(PIECE, self.length - done)
+            if kernel:
+                try:
+                    n = os.copy_file_range(self.fd, fd, n, done, offset + done)
+                except OSError as error:
+                    if error.errno not in (errno.EXDEV, errno.ENOSYS, errno.EINVAL,
+                                           errno.EOPNOTSUPP):
+                        raise
+                    kernel = False
+                    continue
+                if n == 0:
+                    raise OSError(errno.EIO, "the tail's temporary file ended early")
+            else:
+                piece = os.pread(self.fd, n, done)
+                if len(piece) != n:
+                    raise OSError(errno.EIO, "the tail's temporary file ended early")
+                _pwrite_all(fd, piece, offset + done)
+            done += n
+            if step:
+                checkpoint(step)
+
+
 class AnnotationSink:
     """Buffers new channels and messages for an MCAP log and appends them safely on commit.
 
@@ -665,6 +700,8 @@ class AnnotationSink:
         base: _Base,
         chunk_size: int,
         compression_level: int,
+        spill_bytes: int = DEFAULT_SPILL_BYTES,
+        temp_dir: Path | None = None,
     ) -> None:
         self.source = source
         self.output = output
@@ -676,7 +713,15 @@ class AnnotationSink:
         self._schemas: dict[tuple[str, str, bytes], Schema] = {}
         self._channels: dict[int, Channel] = {}
         self._topics: set[str] = set()
-        self._messages: list[tuple[int, int, int, int, bytes]] = []
+        #: messages not yet spilled: (log_time, channel, insertion order, publish_time, data)
+        self._pending: list[tuple[int, int, int, int, bytes]] = []
+        self._pending_bytes = 0
+        self._count = 0
+        #: where messages go once ``spill_bytes`` of them are buffered (None until then)
+        self._spill: MessageSpill | None = None
+        self._spill_bytes = spill_bytes
+        #: where the spill and the tail's temporary file go: the output's folder
+        self._temp_dir = temp_dir
         self._metadata: dict[str, dict[str, str]] = {}
         #: the file written in place (``source`` with symbolic links resolved)
         self._real = source
@@ -693,6 +738,7 @@ class AnnotationSink:
         *,
         chunk_size: int = DEFAULT_CHUNK_SIZE,
         compression_level: int = DEFAULT_COMPRESSION_LEVEL,
+        spill_bytes: int = DEFAULT_SPILL_BYTES,
     ) -> AnnotationSink:
         """Lock ``log_path``, recover an interrupted append, and read where the new data goes.
 
@@ -710,6 +756,10 @@ class AnnotationSink:
             Uncompressed bytes per new chunk (default 1 MiB, as the reference writers).
         compression_level : int
             zstd level of the new chunks (default 3).
+        spill_bytes : int
+            Message bytes kept in memory; beyond them every message goes to unlinked temporary
+            files in the output's folder (:mod:`topolog.output.spill`), so memory does not grow
+            with the log (default 4 MiB; the written bytes are the same either way).
 
         Raises
         ------
@@ -771,6 +821,8 @@ class AnnotationSink:
             base=base,
             chunk_size=chunk_size,
             compression_level=compression_level,
+            spill_bytes=spill_bytes,
+            temp_dir=(real if target is None else target).parent,
         )
         sink._real, sink._rewritten = real, rewritten
         return sink
@@ -840,7 +892,26 @@ class AnnotationSink:
         publish = log_time if publish_time is None else publish_time
         if not (0 <= log_time <= _U64 and 0 <= publish <= _U64):
             raise ValueError(f"times must be unsigned 64-bit nanoseconds, got {log_time}")
-        self._messages.append((log_time, channel_id, len(self._messages), publish, bytes(data)))
+        payload = bytes(data)
+        self._pending.append((log_time, channel_id, self._count, publish, payload))
+        self._count += 1
+        self._pending_bytes += len(payload) + _PENDING_OVERHEAD
+        if self._pending_bytes > self._spill_bytes:
+            self._spill_pending()
+
+    def _spill_pending(self) -> None:
+        """Move the buffered messages to the spill (created on first use), in arrival order."""
+        if self._spill is None:
+            self._spill = MessageSpill(self._temp_dir)
+        for log_time, cid, _, publish, data in self._pending:
+            self._spill.add(cid, log_time, publish, data)
+        self._pending = []
+        self._pending_bytes = 0
+
+    @property
+    def spilled(self) -> int:
+        """Messages on disk (in the spill) rather than in memory, so far."""
+        return 0 if self._spill is None else self._spill.count
 
     def set_metadata(self, name: str, values: Mapping[str, str]) -> None:
         """Set a metadata record (replacing an earlier one of that name). For ``topolog`` the
@@ -852,70 +923,19 @@ class AnnotationSink:
         self._metadata[name] = record
 
     # ------------------------------------------------------------------------------------ building
-    def build_tail(self) -> bytes:
-        """Every byte that goes after the cut: new chunks, indexes, metadata, summary and footer."""
+    def _sorted_messages(self) -> Iterator[tuple[int, int, int, bytes]]:
+        """Every message as ``(log_time, channel_id, publish_time, data)``, in the order of
+        ``sorted()`` over ``(log_time, channel_id, insertion order)``: from memory, or merged
+        back from the spill once anything went there."""
+        if self._spill is None:
+            for log_time, cid, _, publish, data in sorted(self._pending):
+                yield log_time, cid, publish, data
+            return
+        self._spill_pending()
+        yield from self._spill.merged()
+
+    def _tail_plan(self) -> TailPlan:
         b = self._base
-        out = bytearray()
-        compressor = zstandard.ZstdCompressor(level=self._level)
-        chunk_indexes: list[ChunkIndex] = []
-        defs = b"".join(serialize(s) for s in self._schemas.values())
-        defs += b"".join(serialize(c) for c in self._channels.values())
-        chunk = bytearray(defs)
-        index: dict[int, list[tuple[int, int]]] = {}
-        times: list[int] = []
-
-        def flush() -> None:
-            data = bytes(chunk)
-            packed = compressor.compress(data)
-            body = struct.pack("<QQQI", times[0], times[1], len(data), zlib.crc32(data))
-            body += struct.pack("<I", 4) + b"zstd" + struct.pack("<Q", len(packed))
-            start = b.cut + len(out)
-            out.extend(struct.pack("<BQ", Opcode.CHUNK, len(body) + len(packed)))
-            out.extend(body)
-            out.extend(packed)
-            length = b.cut + len(out) - start
-            offsets: dict[int, int] = {}
-            for cid in sorted(index):
-                offsets[cid] = b.cut + len(out)
-                out.extend(serialize(MessageIndex(channel_id=cid, records=index[cid])))
-            chunk_indexes.append(
-                ChunkIndex(
-                    message_start_time=times[0],
-                    message_end_time=times[1],
-                    chunk_start_offset=start,
-                    chunk_length=length,
-                    message_index_offsets=offsets,
-                    message_index_length=b.cut + len(out) - start - length,
-                    compression="zstd",
-                    compressed_size=len(packed),
-                    uncompressed_size=len(data),
-                )
-            )
-            chunk.clear()
-            index.clear()
-            times.clear()
-
-        counts: dict[int, int] = {}
-        for log_time, cid, _, publish, data in sorted(self._messages):
-            seq = counts.get(cid, 0)
-            counts[cid] = seq + 1
-            index.setdefault(cid, []).append((log_time, len(chunk)))
-            chunk.extend(
-                _MESSAGE_HEAD.pack(
-                    Opcode.MESSAGE, 22 + len(data), cid, seq & 0xFFFFFFFF, log_time, publish
-                )
-            )
-            chunk.extend(data)
-            if not times:
-                times[:] = [log_time, log_time]
-            times[1] = log_time  # sorted: the last is the latest
-            if len(chunk) >= self._chunk_size:
-                flush()
-        if times:
-            flush()
-        elif defs:
-            out.extend(defs)  # no messages: the definitions go in the data section on their own
-
         records = dict(self._metadata)
         records[TOPOLOG_METADATA] = (
             dict(records.get(TOPOLOG_METADATA, {}))
@@ -926,78 +946,40 @@ class AnnotationSink:
                 "append_format": APPEND_FORMAT,
             }
         )
-        metadata_indexes: list[MetadataIndex] = []
-        for name, values in records.items():
-            raw = serialize(Metadata(name=name, metadata=values))
-            metadata_indexes.append(
-                MetadataIndex(offset=b.cut + len(out), length=len(raw), name=name)
-            )
-            out.extend(raw)
+        return TailPlan(
+            cut=b.cut,
+            data_crc=b.data_crc,
+            summary=b.summary,
+            schemas=tuple(self._schemas.values()),
+            channels=tuple(self._channels.values()),
+            metadata=records,
+            chunk_size=self._chunk_size,
+            level=self._level,
+        )
 
-        data_crc = zlib.crc32(out, b.data_crc) if b.data_crc else 0
-        out.extend(struct.pack("<BQI", Opcode.DATA_END, 4, data_crc))
+    def _write_tail(self) -> tuple[IO[bytes], int]:
+        """The new tail in an unlinked temporary file beside the output, and its length."""
+        handle = tempfile.TemporaryFile(  # noqa: SIM115 (returned open)
+            prefix=".topolog-tail-", dir=self._temp_dir, buffering=PIECE
+        )
+        try:
+            length = write_tail(handle, self._tail_plan(), self._sorted_messages())
+            handle.flush()
+            checkpoint("tail_built")
+        except BaseException:
+            handle.close()
+            raise
+        return handle, length
 
-        o = b.summary
-        stats = None
-        if o.statistics is not None:
-            n = len(self._messages)
-            t0 = min(m[0] for m in self._messages) if n else 0
-            t1 = max(m[0] for m in self._messages) if n else 0
-            if o.statistics.message_count > 0 and n:
-                t0, t1 = (
-                    min(t0, o.statistics.message_start_time),
-                    max(t1, o.statistics.message_end_time),
-                )
-            elif not n:
-                t0, t1 = o.statistics.message_start_time, o.statistics.message_end_time
-            stats = replace(
-                o.statistics,
-                # (saturated: a count that would overflow its field is a lie of the original
-                # summary, kept as large as the field allows rather than wrapped)
-                message_count=min(o.statistics.message_count + n, _U64),
-                schema_count=min(o.statistics.schema_count + len(self._schemas), _U16),
-                channel_count=min(o.statistics.channel_count + len(self._channels), _U32),
-                metadata_count=min(o.statistics.metadata_count + len(records), _U32),
-                chunk_count=min(o.statistics.chunk_count + len(chunk_indexes), _U32),
-                message_start_time=t0,
-                message_end_time=t1,
-                channel_message_counts=dict(o.statistics.channel_message_counts)
-                | {cid: counts[cid] for cid in sorted(counts)},
-            )
-        groups: list[tuple[int, list[object]]] = [
-            (Opcode.SCHEMA, [*o.schemas, *self._schemas.values()]),
-            (Opcode.CHANNEL, [*o.channels, *self._channels.values()]),
-            (Opcode.STATISTICS, [stats] if stats is not None else []),
-            (Opcode.CHUNK_INDEX, [*o.chunk_indexes, *chunk_indexes]),
-            (Opcode.ATTACHMENT_INDEX, list(o.attachment_indexes)),
-            (Opcode.METADATA_INDEX, [*o.metadata_indexes, *metadata_indexes]),
-        ]
-        summary_start = b.cut + len(out)
-        summary = bytearray()
-        offsets: list[SummaryOffset] = []
-        for opcode, group in groups:
-            if not group:
-                continue
-            group_start = summary_start + len(summary)
-            for record in group:
-                summary.extend(serialize(record))  # type: ignore[arg-type]
-            offsets.append(
-                SummaryOffset(
-                    group_opcode=opcode,
-                    group_start=group_start,
-                    group_length=summary_start + len(summary) - group_start,
-                )
-            )
-        for raw in o.other:
-            summary.extend(raw)
-        summary_offset_start = summary_start + len(summary)
-        for offset in offsets:
-            summary.extend(serialize(offset))
-        footer_head = struct.pack("<BQQQ", Opcode.FOOTER, 20, summary_start, summary_offset_start)
-        crc = zlib.crc32(footer_head, zlib.crc32(summary))
-        out.extend(summary)
-        out.extend(footer_head + struct.pack("<I", crc) + MAGIC)
-        return bytes(out)
+    def build_tail(self) -> bytes:
+        """Every byte that goes after the cut: new chunks, indexes, metadata, summary and footer.
+
+        (In memory, for tests and small logs: :meth:`commit` streams the same bytes through a
+        temporary file.)
+        """
+        handle, length = self._write_tail()
+        with handle:
+            return os.pread(handle.fileno(), length, 0)
 
     # -------------------------------------------------------------------------------
     # commit/rollback
@@ -1011,17 +993,19 @@ class AnnotationSink:
         """
         self._check_open()
         try:
-            tail = self.build_tail()
-            if self.output is None:
-                self._commit_in_place(tail)
-            elif self._rewritten is not None:
-                self._commit_rewritten(tail, self._rewritten, self.output)
-            else:
-                self._commit_copy(tail, self.output)
+            tail, length = self._write_tail()
+            with tail:
+                source = _Tail(tail.fileno(), length)
+                if self.output is None:
+                    self._commit_in_place(source)
+                elif self._rewritten is not None:
+                    self._commit_rewritten(source, self._rewritten, self.output)
+                else:
+                    self._commit_copy(source, self.output)
             log.debug(
                 "%s: appended %d messages on %d channels after offset %d",
                 self.path,
-                len(self._messages),
+                self._count,
                 len(self._channels),
                 self._base.cut,
             )
@@ -1038,7 +1022,10 @@ class AnnotationSink:
             raise ValueError("this AnnotationSink is already committed or rolled back")
 
     def _close(self) -> None:
-        self._messages = []
+        self._pending = []
+        if self._spill is not None:
+            self._spill.close()
+            self._spill = None
         if self._rewritten is not None:
             self._rewritten.unlink(missing_ok=True)  # (gone already once committed)
             self._rewritten = None
@@ -1046,7 +1033,7 @@ class AnnotationSink:
             self._lock.release()
             self._lock = None
 
-    def _commit_in_place(self, tail: bytes) -> None:
+    def _commit_in_place(self, tail: _Tail) -> None:
         shown, path, cut = self.source, self._real, self._base.cut
         fd = os.open(path, os.O_RDWR | os.O_CLOEXEC)
         try:
@@ -1067,9 +1054,7 @@ class AnnotationSink:
             try:
                 os.ftruncate(fd, cut)
                 checkpoint("truncated")
-                for start in range(0, len(tail), PIECE):
-                    _pwrite_all(fd, tail[start : start + PIECE], cut + start)
-                    checkpoint("tail_piece")
+                tail.copy_to(fd, cut, step="tail_piece")
                 checkpoint("tail_written")
                 os.fsync(fd)
                 checkpoint("tail_fsynced")
@@ -1100,7 +1085,7 @@ class AnnotationSink:
         finally:
             os.close(fd)
 
-    def _commit_copy(self, tail: bytes, target: Path) -> None:
+    def _commit_copy(self, tail: _Tail, target: Path) -> None:
         b = self._base
         temp = _copy_temp(target)
         try:
@@ -1110,8 +1095,8 @@ class AnnotationSink:
                 _copy_prefix(src, dst, b.kept, self.source)
                 dst.seek(b.kept)
                 dst.write(b.bridge)
-                dst.write(tail)
                 dst.flush()
+                tail.copy_to(dst.fileno(), b.cut)
                 os.fsync(dst.fileno())
             os.replace(temp, target)
             fsync_dir(target.parent)
@@ -1121,16 +1106,14 @@ class AnnotationSink:
                 raise OutputError(f"cannot write ({describe(error)})", target) from None
             raise
 
-    def _commit_rewritten(self, tail: bytes, rewritten: Path, target: Path) -> None:
+    def _commit_rewritten(self, tail: _Tail, rewritten: Path, target: Path) -> None:
         """Append ``tail`` to the rewritten copy (ours: no journal needed) and rename it."""
         try:
             with open(rewritten, "r+b") as dst:
                 if os.fstat(dst.fileno()).st_size != self._base.size:
                     raise OutputError("changed size while it was being written", rewritten)
                 dst.truncate(self._base.cut)
-                dst.seek(self._base.cut)
-                dst.write(tail)
-                dst.flush()
+                tail.copy_to(dst.fileno(), self._base.cut)
                 os.fsync(dst.fileno())
             os.replace(rewritten, target)
             fsync_dir(target.parent)

@@ -8,6 +8,10 @@ channel, none per message), and :meth:`MessageSpill.merged` yields them back in 
 the runs. A run whose messages did not arrive in time order (detector events are emitted when they
 are declared, not at the frame they name) is sorted on its own first, through an index of 20 bytes
 per message of that channel only.
+
+The run files are unlinked as soon as they are created (``tempfile.TemporaryFile``) and read back
+through their one handle with ``os.pread``: a run killed at any moment leaves nothing behind, and
+the log being annotated is never touched by a spill.
 """
 
 from __future__ import annotations
@@ -24,6 +28,8 @@ from typing import BinaryIO
 
 import numpy as np
 
+from topolog.output.faults import checkpoint
+
 #: log_time (u64), publish_time (u64), data length (u32)
 _HEAD = struct.Struct("<QQI")
 #: bytes buffered per run before they go to its file
@@ -32,9 +38,8 @@ _BUFFER = 1 << 16
 
 @dataclass
 class _Run:
-    """One channel's messages on disk, in arrival order."""
+    """One channel's messages on disk, in arrival order (an unlinked file)."""
 
-    path: Path
     handle: BinaryIO
     count: int = 0
     last_time: int = -1
@@ -49,27 +54,26 @@ class _Run:
             self.handle.write(b"".join(self.pending))
             self.pending.clear()
             self.pending_bytes = 0
+            checkpoint("spill_flushed")
 
 
 class MessageSpill:
-    """Per-channel message runs in a private temporary folder.
+    """Per-channel message runs in unlinked temporary files.
 
     Parameters
     ----------
     directory : str or Path, optional
-        Where the temporary folder goes (default: the system's); put it on the file system of the
+        Where the temporary files go (default: the system's); put them on the file system of the
         output, so a full disk shows up where the data goes.
-    prefix : str
-        Name prefix of the temporary folder (lets a later run find and remove a killed run's
-        leftovers).
 
     Notes
     -----
-    Use it as a context manager, or call :meth:`close`: the folder and its files are removed.
+    Use it as a context manager, or call :meth:`close`: the files are closed (and so freed).
+    Memory: a write buffer of up to 64 KiB and a few counters per channel, nothing per message.
     """
 
-    def __init__(self, directory: str | Path | None = None, *, prefix: str = ".topolog-spill-"):
-        self._dir = Path(tempfile.mkdtemp(prefix=prefix, dir=directory))
+    def __init__(self, directory: str | Path | None = None) -> None:
+        self._dir = None if directory is None else str(directory)
         self._runs: dict[int, _Run] = {}
 
     # ------------------------------------------------------------------------------------ writing
@@ -86,8 +90,8 @@ class MessageSpill:
         """
         run = self._runs.get(channel_id)
         if run is None:
-            path = self._dir / f"{channel_id}.run"
-            run = self._runs[channel_id] = _Run(path, open(path, "wb"))  # noqa: SIM115
+            handle = tempfile.TemporaryFile(prefix=".topolog-spill-", dir=self._dir)  # noqa: SIM115
+            run = self._runs[channel_id] = _Run(handle)
         if log_time < run.last_time:
             run.in_order = False
         if run.count == 0 or log_time < run.first_time:
@@ -138,39 +142,36 @@ class MessageSpill:
         for log_time, cid, _seq, publish, data in heapq.merge(*streams):
             yield log_time, cid, publish, data
 
-    def _read_run(self, cid: int, run: _Run) -> Iterator[tuple[int, int, int, int, bytes]]:
-        with open(run.path, "rb") as handle:
-            if run.in_order:
-                for seq in range(run.count):
-                    log_time, publish, length = _HEAD.unpack(handle.read(_HEAD.size))
-                    yield log_time, cid, seq, publish, handle.read(length)
-                return
-            # Out of order: index (log_time, offset, length) of this channel only, then read by
-            # offset in sorted order (a stable sort keeps insertion order among equal times).
-            index = np.zeros(run.count, dtype=[("t", "<u8"), ("off", "<u8"), ("len", "<u4")])
-            offset = 0
+    @staticmethod
+    def _read_run(cid: int, run: _Run) -> Iterator[tuple[int, int, int, int, bytes]]:
+        fd = run.handle.fileno()
+        if run.in_order:
+            reader = _Reader(fd)
             for seq in range(run.count):
-                log_time, _publish, length = _HEAD.unpack(handle.read(_HEAD.size))
-                index[seq] = (log_time, offset, length)
-                offset += _HEAD.size + length
-                handle.seek(length, os.SEEK_CUR)
-            order = np.argsort(index["t"], kind="stable")
-            for seq in order.tolist():
-                handle.seek(int(index["off"][seq]))
-                log_time, publish, length = _HEAD.unpack(handle.read(_HEAD.size))
-                yield log_time, cid, seq, publish, handle.read(length)
+                log_time, publish, length = _HEAD.unpack(reader.take(_HEAD.size))
+                yield log_time, cid, seq, publish, reader.take(length)
+            return
+        # Out of order: index (log_time, offset) of this channel only, then read by offset in
+        # sorted order (a stable sort keeps insertion order among equal times).
+        index = np.zeros(run.count, dtype=[("t", "<u8"), ("off", "<u8")])
+        reader = _Reader(fd)
+        for seq in range(run.count):
+            offset = reader.offset
+            log_time, _publish, length = _HEAD.unpack(reader.take(_HEAD.size))
+            index[seq] = (log_time, offset)
+            reader.skip(length)
+        order = np.argsort(index["t"], kind="stable")
+        for seq in order.tolist():
+            offset = int(index["off"][seq])
+            log_time, publish, length = _HEAD.unpack(os.pread(fd, _HEAD.size, offset))
+            yield log_time, cid, seq, publish, os.pread(fd, length, offset + _HEAD.size)
 
     # ------------------------------------------------------------------------------------ lifecycle
     def close(self) -> None:
-        """Remove the runs and their folder."""
+        """Close (and so free) the runs."""
         for run in self._runs.values():
             run.handle.close()
-            run.path.unlink(missing_ok=True)
         self._runs.clear()
-        try:
-            self._dir.rmdir()
-        except OSError:
-            pass
 
     def __enter__(self) -> MessageSpill:
         return self
@@ -182,3 +183,37 @@ class MessageSpill:
         tb: TracebackType | None,
     ) -> None:
         self.close()
+
+
+class _Reader:
+    """Sequential reads of an open file by ``os.pread``, through a 64 KiB buffer.
+
+    Each run has one handle; several runs are read at once by the merge, so reads never move a
+    shared file position.
+    """
+
+    def __init__(self, fd: int) -> None:
+        self._fd = fd
+        self._buffer = b""
+        self._at = 0  # position of the buffer's first byte in the file
+        self._used = 0  # bytes of the buffer already taken
+
+    @property
+    def offset(self) -> int:
+        """File position of the next byte :meth:`take` returns."""
+        return self._at + self._used
+
+    def take(self, n: int) -> bytes:
+        """The next ``n`` bytes (fewer only at the end of the file)."""
+        if self._used + n > len(self._buffer):
+            start = self.offset
+            self._buffer = os.pread(self._fd, max(n, _BUFFER), start)
+            self._at, self._used = start, 0
+        out = self._buffer[self._used : self._used + n]
+        self._used += len(out)
+        return out
+
+    def skip(self, n: int) -> None:
+        """Move past ``n`` bytes without reading them."""
+        start = self.offset + n
+        self._buffer, self._at, self._used = b"", start, 0
