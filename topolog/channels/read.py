@@ -477,9 +477,10 @@ def results_from_stream(stream: StreamResult) -> CameraResults:
         frame_indices=np.asarray(stream.frame_indices, np.int64),
         log_times=np.asarray(stream.log_times, np.int64),
         stamps=np.asarray(stream.stamps, np.int64),
-        descriptors={name: m.descriptors for name, m in methods.items()},
-        eta00=extras.get("eta00"),
-        variance=extras.get("variance"),
+        # (whole arrays: results read back are for sweeps and reports, not the annotate path)
+        descriptors={name: np.asarray(m.descriptors) for name, m in methods.items()},
+        eta00=None if "eta00" not in extras else np.asarray(extras["eta00"]),
+        variance=None if "variance" not in extras else np.asarray(extras["variance"]),
         events={name: _clamped(m.events, stream.n_frames) for name, m in methods.items()},
         primary=None if primary is None else primary.name,
         labels={} if primary is None else {primary.name: np.asarray(primary.labels, np.int64)},

@@ -51,6 +51,7 @@ from topolog.channels.messages import (
 )
 from topolog.detectors.events import ChangePoint, Event, Ignored, PlaceStarted, Transition
 from topolog.pipeline.results import MethodResult, StreamResult
+from topolog.pipeline.spilled import iter_rows
 from topolog.places.positions import GraphLayout, arc_layout, layout_on_path
 
 if TYPE_CHECKING:
@@ -246,12 +247,14 @@ def write_annotations(
 
     for name, method in stream.methods.items():
         label = DESCRIPTOR_NAMES[name]
-        for i in range(min(n, method.descriptors.shape[0])):
+        for i, row in enumerate(iter_rows(method.descriptors)):
+            if i >= n:
+                break
             sink.write(
                 channel[name],
                 int(times[i]),
                 descriptor_message(
-                    method.descriptors[i],
+                    row,
                     frame=int(frames[i]),
                     stamp=int(stamps[i]),
                     descriptor=label,

@@ -85,7 +85,8 @@ class OfflineNormalizer:
         self.center: np.ndarray | None = None
         self.scale: np.ndarray | None = None
 
-    def _prepare(self, values: np.ndarray) -> np.ndarray:
+    def prepare(self, values: np.ndarray) -> np.ndarray:
+        """``values : (N, D)`` as float64, logged when ``log`` (what the statistics are of)."""
         array = _as_matrix(values)
         return _log(array, self.eps) if self.log else array
 
@@ -108,7 +109,7 @@ class OfflineNormalizer:
             ``values`` is not a non-empty 2-D array, is negative somewhere with ``log``, or has no
             finite row.
         """
-        prepared = self._prepare(values)
+        prepared = self.prepare(values)
         finite = np.all(np.isfinite(prepared), axis=1)
         if not np.any(finite):
             raise DetectorError("no finite descriptor to fit the normaliser on")
@@ -126,7 +127,7 @@ class OfflineNormalizer:
         """
         if self.center is None or self.scale is None:
             raise DetectorError("OfflineNormalizer.transform called before fit")
-        prepared = self._prepare(values)
+        prepared = self.prepare(values)
         if prepared.shape[1] != self.center.shape[0]:
             raise DetectorError(
                 f"descriptor has {prepared.shape[1]} values, the normaliser was fitted on "

@@ -13,13 +13,21 @@ recorded ``null`` means "the descriptor's own"; a value a user sets is passed un
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Any
+from typing import Any, overload
 
 import numpy as np
 
 from topolog.detectors.events import Event
 from topolog.pipeline.params import Parameters
 from topolog.pipeline.results import MethodResult
+from topolog.pipeline.spilled import (
+    Rows,
+    RowWriter,
+    SpilledRows,
+    TraceList,
+    iter_rows,
+    normalized_rows,
+)
 
 
 def kalman_kwargs(params: Parameters) -> dict[str, Any]:
@@ -62,7 +70,7 @@ def detect(
     params: Parameters | None = None,
     normalization: str = "offline",
     keep_traces: bool = True,
-    graph_inputs: dict[str, np.ndarray] | None = None,
+    graph_inputs: dict[str, Rows] | None = None,
     cache: dict[Any, Any] | None = None,
 ) -> dict[str, MethodResult]:
     """Run the detectors and the place graph on descriptors computed earlier.
@@ -109,7 +117,7 @@ def detect(
             variance=variance,
             params=params,
             normalization=normalization,
-            graph_inputs=dict(graph_inputs or {}),
+            graph_inputs={k: np.asarray(v) for k, v in (graph_inputs or {}).items()},
             cache={} if cache is None else cache,
         )
     methods = [name for name, arr in (("gist", gist), ("bubble", bubble)) if arr is not None]
@@ -143,7 +151,7 @@ class Detectors:
         normalization: str,
         *,
         keep_traces: bool = True,
-        graph_vectors: dict[str, np.ndarray] | None = None,
+        graph_vectors: dict[str, Rows] | None = None,
     ) -> None:
         from topolog.detectors import (
             BubblePlaceDetector,
@@ -154,13 +162,14 @@ class Detectors:
 
         self.params = params
         self.keep_traces = keep_traces
-        self.graph_vectors = dict(graph_vectors or {})
-        self.gist_rows: list[np.ndarray] = []
-        self.bubble_rows: list[np.ndarray] = []
-        self.eta00_rows: list[np.ndarray] = []
-        self.variance_rows: list[np.ndarray] = []
+        self.graph_vectors: dict[str, Rows] = dict(graph_vectors or {})
+        # Per-frame values: in memory while small, then on disk (topolog.pipeline.spilled).
+        self.gist_rows = RowWriter(18)
+        self.bubble_rows = RowWriter(700)
+        self.eta00_rows = RowWriter(8)
+        self.variance_rows = RowWriter(8)
         self.events: dict[str, list[Event]] = {m: [] for m in methods}
-        self.traces: dict[str, list[dict[str, Any]]] = {m: [] for m in methods}
+        self.traces: dict[str, TraceList] = {m: TraceList() for m in methods}
         self.kalman: Any = None
         self.online_gist = False
         if "gist" in methods:
@@ -235,32 +244,32 @@ class Detectors:
         """
         results: dict[str, MethodResult] = {}
         if self.kalman is not None:
-            gist = _stack(self.gist_rows, 18)
+            gist = self.gist_rows.finish()
             if not self.online_gist and n:
                 # The offline normalisation is the graph's scale too: compute it once.
                 z = self.graph_vectors.get("gist")
                 if z is None:
                     z = self.graph_vectors["gist"] = graph_vectors(gist)
-                for i in range(n):
-                    self.events["gist"] += self.kalman.update(i, int(log_times[i]), z[i])
+                for i, row in enumerate(iter_rows(z)):
+                    if i >= n:
+                        break
+                    self.events["gist"] += self.kalman.update(i, int(log_times[i]), row)
                     if self.keep_traces:
                         self.traces["gist"].append(self.kalman.trace())
             self.events["gist"] += self.kalman.finish()
             results["gist"] = self._result("gist", gist, n, log_times)
         if self.bubble is not None:
             self.events["bubble"] += self.bubble.finish()
-            bubble = _stack(self.bubble_rows, 700)
+            bubble = self.bubble_rows.finish()
             results["bubble"] = self._result("bubble", bubble, n, log_times)
-            if self.eta00_rows:
+            if len(self.eta00_rows):
                 results["bubble"].extras = {
-                    "eta00": _stack(self.eta00_rows, 8),
-                    "variance": _stack(self.variance_rows, 8),
+                    "eta00": self.eta00_rows.finish(),
+                    "variance": self.variance_rows.finish(),
                 }
         return results
 
-    def _result(
-        self, name: str, descriptors: np.ndarray, n: int, log_times: np.ndarray
-    ) -> MethodResult:
+    def _result(self, name: str, descriptors: Rows, n: int, log_times: np.ndarray) -> MethodResult:
         normalized = self.graph_vectors.get(name)
         return method_result(
             name,
@@ -275,29 +284,29 @@ class Detectors:
 
 def method_result(
     name: str,
-    descriptors: np.ndarray,
+    descriptors: Rows,
     events: list[Event],
     log_times: np.ndarray,
     *,
     params: Parameters,
-    normalized: np.ndarray | None = None,
-    traces: list[dict[str, Any]] | None = None,
+    normalized: Rows | None = None,
+    traces: Sequence[dict[str, Any]] | None = None,
 ) -> MethodResult:
     """Segments and place graph of one method's events.
 
     Parameters
     ----------
     name : str
-    descriptors : (N, D) float32
+    descriptors : (N, D) float32 array or SpilledRows
         Raw descriptors.
     events : list of Event
         The detector's events.
     log_times : (N,) int64
     params : Parameters
         For the ``graph`` stage.
-    normalized : (N, D) float64, optional
+    normalized : (N, D) float64 array or SpilledRows, optional
         :func:`graph_vectors` of ``descriptors`` when already computed.
-    traces : list of dict, optional
+    traces : sequence of dict, optional
         The detector's per-frame internals.
     """
     from topolog.places.graph import PlaceGraphBuilder, segments_from_events
@@ -394,29 +403,32 @@ def _detect_arrays(
     return results
 
 
-def graph_vectors(descriptors: np.ndarray) -> np.ndarray:
+@overload
+def graph_vectors(descriptors: np.ndarray) -> np.ndarray: ...
+@overload
+def graph_vectors(descriptors: SpilledRows) -> SpilledRows: ...
+@overload
+def graph_vectors(descriptors: Rows) -> Rows: ...
+def graph_vectors(descriptors: Rows) -> Rows:
     """Put the descriptors on the scale the place graph compares signatures on.
 
     Parameters
     ----------
-    descriptors : (N, D) float32
+    descriptors : (N, D) float32 array or SpilledRows
         Raw descriptors of a stream.
 
     Returns
     -------
-    (N, D) float64
+    (N, D) float64 array, or SpilledRows for spilled descriptors
         Log + robust z-score per dimension over the stream (a distance of 1 is one robust standard
         deviation per dimension), whatever normalisation the detector used. Independent of every
-        detector parameter, so a sweep computes it once.
+        detector parameter, so a sweep computes it once. Spilled descriptors are normalised a
+        block at a time (:func:`~topolog.pipeline.spilled.normalized_rows`), to the same values.
     """
     from topolog.detectors import OfflineNormalizer
 
+    if isinstance(descriptors, SpilledRows):
+        return normalized_rows(descriptors, OfflineNormalizer())
     if descriptors.shape[0] == 0:
         return descriptors.astype(np.float64)
     return OfflineNormalizer().fit_transform(descriptors)
-
-
-def _stack(rows: list[np.ndarray], dim: int) -> np.ndarray:
-    if not rows:
-        return np.zeros((0, dim), dtype=np.float32)
-    return np.vstack(rows).astype(np.float32, copy=False)

@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
 from topolog.detectors.events import ChangePoint, Event, Ignored, Transition
+from topolog.pipeline.spilled import Rows
 from topolog.places.graph import PlaceGraph
 from topolog.recording.frames import StreamInfo
 
@@ -20,31 +22,32 @@ class MethodResult:
     ----------
     name : str
         ``gist`` or ``bubble``.
-    descriptors : (N, D) float32
-        Raw descriptor per decoded frame.
+    descriptors : (N, D) float32 array or SpilledRows
+        Raw descriptor per decoded frame (on disk once large: :mod:`topolog.pipeline.spilled`).
     events : list of Event
         Every event of the detector, in emission order.
-    traces : list of dict
-        The detector's internal values after each frame (``detector.trace()``), one per frame.
+    traces : sequence of dict
+        The detector's internal values after each frame (``detector.trace()``), one per frame
+        (a :class:`~topolog.pipeline.spilled.TraceList`, on disk once large, in a run).
     graph : PlaceGraph
         Places, traversals and revisits.
     labels : (N,) int64
         Graph node per frame, -1 for frames in no place (transitions, ignored, dropped).
     notes : list of str
         What the method had to leave out (e.g. no depth), for the summary.
-    extras : dict of str to (N, F) float32
+    extras : dict of str to (N, F) float32 array or SpilledRows
         Per-frame values the detector needs besides the descriptor (bubble: ``eta00`` and
         ``variance`` per feature, for the informativeness check).
     """
 
     name: str
-    descriptors: np.ndarray
+    descriptors: Rows
     events: list[Event]
-    traces: list[dict[str, Any]]
+    traces: Sequence[dict[str, Any]]
     graph: PlaceGraph
     labels: np.ndarray
     notes: list[str] = field(default_factory=list)
-    extras: dict[str, np.ndarray] = field(default_factory=dict)
+    extras: dict[str, Rows] = field(default_factory=dict)
 
     @property
     def change_points(self) -> list[ChangePoint]:

@@ -11,6 +11,7 @@ from __future__ import annotations
 import functools
 import logging
 import time
+from array import array
 from collections.abc import Callable, Iterator, Sequence
 from typing import TYPE_CHECKING, Any, TypeVar
 
@@ -228,10 +229,11 @@ def run_stream(
         reduce = 1 if options.reduce == 0 else options.reduce  # bubble works on full-res depth
 
     detectors = Detectors(methods, params, normalization)
-    frame_indices: list[int] = []
-    log_times: list[int] = []
-    stamps: list[int] = []
-    sizes: list[tuple[int, int]] = []
+    # 8 bytes per value (a list of ints would cost ~36): these stay in memory, ~40 B per frame
+    frame_indices = array("q")
+    log_times = array("q")
+    stamps = array("q")
+    sizes = array("i")  # (height, width) pairs, flattened
     used_depth = False
 
     started = time.perf_counter()
@@ -266,7 +268,7 @@ def run_stream(
         frame_indices.append(frame.index)
         log_times.append(frame.log_time)
         stamps.append(frame.stamp)
-        sizes.append((frame.image.shape[0] * reduce, frame.image.shape[1] * reduce))
+        sizes.extend((frame.image.shape[0] * reduce, frame.image.shape[1] * reduce))
         if bubble_result is not None and frame.depth is not None:
             used_depth = True
         detectors.update(
@@ -289,7 +291,8 @@ def run_stream(
         if on_frame is not None:
             on_frame(frame.log_time, position + 1)
     n = len(log_times)
-    results = detectors.finish(n, np.asarray(log_times, dtype=np.int64))
+    times = np.array(log_times, dtype=np.int64)
+    results = detectors.finish(n, times)
     if "bubble" in results and not used_depth:
         results["bubble"].notes.append(
             "no depth paired: bubble space used the visual features only"
@@ -299,10 +302,10 @@ def run_stream(
     return StreamResult(
         topic=info.topic,
         info=info,
-        frame_indices=np.asarray(frame_indices, dtype=np.int64),
-        log_times=np.asarray(log_times, dtype=np.int64),
-        stamps=np.asarray(stamps, dtype=np.int64),
-        image_sizes=np.asarray(sizes, dtype=np.int32).reshape(-1, 2),
+        frame_indices=np.array(frame_indices, dtype=np.int64),
+        log_times=times,
+        stamps=np.array(stamps, dtype=np.int64),
+        image_sizes=np.array(sizes, dtype=np.int32).reshape(-1, 2),
         methods=results,
         stats=stats,
         realtime=RealtimeReport(

@@ -420,10 +420,10 @@ def render_report(
     page.section("overview", "Overview", _overview(stream, log_path, source, truth_source))
 
     body = []
-    gist_z = _normalized(gist.descriptors) if gist is not None else None
+    gist_z = _normalized(np.asarray(gist.descriptors)) if gist is not None else None
     change_times = [float(times_s[c.index]) for c in gist.change_points] if gist else []
     body.append(page.image(plots.signals_png(
-        times_s, gist_z, bubble=bubble.descriptors if bubble is not None else None,
+        times_s, gist_z, bubble=np.asarray(bubble.descriptors) if bubble is not None else None,
         change_times=change_times, line_dims=voting_dims(gist) if gist else (), truth=marks,
     ), "descriptor signals over time"))
     page.section("signals", "Descriptor signals", "".join(body))

@@ -1,0 +1,310 @@
+"""Per-frame values kept on disk once they outgrow a small memory budget.
+
+A run keeps, per frame, each method's descriptor (GIST: 18 floats, bubble space: 700), the bubble
+extras (2 x 8), their normalised copies for the place graph, and the detectors' traces (a dict per
+frame). Held in memory that is 10-30 KB a frame, gigabytes for an hour of log. These containers
+hold the first :data:`SPILL_BYTES` in memory, as before, and move everything to an unlinked
+temporary file beyond that, keeping only a fixed-size write buffer (and, for :class:`TraceList`,
+an 8-byte offset per item). Reading back gives the same values, bit for bit.
+
+* :class:`RowWriter` -> ``np.ndarray`` (small) or :class:`SpilledRows` (large): ``(N, D)`` rows.
+* :class:`TraceList`: a sequence of dicts (pickled on disk once large).
+
+The files are unlinked as soon as they are made (``tempfile.TemporaryFile`` in the system's
+temporary folder, ``TMPDIR``): nothing is left behind, even by a killed run.
+"""
+
+from __future__ import annotations
+
+import os
+import pickle
+import tempfile
+from array import array
+from collections.abc import Iterator, Sequence
+from typing import IO, TYPE_CHECKING, Any, overload
+
+import numpy as np
+
+if TYPE_CHECKING:
+    from topolog.detectors.normalize import OfflineNormalizer
+
+#: bytes a container keeps in memory before it moves to disk (tests lower it)
+SPILL_BYTES = 4 << 20
+#: bytes of rows read at once by :meth:`SpilledRows.blocks` and written at once by RowWriter
+BLOCK_BYTES = 1 << 20
+
+
+#: what a small in-memory row costs besides its values (the ndarray object)
+_ARRAY_OVERHEAD = 112
+#: bytes of columns :func:`normalized_rows` holds at once to fit its medians
+COLUMN_BYTES = 4 << 20
+
+
+def _temporary() -> IO[bytes]:
+    return tempfile.TemporaryFile(prefix="topolog-frames-")  # noqa: SIM115 (kept open)
+
+
+class SpilledRows:
+    """``(N, D)`` rows of one dtype in a temporary file; reading returns fresh arrays.
+
+    It offers what the pipeline and the writers use of an array (``shape``, ``ndim``, ``dtype``,
+    ``len``, an int or a slice of rows, :meth:`blocks`); ``np.asarray`` reads it all (for the
+    report and other whole-array consumers, not used on the annotate path).
+    """
+
+    def __init__(self, handle: IO[bytes], n: int, dim: int, dtype: np.dtype[Any]) -> None:
+        self._handle = handle
+        self.shape = (n, dim)
+        self.dtype = dtype
+        self._row = dim * dtype.itemsize
+
+    ndim = 2
+
+    def __len__(self) -> int:
+        return self.shape[0]
+
+    def _read(self, start: int, stop: int) -> np.ndarray:
+        count = max(stop - start, 0)
+        raw = os.pread(self._handle.fileno(), count * self._row, start * self._row)
+        return np.frombuffer(raw, dtype=self.dtype).reshape(count, self.shape[1]).copy()
+
+    @overload
+    def __getitem__(self, key: int) -> np.ndarray: ...
+    @overload
+    def __getitem__(self, key: slice) -> np.ndarray: ...
+    def __getitem__(self, key: int | slice) -> np.ndarray:
+        """Row ``key`` as ``(D,)``, or rows of a step-1 slice as ``(n, D)``."""
+        n = self.shape[0]
+        if isinstance(key, slice):
+            start, stop, step = key.indices(n)
+            if step != 1:
+                raise IndexError("SpilledRows takes slices of step 1 only")
+            return self._read(start, stop)
+        index = int(key) + n if int(key) < 0 else int(key)
+        if not 0 <= index < n:
+            raise IndexError(f"row {key} out of range for {n} rows")
+        return self._read(index, index + 1)[0]
+
+    def blocks(self, columns: slice | None = None) -> Iterator[tuple[int, np.ndarray]]:
+        """Yield ``(first row, rows)`` covering every row in order, about 1 MiB at a time.
+
+        Parameters
+        ----------
+        columns : slice, optional
+            Only these columns of each block (a copy).
+        """
+        step = max(1, BLOCK_BYTES // max(self._row, 1))
+        for start in range(0, self.shape[0], step):
+            block = self._read(start, min(start + step, self.shape[0]))
+            yield start, block if columns is None else block[:, columns].copy()
+
+    def __array__(self, dtype: Any = None, copy: Any = None) -> np.ndarray:
+        whole = self._read(0, self.shape[0])
+        return whole if dtype is None else whole.astype(dtype)
+
+
+#: what a per-frame ``(N, D)`` result is: in memory when small, else on disk
+Rows = np.ndarray | SpilledRows
+
+
+def row_blocks(rows: Rows) -> Iterator[tuple[int, np.ndarray]]:
+    """``(first row, rows)`` blocks of an array or a :class:`SpilledRows`, in order."""
+    if isinstance(rows, SpilledRows):
+        yield from rows.blocks()
+    elif rows.shape[0]:
+        yield 0, rows
+
+
+def iter_rows(rows: Rows) -> Iterator[np.ndarray]:
+    """Every row of an array or a :class:`SpilledRows`, in order (a block in memory at a time)."""
+    for _, block in row_blocks(rows):
+        yield from block
+
+
+class RowWriter:
+    """Collect ``(D,)`` rows one at a time; :meth:`finish` gives ``(N, D)`` of ``dtype``.
+
+    Rows are cast to ``dtype`` as they come (as ``np.vstack(rows).astype(dtype)`` would at the
+    end). Up to :data:`SPILL_BYTES` they stay in memory and :meth:`finish` returns an array;
+    beyond, they go to a temporary file and it returns :class:`SpilledRows`.
+    """
+
+    def __init__(self, dim: int, dtype: Any = np.float32) -> None:
+        self.dim = dim
+        self.dtype = np.dtype(dtype)
+        self._rows: list[np.ndarray] = []
+        self._n = 0
+        self._file: IO[bytes] | None = None
+        self._limit = SPILL_BYTES
+
+    def __len__(self) -> int:
+        return self._n
+
+    def append(self, row: np.ndarray) -> None:
+        """Add one row (anything ``np.asarray`` makes a ``(D,)`` array of)."""
+        self._rows.append(np.asarray(row).reshape(self.dim).astype(self.dtype, copy=True))
+        self._n += 1
+        held = len(self._rows) * (self.dim * self.dtype.itemsize + _ARRAY_OVERHEAD)
+        if self._file is None and held > self._limit:
+            self._file = _temporary()
+        if self._file is not None and held >= BLOCK_BYTES:
+            self._flush()
+
+    def _flush(self) -> None:
+        if self._file is not None and self._rows:
+            self._file.write(np.vstack(self._rows).tobytes())
+            self._rows = []
+
+    def spill_now(self) -> None:
+        """Go to disk from the first row on (for results known to be large)."""
+        if self._file is None:
+            self._file = _temporary()
+
+    def add_block(self, block: np.ndarray) -> None:
+        """Add ``(n, D)`` rows at once."""
+        for row in block:
+            self.append(row)
+
+    def finish(self) -> Rows:
+        """Return the rows: ``(N, D)`` of ``dtype``, an array when small, else SpilledRows."""
+        if self._file is None:
+            if not self._rows:
+                return np.zeros((0, self.dim), dtype=self.dtype)
+            return np.vstack(self._rows).astype(self.dtype, copy=False)
+        self._flush()
+        self._file.flush()
+        out = SpilledRows(self._file, self._n, self.dim, self.dtype)
+        self._file = None
+        return out
+
+
+class TraceList(Sequence[dict[str, Any]]):
+    """A list of per-frame dicts (detector traces), pickled to a temporary file once large.
+
+    In memory it is a plain list; past :data:`SPILL_BYTES` of pickles (measured as they are
+    made), every item goes to disk and only its offset (8 bytes) stays in memory. Items come back
+    equal to what went in (pickle keeps floats exactly).
+    """
+
+    def __init__(self) -> None:
+        self._limit = SPILL_BYTES
+        self._items: list[dict[str, Any]] = []
+        self._held = 0
+        self._file: IO[bytes] | None = None
+        self._offsets = array("q", [0])
+        self._pending: list[bytes] = []
+
+    def append(self, item: dict[str, Any]) -> None:
+        """Add one dict."""
+        if self._file is None:
+            self._items.append(item)
+            self._held += len(pickle.dumps(item, protocol=5))
+            if self._held > self._limit:
+                self._file = _temporary()
+                for kept in self._items:
+                    self._write(pickle.dumps(kept, protocol=5))
+                self._items = []
+            return
+        self._write(pickle.dumps(item, protocol=5))
+
+    def _write(self, raw: bytes) -> None:
+        assert self._file is not None
+        self._pending.append(raw)
+        self._offsets.append(self._offsets[-1] + len(raw))
+        if len(self._pending) >= 1024:
+            self._flush()
+
+    def _flush(self) -> None:
+        if self._file is not None and self._pending:
+            self._file.write(b"".join(self._pending))
+            self._file.flush()
+            self._pending = []
+
+    @property
+    def spilled(self) -> bool:
+        """Whether the items are on disk."""
+        return self._file is not None
+
+    def __len__(self) -> int:
+        return len(self._items) if self._file is None else len(self._offsets) - 1
+
+    @overload
+    def __getitem__(self, index: int) -> dict[str, Any]: ...
+    @overload
+    def __getitem__(self, index: slice) -> list[dict[str, Any]]: ...
+    def __getitem__(self, index: int | slice) -> dict[str, Any] | list[dict[str, Any]]:
+        if isinstance(index, slice):
+            return [self[i] for i in range(*index.indices(len(self)))]
+        if self._file is None:
+            return self._items[index]
+        n = len(self)
+        i = index + n if index < 0 else index
+        if not 0 <= i < n:
+            raise IndexError(f"trace {index} out of range for {n}")
+        self._flush()
+        start, stop = self._offsets[i], self._offsets[i + 1]
+        item: dict[str, Any] = pickle.loads(os.pread(self._file.fileno(), stop - start, start))
+        return item
+
+    def __iter__(self) -> Iterator[dict[str, Any]]:
+        if self._file is None:
+            yield from self._items
+            return
+        for i in range(len(self)):
+            yield self[i]
+
+
+def normalized_rows(rows: SpilledRows, normalizer: OfflineNormalizer) -> SpilledRows:
+    """``normalizer.fit_transform(rows)`` without holding ``rows`` in memory; the same values.
+
+    The fit needs each dimension's median over every (finite) frame: the rows are written once
+    column by column to a second temporary file, and read back :data:`COLUMN_BYTES` of columns
+    at a time. The medians are taken per column as the whole-array fit takes them (the same
+    partition of the same values), and the transform is elementwise, so blocks change nothing.
+
+    Parameters
+    ----------
+    rows : SpilledRows
+        ``(N, D)`` raw descriptors.
+    normalizer : OfflineNormalizer
+        Fitted here (its ``center`` and ``scale`` are set).
+
+    Returns
+    -------
+    SpilledRows
+        ``(N, D)`` float64.
+    """
+    from topolog.detectors.normalize import robust_center_scale
+    from topolog.errors import DetectorError
+
+    n, dim = rows.shape
+    finite = np.zeros(n, dtype=bool)
+    columns = _temporary()
+    try:
+        fd = columns.fileno()
+        for start, block in rows.blocks():
+            prepared = normalizer.prepare(block)
+            finite[start : start + len(block)] = np.all(np.isfinite(prepared), axis=1)
+            for j in range(dim):
+                os.pwrite(fd, np.ascontiguousarray(prepared[:, j]).tobytes(), (j * n + start) * 8)
+        if not np.any(finite):
+            raise DetectorError("no finite descriptor to fit the normaliser on")
+        center, scale = np.empty(dim), np.empty(dim)
+        width = max(1, min(dim, COLUMN_BYTES // (8 * n)))
+        for j in range(0, dim, width):
+            k = min(width, dim - j)
+            raw = os.pread(fd, k * n * 8, j * n * 8)
+            values = np.frombuffer(raw, dtype=np.float64).reshape(k, n).T[finite]
+            center[j : j + k], scale[j : j + k] = robust_center_scale(
+                values, min_scale=normalizer.min_scale
+            )
+    finally:
+        columns.close()
+    normalizer.center, normalizer.scale = center, scale
+    out = RowWriter(dim, np.float64)
+    out.spill_now()
+    for _, block in rows.blocks():
+        out.add_block(normalizer.transform(block))
+    result = out.finish()
+    assert isinstance(result, SpilledRows)
+    return result
