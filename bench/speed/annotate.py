@@ -21,7 +21,15 @@ measures in the same run:
 Each measurement is repeated (``--repeat``, default 3) interleaved, and the median is reported;
 absolute figures drift with machine load, so read the ratios. Everything is deleted afterwards.
 
+``--long N[,N...]`` measures memory instead (issue 15): for each N it writes a log of N real
+frames (the same JPEGs cycled, streamed to the file, ``--size WxH`` to shrink them so that 100k
+frames fit in the time), runs ``topolog annotate --output`` on it in a subprocess per method
+(``gist``, ``bubble``, ``all``) and reports the child's peak RSS (``RUSAGE_CHILDREN``) and the
+seconds inside ``AnnotationSink.commit``, with each N's peak RSS as a ratio to the smallest N's
+(target: within 1.3x).
+
     python bench/speed/annotate.py [--frames 3000] [--big] [--repeat 3] [--profile] [--data DIR]
+    python bench/speed/annotate.py --long 3000,30000,100000 [--size 160x120] [--data DIR]
 """
 
 from __future__ import annotations
@@ -135,16 +143,121 @@ def write_phase(path: Path, repeat: int) -> dict[str, float]:
     }
 
 
+#: the child of ``--long``: one annotate, then its commit seconds as the last line on stdout
+_CHILD = """
+import sys, time
+from topolog.cli import app
+from topolog.output import AnnotationSink
+original = AnnotationSink.commit
+spent = []
+def timed(sink):
+    start = time.perf_counter()
+    try:
+        return original(sink)
+    finally:
+        spent.append(time.perf_counter() - start)
+AnnotationSink.commit = timed
+try:
+    app(sys.argv[1:], standalone_mode=False)
+finally:
+    print(f"commit_s={sum(spent):.4f}")
+"""
+
+
+def resized(jpegs: list[bytes], size: str | None) -> list[bytes]:
+    """Re-encode the JPEGs at ``size`` (``WxH``); without a size, return them as they are."""
+    if not size:
+        return jpegs
+    width, height = (int(v) for v in size.lower().split("x"))
+    out = []
+    for raw in jpegs:
+        img = cv2.imdecode(np.frombuffer(raw, np.uint8), cv2.IMREAD_COLOR)
+        img = cv2.resize(img, (width, height), interpolation=cv2.INTER_AREA)
+        out.append(cv2.imencode(".jpg", img, [cv2.IMWRITE_JPEG_QUALITY, 90])[1].tobytes())
+    return out
+
+
+def annotate_child(log: Path, out: Path, method: str) -> dict[str, float]:
+    """Peak RSS (MB) and commit seconds of one ``topolog annotate`` in a fresh subprocess.
+
+    ``RUSAGE_CHILDREN``'s ``ru_maxrss`` is the largest of the children waited for, so each run
+    goes through a short-lived intermediate process whose only child is the annotate.
+    """
+    import subprocess
+
+    wrapper = (
+        "import resource, subprocess, sys\n"
+        "done = subprocess.run(sys.argv[1:], capture_output=True, text=True)\n"
+        "sys.stderr.write(done.stderr[-2000:])\n"
+        "print(done.stdout.strip().splitlines()[-1] if done.stdout.strip() else '')\n"
+        "print(resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss)\n"
+        "sys.exit(done.returncode)\n"
+    )
+    command = [sys.executable, "-c", _CHILD, "annotate", str(log), "--method", method,
+               "--output", str(out), "--force"]
+    start = time.perf_counter()
+    done = subprocess.run([sys.executable, "-c", wrapper, *command], capture_output=True,
+                          text=True)
+    wall = time.perf_counter() - start
+    if done.returncode != 0:
+        raise SystemExit(f"annotate --method {method} failed:\n{done.stderr}")
+    commit_line, rss_kb = done.stdout.strip().splitlines()[-2:]
+    out.unlink(missing_ok=True)
+    return {
+        "peak_rss_mb": round(int(rss_kb) / 1024, 1),
+        "commit_s": float(commit_line.split("=")[1]),
+        "wall_s": round(wall, 1),
+    }
+
+
+def long_logs(counts: list[int], jpegs: list[bytes], origin: str, size: str | None) -> None:
+    """``--long``: peak RSS and commit seconds per method at each frame count (JSON on stdout)."""
+    methods = ("gist", "bubble", "all")
+    figures: dict[str, dict[str, dict[str, float]]] = {m: {} for m in methods}
+    with tempfile.TemporaryDirectory(prefix="topolog-bench-long-", dir="/tmp") as name:
+        tmp = Path(name)
+        for n in counts:
+            log_path = tmp / f"long-{n}.mcap"
+            write_jpeg_log(log_path, jpegs, n)  # (streams: one frame in memory at a time)
+            for method in methods:
+                figures[method][str(n)] = annotate_child(log_path, tmp / "out.mcap", method)
+                print(f"{n} frames, {method}: {figures[method][str(n)]}", file=sys.stderr)
+            log_path.unlink()
+    base = str(min(counts))
+    ratios = {
+        m: {n: round(f["peak_rss_mb"] / figures[m][base]["peak_rss_mb"], 3) for n, f in fig.items()}
+        for m, fig in figures.items()
+    }
+    print(json.dumps({
+        "benchmark": "annotate_memory_vs_log_length",
+        "source": origin,
+        "frame_size": size or "640x480",
+        "frames": counts,
+        "figures": figures,
+        "peak_rss_ratio_to_smallest": ratios,
+        "target_ratio": 1.3,
+        "python": sys.version.split()[0],
+    }, indent=2))
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--frames", type=int, default=3000, help="camera frames (default 3000)")
     parser.add_argument("--big", action="store_true", help="long log of 2 GB (default 256 MB)")
     parser.add_argument("--repeat", type=int, default=3, help="repeats (median reported)")
     parser.add_argument("--profile", action="store_true", help="cProfile one annotate (stderr)")
+    parser.add_argument("--long", metavar="N[,N...]",
+                        help="peak RSS and commit seconds per method at each frame count")
+    parser.add_argument("--size", metavar="WxH", help="with --long: frames re-encoded at this size")
     add_data_argument(parser)
     args = parser.parse_args()
     logging.basicConfig(level=logging.WARNING)
     cv2.setNumThreads(1)
+    if args.long:
+        jpegs, origin = jpeg_sources(args.data)
+        counts = sorted(int(v) for v in args.long.split(","))
+        long_logs(counts, resized(jpegs, args.size), origin, args.size)
+        return
     with tempfile.TemporaryDirectory(prefix="topolog-bench-annotate-", dir="/tmp") as name:
         tmp = Path(name)
         jpegs, origin = jpeg_sources(args.data)
