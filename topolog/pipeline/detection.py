@@ -309,6 +309,7 @@ def method_result(
     traces : sequence of dict, optional
         The detector's per-frame internals.
     """
+    from topolog.pipeline.segments import add_segments
     from topolog.places.graph import PlaceGraphBuilder, segments_from_events
 
     # Signatures are compared on the normalised scale (a distance of 1 = one robust std per
@@ -316,8 +317,8 @@ def method_result(
     if normalized is None:
         normalized = graph_vectors(descriptors)
     builder = PlaceGraphBuilder(**params.kwargs("graph"))
-    for segment in segments_from_events(events, log_times):
-        builder.add_segment(segment, normalized[segment.start : segment.end + 1])
+    # (a long segment on disk is summarised from disk, not read whole: the same graph)
+    add_segments(builder, segments_from_events(events, log_times), normalized)
     graph = builder.graph
     return MethodResult(
         name=name,

@@ -85,18 +85,23 @@ class SpilledRows:
             raise IndexError(f"row {key} out of range for {n} rows")
         return self._read(index, index + 1)[0]
 
-    def blocks(self, columns: slice | None = None) -> Iterator[tuple[int, np.ndarray]]:
-        """Yield ``(first row, rows)`` covering every row in order, about 1 MiB at a time.
+    def blocks(
+        self, columns: slice | None = None, start: int = 0, stop: int | None = None
+    ) -> Iterator[tuple[int, np.ndarray]]:
+        """Yield ``(first row, rows)`` over rows ``start .. stop - 1`` in order, ~1 MiB at a time.
 
         Parameters
         ----------
         columns : slice, optional
             Only these columns of each block (a copy).
+        start, stop : int, optional
+            The rows to cover (default: all of them).
         """
+        end = self.shape[0] if stop is None else min(stop, self.shape[0])
         step = max(1, BLOCK_BYTES // max(self._row, 1))
-        for start in range(0, self.shape[0], step):
-            block = self._read(start, min(start + step, self.shape[0]))
-            yield start, block if columns is None else block[:, columns].copy()
+        for first in range(max(start, 0), end, step):
+            block = self._read(first, min(first + step, end))
+            yield first, block if columns is None else block[:, columns].copy()
 
     def __array__(self, dtype: Any = None, copy: Any = None) -> np.ndarray:
         whole = self._read(0, self.shape[0])
@@ -254,6 +259,60 @@ class TraceList(Sequence[dict[str, Any]]):
             yield self[i]
 
 
+def _write_columns(fd: int, block: np.ndarray, start: int, n: int) -> None:
+    """Write ``(b, D)`` rows ``start ..`` of an ``(n, D)`` matrix column-major into file ``fd``.
+
+    Column ``j``'s values are then contiguous at byte ``j * n * itemsize``.
+    """
+    size = block.dtype.itemsize
+    for j in range(block.shape[1]):
+        os.pwrite(fd, np.ascontiguousarray(block[:, j]).tobytes(), (j * n + start) * size)
+
+
+class ColumnCopy:
+    """A column-major copy of :class:`SpilledRows` in an unlinked temporary file.
+
+    Any run of rows of a column is then one contiguous read: :meth:`read` gives a few columns of
+    a row range without reading the other columns (the place graph's per-dimension medians of a
+    long segment, :mod:`topolog.pipeline.segments`). Close it when done (it holds a file).
+
+    Parameters
+    ----------
+    rows : SpilledRows
+        ``(N, D)`` rows; copied here a block at a time.
+    """
+
+    def __init__(self, rows: SpilledRows) -> None:
+        self.shape = rows.shape
+        self.dtype = rows.dtype
+        self._file = _temporary()
+        fd = self._file.fileno()
+        for start, block in rows.blocks():
+            _write_columns(fd, block, start, self.shape[0])
+
+    def read(self, first: int, count: int, start: int, stop: int) -> np.ndarray:
+        """Columns ``first .. first + count - 1`` of rows ``start .. stop - 1``.
+
+        Returns
+        -------
+        (stop - start, count) array of the rows' dtype
+            A fresh array (a transposed view of what was read: column-wise contiguous).
+        """
+        n = self.shape[0]
+        size = self.dtype.itemsize
+        rows = max(stop - start, 0)
+        out = np.empty((count, rows), dtype=self.dtype)
+        fd = self._file.fileno()
+        for k in range(count):
+            raw = os.pread(fd, rows * size, ((first + k) * n + start) * size)
+            out[k] = np.frombuffer(raw, dtype=self.dtype)
+        return out.T
+
+    def close(self) -> None:
+        """Delete the copy."""
+        self._file.close()
+
+
 def normalized_rows(rows: SpilledRows, normalizer: OfflineNormalizer) -> SpilledRows:
     """``normalizer.fit_transform(rows)`` without holding ``rows`` in memory; the same values.
 
@@ -285,8 +344,7 @@ def normalized_rows(rows: SpilledRows, normalizer: OfflineNormalizer) -> Spilled
         for start, block in rows.blocks():
             prepared = normalizer.prepare(block)
             finite[start : start + len(block)] = np.all(np.isfinite(prepared), axis=1)
-            for j in range(dim):
-                os.pwrite(fd, np.ascontiguousarray(prepared[:, j]).tobytes(), (j * n + start) * 8)
+            _write_columns(fd, prepared, start, n)
         if not np.any(finite):
             raise DetectorError("no finite descriptor to fit the normaliser on")
         center, scale = np.empty(dim), np.empty(dim)

@@ -238,11 +238,31 @@ class PlaceGraphBuilder:
             if frames is None
             else np.asarray(frames)
         )
-        finite = np.all(np.isfinite(values), axis=1)
-        if segment.n_frames < self.min_frames or not np.any(finite):
+        if segment.n_frames < self.min_frames:
             return None
-        values, rows = values[finite], rows[finite]
-        signature = np.median(values, axis=0)
+        return self.add_summary(segment, summarize_segment(values, rows))
+
+    def add_summary(self, segment: Segment, summary: SegmentSummary | None) -> int | None:
+        """Add a closed segment by its :class:`SegmentSummary` (what :meth:`add_segment` uses).
+
+        A caller that cannot hold a long segment's rows at once computes the summary itself
+        (e.g. column by column from disk, :mod:`topolog.pipeline.segments`) to the same values.
+
+        Parameters
+        ----------
+        segment : Segment
+            The segment (after every earlier one).
+        summary : SegmentSummary or None
+            Of its finite rows; None when it has none.
+
+        Returns
+        -------
+        int or None
+            As :meth:`add_segment`.
+        """
+        if segment.n_frames < self.min_frames or summary is None:
+            return None
+        signature = summary.signature
         graph = self.graph
         best, best_distance = None, np.inf
         for node in graph.nodes:
@@ -252,20 +272,59 @@ class PlaceGraphBuilder:
             if distance < best_distance:
                 best, best_distance = node, distance
         if best is not None and best_distance < self.match_threshold:
-            weight = values.shape[0] / (best.n_frames + values.shape[0])
+            weight = summary.n_rows / (best.n_frames + summary.n_rows)
             best.signature = (1 - weight) * best.signature + weight * signature
             best.segments.append(segment)
             best.n_frames += segment.n_frames
             graph.revisits.append(Revisit(best.id, segment, best_distance))
             node_id = best.id
         else:
-            key = int(rows[np.argmin(np.sum((values - signature) ** 2, axis=1))])
             node_id = len(graph.nodes)
-            graph.nodes.append(PlaceNode(node_id, [segment], signature, key, segment.n_frames))
+            graph.nodes.append(
+                PlaceNode(node_id, [segment], signature, summary.keyframe, segment.n_frames)
+            )
         if self._current is not None:
             graph.edges.append(Traversal(self._current, node_id, segment.start, segment.start_time))
         self._current = node_id
         return node_id
+
+
+@dataclass(frozen=True)
+class SegmentSummary:
+    """What the place graph keeps of a segment's descriptors.
+
+    Attributes
+    ----------
+    signature : (D,) float64
+        Per-dimension median of the finite rows.
+    n_rows : int
+        Number of finite rows (the segment's weight when it is merged into a node).
+    keyframe : int
+        Frame of the first finite row closest to the signature (squared distance).
+    """
+
+    signature: np.ndarray
+    n_rows: int
+    keyframe: int
+
+
+def summarize_segment(values: np.ndarray, frames: np.ndarray) -> SegmentSummary | None:
+    """Return the :class:`SegmentSummary` of a segment's rows, None when none is finite.
+
+    Parameters
+    ----------
+    values : (n, D) float64
+        Normalised descriptors; non-finite rows are ignored.
+    frames : (n,) int
+        Frame index of each row.
+    """
+    finite = np.all(np.isfinite(values), axis=1)
+    if not np.any(finite):
+        return None
+    values, frames = values[finite], frames[finite]
+    signature = np.median(values, axis=0)
+    key = int(frames[np.argmin(np.sum((values - signature) ** 2, axis=1))])
+    return SegmentSummary(signature, int(values.shape[0]), key)
 
 
 def build_place_graph(

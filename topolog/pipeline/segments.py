@@ -1,0 +1,104 @@
+"""Feed a method's segments to the place graph without holding a long segment in memory.
+
+The graph keeps, per segment, the per-dimension median of its normalised rows and the row closest
+to it (:class:`~topolog.places.graph.SegmentSummary`). A short segment's rows are read at once and
+summarised as before; a long one of rows on disk (:class:`~topolog.pipeline.spilled.SpilledRows`)
+would need ``8 * D`` bytes a frame (bubble space: 5.6 KB, and the median's copies twice more), and
+a place can last the whole log. Its summary is computed here instead, to the same values:
+
+* finite rows: a pass over the segment a block at a time (one byte a row);
+* the median: from a column-major copy of the rows (:class:`~topolog.pipeline.spilled.ColumnCopy`,
+  made once per stream, the first time a long segment comes), :data:`COLUMN_BYTES` of columns at
+  a time. ``np.median`` over axis 0 takes each column on its own, so a column's median is the
+  same float whatever other columns are beside it;
+* the keyframe: a second pass a block at a time; each row's squared distance is summed along the
+  row as the whole-array form sums it, and the first smallest wins, as ``np.argmin``'s does.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+
+import numpy as np
+
+from topolog.pipeline import spilled
+from topolog.pipeline.spilled import ColumnCopy, Rows, SpilledRows
+from topolog.places.graph import PlaceGraphBuilder, Segment, SegmentSummary
+
+#: a segment's rows up to this many bytes are read at once; beyond, it is summarised on disk
+SEGMENT_BYTES = 8 << 20
+
+
+def add_segments(builder: PlaceGraphBuilder, segments: Iterable[Segment], normalized: Rows) -> None:
+    """``builder.add_segment(s, normalized[s.start : s.end + 1])`` for each segment, bounded.
+
+    Parameters
+    ----------
+    builder : PlaceGraphBuilder
+    segments : iterable of Segment
+        In order.
+    normalized : (N, D) float64 array or SpilledRows
+        Normalised descriptor of every frame (:func:`~topolog.pipeline.detection.graph_vectors`).
+        A segment of SpilledRows larger than :data:`SEGMENT_BYTES` is summarised from disk
+        (:func:`spilled_summary`); the graph is the same.
+    """
+    columns: ColumnCopy | None = None
+    try:
+        for segment in segments:
+            stop = min(segment.end + 1, len(normalized))
+            size = max(stop - segment.start, 0) * normalized.shape[1] * normalized.dtype.itemsize
+            if not isinstance(normalized, SpilledRows) or size <= SEGMENT_BYTES:
+                builder.add_segment(segment, normalized[segment.start : segment.end + 1])
+                continue
+            if segment.n_frames < builder.min_frames:
+                continue  # (add_segment leaves it out too)
+            if columns is None:
+                columns = ColumnCopy(normalized)
+            builder.add_summary(segment, spilled_summary(normalized, columns, segment.start, stop))
+    finally:
+        if columns is not None:
+            columns.close()
+
+
+def spilled_summary(
+    rows: SpilledRows, columns: ColumnCopy, start: int, stop: int
+) -> SegmentSummary | None:
+    """Summary of rows ``start .. stop - 1``, as :func:`~topolog.places.graph.summarize_segment`.
+
+    Parameters
+    ----------
+    rows : SpilledRows
+        ``(N, D)`` float64 normalised descriptors.
+    columns : ColumnCopy
+        The column-major copy of ``rows``.
+    start, stop : int
+        The segment's rows (frame indices).
+
+    Returns
+    -------
+    SegmentSummary or None
+        None when no row is finite. Holds ``stop - start`` bytes (the finite mask) plus
+        :data:`~topolog.pipeline.spilled.COLUMN_BYTES` and a block of rows at a time.
+    """
+    n, dim = stop - start, rows.shape[1]
+    finite = np.zeros(max(n, 0), dtype=bool)
+    for first, block in rows.blocks(start=start, stop=stop):
+        finite[first - start : first - start + len(block)] = np.all(np.isfinite(block), axis=1)
+    count = int(np.count_nonzero(finite))
+    if count == 0:
+        return None
+    signature = np.empty(dim, dtype=np.float64)
+    width = max(1, min(dim, spilled.COLUMN_BYTES // (8 * n)))
+    for j in range(0, dim, width):
+        k = min(width, dim - j)
+        signature[j : j + k] = np.median(columns.read(j, k, start, stop)[finite], axis=0)
+    best, key = np.inf, -1
+    for first, block in rows.blocks(start=start, stop=stop):
+        keep = finite[first - start : first - start + len(block)]
+        if not np.any(keep):
+            continue
+        distances = np.sum((block[keep] - signature) ** 2, axis=1)
+        at = int(np.argmin(distances))
+        if key < 0 or distances[at] < best:
+            best, key = float(distances[at]), int((first + np.flatnonzero(keep))[at])
+    return SegmentSummary(signature, count, key)
