@@ -52,5 +52,16 @@ def test_traces_past_the_budget_keep_only_offsets(small_budget: None) -> None:
     for item in items:
         traces.append(item)
     assert traces.spilled and traces._items == []  # in memory: one 8-byte offset per frame
+    assert traces.held_bytes < 1024 * 200  # (at most the write buffer of 1024 pickles)
     assert len(traces) == 5000 and traces[4321] == items[4321] and traces[-1] == items[-1]
     assert list(traces) == items
+
+
+def test_traces_under_the_budget_are_held_as_pickles(small_budget: None) -> None:
+    traces = TraceList()
+    items = [{"index": i, "distance": i * 0.37, "window": [i, i + 1]} for i in range(40)]
+    for item in items:
+        traces.append(item)
+    assert not traces.spilled and all(isinstance(raw, bytes) for raw in traces._items)
+    assert traces.held_bytes <= 4096  # the budget, counted in what is held
+    assert list(traces) == items and traces[7] == items[7] and traces[7] is not traces[7]

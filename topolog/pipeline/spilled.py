@@ -8,7 +8,7 @@ temporary file beyond that, keeping only a fixed-size write buffer (and, for :cl
 an 8-byte offset per item). Reading back gives the same values, bit for bit.
 
 * :class:`RowWriter` -> ``np.ndarray`` (small) or :class:`SpilledRows` (large): ``(N, D)`` rows.
-* :class:`TraceList`: a sequence of dicts (pickled on disk once large).
+* :class:`TraceList`: a sequence of dicts (pickled in memory, on disk once large).
 
 The files are unlinked as soon as they are made (``tempfile.TemporaryFile`` in the system's
 temporary folder, ``TMPDIR``): nothing is left behind, even by a killed run.
@@ -36,6 +36,8 @@ BLOCK_BYTES = 1 << 20
 
 #: what a small in-memory row costs besides its values (the ndarray object)
 _ARRAY_OVERHEAD = 112
+#: what a ``bytes`` object costs besides its contents
+_BYTES_OVERHEAD = 33
 #: bytes of columns :func:`normalized_rows` holds at once to fit its medians
 COLUMN_BYTES = 4 << 20
 
@@ -184,16 +186,19 @@ class RowWriter:
 
 
 class TraceList(Sequence[dict[str, Any]]):
-    """A list of per-frame dicts (detector traces), pickled to a temporary file once large.
+    """A list of per-frame dicts (detector traces), pickled; on a temporary file once large.
 
-    In memory it is a plain list; past :data:`SPILL_BYTES` of pickles (measured as they are
-    made), every item goes to disk and only its offset (8 bytes) stays in memory. Items come back
-    equal to what went in (pickle keeps floats exactly).
+    Items are kept pickled from the start: a bubble trace dict costs ~360 bytes in memory, its
+    pickle 124, so a budget counted in pickles but held as dicts came to ~3x :data:`SPILL_BYTES`
+    (~11 MiB a method, filling between 3k and 30k frames: part of the growth issue 15 measures).
+    Past :data:`SPILL_BYTES` of pickles every item goes to disk and
+    only its offset (8 bytes) stays in memory. Items come back equal to what went in (pickle
+    keeps floats exactly), a fresh dict at each read.
     """
 
     def __init__(self) -> None:
         self._limit = SPILL_BYTES
-        self._items: list[dict[str, Any]] = []
+        self._items: list[bytes] = []
         self._held = 0
         self._file: IO[bytes] | None = None
         self._offsets = array("q", [0])
@@ -201,16 +206,17 @@ class TraceList(Sequence[dict[str, Any]]):
 
     def append(self, item: dict[str, Any]) -> None:
         """Add one dict."""
+        raw = pickle.dumps(item, protocol=5)
         if self._file is None:
-            self._items.append(item)
-            self._held += len(pickle.dumps(item, protocol=5))
+            self._items.append(raw)
+            self._held += len(raw) + _BYTES_OVERHEAD
             if self._held > self._limit:
                 self._file = _temporary()
                 for kept in self._items:
-                    self._write(pickle.dumps(kept, protocol=5))
+                    self._write(kept)
                 self._items = []
             return
-        self._write(pickle.dumps(item, protocol=5))
+        self._write(raw)
 
     def _write(self, raw: bytes) -> None:
         assert self._file is not None
@@ -230,6 +236,11 @@ class TraceList(Sequence[dict[str, Any]]):
         """Whether the items are on disk."""
         return self._file is not None
 
+    @property
+    def held_bytes(self) -> int:
+        """Bytes of pickles held in memory (at most about :data:`SPILL_BYTES`)."""
+        return self._held if self._file is None else sum(len(r) for r in self._pending)
+
     def __len__(self) -> int:
         return len(self._items) if self._file is None else len(self._offsets) - 1
 
@@ -240,21 +251,20 @@ class TraceList(Sequence[dict[str, Any]]):
     def __getitem__(self, index: int | slice) -> dict[str, Any] | list[dict[str, Any]]:
         if isinstance(index, slice):
             return [self[i] for i in range(*index.indices(len(self)))]
+        item: dict[str, Any]
         if self._file is None:
-            return self._items[index]
+            item = pickle.loads(self._items[index])
+            return item
         n = len(self)
         i = index + n if index < 0 else index
         if not 0 <= i < n:
             raise IndexError(f"trace {index} out of range for {n}")
         self._flush()
         start, stop = self._offsets[i], self._offsets[i + 1]
-        item: dict[str, Any] = pickle.loads(os.pread(self._file.fileno(), stop - start, start))
+        item = pickle.loads(os.pread(self._file.fileno(), stop - start, start))
         return item
 
     def __iter__(self) -> Iterator[dict[str, Any]]:
-        if self._file is None:
-            yield from self._items
-            return
         for i in range(len(self)):
             yield self[i]
 
