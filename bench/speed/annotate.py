@@ -28,6 +28,9 @@ frames fit in the time), runs ``topolog annotate --output`` on it in a subproces
 seconds inside ``AnnotationSink.commit``, with each N's peak RSS as a ratio to the smallest N's
 (target: within 1.3x).
 
+SIGINT, SIGTERM and SIGHUP stop the bench and its annotate subprocess and delete the temporary
+folder.
+
     python bench/speed/annotate.py [--frames 3000] [--big] [--repeat 3] [--profile] [--data DIR]
     python bench/speed/annotate.py --long 3000,30000,100000 [--size 160x120] [--data DIR]
 """
@@ -39,8 +42,10 @@ import argparse
 import json
 import logging
 import os
+import signal
 import statistics
 import struct
+import subprocess
 import sys
 import tempfile
 import time
@@ -183,8 +188,6 @@ def annotate_child(log: Path, out: Path, method: str) -> dict[str, float]:
     ``RUSAGE_CHILDREN``'s ``ru_maxrss`` is the largest of the children waited for, so each run
     goes through a short-lived intermediate process whose only child is the annotate.
     """
-    import subprocess
-
     wrapper = (
         "import resource, subprocess, sys\n"
         "done = subprocess.run(sys.argv[1:], capture_output=True, text=True)\n"
@@ -196,18 +199,50 @@ def annotate_child(log: Path, out: Path, method: str) -> dict[str, float]:
     command = [sys.executable, "-c", _CHILD, "annotate", str(log), "--method", method,
                "--output", str(out), "--force"]
     start = time.perf_counter()
-    done = subprocess.run([sys.executable, "-c", wrapper, *command], capture_output=True,
-                          text=True)
+    # In a session of its own, so that an interrupted bench stops the annotate too (the
+    # intermediate process alone would leave it writing into the folder being deleted).
+    child = subprocess.Popen([sys.executable, "-c", wrapper, *command], stdout=subprocess.PIPE,
+                             stderr=subprocess.PIPE, text=True, start_new_session=True)
+    try:
+        stdout, stderr = child.communicate()
+    except BaseException:
+        _stop_group(child)
+        raise
     wall = time.perf_counter() - start
-    if done.returncode != 0:
-        raise SystemExit(f"annotate --method {method} failed:\n{done.stderr}")
-    commit_line, rss_kb = done.stdout.strip().splitlines()[-2:]
+    if child.returncode != 0:
+        raise SystemExit(f"annotate --method {method} failed:\n{stderr}")
+    commit_line, rss_kb = stdout.strip().splitlines()[-2:]
     out.unlink(missing_ok=True)
     return {
         "peak_rss_mb": round(int(rss_kb) / 1024, 1),
         "commit_s": float(commit_line.split("=")[1]),
         "wall_s": round(wall, 1),
     }
+
+
+def _stop_group(child: subprocess.Popen[str]) -> None:
+    """SIGTERM the child's process group (annotate restores and cleans up on it), then SIGKILL."""
+    try:
+        os.killpg(child.pid, signal.SIGTERM)
+        child.wait(timeout=30)
+    except ProcessLookupError:
+        return
+    except subprocess.TimeoutExpired:
+        os.killpg(child.pid, signal.SIGKILL)
+        child.wait()
+
+
+def _interrupt_on_termination() -> None:
+    """Make SIGTERM and SIGHUP raise KeyboardInterrupt, so the temporary folder is deleted.
+
+    Without it a terminated bench leaves its long logs in ``/tmp`` (135 MB at 30k small frames).
+    """
+
+    def interrupt(signum: int, _frame: object) -> None:
+        raise KeyboardInterrupt(f"signal {signum}")
+
+    for sig in (signal.SIGTERM, signal.SIGHUP):
+        signal.signal(sig, interrupt)
 
 
 def long_logs(counts: list[int], jpegs: list[bytes], origin: str, size: str | None) -> None:
@@ -253,6 +288,7 @@ def main() -> None:
     args = parser.parse_args()
     logging.basicConfig(level=logging.WARNING)
     cv2.setNumThreads(1)
+    _interrupt_on_termination()
     if args.long:
         jpegs, origin = jpeg_sources(args.data)
         counts = sorted(int(v) for v in args.long.split(","))
