@@ -9,8 +9,10 @@ measures in the same run:
   variants: ``full`` (``IMREAD_GRAYSCALE`` then ``INTER_AREA``) and ``reduced``
   (``IMREAD_REDUCED_GRAYSCALE_2`` then ``INTER_AREA``, the cheapest path to the working image);
   the ratio uses the faster of the two (the stricter floor);
-* ``annotate``: ``annotate_log(log, RunSpec(method="gist"), output=...)`` into a temporary file
-  (default parameters: one decode thread and one descriptor thread beside the calling thread),
+* ``annotate``: ``annotate_log(log, RunSpec(method=METHOD), output=...)`` into a temporary file,
+  ``--method`` ``place`` by default (GIST and the default primary method's detector; ``gist``:
+  GIST and the Kalman detector), default parameters (one decode thread and one descriptor thread
+  beside the calling thread),
   and ``annotate_one_thread`` with ``pipeline.decode_workers = 0`` (everything in one thread:
   what it costs above the floor per frame);
 * ``write phase``: the time inside ``AnnotationSink.commit`` of an in-place annotate (journal,
@@ -32,6 +34,7 @@ SIGINT, SIGTERM and SIGHUP stop the bench and its annotate subprocess and delete
 folder.
 
     python bench/speed/annotate.py [--frames 3000] [--big] [--repeat 3] [--profile] [--data DIR]
+                                   [--method place|gist] [--compare place|gist]
     python bench/speed/annotate.py --long 3000,30000,100000 [--size 160x120] [--data DIR]
 """
 
@@ -96,8 +99,10 @@ def floor(path: Path, mode: str) -> tuple[int, float]:
     return n, time.perf_counter() - start
 
 
-def annotate(path: Path, out: Path, workers: int | None = None) -> tuple[int, float]:
-    """Time ``annotate_log(method="gist")`` into ``out``; return frames and seconds.
+def annotate(
+    path: Path, out: Path, workers: int | None = None, method: str = "place"
+) -> tuple[int, float]:
+    """Time ``annotate_log(method=method)`` into ``out``; return frames and seconds.
 
     ``workers`` sets ``pipeline.decode_workers`` (0: everything in the calling thread).
     """
@@ -106,7 +111,7 @@ def annotate(path: Path, out: Path, workers: int | None = None) -> tuple[int, fl
         params = params.with_values({"pipeline": {"decode_workers": workers}})
     start = time.perf_counter()
     result = annotate_log(
-        path, RunSpec(method="gist", params=params), output=out, progress=False, overwrite=True
+        path, RunSpec(method=method, params=params), output=out, progress=False, overwrite=True
     )
     return result.frames, time.perf_counter() - start
 
@@ -247,7 +252,7 @@ def _interrupt_on_termination() -> None:
 
 def long_logs(counts: list[int], jpegs: list[bytes], origin: str, size: str | None) -> None:
     """``--long``: peak RSS and commit seconds per method at each frame count (JSON on stdout)."""
-    methods = ("gist", "bubble", "all")
+    methods = ("place", "gist", "bubble", "all")
     figures: dict[str, dict[str, dict[str, float]]] = {m: {} for m in methods}
     with tempfile.TemporaryDirectory(prefix="topolog-bench-long-", dir="/tmp") as name:
         tmp = Path(name)
@@ -284,6 +289,15 @@ def main() -> None:
     parser.add_argument("--long", metavar="N[,N...]",
                         help="peak RSS and commit seconds per method at each frame count")
     parser.add_argument("--size", metavar="WxH", help="with --long: frames re-encoded at this size")
+    parser.add_argument(
+        "--method", choices=("place", "gist"), default="place", help="what annotate runs"
+    )
+    parser.add_argument(
+        "--compare",
+        choices=("place", "gist"),
+        help="also time annotate with this method, interleaved in the same repeats (on a loaded "
+        "machine the only fair comparison)",
+    )
     add_data_argument(parser)
     args = parser.parse_args()
     logging.basicConfig(level=logging.WARNING)
@@ -305,7 +319,7 @@ def main() -> None:
 
             profiler = cProfile.Profile()
             profiler.enable()
-            annotate(log_path, tmp / "profiled.mcap")
+            annotate(log_path, tmp / "profiled.mcap", method=args.method)
             profiler.disable()
             pstats.Stats(profiler, stream=sys.stderr).sort_stats("cumulative").print_stats(40)
             pstats.Stats(profiler, stream=sys.stderr).sort_stats("tottime").print_stats(30)
@@ -321,11 +335,19 @@ def main() -> None:
             for mode in ("full", "reduced"):
                 frames[mode], seconds = floor(log_path, mode)
                 times[mode].append(seconds)
-            frames["annotate"], seconds = annotate(log_path, tmp / "out.mcap")
+            frames["annotate"], seconds = annotate(log_path, tmp / "out.mcap", None, args.method)
             times["annotate"].append(seconds)
             # The same run with no thread at all: the per-frame cost above the floor.
-            frames["annotate_one_thread"], seconds = annotate(log_path, tmp / "out.mcap", 0)
+            frames["annotate_one_thread"], seconds = annotate(
+                log_path, tmp / "out.mcap", 0, args.method
+            )
             times["annotate_one_thread"].append(seconds)
+            if args.compare:
+                for key, workers in (("compare", None), ("compare_one_thread", 0)):
+                    frames[key], seconds = annotate(
+                        log_path, tmp / "out.mcap", workers, args.compare
+                    )
+                    times.setdefault(key, []).append(seconds)
         fps = {k: frames[k] / statistics.median(v) for k, v in times.items()}
         floor_fps = max(fps["full"], fps["reduced"])
 
@@ -341,7 +363,8 @@ def main() -> None:
     print(
         json.dumps(
             {
-                "benchmark": "annotate_gist_throughput",
+                "benchmark": "annotate_throughput",
+                "method": args.method,
                 "source": origin,
                 "frames": frames["annotate"],
                 "repeat": args.repeat,
@@ -350,6 +373,13 @@ def main() -> None:
                 "ratio_to_floor": round(fps["annotate"] / floor_fps, 3),
                 "ratio_to_full_decode_floor": round(fps["annotate"] / fps["full"], 3),
                 "one_thread_ratio_to_floor": round(fps["annotate_one_thread"] / floor_fps, 3),
+                "compare": None
+                if not args.compare
+                else {
+                    "method": args.compare,
+                    "ratio_to_floor": round(fps["compare"] / floor_fps, 3),
+                    "one_thread_ratio_to_floor": round(fps["compare_one_thread"] / floor_fps, 3),
+                },
                 "target_ratio": 0.85,
                 "write_phase": {"short": short, "long": long},
                 "write_ratio": {

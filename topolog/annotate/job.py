@@ -18,9 +18,10 @@ from typing import Any
 
 from topolog import __version__
 from topolog.annotate.progress import Progress
-from topolog.annotate.target import AnnotationTarget, default_output
+from topolog.annotate.target import AnnotationTarget, current_sidecar, sidecar_target
 from topolog.errors import OutputError, RecordingError
 from topolog.pipeline import RunSpec, StreamResult, choose_methods, run_stream
+from topolog.recording.remote import describe_transfer
 
 log = logging.getLogger(__name__)
 
@@ -31,8 +32,9 @@ class AnnotateResult:
 
     Attributes
     ----------
-    input : Path
-    output : Path
+    input : Path or str
+        The log (a str for a URL).
+    output : Path or str
         The file that carries the annotations (the input itself for an in-place append).
     streams : list of StreamResult
     notes : list of str
@@ -41,21 +43,38 @@ class AnnotateResult:
     skipped : bool
         True when the log already carried annotations of this version and parameters and the run
         was skipped (batch resume).
+    sidecar : bool
+        True when ``output`` is a sidecar (:mod:`topolog.output.sidecar`).
+    transfer : dict or None
+        For a log in object storage, what reading it fetched
+        (:meth:`topolog.recording.remote.RemoteFile.transfer`).
     """
 
-    input: Path
-    output: Path
+    input: Path | str
+    output: Path | str
     streams: list[StreamResult] = field(default_factory=list)
     notes: list[str] = field(default_factory=list)
     wall_seconds: float = 0.0
     skipped: bool = False
+    sidecar: bool = False
+    transfer: dict[str, Any] | None = None
 
     @property
     def frames(self) -> int:
+        """Return the number of frames read over all the run's camera streams."""
         return sum(s.n_frames for s in self.streams)
 
     def totals(self) -> dict[str, Any]:
-        """Counts for the summary line and the batch JSONL (JSON-able)."""
+        """Count what the run produced, for the summary line and the batch JSONL.
+
+        Returns
+        -------
+        dict of str to Any
+            JSON-able counts: ``frames`` and ``streams``; the ``places``, ``revisits``,
+            ``change_points``, ``transitions`` and ``ignored`` summed over every stream and
+            method; ``frames_skipped`` summed over the streams; and the wall time as
+            ``seconds``, rounded to the millisecond.
+        """
         out: dict[str, Any] = {"frames": self.frames, "streams": len(self.streams)}
         places = change_points = transitions = ignored = revisits = 0
         skipped = 0
@@ -80,7 +99,24 @@ class AnnotateResult:
 
 
 def run_digest(parameters: dict[str, Any], methods: Sequence[str], cameras: Sequence[str]) -> str:
-    """A short digest of what determines a run's output (version, parameters, methods, cameras)."""
+    """Digest what determines a run's output.
+
+    The digest covers the topolog version, the parameters, the methods and the cameras.
+
+    Parameters
+    ----------
+    parameters : dict of str to Any
+        The run's parameters; must be JSON-serialisable.
+    methods : sequence of str
+        The methods run, in order.
+    cameras : sequence of str
+        The camera streams used, in order.
+
+    Returns
+    -------
+    str
+        The first 16 hex digits of the SHA-256 of the four as sorted-key JSON.
+    """
     payload = json.dumps(
         {
             "version": __version__,
@@ -102,19 +138,24 @@ def annotate_log(
     progress: bool | None = None,
     skip_if_current: bool = False,
     on_frame: Callable[[int], None] | None = None,
+    live: Any = None,
+    sidecar: bool = False,
 ) -> AnnotateResult:
     """Annotate one log: every (or the chosen) camera stream with every method its data allows.
 
     Parameters
     ----------
     path : str or Path
-        MCAP file, ROS1 bag, or rosbag2 folder / file.
+        MCAP file, ROS1 bag, or rosbag2 folder / file; or the URL of an MCAP file in object
+        storage (``s3://bucket/run.mcap``: read by range requests, annotated into a sidecar).
     spec : RunSpec, optional
         What to compute (cameras, depth, method, parameters, real time); the defaults when None.
     output : str or Path, optional
-        Write a copy with the annotations there instead of appending in place.
+        Write a copy with the annotations there instead of appending in place (with ``sidecar``:
+        write the sidecar there, a local path or a URL).
     overwrite : bool
-        Replace an existing output file.
+        Replace an existing output file (with ``sidecar``: also a file that is not a sidecar; a
+        sidecar is always replaced, as an in-place append replaces its earlier annotations).
     progress : bool or None
         Draw a progress bar (None: when stderr is a terminal).
     skip_if_current : bool
@@ -122,6 +163,13 @@ def annotate_log(
     on_frame : callable(frames), optional
         Called after each frame with the number of frames done so far in this log (all streams),
         e.g. a batch worker reporting progress.
+    live : topolog.live.publish.LiveAnnotations, optional
+        With ``spec.realtime``: publish the run live as it goes (``annotate --realtime --live``),
+        the camera's messages and every channel the file gets.
+    sidecar : bool
+        Leave an MCAP log untouched and write only topolog's channels into
+        ``<name>.topolog.mcap`` beside it (or ``output``); see :mod:`topolog.output.sidecar`. A
+        ROS bag is never modified anyway: it gets its converted copy as without ``sidecar``.
 
     Returns
     -------
@@ -133,18 +181,26 @@ def annotate_log(
         Unreadable input (nothing is written), no image stream, a locked log, bad parameters.
     """
     from topolog.channels.write import write_annotations
-    from topolog.output import AnnotationSink, read_topolog_metadata, recover
+    from topolog.output import read_topolog_metadata, recover
     from topolog.recording import open_recording, select_cameras
     from topolog.recording.poses import read_poses
+    from topolog.recording.remote import is_url, url_name
 
     started = time.perf_counter()
-    source = Path(path)
+    remote = is_url(path)
+    source: Path | str = str(path) if remote else Path(path)
+    if remote and not sidecar:
+        raise OutputError(
+            "is in object storage, where nothing is annotated in place (and a copy would fetch "
+            "all of it): pass --sidecar, or --output-dir to topolog batch", source,
+        )
     spec = spec or RunSpec()
     params = spec.parameters
     resolved = params.resolved(execution=False)
-    if _is_mcap(source):
+    if isinstance(source, Path) and not sidecar and _is_mcap(source):
         # An interrupted append leaves the log cut short until it is restored: restore it before
         # reading (this also refuses, with a clear message, a log another process is annotating).
+        # A sidecar run never writes the log: its sink refuses one with a journal instead.
         outcome = recover(source)
         if not outcome.startswith("nothing"):
             log.warning("%s: %s", source, outcome)
@@ -152,22 +208,35 @@ def annotate_log(
         streams = select_cameras(recording.streams(), spec.cameras, source)
         topics = [s.topic for s in streams]
         digest = run_digest(resolved, [spec.method], topics)
-        target = Path(output) if output is not None else default_output(source, recording.format)
-        result = AnnotateResult(input=source, output=target or source)
+        sidecar = sidecar and recording.format == "mcap"  # a bag is converted, never modified
+        target = sidecar_target(source, output, recording.format, sidecar)
+        result = AnnotateResult(input=source, output=target or source, sidecar=sidecar)
         if skip_if_current:
-            existing = _existing_metadata(target or source, read_topolog_metadata)
+            existing = (current_sidecar(target, source, recording.remote) if sidecar else
+                        _existing_metadata(Path(target or source), read_topolog_metadata))
             if existing is not None and existing.get("run_digest") == digest:
                 result.skipped = True
                 result.wall_seconds = time.perf_counter() - started
                 return result
-        if target is not None and target.exists() and not overwrite and recording.format == "mcap":
+        if (not sidecar and isinstance(target, Path) and target.exists() and not overwrite
+                and recording.format == "mcap"):
             raise OutputError("exists; pass --force to overwrite it", target)
 
-        with AnnotationTarget(source, recording.format, target, overwrite) as (sink_in, sink_out):
-            with AnnotationSink.open(sink_in, output=sink_out, force=True) as sink:
+        with AnnotationTarget(source, recording.format, target, overwrite, sidecar=sidecar,
+                              log_file=recording.remote) as open_sink:
+            with open_sink() as sink:
                 # The robot's positions, to draw each place graph on its path (None: no poses).
                 poses = read_poses(recording)
+                if live is not None:
+                    from topolog.live.run import attach, mcap_schemas, raw_topics
+
+                    live.poses = poses
+                    # A log in object storage is not republished raw (a second read of it).
+                    schemas = (mcap_schemas(source, raw_topics(streams, depth=True))
+                               if isinstance(source, Path) else {})
+                    attach(live, recording, streams, schemas, spec.method)
                 graphs: dict[str, dict[str, Any]] = {}
+                ran: dict[str, list[str]] = {}
                 done = 0
                 unused: list[str] = []  # why each camera stream gave nothing
                 for info in streams:
@@ -182,7 +251,7 @@ def annotate_log(
                                   enabled=progress) as bar:
                         stream = run_stream(
                             recording, info, spec, methods=methods,
-                            on_frame=_ticker(bar, on_frame, done),
+                            on_frame=_ticker(bar, on_frame, done), observer=live,
                         )
                     if stream.n_frames == 0:
                         # Empty annotations would say "no places here", which nobody measured.
@@ -193,6 +262,7 @@ def annotate_log(
                         continue
                     done += stream.n_frames
                     result.streams.append(stream)
+                    ran[info.topic] = list(stream.methods)
                     drawn = write_annotations(
                         sink, stream, poses=poses, skipped=recording.stats.skipped_frames
                     )
@@ -210,12 +280,16 @@ def annotate_log(
                         "run_digest": digest,
                         "parameters": json.dumps(resolved, sort_keys=True),
                         "method": spec.method,
+                        "methods": json.dumps(ran, sort_keys=True),
                         "cameras": json.dumps([s.topic for s in result.streams]),
-                        "input": source.name,
+                        "input": url_name(str(source)) if remote else Path(source).name,
                         "input_format": recording.format,
                         "graph": json.dumps(graphs, sort_keys=True),
                     },
                 )
+        if recording.remote is not None:
+            result.transfer = recording.remote.transfer()
+            log.info("%s", describe_transfer(result.transfer))
     result.wall_seconds = time.perf_counter() - started
     return result
 
@@ -229,7 +303,20 @@ def _nothing_decoded(stream: StreamResult) -> str:
 
 
 def _nothing_left(notes: Sequence[str], n_streams: int) -> str:
-    """The one-line error of a run where no camera stream gave a frame."""
+    """Word the one-line error of a run where no camera stream gave a frame.
+
+    Parameters
+    ----------
+    notes : sequence of str
+        The run's notes; the first is quoted, and the rest are counted.
+    n_streams : int
+        The number of camera streams the run tried.
+
+    Returns
+    -------
+    str
+        The error message, ending with "nothing written".
+    """
     first = f" ({notes[0]}" + (f"; {len(notes) - 1} more" if len(notes) > 1 else "") + ")"
     return (f"no frame of its {n_streams} camera stream{'s' if n_streams > 1 else ''} could be "
             f"used{first if notes else ''}; nothing written")

@@ -40,10 +40,12 @@ SUFFIXES = (
     "place_graph",
     "place_frame",
 )
+#: suffixes of the channels only a live run publishes (``topolog serve`` / ``live``), never a file
+LIVE_SUFFIXES = ("status",)
 
 
 def topic_for(camera_topic: str, suffix: str) -> str:
-    """The topic of one kind of derived data for a camera stream.
+    """Name the topic of one kind of derived data for a camera stream.
 
     Parameters
     ----------
@@ -57,8 +59,9 @@ def topic_for(camera_topic: str, suffix: str) -> str:
     str
         ``/topolog/<camera topic>/<suffix>``, e.g. ``/topolog/cam/image_raw/gist``.
     """
-    if suffix not in SUFFIXES:
-        raise ValueError(f"unknown topolog topic suffix {suffix!r}; expected one of {SUFFIXES}")
+    if suffix not in SUFFIXES + LIVE_SUFFIXES:
+        raise ValueError(f"unknown topolog topic suffix {suffix!r}; expected one of "
+                         f"{SUFFIXES + LIVE_SUFFIXES}")
     camera = camera_topic.strip("/")
     if not camera:
         raise ValueError("the camera topic is empty")
@@ -193,15 +196,39 @@ DETECTOR_FIELDS: dict[str, tuple[dict[str, object], str]] = {
         _numbers("Bubble features' surface variance (FEATURE_NAMES order)"),
         "curve",
     ),
+    "median_shift": (
+        {
+            "type": "number",
+            "description": "Place (mean-shift) detector's decision variable: RMS shift of the "
+            "per-dimension median GIST between the window_s before and after the boundary "
+            "before this frame, in reference units; a change point where it peaks above "
+            "median_shift_bar (absent where the windows hold too few frames, and on frames "
+            "the detector skipped: blurred, repeated)",
+        },
+        "number",
+    ),
+    "median_shift_bar": (
+        {
+            "type": "number",
+            "description": "Place (mean-shift) detector: the bar median_shift must exceed, "
+            "max(threshold, spread_ratio x the windows' own spread); threshold where "
+            "median_shift does not reach it (the spread is not computed there)",
+        },
+        "number",
+    ),
 }
 DETECTOR_SCHEMA = _schema(
     "topolog.DetectorState",
     "The detectors' internals at one frame: decision variables beside their thresholds, and "
-    "curves (plot abs_k_max with threshold, distance with tau_3, k[i])",
+    "curves (plot median_shift with median_shift_bar, abs_k_max with threshold, distance with "
+    "tau_3, k[i])",
     {
         "timestamp": _TIME,
         "frame": _FRAME,
-        "detector": {"type": "string", "description": "The detectors, e.g. gist+bubble"},
+        "detector": {
+            "type": "string",
+            "description": "The methods whose detectors ran, e.g. gist+bubble+place",
+        },
         **{name: schema for name, (schema, _) in DETECTOR_FIELDS.items()},
         "nonfinite": {
             "type": "array",
@@ -227,6 +254,11 @@ EVENT_SCHEMA = _schema(
     {
         "timestamp": _TIME,
         "kind": {"type": "string", "enum": list(EVENT_KINDS)},
+        "method": {
+            "type": "string",
+            "description": "The method whose detector emitted the event (gist, bubble, place); "
+            "absent in logs annotated before the place method, where the kind tells",
+        },
         "frame": _FRAME,
         "end_frame": _FRAME,
         "declared_at": _FRAME,
@@ -254,6 +286,32 @@ PLACE_SCHEMA = _schema(
         "transition": {"type": "boolean"},
     },
     ["timestamp", "frame", "place_id", "node_id", "revisit", "transition"],
+)
+
+
+STATUS_SCHEMA = _schema(
+    "topolog.LiveStatus",
+    "How a live run keeps up, after each frame: queue, frames skipped by policy, latency",
+    {
+        "timestamp": _TIME,
+        "frame": _FRAME,
+        "queue": {"type": "integer", "minimum": 0,
+                  "description": "frames released and waiting for the pipeline"},
+        "max_queue": {"type": "integer", "minimum": 0, "description": "largest queue so far"},
+        "skipped": {"type": "integer", "minimum": 0,
+                    "description": "frames skipped so far by --drop-when-late"},
+        "source_dropped": {"type": "integer", "minimum": 0,
+                           "description": "messages the live source lost before topolog read them"},
+        "latency_ms": {"type": "number",
+                       "description": "this frame: release to the end of its detection"},
+        "latency_median_ms": {"type": "number", "description": "median so far"},
+        "latency_p99_ms": {"type": "number", "description": "99th percentile so far"},
+        "frames": {"type": "integer", "minimum": 0, "description": "frames detected so far"},
+        "final": {"type": "boolean",
+                  "description": "the stream ended: its last status, after its last places"},
+    },
+    ["timestamp", "frame", "queue", "max_queue", "skipped", "source_dropped", "latency_ms",
+     "latency_median_ms", "latency_p99_ms", "frames", "final"],
 )
 
 
@@ -304,6 +362,8 @@ CHANNELS: Mapping[str, ChannelSpec] = {
     "place_graph": ChannelSpec("place_graph", "foxglove.SceneUpdate", schemas.SCENE_UPDATE),
     "place_frame": ChannelSpec("place_frame", "foxglove.FrameTransform", schemas.FRAME_TRANSFORM),
 }
+#: the channel only a live run publishes (``/topolog/<camera>/status``)
+STATUS_CHANNEL = ChannelSpec("status", "topolog.LiveStatus", STATUS_SCHEMA)
 
 
 # -------------------------------------------------------------------------------------- encoders
@@ -431,11 +491,12 @@ def _integer(name: str, value: object) -> int:
     return int(value)
 
 
-def event_message(event: Event, *, stamp: int) -> bytes:
+def event_message(event: Event, *, stamp: int, method: str | None = None) -> bytes:
     """Encode a detector event (``topolog.Event``) stamped at ``stamp`` ns.
 
-    A change point's non-finite score is left out. A place start's ``info`` may only hold the
-    integer fields of :data:`PLACE_STARTED_INFO` (Foxglove needs every field declared).
+    ``method`` names the method whose detector emitted it (several emit change points). A change
+    point's non-finite score is left out. A place start's ``info`` may only hold the integer
+    fields of :data:`PLACE_STARTED_INFO` (Foxglove needs every field declared).
     """
     d: dict[str, object]
     if isinstance(event, ChangePoint):
@@ -470,6 +531,8 @@ def event_message(event: Event, *, stamp: int) -> bytes:
         }
     else:
         raise TypeError(f"not a detector event: {event!r}")
+    if method is not None:
+        d = {"kind": d.pop("kind"), "method": method, **d}
     body = json.dumps(d, separators=(",", ":"), allow_nan=False)
     return ('{"timestamp":' + _time(stamp) + "," + body[1:]).encode()
 
@@ -497,7 +560,22 @@ def log_message(
 
 
 def change_point_log(event: ChangePoint, *, stamp: int, camera_topic: str) -> bytes:
-    """A ``foxglove.Log`` line announcing a change point (frame, score, detection delay)."""
+    """Encode a ``foxglove.Log`` line announcing a change point (frame, score, detection delay).
+
+    Parameters
+    ----------
+    event : ChangePoint
+        The change point, with frame indices.
+    stamp : int
+        Image stamp of the event's frame, ns.
+    camera_topic : str
+        The camera's image topic, named in the log line's ``name``.
+
+    Returns
+    -------
+    bytes
+        The encoded ``foxglove.Log`` message.
+    """
     return log_message(
         stamp=stamp,
         message=(
@@ -516,6 +594,21 @@ def place_message(
         f'{{"timestamp":{_time(stamp)},"frame":{int(frame)},"place_id":{int(place_id)},'
         f'"node_id":{int(node_id)},"revisit":{"true" if revisit else "false"},'
         f'"transition":{"true" if transition else "false"}}}'
+    ).encode()
+
+
+def status_message(
+    *, frame: int, stamp: int, queue: int, max_queue: int, skipped: int, source_dropped: int,
+    latency_ms: float, latency_median_ms: float, latency_p99_ms: float, frames: int,
+    final: bool = False,
+) -> bytes:
+    """Encode how a live run keeps up after one frame (``topolog.LiveStatus``)."""
+    return (
+        f'{{"timestamp":{_time(stamp)},"frame":{int(frame)},"queue":{int(queue)},'
+        f'"max_queue":{int(max_queue)},"skipped":{int(skipped)},'
+        f'"source_dropped":{int(source_dropped)},"latency_ms":{_num(latency_ms)},'
+        f'"latency_median_ms":{_num(latency_median_ms)},"latency_p99_ms":{_num(latency_p99_ms)},'
+        f'"frames":{int(frames)},"final":{"true" if final else "false"}}}'
     ).encode()
 
 
@@ -739,8 +832,10 @@ def scene_update_message(
     entity_id: str = "place_graph",
     sphere_size: float = 0.6,
 ) -> bytes:
-    """Encode the place graph as a ``foxglove.SceneUpdate``: entity ``entity_id``, and the robot's
-    path as a second entity ``robot_path`` when ``path`` is given.
+    """Encode the place graph as a ``foxglove.SceneUpdate``.
+
+    The graph is entity ``entity_id``, and the robot's path a second entity ``robot_path`` when
+    ``path`` is given.
 
     A sphere and a label per node (revisited nodes in orange), one line list for the edges (each
     edge a polyline through its ``via`` points), and a small orange sphere and label per mark; the

@@ -166,7 +166,23 @@ def _stats_to_json(stats: Statistics | None) -> str:
 
 
 def _stats_from_json(text: str) -> Statistics | None:
-    """The original statistics a previous run recorded; ValueError when they are not sane."""
+    """Parse the original statistics a previous run recorded.
+
+    Parameters
+    ----------
+    text : str
+        The JSON list of the nine Statistics fields (:func:`_stats_to_json`); empty for none.
+
+    Returns
+    -------
+    Statistics or None
+        None when ``text`` is empty.
+
+    Raises
+    ------
+    ValueError
+        When the fields are not sane (wrong shape, or a count out of its integer range).
+    """
     if not text:
         return None
     values = json.loads(text)
@@ -197,7 +213,18 @@ def _stats_from_json(text: str) -> Statistics | None:
 
 
 def _first_free_ids(s: Summary) -> tuple[int, int]:
-    """The first schema and channel ids above every id the summary defines or uses."""
+    """Find the first schema and channel ids above every id the summary defines or uses.
+
+    Parameters
+    ----------
+    s : Summary
+        The file's summary.
+
+    Returns
+    -------
+    first_schema, first_channel : int
+        One more than the largest schema id and channel id (1 when there is none).
+    """
     channels = {c.id for c in s.channels}
     channels |= {cid for c in s.chunk_indexes for cid in c.message_index_offsets}
     if s.statistics is not None:
@@ -211,9 +238,13 @@ def _base_of(
     layout: McapLayout,
     topolog: Mapping[str, str] | None,
     topolog_offset: int,
-    path: Path,
+    path: str | Path,
 ) -> _Base:
-    """The original file under ``layout``: itself, or what was there before topolog appended."""
+    """Describe the original file under ``layout``.
+
+    That is the file itself when it holds no ``topolog`` record, else what was there before
+    topolog appended (:func:`_previous_base`).
+    """
     s = layout.summary
     if topolog is None:
         first_schema, first_channel = _first_free_ids(s)
@@ -252,9 +283,10 @@ def _decimal(values: Mapping[str, str], key: str, low: int, high: int) -> int:
 
 
 def _previous_base(
-    f: BinaryIO, layout: McapLayout, topolog: Mapping[str, str], topolog_offset: int, path: Path
+    f: BinaryIO, layout: McapLayout, topolog: Mapping[str, str], topolog_offset: int,
+    path: str | Path,
 ) -> _Base:
-    """What a previous topolog run appended to, after checking every field it recorded.
+    """Rebuild what a previous topolog run appended to, after checking every field it recorded.
 
     A wrong cut would destroy original data and a wrong first id would make new channels clash
     with original ones, so nothing in the record is taken on trust: each field is checked against
@@ -323,8 +355,14 @@ def _check_previous(
     data_crc: int,
     stats: Statistics | None,
 ) -> str:
-    """"" when the file is an original data section ending at ``cut`` plus one topolog append
-    made with these first ids; else what does not match."""
+    """Check that the file is an original data section plus one topolog append.
+
+    Returns
+    -------
+    str
+        Empty when the file is an original data section ending at ``cut`` plus one topolog
+        append made with these first ids; else what does not match.
+    """
     s = layout.summary
     before = [c for c in s.chunk_indexes if c.chunk_start_offset < cut]
     after = [c for c in s.chunk_indexes if c.chunk_start_offset >= cut]
@@ -402,8 +440,15 @@ def _definitions_after(
     chunks: list[ChunkIndex],
     loose: list[tuple[int, int, int]],
 ) -> tuple[set[int] | None, set[int] | None]:
-    """Schema and channel ids defined in ``tail`` (the bytes from ``cut``): in topolog's chunks
-    and its loose definitions; ``(None, None)`` when a chunk there cannot be read."""
+    """Collect the schema and channel ids defined in ``tail`` (the bytes from ``cut``).
+
+    The ids come from topolog's chunks and its loose definitions.
+
+    Returns
+    -------
+    schemas, channels : set of int or None
+        ``(None, None)`` when a chunk there cannot be read.
+    """
     schemas: set[int] = set()
     channels: set[int] = set()
     try:
@@ -436,8 +481,10 @@ def _defines_everything(summary: Summary) -> bool:
     )
 
 
-def _index(f: BinaryIO, path: Path, *, in_place: bool) -> McapLayout:
-    """The layout of an MCAP whose index accounts for every record (rebuilt by a scan if need be).
+def _index(f: BinaryIO, path: str | Path, *, in_place: bool) -> McapLayout:
+    """Read the layout of an MCAP, with an index that accounts for every record.
+
+    The index is rebuilt by a scan if need be.
 
     Raises
     ------
@@ -487,23 +534,38 @@ def _inspect(
     """Read ``path``'s layout and what an append builds on; messages name ``shown``."""
     real, path = path, path if shown is None else shown
     with open(real, "rb") as f:
-        layout = _index(f, path, in_place=in_place)
-        found = [m for m in layout.summary.metadata_indexes if m.name == TOPOLOG_METADATA]
-        topolog = read_metadata_record(f, found[-1], path).metadata if found else None
-        if topolog is not None and "append_format" not in topolog:
-            # A "topolog" record that this sink did not write (no append keys) is original data.
-            topolog = None
-        if topolog is not None and layout.rewrite:
-            raise OutputError(
-                f"is an annotated log that cannot be copied as it is ({layout.problem}); nothing "
-                "written",
-                path,
-            )
-        return layout, _base_of(f, layout, topolog, found[-1].offset if found else 0, path)
+        return inspect_file(f, path, in_place=in_place)
+
+
+def inspect_file(f: BinaryIO, path: str | Path, *, in_place: bool) -> tuple[McapLayout, _Base]:
+    """:func:`_inspect` of an open file (a local one, or a remote one: topolog.output.sidecar)."""
+    layout = _index(f, path, in_place=in_place)
+    found = [m for m in layout.summary.metadata_indexes if m.name == TOPOLOG_METADATA]
+    topolog = read_metadata_record(f, found[-1], path).metadata if found else None
+    if topolog is not None and "append_format" not in topolog:
+        # A "topolog" record that this sink did not write (no append keys) is original data.
+        topolog = None
+    if topolog is not None and layout.rewrite:
+        raise OutputError(
+            f"is an annotated log that cannot be copied as it is ({layout.problem}); nothing "
+            "written",
+            path,
+        )
+    return layout, _base_of(f, layout, topolog, found[-1].offset if found else 0, path)
 
 
 def read_topolog_metadata(path: str | Path) -> dict[str, str] | None:
-    """The ``topolog`` metadata record of an annotated MCAP, or ``None`` when it has none.
+    """Read the ``topolog`` metadata record of an annotated MCAP.
+
+    Parameters
+    ----------
+    path : str or Path
+        The MCAP file.
+
+    Returns
+    -------
+    dict of str to str or None
+        The record's key-value pairs; None when the file has no such record.
 
     Raises
     ------
@@ -513,16 +575,24 @@ def read_topolog_metadata(path: str | Path) -> dict[str, str] | None:
     path = Path(path)
     try:
         with open(path, "rb") as f:
-            layout = read_layout(f, path)
-            found = [m for m in layout.summary.metadata_indexes if m.name == TOPOLOG_METADATA]
-            return dict(read_metadata_record(f, found[-1], path).metadata) if found else None
+            return topolog_metadata_in(f, path)
     except OSError as error:
         raise OutputError(f"cannot read ({error.strerror})", path) from None
 
 
+def topolog_metadata_in(f: BinaryIO, path: str | Path) -> dict[str, str] | None:
+    """:func:`read_topolog_metadata` of an open file (``path`` names it in errors)."""
+    layout = read_layout(f, path)
+    found = [m for m in layout.summary.metadata_indexes if m.name == TOPOLOG_METADATA]
+    return dict(read_metadata_record(f, found[-1], path).metadata) if found else None
+
+
 def _real(path: Path) -> Path:
-    """The file ``path`` names, symbolic links resolved: the journal and the lock belong to it
-    (so that an append through a link and a recover of the real path, or the reverse, meet)."""
+    """Resolve the symbolic links of ``path`` to the file it names.
+
+    The journal and the lock belong to that file, so that an append through a link and a recover
+    of the real path, or the reverse, meet.
+    """
     return Path(os.path.realpath(path))
 
 
@@ -617,7 +687,18 @@ def _check_writable(real: Path, shown: Path) -> None:
 
 
 def _copy_temp(target: Path) -> Path:
-    """The temporary name a copy is written under, beside ``target``."""
+    """Name the temporary file a copy is written under, beside ``target``.
+
+    Parameters
+    ----------
+    target : Path
+        The copy's final path.
+
+    Returns
+    -------
+    Path
+        ``.<name>.topolog-tmp`` in the target's directory.
+    """
     return target.with_name(f".{target.name}.topolog-tmp")
 
 
@@ -660,8 +741,11 @@ class _Tail:
     length: int
 
     def copy_to(self, fd: int, offset: int, *, step: str = "") -> None:
-        """Write the tail into ``fd`` at ``offset``, a piece at a time, in the kernel where it
-        can; ``step`` names the checkpoint passed after each piece."""
+        """Write the tail into ``fd`` at ``offset``, a piece at a time.
+
+        The copy is done in the kernel where it can; ``step`` names the checkpoint passed after
+        each piece.
+        """
         done = 0
         kernel = True
         while done < self.length:
@@ -685,6 +769,16 @@ class _Tail:
             done += n
             if step:
                 checkpoint(step)
+
+    def pieces(self) -> Iterator[bytes]:
+        """Yield the tail's bytes in order, at most ``PIECE`` bytes at a time."""
+        done = 0
+        while done < self.length:
+            piece = os.pread(self.fd, min(PIECE, self.length - done), done)
+            if not piece:
+                raise OSError(errno.EIO, "the tail's temporary file ended early")
+            yield piece
+            done += len(piece)
 
 
 class AnnotationSink:
@@ -918,8 +1012,10 @@ class AnnotationSink:
         return 0 if self._spill is None else self._spill.count
 
     def set_metadata(self, name: str, values: Mapping[str, str]) -> None:
-        """Set a metadata record (replacing an earlier one of that name). For ``topolog`` the
-        sink adds the original file's identity and data end itself."""
+        """Set a metadata record, replacing an earlier one of that name.
+
+        For ``topolog`` the sink adds the original file's identity and data end itself.
+        """
         self._check_open()
         record = {str(k): str(v) for k, v in values.items()}
         if name == TOPOLOG_METADATA and any(k in record for k in RESERVED_KEYS):
@@ -928,9 +1024,11 @@ class AnnotationSink:
 
     # ------------------------------------------------------------------------------------ building
     def _sorted_messages(self) -> Iterator[tuple[int, int, int, bytes]]:
-        """Every message as ``(log_time, channel_id, publish_time, data)``, in the order of
-        ``sorted()`` over ``(log_time, channel_id, insertion order)``: from memory, or merged
-        back from the spill once anything went there."""
+        """Yield every message as ``(log_time, channel_id, publish_time, data)``.
+
+        In the order of ``sorted()`` over ``(log_time, channel_id, insertion order)``: from
+        memory, or merged back from the spill once anything went there.
+        """
         if self._spill is None:
             for log_time, cid, _, publish, data in sorted(self._pending):
                 yield log_time, cid, publish, data
@@ -962,7 +1060,7 @@ class AnnotationSink:
         )
 
     def _write_tail(self) -> tuple[IO[bytes], int]:
-        """The new tail in an unlinked temporary file beside the output, and its length."""
+        """Return the new tail in an unlinked temporary file beside the output, and its length."""
         handle = tempfile.TemporaryFile(  # noqa: SIM115 (returned open)
             prefix=".topolog-tail-", dir=self._temp_dir, buffering=PIECE
         )

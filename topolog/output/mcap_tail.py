@@ -230,7 +230,7 @@ def write_tail(
 def _statistics(
     plan: TailPlan, n: int, first: int, last: int, counts: dict[int, int], chunks: int
 ) -> Statistics | None:
-    """The original statistics plus the new records; None when the original had none."""
+    """Return the original statistics plus the new records; None when the original had none."""
     o = plan.summary.statistics
     if o is None:
         return None

@@ -204,7 +204,7 @@ class _Reader:
         return self._at + self._used
 
     def take(self, n: int) -> bytes:
-        """The next ``n`` bytes (fewer only at the end of the file)."""
+        """Return the next ``n`` bytes (fewer only at the end of the file)."""
         if self._used + n > len(self._buffer):
             start = self.offset
             self._buffer = os.pread(self._fd, max(n, _BUFFER), start)

@@ -5,9 +5,15 @@ on descriptors computed earlier (a sweep, ``evaluate`` of an annotated log).
 
 The detectors take vectors whatever made them; what they must know of the pipeline's descriptors
 (the frequency band of each GIST value, the names of the bubble features) is passed here, at
-construction (:func:`kalman_kwargs`, :func:`bubble_detector_kwargs`). The constructor keywords
-``bands`` and ``feature_names`` keep their default None in the parameters a run records, so a
-recorded ``null`` means "the descriptor's own"; a value a user sets is passed unchanged.
+construction (:func:`kalman_kwargs`, :func:`bubble_detector_kwargs`, :func:`meanshift_kwargs`).
+The constructor keywords ``bands`` and ``feature_names`` keep their default None in the parameters
+a run records, so a recorded ``null`` means "the descriptor's own"; a value a user sets is passed
+unchanged. The GIST reference scale of the ``place`` method's detector is a pipeline default
+(:data:`topolog.pipeline.params.PIPELINE_DEFAULTS`), so a run records its value.
+
+The ``place`` method gets the same raw GIST vector as ``gist`` (computed once per frame). Its
+detector needs no normalisation fitted to the log, so it runs frame by frame in both modes, and the
+offline and the real-time (causal) runs are the same computation.
 """
 
 from __future__ import annotations
@@ -28,6 +34,8 @@ from topolog.pipeline.spilled import (
     iter_rows,
     normalized_rows,
 )
+from topolog.places.graph import PlaceGraph
+from topolog.places.online import OnlineKeyframePlaces, OnlinePlaces
 
 
 def kalman_kwargs(params: Parameters) -> dict[str, Any]:
@@ -60,11 +68,27 @@ def bubble_detector_kwargs(params: Parameters) -> dict[str, Any]:
     return kwargs
 
 
+def meanshift_kwargs(params: Parameters) -> dict[str, Any]:
+    """Return the keyword arguments of the ``place`` method's mean-shift detector.
+
+    They are the ``place`` stage parameters of ``params`` (``reference_scale``: the GIST
+    reference scale, a pipeline default), with ``bands`` the GIST bands unless set, for a
+    :class:`~topolog.detectors.MeanShiftPlaceDetector`.
+    """
+    from topolog.descriptors import GIST_DIMENSION_BANDS
+
+    kwargs = params.kwargs("place")
+    if kwargs.get("bands") is None:
+        kwargs["bands"] = GIST_DIMENSION_BANDS
+    return kwargs
+
+
 def detect(
     log_times: np.ndarray,
     *,
     gist: np.ndarray | None = None,
     bubble: np.ndarray | None = None,
+    place: np.ndarray | None = None,
     eta00: np.ndarray | None = None,
     variance: np.ndarray | None = None,
     params: Parameters | None = None,
@@ -105,6 +129,8 @@ def detect(
         The same events whatever ``keep_traces`` is: without traces the whole-array forms of the
         detectors run instead of the frame-by-frame ones (:mod:`topolog.detectors.arrays.kalman`,
         :mod:`~topolog.detectors.arrays.bubble`), which are tested to return identical events.
+        The ``place`` method's detector has no separate whole-array form: it keeps no state that
+        grows and fits nothing to the log, so it is fed frame by frame either way.
     """
     params = params or Parameters()
     times = np.asarray(log_times, dtype=np.int64)
@@ -113,6 +139,7 @@ def detect(
             times,
             gist=gist,
             bubble=bubble,
+            place=place,
             eta00=eta00,
             variance=variance,
             params=params,
@@ -120,7 +147,11 @@ def detect(
             graph_inputs={k: np.asarray(v) for k, v in (graph_inputs or {}).items()},
             cache={} if cache is None else cache,
         )
-    methods = [name for name, arr in (("gist", gist), ("bubble", bubble)) if arr is not None]
+    methods = [
+        name
+        for name, arr in (("gist", gist), ("bubble", bubble), ("place", place))
+        if arr is not None
+    ]
     detectors = Detectors(
         methods, params, normalization, keep_traces=keep_traces, graph_vectors=graph_inputs
     )
@@ -132,6 +163,7 @@ def detect(
             bubble=None if bubble is None else bubble[i],
             eta00=None if eta00 is None else eta00[i],
             variance=None if variance is None else variance[i],
+            place=None if place is None else place[i],
         )
     return detectors.finish(times.size, times)
 
@@ -141,7 +173,14 @@ class Detectors:
 
     Offline normalisation needs the whole GIST sequence, so in that mode the Kalman detector is fed
     at :meth:`finish`; the causal mode feeds it frame by frame through a
-    :class:`~topolog.detectors.NormalizedDetector`. Either way it is the same online detector.
+    :class:`~topolog.detectors.NormalizedDetector`. Either way it is the same online detector. The
+    ``place`` method's detector is fed frame by frame in both modes.
+
+    With ``online_places`` (a real-time run) each method's place graph is built as its segments
+    close (:class:`~topolog.places.online.OnlinePlaces`, in :attr:`places`; for gist and bubble
+    only with causal normalisation), so a frame's place is known, for good, while the run goes on;
+    otherwise the graph is built at :meth:`finish` on the whole stream's scale. The ``place``
+    method's graph is on a fixed scale, so its causal graph equals the offline one.
     """
 
     def __init__(
@@ -152,11 +191,13 @@ class Detectors:
         *,
         keep_traces: bool = True,
         graph_vectors: dict[str, Rows] | None = None,
+        online_places: bool = False,
     ) -> None:
         from topolog.detectors import (
             BubblePlaceDetector,
             CausalNormalizer,
             KalmanChangeDetector,
+            MeanShiftPlaceDetector,
             NormalizedDetector,
         )
 
@@ -182,6 +223,24 @@ class Detectors:
         self.bubble = (
             BubblePlaceDetector(**bubble_detector_kwargs(params)) if "bubble" in methods else None
         )
+        self.meanshift = (
+            MeanShiftPlaceDetector(**meanshift_kwargs(params)) if "place" in methods else None
+        )
+        self.place_rows = RowWriter(18)
+        #: Each method's causal place graph (``online_places``; needs causal normalisation).
+        self.places: dict[str, OnlinePlaces] = {}
+        if online_places and (self.kalman is None or self.online_gist):
+            from topolog.places.graph import PlaceGraphBuilder
+
+            self.places = {m: OnlinePlaces(PlaceGraphBuilder(**params.kwargs("graph")))
+                           for m in methods if m != "place"}
+        if online_places and self.meanshift is not None:
+            from topolog.places.keyframes import KeyframeGraphBuilder
+
+            self.places["place"] = OnlineKeyframePlaces(
+                KeyframeGraphBuilder(**params.kwargs("keyframe_graph")),
+                params.kwargs("place")["reference_scale"],
+            )
 
     def update(
         self,
@@ -192,6 +251,7 @@ class Detectors:
         bubble: np.ndarray | None = None,
         eta00: np.ndarray | None = None,
         variance: np.ndarray | None = None,
+        place: np.ndarray | None = None,
     ) -> None:
         """Feed one frame (its position in the stream, log time, and each method's values).
 
@@ -207,23 +267,52 @@ class Detectors:
             The frame's bubble invariants.
         eta00, variance : (8,) float32, optional
             The bubble features' mean deformations and variances, for the informativeness check.
+        place : (18,) float32, optional
+            The frame's GIST, for the ``place`` method (the same vector as ``gist``).
         """
         if self.kalman is not None and gist is not None:
             self.gist_rows.append(gist)
             if self.online_gist:
-                self.events["gist"] += self.kalman.update(position, log_time, gist)
+                new = self.kalman.update(position, log_time, gist)
+                self.events["gist"] += new
                 if self.keep_traces:
                     self.traces["gist"].append(self.kalman.trace())
+                if "gist" in self.places:
+                    self.places["gist"].update(position, log_time, gist, new)
         if self.bubble is not None and bubble is not None:
             self.bubble_rows.append(bubble)
             if eta00 is not None and variance is not None:
                 self.eta00_rows.append(eta00)
                 self.variance_rows.append(variance)
-            self.events["bubble"] += self.bubble.update(
-                position, log_time, bubble, eta00=eta00, variance=variance
-            )
+            new = self.bubble.update(position, log_time, bubble, eta00=eta00, variance=variance)
+            self.events["bubble"] += new
             if self.keep_traces:
                 self.traces["bubble"].append(self.bubble.trace())
+            if "bubble" in self.places:
+                self.places["bubble"].update(position, log_time, bubble, new)
+        if self.meanshift is not None and place is not None:
+            self.place_rows.append(place)
+            new = self.meanshift.update(position, log_time, place)
+            self.events["place"] += new
+            if "place" in self.places:
+                self.places["place"].update(position, log_time, place, new)
+            if self.keep_traces:
+                self._keep_place_values()
+
+    def _keep_place_values(self) -> None:
+        """Append the statistics the mean-shift detector computed at its last call to its traces.
+
+        The detector computes each boundary's statistic once, about ``window_s`` after it, in
+        stream order, so the traces are written in order: ``{}`` for the positions before it
+        that have none, then its statistic and bar.
+        """
+        assert self.meanshift is not None
+        traces = self.traces["place"]
+        for position, statistic, bar in self.meanshift.last_statistics:
+            if position < len(traces):
+                continue  # (never happens: each boundary is decided once, in order)
+            _pad_traces(traces, position)
+            traces.append({"median_shift": statistic, "median_shift_bar": bar})
 
     def finish(self, n: int, log_times: np.ndarray) -> dict[str, MethodResult]:
         """End the stream: finish every detector and build each method's result.
@@ -240,7 +329,7 @@ class Detectors:
         Returns
         -------
         dict of str to MethodResult
-            By method name (``gist``, ``bubble``).
+            By method name (``gist``, ``bubble``, ``place``).
         """
         results: dict[str, MethodResult] = {}
         if self.kalman is not None:
@@ -256,10 +345,16 @@ class Detectors:
                     self.events["gist"] += self.kalman.update(i, int(log_times[i]), row)
                     if self.keep_traces:
                         self.traces["gist"].append(self.kalman.trace())
-            self.events["gist"] += self.kalman.finish()
+            last = self.kalman.finish()
+            self.events["gist"] += last
+            if "gist" in self.places:
+                self.places["gist"].finish(last)
             results["gist"] = self._result("gist", gist, n, log_times)
         if self.bubble is not None:
-            self.events["bubble"] += self.bubble.finish()
+            last = self.bubble.finish()
+            self.events["bubble"] += last
+            if "bubble" in self.places:
+                self.places["bubble"].finish(last)
             bubble = self.bubble_rows.finish()
             results["bubble"] = self._result("bubble", bubble, n, log_times)
             if len(self.eta00_rows):
@@ -267,6 +362,15 @@ class Detectors:
                     "eta00": self.eta00_rows.finish(),
                     "variance": self.variance_rows.finish(),
                 }
+        if self.meanshift is not None:
+            last = self.meanshift.finish()
+            self.events["place"] += last
+            if "place" in self.places:
+                self.places["place"].finish(last)
+            if self.keep_traces:
+                self._keep_place_values()
+                _pad_traces(self.traces["place"], n)
+            results["place"] = self._result("place", self.place_rows.finish(), n, log_times)
         return results
 
     def _result(self, name: str, descriptors: Rows, n: int, log_times: np.ndarray) -> MethodResult:
@@ -279,6 +383,7 @@ class Detectors:
             params=self.params,
             normalized=normalized,
             traces=self.traces[name],
+            graph=self.places[name].graph if name in self.places else None,
         )
 
 
@@ -291,6 +396,7 @@ def method_result(
     params: Parameters,
     normalized: Rows | None = None,
     traces: Sequence[dict[str, Any]] | None = None,
+    graph: PlaceGraph | None = None,
 ) -> MethodResult:
     """Segments and place graph of one method's events.
 
@@ -308,18 +414,23 @@ def method_result(
         :func:`graph_vectors` of ``descriptors`` when already computed.
     traces : sequence of dict, optional
         The detector's per-frame internals.
+    graph : PlaceGraph, optional
+        The graph when already built (a causal run's :class:`~topolog.places.online.OnlinePlaces`).
     """
     from topolog.pipeline.segments import add_segments
     from topolog.places.graph import PlaceGraphBuilder, segments_from_events
 
-    # Signatures are compared on the normalised scale (a distance of 1 = one robust std per
-    # dimension), whatever normalisation the detector used.
-    if normalized is None:
-        normalized = graph_vectors(descriptors)
-    builder = PlaceGraphBuilder(**params.kwargs("graph"))
-    # (a long segment on disk is summarised from disk, not read whole: the same graph)
-    add_segments(builder, segments_from_events(events, log_times), normalized)
-    graph = builder.graph
+    if graph is None and name == "place":
+        graph = keyframe_graph(descriptors, events, log_times, params)
+    elif graph is None:
+        # Signatures are compared on the normalised scale (a distance of 1 = one robust std per
+        # dimension), whatever normalisation the detector used.
+        if normalized is None:
+            normalized = graph_vectors(descriptors)
+        builder = PlaceGraphBuilder(**params.kwargs("graph"))
+        # (a long segment on disk is summarised from disk, not read whole: the same graph)
+        add_segments(builder, segments_from_events(events, log_times), normalized)
+        graph = builder.graph
     return MethodResult(
         name=name,
         descriptors=descriptors,
@@ -330,11 +441,56 @@ def method_result(
     )
 
 
+def keyframe_graph(
+    gist: Rows, events: list[Event], log_times: np.ndarray, params: Parameters
+) -> PlaceGraph:
+    """Build the ``place`` method's graph: keyframe places on the detector's reference scale.
+
+    Parameters
+    ----------
+    gist : (N, 18) float32 array or SpilledRows
+        Raw GIST of every frame.
+    events : list of Event
+        The mean-shift detector's events (its change points cut the stream).
+    log_times : (N,) int64
+    params : Parameters
+        ``place.reference_scale`` and the ``keyframe_graph`` stage.
+
+    Returns
+    -------
+    PlaceGraph
+        The same whether ``gist`` is in memory or on disk (a long segment on disk is read a
+        block at a time: :func:`~topolog.pipeline.segments.add_keyframe_segments`).
+    """
+    from topolog.detectors.meanshift import reference_units
+    from topolog.pipeline.segments import add_keyframe_segments
+    from topolog.places.graph import segments_from_events
+    from topolog.places.keyframes import KeyframeGraphBuilder
+
+    scale = params.kwargs("place").get("reference_scale")
+    builder = KeyframeGraphBuilder(**params.kwargs("keyframe_graph"))
+    if gist.shape[0] == 0 or scale is None:
+        return builder.graph
+    z: Rows
+    if isinstance(gist, SpilledRows):
+        # reference_units is elementwise: block by block gives the same values
+        writer = RowWriter(gist.shape[1], np.float64)
+        writer.spill_now()
+        for _, block in gist.blocks():
+            writer.add_block(reference_units(block, scale))
+        z = writer.finish()
+    else:
+        z = reference_units(gist, scale)
+    add_keyframe_segments(builder, segments_from_events(events, log_times), z, log_times)
+    return builder.graph
+
+
 def _detect_arrays(
     times: np.ndarray,
     *,
     gist: np.ndarray | None,
     bubble: np.ndarray | None,
+    place: np.ndarray | None,
     eta00: np.ndarray | None,
     variance: np.ndarray | None,
     params: Parameters,
@@ -401,6 +557,11 @@ def _detect_arrays(
         )
         if eta00 is not None and variance is not None:
             results["bubble"].extras = {"eta00": eta00, "variance": variance}
+    if place is not None:
+        from topolog.detectors import MeanShiftPlaceDetector, run_detector
+
+        events = run_detector(MeanShiftPlaceDetector(**meanshift_kwargs(params)), place, times)
+        results["place"] = method_result("place", place, events, times, params=params)
     return results
 
 
@@ -433,3 +594,9 @@ def graph_vectors(descriptors: Rows) -> Rows:
     if descriptors.shape[0] == 0:
         return descriptors.astype(np.float64)
     return OfflineNormalizer().fit_transform(descriptors)
+
+
+def _pad_traces(traces: TraceList, n: int) -> None:
+    """Append empty traces until ``traces`` holds ``n`` (positions without a value)."""
+    while len(traces) < n:
+        traces.append({})

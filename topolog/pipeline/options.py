@@ -9,6 +9,14 @@ Methods
     Panoramic GIST-18 + the Kalman / Neyman-Pearson change-point detector (Chapoulie et al. 2012).
 ``bubble``
     Bubble-space descriptor + informativeness / coherency / plenitude checks (Erkent & Bozma).
+``place``
+    topolog's own (issue 14): the same GIST-18 (computed once per frame for ``gist`` and
+    ``place``) on a reference scale calibrated once, a median-shift detector with every duration
+    in seconds (:class:`~topolog.detectors.MeanShiftPlaceDetector`: causal, the same offline and in
+    real time) and a keyframe place model for revisits
+    (:class:`~topolog.places.keyframes.KeyframeGraphBuilder`). The default primary method: it is
+    silent in one room, where the two published methods keep finding changes (README,
+    "Accuracy").
 """
 
 from __future__ import annotations
@@ -22,7 +30,10 @@ from topolog.pipeline.params import Parameters
 from topolog.recording.frames import StreamInfo
 
 #: every method, in pipeline order
-METHODS = ("gist", "bubble")
+METHODS = ("gist", "bubble", "place")
+#: the descriptor each method works on (its channel ``/topolog/<camera>/<descriptor>``): ``place``
+#: reuses the GIST of ``gist``, computed once per frame
+DESCRIPTOR_OF = {"gist": "gist", "bubble": "bubble", "place": "gist"}
 #: what ``--method`` accepts: one method, or ``all`` of them
 METHOD_CHOICES = ("all", *METHODS)
 #: the slowest real-time replay accepted (1/1000 of the recorded pace)
@@ -48,8 +59,10 @@ class PipelineOptions:
         Decode at 1/reduce size (1, 2, 4 or 8); 0 picks the largest factor that keeps the decoded
         image at least the GIST working size (a reduced JPEG decode scales in the DCT domain, as
         good an anti-aliasing filter as the area-average halving it replaces).
-    primary : {"gist", "bubble"}
-        Which method's places drive the place channel, overlay and graph when both run.
+    primary : {"place", "gist", "bubble"}
+        Which method's places drive the place channel, overlay and graph when several run
+        (``place``: the one that stays silent in one room; when it does not run, the first
+        method that does).
     max_gap_s : float
         Real time only: the longest a run waits, in wall seconds, for the next frame across a gap
         in the log (the recorder paused; a clock jumped: a 10-year gap at ``--speed 1000`` would
@@ -62,7 +75,7 @@ class PipelineOptions:
     depth_tolerance_ms: float = 20.0
     decode_workers: int = 1
     reduce: int = 0
-    primary: str = "gist"
+    primary: str = "place"
     max_gap_s: float = 5.0
 
     def __post_init__(self) -> None:
@@ -80,6 +93,10 @@ class PipelineOptions:
             )
 
 
+def _choices() -> str:
+    return ", ".join(METHODS) + " or all"
+
+
 def choose_methods(info: StreamInfo, requested: str) -> tuple[list[str], list[str]]:
     """Methods to run on a stream, and notes on what its data does not allow.
 
@@ -87,7 +104,7 @@ def choose_methods(info: StreamInfo, requested: str) -> tuple[list[str], list[st
     ----------
     info : StreamInfo
         The camera stream.
-    requested : {"gist", "bubble", "all"}
+    requested : {"all", "gist", "bubble", "place"}
 
     Returns
     -------
@@ -101,15 +118,18 @@ def choose_methods(info: StreamInfo, requested: str) -> tuple[list[str], list[st
     :func:`topolog.recording.select_cameras`) runs bubble space only, on its depth surface. GIST
     is not run on it: the spectrum of a depth image (:func:`topolog.recording.images.depth_image`)
     describes range edges, not the texture and lighting the GIST-18 and its Kalman detector were
-    designed and tuned on, so its change points would not mean what they mean on a camera.
+    designed and tuned on, so its change points would not mean what they mean on a camera. The
+    ``place`` method works on that same GIST, against a reference scale calibrated on camera
+    images, so it is not run either.
     """
     if requested not in METHOD_CHOICES:
-        raise ParameterError(f"--method must be gist, bubble or all, got {requested!r}")
+        raise ParameterError(f"--method must be {_choices()}, got {requested!r}")
     methods = list(METHODS) if requested == "all" else [requested]
     notes = []
     if info.is_depth:
-        if "gist" in methods:
-            methods.remove("gist")
+        on_gist = [m for m in methods if DESCRIPTOR_OF[m] == "gist"]
+        if on_gist:
+            methods = [m for m in methods if m not in on_gist]
             notes.append(
                 f"{info.topic}: a depth-only camera: GIST is not computed on depth images"
                 + ("; bubble space runs on its depth" if methods else "; nothing to run")
@@ -134,7 +154,7 @@ class RunSpec:
     depth : str or None
         Depth pairing: ``"auto"`` (the camera's own depth stream), a depth topic, or None (or
         ``"none"``) for no depth.
-    method : {"all", "gist", "bubble"}
+    method : {"all", "gist", "bubble", "place"}
     params : Parameters
         Every stage's parameters.
     realtime : bool
@@ -161,7 +181,7 @@ class RunSpec:
         if self.depth is not None and self.depth.lower() == "none":
             object.__setattr__(self, "depth", None)
         if self.method not in METHOD_CHOICES:
-            raise ParameterError(f"--method must be gist, bubble or all, got {self.method!r}")
+            raise ParameterError(f"--method must be {_choices()}, got {self.method!r}")
         if not (math.isfinite(self.speed) and self.speed >= MIN_SPEED):
             raise ParameterError(
                 f"--speed must be a number of at least {MIN_SPEED:g}, got {self.speed!r}"

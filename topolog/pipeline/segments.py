@@ -18,12 +18,16 @@ a place can last the whole log. Its summary is computed here instead, to the sam
 from __future__ import annotations
 
 from collections.abc import Iterable
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from topolog.pipeline import spilled
 from topolog.pipeline.spilled import ColumnCopy, Rows, SpilledRows
 from topolog.places.graph import PlaceGraphBuilder, Segment, SegmentSummary
+
+if TYPE_CHECKING:
+    from topolog.places.keyframes import KeyframeGraphBuilder
 
 #: a segment's rows up to this many bytes are read at once; beyond, it is summarised on disk
 SEGMENT_BYTES = 8 << 20
@@ -102,3 +106,49 @@ def spilled_summary(
         if key < 0 or distances[at] < best:
             best, key = float(distances[at]), int((first + np.flatnonzero(keep))[at])
     return SegmentSummary(signature, count, key)
+
+
+def add_keyframe_segments(
+    builder: KeyframeGraphBuilder, segments: Iterable[Segment], z: Rows, log_times: np.ndarray
+) -> None:
+    """``builder.add_segment(s, z[rows], log_times[rows])`` for each segment, bounded.
+
+    The ``place`` method's graph (:class:`~topolog.places.keyframes.KeyframeGraphBuilder`) keeps
+    a segment's summary and its keyframes. A long segment of rows on disk gets its summary from
+    :func:`spilled_summary` and its keyframes from a
+    :class:`~topolog.places.keyframes.KeyframeSelector` fed a block at a time (the rule is
+    sequential, so blocks change nothing): the same graph.
+
+    Parameters
+    ----------
+    builder : KeyframeGraphBuilder
+    segments : iterable of Segment
+        In order.
+    z : (N, D) float64 array or SpilledRows
+        Every frame's GIST in reference units
+        (:func:`~topolog.detectors.meanshift.reference_units`).
+    log_times : (N,) int64
+        Log time of each frame, ns.
+    """
+    columns: ColumnCopy | None = None
+    try:
+        for segment in segments:
+            stop = min(segment.end + 1, len(z))
+            size = max(stop - segment.start, 0) * z.shape[1] * z.dtype.itemsize
+            rows = slice(segment.start, segment.end + 1)
+            if not isinstance(z, SpilledRows) or size <= SEGMENT_BYTES:
+                builder.add_segment(segment, z[rows], log_times[rows])
+                continue
+            if columns is None:
+                columns = ColumnCopy(z)
+            summary = spilled_summary(z, columns, segment.start, stop)
+            if summary is None:
+                continue  # (add_segment leaves a segment without a finite row out too)
+            selector = builder.keyframe_selector()
+            for first, block in z.blocks(start=segment.start, stop=stop):
+                keep = np.all(np.isfinite(block), axis=1)
+                selector.feed(block[keep], log_times[first : first + len(block)][keep])
+            builder.add_place(segment, summary, selector.keyframes())
+    finally:
+        if columns is not None:
+            columns.close()

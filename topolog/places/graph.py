@@ -160,7 +160,13 @@ class PlaceGraph:
         return labels
 
     def has_cycle(self) -> bool:
-        """True when some traversal enters a node that was visited before (a loop was closed)."""
+        """Tell whether some traversal entered a node that was visited before.
+
+        Returns
+        -------
+        bool
+            True when the graph holds at least one revisit (a loop was closed).
+        """
         return bool(self.revisits)
 
     def to_dict(self) -> dict[str, object]:
@@ -180,8 +186,21 @@ class PlaceGraph:
 
 
 def signature_distance(a: np.ndarray, b: np.ndarray) -> float:
-    """Root-mean-square difference of two signatures (on the normalised descriptor scale: a
-    distance of 1 is one robust standard deviation per dimension)."""
+    """Return the root-mean-square difference of two signatures.
+
+    The distance is on the normalised descriptor scale: a distance of 1 is one robust standard
+    deviation per dimension.
+
+    Parameters
+    ----------
+    a, b : (D,) array_like
+        The two signatures, of the same length.
+
+    Returns
+    -------
+    float
+        The RMS of ``a - b``.
+    """
     return float(np.sqrt(np.mean((np.asarray(a) - np.asarray(b)) ** 2)))
 
 
@@ -230,14 +249,7 @@ class PlaceGraphBuilder:
             The node the segment joined (new or revisited), None when it was too short or had no
             finite descriptor.
         """
-        values = np.asarray(vectors, dtype=np.float64)
-        if values.ndim != 2:
-            raise DetectorError(f"segment descriptors must be (n, D), got shape {values.shape}")
-        rows = (
-            np.arange(segment.start, segment.start + values.shape[0])
-            if frames is None
-            else np.asarray(frames)
-        )
+        values, rows, _ = finite_rows(segment, vectors, frames)
         if segment.n_frames < self.min_frames:
             return None
         return self.add_summary(segment, summarize_segment(values, rows))
@@ -279,10 +291,7 @@ class PlaceGraphBuilder:
             graph.revisits.append(Revisit(best.id, segment, best_distance))
             node_id = best.id
         else:
-            node_id = len(graph.nodes)
-            graph.nodes.append(
-                PlaceNode(node_id, [segment], signature, summary.keyframe, segment.n_frames)
-            )
+            node_id = new_node(graph, segment, summary)
         if self._current is not None:
             graph.edges.append(Traversal(self._current, node_id, segment.start, segment.start_time))
         self._current = node_id
@@ -325,6 +334,57 @@ def summarize_segment(values: np.ndarray, frames: np.ndarray) -> SegmentSummary 
     signature = np.median(values, axis=0)
     key = int(frames[np.argmin(np.sum((values - signature) ** 2, axis=1))])
     return SegmentSummary(signature, int(values.shape[0]), key)
+
+
+def finite_rows(
+    segment: Segment, vectors: np.ndarray, frames: Sequence[int] | None = None
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Return a segment's finite descriptor rows, their frame indices and which rows were kept.
+
+    Parameters
+    ----------
+    segment : Segment
+    vectors : (n, D) float
+        Descriptors of (some of) its frames.
+    frames : sequence of int, optional
+        Frame index of each row; default ``segment.start, segment.start + 1, ...``.
+
+    Returns
+    -------
+    values : (m, D) float64
+        The rows without a non-finite value.
+    rows : (m,) int
+        Their frame indices.
+    finite : (n,) bool
+        Which input rows they are.
+
+    Raises
+    ------
+    DetectorError
+        ``vectors`` is not two-dimensional.
+    """
+    values = np.asarray(vectors, dtype=np.float64)
+    if values.ndim != 2:
+        raise DetectorError(f"segment descriptors must be (n, D), got shape {values.shape}")
+    rows = (
+        np.arange(segment.start, segment.start + values.shape[0])
+        if frames is None
+        else np.asarray(frames)
+    )
+    finite = np.all(np.isfinite(values), axis=1)
+    return values[finite], rows[finite], finite
+
+
+def new_node(graph: PlaceGraph, segment: Segment, summary: SegmentSummary) -> int:
+    """Add a node for a segment seen for the first time; return its id.
+
+    Its signature and key frame are those of ``summary``.
+    """
+    node_id = len(graph.nodes)
+    graph.nodes.append(
+        PlaceNode(node_id, [segment], summary.signature, summary.keyframe, segment.n_frames)
+    )
+    return node_id
 
 
 def build_place_graph(

@@ -21,6 +21,7 @@ import zlib
 from collections.abc import Collection, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from mcap.data_stream import ReadDataStream
@@ -82,6 +83,7 @@ class ChannelTimes:
     last: int = -1
 
     def add(self, log_time: int) -> None:
+        """Count one message logged at ``log_time`` (ns), widening the first/last times."""
         self.count += 1
         if self.first < 0 or log_time < self.first:
             self.first = log_time
@@ -119,9 +121,14 @@ class McapSource:
         Updated with damage found (corrupt chunks, truncation).
     verify_crc : bool
         Check each chunk's CRC-32 before using it (about 3% of the cost of a JPEG decode).
+    file : binary file, optional
+        Read this open, seekable file instead of opening ``path`` (which then only names it in
+        messages): a :class:`~topolog.recording.remote.RemoteFile` over a URL. It is closed with
+        the source.
     """
 
-    def __init__(self, path: Path, stats: ReadStats, *, verify_crc: bool = True) -> None:
+    def __init__(self, path: Path | str, stats: ReadStats, *, verify_crc: bool = True,
+                 file: Any = None) -> None:
         self.path = path
         self.stats = stats
         self.verify_crc = verify_crc
@@ -132,7 +139,7 @@ class McapSource:
         self.indexed = False
         self.profile = ""
         self._reported: set[int] = set()
-        self._file = open(path, "rb")  # noqa: SIM115 - closed by close()
+        self._file: Any = open(path, "rb") if file is None else file  # noqa: SIM115 - close()
         try:
             self._open()
         except BaseException:
@@ -141,7 +148,9 @@ class McapSource:
 
     # ------------------------------------------------------------------------------ opening
     def _open(self) -> None:
-        size = self.size = os.fstat(self._file.fileno()).st_size
+        self._file.seek(0, os.SEEK_END)  # (not fstat: a remote file has no descriptor)
+        size = self.size = self._file.tell()
+        self._file.seek(0)
         if size == 0:
             raise RecordingError("the file is empty (0 bytes)", self.path)
         head = self._file.read(len(MAGIC))
@@ -383,7 +392,13 @@ class McapSource:
         log.warning("%s: skipping corrupt chunk at offset %d (%s)", self.path, offset, why)
 
     def _chunk_records(self, ref: ChunkRef) -> memoryview:
-        """The uncompressed records of a chunk (or segment); raises :class:`_CorruptChunk`."""
+        """Read the uncompressed records of a chunk (or segment).
+
+        Raises
+        ------
+        _CorruptChunk
+            When the chunk's lengths, compression or CRC cannot be trusted.
+        """
         f = self._file
         # lengths come from the file: never ask for more bytes than it has (a flipped length
         # would otherwise allocate petabytes)
@@ -562,7 +577,34 @@ class McapSource:
                     out.add(lt)
         return out
 
+    def channel_span(self, channel_id: int) -> ChannelTimes:
+        """First and last log time of a channel from the fewest message indexes (count left 0).
+
+        Only the chunks that can hold an earlier first (or a later last) message than those
+        already read are opened: two message indexes for chunks that do not overlap in time,
+        instead of one per chunk (each one a range request for a log in object storage).
+        """
+        if self.times is not None:
+            found = self.times.get(channel_id, ChannelTimes())
+            return ChannelTimes(0, found.first, found.last)
+        refs = [r for r in self.chunks if channel_id in r.message_index_offsets]
+        out = ChannelTimes()
+        for ref in refs:  # by start time
+            if out.first >= 0 and ref.start >= out.first:
+                break
+            for lt in self._message_index(ref.message_index_offsets[channel_id]):
+                out.first = lt if out.first < 0 else min(out.first, lt)
+                out.last = max(out.last, lt)
+        for ref in sorted(refs, key=lambda r: r.end, reverse=True):
+            if out.last >= 0 and ref.end <= out.last:
+                break
+            for lt in self._message_index(ref.message_index_offsets[channel_id]):
+                out.first = lt if out.first < 0 else min(out.first, lt)
+                out.last = max(out.last, lt)
+        return out
+
     def close(self) -> None:
+        """Close the file."""
         self._file.close()
 
 
@@ -575,10 +617,11 @@ class McapFileSource:
 
     format = "mcap"
 
-    def __init__(self, path: Path, stats: ReadStats, *, verify_crc: bool = True) -> None:
+    def __init__(self, path: Path | str, stats: ReadStats, *, verify_crc: bool = True,
+                 file: Any = None) -> None:
         from topolog.recording.source import TopicMeta
 
-        self.mcap = McapSource(path, stats, verify_crc=verify_crc)
+        self.mcap = McapSource(path, stats, verify_crc=verify_crc, file=file)
         self.path = path
         self._by_topic: dict[str, list[int]] = {}
         self._meta: dict[str, TopicMeta] = {}
@@ -590,17 +633,23 @@ class McapFileSource:
         self._decoders: dict[str, object] = {}
 
     def topics(self) -> dict[str, object]:
+        """Return every topic of the file, with its :class:`TopicMeta`."""
         return dict(self._meta)
 
     def times(self, topic: str) -> tuple[int, int, int]:
+        """Return ``(message count, first log time, last log time)`` of a topic.
+
+        The times are -1 when the topic has no message.
+        """
         count, first, last = 0, -1, -1
         stats = getattr(getattr(self.mcap, "summary", None), "statistics", None)
         for cid in self._by_topic.get(topic, []):
-            t = self.mcap.channel_times(cid)
             counts = stats.channel_message_counts if stats is not None else {}
             if self.mcap.times is None and cid in counts:
+                t = self.mcap.channel_span(cid)  # counted by the statistics: times only
                 count += counts[cid]
             else:
+                t = self.mcap.channel_times(cid)
                 count += t.count
             if t.first >= 0:
                 first = t.first if first < 0 else min(first, t.first)
@@ -609,6 +658,10 @@ class McapFileSource:
 
     def iter_raw(self, topics: Collection[str], start: int | None,
                  end: int | None) -> Iterator[tuple[str, int, memoryview | None]]:
+        """Yield ``(topic, log_time, serialized message)`` in log-time order, ``start <= t <= end``.
+
+        The message is None when it is known to be lost (in a corrupt chunk).
+        """
         ids = {cid: topic for topic in topics for cid in self._by_topic.get(topic, [])}
         if not ids:
             return
@@ -616,37 +669,14 @@ class McapFileSource:
             yield ids[cid], lt, data
 
     def decoder(self, topic: str):  # type: ignore[no-untyped-def]
-        from topolog.errors import DecodeError
+        """Return a function turning one serialized message of ``topic`` into a Python object."""
         from topolog.recording import wire
 
         meta = self._meta[topic]
         cid = self._by_topic[topic][0]
         schema = self.mcap.schemas.get(self.mcap.channels[cid].schema_id)
-        enc = meta.message_encoding
-        if enc == "json":
-            import json
-
-            return lambda data: json.loads(bytes(data))
-        fn = None
-        try:
-            if enc == "cdr":
-                from mcap_ros2.decoder import DecoderFactory as Ros2Factory
-
-                fn = Ros2Factory().decoder_for(enc, schema)
-            elif enc == "ros1":
-                from mcap_ros1.decoder import DecoderFactory as Ros1Factory
-
-                fn = Ros1Factory().decoder_for(enc, schema)
-            elif enc == "protobuf" and wire.message_kind(meta.message_type):
-                kind = wire.message_kind(meta.message_type) or ""
-                return lambda data: wire.parse("protobuf", kind, data)
-        except Exception as error:  # noqa: BLE001 - schema parsers raise many types on bad text
-            raise DecodeError(f"{topic}: unreadable {quoted(meta.message_type)} schema ({error})",
-                              self.path) from None
-        if fn is None:
-            raise DecodeError(f"{topic}: cannot decode {quoted(meta.message_type)} messages "
-                              f"encoded as {quoted(enc)}", self.path)
-        return lambda data: fn(bytes(data))
+        return wire.message_decoder(topic, meta.message_encoding, meta.message_type, schema,
+                                    self.path)
 
     def count_before(self, topic: str, t: int) -> int:
         """Messages of ``topic`` logged before ``t``, from message indexes when indexed."""
@@ -661,4 +691,5 @@ class McapFileSource:
         return n
 
     def close(self) -> None:
+        """Close the file."""
         self.mcap.close()

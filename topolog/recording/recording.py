@@ -63,7 +63,18 @@ def _supported(fields: wire.ImageFields) -> tuple[bool, bool, str]:
 
 
 def _payload(fields: wire.ImageFields) -> memoryview:
-    """The JPEG/PNG bytes of a compressed message (after compressedDepth's 12-byte header)."""
+    """Cut the JPEG/PNG bytes out of a compressed message (after compressedDepth's 12-byte header).
+
+    Parameters
+    ----------
+    fields : wire.ImageFields
+        The parsed compressed-image message.
+
+    Returns
+    -------
+    memoryview
+        The image payload.
+    """
     if _parse_format(fields.encoding).codec == "compressedDepth":
         return fields.data[12:]
     return fields.data
@@ -77,9 +88,11 @@ def _size(fields: wire.ImageFields) -> tuple[int, int]:
 
 
 class _SizeGuard:
-    """Refuses, before decoding, a compressed frame far larger than its stream's frames
-    (:data:`MAX_SIZE_JUMP`, :data:`ADOPT_AFTER`). Raw frames carry their pixels in the message:
-    their size is checked against their data instead (:func:`images.decode_raw`)."""
+    """Refuse, before decoding, a compressed frame far larger than its stream's frames.
+
+    The limits are :data:`MAX_SIZE_JUMP` and :data:`ADOPT_AFTER`. Raw frames carry their pixels
+    in the message: their size is checked against their data instead (:func:`images.decode_raw`).
+    """
 
     def __init__(self, width: int, height: int) -> None:
         self.size = (width, height)
@@ -111,7 +124,7 @@ class _SizeGuard:
         )
 
     def decoded(self, fields: wire.ImageFields) -> None:
-        """A frame decoded: its size is the stream's when none was known."""
+        """Note a decoded frame: its size becomes the stream's when none was known."""
         if self.pixels or fields.kind == wire.RAW:
             return
         size = images.compressed_size(_payload(fields))
@@ -122,8 +135,11 @@ class _SizeGuard:
 
 
 class _Warnings:
-    """Per-frame warnings of one stream, collapsed: the first of each kind is logged as it
-    happens, the others are counted and reported in one line when the stream ends."""
+    """Collapse the per-frame warnings of one stream.
+
+    The first of each kind is logged as it happens, the others are counted and reported in one
+    line when the stream ends.
+    """
 
     #: kind -> what the summary line says happened to the other frames
     SUMMARY = {
@@ -134,7 +150,7 @@ class _Warnings:
         "camera_info": "malformed CameraInfo messages of {topic} skipped",
     }
 
-    def __init__(self, path: Path, topic: str) -> None:
+    def __init__(self, path: Path | str, topic: str) -> None:
         self.path, self.topic = path, topic
         self.counts: dict[str, int] = {}
 
@@ -210,21 +226,34 @@ class Recording:
 
     Attributes
     ----------
-    path : Path
+    path : Path or str
+        The log (a str for a URL: :mod:`topolog.recording.remote`), or the URL of a live source
+        (``topolog.live.open_live``).
     format : str
-        ``mcap``, ``ros1bag`` or ``rosbag2``.
+        ``mcap``, ``ros1bag``, ``rosbag2`` or ``live``.
     stats : ReadStats
         Counters updated while reading.
+    remote : RemoteFile or None
+        For a log in object storage, the file it is read through (what it fetched).
     """
 
-    def __init__(self, path: Path, source: Source, stats: ReadStats) -> None:
+    def __init__(self, path: Path | str, source: Source, stats: ReadStats) -> None:
         self.path = path
         self.format = source.format
         self.stats = stats
+        self.remote: Any = None
         self._source = source
         self._streams: list[StreamInfo] | None = None
 
     # ------------------------------------------------------------------------------ lifecycle
+    def tap(self, on_message: Callable[[str, int, memoryview | None], None]) -> None:
+        """Call ``on_message(topic, log_time, data)`` for each raw message read from now on.
+
+        A live run republishes the messages it reads this way (``data`` is None for a message
+        lost in a corrupt chunk).
+        """
+        self._source = _Tapped(self._source, on_message)
+
     def close(self) -> None:
         """Close the file."""
         self._source.close()
@@ -250,7 +279,7 @@ class Recording:
                       if wire.message_kind(m.message_type) == wire.CAMERA_INFO)
 
     def streams(self) -> list[StreamInfo]:
-        """The image and depth streams, with the depth and camera-info topics paired to each.
+        """List the image and depth streams, with the depth and camera-info topics paired to each.
 
         Returns
         -------
@@ -293,7 +322,7 @@ class Recording:
 
     def _peek(self, topic: str, parser: Callable[[memoryview], Any], kind: str,
               count: int) -> dict[str, Any]:
-        """Encoding, depth, support and size of a stream from its first readable messages.
+        """Find the encoding, depth, support and size of a stream from its first readable messages.
 
         A stream none of whose first messages can be read (lost in corrupt chunks, malformed,
         absurd) is *unknown*: unsupported, with the reason, and never taken for a camera or for
@@ -416,7 +445,7 @@ class Recording:
         gray: bool = False,
         luma_reduce: int = 0,
     ) -> Iterator[Frame]:
-        """Decoded frames of an image or depth topic in log-time order.
+        """Yield the decoded frames of an image or depth topic in log-time order.
 
         Parameters
         ----------
@@ -721,3 +750,34 @@ class Recording:
                 if n > _PEEK:
                     return None
         return None
+
+
+class _Tapped:
+    """A :class:`Source` that hands every raw message it yields to a callback first."""
+
+    def __init__(self, source: Source,
+                 on_message: Callable[[str, int, memoryview | None], None]) -> None:
+        self._inner = source
+        self._on_message = on_message
+        self.format = source.format
+
+    def __getattr__(self, name: str) -> Any:  # count_before and the like, when the source has them
+        return getattr(self._inner, name)
+
+    def topics(self) -> dict[str, Any]:
+        return self._inner.topics()
+
+    def times(self, topic: str) -> tuple[int, int, int]:
+        return self._inner.times(topic)
+
+    def decoder(self, topic: str) -> Callable[[memoryview], object]:
+        return self._inner.decoder(topic)
+
+    def close(self) -> None:
+        self._inner.close()
+
+    def iter_raw(self, topics: Collection[str], start: int | None,
+                 end: int | None) -> Iterator[tuple[str, int, memoryview | None]]:
+        for topic, log_time, data in self._inner.iter_raw(topics, start, end):
+            self._on_message(topic, log_time, data)
+            yield topic, log_time, data
