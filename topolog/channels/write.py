@@ -55,6 +55,7 @@ from topolog.channels.messages import (
 from topolog.detectors.events import ChangePoint, Event, Ignored, PlaceStarted, Transition
 from topolog.pipeline.options import DESCRIPTOR_OF
 from topolog.pipeline.results import MethodResult, StreamResult
+from topolog.pipeline.spilled import iter_rows
 from topolog.places.graph import PlaceGraph
 from topolog.places.online import place_rows, segments_in_order
 from topolog.places.positions import GraphLayout, arc_layout, layout_on_path
@@ -415,12 +416,14 @@ def write_annotations(
 
     for name, method in descriptors.items():
         label = DESCRIPTOR_NAMES[name]
-        for i in range(min(n, method.descriptors.shape[0])):
+        for i, row in enumerate(iter_rows(method.descriptors)):
+            if i >= n:
+                break
             sink.write(
                 channel[name],
                 int(times[i]),
                 descriptor_message(
-                    method.descriptors[i],
+                    row,
                     frame=int(frames[i]),
                     stamp=int(stamps[i]),
                     descriptor=label,

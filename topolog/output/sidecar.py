@@ -29,9 +29,11 @@ from __future__ import annotations
 
 import hashlib
 import io
+import itertools
 import logging
 import os
 import zlib
+from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
@@ -46,6 +48,7 @@ from topolog.output.mcap_append import (
     AnnotationSink,
     _Base,
     _real,
+    _Tail,
     inspect_file,
     topolog_metadata_in,
 )
@@ -213,26 +216,48 @@ def find_sidecar(log_path: Location) -> Location | None:
     return location
 
 
-def write_file(location: Location, data: bytes) -> None:
+def write_file(location: Location, data: bytes | Iterable[bytes]) -> None:
     """Write ``data`` as the whole file at ``location``, never leaving a partial file there.
 
     A local file is written under a temporary name, fsynced, renamed and its folder fsynced; an
-    object is uploaded in one request (an object store shows it only once complete).
+    object is uploaded in one request, or, when ``data`` comes in pieces, streamed (a multipart
+    upload that the store shows only once complete, discarded on failure).
+
+    Parameters
+    ----------
+    location : Path or str
+        A local path or an fsspec URL.
+    data : bytes or iterable of bytes
+        The file's content, whole or in order in pieces (so a large file is never in memory).
 
     Raises
     ------
     OutputError
         The file cannot be written.
     """
+    pieces = [data] if isinstance(data, bytes) else data
     if not is_url(location):
         target = Path(location)
         with atomic_output(target) as out:
-            out.write(data)
+            for piece in pieces:
+                out.write(piece)
         fsync_dir(target.parent)
         return
     fs, path = filesystem(str(location), OutputError)
     try:
-        fs.pipe_file(path, data)
+        if isinstance(data, bytes):
+            fs.pipe_file(path, data)
+            return
+        out = fs.open(path, "wb")
+        try:
+            for piece in pieces:
+                out.write(piece)
+        except BaseException:
+            discard = getattr(out, "discard", None)
+            if discard is not None:
+                discard()  # (an aborted multipart upload leaves no object)
+            raise
+        out.close()
     except Exception as error:  # noqa: BLE001 - see explain()
         raise OutputError(f"cannot write ({explain(error)})", location) from None
 
@@ -351,12 +376,17 @@ class SidecarSink(AnnotationSink):
         """
         self._check_open()
         try:
-            data = self._prefix + self.build_tail()
-            if not is_url(self._log) and os.stat(self._log).st_size != int(
-                    self.identity["log_size"]):
-                raise OutputError("changed size while it was being annotated; nothing written",
-                                  self._log)
-            write_file(self.target, data)
+            # (the tail is built in a temporary file and copied a piece at a time: never whole
+            # in memory, however long the log)
+            tail, length = self._write_tail()
+            with tail:
+                if not is_url(self._log) and os.stat(self._log).st_size != int(
+                        self.identity["log_size"]):
+                    raise OutputError(
+                        "changed size while it was being annotated; nothing written", self._log
+                    )
+                pieces = itertools.chain([self._prefix], _Tail(tail.fileno(), length).pieces())
+                write_file(self.target, pieces)
             return self.target  # type: ignore[return-value]
         finally:
             self._close()

@@ -19,13 +19,21 @@ offline and the real-time (causal) runs are the same computation.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Any
+from typing import Any, overload
 
 import numpy as np
 
 from topolog.detectors.events import Event
 from topolog.pipeline.params import Parameters
 from topolog.pipeline.results import MethodResult
+from topolog.pipeline.spilled import (
+    Rows,
+    RowWriter,
+    SpilledRows,
+    TraceList,
+    iter_rows,
+    normalized_rows,
+)
 from topolog.places.graph import PlaceGraph
 from topolog.places.online import OnlineKeyframePlaces, OnlinePlaces
 
@@ -86,7 +94,7 @@ def detect(
     params: Parameters | None = None,
     normalization: str = "offline",
     keep_traces: bool = True,
-    graph_inputs: dict[str, np.ndarray] | None = None,
+    graph_inputs: dict[str, Rows] | None = None,
     cache: dict[Any, Any] | None = None,
 ) -> dict[str, MethodResult]:
     """Run the detectors and the place graph on descriptors computed earlier.
@@ -136,7 +144,7 @@ def detect(
             variance=variance,
             params=params,
             normalization=normalization,
-            graph_inputs=dict(graph_inputs or {}),
+            graph_inputs={k: np.asarray(v) for k, v in (graph_inputs or {}).items()},
             cache={} if cache is None else cache,
         )
     methods = [
@@ -182,7 +190,7 @@ class Detectors:
         normalization: str,
         *,
         keep_traces: bool = True,
-        graph_vectors: dict[str, np.ndarray] | None = None,
+        graph_vectors: dict[str, Rows] | None = None,
         online_places: bool = False,
     ) -> None:
         from topolog.detectors import (
@@ -195,13 +203,14 @@ class Detectors:
 
         self.params = params
         self.keep_traces = keep_traces
-        self.graph_vectors = dict(graph_vectors or {})
-        self.gist_rows: list[np.ndarray] = []
-        self.bubble_rows: list[np.ndarray] = []
-        self.eta00_rows: list[np.ndarray] = []
-        self.variance_rows: list[np.ndarray] = []
+        self.graph_vectors: dict[str, Rows] = dict(graph_vectors or {})
+        # Per-frame values: in memory while small, then on disk (topolog.pipeline.spilled).
+        self.gist_rows = RowWriter(18)
+        self.bubble_rows = RowWriter(700)
+        self.eta00_rows = RowWriter(8)
+        self.variance_rows = RowWriter(8)
         self.events: dict[str, list[Event]] = {m: [] for m in methods}
-        self.traces: dict[str, list[dict[str, Any]]] = {m: [] for m in methods}
+        self.traces: dict[str, TraceList] = {m: TraceList() for m in methods}
         self.kalman: Any = None
         self.online_gist = False
         if "gist" in methods:
@@ -217,9 +226,7 @@ class Detectors:
         self.meanshift = (
             MeanShiftPlaceDetector(**meanshift_kwargs(params)) if "place" in methods else None
         )
-        self.place_rows: list[np.ndarray] = []
-        #: the mean-shift statistic and bar by stream position (known ~window_s after it)
-        self._place_values: dict[int, tuple[float, float]] = {}
+        self.place_rows = RowWriter(18)
         #: Each method's causal place graph (``online_places``; needs causal normalisation).
         self.places: dict[str, OnlinePlaces] = {}
         if online_places and (self.kalman is None or self.online_gist):
@@ -293,10 +300,19 @@ class Detectors:
                 self._keep_place_values()
 
     def _keep_place_values(self) -> None:
-        """Remember the statistics the mean-shift detector computed at its last call."""
+        """Append the statistics the mean-shift detector computed at its last call to its traces.
+
+        The detector computes each boundary's statistic once, about ``window_s`` after it, in
+        stream order, so the traces are written in order: ``{}`` for the positions before it
+        that have none, then its statistic and bar.
+        """
         assert self.meanshift is not None
+        traces = self.traces["place"]
         for position, statistic, bar in self.meanshift.last_statistics:
-            self._place_values[position] = (statistic, bar)
+            if position < len(traces):
+                continue  # (never happens: each boundary is decided once, in order)
+            _pad_traces(traces, position)
+            traces.append({"median_shift": statistic, "median_shift_bar": bar})
 
     def finish(self, n: int, log_times: np.ndarray) -> dict[str, MethodResult]:
         """End the stream: finish every detector and build each method's result.
@@ -317,14 +333,16 @@ class Detectors:
         """
         results: dict[str, MethodResult] = {}
         if self.kalman is not None:
-            gist = _stack(self.gist_rows, 18)
+            gist = self.gist_rows.finish()
             if not self.online_gist and n:
                 # The offline normalisation is the graph's scale too: compute it once.
                 z = self.graph_vectors.get("gist")
                 if z is None:
                     z = self.graph_vectors["gist"] = graph_vectors(gist)
-                for i in range(n):
-                    self.events["gist"] += self.kalman.update(i, int(log_times[i]), z[i])
+                for i, row in enumerate(iter_rows(z)):
+                    if i >= n:
+                        break
+                    self.events["gist"] += self.kalman.update(i, int(log_times[i]), row)
                     if self.keep_traces:
                         self.traces["gist"].append(self.kalman.trace())
             last = self.kalman.finish()
@@ -337,12 +355,12 @@ class Detectors:
             self.events["bubble"] += last
             if "bubble" in self.places:
                 self.places["bubble"].finish(last)
-            bubble = _stack(self.bubble_rows, 700)
+            bubble = self.bubble_rows.finish()
             results["bubble"] = self._result("bubble", bubble, n, log_times)
-            if self.eta00_rows:
+            if len(self.eta00_rows):
                 results["bubble"].extras = {
-                    "eta00": _stack(self.eta00_rows, 8),
-                    "variance": _stack(self.variance_rows, 8),
+                    "eta00": self.eta00_rows.finish(),
+                    "variance": self.variance_rows.finish(),
                 }
         if self.meanshift is not None:
             last = self.meanshift.finish()
@@ -351,19 +369,11 @@ class Detectors:
                 self.places["place"].finish(last)
             if self.keep_traces:
                 self._keep_place_values()
-                values = self._place_values
-                self.traces["place"] = [
-                    {"median_shift": values[i][0], "median_shift_bar": values[i][1]}
-                    if i in values
-                    else {}
-                    for i in range(n)
-                ]
-            results["place"] = self._result("place", _stack(self.place_rows, 18), n, log_times)
+                _pad_traces(self.traces["place"], n)
+            results["place"] = self._result("place", self.place_rows.finish(), n, log_times)
         return results
 
-    def _result(
-        self, name: str, descriptors: np.ndarray, n: int, log_times: np.ndarray
-    ) -> MethodResult:
+    def _result(self, name: str, descriptors: Rows, n: int, log_times: np.ndarray) -> MethodResult:
         normalized = self.graph_vectors.get(name)
         return method_result(
             name,
@@ -379,13 +389,13 @@ class Detectors:
 
 def method_result(
     name: str,
-    descriptors: np.ndarray,
+    descriptors: Rows,
     events: list[Event],
     log_times: np.ndarray,
     *,
     params: Parameters,
-    normalized: np.ndarray | None = None,
-    traces: list[dict[str, Any]] | None = None,
+    normalized: Rows | None = None,
+    traces: Sequence[dict[str, Any]] | None = None,
     graph: PlaceGraph | None = None,
 ) -> MethodResult:
     """Segments and place graph of one method's events.
@@ -393,20 +403,21 @@ def method_result(
     Parameters
     ----------
     name : str
-    descriptors : (N, D) float32
+    descriptors : (N, D) float32 array or SpilledRows
         Raw descriptors.
     events : list of Event
         The detector's events.
     log_times : (N,) int64
     params : Parameters
         For the ``graph`` stage.
-    normalized : (N, D) float64, optional
+    normalized : (N, D) float64 array or SpilledRows, optional
         :func:`graph_vectors` of ``descriptors`` when already computed.
-    traces : list of dict, optional
+    traces : sequence of dict, optional
         The detector's per-frame internals.
     graph : PlaceGraph, optional
         The graph when already built (a causal run's :class:`~topolog.places.online.OnlinePlaces`).
     """
+    from topolog.pipeline.segments import add_segments
     from topolog.places.graph import PlaceGraphBuilder, segments_from_events
 
     if graph is None and name == "place":
@@ -417,8 +428,8 @@ def method_result(
         if normalized is None:
             normalized = graph_vectors(descriptors)
         builder = PlaceGraphBuilder(**params.kwargs("graph"))
-        for segment in segments_from_events(events, log_times):
-            builder.add_segment(segment, normalized[segment.start : segment.end + 1])
+        # (a long segment on disk is summarised from disk, not read whole: the same graph)
+        add_segments(builder, segments_from_events(events, log_times), normalized)
         graph = builder.graph
     return MethodResult(
         name=name,
@@ -431,13 +442,13 @@ def method_result(
 
 
 def keyframe_graph(
-    gist: np.ndarray, events: list[Event], log_times: np.ndarray, params: Parameters
+    gist: Rows, events: list[Event], log_times: np.ndarray, params: Parameters
 ) -> PlaceGraph:
     """Build the ``place`` method's graph: keyframe places on the detector's reference scale.
 
     Parameters
     ----------
-    gist : (N, 18) float32
+    gist : (N, 18) float32 array or SpilledRows
         Raw GIST of every frame.
     events : list of Event
         The mean-shift detector's events (its change points cut the stream).
@@ -448,8 +459,11 @@ def keyframe_graph(
     Returns
     -------
     PlaceGraph
+        The same whether ``gist`` is in memory or on disk (a long segment on disk is read a
+        block at a time: :func:`~topolog.pipeline.segments.add_keyframe_segments`).
     """
     from topolog.detectors.meanshift import reference_units
+    from topolog.pipeline.segments import add_keyframe_segments
     from topolog.places.graph import segments_from_events
     from topolog.places.keyframes import KeyframeGraphBuilder
 
@@ -457,10 +471,17 @@ def keyframe_graph(
     builder = KeyframeGraphBuilder(**params.kwargs("keyframe_graph"))
     if gist.shape[0] == 0 or scale is None:
         return builder.graph
-    z = reference_units(gist, scale)
-    for segment in segments_from_events(events, log_times):
-        rows = slice(segment.start, segment.end + 1)
-        builder.add_segment(segment, z[rows], log_times[rows])
+    z: Rows
+    if isinstance(gist, SpilledRows):
+        # reference_units is elementwise: block by block gives the same values
+        writer = RowWriter(gist.shape[1], np.float64)
+        writer.spill_now()
+        for _, block in gist.blocks():
+            writer.add_block(reference_units(block, scale))
+        z = writer.finish()
+    else:
+        z = reference_units(gist, scale)
+    add_keyframe_segments(builder, segments_from_events(events, log_times), z, log_times)
     return builder.graph
 
 
@@ -544,29 +565,38 @@ def _detect_arrays(
     return results
 
 
-def graph_vectors(descriptors: np.ndarray) -> np.ndarray:
+@overload
+def graph_vectors(descriptors: np.ndarray) -> np.ndarray: ...
+@overload
+def graph_vectors(descriptors: SpilledRows) -> SpilledRows: ...
+@overload
+def graph_vectors(descriptors: Rows) -> Rows: ...
+def graph_vectors(descriptors: Rows) -> Rows:
     """Put the descriptors on the scale the place graph compares signatures on.
 
     Parameters
     ----------
-    descriptors : (N, D) float32
+    descriptors : (N, D) float32 array or SpilledRows
         Raw descriptors of a stream.
 
     Returns
     -------
-    (N, D) float64
+    (N, D) float64 array, or SpilledRows for spilled descriptors
         Log + robust z-score per dimension over the stream (a distance of 1 is one robust standard
         deviation per dimension), whatever normalisation the detector used. Independent of every
-        detector parameter, so a sweep computes it once.
+        detector parameter, so a sweep computes it once. Spilled descriptors are normalised a
+        block at a time (:func:`~topolog.pipeline.spilled.normalized_rows`), to the same values.
     """
     from topolog.detectors import OfflineNormalizer
 
+    if isinstance(descriptors, SpilledRows):
+        return normalized_rows(descriptors, OfflineNormalizer())
     if descriptors.shape[0] == 0:
         return descriptors.astype(np.float64)
     return OfflineNormalizer().fit_transform(descriptors)
 
 
-def _stack(rows: list[np.ndarray], dim: int) -> np.ndarray:
-    if not rows:
-        return np.zeros((0, dim), dtype=np.float32)
-    return np.vstack(rows).astype(np.float32, copy=False)
+def _pad_traces(traces: TraceList, n: int) -> None:
+    """Append empty traces until ``traces`` holds ``n`` (positions without a value)."""
+    while len(traces) < n:
+        traces.append({})

@@ -30,9 +30,11 @@ from topolog.places.graph import (
     PlaceGraph,
     Revisit,
     Segment,
+    SegmentSummary,
     Traversal,
     finite_rows,
     new_node,
+    summarize_segment,
 )
 
 
@@ -40,6 +42,55 @@ def _rms_to(points: np.ndarray, references: np.ndarray) -> np.ndarray:
     """RMS distance of each row of ``points`` (n, D) to its nearest row of ``references`` (m, D)."""
     diff = points[:, None, :] - references[None, :, :]
     return np.sqrt(np.mean(diff * diff, axis=2)).min(axis=1)  # type: ignore[no-any-return]
+
+
+class KeyframeSelector:
+    """The keyframe rule of a place, fed its frames in time order a block at a time.
+
+    Parameters
+    ----------
+    distance : float
+        A frame is kept when it is farther than this (RMS) from every keyframe kept so far ...
+    interval_ns : int
+        ... and at least this long after the previous keyframe.
+    max_keyframes : int
+        Beyond this many, the oldest keyframe but the first is dropped.
+    """
+
+    def __init__(self, distance: float, interval_ns: int, max_keyframes: int) -> None:
+        self.distance = distance
+        self.interval = interval_ns
+        self.max_keyframes = max_keyframes
+        self._kept: list[np.ndarray] = []
+        self._last = 0
+
+    def feed(self, vectors: np.ndarray, log_times: np.ndarray) -> None:
+        """Take the next frames of the place.
+
+        Parameters
+        ----------
+        vectors : (n, D) float
+            In reference units, finite rows only, after every row fed before.
+        log_times : (n,) int64
+            Their log times, ns.
+        """
+        kept = self._kept
+        for i in range(vectors.shape[0]):
+            if not kept:
+                kept.append(vectors[i])
+                self._last = int(log_times[i])
+                continue
+            if int(log_times[i]) - self._last < self.interval:
+                continue
+            if _rms_to(vectors[i : i + 1], np.asarray(kept))[0] > self.distance:
+                kept.append(vectors[i])
+                self._last = int(log_times[i])
+                if len(kept) > self.max_keyframes:
+                    del kept[1]
+
+    def keyframes(self) -> np.ndarray:
+        """Return the keyframes so far, ``(k, D) float64``."""
+        return np.asarray(self._kept, dtype=np.float64)
 
 
 class KeyframeGraphBuilder:
@@ -104,17 +155,13 @@ class KeyframeGraphBuilder:
         log_times : (n,) int64
             Their log times, ns.
         """
-        kept = [vectors[0]]
-        last = int(log_times[0])
-        for i in range(1, vectors.shape[0]):
-            if int(log_times[i]) - last < self.keyframe_interval:
-                continue
-            if _rms_to(vectors[i : i + 1], np.asarray(kept))[0] > self.keyframe_distance:
-                kept.append(vectors[i])
-                last = int(log_times[i])
-                if len(kept) > self.max_keyframes:
-                    del kept[1]
-        return np.asarray(kept, dtype=np.float64)
+        selector = self.keyframe_selector()
+        selector.feed(vectors, log_times)
+        return selector.keyframes()
+
+    def keyframe_selector(self) -> KeyframeSelector:
+        """Return a :class:`KeyframeSelector` with this builder's keyframe rule."""
+        return KeyframeSelector(self.keyframe_distance, self.keyframe_interval, self.max_keyframes)
 
     def add_segment(
         self,
@@ -145,7 +192,30 @@ class KeyframeGraphBuilder:
         if not values.shape[0]:
             return None
         times = np.asarray(log_times, dtype=np.int64)[finite]
-        mine = self.place_keyframes(values, times)
+        summary = summarize_segment(values, rows)
+        assert summary is not None  # (every row is finite)
+        return self.add_place(segment, summary, self.place_keyframes(values, times))
+
+    def add_place(self, segment: Segment, summary: SegmentSummary, mine: np.ndarray) -> int:
+        """Add a closed segment by its summary and keyframes (what :meth:`add_segment` uses).
+
+        A caller that cannot hold a long segment's rows at once computes both from disk to the
+        same values (:func:`topolog.pipeline.segments.add_keyframe_segments`).
+
+        Parameters
+        ----------
+        segment : Segment
+            The segment (after every earlier one).
+        summary : SegmentSummary
+            Of its finite rows in reference units.
+        mine : (k, D) float64
+            Its keyframes (:meth:`place_keyframes`).
+
+        Returns
+        -------
+        int
+            The node the segment joined (new or revisited).
+        """
         best, best_share, best_distance = None, 0.0, np.inf
         for node in self.graph.nodes:
             if node.id == self._current:
@@ -163,7 +233,7 @@ class KeyframeGraphBuilder:
             graph.revisits.append(Revisit(best.id, segment, best_distance))
             node_id = best.id
         else:
-            node_id = new_node(graph, segment, values, rows, np.median(values, axis=0))
+            node_id = new_node(graph, segment, summary)
             self.keyframes[node_id] = mine
         if self._current is not None:
             graph.edges.append(Traversal(self._current, node_id, segment.start, segment.start_time))

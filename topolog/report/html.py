@@ -426,10 +426,10 @@ def render_report(
     body = []
     # the GIST signal with the change points of the method reading it that drives the places
     marked = place if place is not None and (gist is None or stream.primary is place) else gist
-    gist_z = _normalized(marked.descriptors) if marked is not None else None
+    gist_z = _normalized(np.asarray(marked.descriptors)) if marked is not None else None
     marked_times = [float(times_s[c.index]) for c in marked.change_points] if marked else []
     body.append(page.image(plots.signals_png(
-        times_s, gist_z, bubble=bubble.descriptors if bubble is not None else None,
+        times_s, gist_z, bubble=np.asarray(bubble.descriptors) if bubble is not None else None,
         change_times=marked_times, line_dims=voting_dims(marked) if marked else (), truth=marks,
     ), "descriptor signals over time"))
     if marked is not None:
