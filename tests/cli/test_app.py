@@ -13,8 +13,8 @@ from topolog.cli import app
 
 runner = CliRunner()
 
-COMMANDS = ["annotate", "batch", "diff", "evaluate", "import", "info", "layout", "live", "recover",
-            "report", "serve", "sim", "sweep"]
+COMMANDS = ["annotate", "batch", "diff", "evaluate", "import", "info", "layout", "live", "merge",
+            "recover", "report", "serve", "sim", "sweep"]
 
 
 def test_version() -> None:
