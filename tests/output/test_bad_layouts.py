@@ -122,6 +122,27 @@ def test_messages_outside_chunks_are_refused_in_place_and_rewritten_into_a_worki
     no_leftovers(tmp_path)
 
 
+@pytest.mark.parametrize("chunking", [False, True])
+def test_a_record_whose_opcode_was_zeroed_is_skipped_and_the_records_after_it_kept(
+    tmp_path: Path, chunking: bool
+) -> None:
+    # (fuzz seed 4, case 247: one zeroed byte made the copy stop there and lose the 12 messages
+    # after it, which the mcap readers skip to as a record of unknown type)
+    # (chunked: without a summary, so that the walk is what finds the chunks)
+    path = camera_log(tmp_path / "run.mcap", chunking=chunking, summary=not chunking)
+    data = bytearray(path.read_bytes())
+    kind = 0x05 if not chunking else 0x06  # a message, or a whole chunk
+    hit = [pos for pos, op, _ in records(bytes(data)) if op == kind][1]
+    data[hit] = 0
+    path.write_bytes(bytes(data))
+    before = originals(bytes(data))
+    assert len(before[1]) >= 20
+    refused_in_place(path, "opcode 0" if chunking else "outside any chunk")
+    out = annotate(path, output=tmp_path / "out.mcap")
+    assert indexed_by_summary(out) == before[1]  # every message a reader finds, after it too
+    no_leftovers(tmp_path)
+
+
 def test_chunks_missing_from_the_summary_are_indexed_by_a_scan(tmp_path: Path) -> None:
     path = camera_log(tmp_path / "no_chunk_index.mcap", chunk_index=False)
     before = originals(path.read_bytes())

@@ -345,3 +345,21 @@ def test_the_spot_depth_only_bag_reads_as_a_camera() -> None:
         (frame,) = rec.frames(info.topic)
     assert info.is_depth and frame.depth is not None
     assert frame.image.shape == frame.depth.shape == (240, 424)
+
+
+def test_a_chunk_index_giving_a_chunk_no_length_skips_that_chunk(
+    tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    # (fuzz seed 4, case 238: chunk_length 0 in the summary was an IndexError traceback)
+    data = bytearray(H.build([H.compressed(i) for i in range(10)]))
+    chunks = [off for off, op, _ in H.records(bytes(data)) if op == 0x06]
+    assert len(chunks) >= 3
+    off, _ = H.first(bytes(data), 0x08)  # the first chunk index, in the summary section
+    struct.pack_into("<Q", data, off + 9 + 24, 0)  # its chunk_length
+    struct.pack_into("<I", data, len(data) - 8 - 4, 0)  # summary CRC 0: "not computed"
+    with caplog.at_level(logging.WARNING):
+        indices, stats = _frames(_write(tmp_path, "zero-length.mcap", bytes(data)))
+    # the other chunks' frames are read; that chunk is skipped and said so, or found by a scan
+    assert indices and set(indices) <= set(range(10))
+    assert len(indices) == 10 or stats.corrupt_chunks  # type: ignore[attr-defined]
+    assert "Traceback" not in caplog.text

@@ -358,6 +358,22 @@ def scan_layout(
         raise OutputError(f"cannot be read ({describe(error)})", path) from None
 
 
+#: the opcodes of the MCAP specification (Header 0x01 .. DataEnd 0x0F)
+_KNOWN_OPCODES = range(0x01, 0x10)
+
+
+def _record_follows(scan: _Scan, pos: int, length: int, size: int) -> bool:
+    """Whether the record at ``pos`` (opcode 0, ``length``) is followed by a known record.
+
+    Tells a record whose opcode byte was zeroed (its length still lands on the next record) from
+    a run of zero bytes or garbage.
+    """
+    end = pos + 9 + length
+    if end + 9 > size:
+        return False
+    return scan.read(end, 1)[0] in _KNOWN_OPCODES
+
+
 def _scan_layout(
     f: BinaryIO, path: str | Path, footer_data_end: int | None, warn: bool
 ) -> McapLayout:
@@ -377,8 +393,14 @@ def _scan_layout(
         head = scan.read(pos, 9)
         opcode, length = _HEAD.unpack(head)
         if opcode == 0:
-            stop = f"zero bytes from offset {pos} (padding, or a file cut short)"
-            break
+            if length == 0 or not _record_follows(scan, pos, length, size):
+                stop = f"zero bytes from offset {pos} (padding, or a file cut short)"
+                break
+            # One byte lost: a record whose opcode was zeroed. The mcap readers skip it as a
+            # record of unknown type and read on; so does the walk (a copy is then a rewrite,
+            # which leaves it out), so that the records after it are kept.
+            scan.flag(f"the record at offset {pos} has opcode 0, which no MCAP record has",
+                      rewrite=True)
         end, lies = record_end(f, pos, opcode, length, size)
         if end < 0:
             stop = f"the record at offset {pos} runs past the end of the file"

@@ -408,6 +408,10 @@ class McapSource:
         raw = f.read(ref.length)
         if len(raw) < ref.length:
             raise _CorruptChunk("chunk runs past the end of the file")
+        if not raw:  # a zero length in the summary's chunk index
+            if ref.segment:
+                return memoryview(raw)
+            raise _CorruptChunk("its chunk index gives it a length of 0")
         if raw[0] != _OP_CHUNK:
             if ref.segment:
                 return memoryview(raw)  # a segment of unchunked records
