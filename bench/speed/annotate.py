@@ -250,9 +250,17 @@ def _interrupt_on_termination() -> None:
         signal.signal(sig, interrupt)
 
 
-def long_logs(counts: list[int], jpegs: list[bytes], origin: str, size: str | None) -> None:
+LONG_METHODS = ("place", "gist", "bubble", "all")
+
+
+def long_logs(
+    counts: list[int],
+    jpegs: list[bytes],
+    origin: str,
+    size: str | None,
+    methods: tuple[str, ...] = LONG_METHODS,
+) -> None:
     """``--long``: peak RSS and commit seconds per method at each frame count (JSON on stdout)."""
-    methods = ("place", "gist", "bubble", "all")
     figures: dict[str, dict[str, dict[str, float]]] = {m: {} for m in methods}
     with tempfile.TemporaryDirectory(prefix="topolog-bench-long-", dir="/tmp") as name:
         tmp = Path(name)
@@ -289,6 +297,8 @@ def main() -> None:
     parser.add_argument("--long", metavar="N[,N...]",
                         help="peak RSS and commit seconds per method at each frame count")
     parser.add_argument("--size", metavar="WxH", help="with --long: frames re-encoded at this size")
+    parser.add_argument("--long-methods", metavar="M[,M...]", default=",".join(LONG_METHODS),
+                        help="with --long: the methods to run (default: all four)")
     parser.add_argument(
         "--method", choices=("place", "gist"), default="place", help="what annotate runs"
     )
@@ -306,7 +316,11 @@ def main() -> None:
     if args.long:
         jpegs, origin = jpeg_sources(args.data)
         counts = sorted(int(v) for v in args.long.split(","))
-        long_logs(counts, resized(jpegs, args.size), origin, args.size)
+        methods = tuple(m for m in args.long_methods.split(",") if m)
+        unknown = sorted(set(methods) - set(LONG_METHODS))
+        if unknown:
+            parser.error(f"--long-methods: unknown {unknown}; choose from {list(LONG_METHODS)}")
+        long_logs(counts, resized(jpegs, args.size), origin, args.size, methods)
         return
     with tempfile.TemporaryDirectory(prefix="topolog-bench-annotate-", dir="/tmp") as name:
         tmp = Path(name)

@@ -28,8 +28,11 @@ import numpy as np
 if TYPE_CHECKING:
     from topolog.detectors.normalize import OfflineNormalizer
 
-#: bytes a container keeps in memory before it moves to disk (tests lower it)
-SPILL_BYTES = 4 << 20
+#: bytes a container keeps in memory before it moves to disk (tests lower it). A run has up to
+#: eight of them (rows and traces of each method), all full on a long log: 1 MiB each keeps that
+#: plateau within ~10 MB of a short log's memory (4 MiB made it ~30 MB: ``bench/speed/annotate.py
+#: --long`` measured ``--method all`` at 1.32x its 3k-frame peak at 100k frames).
+SPILL_BYTES = 1 << 20
 #: bytes of rows read at once by :meth:`SpilledRows.blocks` and written at once by RowWriter
 BLOCK_BYTES = 1 << 20
 
@@ -38,8 +41,10 @@ BLOCK_BYTES = 1 << 20
 _ARRAY_OVERHEAD = 112
 #: what a ``bytes`` object costs besides its contents
 _BYTES_OVERHEAD = 33
-#: bytes of columns :func:`normalized_rows` holds at once to fit its medians
-COLUMN_BYTES = 4 << 20
+#: bytes of columns :func:`normalized_rows` holds at once to fit its medians (at least one
+#: column: 8 bytes a frame, and the median's copies a few times that, at the end of a run; 4 MiB
+#: made the end of a 100k-frame run's peak ~15 MB higher than its reading phase)
+COLUMN_BYTES = 1 << 20
 
 
 def _temporary() -> IO[bytes]:
