@@ -17,7 +17,7 @@ a place can last the whole log. Its summary is computed here instead, to the sam
 
 from __future__ import annotations
 
-from collections.abc import Iterable
+from collections.abc import Iterable, Iterator
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -46,19 +46,34 @@ def add_segments(builder: PlaceGraphBuilder, segments: Iterable[Segment], normal
         A segment of SpilledRows larger than :data:`SEGMENT_BYTES` is summarised from disk
         (:func:`spilled_summary`); the graph is the same.
     """
+    for segment, stop, columns in _with_columns(segments, normalized):
+        if columns is None:
+            builder.add_segment(segment, normalized[segment.start : segment.end + 1])
+        elif segment.n_frames >= builder.min_frames:  # (add_segment leaves it out too)
+            assert isinstance(normalized, SpilledRows)  # (only spilled rows get a column copy)
+            builder.add_summary(segment, spilled_summary(normalized, columns, segment.start, stop))
+
+
+def _with_columns(
+    segments: Iterable[Segment], rows: Rows
+) -> Iterator[tuple[Segment, int, ColumnCopy | None]]:
+    """Yield ``(segment, stop, columns)``: ``columns`` is None for a segment to read whole.
+
+    A segment of SpilledRows larger than :data:`SEGMENT_BYTES` comes with the column-major copy
+    of ``rows`` (made once, at the first such segment, and closed at the end); ``stop`` is the
+    row after the segment's last one that ``rows`` holds.
+    """
     columns: ColumnCopy | None = None
     try:
         for segment in segments:
-            stop = min(segment.end + 1, len(normalized))
-            size = max(stop - segment.start, 0) * normalized.shape[1] * normalized.dtype.itemsize
-            if not isinstance(normalized, SpilledRows) or size <= SEGMENT_BYTES:
-                builder.add_segment(segment, normalized[segment.start : segment.end + 1])
+            stop = min(segment.end + 1, len(rows))
+            size = max(stop - segment.start, 0) * rows.shape[1] * rows.dtype.itemsize
+            if not isinstance(rows, SpilledRows) or size <= SEGMENT_BYTES:
+                yield segment, stop, None
                 continue
-            if segment.n_frames < builder.min_frames:
-                continue  # (add_segment leaves it out too)
             if columns is None:
-                columns = ColumnCopy(normalized)
-            builder.add_summary(segment, spilled_summary(normalized, columns, segment.start, stop))
+                columns = ColumnCopy(rows)
+            yield segment, stop, columns
     finally:
         if columns is not None:
             columns.close()
@@ -130,25 +145,17 @@ def add_keyframe_segments(
     log_times : (N,) int64
         Log time of each frame, ns.
     """
-    columns: ColumnCopy | None = None
-    try:
-        for segment in segments:
-            stop = min(segment.end + 1, len(z))
-            size = max(stop - segment.start, 0) * z.shape[1] * z.dtype.itemsize
+    for segment, stop, columns in _with_columns(segments, z):
+        if columns is None:
             rows = slice(segment.start, segment.end + 1)
-            if not isinstance(z, SpilledRows) or size <= SEGMENT_BYTES:
-                builder.add_segment(segment, z[rows], log_times[rows])
-                continue
-            if columns is None:
-                columns = ColumnCopy(z)
-            summary = spilled_summary(z, columns, segment.start, stop)
-            if summary is None:
-                continue  # (add_segment leaves a segment without a finite row out too)
-            selector = builder.keyframe_selector()
-            for first, block in z.blocks(start=segment.start, stop=stop):
-                keep = np.all(np.isfinite(block), axis=1)
-                selector.feed(block[keep], log_times[first : first + len(block)][keep])
-            builder.add_place(segment, summary, selector.keyframes())
-    finally:
-        if columns is not None:
-            columns.close()
+            builder.add_segment(segment, z[rows], log_times[rows])
+            continue
+        assert isinstance(z, SpilledRows)  # (only spilled rows get a column copy)
+        summary = spilled_summary(z, columns, segment.start, stop)
+        if summary is None:
+            continue  # (add_segment leaves a segment without a finite row out too)
+        selector = builder.keyframe_selector()
+        for first, block in z.blocks(start=segment.start, stop=stop):
+            keep = np.all(np.isfinite(block), axis=1)
+            selector.feed(block[keep], log_times[first : first + len(block)][keep])
+        builder.add_place(segment, summary, selector.keyframes())
