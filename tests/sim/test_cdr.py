@@ -126,7 +126,14 @@ def _plain_panorama_mm(depth: np.ndarray, cam: CameraSpec) -> np.ndarray:
         (7, 9),
         elements=st.one_of(
             st.floats(0.0, 70.0, width=32),
-            st.sampled_from([np.nan, np.inf, -np.inf, 0.0, 64.995, 65.0, 0.005, 0.015]),
+            # Edge values as float32 holds them: hypothesis refuses a float64 that float32
+            # would round (64.995 is not exactly representable).
+            st.sampled_from(
+                [
+                    float(np.float32(v))
+                    for v in (np.nan, np.inf, -np.inf, 0.0, 64.995, 65.0, 0.005, 0.015)
+                ]
+            ),
         ),
     )
 )
