@@ -28,7 +28,8 @@ frames (the same JPEGs cycled, streamed to the file, ``--size WxH`` to shrink th
 frames fit in the time), runs ``topolog annotate --output`` on it in a subprocess per method
 (``gist``, ``bubble``, ``all``) and reports the child's peak RSS (``RUSAGE_CHILDREN``) and the
 seconds inside ``AnnotationSink.commit``, with each N's peak RSS as a ratio to the smallest N's
-(target: within 1.3x).
+(target: within 1.3x). ``--long-realtime`` runs them ``--realtime`` (the causal detectors and the
+causal place graph, which a live session runs too).
 
 SIGINT, SIGTERM and SIGHUP stop the bench and its annotate subprocess and delete the temporary
 folder.
@@ -36,6 +37,7 @@ folder.
     python bench/speed/annotate.py [--frames 3000] [--big] [--repeat 3] [--profile] [--data DIR]
                                    [--method place|gist] [--compare place|gist]
     python bench/speed/annotate.py --long 3000,30000,100000 [--size 160x120] [--data DIR]
+                                   [--long-methods M,...] [--long-realtime]
 """
 
 from __future__ import annotations
@@ -187,8 +189,12 @@ def resized(jpegs: list[bytes], size: str | None) -> list[bytes]:
     return out
 
 
-def annotate_child(log: Path, out: Path, method: str) -> dict[str, float]:
+def annotate_child(
+    log: Path, out: Path, method: str, realtime: bool = False
+) -> dict[str, float]:
     """Peak RSS (MB) and commit seconds of one ``topolog annotate`` in a fresh subprocess.
+
+    ``realtime``: ``--realtime --speed 10000`` (the causal run, as fast as it computes).
 
     ``RUSAGE_CHILDREN``'s ``ru_maxrss`` is the largest of the children waited for, so each run
     goes through a short-lived intermediate process whose only child is the annotate.
@@ -203,6 +209,8 @@ def annotate_child(log: Path, out: Path, method: str) -> dict[str, float]:
     )
     command = [sys.executable, "-c", _CHILD, "annotate", str(log), "--method", method,
                "--output", str(out), "--force"]
+    if realtime:
+        command += ["--realtime", "--speed", "10000"]
     start = time.perf_counter()
     # In a session of its own, so that an interrupted bench stops the annotate too (the
     # intermediate process alone would leave it writing into the folder being deleted).
@@ -259,6 +267,7 @@ def long_logs(
     origin: str,
     size: str | None,
     methods: tuple[str, ...] = LONG_METHODS,
+    realtime: bool = False,
 ) -> None:
     """``--long``: peak RSS and commit seconds per method at each frame count (JSON on stdout)."""
     figures: dict[str, dict[str, dict[str, float]]] = {m: {} for m in methods}
@@ -268,7 +277,9 @@ def long_logs(
             log_path = tmp / f"long-{n}.mcap"
             write_jpeg_log(log_path, jpegs, n)  # (streams: one frame in memory at a time)
             for method in methods:
-                figures[method][str(n)] = annotate_child(log_path, tmp / "out.mcap", method)
+                figures[method][str(n)] = annotate_child(
+                    log_path, tmp / "out.mcap", method, realtime
+                )
                 print(f"{n} frames, {method}: {figures[method][str(n)]}", file=sys.stderr)
             log_path.unlink()
     base = str(min(counts))
@@ -280,6 +291,7 @@ def long_logs(
         "benchmark": "annotate_memory_vs_log_length",
         "source": origin,
         "frame_size": size or "640x480",
+        "realtime": realtime,
         "frames": counts,
         "figures": figures,
         "peak_rss_ratio_to_smallest": ratios,
@@ -299,6 +311,8 @@ def main() -> None:
     parser.add_argument("--size", metavar="WxH", help="with --long: frames re-encoded at this size")
     parser.add_argument("--long-methods", metavar="M[,M...]", default=",".join(LONG_METHODS),
                         help="with --long: the methods to run (default: all four)")
+    parser.add_argument("--long-realtime", action="store_true",
+                        help="with --long: run annotate --realtime (the causal run and graph)")
     parser.add_argument(
         "--method", choices=("place", "gist"), default="place", help="what annotate runs"
     )
@@ -320,7 +334,8 @@ def main() -> None:
         unknown = sorted(set(methods) - set(LONG_METHODS))
         if unknown:
             parser.error(f"--long-methods: unknown {unknown}; choose from {list(LONG_METHODS)}")
-        long_logs(counts, resized(jpegs, args.size), origin, args.size, methods)
+        long_logs(counts, resized(jpegs, args.size), origin, args.size, methods,
+                  args.long_realtime)
         return
     with tempfile.TemporaryDirectory(prefix="topolog-bench-annotate-", dir="/tmp") as name:
         tmp = Path(name)

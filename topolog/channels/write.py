@@ -56,8 +56,7 @@ from topolog.detectors.events import ChangePoint, Event, Ignored, PlaceStarted, 
 from topolog.pipeline.options import DESCRIPTOR_OF
 from topolog.pipeline.results import MethodResult, StreamResult
 from topolog.pipeline.spilled import iter_rows
-from topolog.places.graph import PlaceGraph
-from topolog.places.online import place_rows, segments_in_order
+from topolog.places.graph import PlaceGraph, place_rows, segments_in_order
 from topolog.places.positions import GraphLayout, arc_layout, layout_on_path
 
 if TYPE_CHECKING:
@@ -317,7 +316,7 @@ def place_messages(
     frame, stamp : int
         The frame's index in its stream and its stamp (ns).
     node, ordinal : int
-        Its graph node and its segment's ordinal (:func:`~topolog.places.online.place_rows`),
+        Its graph node and its segment's ordinal (:func:`~topolog.places.graph.place_rows`),
         -1 in no place.
     revisit : bool
     height : int

@@ -9,7 +9,7 @@ topics with the same schemas and message encoders as the file outputs
   from the log or the live source (:meth:`LiveAnnotations.raw`);
 * after its detection: its ``gist`` / ``bubble`` descriptor and its ``detector`` state, the events
   the detectors declared on it (``change_point_events``, ``change_points``), and its ``status``;
-* when a segment closes (:class:`~topolog.places.online.OnlinePlaces`): ``place`` and
+* when a segment closes (:class:`~topolog.pipeline.online_places.OnlinePlaces`): ``place`` and
   ``place_overlay`` of every frame whose place became final (exactly what the file of the run
   holds), and a ``place_graph`` / ``place_frame`` snapshot per new segment. The graph is laid out
   as it stands then; the file lays out the final graph, so node positions may differ.
@@ -49,7 +49,7 @@ from topolog.channels.write import (
 )
 from topolog.live.pace import FrameQueue
 from topolog.pipeline.options import DESCRIPTOR_OF, METHODS
-from topolog.places.online import place_rows
+from topolog.places.graph import place_rows
 from topolog.recording.frames import Frame, StreamInfo
 
 if TYPE_CHECKING:

@@ -18,12 +18,14 @@ offline and the real-time (causal) runs are the same computation.
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Sequence
 from typing import Any, overload
 
 import numpy as np
 
 from topolog.detectors.events import Event
+from topolog.pipeline.online_places import OnlineKeyframePlaces, OnlinePlaces
 from topolog.pipeline.params import Parameters
 from topolog.pipeline.results import MethodResult
 from topolog.pipeline.spilled import (
@@ -32,10 +34,10 @@ from topolog.pipeline.spilled import (
     SpilledRows,
     TraceList,
     iter_rows,
+    mapped_rows,
     normalized_rows,
 )
 from topolog.places.graph import PlaceGraph
-from topolog.places.online import OnlineKeyframePlaces, OnlinePlaces
 
 
 def kalman_kwargs(params: Parameters) -> dict[str, Any]:
@@ -177,10 +179,10 @@ class Detectors:
     ``place`` method's detector is fed frame by frame in both modes.
 
     With ``online_places`` (a real-time run) each method's place graph is built as its segments
-    close (:class:`~topolog.places.online.OnlinePlaces`, in :attr:`places`; for gist and bubble
-    only with causal normalisation), so a frame's place is known, for good, while the run goes on;
-    otherwise the graph is built at :meth:`finish` on the whole stream's scale. The ``place``
-    method's graph is on a fixed scale, so its causal graph equals the offline one.
+    close (:class:`~topolog.pipeline.online_places.OnlinePlaces`, in :attr:`places`; for gist and
+    bubble only with causal normalisation), so a frame's place is known, for good, while the run
+    goes on; otherwise the graph is built at :meth:`finish` on the whole stream's scale. The
+    ``place`` method's graph is on a fixed scale, so its causal graph equals the offline one.
     """
 
     def __init__(
@@ -415,7 +417,8 @@ def method_result(
     traces : sequence of dict, optional
         The detector's per-frame internals.
     graph : PlaceGraph, optional
-        The graph when already built (a causal run's :class:`~topolog.places.online.OnlinePlaces`).
+        The graph when already built (a causal run's
+        :class:`~topolog.pipeline.online_places.OnlinePlaces`).
     """
     from topolog.pipeline.segments import add_segments
     from topolog.places.graph import PlaceGraphBuilder, segments_from_events
@@ -471,16 +474,7 @@ def keyframe_graph(
     builder = KeyframeGraphBuilder(**params.kwargs("keyframe_graph"))
     if gist.shape[0] == 0 or scale is None:
         return builder.graph
-    z: Rows
-    if isinstance(gist, SpilledRows):
-        # reference_units is elementwise: block by block gives the same values
-        writer = RowWriter(gist.shape[1], np.float64)
-        writer.spill_now()
-        for _, block in gist.blocks():
-            writer.add_block(reference_units(block, scale))
-        z = writer.finish()
-    else:
-        z = reference_units(gist, scale)
+    z = mapped_rows(gist, functools.partial(reference_units, reference_scale=scale))
     add_keyframe_segments(builder, segments_from_events(events, log_times), z, log_times)
     return builder.graph
 

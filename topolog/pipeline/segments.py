@@ -17,6 +17,7 @@ a place can last the whole log. Its summary is computed here instead, to the sam
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Iterable, Iterator
 from typing import TYPE_CHECKING
 
@@ -33,7 +34,9 @@ if TYPE_CHECKING:
 SEGMENT_BYTES = 8 << 20
 
 
-def add_segments(builder: PlaceGraphBuilder, segments: Iterable[Segment], normalized: Rows) -> None:
+def add_segments(
+    builder: PlaceGraphBuilder, segments: Iterable[Segment], normalized: Rows, *, first: int = 0
+) -> None:
     """``builder.add_segment(s, normalized[s.start : s.end + 1])`` for each segment, bounded.
 
     Parameters
@@ -45,35 +48,46 @@ def add_segments(builder: PlaceGraphBuilder, segments: Iterable[Segment], normal
         Normalised descriptor of every frame (:func:`~topolog.pipeline.detection.graph_vectors`).
         A segment of SpilledRows larger than :data:`SEGMENT_BYTES` is summarised from disk
         (:func:`spilled_summary`); the graph is the same.
+    first : int
+        Frame of ``normalized[0]`` (a causal run holds only the frames not yet in the graph).
     """
-    for segment, stop, columns in _with_columns(segments, normalized):
+    for segment, (start, stop), columns in _with_columns(segments, normalized, first):
         if columns is None:
-            builder.add_segment(segment, normalized[segment.start : segment.end + 1])
+            builder.add_segment(segment, normalized[start:stop])
         elif segment.n_frames >= builder.min_frames:  # (add_segment leaves it out too)
             assert isinstance(normalized, SpilledRows)  # (only spilled rows get a column copy)
-            builder.add_summary(segment, spilled_summary(normalized, columns, segment.start, stop))
+            summary = spilled_summary(normalized, columns, start, stop)
+            builder.add_summary(segment, _shifted(summary, first))
+
+
+def _shifted(summary: SegmentSummary | None, first: int) -> SegmentSummary | None:
+    """Return the summary with its keyframe as a frame of the stream (rows from frame ``first``)."""
+    if summary is None or first == 0:
+        return summary
+    return dataclasses.replace(summary, keyframe=summary.keyframe + first)
 
 
 def _with_columns(
-    segments: Iterable[Segment], rows: Rows
-) -> Iterator[tuple[Segment, int, ColumnCopy | None]]:
-    """Yield ``(segment, stop, columns)``: ``columns`` is None for a segment to read whole.
+    segments: Iterable[Segment], rows: Rows, first: int = 0
+) -> Iterator[tuple[Segment, tuple[int, int], ColumnCopy | None]]:
+    """Yield ``(segment, (start, stop), columns)``: ``columns`` is None for a segment to read whole.
 
-    A segment of SpilledRows larger than :data:`SEGMENT_BYTES` comes with the column-major copy
-    of ``rows`` (made once, at the first such segment, and closed at the end); ``stop`` is the
-    row after the segment's last one that ``rows`` holds.
+    ``rows[start:stop]`` are the segment's rows that ``rows`` holds (``rows[0]`` is frame
+    ``first``). A segment of SpilledRows larger than :data:`SEGMENT_BYTES` comes with the
+    column-major copy of ``rows`` (made once, at the first such segment, and closed at the end).
     """
     columns: ColumnCopy | None = None
     try:
         for segment in segments:
-            stop = min(segment.end + 1, len(rows))
-            size = max(stop - segment.start, 0) * rows.shape[1] * rows.dtype.itemsize
+            start = segment.start - first
+            stop = min(segment.end + 1 - first, len(rows))
+            size = max(stop - start, 0) * rows.shape[1] * rows.dtype.itemsize
             if not isinstance(rows, SpilledRows) or size <= SEGMENT_BYTES:
-                yield segment, stop, None
+                yield segment, (start, stop), None
                 continue
             if columns is None:
                 columns = ColumnCopy(rows)
-            yield segment, stop, columns
+            yield segment, (start, stop), columns
     finally:
         if columns is not None:
             columns.close()
@@ -124,7 +138,12 @@ def spilled_summary(
 
 
 def add_keyframe_segments(
-    builder: KeyframeGraphBuilder, segments: Iterable[Segment], z: Rows, log_times: np.ndarray
+    builder: KeyframeGraphBuilder,
+    segments: Iterable[Segment],
+    z: Rows,
+    log_times: np.ndarray,
+    *,
+    first: int = 0,
 ) -> None:
     """``builder.add_segment(s, z[rows], log_times[rows])`` for each segment, bounded.
 
@@ -143,19 +162,21 @@ def add_keyframe_segments(
         Every frame's GIST in reference units
         (:func:`~topolog.detectors.meanshift.reference_units`).
     log_times : (N,) int64
-        Log time of each frame, ns.
+        Log time of each frame of ``z``, ns.
+    first : int
+        Frame of ``z[0]`` and ``log_times[0]`` (a causal run holds only the frames not yet in
+        the graph).
     """
-    for segment, stop, columns in _with_columns(segments, z):
+    for segment, (start, stop), columns in _with_columns(segments, z, first):
         if columns is None:
-            rows = slice(segment.start, segment.end + 1)
-            builder.add_segment(segment, z[rows], log_times[rows])
+            builder.add_segment(segment, z[start:stop], log_times[start:stop])
             continue
         assert isinstance(z, SpilledRows)  # (only spilled rows get a column copy)
-        summary = spilled_summary(z, columns, segment.start, stop)
+        summary = _shifted(spilled_summary(z, columns, start, stop), first)
         if summary is None:
             continue  # (add_segment leaves a segment without a finite row out too)
         selector = builder.keyframe_selector()
-        for first, block in z.blocks(start=segment.start, stop=stop):
+        for row, block in z.blocks(start=start, stop=stop):
             keep = np.all(np.isfinite(block), axis=1)
-            selector.feed(block[keep], log_times[first : first + len(block)][keep])
+            selector.feed(block[keep], log_times[row : row + len(block)][keep])
         builder.add_place(segment, summary, selector.keyframes())

@@ -20,7 +20,7 @@ import os
 import pickle
 import tempfile
 from array import array
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from typing import IO, TYPE_CHECKING, Any, overload
 
 import numpy as np
@@ -374,10 +374,29 @@ def normalized_rows(rows: SpilledRows, normalizer: OfflineNormalizer) -> Spilled
     finally:
         columns.close()
     normalizer.center, normalizer.scale = center, scale
-    out = RowWriter(dim, np.float64)
-    out.spill_now()
-    for _, block in rows.blocks():
-        out.add_block(normalizer.transform(block))
-    result = out.finish()
+    result = mapped_rows(rows, normalizer.transform)
     assert isinstance(result, SpilledRows)
     return result
+
+
+def mapped_rows(rows: Rows, function: Callable[[np.ndarray], np.ndarray]) -> Rows:
+    """``function(rows)`` for a row-wise ``function`` that gives float64; on disk, block by block.
+
+    Parameters
+    ----------
+    rows : (N, D) array or SpilledRows
+    function : callable
+        ``(n, D)`` rows to ``(n, D)`` float64, each row on its own (a normaliser's transform, the
+        reference units): block by block then gives the same values.
+
+    Returns
+    -------
+    (N, D) float64 array, or SpilledRows when ``rows`` is.
+    """
+    if not isinstance(rows, SpilledRows):
+        return function(rows)
+    out = RowWriter(rows.shape[1], np.float64)
+    out.spill_now()
+    for _, block in rows.blocks():
+        out.add_block(function(block))
+    return out.finish()

@@ -45,7 +45,7 @@ class Segment:
 
 
 def segments_from_events(
-    events: Iterable[Event], log_times: Sequence[int] | np.ndarray
+    events: Iterable[Event], log_times: Sequence[int] | np.ndarray, *, first: int = 0
 ) -> list[Segment]:
     """Turn a detector's events into segments.
 
@@ -55,6 +55,11 @@ def segments_from_events(
         Everything a detector's ``update`` and ``finish`` returned.
     log_times : (N,) int
         Log time of every frame of the stream, ns (N is the number of frames).
+    first : int
+        ``log_times[0]`` is frame ``first``: only the segments of frames ``first .. first + N - 1``
+        are made, from a start at ``first`` or later (a causal run's frames not yet in the graph;
+        its events before them change nothing but must keep saying which kind the detector
+        gives).
 
     Returns
     -------
@@ -72,10 +77,13 @@ def segments_from_events(
     starts: list[int]
     stops: list[int]
     if any(isinstance(e, (PlaceStarted, Transition)) for e in events):
-        starts = sorted({e.index for e in events if isinstance(e, PlaceStarted)})
-        stops = sorted([e.start for e in events if isinstance(e, Transition)] + starts + [n])
+        starts = sorted({e.index - first for e in events if isinstance(e, PlaceStarted)})
+        stops = sorted(
+            [e.start - first for e in events if isinstance(e, Transition)] + starts + [n]
+        )
     else:
-        cuts = sorted({e.index for e in events if isinstance(e, ChangePoint) and 0 < e.index < n})
+        cuts = sorted({e.index - first for e in events
+                       if isinstance(e, ChangePoint) and 0 < e.index - first < n})
         starts = [0, *cuts]
         stops = [*cuts, n]
     segments = []
@@ -84,7 +92,7 @@ def segments_from_events(
             continue
         stop = next(s for s in stops if s > start)
         end = min(stop, n) - 1
-        segments.append(Segment(start, end, int(times[start]), int(times[end])))
+        segments.append(Segment(start + first, end + first, int(times[start]), int(times[end])))
     return segments
 
 
@@ -410,3 +418,39 @@ def build_place_graph(
     for seg in segments:
         builder.add_segment(seg, values[seg.start : seg.end + 1])
     return builder.graph
+
+
+def place_rows(graph: PlaceGraph, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Each frame's place in a graph, as the ``place`` channel writes it.
+
+    Parameters
+    ----------
+    graph : PlaceGraph
+    n : int
+        Frames.
+
+    Returns
+    -------
+    labels : (n,) int64
+        Node of each frame, -1 in no place.
+    ordinals : (n,) int64
+        Position of the frame's segment among the graph's segments in stream order (the channel's
+        ``place_id``), -1 in no place.
+    revisits : (n,) bool
+        The frame's segment revisits its node.
+    """
+    labels = graph.frame_labels(n)
+    ordinals = np.full(n, -1, dtype=np.int64)
+    revisits = np.zeros(n, dtype=bool)
+    for ordinal, (start, end, _node, revisit) in enumerate(segments_in_order(graph)):
+        ordinals[start : end + 1] = ordinal
+        revisits[start : end + 1] = revisit
+    return labels, ordinals, revisits
+
+
+def segments_in_order(graph: PlaceGraph) -> list[tuple[int, int, int, bool]]:
+    """``(start, end, node id, is revisit)`` of every segment of the graph, in stream order."""
+    rows: list[tuple[int, int, int, bool]] = []
+    for node in graph.nodes:
+        rows.extend((s.start, s.end, node.id, k > 0) for k, s in enumerate(node.segments))
+    return sorted(rows)
