@@ -16,6 +16,10 @@ plus the setting with the best mean F1 over the real sequences with truth ("best
 every default row: what the same number of random change points scores (mean and 80th percentile
 F1 of :func:`topolog.evaluation.baseline.random_baseline`). One set of defaults for all sequences.
 
+``--variants`` adds topolog's single-room negatives, the metamorphic variants and the revisits:
+pairs against the corridor's loop-closure truth, and on every labelled sequence the revisits
+claimed and right by truth label (:func:`label_revisits`), with the nodes of the one-place ones.
+
 Prints a table, then (with ``--json``) writes every number to a JSON file. Slow peer runs are
 cached in /tmp/topolog-peers (keyed by sequence content and setting).
 """
@@ -27,6 +31,7 @@ import hashlib
 import json
 import logging
 import time
+from collections import Counter
 from pathlib import Path
 from typing import Any
 
@@ -342,7 +347,12 @@ def run_variants(seqs: list[Sequence], names: list[str] | None) -> dict[str, Any
     negatives += hard_negatives()
     chosen = [m for m in VARIANT_METHODS if not names or m in names]
     table = methods()
-    out: dict[str, Any] = {"negatives": {}, "metamorphic": {}, "revisits": corridor_revisits()}
+    out: dict[str, Any] = {
+        "negatives": {},
+        "metamorphic": {},
+        "revisits": corridor_revisits(),
+        "revisits_by_label": revisit_rows([s for s in real if s.truth is not None], negatives),
+    }
     for name in chosen:
         runner = table[name][0]
         rows = {}
@@ -373,6 +383,58 @@ def run_variants(seqs: list[Sequence], names: list[str] | None) -> dict[str, Any
                 }
         out["metamorphic"][name] = meta
         logging.info("variants: %s done", name)
+    return out
+
+
+#: the topolog methods whose place graphs the revisit rows report: name -> (method, normalisation)
+GRAPH_METHODS = {
+    "topolog_place": ("place", "offline"),
+    "topolog_gist": ("gist", "offline"),
+    "topolog_gist_causal": ("gist", "causal"),
+}
+
+
+def label_revisits(graph: Any, truth: Any) -> tuple[int, int]:
+    """Return the revisits a graph claims and how many join a node of the same truth place.
+
+    A segment's place is the most common truth label of its frames that are in a place (not a
+    transition); a revisit is right when its segment's place is that of the node's first visit.
+    """
+
+    def place_of(segment: Any) -> str | None:
+        labels = [truth.labels[i] for i in range(segment.start, segment.end + 1)
+                  if truth.kinds[i] == "place"]
+        return Counter(labels).most_common(1)[0][0] if labels else None
+
+    nodes = {node.id: node for node in graph.nodes}
+    right = 0
+    for revisit in graph.revisits:
+        here, there = place_of(revisit.segment), place_of(nodes[revisit.node].segments[0])
+        right += here is not None and here == there
+    return len(graph.revisits), right
+
+
+def revisit_rows(labelled: list[Sequence], one_place: list[Sequence]) -> dict[str, Any]:
+    """Revisits claimed and right (by truth label) per labelled sequence; one-place nodes."""
+    out: dict[str, Any] = {}
+    for name, (method, normalization) in GRAPH_METHODS.items():
+        row: dict[str, Any] = {}
+        for seq in labelled:
+            graph = topolog_result(method, seq, {}, normalization).graph
+            claimed, right = label_revisits(graph, seq.truth)
+            row[seq.name] = {
+                "nodes": len(graph.nodes),
+                "revisits": claimed,
+                "right": right,
+                "precision": round(right / claimed, 3) if claimed else None,
+            }
+        graphs = [topolog_result(method, seq, {}, normalization).graph for seq in one_place]
+        row["one_place"] = {
+            "sequences": len(graphs),
+            "more_than_one_node": sum(len(g.nodes) > 1 for g in graphs),
+            "revisits": sum(len(g.revisits) for g in graphs),
+        }
+        out[name] = row
     return out
 
 
@@ -417,6 +479,19 @@ def variants_table(report: dict[str, Any]) -> str:
             for v in variants
         ]
         lines.append(name[:28].ljust(28) + "".join(cells))
+    lines += ["", "revisits right by truth label (claimed / right / precision; nodes):"]
+    for name, rows in report.get("revisits_by_label", {}).items():
+        cells = [
+            f"{seq}: {r['revisits']}/{r['right']}/"
+            + ("-" if r["precision"] is None else f"{r['precision']:.2f}") + f"; {r['nodes']}"
+            for seq, r in rows.items() if seq != "one_place"
+        ]
+        one = rows["one_place"]
+        cells.append(
+            f"one-place: {one['more_than_one_node']} of {one['sequences']} with >1 node, "
+            f"{one['revisits']} revisits"
+        )
+        lines.append(name[:28].ljust(28) + " | ".join(cells))
     lines += ["", "corridor revisits (pairs vs samples_GT.bmp):"]
     for name, row in report["revisits"].items():
         lines.append(
