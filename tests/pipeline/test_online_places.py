@@ -13,14 +13,16 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from topolog.detectors.events import ChangePoint, Event, PlaceStarted, Transition
-from topolog.pipeline import online_places, segments, spilled
-from topolog.pipeline.online_places import OnlinePlaces, ScaleSample
+from topolog.pipeline import Parameters, online_places, segments, spilled
+from topolog.pipeline.detection import keyframe_graph
+from topolog.pipeline.online_places import OnlineKeyframePlaces, OnlinePlaces, ScaleSample
 from topolog.places.graph import (
     PlaceGraphBuilder,
     place_rows,
     segments_from_events,
     segments_in_order,
 )
+from topolog.places.keyframes import KeyframeGraphBuilder
 
 
 def _stream() -> tuple[np.ndarray, dict[int, list[ChangePoint]]]:
@@ -165,3 +167,30 @@ def test_the_scale_sample_is_every_stride_th_frame(n: int, capacity: int) -> Non
     assert len(held) <= capacity
     # and the stride is the smallest power of two that fits the frames
     assert sample.stride == 1 or -(-n // (sample.stride // 2)) > capacity
+
+
+@pytest.mark.parametrize("budget", [None, 100])
+def test_the_causal_keyframe_graph_is_the_offline_one(
+    budget: int | None, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The ``place`` method's causal graph equals the whole-stream one, in memory or on disk."""
+    if budget is not None:
+        monkeypatch.setattr(spilled, "SPILL_BYTES", budget)
+        monkeypatch.setattr(segments, "SEGMENT_BYTES", budget)
+    rows, declared = _stream()
+    times = np.arange(len(rows), dtype=np.int64) * 250_000_000
+    params = Parameters()
+    online = OnlineKeyframePlaces(
+        KeyframeGraphBuilder(**params.kwargs("keyframe_graph")),
+        params.kwargs("place")["reference_scale"],
+    )
+    events: list[Event] = []
+    for i, row in enumerate(rows):
+        online.update(i, int(times[i]), row.astype(np.float32), declared.get(i, []))
+        events += declared.get(i, [])
+    online.finish()
+    offline = keyframe_graph(rows.astype(np.float32), events, times, params)
+    assert json.dumps(online.graph.to_dict(), sort_keys=True) == json.dumps(
+        offline.to_dict(), sort_keys=True
+    )
+    assert len(offline.nodes) == 2 and len(offline.revisits) == 1
