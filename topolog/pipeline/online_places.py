@@ -42,8 +42,8 @@ class ScaleSample:
 
     Rows of positions ``0, s, 2s, ...`` are kept, ``s = 1`` at first; when the sample is full,
     every other row is dropped and ``s`` doubles. Up to ``capacity`` frames the sample is every
-    frame (the fit is the whole-stream one); beyond, a median over thousands of frames evenly
-    spread over the whole run, in fixed memory and fixed time per fit.
+    frame (the fit is the whole-stream one); beyond, it is half to all of ``capacity`` frames
+    evenly spread over the whole run: fixed memory and a fixed time per fit.
 
     Parameters
     ----------
@@ -101,7 +101,8 @@ class OnlinePlaces:
     Attributes
     ----------
     final : int
-        Frames ``0 .. final - 1`` have their final place (:meth:`places`).
+        Frames ``0 .. final - 1`` have their final place
+        (:func:`~topolog.places.graph.place_rows` of :attr:`graph`).
     """
 
     def __init__(self, builder: PlaceGraphBuilder) -> None:
@@ -143,8 +144,11 @@ class OnlinePlaces:
         self._times.append(int(log_time))
         self._n += 1
         self._sampled(position, row)
-        self._events.extend(events)
-        return self._close(final=False) if events else 0
+        # Only change points, place starts and transitions cut the stream; ignored frames are
+        # not kept (a long place of blurred frames would otherwise pile them up).
+        cuts = [e for e in events if _frame(e) >= 0]
+        self._events.extend(cuts)
+        return self._close(final=False) if cuts else 0
 
     def _sampled(self, position: int, row: np.ndarray) -> None:
         """Keep what the scale is fitted on (the causal graph of :class:`OnlinePlaces` only)."""
@@ -160,7 +164,7 @@ class OnlinePlaces:
         int
             Frames whose place became final now (up to every frame fed).
         """
-        self._events.extend(events)
+        self._events.extend(e for e in events if _frame(e) >= 0)
         return self._close(final=True)
 
     def _close(self, *, final: bool) -> int:
