@@ -396,6 +396,12 @@ def _str(text: str) -> str:
     return json.dumps(text, ensure_ascii=False)
 
 
+@functools.lru_cache(maxsize=256)
+def _key(name: str) -> str:
+    """Return a field name as JSON text (the same few names every frame: json.dumps once each)."""
+    return _str(name)
+
+
 def _color(rgba: Sequence[float]) -> str:
     r, g, b, a = (_num(c) for c in rgba)
     return f'{{"r":{r},"g":{g},"b":{b},"a":{a}}}'
@@ -458,7 +464,7 @@ def detector_message(
         ``…/detector.abs_k_max``. A non-finite number is left out, a non-finite curve entry
         written as 0, and both are named in ``nonfinite`` (``"distance"``, ``"k[3]"``).
     """
-    parts = [f'"timestamp":{_time(stamp)}', f'"frame":{int(frame)}', f'"detector":{_str(detector)}']
+    parts = [f'"timestamp":{_time(stamp)}', f'"frame":{int(frame)}', f'"detector":{_key(detector)}']
     nonfinite: list[str] = []
     for name, value in values.items():
         field = DETECTOR_FIELDS.get(name)
@@ -485,7 +491,7 @@ def detector_message(
                 nonfinite.append(name)
                 continue
             text = repr(v)
-        parts.append(f"{_str(name)}:{text}")
+        parts.append(f"{_key(name)}:{text}")
     if nonfinite:
         parts.append(f'"nonfinite":{json.dumps(nonfinite)}')
     return ("{" + ",".join(parts) + "}").encode()
