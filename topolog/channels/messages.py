@@ -442,7 +442,7 @@ def descriptor_message(values: np.ndarray, *, frame: int, stamp: int, descriptor
         body = "[" + ",".join(map(repr, arr.astype(np.float64).tolist())) + "]"
     tail = f',"finite":false,"nonfinite":{json.dumps(bad)}' if bad else ',"finite":true'
     return (
-        f'{{"timestamp":{_time(stamp)},"frame":{int(frame)},"descriptor":{_str(descriptor)},'
+        f'{{"timestamp":{_time(stamp)},"frame":{int(frame)},"descriptor":{_key(descriptor)},'
         f'"values":{body}{tail}}}'
     ).encode()
 

@@ -52,7 +52,14 @@ from topolog.channels.messages import (
     place_message,
     scene_update_message,
 )
-from topolog.detectors.events import ChangePoint, Event, Ignored, PlaceStarted, Transition
+from topolog.detectors.events import (
+    ChangePoint,
+    Event,
+    Ignored,
+    PlaceStarted,
+    Transition,
+    event_frame,
+)
 from topolog.pipeline.options import DESCRIPTOR_OF
 from topolog.pipeline.results import MethodResult, StreamResult
 from topolog.pipeline.spilled import iter_rows
@@ -106,12 +113,6 @@ class WrittenGraph:
     how: str
     place_frame: str
     extent: tuple[float, float, float, float]
-
-
-def _event_frame(event: Event) -> int:
-    if isinstance(event, Transition):
-        return event.start
-    return event.index
 
 
 def _detector_values(stream: StreamResult, position: int) -> dict[str, Any]:
@@ -356,7 +357,7 @@ def event_messages(
     list of (str, int, bytes)
         Its ``change_point_events`` message, and for a change point its ``change_points`` one.
     """
-    position = min(max(_event_frame(event), 0), frames.size - 1)
+    position = min(max(event_frame(event), 0), frames.size - 1)
     stamp, at = int(stamps[position]), int(times[position])
     rows = [("change_point_events", at, _frame_event(event, frames, stamp, method))]
     if isinstance(event, ChangePoint):

@@ -69,3 +69,10 @@ class PlaceStarted:
 
 
 Event = ChangePoint | Transition | Ignored | PlaceStarted
+
+
+def event_frame(event: Event) -> int:
+    """Return the frame an event is about: a transition's first frame, else its ``index``."""
+    if isinstance(event, Transition):
+        return event.start
+    return event.index

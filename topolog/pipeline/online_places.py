@@ -23,7 +23,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from topolog.detectors.events import ChangePoint, Event, PlaceStarted, Transition
+from topolog.detectors.events import ChangePoint, Event, PlaceStarted, Transition, event_frame
 from topolog.detectors.normalize import OfflineNormalizer
 from topolog.errors import DetectorError
 from topolog.pipeline.spilled import Rows, RowWriter, mapped_rows
@@ -35,6 +35,8 @@ from topolog.places.keyframes import KeyframeGraphBuilder
 SAMPLE_BYTES = 1 << 20
 #: the fewest rows :class:`ScaleSample` holds before it thins
 MIN_SAMPLE_ROWS = 1024
+#: the events that cut a stream into segments (an ignored frame cuts nothing)
+_CUTS = (ChangePoint, PlaceStarted, Transition)
 
 
 class ScaleSample:
@@ -146,7 +148,7 @@ class OnlinePlaces:
         self._sampled(position, row)
         # Only change points, place starts and transitions cut the stream; ignored frames are
         # not kept (a long place of blurred frames would otherwise pile them up).
-        cuts = [e for e in events if _frame(e) >= 0]
+        cuts = [e for e in events if isinstance(e, _CUTS)]
         self._events.extend(cuts)
         return self._close(final=False) if cuts else 0
 
@@ -164,7 +166,7 @@ class OnlinePlaces:
         int
             Frames whose place became final now (up to every frame fed).
         """
-        self._events.extend(e for e in events if _frame(e) >= 0)
+        self._events.extend(e for e in events if isinstance(e, _CUTS))
         return self._close(final=True)
 
     def _close(self, *, final: bool) -> int:
@@ -196,7 +198,7 @@ class OnlinePlaces:
         # The events of frames before ``first`` cut nothing any more. (A place-start detector's
         # segment ends where its next place start or transition begins, at ``first``: that event
         # stays, and tells segments_from_events which kind of detector this is.)
-        self._events = [e for e in self._events if _frame(e) >= first]
+        self._events = [e for e in self._events if event_frame(e) >= first]
 
     def _add(self, closed: Sequence[Segment], rows: Rows, times: np.ndarray) -> None:
         """Add the segments that just closed, on the scale of the frames seen so far.
@@ -209,15 +211,6 @@ class OnlinePlaces:
         normalizer = _fitted(self._sample.rows())
         transform = _as_float64 if normalizer is None else normalizer.transform
         add_segments(self.builder, closed, mapped_rows(rows, transform), first=self._first)
-
-
-def _frame(event: Event) -> int:
-    """Return the frame an event is about (a transition's first), -1 for one that cuts nothing."""
-    if isinstance(event, (ChangePoint, PlaceStarted)):
-        return event.index
-    if isinstance(event, Transition):
-        return event.start
-    return -1
 
 
 def _as_float64(rows: np.ndarray) -> np.ndarray:

@@ -318,8 +318,9 @@ def _check_same_events(
 
 
 def _event_frames(events: Sequence[Event]) -> list[tuple[str, int]]:
-    return [(type(e).__name__, int(getattr(e, "index", getattr(e, "start", -1))))
-            for e in events]
+    from topolog.detectors.events import event_frame
+
+    return [(type(e).__name__, event_frame(e)) for e in events]
 
 
 def shown_frames(method: MethodResult) -> list[int]:
