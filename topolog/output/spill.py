@@ -6,8 +6,10 @@ appends each channel's messages to its own run file as they come (a few bytes of
 channel, none per message), and :meth:`MessageSpill.merged` yields them back in exactly the order
 ``sorted()`` would give the ``(log_time, channel_id, insertion order)`` tuples: a k-way merge of
 the runs. A run whose messages did not arrive in time order (detector events are emitted when they
-are declared, not at the frame they name) is sorted on its own first, through an index of 20 bytes
-per message of that channel only.
+are declared, not at the frame they name) is sorted on its own first, by an external merge sort of
+its index (log time, arrival number, file offset: 24 bytes a message): blocks of ``sort_block``
+entries are sorted in memory and written to an unlinked file, then merged, so memory stays bounded
+however many messages a day-long run leaves out of order.
 
 The run files are unlinked as soon as they are created (``tempfile.TemporaryFile``) and read back
 through their one handle with ``os.pread``: a run killed at any moment leaves nothing behind, and
@@ -34,6 +36,11 @@ from topolog.output.faults import checkpoint
 _HEAD = struct.Struct("<QQI")
 #: bytes buffered per run before they go to its file
 _BUFFER = 1 << 16
+#: one entry of an out-of-order run's index: log time, arrival number, file offset
+_INDEX = np.dtype([("t", "<u8"), ("seq", "<u8"), ("off", "<u8")])
+_ENTRY = struct.Struct("<QQQ")
+#: index entries read at a time from each sorted block during the merge (24 KiB)
+_INDEX_READ = 1024
 
 
 @dataclass
@@ -65,15 +72,22 @@ class MessageSpill:
     directory : str or Path, optional
         Where the temporary files go (default: the system's); put them on the file system of the
         output, so a full disk shows up where the data goes.
+    sort_block : int, default 131072
+        Index entries of an out-of-order run sorted in memory at a time (24 bytes each: 3 MiB);
+        a longer run is sorted in blocks on disk and merged.
 
     Notes
     -----
     Use it as a context manager, or call :meth:`close`: the files are closed (and so freed).
-    Memory: a write buffer of up to 64 KiB and a few counters per channel, nothing per message.
+    Memory: a write buffer of up to 64 KiB and a few counters per channel, nothing per message;
+    reading an out-of-order run adds one block of its index, then 24 KiB per block while merging.
     """
 
-    def __init__(self, directory: str | Path | None = None) -> None:
+    def __init__(self, directory: str | Path | None = None, *, sort_block: int = 1 << 17) -> None:
+        if sort_block < 1:
+            raise ValueError(f"sort_block must be at least 1, not {sort_block}")
         self._dir = None if directory is None else str(directory)
+        self._sort_block = sort_block
         self._runs: dict[int, _Run] = {}
 
     # ------------------------------------------------------------------------------------ writing
@@ -142,8 +156,7 @@ class MessageSpill:
         for log_time, cid, _seq, publish, data in heapq.merge(*streams):
             yield log_time, cid, publish, data
 
-    @staticmethod
-    def _read_run(cid: int, run: _Run) -> Iterator[tuple[int, int, int, int, bytes]]:
+    def _read_run(self, cid: int, run: _Run) -> Iterator[tuple[int, int, int, int, bytes]]:
         fd = run.handle.fileno()
         if run.in_order:
             reader = _Reader(fd)
@@ -151,20 +164,44 @@ class MessageSpill:
                 log_time, publish, length = _HEAD.unpack(reader.take(_HEAD.size))
                 yield log_time, cid, seq, publish, reader.take(length)
             return
-        # Out of order: index (log_time, offset) of this channel only, then read by offset in
-        # sorted order (a stable sort keeps insertion order among equal times).
-        index = np.zeros(run.count, dtype=[("t", "<u8"), ("off", "<u8")])
-        reader = _Reader(fd)
-        for seq in range(run.count):
-            offset = reader.offset
-            log_time, _publish, length = _HEAD.unpack(reader.take(_HEAD.size))
-            index[seq] = (log_time, offset)
-            reader.skip(length)
-        order = np.argsort(index["t"], kind="stable")
-        for seq in order.tolist():
-            offset = int(index["off"][seq])
-            log_time, publish, length = _HEAD.unpack(os.pread(fd, _HEAD.size, offset))
+        # Out of order: read the messages by offset in the order of their sorted index
+        for log_time, seq, offset in self._sorted_index(fd, run.count):
+            _t, publish, length = _HEAD.unpack(os.pread(fd, _HEAD.size, offset))
             yield log_time, cid, seq, publish, os.pread(fd, length, offset + _HEAD.size)
+
+    def _sorted_index(self, fd: int, count: int) -> Iterator[tuple[int, int, int]]:
+        """Yield ``(log_time, seq, offset)`` of a run's ``count`` messages, sorted.
+
+        Each block of ``sort_block`` entries is sorted by a stable sort on the time (so equal
+        times keep their arrival order); several blocks go to an unlinked file and are merged on
+        ``(log_time, seq)``, which is the same order.
+        """
+        reader = _Reader(fd)
+        blocks: list[tuple[int, int]] = []  # (byte offset in the index file, entries)
+        index_file: BinaryIO | None = None
+        try:
+            for start in range(0, count, self._sort_block):
+                block = np.empty(min(self._sort_block, count - start), dtype=_INDEX)
+                for k in range(block.size):
+                    offset = reader.offset
+                    log_time, _publish, length = _HEAD.unpack(reader.take(_HEAD.size))
+                    block[k] = (log_time, start + k, offset)
+                    reader.skip(length)
+                block = block[np.argsort(block["t"], kind="stable")]
+                if block.size == count:  # one block: no file
+                    yield from _entries(block.data)
+                    return
+                if index_file is None:
+                    index_file = tempfile.TemporaryFile(  # noqa: SIM115
+                        prefix=".topolog-index-", dir=self._dir)
+                blocks.append((index_file.tell(), block.size))
+                index_file.write(block.tobytes())
+            assert index_file is not None
+            index_file.flush()
+            yield from heapq.merge(*(_index_block(index_file.fileno(), at, n) for at, n in blocks))
+        finally:
+            if index_file is not None:
+                index_file.close()
 
     # ------------------------------------------------------------------------------------ lifecycle
     def close(self) -> None:
@@ -183,6 +220,22 @@ class MessageSpill:
         tb: TracebackType | None,
     ) -> None:
         self.close()
+
+
+def _entries(index: bytes | memoryview) -> Iterator[tuple[int, int, int]]:
+    """``(log_time, seq, offset)`` of each entry of an index (an array or its bytes), lazily.
+
+    Unpacked one entry at a time: a list of Python ints would take six times the bytes.
+    """
+    return _ENTRY.iter_unpack(index)
+
+
+def _index_block(fd: int, at: int, entries: int) -> Iterator[tuple[int, int, int]]:
+    """Yield the ``(log_time, seq, offset)`` entries of one sorted index block on disk."""
+    for first in range(0, entries, _INDEX_READ):
+        n = min(_INDEX_READ, entries - first)
+        raw = os.pread(fd, n * _INDEX.itemsize, at + first * _INDEX.itemsize)
+        yield from _entries(raw)
 
 
 class _Reader:
