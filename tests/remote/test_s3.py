@@ -2,7 +2,8 @@
 
 info and annotate read a log by range requests through its MCAP index; annotations go to a sidecar
 (beside the object, or under ``--output-dir``), never in place; batch lists a prefix, reports a
-corrupt object and carries on, and a rerun after an interrupted batch skips the logs it finished.
+corrupt object and carries on, a rerun after an interrupted batch skips the logs it finished, and a
+Ray batch (workers in their own processes) writes the same objects as the local engine.
 """
 
 from __future__ import annotations
@@ -173,3 +174,27 @@ def test_a_batch_rerun_after_an_interruption_skips_the_logs_it_finished(
     assert {n for n, s in status.items() if s == "ok"} == set(names) - skipped != set()
     assert sorted(s3.fs.ls(f"{s3.bucket}/out", refresh=True)) == [
         f"{s3.bucket}/out/{n}.topolog.mcap" for n in names]
+
+
+def test_a_ray_batch_over_a_prefix_writes_what_the_local_engine_writes(
+    s3: S3, small: Path, tmp_path: Path,
+) -> None:
+    # the fleet case: Ray workers (their own processes, started by the batch) read the objects
+    # and write the sidecars to object storage, with the endpoint and credentials they inherit
+    ray = pytest.importorskip("ray", reason="Ray is not installed (pip install 'topolog[ray]')")
+    names = ["a.mcap", "b.mcap"]
+    for name in names:
+        upload(s3, small, f"fleet/{name}")
+    spec = RunSpec(method="gist", cameras=(CAMERA,))
+    by_ray = run_batch([s3.url("fleet/")], spec, engine="ray", jobs=2,
+                       output_dir=s3.url("ray/"), progress=False)
+    assert not ray.is_initialized()  # the local Ray the batch started is shut down
+    by_local = run_batch([s3.url("fleet/")], spec, jobs=1, output_dir=s3.url("local/"),
+                         progress=False)
+    for result in (by_ray, by_local):
+        assert {Path(r.path).name: r.status for r in result.rows} == dict.fromkeys(names, "ok")
+    for name in names:
+        written = s3.fs.cat_file(f"{s3.bucket}/ray/{name}.topolog.mcap")
+        assert written == s3.fs.cat_file(f"{s3.bucket}/local/{name}.topolog.mcap")
+        (tmp_path / name).write_bytes(written)
+        assert topolog_messages(tmp_path / name)[f"/topolog{CAMERA}/place"], name
