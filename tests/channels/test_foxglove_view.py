@@ -156,8 +156,8 @@ def test_the_graph_sits_on_the_robots_path(
     assert trails == sorted(trails)  # the path as far as the robot came
     last = [e for e in entities if e["id"] == "place_graph"][-1]
     nodes = [s["pose"]["position"] for s in last["spheres"]]
-    if name == "office_ros1.bag":
-        # one place by its truth (office_ros1.truth.csv): the default method draws one node, once
+    if name in ("office_ros1.bag", "office_rosbag2"):
+        # one place by its truth (*.truth.csv): the default method draws one node, once
         assert len(trails) == 1 and len(nodes) == 1
     else:
         assert trails[-1] > trails[0]

@@ -85,6 +85,30 @@ def test_a_real_step_fires_once_at_its_time_at_any_rate(rate_hz: float) -> None:
     assert (cp.declared_at - cp.index) / rate_hz >= 8.0
 
 
+@pytest.mark.parametrize("rate_hz", [3.0, 30.0])
+def test_the_ends_of_a_log_are_not_judged_on_a_partial_window(rate_hz: float) -> None:
+    # the first (last) 3 s of a log unlike the rest: a window of 4 s (half of 8 s, enough frames
+    # by count) would judge them against a full window and call it a change; windows within the
+    # log see no change there. A change 10 s from either end is found.
+    det = detector()
+    window = det.window_s
+    for at_s, found in ((3.0, False), (57.0, False), (10.0, True), (50.0, True)):
+        z, t = steps(60, rate_hz, [at_s], 3.0)
+        events = change_points(run_detector(detector(), raw(z), t))
+        assert bool(events) is found, (at_s, events)
+    # the first statistic is the first boundary whose left window lies within the log
+    z, t = steps(60, rate_hz, [], 0.0)
+    det.update(0, int(t[0]), raw(z[0]))
+    first = None
+    for i in range(1, t.size):
+        det.update(i, int(t[i]), raw(z[i]))
+        if det.last_statistics and first is None:
+            first = det.last_statistics[0][0]
+    assert first is not None
+    midpoint_s = 0.5 * (t[first - 1] + t[first]) / NS
+    assert window - 0.5 / rate_hz <= midpoint_s < window + 0.5 / rate_hz
+
+
 def test_two_steps_closer_than_the_shortest_place_give_one_change() -> None:
     z, t = steps(60, 10.0, [30, 32], 2.0)
     assert len(change_points(run_detector(detector(), raw(z), t))) <= 1
@@ -199,7 +223,7 @@ def whole_array(det: MeanShiftPlaceDetector, vectors: np.ndarray, log_times: np.
     stat = np.full(len(kept), np.nan)
     bar = np.full(len(kept), np.nan)
     for c in range(1, len(kept)):
-        found = rule.statistic(zk, tk, c, interval, gap[c])
+        found = rule.statistic(zk, tk, c, interval, gap[c], (int(tk[0]), int(tk[-1])))
         if found is not None:
             stat[c], bar[c] = found[0], found[1]
     mid2 = np.r_[2 * tk[:1], tk[1:] + tk[:-1]]

@@ -158,15 +158,7 @@ def test_real_time_equals_offline(corridor: StreamResult, tmp_path: Path) -> Non
         (0, 15),
         (25, 40),
         (40, 55),
-        pytest.param(
-            65,
-            80,
-            marks=pytest.mark.xfail(
-                strict=True,
-                reason="issue 14 target 1 not met on corridor C's second lap: 1 change point in "
-                "15 frames (README, 'Where topolog loses')",
-            ),
-        ),
+        (65, 80),
     ],
 )
 def test_one_corridor_cut_out_of_the_loop_is_one_place(
@@ -175,6 +167,23 @@ def test_one_corridor_cut_out_of_the_loop_is_one_place(
     gist, t = corridor.methods["place"].descriptors, corridor.log_times
     place = _place(gist[first:last], t[first:last] - t[first])
     assert _cps(place) == [] and len(place.graph.nodes) == 1 and not place.graph.revisits
+
+
+def test_a_log_shorter_than_two_windows_judges_nothing_and_says_why(
+    corridor: StreamResult,
+) -> None:
+    gist, t = corridor.methods["place"].descriptors, corridor.log_times
+
+    def said(place: MethodResult) -> bool:
+        return any(note.startswith("no boundary judged") for note in place.notes)
+
+    short = _place(gist[40:55], t[40:55] - t[40])  # 14 s at 1 Hz
+    assert _cps(short) == [] and said(short)
+    assert not any("median_shift" in row for row in short.traces)
+    judged = _place(gist[40:57], t[40:57] - t[40])  # 16 s: the two middle boundaries are judged
+    assert not said(judged)
+    # midpoints 7.5 s and 8.5 s: 8 s on either side, to the half interval each end frame stands for
+    assert [i for i, row in enumerate(judged.traces) if "median_shift" in row] == [8, 9]
 
 
 # ---------------------------------------------------------------- hard negatives of real frames

@@ -27,8 +27,11 @@ Statistic
     ``(m - window_s, m)`` and in ``(m, m + window_s)``. A window holds at least
     ``min_window_frames`` frames (the floor takes over on sparse streams: keyframes, photos) and
     needs half the frames ``window_s`` holds at the stream's rate (measured on its first
-    ``2 window_s`` seconds), so the ends of a log wait instead of judging from a few frames.
-    Dense windows are thinned to ``max_window_frames`` frames evenly spread in time.
+    ``2 window_s`` seconds). Both windows must lie within the log (to half a frame interval): a
+    boundary less than ``window_s`` from the first or the last frame has no statistic, so the
+    ends of a log wait instead of judging a full window against its first or last few seconds (a
+    robot starting up, a camera's exposure settling). Dense windows are thinned to
+    ``max_window_frames`` frames evenly spread in time.
 Decision
     A change point at the first frame after the boundary when the statistic exceeds its bar,
     ``max(threshold, spread_ratio x spread)`` (``threshold x gap_factor`` across a gap), and is the
@@ -171,8 +174,18 @@ class MeanShiftRule:
         lo, hi = min(lo, max(0, i - half)), max(hi, min(n, i + half + 1))
         return bool(h[i] >= _median0(h[lo:hi]) - self.blur_drop)
 
+    def inside(self, m2: int, start: int, end: int, interval: int) -> bool:
+        """Whether both windows around the midpoint lie within the log, to half an interval.
+
+        ``m2`` is twice the midpoint; ``start`` and ``end`` are the clock times of the log's first
+        and last kept frames (a frame stands for the half interval on either side of it).
+        """
+        reach2 = 2 * self.window - interval
+        return 2 * start <= m2 - reach2 and 2 * end >= m2 + reach2
+
     def statistic(
-        self, z: np.ndarray, t: np.ndarray, c: int, interval: int, gap: bool
+        self, z: np.ndarray, t: np.ndarray, c: int, interval: int, gap: bool,
+        ends: tuple[int, int],
     ) -> tuple[float, float, np.ndarray] | None:
         """Return the statistic at the boundary before kept frame ``c``, its bar and the shift.
 
@@ -188,16 +201,22 @@ class MeanShiftRule:
             The stream's interval, ns.
         gap : bool
             A gap precedes frame ``c`` (the bar is then ``threshold x gap_factor``).
+        ends : (int, int)
+            Clock times of the log's first and last kept frames so far, ns (``z`` and ``t`` may
+            hold only the recent ones).
 
         Returns
         -------
         (statistic, bar, shift) or None
             ``shift`` is the (D,) difference of the medians (after minus before); None when a
-            window has too few frames. Where the statistic does not exceed ``threshold`` the bar
-            is given as ``threshold`` (the windows' spread could only raise it).
+            window has too few frames or reaches beyond an end of the log. Where the statistic
+            does not exceed ``threshold`` the bar is given as ``threshold`` (the windows' spread
+            could only raise it).
         """
         k = self.min_window_frames
         m2 = int(t[c - 1]) + int(t[c])  # twice the midpoint: integer arithmetic, exact symmetry
+        if not self.inside(m2, ends[0], ends[1], interval):
+            return None
         t2 = 2 * t
         lo = int(t2.searchsorted(m2 - 2 * self.window, side="left"))
         hi = int(t2.searchsorted(m2 + 2 * self.window, side="right"))
@@ -492,6 +511,7 @@ class MeanShiftPlaceDetector:
         self._head: list[int] | None = []  # times of the first frames, until the rate is known
         self._interval: int | None = None
         self._kept: dict[str, _Rows] = {}  # frames past the gate and the repeat rule (_setup)
+        self._start_clock: int | None = None  # clock time of the first kept frame
         self._offset = 0  # kept position of the first of them
         self._next_stat = 1  # kept positions before this have their statistic
         self._next_peak = 1  # kept positions before this are decided
@@ -499,12 +519,18 @@ class MeanShiftPlaceDetector:
         self._prev_t = 0  # time of the previous gated-in frame (repeat and gap rules)
         self._cut = 0  # ns cut from the clock so far
         self._decided: list[tuple[int, float, float]] = []
+        self._judged = 0
         self._finished = False
 
     @property
     def latency_s(self) -> float:
         """Log time from a boundary to its decision, seconds (more where the frame floors hold)."""
         return self.blur_ref_s + self.window_s + self.min_place_s
+
+    @property
+    def boundaries_judged(self) -> int:
+        """Boundaries whose statistic was computed so far (0 on a log shorter than two windows)."""
+        return self._judged
 
     @property
     def buffered_frames(self) -> int:
@@ -624,7 +650,7 @@ class MeanShiftPlaceDetector:
             ``[frame index, statistic, bar]`` for every boundary whose statistic became known at
             that call (the frame index is the first frame after the boundary; the statistic is
             known ``window_s`` plus the blur gate's delay after it). A boundary whose windows hold
-            too few frames (the ends of the log) has none.
+            too few frames or reach beyond an end of the log has none.
         """
         return {
             "index": self._last_index,
@@ -676,6 +702,8 @@ class MeanShiftPlaceDetector:
             }
             for name, value in row.items():
                 kept[name].append(value)
+            if self._start_clock is None:
+                self._start_clock = t - self._cut
         self._trim_frames()
         return events + self._advance(final)
 
@@ -732,10 +760,13 @@ class MeanShiftPlaceDetector:
             m2 = int(t[c - 1]) + int(t[c])
             if not final and (last2 <= m2 + 2 * rule.window or n - c <= need):
                 break
-            found = rule.statistic(z, t, c, self._interval, bool(gap[c]))
+            assert self._start_clock is not None
+            found = rule.statistic(z, t, c, self._interval, bool(gap[c]),
+                                   (self._start_clock, int(t[-1])))
             if found is not None:
                 stat[c], bar[c], shift[c] = found
                 self._decided.append((int(index[c]), found[0], found[1]))
+                self._judged += 1
             self._next_stat += 1
         mid2 = np.empty(n, np.int64)
         mid2[0] = 2 * t[0]

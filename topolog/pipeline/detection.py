@@ -373,6 +373,14 @@ class Detectors:
                 self._keep_place_values()
                 _pad_traces(self.traces["place"], n)
             results["place"] = self._result("place", self.place_rows.finish(), n, log_times)
+            span = (int(log_times[n - 1]) - int(log_times[0])) / 1e9 if n else 0.0
+            if n >= 2 and not self.meanshift.boundaries_judged and (
+                    span < 2 * self.meanshift.window_s):
+                results["place"].notes.append(
+                    f"no boundary judged: the frames span {span:.1f} s and both windows of "
+                    f"{self.meanshift.window_s:g} s must lie within the log (lower "
+                    "place.window_s for logs this short)"
+                )
         return results
 
     def _result(self, name: str, descriptors: Rows, n: int, log_times: np.ndarray) -> MethodResult:
