@@ -24,6 +24,7 @@ from topolog.channels.layout import (
     foxglove_layout,
 )
 from topolog.channels.messages import CHANNELS, DETECTOR_FIELDS, topic_for
+from topolog.detectors import MeanShiftPlaceDetector
 
 ROOT = Path(__file__).resolve().parents[2]
 CAMERA = "/camera/image/compressed"
@@ -158,6 +159,12 @@ def test_layout_of_an_annotated_log_resolves_every_path_and_follows_its_graph(
     for value in _paths(layout):
         topic = value.split(".", 1)[0]
         assert _resolves(value, by_topic.get(topic, [])), value
+    # a log shorter than the place detector's two windows has no statistic to plot (the
+    # summary says why): the layout leaves its plot out, and keeps it everywhere else
+    stamps = [m["timestamp"] for m in by_topic[topic_for(camera, "detector")]]
+    span_s = (stamps[-1]["sec"] - stamps[0]["sec"]) + (stamps[-1]["nsec"] - stamps[0]["nsec"]) / 1e9
+    plotted = any(v.endswith(".median_shift") for v in _paths(layout))
+    assert plotted is (span_s >= 2 * MeanShiftPlaceDetector().window_s), (span_s, plotted)
 
 
 def test_vendored_layout_types_match_the_installed_sdk() -> None:

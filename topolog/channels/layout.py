@@ -153,6 +153,7 @@ def foxglove_layout(
     descriptor_dims: int = 6,
     graph_frame: str | None = None,
     graph_extent: Sequence[float] | None = None,
+    place_statistic: bool = True,
 ) -> dict[str, Any]:
     """Build the layout for one camera stream.
 
@@ -170,6 +171,9 @@ def foxglove_layout(
         ``place_frame`` transform makes the root of topolog's frames).
     graph_extent : (x0, y0, x1, y1), optional
         The graph's bounding box in that frame, to frame the 3D view.
+    place_statistic : bool, default True
+        Plot the ``place`` detector's statistic (False for a log too short for it to have any:
+        :func:`judges_place`).
 
     Returns
     -------
@@ -207,7 +211,7 @@ def foxglove_layout(
         plots.append(("bubble_descriptor", _plot("bubble descriptor: I00 of each feature", _paths(
             [f"{t['bubble']}.values[{100 * k}]" for k in range(len(BUBBLE_FEATURES))],
             [f"{f} I00" for f in BUBBLE_FEATURES]))))
-    if "place" in methods:
+    if "place" in methods and place_statistic:
         plots.append(("place_detector", _plot("place detector: median shift vs bar", _paths(
             [f"{t['detector']}.median_shift", f"{t['detector']}.median_shift_bar"],
             ["median shift", "bar"]), min_y=0)))
@@ -346,6 +350,38 @@ def annotated_graph(log_path: str | Path, camera_topic: str) -> dict[str, Any]:
     if isinstance(extent, list) and len(extent) == 4:
         out["graph_extent"] = [float(v) for v in extent]
     return out
+
+
+def judges_place(log_path: str | Path) -> bool:
+    """Tell whether the ``place`` detector can have judged a boundary in an annotated log.
+
+    It judges none in a log shorter than its two windows (``2 x place.window_s``): its plot would
+    stay empty. Reads only the summary's statistics (the log's time span) and the ``topolog``
+    metadata's parameters, never the data.
+
+    Returns
+    -------
+    bool
+        False only when both are recorded and the log is shorter than the two windows.
+    """
+    from topolog.channels.read import stored_parameters
+    from topolog.errors import TopologError
+    from topolog.output import read_topolog_metadata
+    from topolog.output.mcap_layout import read_layout
+
+    path = Path(log_path)
+    try:
+        with open(path, "rb") as f:
+            statistics = read_layout(f, path).summary.statistics
+        metadata = read_topolog_metadata(path) or {}
+        if statistics is None or "parameters" not in metadata:
+            return True
+        place = stored_parameters(metadata["parameters"], path).resolved(["place"])["place"]
+        window_s = float(place["window_s"])
+    except (OSError, ValueError, TopologError):
+        return True
+    span_s = (statistics.message_end_time - statistics.message_start_time) / 1e9
+    return span_s >= 2 * window_s
 
 
 def annotated_cameras(log_path: str | Path) -> dict[str, tuple[str, ...]]:

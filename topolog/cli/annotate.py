@@ -120,6 +120,7 @@ def layout(
         annotated_cameras,
         annotated_graph,
         foxglove_layout,
+        judges_place,
         write_layout,
     )
     from topolog.errors import ParameterError
@@ -143,7 +144,8 @@ def layout(
     elif log is not None:
         methods = annotated_cameras(log).get("/" + camera.strip("/"), methods) or methods
     graph = annotated_graph(log, camera) if log is not None else {}
-    result = foxglove_layout(camera, methods=methods, **graph)
+    result = foxglove_layout(camera, methods=methods,
+                             place_statistic=log is None or judges_place(log), **graph)
     if output is None:
         typer.echo(json.dumps(result, indent=2))
     else:
