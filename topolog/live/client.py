@@ -308,6 +308,9 @@ class LiveClient:
                 self._cond.notify_all()
             if self.connections > 1:
                 log.warning("%s: reconnected", self.url)
+            else:
+                log.info("%s: connected to %r (subprotocol %s)", self.url, msg.get("name"),
+                         self.subprotocol)
         elif op == "advertise":
             self._advertise(ws, msg.get("channels"))
         elif op == "unadvertise":
