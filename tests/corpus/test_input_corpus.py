@@ -13,6 +13,7 @@ The fuzz catalogue case each one comes from is in its id (``bench/fuzz.py --seed
 
 from __future__ import annotations
 
+import errno
 import hashlib
 import json
 import os
@@ -39,6 +40,12 @@ _WARNING_LINE = re.compile(r"^topolog: WARNING: ")
 
 
 def _sha(path: Path) -> str:
+    """Return a digest of a file's (or folder's) bytes.
+
+    A sparse file is read through its data extents only (``SEEK_DATA`` / ``SEEK_HOLE``): the
+    digest covers each extent's offset and bytes and the size, so writing anywhere, a hole
+    included, changes it; hashing the GiB hole of the zeros cases byte by byte took 6 s a time.
+    """
     h = hashlib.sha256()
     if path.is_dir():
         for p in sorted(path.rglob("*")):
@@ -46,8 +53,26 @@ def _sha(path: Path) -> str:
                 h.update(p.name.encode() + p.read_bytes())
         return h.hexdigest()
     with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
+        size = os.fstat(f.fileno()).st_size
+        h.update(str(size).encode())
+        at = 0
+        while at < size:
+            try:
+                start = os.lseek(f.fileno(), at, os.SEEK_DATA)
+                end = os.lseek(f.fileno(), start, os.SEEK_HOLE)
+            except OSError as error:
+                if error.errno == errno.ENXIO:  # only a hole after ``at``
+                    break
+                start, end = at, size  # no hole support here: read it all
+            except AttributeError:  # no SEEK_DATA on this platform
+                start, end = at, size
+            if start >= size:
+                break
+            h.update(b"@%d:" % start)
+            f.seek(start)
+            while f.tell() < end and (block := f.read(min(1 << 20, end - f.tell()))):
+                h.update(block)
+            at = end
     return h.hexdigest()
 
 
