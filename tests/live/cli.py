@@ -38,10 +38,19 @@ class Running:
         self.process = subprocess.Popen(command(*args), stdout=subprocess.PIPE,
                                         stderr=subprocess.PIPE, text=True, env=environment())
         self.stderr: list[str] = []
+        self.stdout: list[str] = []
         self._url = threading.Event()
         self.url = ""
-        self._reader = threading.Thread(target=self._read_stderr, daemon=True)
-        self._reader.start()
+        # each pipe has its own reader: communicate() would race the stderr reader for lines
+        self._readers = [threading.Thread(target=self._read_stderr, daemon=True),
+                         threading.Thread(target=self._read_stdout, daemon=True)]
+        for reader in self._readers:
+            reader.start()
+
+    def _read_stdout(self) -> None:
+        assert self.process.stdout is not None
+        for line in self.process.stdout:
+            self.stdout.append(line)
 
     def _read_stderr(self) -> None:
         assert self.process.stderr is not None
@@ -60,14 +69,15 @@ class Running:
 
     def finish(self) -> tuple[int, str, str]:
         """Wait for the exit; ``(exit code, stdout, stderr)``."""
-        out, _ = self.process.communicate(timeout=TIMEOUT_S)
-        self._reader.join(TIMEOUT_S)
-        return self.process.returncode, out, "".join(self.stderr)
+        self.process.wait(timeout=TIMEOUT_S)
+        for reader in self._readers:
+            reader.join(TIMEOUT_S)
+        return self.process.returncode, "".join(self.stdout), "".join(self.stderr)
 
     def kill(self) -> None:
         if self.process.poll() is None:
             self.process.kill()
-            self.process.communicate()
+            self.process.wait()
 
 
 @contextmanager

@@ -95,10 +95,10 @@ def test_live_annotates_a_robot_served_by_the_reference_server(
         with running("live", url, "--camera", CAMERA, "--method", "gist", "--port", "0",
                      "--idle", "2", "--record", str(record)) as proc:
             code, out, err = proc.finish()
-        assert server.stdout.readline().split() == ["published", str(total)]
     finally:
         server.kill()
-        server.communicate(timeout=TIMEOUT_S)
+        said, _ = server.communicate(timeout=TIMEOUT_S)  # never blocks on a server still up
+    assert f"published {total}" in said.splitlines(), said
     assert code == 0, err
     assert f"{images} frames, 0 skipped by policy" in out and "source lost 0" in out
     assert "foxglove.websocket.v1" in err  # the spec's subprotocol was the one negotiated
