@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from tests.paths import FIXTURES
+from topolog.detectors import Ignored
 from topolog.pipeline import choose_methods, detect, run_stream
 from topolog.pipeline.params import Parameters
 from topolog.recording import open_recording
@@ -83,3 +84,22 @@ def test_gist_does_not_depend_on_which_other_methods_run() -> None:
         both = run_stream(recording, info, methods=["gist", "bubble"]).methods["gist"]
     assert np.array_equal(alone.descriptors, both.descriptors)
     assert alone.events == both.events
+
+
+def test_a_dark_stretch_is_held_as_one_run_of_ignored_frames() -> None:
+    """A camera dark for 3,000 frames: 3,000 ignored frames, held in a handful of entries."""
+    with open_recording(FIXTURE) as recording:
+        info = next(s for s in recording.streams() if not s.is_depth)
+        stream = run_stream(recording, info, methods=["place"])
+    gist = stream.methods["place"].descriptors
+    half = gist.shape[0] // 2
+    dark = np.zeros((3000, gist.shape[1]), np.float32)  # GIST of a uniform image: no log
+    rows = np.concatenate([gist[:half], dark, gist[half:]])
+    interval = int(np.median(np.diff(stream.log_times)))
+    times = stream.log_times[0] + interval * np.arange(rows.shape[0], dtype=np.int64)
+    for keep_traces in (True, False):
+        place = detect(times, place=rows, keep_traces=keep_traces)["place"]
+        assert place.ignored_count == 3000
+        assert place.events.entries < 10 + len(place.change_points)
+        dark_frames = [e.index for e in place.events if isinstance(e, Ignored)]
+        assert dark_frames == list(range(half, half + 3000))

@@ -85,7 +85,7 @@ class AnnotateResult:
                 revisits += len(method.graph.revisits)
                 change_points += len(method.change_points)
                 transitions += len(method.transitions)
-                ignored += len(method.ignored)
+                ignored += method.ignored_count
         out.update(
             places=places,
             change_points=change_points,

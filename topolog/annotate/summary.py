@@ -45,7 +45,7 @@ def summary_dict(result: AnnotateResult) -> dict[str, Any]:
                     "revisits": len(m.graph.revisits),
                     "change_points": len(m.change_points),
                     "transitions": len(m.transitions),
-                    "ignored": len(m.ignored),
+                    "ignored": m.ignored_count,
                     "notes": m.notes,
                 }
                 for name, m in stream.methods.items()

@@ -23,7 +23,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import logging
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -32,7 +32,14 @@ import numpy as np
 import numpy.typing as npt
 
 from topolog.channels.messages import topic_for
-from topolog.detectors.events import ChangePoint, Event, Ignored, PlaceStarted, Transition
+from topolog.detectors.events import (
+    ChangePoint,
+    Event,
+    EventLog,
+    Ignored,
+    PlaceStarted,
+    Transition,
+)
 from topolog.errors import RecordingError
 from topolog.pipeline.options import DESCRIPTOR_OF, METHODS
 from topolog.pipeline.params import Parameters, stage_defaults
@@ -71,7 +78,7 @@ class CameraResults:
         ``bubble``: D = 700).
     eta00, variance : (N, 8) float32 or None
         The bubble features' mean deformation and surface variance (informativeness check).
-    events : dict of str to list of Event
+    events : dict of str to EventLog
         Every detector event by method, frames as positions ``0..N-1``.
     node_ids : (N,) int64 or None
         Graph node of each frame for ``primary``, -1 in no place; None when unknown.
@@ -89,7 +96,7 @@ class CameraResults:
     descriptors: dict[str, npt.NDArray[np.float32]]
     eta00: npt.NDArray[np.float32] | None
     variance: npt.NDArray[np.float32] | None
-    events: dict[str, list[Event]]
+    events: dict[str, EventLog]
     primary: str | None
     labels: dict[str, npt.NDArray[np.int64]] = field(default_factory=dict)
 
@@ -380,7 +387,7 @@ def _read_camera(
     eta00 = variance = None
     if "bubble" in descriptors:
         eta00, variance = _bubble_extras(recording, topics, camera, position, len(frames), path)
-    events: dict[str, list[Event]] = {m: [] for m in descriptors}
+    events: dict[str, EventLog] = {m: EventLog() for m in descriptors}
     for _, message in _messages(recording, topics, topic_for(camera, "change_point_events")):
         named = message.get("method")
         emitter = named if isinstance(named, str) else EVENT_METHOD.get(str(message.get("kind")))
@@ -557,14 +564,14 @@ def _event(
     return None
 
 
-def _clamped(events: Sequence[Event], n: int) -> list[Event]:
+def _clamped(events: Iterable[Event], n: int) -> EventLog:
     """Events with ``declared_at`` capped at the last frame, as the log stores them.
 
     An event declared by ``finish()`` names the frame after the last one; a log can only stamp it
     on a frame that exists, so it records the last frame (:mod:`topolog.channels.write`).
     """
     last = max(n - 1, 0)
-    out: list[Event] = []
+    out = EventLog()
     for event in events:
         if isinstance(event, ChangePoint | Transition) and event.declared_at > last:
             event = dataclasses.replace(event, declared_at=last)

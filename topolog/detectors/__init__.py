@@ -4,6 +4,7 @@
 * :class:`BubblePlaceDetector`: bubble-space places with reliability checks.
 * :class:`MeanShiftPlaceDetector`: topolog's own place changes, a median shift on a reference
   scale with every duration in seconds (the ``place`` method).
+* :class:`EventLog`: a detector's events, a run of ignored frames held as one range.
 * :func:`coherency_places`: the pure temporal-window step of the bubble detector.
 * :class:`OfflineNormalizer`, :class:`CausalNormalizer`: descriptor normalisation before detection;
   :class:`NormalizedDetector` couples a causal normaliser with a detector.
@@ -11,7 +12,14 @@
 
 from topolog.detectors.bubble import BubblePlaceDetector, chi_square_distance, chi_square_rows
 from topolog.detectors.coherency import CoherencyResult, CoherencyWindows, coherency_places
-from topolog.detectors.events import ChangePoint, Event, Ignored, PlaceStarted, Transition
+from topolog.detectors.events import (
+    ChangePoint,
+    Event,
+    EventLog,
+    Ignored,
+    PlaceStarted,
+    Transition,
+)
 from topolog.detectors.kalman import NORMALIZED_NU, PAPER_NU, KalmanChangeDetector
 from topolog.detectors.meanshift import MeanShiftPlaceDetector, reference_units
 from topolog.detectors.normalize import CausalNormalizer, OfflineNormalizer
@@ -26,6 +34,7 @@ __all__ = [
     "CoherencyResult",
     "CoherencyWindows",
     "Event",
+    "EventLog",
     "Ignored",
     "KalmanChangeDetector",
     "MeanShiftPlaceDetector",

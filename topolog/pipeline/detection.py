@@ -19,12 +19,12 @@ offline and the real-time (causal) runs are the same computation.
 from __future__ import annotations
 
 import functools
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from typing import Any, overload
 
 import numpy as np
 
-from topolog.detectors.events import Event
+from topolog.detectors.events import Event, EventLog
 from topolog.pipeline.online_places import OnlineKeyframePlaces, OnlinePlaces
 from topolog.pipeline.params import Parameters
 from topolog.pipeline.results import MethodResult
@@ -211,7 +211,7 @@ class Detectors:
         self.bubble_rows = RowWriter(700)
         self.eta00_rows = RowWriter(8)
         self.variance_rows = RowWriter(8)
-        self.events: dict[str, list[Event]] = {m: [] for m in methods}
+        self.events: dict[str, EventLog] = {m: EventLog() for m in methods}
         self.traces: dict[str, TraceList] = {m: TraceList() for m in methods}
         self.kalman: Any = None
         self.online_gist = False
@@ -400,7 +400,7 @@ class Detectors:
 def method_result(
     name: str,
     descriptors: Rows,
-    events: list[Event],
+    events: Iterable[Event],
     log_times: np.ndarray,
     *,
     params: Parameters,
@@ -415,8 +415,8 @@ def method_result(
     name : str
     descriptors : (N, D) float32 array or SpilledRows
         Raw descriptors.
-    events : list of Event
-        The detector's events.
+    events : iterable of Event
+        The detector's events (kept as an :class:`~topolog.detectors.events.EventLog`).
     log_times : (N,) int64
     params : Parameters
         For the ``graph`` stage.
@@ -431,6 +431,8 @@ def method_result(
     from topolog.pipeline.segments import add_segments
     from topolog.places.graph import PlaceGraphBuilder, segments_from_events
 
+    if not isinstance(events, EventLog):
+        events = EventLog(events)
     if graph is None and name == "place":
         graph = keyframe_graph(descriptors, events, log_times, params)
     elif graph is None:
@@ -453,7 +455,7 @@ def method_result(
 
 
 def keyframe_graph(
-    gist: Rows, events: list[Event], log_times: np.ndarray, params: Parameters
+    gist: Rows, events: Iterable[Event], log_times: np.ndarray, params: Parameters
 ) -> PlaceGraph:
     """Build the ``place`` method's graph: keyframe places on the detector's reference scale.
 
@@ -461,7 +463,7 @@ def keyframe_graph(
     ----------
     gist : (N, 18) float32 array or SpilledRows
         Raw GIST of every frame.
-    events : list of Event
+    events : iterable of Event
         The mean-shift detector's events (its change points cut the stream).
     log_times : (N,) int64
     params : Parameters

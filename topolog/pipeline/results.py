@@ -8,7 +8,7 @@ from typing import Any
 
 import numpy as np
 
-from topolog.detectors.events import ChangePoint, Event, Ignored, Transition
+from topolog.detectors.events import ChangePoint, EventLog, Transition
 from topolog.pipeline.spilled import Rows
 from topolog.places.graph import PlaceGraph
 from topolog.recording.frames import StreamInfo
@@ -24,8 +24,9 @@ class MethodResult:
         ``gist``, ``bubble`` or ``place``.
     descriptors : (N, D) float32 array or SpilledRows
         Raw descriptor per decoded frame (on disk once large: :mod:`topolog.pipeline.spilled`).
-    events : list of Event
-        Every event of the detector, in emission order.
+    events : EventLog
+        Every event of the detector, in emission order (a run of ignored frames held as a range;
+        a list given here is wrapped).
     traces : sequence of dict
         The detector's internal values, one per frame (a
         :class:`~topolog.pipeline.spilled.TraceList`, on disk once large, in a run): after each
@@ -45,7 +46,7 @@ class MethodResult:
 
     name: str
     descriptors: Rows
-    events: list[Event]
+    events: EventLog
     traces: Sequence[dict[str, Any]]
     graph: PlaceGraph
     labels: np.ndarray
@@ -62,10 +63,14 @@ class MethodResult:
         """The :class:`Transition` events, in emission order."""
         return [e for e in self.events if isinstance(e, Transition)]
 
+    def __post_init__(self) -> None:
+        if not isinstance(self.events, EventLog):
+            self.events = EventLog(self.events)
+
     @property
-    def ignored(self) -> list[Ignored]:
-        """The :class:`Ignored` events (frames the detector left out), in emission order."""
-        return [e for e in self.events if isinstance(e, Ignored)]
+    def ignored_count(self) -> int:
+        """How many frames the detector left out (:class:`~topolog.detectors.events.Ignored`)."""
+        return self.events.ignored_count
 
 
 @dataclass

@@ -17,7 +17,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from topolog.detectors.events import ChangePoint, Event, PlaceStarted, Transition
+from topolog.detectors.events import (
+    ChangePoint,
+    Event,
+    EventLog,
+    Ignored,
+    PlaceStarted,
+    Transition,
+)
 from topolog.errors import DetectorError
 
 
@@ -71,7 +78,9 @@ def segments_from_events(
     """
     times = np.asarray(log_times)
     n = int(times.shape[0])
-    events = list(events)
+    # (ignored frames cut nothing: an EventLog of a dark night holds them as one range)
+    events = (events.others() if isinstance(events, EventLog)
+              else [e for e in events if not isinstance(e, Ignored)])
     if n == 0:
         return []
     starts: list[int]

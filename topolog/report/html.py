@@ -707,7 +707,7 @@ def _overview(stream: StreamResult, log_path: Path, source: str, truth: str | No
     for name, method in stream.methods.items():
         graph = method.graph
         rows.append((name, len(method.change_points), len(method.transitions),
-                     len(method.ignored), len(graph.nodes), len(graph.revisits),
+                     method.ignored_count, len(graph.nodes), len(graph.revisits),
                      "; ".join(method.notes) or "-"))
     return (
         _table(("", ""), facts)

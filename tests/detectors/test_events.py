@@ -1,0 +1,60 @@
+"""EventLog: a detector's events with runs of ignored frames held as ranges."""
+
+from __future__ import annotations
+
+import pickle
+import tracemalloc
+
+from hypothesis import given
+from hypothesis import strategies as st
+
+from topolog.detectors.events import ChangePoint, Event, EventLog, Ignored, PlaceStarted
+
+_events = st.lists(
+    st.one_of(
+        st.builds(Ignored, st.integers(0, 12), st.sampled_from(["blurred", "non-finite"])),
+        st.builds(ChangePoint, st.integers(0, 12), st.just(0), st.just(1.0), st.just(0)),
+        st.builds(PlaceStarted, st.integers(0, 12)),
+    ),
+    max_size=40,
+)
+
+
+@given(_events)
+def test_an_event_log_reads_back_what_was_appended(events: list[Event]) -> None:
+    log = EventLog()
+    for event in events:
+        log.append(event)
+    assert list(log) == events
+    assert log == events and log == EventLog(events)
+    assert len(log) == len(events)
+    assert [log[i] for i in range(-len(events), len(events))] == events + events
+    for start in range(len(events) + 1):
+        assert log[start:] == events[start:]
+        assert log[start : start + 3] == events[start : start + 3]
+    assert log[::2] == events[::2]
+    assert log.ignored_count == sum(isinstance(e, Ignored) for e in events)
+    assert log.others() == [e for e in events if not isinstance(e, Ignored)]
+    assert pickle.loads(pickle.dumps(log)) == events
+
+
+def test_a_run_of_ignored_frames_is_held_as_one_range() -> None:
+    """A night of dark frames (100k ignored one after another) costs what one event costs."""
+    tracemalloc.start()
+    try:
+        log = EventLog()
+        log.append(ChangePoint(0, 0, 1.0, 0))
+        for i in range(1, 100_001):
+            log.append(Ignored(i, "non-finite descriptor"))
+        log.append(ChangePoint(100_001, 0, 1.0, 100_001))
+        held, _ = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    assert held < 2_000  # a list of them: about 13 MB
+    assert len(log) == 100_002 and log.ignored_count == 100_000
+    assert log[50_000] == Ignored(49_999 + 1, "non-finite descriptor")
+    assert log[-1].index == 100_001 and len(log.others()) == 2
+    # another reason, or a frame out of sequence, starts a new range
+    log.append(Ignored(100_002, "blurred"))
+    log.append(Ignored(7, "blurred"))
+    assert log[-2:] == [Ignored(100_002, "blurred"), Ignored(7, "blurred")]
