@@ -59,7 +59,14 @@ def test_the_robot_going_away_and_coming_back_does_not_end_the_run() -> None:
             robot = Robot(first, LOG)
             assert first.wait_for_subscribers(1, TIMEOUT_S, topics=[CAMERA])
             half = len(robot.messages) // 2
-            robot.play(0, half, rate_hz=1000)
+            with LiveClient(proc.wait_url(), [STATUS]) as watcher:
+                robot.play(0, half, rate_hz=1000)
+                # the robot goes away only once topolog has had its frames (whatever is still on
+                # the wire when a server closes is lost, and the count below would miss it);
+                # topolog advertises its status channel with the first frame, and the watcher
+                # subscribes then: a status message follows every frame
+                sent = sum(1 for m in robot.messages[:half] if m[0] == CAMERA)
+                _wait_for_frames(watcher, sent)
         finally:
             first.close()  # the robot goes away; it comes back on the same port and goes on
         with _rebind(port) as second:
@@ -71,6 +78,14 @@ def test_the_robot_going_away_and_coming_back_does_not_end_the_run() -> None:
     assert "reconnected" in err
     images = sum(1 for m in robot.messages if m[0] == CAMERA)
     assert f"{images} frames" in out
+
+
+def _wait_for_frames(client: LiveClient, frames: int) -> None:
+    """Wait until ``client`` sees a ``status`` message counting ``frames`` frames."""
+    for _, _, data in client.messages(timeout=TIMEOUT_S):
+        if json.loads(bytes(data))["frames"] >= frames:
+            return
+    raise AssertionError(f"topolog never reported {frames} frames")
 
 
 def _rebind(port: int) -> LiveServer:

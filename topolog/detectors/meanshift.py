@@ -69,6 +69,7 @@ import numpy as np
 
 from topolog.detectors.events import ChangePoint, Event, Ignored
 from topolog.errors import DetectorError
+from topolog.growable import GrowableRows
 
 logger = logging.getLogger(__name__)
 
@@ -322,42 +323,6 @@ def sharpness_weights(bands: Sequence[str]) -> np.ndarray:
 
 
 # ------------------------------------------------------------------------------------ the detector
-class _Rows:
-    """A growable array of rows, appended at the end and dropped from the front (a deque)."""
-
-    def __init__(self, shape: tuple[int, ...], dtype: type, fill: float = 0) -> None:
-        self._a: np.ndarray = np.full((64, *shape), fill, dtype=dtype)
-        self._fill = fill
-        self._lo = self._hi = 0
-
-    def __len__(self) -> int:
-        return self._hi - self._lo
-
-    @property
-    def view(self) -> np.ndarray:
-        """The rows held, oldest first (a view: valid until the next append)."""
-        return self._a[self._lo : self._hi]
-
-    def append(self, row: object) -> None:
-        if self._hi == self._a.shape[0]:
-            held = self._hi - self._lo
-            if held > self._a.shape[0] // 2:  # more than half full: grow
-                grown = np.full((2 * self._a.shape[0], *self._a.shape[1:]), self._fill,
-                                dtype=self._a.dtype)
-                grown[:held] = self._a[self._lo : self._hi]
-                self._a = grown
-            else:  # mostly dropped rows: move the rest to the front
-                self._a[:held] = self._a[self._lo : self._hi]
-                self._a[held:] = self._fill
-            self._lo, self._hi = 0, held
-        self._a[self._hi] = row
-        self._hi += 1
-
-    def drop(self, n: int) -> None:
-        """Forget the ``n`` oldest rows."""
-        self._lo += min(max(n, 0), len(self))
-
-
 class MeanShiftPlaceDetector:
     """Online place-change detector: a shift of the median descriptor on a reference scale.
 
@@ -505,12 +470,13 @@ class MeanShiftPlaceDetector:
         self._last_t = 0
         self._last_step: int | None = None
         self._seq = 0  # frames with a usable vector so far
-        self._frames: dict[str, _Rows] = {}  # not yet gated, and the gate's context (_setup)
+        self._frames: dict[str, GrowableRows] = {}  # not yet gated, and the gate's context (_setup)
         self._frames_base = 0  # seq of the first of them
         self._gated = 0  # frames with seq < _gated have had their gate decided
         self._head: list[int] | None = []  # times of the first frames, until the rate is known
         self._interval: int | None = None
-        self._kept: dict[str, _Rows] = {}  # frames past the gate and the repeat rule (_setup)
+        # frames past the gate and the repeat rule (_setup)
+        self._kept: dict[str, GrowableRows] = {}
         self._start_clock: int | None = None  # clock time of the first kept frame
         self._offset = 0  # kept position of the first of them
         self._next_stat = 1  # kept positions before this have their statistic
@@ -559,15 +525,20 @@ class MeanShiftPlaceDetector:
                 )
             self._sharpness = sharpness_weights(self.bands)
         self._scale = scale
+        def column(dtype: type, fill: float = 0) -> GrowableRows:
+            return GrowableRows((), dtype, fill)
+
+        def vectors(fill: float = 0) -> GrowableRows:
+            return GrowableRows((dim,), np.float64, fill)
+
         self._frames = {
-            "index": _Rows((), np.int64), "log_time": _Rows((), np.int64),
-            "t": _Rows((), np.int64), "h": _Rows((), np.float64), "z": _Rows((dim,), np.float64),
+            "index": column(np.int64), "log_time": column(np.int64), "t": column(np.int64),
+            "h": column(np.float64), "z": vectors(),
         }
         self._kept = {
-            "index": _Rows((), np.int64), "log_time": _Rows((), np.int64),
-            "clock": _Rows((), np.int64), "gap": _Rows((), np.bool_),
-            "z": _Rows((dim,), np.float64), "stat": _Rows((), np.float64, np.nan),
-            "bar": _Rows((), np.float64, np.nan), "shift": _Rows((dim,), np.float64, np.nan),
+            "index": column(np.int64), "log_time": column(np.int64), "clock": column(np.int64),
+            "gap": column(np.bool_), "z": vectors(), "stat": column(np.float64, np.nan),
+            "bar": column(np.float64, np.nan), "shift": vectors(np.nan),
         }
 
     # -- the online interface ----------------------------------------------------------------------

@@ -47,6 +47,7 @@ from topolog.channels.write import (
     place_messages,
     snapshot_messages,
 )
+from topolog.growable import GrowableRows
 from topolog.live.pace import FrameQueue
 from topolog.pipeline.options import DESCRIPTOR_OF, METHODS
 from topolog.places.graph import place_rows
@@ -250,13 +251,17 @@ class LiveAnnotations:
         self.primary: str | None = primary if primary in self.methods else next(
             iter(self.methods), None)
         self.channel = self.declare(camera, self.methods)
-        self.frames: list[int] = []
-        self.times: list[int] = []
-        self.stamps: list[int] = []
-        self.heights: list[int] = []
-        self.releases: list[float] = []
-        self.latencies: list[float] = []
-        self.place_delays: list[float] = []
+        # One value a frame for the whole run (a live run can last a day): NumPy columns, whose
+        # whole-array views cost nothing to take at every frame (a list's np.asarray is O(N)).
+        self.frames = GrowableRows((), np.int64)
+        self.times = GrowableRows((), np.int64)
+        self.stamps = GrowableRows((), np.int64)
+        self.heights = GrowableRows((), np.int64)
+        self.releases = GrowableRows((), np.float64)
+        self.latencies = GrowableRows((), np.float64)
+        self.place_delays = GrowableRows((), np.float64)
+        self._latency_figures = (0.0, 0.0)  # median, p99 (ms) at the last refresh
+        self._latency_figures_at = 0  # frames at that refresh
         self.events_done = dict.fromkeys(self.methods, 0)
         self.placed = 0
         self.segments_drawn = 0
@@ -314,11 +319,11 @@ class LiveAnnotations:
         self._flush_raw(None)
         report = self.report
         report.ended = self.queue.ended
-        if self.times:
-            self._status(self.frames[-1], self.stamps[-1], self.times[-1],
-                         self.latencies[-1] if self.latencies else 0.0, final=True)
-        if self.place_delays:
-            report.place_delay_median_ms = float(np.median(self.place_delays))
+        if len(self.times):
+            self._status(int(self.frames[-1]), int(self.stamps[-1]), int(self.times[-1]),
+                         float(self.latencies[-1]) if len(self.latencies) else 0.0, final=True)
+        if len(self.place_delays):
+            report.place_delay_median_ms = float(np.median(self.place_delays.view))
         if self.placed != result.n_frames:  # pragma: no cover - OnlinePlaces finishes every frame
             log.warning("%s: %d of %d places published", self.camera, self.placed,
                         result.n_frames)
@@ -327,9 +332,7 @@ class LiveAnnotations:
     def _publish_decided(self) -> None:
         """Publish the new events, the places that became final and the new graph snapshots."""
         n = len(self.times)
-        frames = np.asarray(self.frames, dtype=np.int64)
-        stamps = np.asarray(self.stamps, dtype=np.int64)
-        times = np.asarray(self.times, dtype=np.int64)
+        frames, stamps, times = self.frames.view, self.stamps.view, self.times.view
         for name in self.methods:
             events = self.detectors.events[name]
             for event in events[self.events_done[name]:]:
@@ -346,12 +349,13 @@ class LiveAnnotations:
         labels, ordinals, revisits = place_rows(places.graph, final)
         now = time.perf_counter()
         for i in range(self.placed, final):
-            place, overlay = place_messages(frame=self.frames[i], stamp=self.stamps[i],
+            place, overlay = place_messages(frame=int(frames[i]), stamp=int(stamps[i]),
                                             node=int(labels[i]), ordinal=int(ordinals[i]),
-                                            revisit=bool(revisits[i]), height=self.heights[i])
-            self.sink.write(self.channel["place"], self.times[i], place)
-            self.sink.write(self.channel["place_overlay"], self.times[i], overlay)
-            self.place_delays.append((now - self.releases[i]) * 1e3)
+                                            revisit=bool(revisits[i]),
+                                            height=int(self.heights[i]))
+            self.sink.write(self.channel["place"], int(times[i]), place)
+            self.sink.write(self.channel["place_overlay"], int(times[i]), overlay)
+            self.place_delays.append((now - float(self.releases[i])) * 1e3)
         self.placed = final
         self._publish_graph(places.graph, stamps, labels)
 
@@ -359,13 +363,14 @@ class LiveAnnotations:
         snapshots = graph_snapshots(graph, layout := layout_graph(graph, stamps, self.poses))
         if self.segments_drawn == 0 and snapshots:
             first = layout.nodes.get(int(labels[0])) if int(labels[0]) >= 0 else None
-            self.sink.write(self.channel["place_frame"], self.times[0], frame_transform_message(
-                stamp=self.stamps[0], parent_frame_id=layout.frame_id,
+            self.sink.write(self.channel["place_frame"], int(self.times[0]),
+                            frame_transform_message(
+                stamp=int(self.stamps[0]), parent_frame_id=layout.frame_id,
                 child_frame_id=self.child, translation=first or (0.0, 0.0, 0.0)))
         for snapshot in snapshots[self.segments_drawn:]:
-            at = self.times[snapshot[0]]
+            at = int(self.times[snapshot[0]])
             scene, transform = snapshot_messages(snapshot, layout, self.child,
-                                                 self.stamps[snapshot[0]])
+                                                 int(self.stamps[snapshot[0]]))
             self.sink.write(self.channel["place_graph"], at, scene)
             if transform is not None:
                 self.sink.write(self.channel["place_frame"], at, transform)
@@ -374,15 +379,27 @@ class LiveAnnotations:
     def _status(self, frame: int, stamp: int, at: int, latency: float,
                 final: bool = False) -> None:
         report, queue = self.report, self.queue
-        lat = np.asarray(self.latencies)
         report.frames = len(self.times)
         report.skipped = queue.skipped
         report.max_queue = queue.max_queued
         report.source_dropped = int(self.source_dropped())
-        report.latency_median_ms = float(np.median(lat)) if lat.size else 0.0
-        report.latency_p99_ms = float(np.percentile(lat, 99)) if lat.size else 0.0
+        report.latency_median_ms, report.latency_p99_ms = self._latency_percentiles(final)
         self.sink.write(self.channel["status"], at, status_message(
             frame=frame, stamp=stamp, queue=queue.queued, max_queue=queue.max_queued,
             skipped=queue.skipped, source_dropped=report.source_dropped, latency_ms=latency,
             latency_median_ms=report.latency_median_ms, latency_p99_ms=report.latency_p99_ms,
             frames=report.frames, final=final))
+
+    def _latency_percentiles(self, final: bool) -> tuple[float, float]:
+        """Median and 99th percentile of the frames' latencies so far, ms.
+
+        Exact over every frame, but recomputed only once the frames have grown by 0.1 % since
+        the last time (and at the end): O(1) a frame on average, where a median at every frame
+        is O(N) and would make a day-long run fall behind its camera.
+        """
+        n = len(self.latencies)
+        if n and (final or n - self._latency_figures_at >= max(1, n // 1000)):
+            lat = self.latencies.view
+            self._latency_figures = (float(np.median(lat)), float(np.percentile(lat, 99)))
+            self._latency_figures_at = n
+        return self._latency_figures
