@@ -208,30 +208,42 @@ def layout_graph(graph: PlaceGraph, stamps: np.ndarray, poses: PoseTrack | None)
 
 
 def graph_snapshots(
-    graph: PlaceGraph, layout: GraphLayout
+    graph: PlaceGraph, layout: GraphLayout, *, since: int = 0
 ) -> list[tuple[int, int, list[GraphNode], list[GraphEdge], list[GraphMark]]]:
     """Return the graph as it stood at the start of each segment.
+
+    Parameters
+    ----------
+    graph : PlaceGraph
+    layout : GraphLayout
+    since : int, default 0
+        Return the snapshots of segments ``since`` on only (a live run draws each new segment
+        once: building every earlier snapshot again would cost O(segments x nodes) each time).
 
     Returns
     -------
     list of (position, current node, nodes, edges, revisit marks)
-        One per segment of ``graph``, in stream order.
+        One per segment of ``graph`` from ``since`` on, in stream order.
     """
     nodes_seen: list[int] = []
     visits: dict[int, int] = {}
     traversed: list[tuple[int, int]] = []
+    seen_pairs: set[tuple[int, int]] = set()  # both directions of every traversed pair
     previous: int | None = None
     snapshots = []
     marks = sorted(layout.marks)
-    for start, _end, node_id, _revisit in segments_in_order(graph):
+    for k, (start, _end, node_id, _revisit) in enumerate(segments_in_order(graph)):
         if node_id not in visits:
             nodes_seen.append(node_id)
         visits[node_id] = visits.get(node_id, 0) + 1
         if previous is not None and previous != node_id:
             pair = (previous, node_id)
-            if pair not in traversed and pair[::-1] not in traversed:
+            if pair not in seen_pairs:
                 traversed.append(pair)
+                seen_pairs.update((pair, pair[::-1]))
         previous = node_id
+        if k < since:
+            continue
         drawn = [
             GraphNode(
                 node_id=node,

@@ -360,21 +360,22 @@ class LiveAnnotations:
         self._publish_graph(places.graph, stamps, labels)
 
     def _publish_graph(self, graph: Any, stamps: np.ndarray, labels: np.ndarray) -> None:
-        snapshots = graph_snapshots(graph, layout := layout_graph(graph, stamps, self.poses))
+        layout = layout_graph(graph, stamps, self.poses)
+        snapshots = graph_snapshots(graph, layout, since=self.segments_drawn)
         if self.segments_drawn == 0 and snapshots:
             first = layout.nodes.get(int(labels[0])) if int(labels[0]) >= 0 else None
             self.sink.write(self.channel["place_frame"], int(self.times[0]),
                             frame_transform_message(
                 stamp=int(self.stamps[0]), parent_frame_id=layout.frame_id,
                 child_frame_id=self.child, translation=first or (0.0, 0.0, 0.0)))
-        for snapshot in snapshots[self.segments_drawn:]:
+        for snapshot in snapshots:
             at = int(self.times[snapshot[0]])
             scene, transform = snapshot_messages(snapshot, layout, self.child,
                                                  int(self.stamps[snapshot[0]]))
             self.sink.write(self.channel["place_graph"], at, scene)
             if transform is not None:
                 self.sink.write(self.channel["place_frame"], at, transform)
-        self.segments_drawn = len(snapshots)
+        self.segments_drawn += len(snapshots)
 
     def _status(self, frame: int, stamp: int, at: int, latency: float,
                 final: bool = False) -> None:
