@@ -174,7 +174,9 @@ class EventLog(Sequence[Event]):
     def _iter_from(self, position: int) -> Iterator[Event]:
         k = max(bisect.bisect_right(self._starts, position) - 1, 0)
         skip = position - self._starts[k] if self._items else 0
-        for item in itertools.islice(self._items, k, None):
+        items = self._items
+        for j in range(k, len(items)):  # (islice would step through the first k items)
+            item = items[j]
             if isinstance(item, _IgnoredRun):
                 reason = item.reason
                 for index in range(item.start + skip, item.stop):

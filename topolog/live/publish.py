@@ -364,10 +364,10 @@ class LiveAnnotations:
         snapshots = graph_snapshots(graph, layout, since=self.segments_drawn)
         if self.segments_drawn == 0 and snapshots:
             first = layout.nodes.get(int(labels[0])) if int(labels[0]) >= 0 else None
-            self.sink.write(self.channel["place_frame"], int(self.times[0]),
-                            frame_transform_message(
+            start = frame_transform_message(
                 stamp=int(self.stamps[0]), parent_frame_id=layout.frame_id,
-                child_frame_id=self.child, translation=first or (0.0, 0.0, 0.0)))
+                child_frame_id=self.child, translation=first or (0.0, 0.0, 0.0))
+            self.sink.write(self.channel["place_frame"], int(self.times[0]), start)
         for snapshot in snapshots:
             at = int(self.times[snapshot[0]])
             scene, transform = snapshot_messages(snapshot, layout, self.child,

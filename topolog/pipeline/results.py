@@ -56,12 +56,12 @@ class MethodResult:
     @property
     def change_points(self) -> list[ChangePoint]:
         """The :class:`ChangePoint` events, in emission order."""
-        return [e for e in self.events if isinstance(e, ChangePoint)]
+        return [e for e in self.events.others() if isinstance(e, ChangePoint)]
 
     @property
     def transitions(self) -> list[Transition]:
         """The :class:`Transition` events, in emission order."""
-        return [e for e in self.events if isinstance(e, Transition)]
+        return [e for e in self.events.others() if isinstance(e, Transition)]
 
     def __post_init__(self) -> None:
         if not isinstance(self.events, EventLog):
