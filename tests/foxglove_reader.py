@@ -9,9 +9,12 @@ cannot run. No data-safety assertion may sit in such a test: those run everywher
 
 from __future__ import annotations
 
+import contextlib
+import fcntl
 import os
 import shutil
 import subprocess
+from collections.abc import Iterator
 from pathlib import Path
 
 from tests.paths import ROOT
@@ -49,11 +52,29 @@ def read(path: Path, *, expect_valid: bool = True) -> subprocess.CompletedProces
     With ``expect_valid`` (the default) the reader must accept the file. The validator exits 0 for a
     valid file, 1 for errors, 2 when it could not run.
     """
-    result = subprocess.run(
-        ["bash", str(validator()), str(path), "--json-schemas"],
-        capture_output=True, text=True, timeout=300,
-    )
+    with one_at_a_time(npm_cache()):
+        result = subprocess.run(
+            ["bash", str(validator()), str(path), "--json-schemas"],
+            capture_output=True, text=True, timeout=300,
+        )
     assert result.returncode != 2, f"the validator could not run: {result.stderr[-2000:]}"
     if expect_valid:
         assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
     return result
+
+
+@contextlib.contextmanager
+def one_at_a_time(cache: Path) -> Iterator[None]:
+    """Hold an exclusive lock beside an npm cache folder, across processes.
+
+    The suite runs on several workers (pytest-xdist). A tool that installs its npm packages on
+    first use, and copies its script into the cache at every run, must not be run twice at once
+    against the same cache: two ``npm install`` in one folder break each other.
+    """
+    cache.parent.mkdir(parents=True, exist_ok=True)
+    with open(cache.parent / f".{cache.name}.lock", "a") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(lock, fcntl.LOCK_UN)

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import importlib.util
 import json
-import os
 import shutil
 import subprocess
 from collections.abc import Callable
@@ -20,14 +19,12 @@ import pytest
 
 from tests.channels.fixture_outputs import OUTPUTS, fixture_output  # noqa: F401 - the fixture
 from tests.channels.foxglove_subset import subset_problems
+from tests.foxglove_reader import npm_cache, one_at_a_time
 from topolog.channels import schemas
 from topolog.channels.messages import CHANNELS
 
 ROOT = Path(__file__).resolve().parents[2]
-_CACHE = os.environ.get("MCAP_VALIDATE_CACHE") or os.path.join(
-    os.environ.get("TMPDIR", "/tmp"), "mcap-validate-cache"
-)
-NPM_SCHEMAS = Path(_CACHE) / "node_modules" / "@foxglove" / "schemas"
+NPM_SCHEMAS = npm_cache() / "node_modules" / "@foxglove" / "schemas"
 
 
 def _viewer_lint() -> Callable[[Any, str], list[str]]:
@@ -126,8 +123,6 @@ def test_every_message_of_every_fixture_output_matches_its_schema(
 
 
 def test_vendored_foxglove_schemas_match_the_npm_package() -> None:
-    if not (NPM_SCHEMAS / "package.json").exists() or shutil.which("node") is None:
-        pytest.skip("@foxglove/schemas not installed (run the mcap validator once) or no node")
     names = {"Log": schemas.LOG, "ImageAnnotations": schemas.IMAGE_ANNOTATIONS,
              "SceneUpdate": schemas.SCENE_UPDATE, "FrameTransform": schemas.FRAME_TRANSFORM}
     script = (
@@ -135,14 +130,17 @@ def test_vendored_foxglove_schemas_match_the_npm_package() -> None:
         f"console.log(JSON.stringify(Object.fromEntries({json.dumps(list(names))}"
         ".map(n=>[n,JSON.stringify(s[n])]))))"
     )
-    out = subprocess.run(
-        ["node", "-e", script],
-        cwd=NPM_SCHEMAS.parent.parent.parent,
-        capture_output=True,
-        text=True,
-        timeout=60,
-        check=True,
-    ).stdout
+    with one_at_a_time(npm_cache()):  # not while another worker's validator installs
+        if not (NPM_SCHEMAS / "package.json").exists() or shutil.which("node") is None:
+            pytest.skip("@foxglove/schemas not installed (run the mcap validator once) or no node")
+        out = subprocess.run(
+            ["node", "-e", script],
+            cwd=NPM_SCHEMAS.parent.parent.parent,
+            capture_output=True,
+            text=True,
+            timeout=60,
+            check=True,
+        ).stdout
     npm = json.loads(out)
     for name, ours in names.items():
         assert ours == npm[name].encode(), name
