@@ -15,7 +15,7 @@ from typing import Protocol
 
 import numpy as np
 
-from topolog.detectors.events import ChangePoint, Event, Ignored, Transition
+from topolog.detectors.events import ChangePoint, Event, EventLog, Ignored, Transition
 from topolog.detectors.normalize import CausalNormalizer
 
 #: Reason given in :class:`Ignored` for a frame the normaliser could not use.
@@ -133,7 +133,7 @@ def run_detector(
     detector: OnlineDetector,
     vectors: np.ndarray,
     log_times: Sequence[int] | np.ndarray | None = None,
-) -> list[Event]:
+) -> EventLog:
     """Run an online detector over a whole sequence (offline use is exactly this).
 
     Parameters
@@ -147,12 +147,13 @@ def run_detector(
 
     Returns
     -------
-    list of Event
-        Everything ``update`` and ``finish`` returned, in order.
+    EventLog
+        Everything ``update`` and ``finish`` returned, in order (a run of ignored frames held
+        as one range).
     """
     array = np.asarray(vectors)
     times = np.arange(array.shape[0]) if log_times is None else np.asarray(log_times)
-    events: list[Event] = []
+    events = EventLog()
     for i in range(array.shape[0]):
         events.extend(detector.update(i, int(times[i]), array[i]))
     events.extend(detector.finish())

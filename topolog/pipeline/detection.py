@@ -432,7 +432,7 @@ def method_result(
     from topolog.places.graph import PlaceGraphBuilder, segments_from_events
 
     if not isinstance(events, EventLog):
-        events = EventLog(events)
+        events = EventLog(events)  # read twice below (segments, then the result)
     if graph is None and name == "place":
         graph = keyframe_graph(descriptors, events, log_times, params)
     elif graph is None:
@@ -564,8 +564,8 @@ def _detect_arrays(
     if place is not None:
         from topolog.detectors import MeanShiftPlaceDetector, run_detector
 
-        events = run_detector(MeanShiftPlaceDetector(**meanshift_kwargs(params)), place, times)
-        results["place"] = method_result("place", place, events, times, params=params)
+        shifts = run_detector(MeanShiftPlaceDetector(**meanshift_kwargs(params)), place, times)
+        results["place"] = method_result("place", place, shifts, times, params=params)
     return results
 
 
