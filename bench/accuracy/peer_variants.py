@@ -9,6 +9,10 @@ variant log would give the same vectors), with its own clock:
 * ``<base>/every2``, ``/every4``: every 2nd / 4th frame, at half / a quarter of the rate;
 * ``<base>/pause10s``: the frame at a third of the log repeated for 10 s (the robot stands still);
 * ``<base>/reversed``: the frames backwards (offline the change points must mirror);
+* ``<base>/ratedrop``: the first third at the full rate, then every 4th frame (a camera or a
+  recorder throttled mid-log: a quarter of the rate from there on);
+* ``<base>/gap60s``: every frame, with the clock jumping 60 s at a third of the log (the camera
+  off for a minute while the robot stands still);
 * ``cut:<base>:<label>@<first>``: one true place of a labelled sequence (a single room);
 * ``neg:<kind>``: hard negatives made from one real frame (rtabmap corridor frame 30, 20 s at
   10 Hz): the camera panning or rolling in place, lights changing, blur bursts, sensor noise, a
@@ -67,7 +71,7 @@ def derive(
 
 
 def metamorphic(seq: Sequence) -> list[Sequence]:
-    """Return the every-2nd, every-4th, 10 s pause and reversed variants of ``seq``."""
+    """Return the every-2nd, every-4th, 10 s pause, reversed, rate-drop and 60 s gap variants."""
     t = seq.clock()
     n = seq.n
     out = []
@@ -83,6 +87,10 @@ def metamorphic(seq: Sequence) -> list[Sequence]:
     clock = np.r_[t[:at], t[at - 1] + interval * np.arange(1, repeats + 1), t[at:] + 10 * NS]
     out.append(derive(seq, f"{seq.name}/pause10s", index, clock))
     out.append(derive(seq, f"{seq.name}/reversed", np.arange(n)[::-1], t[-1] - t[::-1]))
+    index = np.r_[np.arange(at), np.arange(at, n, 4)]
+    out.append(derive(seq, f"{seq.name}/ratedrop", index, t[index], -(-seq.margin // 4)))
+    clock = np.r_[t[:at], t[at:] + 60 * NS]
+    out.append(derive(seq, f"{seq.name}/gap60s", np.arange(n), clock))
     return out
 
 

@@ -328,9 +328,13 @@ def _to_base(name: str, points: np.ndarray, n_base: int, n_variant: int) -> np.n
     kind = name.rsplit("/", 1)[1]
     if kind.startswith("every"):
         return points * int(kind[len("every") :])
+    at = n_base // 3
     if kind == "pause10s":
-        at, extra = n_base // 3, n_variant - n_base
-        return np.where(points < at, points, points - extra)
+        return np.where(points < at, points, points - (n_variant - n_base))
+    if kind == "ratedrop":
+        return np.where(points < at, points, at + 4 * (points - at))
+    if kind == "gap60s":
+        return points
     return np.sort(n_base - points)  # reversed: the first frame after a boundary, mirrored
 
 
@@ -374,7 +378,9 @@ def run_variants(seqs: list[Sequence], names: list[str] | None) -> dict[str, Any
             base = _points(runner(seq, {}))
             for variant in metamorphic(seq):
                 got = _points(runner(variant, {}))
-                step = int(variant.name.rsplit("every", 1)[1]) if "every" in variant.name else 1
+                kind = variant.name.rsplit("/", 1)[1]
+                step = int(kind[len("every"):]) if kind.startswith("every") else (
+                    4 if kind == "ratedrop" else 1)
                 mapped = _to_base(variant.name, got, seq.n, variant.n)
                 meta[variant.name] = {
                     "agreement": round(agreement(mapped, base, seq.margin * step), 3),

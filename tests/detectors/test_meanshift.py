@@ -17,7 +17,7 @@ from topolog.detectors import ChangePoint, Ignored, MeanShiftPlaceDetector, run_
 from topolog.detectors.meanshift import (
     REASON_BLURRED,
     REASON_NONFINITE,
-    measured_interval,
+    RECENT_INTERVALS,
     sharpness_weights,
 )
 from topolog.errors import DetectorError
@@ -164,6 +164,46 @@ def test_a_long_gap_is_cut_from_the_clock() -> None:
     assert cp.index == 20
 
 
+@pytest.mark.parametrize("moved", [False, True])
+def test_a_camera_throttled_mid_log_keeps_its_detector(moved: bool) -> None:
+    # 60 s at 30 Hz, then 120 s at 5 Hz (a recorder throttled): windows are judged at the rate
+    # they hold, not at the log's first rate (8 s at 5 Hz is 40 frames, half of 8 s at 30 Hz
+    # is 120); a change in the slow part is found, and none where nothing changed.
+    fast, t_fast = steps(60, 30.0, [], 0.0, seed=9)
+    slow, t_slow = steps(120, 5.0, [60.0] if moved else [], 2.0, seed=10)
+    z = np.concatenate([fast, slow])
+    t = np.concatenate([t_fast, t_fast[-1] + NS // 5 + t_slow])
+    found = change_points(run_detector(detector(), raw(z), t))
+    if not moved:
+        assert found == []
+        return
+    (cp,) = found
+    assert abs(cp.log_time / NS - 120.2) <= 0.25
+
+
+@pytest.mark.parametrize("moved", [False, True])
+def test_a_camera_dropout_longer_than_a_window_is_judged_across(moved: bool) -> None:
+    # 30 Hz with the camera off for 40 s: the gap is cut to one interval, so the views on either
+    # side are compared (the robot may have gone into another room while it was off).
+    z, t = steps(80, 30.0, [40.0] if moved else [], 2.0, seed=11)
+    t[1200:] += 40 * NS
+    found = change_points(run_detector(detector(), raw(z), t))
+    if not moved:
+        assert found == []
+        return
+    (cp,) = found
+    assert abs(cp.index - 1200) <= 3  # within 0.1 s of the first frame after the gap
+
+
+def test_the_gap_rule_judges_an_interval_against_the_latest_ones() -> None:
+    rule = detector(gap_s=8.0, gap_ratio=5.0).rule
+    assert rule.gap_cut(60 * NS, []) == 0  # no interval known yet: no gap
+    assert rule.gap_cut(60 * NS, [NS // 10] * 16) == 60 * NS - NS // 10
+    assert rule.gap_cut(7 * NS, [NS // 10] * 16) == 0  # shorter than gap_s
+    assert rule.gap_cut(60 * NS, [30 * NS] * 16) == 0  # photos every 30 s: 60 s is no gap
+    assert rule.gap_cut(200 * NS, [30 * NS] * 16) == 170 * NS
+
+
 def test_blurred_frames_are_skipped_and_said_so() -> None:
     rng = np.random.default_rng(7)
     logs = rng.normal(0.0, 0.05, (200, 18))
@@ -201,19 +241,23 @@ def whole_array(det: MeanShiftPlaceDetector, vectors: np.ndarray, log_times: np.
     t = np.maximum.accumulate(log_times[ok] - log_times[ok[0]])
     z = logs[ok] / SCALE
     h = logs[ok] @ sharpness_weights(GIST_DIMENSION_BANDS)
-    interval = measured_interval(t, 2 * rule.window)
     kept, clock, gap = [], [], []
     cut, prev, last = 0, 0, None
+    intervals: list[int] = []  # of the frames past the blur gate
     for i in range(t.size):
         if not rule.sharp_enough(h, t, i):
             continue
+        dt = int(t[i]) - prev
+        recent = intervals[-RECENT_INTERVALS:]
+        if last is not None and dt > 0:
+            intervals.append(dt)
         if last is not None and rule.static_distance is not None:
             d = z[i] - z[last]
             if math.sqrt(float(d @ d) / d.size) < rule.static_distance:
-                cut += int(t[i]) - prev
+                cut += dt
                 prev = int(t[i])
                 continue
-        g = rule.gap_cut(int(t[i]) - prev, interval) if last is not None else 0
+        g = rule.gap_cut(dt, recent) if last is not None else 0
         cut += g
         prev, last = int(t[i]), i
         kept.append(i)
@@ -223,7 +267,7 @@ def whole_array(det: MeanShiftPlaceDetector, vectors: np.ndarray, log_times: np.
     stat = np.full(len(kept), np.nan)
     bar = np.full(len(kept), np.nan)
     for c in range(1, len(kept)):
-        found = rule.statistic(zk, tk, c, interval, gap[c], (int(tk[0]), int(tk[-1])))
+        found = rule.statistic(zk, tk, c, gap[c], (int(tk[0]), int(tk[-1])))
         if found is not None:
             stat[c], bar[c] = found[0], found[1]
     mid2 = np.r_[2 * tk[:1], tk[1:] + tk[:-1]]
@@ -248,6 +292,8 @@ def test_online_decisions_equal_the_whole_array_rule(decide_every_s: float, seed
     z[rng.integers(0, z.shape[0], 8)] -= blur
     z[50:60] = z[49]  # a pause
     t[200:] += 3600 * NS  # a gap
+    slow = np.r_[np.arange(300), np.arange(300, t.size, 4)]  # a quarter of the rate from 300 on
+    z, t = z[slow], t[slow]
     events = run_detector(detector(decide_every_s=decide_every_s), raw(z), t)
     online = [c.index for c in change_points(events)]
     assert online == whole_array(detector(), raw(z), t)

@@ -109,6 +109,35 @@ def test_a_10_s_pause_leaves_the_places_as_they_were(corridor: StreamResult) -> 
     np.testing.assert_array_equal(paused.labels[outside], full.labels)
 
 
+def test_the_camera_off_for_a_minute_leaves_the_places_as_they_were(
+    corridor: StreamResult,
+) -> None:
+    # the clock jumps 60 s at frame 30 (the camera off while the robot stands still): the gap is
+    # cut from the clock, and the boundary across it is judged like any other
+    gist, t = corridor.methods["place"].descriptors, corridor.log_times
+    gapped_t = np.r_[t[:30], t[30:] + 60 * NS]
+    full, gapped = _place(gist, t), _place(gist, gapped_t)
+    assert _cps(gapped) == _cps(full)
+    np.testing.assert_array_equal(gapped.labels, full.labels)
+
+
+@pytest.mark.parametrize("name", ["office_pano", "campus_pano"])
+def test_a_rate_dropping_to_a_quarter_mid_log_keeps_the_change_points(name: str) -> None:
+    # The simulated tours (3 and 2 Hz): every frame for the first third, then every 4th. The
+    # windows are judged at the rate where they lie; measured once at the log's start, the rate
+    # left every window after the drop short of frames and the detector silent.
+    with open_recording(FIXTURES / f"{name}.mcap") as recording:
+        info = next(s for s in recording.streams() if not s.is_depth)
+        result = run_stream(recording, info, methods=["place"])
+    gist, t = result.methods["place"].descriptors, result.log_times
+    n = t.size
+    kept = np.r_[np.arange(n // 3), np.arange(n // 3, n, 4)]
+    full = _cps(_place(gist, t))
+    dropped = [int(kept[c]) for c in _cps(_place(gist[kept], t[kept]))]
+    assert len(full) >= 3 and max(full) > n // 3  # changes after the drop to find
+    assert agreement(dropped, full, 4) == 1.0, (dropped, full)
+
+
 @pytest.mark.parametrize(("step", "floor"), [(2, 0.6), (4, 0.7)])
 def test_subsampled_corridor_keeps_most_change_points(
     corridor: StreamResult, step: int, floor: float

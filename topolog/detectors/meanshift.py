@@ -18,16 +18,19 @@ Blur gate
 Clock
     A frame within RMS ``static_distance`` of the last kept frame repeats it (the robot stands
     still): it is skipped and its interval cut from the detector's clock, so a pause of repeated
-    frames leaves the decisions as they were. An interval longer than ``gap_s`` and than
-    ``gap_ratio`` stream intervals (camera off, a night) is cut down to one stream interval, so
-    windows in seconds span it.
+    frames leaves the decisions as they were. An interval longer than ``gap_s`` (a window) and
+    than ``gap_ratio`` stream intervals (the median of the latest 16: the stream's rate where the
+    gap is, not at the log's start) is a gap: the camera off, a night. It is cut down to one
+    stream interval, so that windows in seconds span it and the views on either side are judged
+    against each other (the robot may have moved to another room while the camera was off).
 Statistic
     At each boundary between kept frames, around its midpoint ``m``: the root mean square over the
     dimensions of the difference between the per-dimension medians of the frames in
     ``(m - window_s, m)`` and in ``(m, m + window_s)``. A window holds at least
     ``min_window_frames`` frames (the floor takes over on sparse streams: keyframes, photos) and
-    needs half the frames ``window_s`` holds at the stream's rate (measured on its first
-    ``2 window_s`` seconds). Both windows must lie within the log (to half a frame interval): a
+    needs half the frames ``window_s`` holds at the stream's rate there (the median interval
+    between the frames of the two windows: a camera throttled mid-log keeps its detector). Both
+    windows must lie within the log (to half a frame interval): a
     boundary less than ``window_s`` from the first or the last frame has no statistic, so the
     ends of a log wait instead of judging a full window against its first or last few seconds (a
     robot starting up, a camera's exposure settling). Dense windows are thinned to
@@ -59,6 +62,7 @@ mean F1 over labelled sequences at three rates each and subsampled.
 
 from __future__ import annotations
 
+import collections
 import functools
 import logging
 import math
@@ -82,6 +86,8 @@ REASON_BLURRED = "blurred"
 #: 333333333 ns, and 8 s then holds 24.000000024 intervals, which is 24).
 _COUNT_SLACK = 1e-6
 _NS = 1_000_000_000
+#: Intervals of the stream the gap rule judges a long one against (their median).
+RECENT_INTERVALS = 16
 
 
 def reference_units(vectors: np.ndarray, reference_scale: Sequence[float]) -> np.ndarray:
@@ -106,28 +112,22 @@ def reference_units(vectors: np.ndarray, reference_scale: Sequence[float]) -> np
     return out
 
 
-def measured_interval(log_times: np.ndarray, head_ns: int) -> int:
-    """Return the stream's typical frame interval, ns: the median positive interval at its start.
+def typical_interval(times: np.ndarray) -> int:
+    """Return the typical frame interval of ``times``, ns: the median positive interval.
 
     Parameters
     ----------
-    log_times : (N,) int64
-        Non-decreasing log times (or clock times), ns.
-    head_ns : int
-        The frames within this span of the first one are used (at least the first three).
+    times : (N,) int64
+        Non-decreasing times, ns.
 
     Returns
     -------
     int
         The median interval, ns; 1 s when there is none (fewer than two distinct times).
     """
-    t = np.asarray(log_times, dtype=np.int64)
-    if t.size == 0:
-        return _NS
-    head = t[t <= t[0] + head_ns]
-    dt = np.diff(head if head.size > 2 else t[:3])
+    dt = np.diff(np.asarray(times, dtype=np.int64))
     dt = dt[dt > 0]
-    return int(round(float(np.median(dt)))) if dt.size else _NS
+    return int(round(float(_median0(dt)))) if dt.size else _NS
 
 
 # ------------------------------------------------------------------------------- the rule's pieces
@@ -158,9 +158,16 @@ class MeanShiftRule:
         full = 0.5 * self.window / max(interval, 1)
         return max(self.min_window_frames, math.ceil(full - _COUNT_SLACK))
 
-    def gap_cut(self, dt: int, interval: int) -> int:
-        """Nanoseconds of an interval ``dt`` that the gap rule cuts from the clock (0: no gap)."""
-        if self.gap is None or dt <= max(self.gap, self.gap_ratio * interval):
+    def gap_cut(self, dt: int, recent: Sequence[int]) -> int:
+        """Nanoseconds of an interval ``dt`` that the gap rule cuts from the clock (0: no gap).
+
+        ``recent`` holds the stream's intervals just before it (positive, ns): their median is
+        the stream interval the gap is judged against and cut down to (none known: no gap).
+        """
+        if self.gap is None or dt <= self.gap or not recent:
+            return 0
+        interval = int(round(float(np.median(np.asarray(recent, np.float64)))))
+        if dt <= self.gap_ratio * interval:
             return 0
         return dt - interval
 
@@ -185,8 +192,7 @@ class MeanShiftRule:
         return 2 * start <= m2 - reach2 and 2 * end >= m2 + reach2
 
     def statistic(
-        self, z: np.ndarray, t: np.ndarray, c: int, interval: int, gap: bool,
-        ends: tuple[int, int],
+        self, z: np.ndarray, t: np.ndarray, c: int, gap: bool, ends: tuple[int, int],
     ) -> tuple[float, float, np.ndarray] | None:
         """Return the statistic at the boundary before kept frame ``c``, its bar and the shift.
 
@@ -198,8 +204,6 @@ class MeanShiftRule:
             Their clock times, ns.
         c : int
             The first frame after the boundary (``c >= 1``).
-        interval : int
-            The stream's interval, ns.
         gap : bool
             A gap precedes frame ``c`` (the bar is then ``threshold x gap_factor``).
         ends : (int, int)
@@ -216,12 +220,15 @@ class MeanShiftRule:
         """
         k = self.min_window_frames
         m2 = int(t[c - 1]) + int(t[c])  # twice the midpoint: integer arithmetic, exact symmetry
-        if not self.inside(m2, ends[0], ends[1], interval):
-            return None
         t2 = 2 * t
         lo = int(t2.searchsorted(m2 - 2 * self.window, side="left"))
         hi = int(t2.searchsorted(m2 + 2 * self.window, side="right"))
         lo, hi = min(lo, max(0, c - k)), max(hi, min(t.size, c + k))
+        # the stream's rate here, not at the log's start: a camera throttled mid-log to a
+        # quarter of its rate would otherwise leave every later window short of frames
+        interval = typical_interval(t[lo:hi])
+        if not self.inside(m2, ends[0], ends[1], interval):
+            return None
         need = self.need(interval)
         if c - lo < need or hi - c < need:
             return None
@@ -365,10 +372,13 @@ class MeanShiftPlaceDetector:
     static_distance : float or None, default 0.02
         A frame within this RMS distance (reference units) of the last kept frame is a repeat;
         None: no repeat rule.
-    gap_s : float or None, default 300.0
+    gap_s : float or None, default 8.0
         An interval longer than this and than ``gap_ratio`` stream intervals is a gap, cut from
-        the clock; None: no gap rule.
+        the clock; None: no gap rule. One window: a shorter dropout leaves both windows of the
+        boundary across it at least half full, a longer one would leave it unjudged.
     gap_ratio : float, default 5.0
+        The stream interval is the median of the latest :data:`RECENT_INTERVALS` intervals (so
+        that photos every 30 s do not make gaps of each other).
     gap_factor : float, default 1.0
         The bar at a boundary across a gap is ``threshold x gap_factor`` (1: a gap is no evidence
         either way).
@@ -397,7 +407,7 @@ class MeanShiftPlaceDetector:
         blur_ref_frames: int = 9,
         max_window_frames: int = 48,
         static_distance: float | None = 0.02,
-        gap_s: float | None = 300.0,
+        gap_s: float | None = 8.0,
         gap_ratio: float = 5.0,
         gap_factor: float = 1.0,
         decide_every_s: float = 0.5,
@@ -473,8 +483,9 @@ class MeanShiftPlaceDetector:
         self._frames: dict[str, GrowableRows] = {}  # not yet gated, and the gate's context (_setup)
         self._frames_base = 0  # seq of the first of them
         self._gated = 0  # frames with seq < _gated have had their gate decided
-        self._head: list[int] | None = []  # times of the first frames, until the rate is known
-        self._interval: int | None = None
+        # the stream's latest intervals (gap rule): 16 are enough for a median that a few
+        # dropped frames do not move, and few enough to follow a change of rate within seconds
+        self._recent: collections.deque[int] = collections.deque(maxlen=RECENT_INTERVALS)
         # frames past the gate and the repeat rule (_setup)
         self._kept: dict[str, GrowableRows] = {}
         self._start_clock: int | None = None  # clock time of the first kept frame
@@ -596,8 +607,6 @@ class MeanShiftPlaceDetector:
         frames["h"].append(h)
         frames["z"].append(logs / self._scale)
         self._seq += 1
-        if self._head is not None:
-            self._head.append(t)
         if self._last_step is not None and t - self._last_step < _ns(self.decide_every_s):
             return []
         self._last_step = t
@@ -636,14 +645,6 @@ class MeanShiftPlaceDetector:
 
     # -- internals ---------------------------------------------------------------------------------
     def _step(self, final: bool) -> list[Event]:
-        if self._interval is None:
-            head = self._head or []
-            if not head:
-                return []
-            if not final and (head[-1] - head[0] < 2 * self.rule.window or len(head) < 3):
-                return []
-            self._interval = measured_interval(np.asarray(head, np.int64), 2 * self.rule.window)
-            self._head = None
         events: list[Event] = []
         rule = self.rule
         eps = rule.static_distance
@@ -656,15 +657,20 @@ class MeanShiftPlaceDetector:
             t = int(frames["t"].view[j])
             z = frames["z"].view[j].copy()
             last = self._last_kept
+            dt = t - self._prev_t
             if last is not None and eps is not None:
                 d = z - last
                 if math.sqrt(float(d @ d) / d.size) < eps:
-                    self._cut += t - self._prev_t  # a repeat: its interval leaves the clock
+                    self._cut += dt  # a repeat: its interval leaves the clock
                     self._prev_t = t
+                    if dt > 0:
+                        self._recent.append(dt)
                     continue
-            cut = rule.gap_cut(t - self._prev_t, self._interval) if last is not None else 0
+            cut = rule.gap_cut(dt, self._recent) if last is not None else 0
             self._cut += cut
             self._prev_t = t
+            if last is not None and dt > 0:
+                self._recent.append(dt)
             self._last_kept = z
             row: dict[str, object] = {
                 "index": index, "log_time": int(frames["log_time"].view[j]),
@@ -718,22 +724,21 @@ class MeanShiftPlaceDetector:
         if n < 2:
             return []
         rule = self.rule
-        assert self._interval is not None
         base = self._offset
         t = kept["clock"].view
         z = kept["z"].view
         stat, bar, shift = kept["stat"].view, kept["bar"].view, kept["shift"].view
         gap, index = kept["gap"].view, kept["index"].view
-        need = rule.need(self._interval)
         last2 = 2 * int(t[-1])
         while self._next_stat - base < n:
             c = self._next_stat - base
             m2 = int(t[c - 1]) + int(t[c])
-            if not final and (last2 <= m2 + 2 * rule.window or n - c <= need):
+            # the right window's span and frame floor have arrived (then the statistic is the
+            # one the whole log gives)
+            if not final and (last2 <= m2 + 2 * rule.window or n - c <= rule.min_window_frames):
                 break
             assert self._start_clock is not None
-            found = rule.statistic(z, t, c, self._interval, bool(gap[c]),
-                                   (self._start_clock, int(t[-1])))
+            found = rule.statistic(z, t, c, bool(gap[c]), (self._start_clock, int(t[-1])))
             if found is not None:
                 stat[c], bar[c], shift[c] = found
                 self._decided.append((int(index[c]), found[0], found[1]))
