@@ -181,6 +181,15 @@ def test_a_camera_throttled_mid_log_keeps_its_detector(moved: bool) -> None:
     assert abs(cp.log_time / NS - 120.2) <= 0.25
 
 
+def test_a_camera_whose_frames_come_in_bursts_keeps_its_detector() -> None:
+    # bursts of 10 frames at 30 Hz every 2 s: a rate from the intervals (33 ms) would ask each
+    # 8 s window for 120 frames, and it holds 40
+    z, _ = steps(120, 5.0, [60.0], 2.0, seed=12)
+    t = np.asarray([2 * (i // 10) * NS + (i % 10) * NS // 30 for i in range(z.shape[0])])
+    (cp,) = change_points(run_detector(detector(), raw(z), t))
+    assert abs(cp.index - 300) <= 10  # within the burst where the change is
+
+
 @pytest.mark.parametrize("moved", [False, True])
 def test_a_camera_dropout_longer_than_a_window_is_judged_across(moved: bool) -> None:
     # 30 Hz with the camera off for 40 s: the gap is cut to one interval, so the views on either

@@ -28,13 +28,13 @@ Statistic
     dimensions of the difference between the per-dimension medians of the frames in
     ``(m - window_s, m)`` and in ``(m, m + window_s)``. A window holds at least
     ``min_window_frames`` frames (the floor takes over on sparse streams: keyframes, photos) and
-    needs half the frames ``window_s`` holds at the stream's rate there (the median interval
-    between the frames of the two windows: a camera throttled mid-log keeps its detector). Both
-    windows must lie within the log (to half a frame interval): a
-    boundary less than ``window_s`` from the first or the last frame has no statistic, so the
-    ends of a log wait instead of judging a full window against its first or last few seconds (a
-    robot starting up, a camera's exposure settling). Dense windows are thinned to
-    ``max_window_frames`` frames evenly spread in time.
+    at least half the frames of the other window: one that reaches into a dropout holds fewer.
+    Counted, not derived from a rate measured once, so a camera throttled mid-log, or one whose
+    frames come in bursts, keeps its detector. Both windows must lie within the log (to half a
+    frame interval): a boundary less than ``window_s`` from the first or the last frame has no
+    statistic, so the ends of a log wait instead of judging a full window against its first or
+    last few seconds (a robot starting up, a camera's exposure settling). Dense windows are
+    thinned to ``max_window_frames`` frames evenly spread in time.
 Decision
     A change point at the first frame after the boundary when the statistic exceeds its bar,
     ``max(threshold, spread_ratio x spread)`` (``threshold x gap_factor`` across a gap), and is the
@@ -82,9 +82,6 @@ logger = logging.getLogger(__name__)
 REASON_NONFINITE = "non-finite descriptor"
 #: Reason of the :class:`Ignored` event of a frame the blur gate skipped.
 REASON_BLURRED = "blurred"
-#: Tolerance on the frames-per-window count (a rate measured in whole nanoseconds: 3 Hz is
-#: 333333333 ns, and 8 s then holds 24.000000024 intervals, which is 24).
-_COUNT_SLACK = 1e-6
 _NS = 1_000_000_000
 #: Intervals of the stream the gap rule judges a long one against (their median).
 RECENT_INTERVALS = 16
@@ -112,24 +109,6 @@ def reference_units(vectors: np.ndarray, reference_scale: Sequence[float]) -> np
     return out
 
 
-def typical_interval(times: np.ndarray) -> int:
-    """Return the typical frame interval of ``times``, ns: the median positive interval.
-
-    Parameters
-    ----------
-    times : (N,) int64
-        Non-decreasing times, ns.
-
-    Returns
-    -------
-    int
-        The median interval, ns; 1 s when there is none (fewer than two distinct times).
-    """
-    dt = np.diff(np.asarray(times, dtype=np.int64))
-    dt = dt[dt > 0]
-    return int(round(float(_median0(dt)))) if dt.size else _NS
-
-
 # ------------------------------------------------------------------------------- the rule's pieces
 @dataclass(frozen=True)
 class MeanShiftRule:
@@ -153,10 +132,14 @@ class MeanShiftRule:
     gap_ratio: float
     gap_factor: float
 
-    def need(self, interval: int) -> int:
-        """Frames a window needs at a stream interval of ``interval`` ns."""
-        full = 0.5 * self.window / max(interval, 1)
-        return max(self.min_window_frames, math.ceil(full - _COUNT_SLACK))
+    def balanced(self, before: int, after: int) -> bool:
+        """Whether windows of ``before`` and ``after`` frames can be judged against each other.
+
+        Each needs ``min_window_frames`` and half the frames of the other: a window that reaches
+        into a dropout holds fewer. Counted, not derived from a rate, so that a camera throttled
+        mid-log, or one whose frames come in bursts, keeps its detector.
+        """
+        return min(before, after) >= max(self.min_window_frames, 0.5 * max(before, after))
 
     def gap_cut(self, dt: int, recent: Sequence[int]) -> int:
         """Nanoseconds of an interval ``dt`` that the gap rule cuts from the clock (0: no gap).
@@ -224,13 +207,8 @@ class MeanShiftRule:
         lo = int(t2.searchsorted(m2 - 2 * self.window, side="left"))
         hi = int(t2.searchsorted(m2 + 2 * self.window, side="right"))
         lo, hi = min(lo, max(0, c - k)), max(hi, min(t.size, c + k))
-        # the stream's rate here, not at the log's start: a camera throttled mid-log to a
-        # quarter of its rate would otherwise leave every later window short of frames
-        interval = typical_interval(t[lo:hi])
-        if not self.inside(m2, ends[0], ends[1], interval):
-            return None
-        need = self.need(interval)
-        if c - lo < need or hi - c < need:
+        interval = (int(t[hi - 1]) - int(t[lo])) // max(hi - lo - 1, 1)  # the rate here
+        if not self.inside(m2, ends[0], ends[1], interval) or not self.balanced(c - lo, hi - c):
             return None
         left = _thin(lo, c, t2, m2, -1, max(2 * self.window, m2 - int(t2[lo])),
                      self.max_window_frames)
