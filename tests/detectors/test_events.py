@@ -54,7 +54,26 @@ def test_a_run_of_ignored_frames_is_held_as_one_range() -> None:
     assert len(log) == 100_002 and log.ignored_count == 100_000
     assert log[50_000] == Ignored(49_999 + 1, "non-finite descriptor")
     assert log[-1].index == 100_001 and len(log.others()) == 2
-    # another reason, or a frame out of sequence, starts a new range
+    # another reason starts a new entry; a frame out of sequence only a new range in it
+    held = log.entries
     log.append(Ignored(100_002, "blurred"))
     log.append(Ignored(7, "blurred"))
     assert log[-2:] == [Ignored(100_002, "blurred"), Ignored(7, "blurred")]
+    assert log.entries == held + 1
+
+
+def test_ignored_frames_here_and_there_cost_16_bytes_each() -> None:
+    """Every other frame blurred for 200k frames: one entry, 16 bytes a frame (a list: 130)."""
+    tracemalloc.start()
+    try:
+        log = EventLog()
+        for i in range(0, 200_000, 2):
+            log.append(Ignored(i, "blurred"))
+        held, _ = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    assert held < 100_000 * 16 * 1.25  # the arrays grow by an eighth at a time
+    assert log.entries == 1 and len(log) == 100_000
+    assert log[12_345] == Ignored(24_690, "blurred")
+    assert [e.index for e in log[99_998:]] == [199_996, 199_998]
+    assert sum(1 for _ in log) == 100_000

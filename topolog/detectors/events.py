@@ -84,28 +84,56 @@ def event_frame(event: Event) -> int:
 
 
 class _IgnoredRun:
-    """Frames ``start .. stop - 1``, ignored one after another for one ``reason``."""
+    """Ignored events emitted one after another for one ``reason``, as ranges of frames.
 
-    __slots__ = ("reason", "start", "stop")
+    Consecutive frames extend the last range (no memory); a frame that does not follow it (a
+    blurred frame here and there between kept ones) starts a new range: 16 bytes, not the
+    hundred-odd of an :class:`Ignored` object.
+    """
 
-    def __init__(self, start: int, stop: int, reason: str) -> None:
-        self.start, self.stop, self.reason = start, stop, reason
+    __slots__ = ("firsts", "length", "offsets", "reason")
 
-    def __getstate__(self) -> tuple[int, int, str]:
-        return self.start, self.stop, self.reason
+    def __init__(self, reason: str, first: int) -> None:
+        self.reason = reason
+        self.firsts = array("q", [first])  # first frame of each range
+        self.offsets = array("q", [0])  # position in the run of each range's first event
+        self.length = 1
 
-    def __setstate__(self, state: tuple[int, int, str]) -> None:
-        self.start, self.stop, self.reason = state
+    def add(self, index: int) -> None:
+        """Append frame ``index`` to the run."""
+        if index != self.firsts[-1] + self.length - self.offsets[-1]:
+            self.firsts.append(index)
+            self.offsets.append(self.length)
+        self.length += 1
+
+    def frame(self, position: int) -> int:
+        """Frame of the run's event at ``position`` (``0 <= position < length``)."""
+        k = bisect.bisect_right(self.offsets, position) - 1
+        return self.firsts[k] + position - self.offsets[k]
+
+    def frames(self, skip: int) -> Iterator[int]:
+        """Frames of the run's events from position ``skip`` on."""
+        k = max(bisect.bisect_right(self.offsets, skip) - 1, 0)
+        ends = itertools.chain(self.offsets[k + 1 :], (self.length,))
+        for first, offset, end in zip(self.firsts[k:], self.offsets[k:], ends, strict=False):
+            yield from range(first + max(skip - offset, 0), first + end - offset)
+
+    def __getstate__(self) -> tuple[str, array, array, int]:
+        return self.reason, self.firsts, self.offsets, self.length
+
+    def __setstate__(self, state: tuple[str, array, array, int]) -> None:
+        self.reason, self.firsts, self.offsets, self.length = state
 
 
 class EventLog(Sequence[Event]):
-    """A detector's events in emission order, holding a run of ignored frames as one range.
+    """A detector's events in emission order, holding runs of ignored frames as ranges.
 
     A dark camera or a smeared lens can make a detector ignore every frame for hours: as a list
-    that is one :class:`Ignored` object per frame (about 130 bytes each). Here consecutive frames
-    ignored for one reason, emitted one after the other, are one entry, so the memory grows with
-    the runs and the other events, not with the frames. Reading gives back the events exactly as
-    they were appended (an :class:`Ignored` is made when it is read).
+    that is one :class:`Ignored` object per frame (about 130 bytes each). Here the ignored events
+    emitted one after the other for one reason are one entry, holding their frames as ranges:
+    consecutive frames cost nothing more, a frame that breaks the range 16 bytes (blur here and
+    there between kept frames). Reading gives back the events exactly as they were appended (an
+    :class:`Ignored` is made when it is read).
 
     Parameters
     ----------
@@ -127,14 +155,14 @@ class EventLog(Sequence[Event]):
         if isinstance(event, Ignored):
             self._ignored += 1
             last = self._items[-1] if self._items else None
-            if isinstance(last, _IgnoredRun) and (last.stop, last.reason) == (
-                    event.index, event.reason):
-                last.stop += 1
+            if isinstance(last, _IgnoredRun) and last.reason == event.reason:
+                last.add(event.index)
                 self._len += 1
                 return
-            if isinstance(last, Ignored) and (last.index + 1, last.reason) == (
-                    event.index, event.reason):
-                self._items[-1] = _IgnoredRun(last.index, event.index + 1, event.reason)
+            if isinstance(last, Ignored) and last.reason == event.reason:
+                run = _IgnoredRun(event.reason, last.index)
+                run.add(event.index)
+                self._items[-1] = run
                 self._len += 1
                 return
         self._starts.append(self._len)
@@ -153,7 +181,7 @@ class EventLog(Sequence[Event]):
     # ------------------------------------------------------------------------------ reading
     @property
     def entries(self) -> int:
-        """How many entries are held: a run of ignored frames is one (memory grows with these)."""
+        """How many entries are held: a run of ignored events is one, whatever its frames."""
         return len(self._items)
 
     @property
@@ -179,7 +207,7 @@ class EventLog(Sequence[Event]):
             item = items[j]
             if isinstance(item, _IgnoredRun):
                 reason = item.reason
-                for index in range(item.start + skip, item.stop):
+                for index in item.frames(skip):
                     yield Ignored(index, reason)
             elif not skip:
                 yield item
@@ -203,7 +231,7 @@ class EventLog(Sequence[Event]):
         k = bisect.bisect_right(self._starts, position) - 1
         item = self._items[k]
         if isinstance(item, _IgnoredRun):
-            return Ignored(item.start + position - self._starts[k], item.reason)
+            return Ignored(item.frame(position - self._starts[k]), item.reason)
         return item
 
     def __eq__(self, other: object) -> bool:
