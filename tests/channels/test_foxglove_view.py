@@ -20,7 +20,14 @@ from topolog.channels.messages import overlay_box, overlay_font_size, topic_for
 from topolog.output import read_topolog_metadata
 from topolog.pipeline import RunSpec
 from topolog.places.graph import PlaceGraph, PlaceNode, Revisit, Segment, Traversal
-from topolog.places.positions import ARC_SPACING, GRAPH_FRAME, arc_layout, layout_on_path
+from topolog.places.positions import (
+    ARC_SPACING,
+    GRAPH_FRAME,
+    PATH_POINTS,
+    arc_layout,
+    layout_frames,
+    layout_on_path,
+)
 
 CAMERA = "/camera/image/compressed"
 S = 1_000_000_000
@@ -264,6 +271,43 @@ def test_layout_on_path_uses_medoid_frames_and_follows_the_path() -> None:
     assert layout.path[0] == (0.0, 0.0, 0.0) and len(layout.path) == 39
     assert layout.path_at == [i for i in range(40) if i != 12]
     assert layout_on_path(graph, np.full((40, 3), np.nan), "map", "test") is None
+
+
+def test_a_long_log_is_laid_out_on_a_sample_of_its_frames() -> None:
+    # 40 places of 500 frames on a random walk, revisits among them: laid out on every 10th frame
+    # plus each segment's ends, the nodes stay within a few steps of the full layout's, and the
+    # edges and revisit marks start and end at the same frames
+    rng = np.random.default_rng(3)
+    n, length = 20_000, 500
+    xyz = np.cumsum(rng.normal(0.0, 0.05, (n, 3)), axis=0)
+    nodes: list[PlaceNode] = []
+    edges, revisits = [], []
+    previous = 0
+    for k, start in enumerate(range(0, n, length)):
+        seg = Segment(start, start + length - 1)
+        node = k if k < 25 else int(rng.integers(0, 25))
+        if node == len(nodes):
+            nodes.append(PlaceNode(node, [seg], np.zeros(2), start, length))
+        else:
+            nodes[node].segments.append(seg)
+            revisits.append(Revisit(node, seg, 0.1))
+        if k:
+            edges.append(Traversal(previous, node, start))
+        previous = node
+    graph = PlaceGraph(nodes, edges, revisits)
+    full = layout_on_path(graph, xyz, "map", "test")
+    frames = layout_frames(graph, n, limit=2_000)
+    assert frames.size < 2_200 and np.all(np.diff(frames) > 0)
+    assert layout_frames(graph, n, limit=n).tolist() == list(range(n))
+    sampled = layout_on_path(graph, xyz[frames], "map", "test", frames)
+    assert full is not None and sampled is not None
+    for node in full.nodes:
+        assert np.linalg.norm(np.subtract(full.nodes[node], sampled.nodes[node])) < 1.0
+    assert sampled.marks == full.marks
+    assert sampled.edges.keys() == full.edges.keys()
+    for key, line in full.edges.items():
+        assert (sampled.edges[key][0], sampled.edges[key][-1]) == (line[0], line[-1])
+    assert set(sampled.path_at) <= set(frames.tolist()) and len(sampled.path) <= PATH_POINTS
 
 
 def test_arc_layout_is_deterministic_and_keeps_returns_off_the_chain() -> None:

@@ -64,7 +64,7 @@ from topolog.pipeline.options import DESCRIPTOR_OF
 from topolog.pipeline.results import MethodResult, StreamResult
 from topolog.pipeline.spilled import iter_rows
 from topolog.places.graph import PlaceGraph, place_rows, segments_in_order
-from topolog.places.positions import GraphLayout, arc_layout, layout_on_path
+from topolog.places.positions import GraphLayout, arc_layout, layout_frames, layout_on_path
 
 if TYPE_CHECKING:
     from topolog.output import AnnotationSink
@@ -194,13 +194,14 @@ def graph_layout(
 def layout_graph(graph: PlaceGraph, stamps: np.ndarray, poses: PoseTrack | None) -> GraphLayout:
     """Lay out ``graph`` on the robot's path at the frames' ``stamps : (N,)``, else as arcs."""
     if poses is not None and len(poses):
-        positions = poses.at(stamps)
+        frames = layout_frames(graph, len(stamps))
         layout = layout_on_path(
             graph,
-            positions,
+            poses.at(np.asarray(stamps)[frames]),
             poses.frame_id,
             f"robot position from {poses.source}: each node at its medoid frame (the frame "
             "nearest the mean position of the node's frames)",
+            frames,
         )
         if layout is not None:
             return layout

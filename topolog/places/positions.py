@@ -41,6 +41,9 @@ ARC_SPACING = 2.0
 PATH_POINTS = 500
 #: at most this many points per edge polyline
 EDGE_POINTS = 24
+#: a log of more frames is laid out on a sample of about this many (:func:`layout_frames`): 4 h
+#: at 30 Hz cost 0.7 s a layout, and a live run lays the graph out again at every new place
+LAYOUT_FRAMES = 100_000
 
 
 @dataclass(frozen=True)
@@ -94,9 +97,42 @@ def _thin(points: npt.NDArray[Any], limit: int) -> npt.NDArray[Any]:
     return points[keep]
 
 
-def _node_frames(graph: PlaceGraph, node: int, n: int) -> npt.NDArray[np.int64]:
-    ranges = [np.arange(max(s.start, 0), min(s.end + 1, n)) for s in graph.nodes[node].segments]
+def _node_rows(
+    graph: PlaceGraph, node: int, frames: npt.NDArray[np.int64]
+) -> npt.NDArray[np.int64]:
+    """Rows of ``frames`` (sorted frame indices) that lie in one of the node's segments."""
+    ranges = [
+        np.arange(frames.searchsorted(s.start, "left"), frames.searchsorted(s.end, "right"))
+        for s in graph.nodes[node].segments
+    ]
     return np.concatenate(ranges) if ranges else np.zeros(0, np.int64)
+
+
+def layout_frames(graph: PlaceGraph, n: int, limit: int | None = None) -> npt.NDArray[np.int64]:
+    """Return the frames whose positions :func:`layout_on_path` needs: all, or a sample.
+
+    Parameters
+    ----------
+    graph : PlaceGraph
+    n : int
+        Frames in the stream.
+    limit : int, optional
+        Sample every ``ceil(n / limit)``-th frame, plus each segment's first and last frame
+        (where edges and revisit marks start and end). Default :data:`LAYOUT_FRAMES`.
+
+    Returns
+    -------
+    (M,) int64
+        Sorted frame indices; ``arange(n)`` when ``n <= limit``.
+    """
+    limit = LAYOUT_FRAMES if limit is None else limit
+    if n <= limit:
+        return np.arange(n, dtype=np.int64)
+    ends = [e for node in graph.nodes for s in node.segments for e in (s.start, s.end)]
+    every = np.arange(0, n, -(-n // limit), dtype=np.int64)
+    out = np.concatenate([every, np.clip(np.asarray(ends, np.int64), 0, n - 1)])
+    out.sort()
+    return out[np.r_[True, out[1:] != out[:-1]]]  # np.unique, without its hashing
 
 
 def medoid_position(frames_xyz: npt.NDArray[np.float64]) -> Point | None:
@@ -123,7 +159,11 @@ def medoid_position(frames_xyz: npt.NDArray[np.float64]) -> Point | None:
 
 
 def layout_on_path(
-    graph: PlaceGraph, positions: npt.NDArray[np.float64], frame_id: str, how: str
+    graph: PlaceGraph,
+    positions: npt.NDArray[np.float64],
+    frame_id: str,
+    how: str,
+    frames: npt.NDArray[np.int64] | None = None,
 ) -> GraphLayout | None:
     """Lay the graph out on the robot's path.
 
@@ -131,35 +171,41 @@ def layout_on_path(
     ----------
     graph : PlaceGraph
         Segments and traversals in stream positions ``0..N-1``.
-    positions : (N, 3) float64
-        The robot's position at each frame (NaN where unknown).
+    positions : (M, 3) float64
+        The robot's position at each of ``frames`` (NaN where unknown).
     frame_id : str
         The fixed frame of ``positions``.
     how : str
         Where the positions came from (kept in :attr:`GraphLayout.how`).
+    frames : (M,) int64, optional
+        The sorted stream positions ``positions`` are at (:func:`layout_frames`: a day-long log
+        is laid out on a sample of its frames, so that the cost does not grow with it); default
+        every frame, ``0..M-1``.
 
     Returns
     -------
     GraphLayout or None
         None when no frame has a position (use :func:`arc_layout`).
     """
-    n = len(positions)
+    if frames is None:
+        frames = np.arange(len(positions), dtype=np.int64)
     finite = np.asarray(np.isfinite(positions).all(axis=1), dtype=bool)
     if not finite.any():
         return None
-    known = np.flatnonzero(finite)
+    known = np.flatnonzero(finite)  # rows
     nodes: dict[int, Point] = {}
     for node in graph.nodes:
-        frames = _node_frames(graph, node.id, n)
-        where = medoid_position(positions[frames]) if frames.size else None
+        rows = _node_rows(graph, node.id, frames)
+        where = medoid_position(positions[rows]) if rows.size else None
         if where is None:
             # No pose during this place: the robot's position at the nearest frame that has one.
-            middle = frames[len(frames) // 2] if frames.size else 0
-            where = _pt(positions[known[np.argmin(np.abs(known - middle))]])
+            middle = frames[rows[len(rows) // 2]] if rows.size else 0
+            where = _pt(positions[known[np.argmin(np.abs(frames[known] - middle))]])
         nodes[node.id] = where
     ends: dict[int, list[int]] = {}
     for node in graph.nodes:
         ends[node.id] = sorted(s.end for s in node.segments)
+    last = int(frames[-1])
     edges: dict[tuple[int, int], tuple[Point, ...]] = {}
     for step in graph.edges:
         key = (step.source, step.target)
@@ -167,14 +213,17 @@ def layout_on_path(
             continue
         before = [e for e in ends.get(step.source, []) if e < step.at]
         left = before[-1] if before else max(step.at - 1, 0)
-        span = positions[max(left, 0) : min(step.at, n - 1) + 1]
+        lo = int(frames.searchsorted(max(left, 0), "left"))
+        hi = int(frames.searchsorted(min(step.at, last), "right"))
+        span = positions[lo:hi]
         span = span[np.isfinite(span).all(axis=1)]
         edges[key] = tuple(_pt(p) for p in _thin(span, EDGE_POINTS))
     marks = []
     for revisit in graph.revisits:
-        at = min(max(revisit.segment.start, 0), n - 1)
-        if finite[at]:
-            marks.append((at, revisit.node, _pt(positions[at])))
+        at = min(max(revisit.segment.start, 0), last)
+        row = int(frames.searchsorted(at, "left"))
+        if row < len(frames) and frames[row] == at and finite[row]:
+            marks.append((at, revisit.node, _pt(positions[row])))
     path = positions[finite]
     steps = np.r_[True, np.linalg.norm(np.diff(path, axis=0), axis=1) > 0.02]
     kept = _thin(known[steps], PATH_POINTS)
@@ -189,7 +238,7 @@ def layout_on_path(
         edges=edges,
         marks=marks,
         path=[_pt(p) for p in path],
-        path_at=[int(i) for i in kept],
+        path_at=[int(frames[i]) for i in kept],
         size=size,
     )
 
