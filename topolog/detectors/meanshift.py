@@ -352,8 +352,9 @@ class MeanShiftPlaceDetector:
         None: no repeat rule.
     gap_s : float or None, default 8.0
         An interval longer than this and than ``gap_ratio`` stream intervals is a gap, cut from
-        the clock; None: no gap rule. One window: a shorter dropout leaves both windows of the
-        boundary across it at least half full, a longer one would leave it unjudged.
+        the clock; None: no gap rule. One window: across a longer dropout the windows would
+        hold only the few frames nearest it (the frame floor); cut to one interval, it leaves
+        them full.
     gap_ratio : float, default 5.0
         The stream interval is the median of the latest :data:`RECENT_INTERVALS` intervals (so
         that photos every 30 s do not make gaps of each other).
