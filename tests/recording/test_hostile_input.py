@@ -363,3 +363,84 @@ def test_a_chunk_index_giving_a_chunk_no_length_skips_that_chunk(
     assert indices and set(indices) <= set(range(10))
     assert len(indices) == 10 or stats.corrupt_chunks  # type: ignore[attr-defined]
     assert "Traceback" not in caplog.text
+
+
+# ----------------------------------------------------------------- times that int64 cannot hold
+_PAST_2262 = 2**64 - 1  # MCAP log times are uint64; topolog holds times as int64 ns
+
+
+def _with_one_message_past_2262(tmp_path: Path, topic: str, nth: int = 100) -> Path:
+    """office_pano with the ``nth`` message of ``topic`` moved to log time 2**64 - 1."""
+    from mcap.reader import make_reader
+    from mcap.writer import Writer
+
+    out = tmp_path / f"{topic.strip('/').replace('/', '_')}.mcap"
+    with open(FIXTURES / "office_pano.mcap", "rb") as f, open(out, "wb") as g:
+        writer = Writer(g)
+        writer.start()
+        schemas: dict[int, int] = {}
+        channels: dict[int, int] = {}
+        seen = 0
+        for schema, channel, message in make_reader(f).iter_messages():
+            if schema.id not in schemas:
+                schemas[schema.id] = writer.register_schema(schema.name, schema.encoding,
+                                                            schema.data)
+            if channel.id not in channels:
+                channels[channel.id] = writer.register_channel(
+                    channel.topic, channel.message_encoding, schemas[schema.id])
+            log_time = message.log_time
+            if channel.topic == topic:
+                seen += 1
+                log_time = _PAST_2262 if seen == nth else log_time
+            writer.add_message(channels[channel.id], log_time, message.data, message.publish_time)
+        writer.finish()
+    return out
+
+
+def test_a_frame_past_the_year_2262_is_a_skipped_frame(
+    tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    from topolog.annotate.job import annotate_log
+    from topolog.pipeline import RunSpec
+
+    path = _with_one_message_past_2262(tmp_path, "/camera/image/compressed")
+    with caplog.at_level(logging.WARNING):
+        indices, stats = _frames(path, "/camera/image/compressed")
+    assert len(indices) == 209 and stats.frames_skipped == 1  # type: ignore[attr-defined]
+    assert "past the year 2262" in caplog.text
+    # the whole run goes through and appends (it raised OverflowError, a traceback, before)
+    result = annotate_log(path, RunSpec(method="place"), progress=False)
+    assert result.streams[0].n_frames == 209
+
+
+@pytest.mark.parametrize("topic", ["/ground_truth/place", "/odom", "/tf", "/camera/depth"])
+def test_other_messages_past_the_year_2262_are_left_out(tmp_path: Path, topic: str) -> None:
+    from topolog.evaluation.logs import truth_from_channel
+    from topolog.recording.poses import read_poses
+
+    path = _with_one_message_past_2262(tmp_path, topic)
+    with open_recording(path) as rec:
+        truth = truth_from_channel(rec)
+        track = read_poses(rec)
+    rows = truth.places + truth.transitions
+    assert rows and max(r.end for r in rows) < 2**63  # the label past 2262 left out, not fatal
+    assert track is not None and len(track) > 100
+
+
+def test_a_header_stamp_that_int64_cannot_hold_is_no_stamp() -> None:
+    import json
+
+    from topolog.recording import wire
+
+    def stamp(sec: object) -> int:
+        text = json.dumps({"timestamp": {"sec": sec, "nsec": 0}, "format": "jpeg", "data": ""})
+        return wire.safe_call(wire._PARSERS[("json", wire.COMPRESSED)], memoryview(text.encode()),
+                              "image").stamp
+
+    assert stamp(1_700_000_000) == 1_700_000_000 * 10**9
+    assert stamp(10**12) == -1 and stamp(-(10**12)) == -1 and stamp(10**30) == -1
+    # a pose's header stamp too: the log time stands for it (0 means "no stamp" there)
+    from topolog.recording.poses import _ns
+
+    assert _ns({"sec": 10**30, "nsec": 0}) == 0 and _ns({"sec": float("inf")}) == 0
+    assert _ns({"sec": 1_700_000_000, "nanosec": 5}) == 1_700_000_000 * 10**9 + 5

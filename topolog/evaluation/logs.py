@@ -30,6 +30,7 @@ from topolog.evaluation.scores import Metrics, evaluate_method, format_table
 from topolog.evaluation.truth import FrameTruth, Truth, read_truth, truth_from_labels
 from topolog.pipeline.options import RunSpec
 from topolog.pipeline.params import Parameters
+from topolog.recording.wire import INT64_MAX
 
 if TYPE_CHECKING:
     from topolog.pipeline.results import StreamResult
@@ -195,7 +196,11 @@ def truth_from_channel(recording: Recording, topic: str = TRUTH_TOPIC) -> Truth:
         )
     times: list[int] = []
     labels: list[str] = []
+    past = 0
     for log_time, message in recording.messages(topic):
+        if log_time > INT64_MAX:  # an MCAP log time past 2262: a corrupt record
+            past += 1
+            continue
         label = message.get("data") if isinstance(message, dict) else getattr(message, "data", None)
         if not isinstance(label, str):
             raise EvaluationError(
@@ -203,6 +208,9 @@ def truth_from_channel(recording: Recording, topic: str = TRUTH_TOPIC) -> Truth:
             )
         times.append(log_time)
         labels.append(label)
+    if past:
+        log.warning("%s: %s: %d label(s) skipped: log time past the year 2262", recording.path,
+                    topic, past)
     return truth_from_labels(
         np.asarray(times, np.int64), labels, source=f"{recording.path}:{topic}"
     )

@@ -33,6 +33,8 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import numpy.typing as npt
 
+from topolog.recording.wire import INT64_MAX
+
 if TYPE_CHECKING:
     from topolog.recording import Recording
 
@@ -126,6 +128,8 @@ class _Track:
         self.last = -(2**62)
 
     def add(self, t: int, row: tuple[float, ...]) -> None:
+        if abs(t) > INT64_MAX:  # an MCAP log time past 2262 (uint64): no pose can stand there
+            return
         if abs(t - self.last) < self.interval:
             return
         if not all(math.isfinite(v) for v in row):
@@ -162,9 +166,10 @@ def _ns(stamp: Any) -> int:
     sec = _get(stamp, "sec", "secs")
     nsec = _get(stamp, "nanosec", "nsec", "nsecs")
     try:
-        return int(sec or 0) * 1_000_000_000 + int(nsec or 0)
-    except (TypeError, ValueError):
+        ns = int(sec or 0) * 1_000_000_000 + int(nsec or 0)
+    except (TypeError, ValueError, OverflowError):
         return 0
+    return ns if abs(ns) <= INT64_MAX else 0  # a corrupt stamp: the log time stands for it
 
 
 def _xyz(point: Any) -> tuple[float, float, float]:

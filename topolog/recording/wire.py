@@ -97,6 +97,15 @@ class CameraFields:
     K: np.ndarray
 
 
+#: Stamps and log times are held as int64 nanoseconds (to the year 2262).
+INT64_MAX = (1 << 63) - 1
+
+
+def _held(stamp: int) -> int:
+    """``stamp``, or -1 (no stamp) when int64 nanoseconds cannot hold it (a corrupt header)."""
+    return stamp if -INT64_MAX <= stamp <= INT64_MAX else -1
+
+
 _u32 = struct.Struct("<I").unpack_from
 _u32be = struct.Struct(">I").unpack_from
 
@@ -364,7 +373,7 @@ def _pb_stamp(fields: dict[int, list[int | memoryview]], number: int) -> int:
     sec = _pb_int(inner, 1)
     if sec >= 1 << 63:  # int64 varints are two's complement
         sec -= 1 << 64
-    return sec * 1_000_000_000 + _pb_int(inner, 2)
+    return _held(sec * 1_000_000_000 + _pb_int(inner, 2))
 
 
 def _pb_doubles(fields: dict[int, list[int | memoryview]], number: int) -> np.ndarray:
@@ -419,7 +428,7 @@ def _num(obj: dict[str, object], key: str, default: object = 0) -> int:
 def _json_stamp(obj: dict[str, object]) -> int:
     ts = obj.get("timestamp")
     if isinstance(ts, dict):
-        return _num(ts, "sec") * 1_000_000_000 + _num(ts, "nsec", ts.get("nanosec", 0))
+        return _held(_num(ts, "sec") * 1_000_000_000 + _num(ts, "nsec", ts.get("nanosec", 0)))
     return -1
 
 
