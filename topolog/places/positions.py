@@ -41,8 +41,9 @@ ARC_SPACING = 2.0
 PATH_POINTS = 500
 #: at most this many points per edge polyline
 EDGE_POINTS = 24
-#: a log of more frames is laid out on a sample of about this many (:func:`layout_frames`): 4 h
-#: at 30 Hz cost 0.7 s a layout, and a live run lays the graph out again at every new place
+#: a log of more frames is laid out on a sample of about this many (:func:`layout_frames`): on
+#: every frame, 9 h at 30 Hz took 0.63 s a layout, and a live run lays the graph out again at
+#: every new place
 LAYOUT_FRAMES = 100_000
 
 
