@@ -444,3 +444,46 @@ def test_a_header_stamp_that_int64_cannot_hold_is_no_stamp() -> None:
 
     assert _ns({"sec": 10**30, "nsec": 0}) == 0 and _ns({"sec": float("inf")}) == 0
     assert _ns({"sec": 1_700_000_000, "nanosec": 5}) == 1_700_000_000 * 10**9 + 5
+
+
+# ------------------------------------------------------- a chunk that claims more than it holds
+def _claiming(tmp_path: Path, delta: int, compression: CompressionType, *, crc: bool = True,
+              summary: bool = True) -> Path:
+    """20 frames whose first chunk claims ``delta`` more uncompressed bytes than it holds."""
+    data = bytearray(H.build([H.compressed(i) for i in range(20)], compression=compression,
+                             summary=summary))
+    at = H.first(bytes(data), 0x06)[0] + 9 + 16  # the chunk's uncompressed_size, then its CRC
+    (size,) = struct.unpack_from("<Q", data, at)
+    struct.pack_into("<Q", data, at, size + delta)
+    if not crc:
+        struct.pack_into("<I", data, at + 8, 0)
+    return _write(tmp_path, f"claims{delta:+d}.mcap", bytes(data))
+
+
+@pytest.mark.parametrize("compression", [CompressionType.ZSTD, CompressionType.LZ4])
+@pytest.mark.parametrize("crc", [True, False])
+def test_a_chunk_claiming_more_bytes_than_its_records_is_read(
+    tmp_path: Path, compression: CompressionType, crc: bool
+) -> None:
+    # @mcap/core (Foxglove's reader) decompresses into the claimed size and reads these; a
+    # claim smaller than the records fails there, and is a skipped chunk here
+    indices, stats = _frames(_claiming(tmp_path, 1, compression, crc=crc))
+    assert indices == list(range(20)) and stats.frames_skipped == 0  # type: ignore[attr-defined]
+    indices, stats = _frames(_claiming(tmp_path, -1, compression, crc=crc))
+    assert 0 < len(indices) < 20 and stats.corrupt_chunks  # type: ignore[attr-defined]
+
+
+def test_a_copy_keeps_a_chunk_claiming_more_bytes_than_its_records(tmp_path: Path) -> None:
+    # no summary: the --output copy rewrites the records into new chunks (fuzz seed 18, case 143
+    # lost this chunk's messages)
+    from mcap.reader import make_reader
+
+    from topolog.annotate.job import annotate_log
+    from topolog.pipeline import RunSpec
+
+    path = _claiming(tmp_path, 1, CompressionType.ZSTD, summary=False)
+    out = tmp_path / "copy.mcap"
+    annotate_log(path, RunSpec(method="gist"), output=out, progress=False)
+    with open(out, "rb") as f:
+        topics = [c.topic for _, c, _ in make_reader(f).iter_messages()]
+    assert topics.count(H.IMAGE) == 20

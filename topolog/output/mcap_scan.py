@@ -93,7 +93,7 @@ def decompress(compression: str, data: bytes, size: int) -> bytes:
     data : bytes
         The chunk's compressed records.
     size : int
-        The uncompressed size the chunk claims.
+        The uncompressed size the chunk claims (at least that of its records).
 
     Returns
     -------
@@ -118,8 +118,11 @@ def decompress(compression: str, data: bytes, size: int) -> bytes:
             raise CorruptChunk(f"it uses unknown compression {compression!r}")
     except (zstandard.ZstdError, RuntimeError, ValueError) as error:
         raise CorruptChunk(f"it does not decompress ({describe(error)})") from None
-    if len(out) != size:
+    if len(out) > size:
         raise CorruptChunk(f"it decompresses to {len(out)} bytes, not the {size} it claims")
+    # Fewer bytes than claimed is read: @mcap/core (Foxglove's reader) decompresses into the
+    # claimed size and reads what the records hold, and their CRC, when there is one, still
+    # checks them. A claim smaller than the records fails there, and here.
     return out
 
 

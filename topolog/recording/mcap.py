@@ -100,7 +100,7 @@ def _decompress(compression: str, data: bytes, size: int) -> bytes:
         import zstandard
 
         declared = zstandard.frame_content_size(data)
-        if declared not in (-1, size):
+        if declared > size:  # fewer is read, as @mcap/core reads it (see mcap_scan.decompress)
             raise _CorruptChunk(f"zstd frame declares {declared} bytes, chunk says {size}")
         return zstandard.ZstdDecompressor().decompress(data, max_output_size=size)
     if compression == "lz4":
@@ -433,7 +433,7 @@ class McapSource:
             raise
         except Exception as error:  # noqa: BLE001 - zstd/lz4 raise their own error types
             raise _CorruptChunk(f"{compression} decompression failed: {error}") from None
-        if len(data) != usize:
+        if len(data) > usize:
             raise _CorruptChunk(f"decompressed to {len(data)} bytes, header says {usize}")
         if self.verify_crc and crc != 0 and zlib.crc32(data) != crc:
             raise _CorruptChunk("CRC mismatch")
