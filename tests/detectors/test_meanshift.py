@@ -166,9 +166,9 @@ def test_a_long_gap_is_cut_from_the_clock() -> None:
 
 @pytest.mark.parametrize("moved", [False, True])
 def test_a_camera_throttled_mid_log_keeps_its_detector(moved: bool) -> None:
-    # 60 s at 30 Hz, then 120 s at 5 Hz (a recorder throttled): windows are judged at the rate
-    # they hold, not at the log's first rate (8 s at 5 Hz is 40 frames, half of 8 s at 30 Hz
-    # is 120); a change in the slow part is found, and none where nothing changed.
+    # 60 s at 30 Hz, then 120 s at 5 Hz (a recorder throttled): a window needs half the frames
+    # of the other, not half of what 8 s held at the log's first rate (120 frames; 8 s at 5 Hz
+    # holds 40); a change in the slow part is found, and none where nothing changed.
     fast, t_fast = steps(60, 30.0, [], 0.0, seed=9)
     slow, t_slow = steps(120, 5.0, [60.0] if moved else [], 2.0, seed=10)
     z = np.concatenate([fast, slow])
