@@ -487,3 +487,34 @@ def test_a_copy_keeps_a_chunk_claiming_more_bytes_than_its_records(tmp_path: Pat
     with open(out, "rb") as f:
         topics = [c.topic for _, c, _ in make_reader(f).iter_messages()]
     assert topics.count(H.IMAGE) == 20
+
+
+def test_a_rosbag2_message_before_1970_is_left_out(
+    tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    # rosbag2 times are int64: a negative one made the MCAP writer raise struct.error (uint64)
+    import shutil
+    import sqlite3
+
+    from mcap.reader import make_reader
+
+    from topolog.annotate.job import annotate_log
+    from topolog.pipeline import RunSpec
+
+    bag = tmp_path / "office_rosbag2"
+    shutil.copytree(FIXTURES / "office_rosbag2", bag)
+    (before,) = annotate_log(bag, RunSpec(method="place"), output=tmp_path / "before.mcap",
+                             progress=False).streams
+    with sqlite3.connect(bag / "office_rosbag2.db3") as db:
+        topics = dict(db.execute("select name, id from topics").fetchall())
+        for topic, at in (("/camera/image", -5), ("/odom", -7)):
+            (row,) = db.execute("select id from messages where topic_id = ? order by timestamp "
+                                "limit 1 offset 10", (topics[topic],)).fetchone()
+            db.execute("update messages set timestamp = ? where id = ?", (at, row))
+    with caplog.at_level(logging.WARNING):
+        result = annotate_log(bag, RunSpec(method="place"), progress=False)
+    assert "before 1970" in caplog.text
+    (stream,) = result.streams
+    assert stream.n_frames == before.n_frames - 1  # the frame before 1970, skipped and counted
+    with open(result.output, "rb") as f:
+        assert all(m.log_time >= 0 for _, _, m in make_reader(f).iter_messages())

@@ -90,10 +90,16 @@ def to_mcap(src_recording_path: str | Path, dst_path: str | Path) -> None:
                 encoding = "ros1" if ros1 else getattr(conn.ext, "serialization_format", "cdr")
                 by_key[chan_key] = writer.register_channel(conn.topic, encoding, schemas[key])
             channels[conn.id] = by_key[chan_key]
-        count = 0
+        count = before_1970 = 0
         for conn, log_time, raw in source.iter_connections():
+            if log_time < 0:  # rosbag2 times are int64, MCAP's uint64: a corrupt record
+                before_1970 += 1
+                continue
             writer.add_message(channels[conn.id], log_time, raw, log_time)
             count += 1
+        if before_1970:
+            log.warning("%s: %d messages with a log time before 1970 are left out of the MCAP "
+                        "copy (MCAP log times are unsigned)", src, before_1970)
         if stats.truncated:
             raise RecordingError("the bag is damaged; not converting a partial copy", src)
         writer.finish()

@@ -690,12 +690,14 @@ class Recording:
             stats.messages_read += data is not None
             if msg_topic == topic:
                 index += 1
-                if log_time > wire.INT64_MAX:
-                    # MCAP log times are uint64; past 2262 a record is corrupt, and no frame or
-                    # overlay of topolog's (int64 ns) can stand at it
+                if not 0 <= log_time <= wire.INT64_MAX:
+                    # MCAP log times are uint64 and rosbag2's int64: before 1970 or past 2262 a
+                    # record is corrupt, and no frame or overlay of topolog's (written as uint64,
+                    # held as int64 ns) can stand at it
                     stats.frames_skipped += 1
-                    warnings.warn("corrupt", "%s: skipping frame %d: log time %d ns is past the "
-                                  "year 2262", path, index, log_time)
+                    warnings.warn("corrupt", "%s: skipping frame %d: log time %d ns is %s", path,
+                                  index, log_time,
+                                  "before 1970" if log_time < 0 else "past the year 2262")
                     continue
                 if data is None:  # lost with a corrupt chunk (already reported)
                     stats.frames_skipped += 1
