@@ -184,6 +184,9 @@ def test_class_protocol() -> None:
         {"harmonics": 33, "grid": (128, 256)},
         {"grid": (64, 127)},
         {"grid": (4000, 8000)},
+        # a grating kernel wider than memory (a traceback from numpy), or none at all
+        {"grating_wavelength": 1e30},
+        {"grating_wavelength": 0.0},
     ],
 )
 def test_bad_parameters(kwargs: dict[str, object]) -> None:

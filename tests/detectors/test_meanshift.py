@@ -337,6 +337,11 @@ def test_memory_is_bounded_whatever_the_log_length() -> None:
         {"gap_ratio": 0.5},
         {"gap_factor": 0.0},
         {"decide_every_s": -1.0},
+        {"window_s": 1e300},  # durations overflowing int64 ns once doubled (a traceback before)
+        {"min_place_s": 1e20},
+        {"blur_ref_s": 1e30},
+        {"gap_s": 1e30},
+        {"decide_every_s": 1e30},
         {"static_distance": -0.1},
         {"reference_scale": (0.2,) * 17 + (0.0,)},
         {"reference_scale": (0.2,) * 17 + (float("nan"),)},

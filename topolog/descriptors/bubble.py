@@ -383,6 +383,13 @@ class BubbleSpace:
                 "bubble parameters need rho_max > rho_min > 0, rho_0 > 0, depth_max > 0 and "
                 "grating_saturation > 0"
             )
+        if not 0 < grating_wavelength <= min(grid):
+            # the kernels span a few wavelengths: longer than the grid they are all padding, and
+            # a huge one would not fit in memory
+            raise DescriptorError(
+                f"bubble grating_wavelength must be > 0 and at most the grid's {min(grid)} "
+                f"pixels, got {grating_wavelength!r}"
+            )
         self.grid = (int(grid[0]), int(grid[1]))
         self.harmonics = int(harmonics)
         self.rho_min, self.rho_max, self.rho_0 = float(rho_min), float(rho_max), float(rho_0)

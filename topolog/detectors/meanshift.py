@@ -85,6 +85,9 @@ REASON_BLURRED = "blurred"
 _NS = 1_000_000_000
 #: Intervals of the stream the gap rule judges a long one against (their median).
 RECENT_INTERVALS = 16
+#: The longest duration parameter, seconds (3 years: clock times and twice a window stay in int64
+#: ns however long the log).
+MAX_DURATION_S = 1e8
 
 
 def reference_units(vectors: np.ndarray, reference_scale: Sequence[float]) -> np.ndarray:
@@ -408,6 +411,13 @@ class MeanShiftPlaceDetector:
             (gap_ratio >= 1, f"gap_ratio must be >= 1, got {gap_ratio}"),
             (gap_factor > 0, f"gap_factor must be > 0, got {gap_factor}"),
             (decide_every_s >= 0, f"decide_every_s must be >= 0, got {decide_every_s}"),
+        ]
+        durations = {"window_s": window_s, "min_place_s": min_place_s, "blur_ref_s": blur_ref_s,
+                     "gap_s": gap_s, "decide_every_s": decide_every_s}
+        checks += [  # times are int64 ns: a longer duration would overflow the rule's arithmetic
+            (value is None or value <= MAX_DURATION_S,
+             f"{name} must be at most {MAX_DURATION_S:g} s, got {value}")
+            for name, value in durations.items()
         ]
         for ok, message in checks:
             if not ok:
