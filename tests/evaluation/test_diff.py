@@ -132,3 +132,11 @@ def test_refusals_are_exit_2(runs: tuple[Path, Path], tmp_path: Path) -> None:
     assert len(result.stderr.strip().splitlines()) == 1
     result = runner.invoke(app, ["diff", str(a), str(tmp_path / "nope.mcap")])
     assert result.exit_code == 2 and "no such file" in result.stderr
+
+
+@pytest.mark.parametrize(("frames", "seconds"), [(10**20, None), (None, 1e30), (None, float("inf")),
+                                                 (-1, None), (None, float("nan"))])
+def test_a_margin_beyond_any_log_is_refused(frames: int | None, seconds: float | None) -> None:
+    # 1e30 s and 1e20 frames overflowed the int64 arithmetic (a traceback, not exit 2)
+    with pytest.raises(EvaluationError, match="must be between 0 and"):
+        Margins.from_options(frames, seconds)

@@ -154,3 +154,9 @@ def test_annotate_realtime_live_writes_the_causal_file_and_reports(
     assert "serving on ws://127.0.0.1:" in done.stderr
     assert "live: 210 frames, 0 skipped by policy" in done.stdout
     assert file_messages(out, PLACE) == file_messages(causal_file, PLACE)
+
+
+@pytest.mark.parametrize("linger", ["1e30", "-1", "nan"])
+def test_a_linger_time_sleep_cannot_take_is_refused(linger: str) -> None:
+    result = CliRunner().invoke(app, ["serve", str(LOG), "--port", "0", "--linger", linger])
+    assert result.exit_code == 2 and "--linger must be between 0 and" in result.output

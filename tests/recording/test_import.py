@@ -102,6 +102,9 @@ def test_bad_folders_fail_cleanly(tmp_path: Path) -> None:
     with pytest.raises(ParameterError, match="rate"):
         import_folder(tmp_path / "empty", tmp_path / "o.mcap", rate_hz=0)
     folder, _, _ = _folder(tmp_path)
+    # a rate so low that the last frame's stamp would pass int32 seconds (a struct.error before)
+    with pytest.raises(ParameterError, match="2\\^31 s"):
+        import_folder(folder, tmp_path / "o.mcap", rate_hz=1e-30)
     (folder / "img_5.png").write_bytes(b"\x89PNG\r\n\x1a\n broken")
     result = import_folder(folder, tmp_path / "o.mcap", rate_hz=1, depth_glob="depth_*.png")
     assert result.skipped == 1 and result.frames == 6

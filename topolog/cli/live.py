@@ -58,6 +58,10 @@ def report(result: LiveResult) -> None:
         typer.echo(f"note: {note}")
 
 
+#: The longest ``serve --linger``, seconds (a year).
+MAX_LINGER_S = 365 * 86400.0
+
+
 @app.command()
 def serve(
     log: Path = typer.Argument(..., help="An MCAP file, a ROS1 .bag, or a rosbag2 folder / .db3."),
@@ -80,7 +84,11 @@ def serve(
     """Replay a log at its pace and publish its places live over a Foxglove WebSocket."""
     import time
 
+    from topolog.errors import ParameterError
     from topolog.live.run import serve_log
+
+    if not 0 <= linger <= MAX_LINGER_S:  # time.sleep overflows past time_t
+        raise ParameterError(f"--linger must be between 0 and {MAX_LINGER_S:g} s, got {linger}")
 
     spec = run_spec(camera=camera, depth=depth, method=method, params_file=params_file,
                     param=param, realtime=True, speed=speed)

@@ -72,16 +72,22 @@ class Margins:
         Raises
         ------
         EvaluationError
-            A negative margin.
+            A negative margin, or one past what int64 frame numbers and ns hold.
         """
-        if frames is not None and frames < 0:
-            raise EvaluationError(f"--margin-frames must be >= 0, got {frames}")
-        if seconds is not None and not seconds >= 0:
-            raise EvaluationError(f"--margin-s must be >= 0, got {seconds}")
+        if frames is not None and not 0 <= frames <= MAX_MARGIN_FRAMES:
+            raise EvaluationError(
+                f"--margin-frames must be between 0 and {MAX_MARGIN_FRAMES}, got {frames}")
+        if seconds is not None and not 0 <= seconds <= MAX_MARGIN_S:
+            raise EvaluationError(
+                f"--margin-s must be between 0 and {MAX_MARGIN_S:g} s, got {seconds}")
         if frames is None and seconds is None:
             frames = DEFAULT_MARGIN_FRAMES
         return cls(frames, seconds)
 
+
+#: The widest margins (far wider than any log: beyond them the int64 arithmetic overflows).
+MAX_MARGIN_FRAMES = 10**12
+MAX_MARGIN_S = 1e8
 
 #: 5 frames, no margin in seconds
 DEFAULT_MARGINS = Margins()

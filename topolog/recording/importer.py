@@ -61,6 +61,10 @@ class ImportResult:
     camera_info_topic: str | None
 
 
+#: Frame times start at 0: a ROS 2 header stamp holds int32 seconds.
+_STAMP_LIMIT_NS = 2**31 * 1_000_000_000
+
+
 def read_intrinsics(path: str | Path) -> Intrinsics:
     """Read an intrinsics file (3x3 matrix text, or JSON/YAML with fx, fy, cx, cy).
 
@@ -236,6 +240,12 @@ def import_folder(
         raise RecordingError("no PNG or JPEG frames found (check --images / --depth)", src)
     depth_by_number = {_number(p): p for p in depths}
     period = 1e9 / rate_hz
+    if (len(images) - 1) * period >= _STAMP_LIMIT_NS:  # a ROS 2 stamp's seconds are int32
+        raise ParameterError(
+            f"--rate {rate_hz:g} Hz puts the last of {len(images)} frames "
+            f"{(len(images) - 1) / rate_hz:.3g} s in, past what a ROS 2 stamp holds (2^31 s): "
+            "give the frames' real rate"
+        )
     image_topic = "/camera/image/compressed" if compressed else "/camera/image"
     depth_topic = "/camera/depth/image" if depths else None
     info_topic = "/camera/camera_info" if camera else None
