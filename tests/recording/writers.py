@@ -18,6 +18,8 @@ import numpy as np
 from topolog.recording.ros2msgs import CAMERA_INFO_MSG, COMPRESSED_MSG, IMAGE_MSG
 
 STRING_MSG = "string data\n"
+#: foxglove_msgs/msg/CompressedVideo (ROS 2; the ROS 1 one has ``time`` for its stamp)
+VIDEO_MSG = "builtin_interfaces/Time timestamp\nstring frame_id\nuint8[] data\nstring format\n"
 
 
 @dataclass
@@ -51,6 +53,47 @@ def compressed_msg(topic: str, t: int, fmt: str, data: bytes, stamp: int | None 
                                             data=data))
 
 
+def video_msg(topic: str, t: int, fmt: str, data: bytes, stamp: int | None = None) -> Msg:
+    """Build a foxglove CompressedVideo message: one encoded frame."""
+    return Msg(topic, t, "video", dict(stamp=t if stamp is None else stamp, format=fmt,
+                                       data=data))
+
+
+def encode_video(frames: Sequence[np.ndarray], fmt: str = "h264", *, gop: int = 10,
+                 b_frames: int = 0) -> list[bytes]:
+    """Encode ``(H, W, 3)`` RGB frames with PyAV, one packet per frame (Foxglove's rule).
+
+    ``b_frames > 0`` makes a stream that reorders frames, which CompressedVideo does not allow.
+    """
+    import fractions
+
+    import av
+
+    encoder, options = {
+        "h264": ("libx264", {"preset": "ultrafast", "crf": "18"}),
+        "h265": ("libx265", {"preset": "ultrafast", "x265-params": "log-level=none"}),
+        "vp9": ("libvpx-vp9", {"deadline": "realtime", "lag-in-frames": "0"}),
+        "av1": ("libsvtav1", {"preset": "10", "svtav1-params": "pred-struct=1"}),
+    }[fmt]
+    if not b_frames and fmt in ("h264", "h265"):
+        options["tune"] = "zerolatency"
+    context = av.CodecContext.create(encoder, "w")
+    height, width = frames[0].shape[:2]
+    context.width, context.height, context.pix_fmt = width, height, "yuv420p"
+    context.time_base = fractions.Fraction(1, 10)
+    context.framerate = fractions.Fraction(10, 1)
+    context.gop_size = gop
+    context.max_b_frames = b_frames
+    context.options = options
+    packets: list[bytes] = []
+    for i, rgb in enumerate(frames):
+        picture = av.VideoFrame.from_ndarray(np.ascontiguousarray(rgb), format="rgb24")
+        picture.pts = i
+        packets += [bytes(p) for p in context.encode(picture)]
+    packets += [bytes(p) for p in context.encode(None)]
+    return packets
+
+
 def camera_info_msg(topic: str, t: int, width: int, height: int, k: Sequence[float]) -> Msg:
     return Msg(topic, t, "camera_info", dict(stamp=t, width=width, height=height, k=list(k),
                                              d=[0.1, -0.2, 0.0, 0.0, 0.0]))
@@ -71,11 +114,14 @@ def write_ros2_mcap(path: Path, msgs: Sequence[Msg], **writer_kw: object) -> Pat
             "compressed": w.register_msgdef("sensor_msgs/msg/CompressedImage", COMPRESSED_MSG),
             "camera_info": w.register_msgdef("sensor_msgs/msg/CameraInfo", CAMERA_INFO_MSG),
             "string": w.register_msgdef("std_msgs/msg/String", STRING_MSG),
+            "video": w.register_msgdef("foxglove_msgs/msg/CompressedVideo", VIDEO_MSG),
         }
         for m in msgs:
             fl = dict(m.fields)
             if m.kind == "string":
                 body: dict[str, object] = {"data": fl["data"]}
+            elif m.kind == "video":
+                body = {"timestamp": _stamp(int(fl.pop("stamp"))), "frame_id": "cam", **fl}  # type: ignore[arg-type]
             else:
                 header = {"stamp": _stamp(int(fl.pop("stamp"))), "frame_id": "cam"}  # type: ignore[arg-type]
                 body = {"header": header, **fl}
@@ -105,13 +151,18 @@ def write_ros1_mcap(path: Path, msgs: Sequence[Msg]) -> Path:
                              "string format\nuint8[] data" + header)["sensor_msgs/CompressedImage"]
     hdr_t = generate_dynamic("std_msgs/Header", "uint32 seq\ntime stamp\nstring frame_id")[
         "std_msgs/Header"]
+    vid_t = generate_dynamic("foxglove_msgs/CompressedVideo", "time timestamp\nstring frame_id\n"
+                             "uint8[] data\nstring format")["foxglove_msgs/CompressedVideo"]
     with open(path, "wb") as f:
         w = Writer(f)
         for m in msgs:
             fl = dict(m.fields)
             ns = int(fl.pop("stamp"))  # type: ignore[arg-type]
             hdr = hdr_t(seq=0, stamp=Time(ns // 10**9, ns % 10**9), frame_id="cam")
-            msg = img_t(header=hdr, **fl) if m.kind == "raw" else cmp_t(header=hdr, **fl)
+            if m.kind == "video":
+                msg = vid_t(timestamp=Time(ns // 10**9, ns % 10**9), frame_id="cam", **fl)
+            else:
+                msg = img_t(header=hdr, **fl) if m.kind == "raw" else cmp_t(header=hdr, **fl)
             w.write_message(m.topic, msg, log_time=m.log_time, publish_time=m.log_time)
         w.finish()
     return path
@@ -155,14 +206,21 @@ def pb_compressed(m: Msg) -> bytes:
             + _pb_field(2, 2, bytes(f["data"])) + _pb_field(3, 2, str(f["format"]).encode()))  # type: ignore[arg-type]
 
 
+def pb_video(m: Msg) -> bytes:
+    f = m.fields
+    return (_pb_field(1, 2, pb_timestamp(int(f["stamp"]))) + _pb_field(2, 2, b"cam")  # type: ignore[arg-type]
+            + _pb_field(3, 2, bytes(f["data"])) + _pb_field(4, 2, str(f["format"]).encode()))  # type: ignore[arg-type]
+
+
 def write_foxglove_mcap(path: Path, msgs: Sequence[Msg], encoding: str) -> Path:
-    """Write an MCAP of foxglove.RawImage / foxglove.CompressedImage in ``protobuf`` or ``json``.
+    """Write an MCAP of foxglove.RawImage / CompressedImage / CompressedVideo (protobuf or json).
 
     It is written by the mcap Writer; schema bytes are placeholders (topolog does not read them).
     """
     from mcap.writer import Writer
 
-    names = {"raw": "foxglove.RawImage", "compressed": "foxglove.CompressedImage"}
+    names = {"raw": "foxglove.RawImage", "compressed": "foxglove.CompressedImage",
+             "video": "foxglove.CompressedVideo"}
     with open(path, "wb") as f:
         w = Writer(f)
         w.start()
@@ -183,7 +241,8 @@ def write_foxglove_mcap(path: Path, msgs: Sequence[Msg], encoding: str) -> Path:
                 fl["timestamp"] = {"sec": ns // 10**9, "nsec": ns % 10**9}
                 data = json.dumps(fl).encode()
             else:
-                data = pb_raw_image(m) if m.kind == "raw" else pb_compressed(m)
+                data = {"raw": pb_raw_image, "compressed": pb_compressed,
+                        "video": pb_video}[m.kind](m)
             w.add_message(channels[m.topic], m.log_time, data, m.log_time)
         w.finish()
     return path

@@ -173,7 +173,8 @@ def reduced_size(width: int, height: int, reduce: int) -> tuple[int, int]:
     return -(-width // reduce), -(-height // reduce)
 
 
-def _shrink_image(image: np.ndarray, reduce: int) -> np.ndarray:
+def shrink_image(image: np.ndarray, reduce: int) -> np.ndarray:
+    """Area-average an ``(H, W)`` or ``(H, W, C)`` image to 1/``reduce`` (:func:`reduced_size`)."""
     if reduce == 1:
         return image
     h, w = image.shape[:2]
@@ -315,7 +316,7 @@ def _decode_rows(encoding: str, width: int, height: int, step: int, row: int, ne
         samples = np.ascontiguousarray(rows).view(dtype).reshape(height, width)
         if encoding == "mono16":
             image = (samples >> 8).astype(np.uint8)
-            return Decoded(_shrink_image(image, reduce), None)
+            return Decoded(shrink_image(image, reduce), None)
         if encoding == "16UC1":
             return Decoded(None, _shrink_depth(_mm_to_metres(samples), reduce))
         return Decoded(None, _shrink_depth(_metres(samples), reduce))
@@ -341,7 +342,7 @@ def _decode_rows(encoding: str, width: int, height: int, step: int, row: int, ne
             image = cv2.cvtColor(pixels, _YUV[encoding])
     if gray and image.ndim == 3:
         image = cv2.cvtColor(image, cv2.COLOR_RGB2GRAY)
-    return Decoded(_shrink_image(image, reduce), None)
+    return Decoded(shrink_image(image, reduce), None)
 
 
 # --------------------------------------------------------------------------------- compressed

@@ -17,7 +17,7 @@ import numpy as np
 
 from topolog.camera import CameraModel
 from topolog.errors import DecodeError, RecordingError
-from topolog.recording import images, wire
+from topolog.recording import images, video, wire
 from topolog.recording.frames import Frame, StreamInfo
 from topolog.recording.pairing import pair_camera_info, pair_depth
 from topolog.recording.quote import quoted
@@ -31,6 +31,11 @@ _PAIR_HORIZON_NS = 1_000_000_000
 #: Messages inspected per stream by :meth:`Recording.streams` to find its encoding and size: the
 #: first that parses, is supported and whose size is plausible sets them.
 _PEEK = 3
+#: How far before a video frame :meth:`Recording.frame_at` starts decoding, to meet the keyframe
+#: it depends on (cameras and recorders send one every few seconds at most).
+VIDEO_LOOKBACK_NS = 10_000_000_000
+#: Messages of a video stream :meth:`Recording.streams` decodes to find its first picture's size.
+_PEEK_VIDEO = 300
 #: Messages known lost (in corrupt chunks) :meth:`Recording.streams` passes over before it calls a
 #: stream unreadable.
 _PEEK_LOST = 1000
@@ -53,6 +58,9 @@ def _key(stamp: int, log_time: int) -> int:
 
 def _supported(fields: wire.ImageFields) -> tuple[bool, bool, str]:
     """``(supported, is_depth, reason)`` of an image message's encoding."""
+    if fields.kind == wire.VIDEO:
+        reason = video.unsupported_reason(fields.encoding)
+        return not reason, False, reason
     if fields.kind == wire.RAW:
         ok = images.is_supported_raw(fields.encoding)
         return ok, fields.encoding in images.DEPTH_ENCODINGS, (
@@ -81,9 +89,15 @@ def _payload(fields: wire.ImageFields) -> memoryview:
 
 
 def _size(fields: wire.ImageFields) -> tuple[int, int]:
-    """``(width, height)`` of an image message; raises :class:`DecodeError` when absurd."""
+    """``(width, height)`` of an image message; raises :class:`DecodeError` when absurd.
+
+    ``(0, 0)`` when the message does not say (a video frame: its size is in its stream's
+    parameter sets).
+    """
     if fields.kind == wire.RAW:
         return fields.width, fields.height
+    if fields.kind == wire.VIDEO:
+        return 0, 0
     return images.check_header(_payload(fields)) or (0, 0)
 
 
@@ -102,7 +116,7 @@ class _SizeGuard:
         self._lock = threading.Lock()
 
     def check(self, fields: wire.ImageFields) -> None:
-        if fields.kind == wire.RAW:
+        if fields.kind != wire.COMPRESSED:  # a video frame's size is known once decoded
             return
         claimed = images.compressed_size(_payload(fields))
         if claimed is None:
@@ -125,7 +139,7 @@ class _SizeGuard:
 
     def decoded(self, fields: wire.ImageFields) -> None:
         """Note a decoded frame: its size becomes the stream's when none was known."""
-        if self.pixels or fields.kind == wire.RAW:
+        if self.pixels or fields.kind != wire.COMPRESSED:
             return
         size = images.compressed_size(_payload(fields))
         if size is not None:
@@ -150,19 +164,20 @@ class _Warnings:
         "camera_info": "malformed CameraInfo messages of {topic} skipped",
     }
 
-    def __init__(self, path: Path | str, topic: str) -> None:
+    def __init__(self, path: Path | str, topic: str, *, quiet: bool = False) -> None:
         self.path, self.topic = path, topic
+        self.quiet = quiet  # count only
         self.counts: dict[str, int] = {}
 
     def warn(self, kind: str, message: str, *args: object) -> None:
         n = self.counts.get(kind, 0)
         self.counts[kind] = n + 1
-        if n == 0:
+        if n == 0 and not self.quiet:
             log.warning(message, *args)
 
     def flush(self) -> None:
         for kind, n in self.counts.items():
-            if n > 1:
+            if n > 1 and not self.quiet:
                 what = self.SUMMARY[kind].format(topic=self.topic)
                 log.warning("%s: ... %d more %s", self.path, n - 1, what)
         self.counts.clear()
@@ -202,6 +217,8 @@ class _Mode:
     luma_reduce: int
     depth_only: bool = False
     guard: _SizeGuard | None = None
+    #: The stream's decoder when it is a video (stateful: its frames decode in order).
+    video_decoder: video.VideoDecoder | None = None
 
 
 class _Task:
@@ -272,7 +289,7 @@ class Recording:
 
     def _image_topics(self) -> dict[str, str]:
         return {t: k for t, m in self._source.topics().items()
-                if (k := wire.message_kind(m.message_type) or "") in (wire.RAW, wire.COMPRESSED)}
+                if (k := wire.message_kind(m.message_type) or "") in wire.IMAGE_KINDS}
 
     def _info_topics(self) -> list[str]:
         return sorted(t for t, m in self._source.topics().items()
@@ -342,7 +359,9 @@ class Recording:
                 fields = wire.safe_call(parser, data, kind)
                 assert isinstance(fields, wire.ImageFields)
                 ok, is_depth, reason = _supported(fields)
-                if ok:
+                if ok and fields.kind == wire.VIDEO:
+                    width, height = self._video_size(topic, parser, fields.encoding)
+                elif ok:
                     width, height = _size(fields)
                 else:
                     raw = fields.kind == wire.RAW
@@ -360,6 +379,28 @@ class Recording:
         if first is not None:
             return first
         return dict(supported=False, reason=why)
+
+    def _video_size(self, topic: str, parser: Callable[[memoryview], Any],
+                    fmt: str) -> tuple[int, int]:
+        """``(width, height)`` of a video stream's first picture; ``(0, 0)`` when none is near.
+
+        Its first keyframe may come some messages in (a recording that starts inside a group of
+        pictures): at most :data:`_PEEK_VIDEO` messages are decoded to find it.
+        """
+        decoder = video.VideoDecoder(fmt)
+        for n, (_, _, data) in enumerate(self._source.iter_raw([topic], None, None)):
+            if n >= _PEEK_VIDEO:
+                break
+            if data is None:
+                continue
+            try:
+                picture = decoder.decode(wire.safe_call(parser, data, wire.VIDEO).data)
+            except video.ReorderedStream:
+                break  # frames() refuses the stream, and says why
+            except DecodeError:
+                continue
+            return int(picture.width), int(picture.height)
+        return 0, 0
 
     # ------------------------------------------------------------------------------ messages
     def messages(self, topic: str, start: int | None = None,
@@ -444,6 +485,7 @@ class Recording:
         reduce: int = 1,
         gray: bool = False,
         luma_reduce: int = 0,
+        quiet: bool = False,
     ) -> Iterator[Frame]:
         """Yield the decoded frames of an image or depth topic in log-time order.
 
@@ -474,6 +516,8 @@ class Recording:
             Also decode each image to gray at 1/luma_reduce size into :attr:`Frame.luma`, exactly
             as ``gray=True, reduce=luma_reduce`` would decode it (0: no). A descriptor of the luma
             then gets the same input whether or not the colour image is decoded too.
+        quiet : bool
+            Count skipped frames in :attr:`stats` without logging them.
 
         Yields
         ------
@@ -509,7 +553,13 @@ class Recording:
             depth_topic = self._resolve_depth(topic, depth)
         if not info.supported and info.encoding:
             raise DecodeError(f"{topic}: {info.reason}", self.path)
-        mode = _Mode(reduce, gray, luma_reduce, info.is_depth, _SizeGuard(info.width, info.height))
+        decoder = None
+        if kinds[topic] == wire.VIDEO:
+            decoder = video.VideoDecoder(info.encoding)
+            # one decoder holds the stream's state: its frames decode one after another, in order
+            workers = min(workers, 1)
+        mode = _Mode(reduce, gray, luma_reduce, info.is_depth, _SizeGuard(info.width, info.height),
+                     decoder)
         info_topic = info.camera_info_topic
         metas = self._source.topics()
         parse_image = wire.parser_for(metas[topic].message_encoding, kinds[topic])
@@ -520,7 +570,7 @@ class Recording:
                        if depth_topic else None)
         parse_info = (wire.parser_for(metas[info_topic].message_encoding, wire.CAMERA_INFO)
                       if info_topic else None)
-        warnings = _Warnings(self.path, topic)
+        warnings = _Warnings(self.path, topic, quiet=quiet)
         tasks = self._tasks(topic, depth_topic, info_topic, parse_image, parse_depth, parse_info,
                             start, end, depth_tolerance_ns, reduce, info.is_depth, warnings)
         finish = functools.partial(self._finish, mode=mode, warnings=warnings)
@@ -532,8 +582,31 @@ class Recording:
                         yield frame
                 return
             yield from self._pooled(tasks, workers, mode, finish)
+        except video.ReorderedStream as error:
+            raise RecordingError(f"{topic}: {error.message}", self.path) from None
         finally:
             warnings.flush()
+
+    def frame_at(self, topic: str, log_time: int) -> Frame | None:
+        """Decode the frame of an image topic logged at ``log_time``, without depth.
+
+        A still image is read alone, through the index. A video frame decodes only after the
+        keyframe before it: its stream is read from :data:`VIDEO_LOOKBACK_NS` earlier, without
+        reporting the frames before that keyframe (which cannot decode).
+
+        Returns
+        -------
+        Frame or None
+            None when no frame of the topic at that time decodes.
+        """
+        if self._image_topics().get(topic) != wire.VIDEO:
+            return next(iter(self.frames(topic, depth=None, start=log_time, end=log_time)), None)
+        found = None
+        for frame in self.frames(topic, depth=None, start=max(0, log_time - VIDEO_LOOKBACK_NS),
+                                 end=log_time, quiet=True):
+            if frame.log_time == log_time:
+                found = frame
+        return found
 
     def _pooled(self, tasks: Iterator[_Task], workers: int, mode: _Mode,
                 finish: Callable[..., Frame | None]) -> Iterator[Frame]:
@@ -565,6 +638,13 @@ class Recording:
             _Task, images.Decoded | DecodeError, images.Decoded | DecodeError | None,
             np.ndarray | None]:
         try:
+            if mode.video_decoder is not None:
+                # a video frame decodes once, in order: the luma is taken from the same picture
+                picture = mode.video_decoder.decode(task.image.data)
+                return task, images.Decoded(
+                    video.picture_array(picture, mode.reduce, mode.gray), None), None, (
+                    video.picture_array(picture, mode.luma_reduce, True)
+                    if mode.luma_reduce else None)
             if mode.guard is not None:
                 mode.guard.check(task.image)
             decoded = _decode(task.image, mode.reduce, mode.gray)

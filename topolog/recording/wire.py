@@ -27,7 +27,9 @@ if TYPE_CHECKING:
     from mcap.records import Schema
 
 #: Message kinds topolog understands.
-RAW, COMPRESSED, CAMERA_INFO = "raw", "compressed", "camera_info"
+RAW, COMPRESSED, VIDEO, CAMERA_INFO = "raw", "compressed", "video", "camera_info"
+#: The image kinds: messages that are frames of a camera.
+IMAGE_KINDS = (RAW, COMPRESSED, VIDEO)
 
 _KINDS = {
     "sensor_msgs/msg/Image": RAW,
@@ -36,6 +38,9 @@ _KINDS = {
     "sensor_msgs/msg/CompressedImage": COMPRESSED,
     "sensor_msgs/CompressedImage": COMPRESSED,
     "foxglove.CompressedImage": COMPRESSED,
+    "foxglove.CompressedVideo": VIDEO,
+    "foxglove_msgs/msg/CompressedVideo": VIDEO,
+    "foxglove_msgs/CompressedVideo": VIDEO,
     "sensor_msgs/msg/CameraInfo": CAMERA_INFO,
     "sensor_msgs/CameraInfo": CAMERA_INFO,
     "foxglove.CameraCalibration": CAMERA_INFO,
@@ -43,7 +48,7 @@ _KINDS = {
 
 
 def message_kind(message_type: str) -> str | None:
-    """``raw``, ``compressed``, ``camera_info`` or None for a message type name."""
+    """``raw``, ``compressed``, ``video``, ``camera_info`` or None for a message type name."""
     return _KINDS.get(message_type)
 
 
@@ -56,14 +61,14 @@ class ImageFields:
     stamp : int
         Header stamp (ns), or -1 when the message has none.
     kind : str
-        ``raw`` or ``compressed``.
+        ``raw``, ``compressed`` or ``video``.
     encoding : str
-        Raw pixel encoding, or the compressed ``format`` string.
+        Raw pixel encoding, or the compressed (video) ``format`` string.
     width, height, step : int
         Raw images only (0 for compressed).
     is_bigendian : bool
     data : memoryview
-        Pixel buffer or compressed payload.
+        Pixel buffer, compressed payload or video frame.
     """
 
     stamp: int
@@ -200,6 +205,16 @@ def _cdr_compressed(buf: memoryview) -> ImageFields:
     return ImageFields(stamp, COMPRESSED, fmt, 0, 0, 0, False, data)
 
 
+def _cdr_video(buf: memoryview) -> ImageFields:
+    # foxglove_msgs/msg/CompressedVideo: timestamp, frame_id, data, format (no Header)
+    c = _Cdr(buf)
+    stamp = c.stamp()
+    c.string()
+    data = c.octets()
+    fmt = c.string()
+    return ImageFields(stamp, VIDEO, fmt, 0, 0, 0, False, data)
+
+
 def _cdr_camera_info(buf: memoryview) -> CameraFields:
     c = _Cdr(buf)
     stamp = c.stamp()
@@ -275,6 +290,17 @@ def _ros1_compressed(buf: memoryview) -> ImageFields:
     fmt = r.string()
     data = r.octets()
     return ImageFields(stamp, COMPRESSED, fmt, 0, 0, 0, False, data)
+
+
+def _ros1_video(buf: memoryview) -> ImageFields:
+    # foxglove_msgs/CompressedVideo: time timestamp, string frame_id, uint8[] data, string format
+    r = _Ros1(buf)
+    sec = r.u32()
+    nsec = r.u32()
+    r.octets()
+    data = r.octets()
+    fmt = r.string()
+    return ImageFields(sec * 1_000_000_000 + nsec, VIDEO, fmt, 0, 0, 0, False, data)
 
 
 def _ros1_camera_info(buf: memoryview) -> CameraFields:
@@ -400,6 +426,12 @@ def _pb_compressed(buf: memoryview) -> ImageFields:
     return ImageFields(_pb_stamp(f, 1), COMPRESSED, _pb_str(f, 3), 0, 0, 0, False, _pb_bytes(f, 2))
 
 
+def _pb_video(buf: memoryview) -> ImageFields:
+    # foxglove.CompressedVideo: 1 timestamp, 2 frame_id, 3 data, 4 format
+    f = protobuf_fields(buf)
+    return ImageFields(_pb_stamp(f, 1), VIDEO, _pb_str(f, 4), 0, 0, 0, False, _pb_bytes(f, 3))
+
+
 def _pb_camera_info(buf: memoryview) -> CameraFields:
     # foxglove.CameraCalibration: 1 timestamp, 2 width, 3 height, 4 distortion_model, 5 D, 6 K
     f = protobuf_fields(buf)
@@ -451,6 +483,12 @@ def _json_compressed(buf: memoryview) -> ImageFields:
                        _json_data(o))
 
 
+def _json_video(buf: memoryview) -> ImageFields:
+    o = _json(buf)
+    return ImageFields(_json_stamp(o), VIDEO, str(o.get("format", "")), 0, 0, 0, False,
+                       _json_data(o))
+
+
 def _json_camera_info(buf: memoryview) -> CameraFields:
     o = _json(buf)
     k = np.asarray(o.get("K", []), dtype=np.float64)
@@ -464,15 +502,19 @@ def _json_camera_info(buf: memoryview) -> CameraFields:
 _PARSERS: dict[tuple[str, str], Callable[[memoryview], ImageFields | CameraFields]] = {
     ("cdr", RAW): _cdr_image,
     ("cdr", COMPRESSED): _cdr_compressed,
+    ("cdr", VIDEO): _cdr_video,
     ("cdr", CAMERA_INFO): _cdr_camera_info,
     ("ros1", RAW): _ros1_image,
     ("ros1", COMPRESSED): _ros1_compressed,
+    ("ros1", VIDEO): _ros1_video,
     ("ros1", CAMERA_INFO): _ros1_camera_info,
     ("protobuf", RAW): _pb_image,
     ("protobuf", COMPRESSED): _pb_compressed,
+    ("protobuf", VIDEO): _pb_video,
     ("protobuf", CAMERA_INFO): _pb_camera_info,
     ("json", RAW): _json_image,
     ("json", COMPRESSED): _json_compressed,
+    ("json", VIDEO): _json_video,
     ("json", CAMERA_INFO): _json_camera_info,
 }
 
@@ -489,7 +531,7 @@ def parser_for(
     message_encoding : str
         ``cdr``, ``ros1``, ``protobuf`` or ``json``.
     kind : str
-        The message kind: :data:`RAW`, :data:`COMPRESSED` or :data:`CAMERA_INFO`.
+        The message kind: :data:`RAW`, :data:`COMPRESSED`, :data:`VIDEO` or :data:`CAMERA_INFO`.
 
     Returns
     -------

@@ -358,8 +358,7 @@ def decode_frames(
     out: dict[int, np.ndarray] = {}
     for position in positions:
         t = int(log_times[position])
-        # start = end = its log time reads just that message (through the index), not the log.
-        frame = next(iter(recording.frames(topic, depth=None, start=t, end=t)), None)
+        frame = recording.frame_at(topic, t)
         if frame is None:
             log.warning("%s: frame at %d ns did not decode again; left off the sheet", topic, t)
             continue

@@ -1,0 +1,265 @@
+"""Video streams (``foxglove.CompressedVideo``): decoded in order, from a keyframe, one per message.
+
+The streams are the bundled rtabmap corridor frames, encoded here with PyAV (libx264 and the
+others), one frame per message as Foxglove's schema requires, and written by the third-party
+writers (mcap, mcap-ros2-support, mcap-ros1-support). The reference pictures are PyAV's own
+decode of the same packets.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import shutil
+from pathlib import Path
+
+import av
+import cv2
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from tests.paths import FIXTURES
+from tests.recording.writers import (
+    Msg,
+    encode_video,
+    video_msg,
+    write_foxglove_mcap,
+    write_ros1_mcap,
+    write_ros2_mcap,
+)
+from topolog.cli import app
+from topolog.errors import RecordingError
+from topolog.pipeline import run_stream
+from topolog.recording import images, open_recording, video
+from topolog.recording.importer import import_folder
+
+RTABMAP = FIXTURES / "real" / "rtabmap" / "samples"
+TOPIC = "/camera/h264"
+NS = 1_000_000_000
+T0 = 1_700_000_000 * NS
+
+
+def _corridor(size: tuple[int, int] | None = (160, 120)) -> list[np.ndarray]:
+    frames = []
+    for i in range(1, 85):
+        bgr = cv2.imread(str(RTABMAP / f"{i}.jpg"))
+        if size is not None:
+            bgr = cv2.resize(bgr, size, interpolation=cv2.INTER_AREA)
+        frames.append(cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB))
+    return frames
+
+
+def _reference(packets: list[bytes], fmt: str = "h264") -> list[np.ndarray | None]:
+    """PyAV's decode of each packet in turn: its RGB picture, or None when it gives none."""
+    context = av.CodecContext.create(video.DECODERS[fmt], "r")
+    context.thread_count = 1  # frame threads would hold pictures back
+    out: list[np.ndarray | None] = []
+    for data in packets:
+        try:
+            pictures = context.decode(av.Packet(data))
+        except av.FFmpegError:
+            pictures = []
+        out.append(pictures[-1].to_ndarray(format="rgb24") if pictures else None)
+    return out
+
+
+def _messages(packets: list[bytes], fmt: str = "h264", period: int = NS // 10) -> list[Msg]:
+    return [video_msg(TOPIC, T0 + i * period, fmt, data, stamp=T0 + i * period + 7)
+            for i, data in enumerate(packets)]
+
+
+@pytest.fixture(scope="module")
+def h264() -> tuple[list[bytes], list[np.ndarray | None]]:
+    packets = encode_video(_corridor(), "h264", gop=10)
+    return packets, _reference(packets)
+
+
+WRITERS = {
+    "protobuf": lambda path, msgs: write_foxglove_mcap(path, msgs, "protobuf"),
+    "json": lambda path, msgs: write_foxglove_mcap(path, msgs, "json"),
+    "ros2": write_ros2_mcap,
+    "ros1": write_ros1_mcap,
+}
+
+
+@pytest.mark.parametrize("serialization", list(WRITERS))
+def test_every_frame_decodes_to_its_own_picture_in_every_serialization(
+    tmp_path: Path, h264: tuple[list[bytes], list[np.ndarray]], serialization: str
+) -> None:
+    packets, reference = h264
+    path = WRITERS[serialization](tmp_path / "run.mcap", _messages(packets))
+    with open_recording(path) as rec:
+        (info,) = rec.streams()
+        assert (info.encoding, info.supported, info.is_depth) == ("h264", True, False)
+        assert (info.width, info.height) == (160, 120)
+        frames = list(rec.frames(TOPIC))
+        assert rec.stats.frames_skipped == 0
+    assert [f.index for f in frames] == list(range(84))
+    assert [f.stamp for f in frames] == [T0 + i * NS // 10 + 7 for i in range(84)]
+    for frame, picture in zip(frames, reference, strict=True):
+        np.testing.assert_array_equal(frame.image, picture)
+
+
+def test_a_decode_pool_gray_and_reduced_luma_give_the_same_pictures(
+    tmp_path: Path, h264: tuple[list[bytes], list[np.ndarray]]
+) -> None:
+    packets, _ = h264
+    path = write_foxglove_mcap(tmp_path / "run.mcap", _messages(packets), "protobuf")
+    with open_recording(path) as rec:
+        alone = list(rec.frames(TOPIC, gray=True))
+        pooled = list(rec.frames(TOPIC, workers=4, gray=True, luma_reduce=2))
+    assert len(alone) == len(pooled) == 84
+    for a, b in zip(alone, pooled, strict=True):
+        np.testing.assert_array_equal(a.image, b.image)
+        assert b.luma is not None and b.luma.shape == (60, 80)
+        np.testing.assert_array_equal(b.luma, images.shrink_image(a.image, 2))
+
+
+@pytest.mark.parametrize("fmt", ["h265", "vp9", "av1"])
+def test_every_foxglove_video_format_decodes(tmp_path: Path, fmt: str) -> None:
+    source = _corridor((128, 96))[:12]
+    packets = encode_video(source, fmt, gop=6)
+    assert len(packets) == 12
+    path = write_foxglove_mcap(tmp_path / "run.mcap", _messages(packets, fmt), "protobuf")
+    with open_recording(path) as rec:
+        frames = list(rec.frames(TOPIC))
+    assert len(frames) == 12
+    for frame, rgb, picture in zip(frames, source, _reference(packets, fmt), strict=True):
+        np.testing.assert_array_equal(frame.image, picture)
+        assert np.abs(frame.image.astype(int) - rgb).mean() < 12  # the corridor, not noise
+
+
+def test_a_stream_that_starts_inside_a_group_of_pictures_waits_for_its_keyframe(
+    tmp_path: Path, h264: tuple[list[bytes], list[np.ndarray]]
+) -> None:
+    packets, reference = h264
+    # The recording starts at packet 3; the next keyframe is packet 10 (every 10th).
+    path = write_foxglove_mcap(tmp_path / "run.mcap", _messages(packets[3:]), "protobuf")
+    with open_recording(path) as rec:
+        (info,) = rec.streams()
+        assert (info.width, info.height) == (160, 120)  # found at the first keyframe
+        frames = list(rec.frames(TOPIC))
+        skipped = [s.index for s in rec.stats.skipped_frames]
+    assert skipped == list(range(7))
+    assert [f.index for f in frames] == list(range(7, 81))
+    for frame in frames:  # from a keyframe on, the same pictures as a decode from the start
+        np.testing.assert_array_equal(frame.image, reference[frame.index + 3])
+
+
+def test_corrupt_packets_are_skipped_and_counted_and_the_stream_goes_on(
+    tmp_path: Path, h264: tuple[list[bytes], list[np.ndarray]], caplog: pytest.LogCaptureFixture
+) -> None:
+    packets, reference = h264
+    damaged = list(packets)
+    damaged[14] = b"\x00\x00\x00\x01" + bytes(range(256)) * 3  # not H.264 at all
+    damaged[25] = packets[25][: len(packets[25]) // 2]  # cut short: decoded with errors
+    damaged[33] = b""  # empty: to libavcodec, the end of the stream
+    path = write_foxglove_mcap(tmp_path / "run.mcap", _messages(damaged), "protobuf")
+    with open_recording(path) as rec:
+        frames = list(rec.frames(TOPIC))
+        skipped = [s.index for s in rec.stats.skipped_frames]
+    assert skipped == [14, 25, 33]
+    assert "corrupt h264 frame" in caplog.text
+    assert len(frames) == 81
+    # from the next keyframe (every 10th frame) on, nothing of the damage is left
+    clean = [f for f in frames if not any(lost <= f.index < lost // 10 * 10 + 10
+                                          for lost in skipped)]
+    assert [f.index for f in clean][:16] == [*range(14), 20, 21]
+    for frame in clean:
+        np.testing.assert_array_equal(frame.image, reference[frame.index])
+
+
+def test_a_stream_that_reorders_frames_is_refused_with_what_to_do(tmp_path: Path) -> None:
+    packets = encode_video(_corridor()[:20], "h264", gop=10, b_frames=2)
+    path = write_foxglove_mcap(tmp_path / "run.mcap", _messages(packets), "protobuf")
+    with open_recording(path) as rec, pytest.raises(RecordingError) as caught:
+        list(rec.frames(TOPIC))
+    message = str(caught.value)
+    assert str(path) in message and TOPIC in message
+    assert "B-frames" in message and "re-encode" in message
+
+
+def test_one_frame_decodes_from_the_keyframe_before_it(
+    tmp_path: Path, h264: tuple[list[bytes], list[np.ndarray]], caplog: pytest.LogCaptureFixture
+) -> None:
+    """What the report's thumbnails use: any frame, not only keyframes, and quietly."""
+    packets, reference = h264
+    path = write_foxglove_mcap(tmp_path / "run.mcap", _messages(packets, period=NS), "protobuf")
+    with open_recording(path) as rec:
+        for i in (0, 9, 10, 13, 47, 83):
+            frame = rec.frame_at(TOPIC, T0 + i * NS)
+            assert frame is not None and frame.index == i
+            np.testing.assert_array_equal(frame.image, reference[i])
+        assert rec.frame_at(TOPIC, T0 + NS // 2) is None  # no message then
+    assert "skipping" not in caplog.text
+
+
+def test_the_corridor_as_h264_gives_the_places_of_its_jpeg_frames(tmp_path: Path) -> None:
+    """What a camera's codec does to the places: nothing, at a good quality."""
+    folder = tmp_path / "samples"
+    shutil.copytree(RTABMAP, folder)
+    jpeg_log = tmp_path / "jpeg.mcap"
+    import_folder(folder, jpeg_log, rate_hz=1.0, compressed=True)
+    packets = encode_video(_corridor(size=None), "h264", gop=30)
+    video_log = write_foxglove_mcap(tmp_path / "video.mcap", _messages(packets, period=NS),
+                                    "protobuf")
+    found = []
+    for log in (jpeg_log, video_log):
+        with open_recording(log) as rec:
+            (info,) = [s for s in rec.streams() if not s.is_depth]
+            result = run_stream(rec, info, methods=["place"])
+        found.append([c.index for c in result.methods["place"].change_points])
+    assert len(found[0]) >= 3
+    assert found[1] == found[0]
+
+
+def _sha(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def test_without_pyav_a_video_stream_says_what_to_install(
+    tmp_path: Path, h264: tuple[list[bytes], list[np.ndarray]], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    packets, _ = h264
+    path = write_foxglove_mcap(tmp_path / "run.mcap", _messages(packets), "protobuf")
+    before = _sha(path)
+    monkeypatch.setattr(video, "_pyav", lambda: None)
+    with open_recording(path) as rec:
+        (info,) = rec.streams()
+    assert not info.supported and "pip install 'topolog[video]'" in info.reason
+    result = CliRunner().invoke(app, ["annotate", str(path), "--no-progress"])
+    assert result.exit_code == 2, result.output
+    lines = [line for line in result.output.splitlines() if line.startswith("topolog:")]
+    assert lines and "run.mcap" in lines[-1] and "topolog[video]" in lines[-1], result.output
+    assert "Traceback" not in result.output
+    assert _sha(path) == before
+
+
+def test_an_annotated_video_log_has_one_overlay_per_video_message(
+    tmp_path: Path, h264: tuple[list[bytes], list[np.ndarray]]
+) -> None:
+    from mcap.reader import make_reader
+
+    packets, _ = h264
+    path = write_foxglove_mcap(tmp_path / "run.mcap", _messages(packets, period=NS // 4),
+                               "protobuf")
+    result = CliRunner().invoke(app, ["annotate", str(path), "--no-progress"])
+    assert result.exit_code == 0, result.output
+    times, stamps = [], []
+    with path.open("rb") as handle:
+        for _, channel, message in make_reader(handle).iter_messages():
+            if channel.topic.endswith("/place_overlay"):
+                times.append(message.log_time)
+                stamps.append(_overlay_stamp(message.data))
+    assert times == [T0 + i * NS // 4 for i in range(84)]  # at each video message
+    assert stamps == [t + 7 for t in times]  # stamped as its picture, for Foxglove's sync
+
+
+def _overlay_stamp(data: bytes) -> int:
+    """Return the ``timestamp`` of an ImageAnnotations message (JSON), ns."""
+    import json
+
+    stamps = [item["timestamp"] for key in ("points", "circles", "texts")
+              for item in json.loads(data).get(key, [])]
+    assert stamps, "an overlay with no annotation"
+    return int(stamps[0]["sec"]) * NS + int(stamps[0]["nsec"])
