@@ -263,3 +263,44 @@ def _overlay_stamp(data: bytes) -> int:
               for item in json.loads(data).get(key, [])]
     assert stamps, "an overlay with no annotation"
     return int(stamps[0]["sec"]) * NS + int(stamps[0]["nsec"])
+
+
+def test_a_picture_above_the_pixel_cap_is_refused_before_it_is_allocated(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, caplog: pytest.LogCaptureFixture
+) -> None:
+    packets = encode_video(_corridor()[:5], "h264", gop=10)
+    monkeypatch.setattr(images, "MAX_PIXELS", 160 * 120 - 1)
+    path = write_foxglove_mcap(tmp_path / "run.mcap", _messages(packets), "protobuf")
+    with open_recording(path) as rec:
+        assert list(rec.frames(TOPIC)) == []
+        assert rec.stats.frames_skipped == 5
+    # refused by libavcodec from the parameter set, not after the picture was made
+    assert "pixel cap" not in caplog.text and "h264 frame" in caplog.text
+
+
+@pytest.mark.parametrize(("pix_fmt", "color_range"),
+                         [("yuv420p", None), ("yuv420p", 2), ("yuvj420p", None), ("yuv444p", None)])
+def test_gray_is_the_luma_plane_as_libswscale_converts_it(pix_fmt: str,
+                                                          color_range: int | None) -> None:
+    """Studio range (the usual) and full range, 4:2:0 and 4:4:4: the same values, read faster."""
+    import fractions
+
+    encoder = av.CodecContext.create("libx264", "w")
+    encoder.width, encoder.height, encoder.pix_fmt = 160, 120, pix_fmt
+    encoder.time_base = fractions.Fraction(1, 10)
+    encoder.options = {"preset": "ultrafast", "tune": "zerolatency"}
+    if color_range is not None:
+        encoder.color_range = color_range
+    packets = []
+    for i, rgb in enumerate(_corridor()[:4]):
+        picture = av.VideoFrame.from_ndarray(rgb, format="rgb24").reformat(format=pix_fmt)
+        picture.pts = i
+        packets += [bytes(p) for p in encoder.encode(picture)]
+    packets += [bytes(p) for p in encoder.encode(None)]
+    decoder = video.VideoDecoder("h264")
+    for data in packets:
+        picture = decoder.decode(data)
+        expected = picture.to_ndarray(format="gray")
+        np.testing.assert_array_equal(video.picture_array(picture, 1, True), expected)
+        np.testing.assert_array_equal(video.picture_array(picture, 2, True),
+                                      images.shrink_image(expected, 2))

@@ -31,6 +31,7 @@ import functools
 from types import ModuleType
 from typing import Any
 
+import cv2
 import numpy as np
 
 from topolog.errors import DecodeError, RecordingError
@@ -103,6 +104,8 @@ class VideoDecoder:
         self._codec = av.CodecContext.create(decoder_name(fmt), "r")
         # Frame threads hold back one picture per thread: one thread keeps picture k on message k.
         self._codec.thread_count = 1
+        # libavcodec refuses a larger picture before it allocates one (a lying parameter set)
+        self._codec.options = {"max_pixels": str(images.MAX_PIXELS)}
         self._number = 0
         self._started = False  # a picture has come out (the stream's first keyframe decoded)
 
@@ -150,8 +153,20 @@ class VideoDecoder:
         return picture
 
 
+#: Pixel formats whose first plane is the luma at full resolution, one byte a pixel.
+_LUMA_FIRST = frozenset({"yuv420p", "yuvj420p", "yuv422p", "yuvj422p", "yuv440p", "yuvj440p",
+                         "yuv444p", "yuvj444p", "nv12", "nv21", "gray"})
+#: Studio-range luma (16-235, video's usual) to full range (0-255), as libswscale converts it.
+_STUDIO_TO_FULL = np.clip(np.round((np.arange(256) - 16) * (255 / 219)), 0, 255).astype(np.uint8)
+#: ``AVColorRange`` of full-range ("JPEG") pictures.
+_FULL_RANGE = 2
+
+
 def picture_array(picture: Any, reduce: int = 1, gray: bool = False) -> np.ndarray:
     """Return a decoded picture as an image at 1/``reduce`` size (area-averaged, as raw frames).
+
+    Gray is the picture's own luma plane, brought to full range: the same values as libswscale's
+    conversion to gray, at a quarter of its cost.
 
     Parameters
     ----------
@@ -164,5 +179,13 @@ def picture_array(picture: Any, reduce: int = 1, gray: bool = False) -> np.ndarr
     -------
     (H, W) uint8 when ``gray``, else (H, W, 3) uint8 RGB
     """
-    array = picture.to_ndarray(format="gray" if gray else "rgb24")
-    return images.shrink_image(np.ascontiguousarray(array), reduce)
+    name = picture.format.name
+    if gray and name in _LUMA_FIRST:
+        plane = picture.planes[0]
+        rows = np.frombuffer(plane, np.uint8).reshape(picture.height, plane.line_size)
+        luma = rows[:, : picture.width]
+        full = name.startswith("yuvj") or name == "gray" or picture.color_range == _FULL_RANGE
+        array = np.array(luma) if full else cv2.LUT(luma, _STUDIO_TO_FULL)
+    else:
+        array = np.ascontiguousarray(picture.to_ndarray(format="gray" if gray else "rgb24"))
+    return images.shrink_image(array, reduce)
