@@ -223,7 +223,7 @@ def seed_groups(seeds: dict[str, dict[str, Any]]) -> dict[str, list[str]]:
                 g["attachments"].append(name)
             if name in ("campus_lz4", "unchunked", "fox_json_raw", "pano_zstd", "no_summary"):
                 g["plain"].append(name)
-            if name in ("campus_lz4", "unchunked", "fox_json_compressed"):
+            if name in ("campus_lz4", "unchunked", "fox_json_compressed", "fox_json_video"):
                 g["small"].append(name)
             if s["image_kind"]:
                 g["images"].append(name)
@@ -1025,6 +1025,16 @@ LIES = {
         "invalid_json",
         "timestamp_str",
     ],
+    "json_video": [
+        "data_empty",
+        "data_garbage",
+        "data_half",
+        "data_flip",
+        "format_absurd",
+        "not_object",
+        "invalid_json",
+        "timestamp_str",
+    ],
 }
 
 
@@ -1181,6 +1191,17 @@ def _lie_json(lie: str, payload: bytes, rng: random.Random) -> bytes:
         ).decode()
     elif lie == "timestamp_str":
         obj["timestamp"] = {"sec": "soon", "nsec": 0}
+    elif lie in ("data_half", "data_flip"):
+        import base64 as b64
+
+        packet = bytearray(b64.b64decode(obj["data"]))
+        if lie == "data_half":
+            del packet[len(packet) // 2 :]
+        else:
+            for _ in range(max(1, len(packet) // 50)):
+                if packet:
+                    packet[rng.randrange(len(packet))] ^= 1 << rng.randrange(8)
+        obj["data"] = b64.b64encode(bytes(packet)).decode()
     return (text if text is not None else json.dumps(obj)).encode()
 
 
@@ -1189,6 +1210,7 @@ LIE_FUNCS = {
     "cdr_raw": _lie_cdr_raw,
     "json_raw": _lie_json,
     "json_compressed": _lie_json,
+    "json_video": _lie_json,
 }
 
 

@@ -647,6 +647,20 @@ FOXGLOVE_COMPRESSED_SCHEMA = json.dumps(
 ).encode()
 
 
+FOXGLOVE_VIDEO_SCHEMA = json.dumps(
+    {
+        "type": "object",
+        "title": "foxglove.CompressedVideo",
+        "properties": {
+            "timestamp": {"type": "object"},
+            "frame_id": {"type": "string"},
+            "data": {"type": "string", "contentEncoding": "base64"},
+            "format": {"type": "string"},
+        },
+    }
+).encode()
+
+
 def fox_json(stamp_ns: int, fields: dict[str, Any], data: bytes) -> bytes:
     obj = {
         "timestamp": {"sec": stamp_ns // 1_000_000_000, "nsec": stamp_ns % 1_000_000_000},
@@ -775,7 +789,7 @@ class Seed:
     path: str  # file or folder
     kind: str  # "mcap" | "bag" | "rosbag2"
     image_topic: str = ""
-    image_kind: str = ""  # cdr_compressed | cdr_raw | json_raw | json_compressed
+    image_kind: str = ""  # cdr_compressed | cdr_raw | json_raw | json_compressed | json_video
     annotated: bool = False
     opts: WriterOpts | None = None
     structured: bool = True  # a complete indexed MCAP the structure mutations apply to
@@ -876,6 +890,53 @@ def _raw_from_compressed(
     return LogContent(schemas, channels, msgs, content.metadata, content.attachments)
 
 
+def _video_from_compressed(
+    content: LogContent, topic: str, size: tuple[int, int] = (128, 64)
+) -> LogContent | None:
+    """Replace the CompressedImage stream by foxglove.CompressedVideo H.264 in JSON (None: no PyAV).
+
+    One frame a message, no B-frames, a keyframe every 8 frames (Foxglove's rules).
+    """
+    try:
+        import av
+    except ImportError:
+        return None
+    import fractions
+
+    import cv2
+    import numpy as np
+
+    cid = next(i for i, c in content.channels.items() if c[0] == topic)
+    _, _, sid, md = content.channels[cid]
+    schemas = dict(content.schemas)
+    channels = dict(content.channels)
+    schemas[sid] = ("foxglove.CompressedVideo", "jsonschema", FOXGLOVE_VIDEO_SCHEMA)
+    channels[cid] = ("/camera/h264", "json", sid, md)
+    encoder = av.CodecContext.create("libx264", "w")
+    encoder.width, encoder.height, encoder.pix_fmt = size[0], size[1], "yuv420p"
+    encoder.time_base = fractions.Fraction(1, 10)
+    encoder.gop_size = 8
+    encoder.max_b_frames = 0
+    encoder.options = {"preset": "ultrafast", "tune": "zerolatency"}
+    msgs = []
+    k = 0
+    for ch, seq, lt, pt, data in content.messages:
+        if ch == cid:
+            c = parse_cdr_compressed(data)
+            img = cv2.imdecode(np.frombuffer(c["data"], np.uint8), cv2.IMREAD_COLOR)
+            if img is None:
+                img = np.zeros((size[1], size[0], 3), np.uint8)
+            rgb = cv2.cvtColor(cv2.resize(img, size, interpolation=cv2.INTER_AREA),
+                               cv2.COLOR_BGR2RGB)
+            picture = av.VideoFrame.from_ndarray(rgb, format="rgb24")
+            picture.pts = k
+            k += 1
+            packets = [bytes(p) for p in encoder.encode(picture)]
+            data = fox_json(lt, {"format": "h264"}, packets[0] if packets else b"")
+        msgs.append((ch, seq, lt, pt, data))
+    return LogContent(schemas, channels, msgs, content.metadata, content.attachments)
+
+
 def build_seeds(fixtures: Path, out: Path, frames: int = 24) -> list[Seed]:
     """Write the seed logs into ``out`` and return their descriptions.
 
@@ -944,6 +1005,9 @@ def build_seeds(fixtures: Path, out: Path, frames: int = 24) -> list[Seed]:
     add("fox_json_raw", fox_raw, WriterOpts("zstd", 64 * 1024), "/camera/image", "json_raw")
     fox_c = _raw_from_compressed(small, comp_topic, kind="json_compressed", size=(0, 0))
     add("fox_json_compressed", fox_c, WriterOpts("lz4", 64 * 1024), comp_topic, "json_compressed")
+    fox_v = _video_from_compressed(small, comp_topic)
+    if fox_v is not None:  # PyAV (topolog's 'video' extra) is installed
+        add("fox_json_video", fox_v, WriterOpts("zstd", 64 * 1024), "/camera/h264", "json_video")
     seeds.append(
         Seed(
             "ros1_bag",

@@ -1,4 +1,4 @@
-"""Does the place graph's layout on the robot's path keep its cost on a day-long log?
+"""Whether the place graph's layout on the robot's path keeps its cost on a day-long log.
 
 A live run lays the graph out again at every new place (:func:`topolog.channels.write.
 layout_graph`), and an offline run once at the end. On the robot's path that reads the position
@@ -19,6 +19,7 @@ Run: ``python bench/speed/layout.py [--frames 100000 1000000 3000000] [--repeat 
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import time
 from unittest import mock
@@ -71,10 +72,11 @@ def main() -> None:
         times = stamps[::3].copy()
         poses = PoseTrack(times, np.cumsum(rng.normal(0, 0.01, (times.size, 3)), axis=0),
                           "odom", "base_link", "/odom")
-        sampled = best_ms(lambda: write.layout_graph(graph, stamps, poses), args.repeat)
+        lay_out = functools.partial(write.layout_graph, graph, stamps, poses)
+        sampled = best_ms(lay_out, args.repeat)
         every = lambda g, m, limit=None: layout_frames(g, m, limit=m)  # noqa: E731
         with mock.patch.object(write, "layout_frames", every):
-            full = best_ms(lambda: write.layout_graph(graph, stamps, poses), args.repeat)
+            full = best_ms(lay_out, args.repeat)
         rows.append({
             "frames": n, "segments": sum(len(v.segments) for v in graph.nodes),
             "every_frame_ms": round(full, 1), "sampled_ms": round(sampled, 1),

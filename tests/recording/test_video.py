@@ -20,6 +20,7 @@ from typer.testing import CliRunner
 
 from tests.paths import FIXTURES
 from tests.recording.writers import (
+    VIDEO_MSG,
     Msg,
     encode_video,
     video_msg,
@@ -96,6 +97,41 @@ def test_every_frame_decodes_to_its_own_picture_in_every_serialization(
         assert rec.stats.frames_skipped == 0
     assert [f.index for f in frames] == list(range(84))
     assert [f.stamp for f in frames] == [T0 + i * NS // 10 + 7 for i in range(84)]
+    for frame, picture in zip(frames, reference, strict=True):
+        np.testing.assert_array_equal(frame.image, picture)
+
+
+@pytest.mark.parametrize("version", [1, 2], ids=["ros1-bag", "rosbag2"])
+def test_a_ros_bag_of_foxglove_msgs_video_decodes_every_frame(
+    tmp_path: Path, h264: tuple[list[bytes], list[np.ndarray]], version: int
+) -> None:
+    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+
+    packets, reference = h264
+    store = get_typestore(Stores.ROS1_NOETIC if version == 1 else Stores.ROS2_HUMBLE)
+    store.register(get_types_from_msg(VIDEO_MSG, "foxglove_msgs/msg/CompressedVideo"))
+    Video = store.types["foxglove_msgs/msg/CompressedVideo"]
+    Time = store.types["builtin_interfaces/msg/Time"]
+    if version == 1:
+        from rosbags.rosbag1 import Writer as Ros1Writer
+
+        path, writer = tmp_path / "run.bag", Ros1Writer(tmp_path / "run.bag")
+        serialize = store.serialize_ros1
+    else:
+        from rosbags.rosbag2 import Writer as Ros2Writer
+
+        path, writer = tmp_path / "run", Ros2Writer(tmp_path / "run", version=8)
+        serialize = store.serialize_cdr
+    with writer:
+        connection = writer.add_connection(TOPIC, Video.__msgtype__, typestore=store)
+        for i, data in enumerate(packets):
+            t = T0 + i * NS // 10
+            message = Video(timestamp=Time(sec=t // NS, nanosec=t % NS), frame_id="cam",
+                            data=np.frombuffer(data, np.uint8), format="h264")
+            writer.write(connection, t, serialize(message, Video.__msgtype__))
+    with open_recording(path) as rec:
+        frames = list(rec.frames(TOPIC))
+    assert len(frames) == 84
     for frame, picture in zip(frames, reference, strict=True):
         np.testing.assert_array_equal(frame.image, picture)
 
