@@ -23,6 +23,7 @@ from tests.recording.writers import (
     VIDEO_MSG,
     Msg,
     encode_video,
+    raw_msg,
     video_msg,
     write_foxglove_mcap,
     write_ros1_mcap,
@@ -134,6 +135,26 @@ def test_a_ros_bag_of_foxglove_msgs_video_decodes_every_frame(
     assert len(frames) == 84
     for frame, picture in zip(frames, reference, strict=True):
         np.testing.assert_array_equal(frame.image, picture)
+
+
+def test_a_video_camera_gets_its_depth_paired_by_stamp(
+    tmp_path: Path, h264: tuple[list[bytes], list[np.ndarray]]
+) -> None:
+    """An RGB-D camera that sends H.264 colour beside raw depth (bubble space uses the depth)."""
+    packets, _ = h264
+    msgs = _messages(packets[:20])
+    depth = [raw_msg("/camera/depth", m.log_time, "16UC1",
+                     np.full((120, 160), 1000 + i, np.uint16), stamp=int(m.fields["stamp"]))  # type: ignore[call-overload]
+             for i, m in enumerate(msgs)]
+    path = write_ros2_mcap(tmp_path / "run.mcap", sorted(msgs + depth, key=lambda m: m.log_time))
+    with open_recording(path) as rec:
+        info = next(s for s in rec.streams() if s.topic == TOPIC)
+        assert info.depth_topic == "/camera/depth"
+        frames = list(rec.frames(TOPIC, depth="auto", workers=2))
+    assert len(frames) == 20
+    for i, frame in enumerate(frames):
+        assert frame.depth is not None
+        np.testing.assert_allclose(frame.depth, (1000 + i) / 1000, rtol=1e-6)
 
 
 def test_a_decode_pool_gray_and_reduced_luma_give_the_same_pictures(

@@ -191,6 +191,35 @@ def _decode(fields: wire.ImageFields, reduce: int, gray: bool = False) -> images
                                     gray=gray)
 
 
+def _decode_still(fields: wire.ImageFields, mode: _Mode) -> tuple[images.Decoded,
+                                                                   np.ndarray | None]:
+    """Decode a raw or compressed image message, and its luma when ``mode`` asks for one."""
+    if mode.guard is not None:
+        mode.guard.check(fields)
+    decoded = _decode(fields, mode.reduce, mode.gray)
+    luma = None
+    if mode.depth_only:
+        if mode.luma_reduce:
+            luma_depth = (decoded if mode.luma_reduce == mode.reduce
+                          else _decode(fields, mode.luma_reduce)).depth
+            luma = None if luma_depth is None else images.depth_image(luma_depth)
+    elif mode.luma_reduce:
+        luma = (decoded.image if mode.gray and mode.luma_reduce == mode.reduce
+                else _decode(fields, mode.luma_reduce, True).image)
+    if mode.guard is not None:
+        mode.guard.decoded(fields)
+    return decoded, luma
+
+
+def _decode_video(fields: wire.ImageFields, mode: _Mode,
+                  decoder: video.VideoDecoder) -> tuple[images.Decoded, np.ndarray | None]:
+    """Decode the next frame of a video stream (once, in order), and its luma from the picture."""
+    picture = decoder.decode(fields.data)
+    image = video.picture_array(picture, mode.reduce, mode.gray)
+    luma = video.picture_array(picture, mode.luma_reduce, True) if mode.luma_reduce else None
+    return images.Decoded(image, None), luma
+
+
 #: CameraInfo ``distortion_model`` values that mark an equirectangular panorama
 PANORAMIC_MODELS = ("equirectangular", "equirect", "panoramic")
 
@@ -505,7 +534,8 @@ class Recording:
         depth_tolerance_ns : int
             A depth frame pairs with the image of nearest header stamp when within this (20 ms).
         workers : int
-            Decode in a pool of this many threads (0: in the calling thread); order is kept.
+            Decode in a pool of this many threads (0: in the calling thread); order is kept. A
+            video stream decodes in one of them, frame after frame (:mod:`.video`).
         reduce : {1, 2, 4, 8}
             Decode at 1/reduce size (JPEG/PNG via ``cv2.IMREAD_REDUCED_*``; raw images
             area-averaged, depth subsampled); the camera model is scaled to match.
@@ -535,6 +565,8 @@ class Recording:
             Unknown topic, or a topic that is not an image stream.
         DecodeError
             The stream's encoding is not supported (the message names topic and encoding).
+        RecordingError
+            Also for a video stream that reorders its frames (B-frames), when it shows.
         """
         images.check_reduce(reduce)
         if luma_reduce:
@@ -639,26 +671,9 @@ class Recording:
             np.ndarray | None]:
         try:
             if mode.video_decoder is not None:
-                # a video frame decodes once, in order: the luma is taken from the same picture
-                picture = mode.video_decoder.decode(task.image.data)
-                return task, images.Decoded(
-                    video.picture_array(picture, mode.reduce, mode.gray), None), None, (
-                    video.picture_array(picture, mode.luma_reduce, True)
-                    if mode.luma_reduce else None)
-            if mode.guard is not None:
-                mode.guard.check(task.image)
-            decoded = _decode(task.image, mode.reduce, mode.gray)
-            luma = None
-            if mode.depth_only:
-                if mode.luma_reduce:
-                    luma_depth = (decoded if mode.luma_reduce == mode.reduce
-                                  else _decode(task.image, mode.luma_reduce)).depth
-                    luma = None if luma_depth is None else images.depth_image(luma_depth)
-            elif mode.luma_reduce:
-                luma = (decoded.image if mode.gray and mode.luma_reduce == mode.reduce
-                        else _decode(task.image, mode.luma_reduce, True).image)
-            if mode.guard is not None:
-                mode.guard.decoded(task.image)
+                decoded, luma = _decode_video(task.image, mode, mode.video_decoder)
+            else:
+                decoded, luma = _decode_still(task.image, mode)
         except DecodeError as error:
             return task, error, None, None
         image: images.Decoded | DecodeError = decoded
