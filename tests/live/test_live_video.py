@@ -39,5 +39,5 @@ def test_live_annotates_an_h264_camera_from_its_first_keyframe(tmp_path: Path) -
     assert "74 frames" in out, out
     assert "keyframe" in err, err
     assert len(file_messages(record, TOPIC, decode=False)) == 81
-    # live, a frame gets its overlay once its place is final: the 74 decoded ones
-    assert len(file_messages(record, topic_for(TOPIC, "place_overlay"), decode=False)) == 74
+    # every message gets its overlay, as in a file: the 7 that cannot decode an empty one
+    assert len(file_messages(record, topic_for(TOPIC, "place_overlay"), decode=False)) == 81

@@ -27,9 +27,9 @@ PLACE = topic_for(CAMERA, "place")
 STATUS = topic_for(CAMERA, "status")
 
 
-@pytest.fixture(scope="module")
-def served() -> tuple[LiveClient, list[tuple[str, int, bytes]], str, str]:
-    with running("serve", str(LOG), "--method", "gist", "--speed", "60", "--port", "0",
+def _serve(log: Path) -> tuple[LiveClient, list[tuple[str, int, bytes]], str, str]:
+    """Serve ``log`` (GIST) to a protocol client; return it, every message, stdout and stderr."""
+    with running("serve", str(log), "--method", "gist", "--speed", "60", "--port", "0",
                  "--wait", "--linger", "1") as proc:
         client = LiveClient(proc.wait_url(), min_backoff=0.05)
         try:
@@ -46,6 +46,11 @@ def served() -> tuple[LiveClient, list[tuple[str, int, bytes]], str, str]:
     assert code == 0, err
     client.channels_seen = channels  # type: ignore[attr-defined]
     return client, messages, out, err
+
+
+@pytest.fixture(scope="module")
+def served() -> tuple[LiveClient, list[tuple[str, int, bytes]], str, str]:
+    return _serve(LOG)
 
 
 def test_every_channel_is_advertised_with_a_json_schema(served: tuple) -> None:
@@ -80,6 +85,24 @@ def test_the_places_published_live_are_those_of_the_causal_file(
         topic = topic_for(CAMERA, suffix)
         assert [json.loads(d) for t, _, d in messages if t == topic] == \
             file_messages(causal_file, topic), suffix
+
+
+def test_a_frame_that_does_not_decode_gets_its_empty_overlay_live_too(tmp_path: Path) -> None:
+    """office_rgbd has 3 corrupt images: the file gives every image message an overlay."""
+    log = FIXTURES / "office_rgbd.mcap"
+    causal = tmp_path / "causal.mcap"
+    done = run("annotate", str(log), "--method", "gist", "--realtime", "--speed", "1000", "-o",
+               str(causal))
+    assert done.returncode == 0, done.stderr
+    _, messages, _, _ = _serve(log)
+    overlay = topic_for(CAMERA, "place_overlay")
+    live = [json.loads(d) for t, _, d in messages if t == overlay]
+    images = [m for m in messages if m[0] == CAMERA]
+    assert len(live) == len(images) == len(file_messages(causal, CAMERA, decode=False))
+    assert live == file_messages(causal, overlay)
+    assert sum(1 for o in live if not any(p["points"] for p in o["points"])) == 3  # corrupt: empty
+    times = [at for t, at, _ in messages if t == overlay]
+    assert times == sorted(times)
 
 
 def test_status_and_the_final_report_say_how_the_run_kept_up(served: tuple) -> None:

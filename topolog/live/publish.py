@@ -11,7 +11,8 @@ topics with the same schemas and message encoders as the file outputs
   the detectors declared on it (``change_point_events``, ``change_points``), and its ``status``;
 * when a segment closes (:class:`~topolog.pipeline.online_places.OnlinePlaces`): ``place`` and
   ``place_overlay`` of every frame whose place became final (exactly what the file of the run
-  holds), and a ``place_graph`` / ``place_frame`` snapshot per new segment. The graph is laid out
+  holds: also the empty overlay of each image message that did not decode, in its time order),
+  and a ``place_graph`` / ``place_frame`` snapshot per new segment. The graph is laid out
   as it stands then; the file lays out the final graph, so node positions may differ.
 
 A frame's place is final only when its segment closes: it arrives after the frame, by the
@@ -35,6 +36,7 @@ from topolog.channels.messages import (
     descriptor_message,
     detector_message,
     frame_transform_message,
+    overlay_message,
     status_message,
 )
 from topolog.channels.write import (
@@ -52,6 +54,7 @@ from topolog.live.pace import FrameQueue
 from topolog.pipeline.options import DESCRIPTOR_OF, METHODS
 from topolog.places.graph import place_rows
 from topolog.recording.frames import Frame, StreamInfo
+from topolog.recording.stats import SkippedFrame
 
 if TYPE_CHECKING:
     from topolog.live.server import LiveChannel, LiveServer
@@ -238,8 +241,12 @@ class LiveAnnotations:
 
     # ------------------------------------------------------------------------------ observer
     def start(self, info: StreamInfo, methods: Sequence[str], detectors: Detectors,
-              reduce: int) -> None:
-        """Declare the camera's channels and reset the per-stream state."""
+              reduce: int, skipped: Sequence[SkippedFrame] = ()) -> None:
+        """Declare the camera's channels and reset the per-stream state.
+
+        ``skipped`` is the reader's list of the frames that failed to decode, as it grows
+        (:attr:`~topolog.recording.stats.ReadStats.skipped_frames`): each gets its empty overlay.
+        """
         from topolog.pipeline.options import PipelineOptions
 
         camera = info.topic
@@ -263,6 +270,9 @@ class LiveAnnotations:
         self._latency_figures = (0.0, 0.0)  # median, p99 (ms) at the last refresh
         self._latency_figures_at = 0  # frames at that refresh
         self.events_done = dict.fromkeys(self.methods, 0)
+        self.skipped = skipped
+        self.skipped_seen = 0  # entries of ``skipped`` taken into ``skipped_due``
+        self.skipped_due: list[SkippedFrame] = []  # this camera's, not yet published
         self.placed = 0
         self.segments_drawn = 0
         self.child = place_frame_id(camera)
@@ -316,6 +326,7 @@ class LiveAnnotations:
     def finish(self, result: StreamResult) -> None:
         """Publish what the end of the stream decided, and the stream's report."""
         self._publish_decided()
+        self._publish_skipped(None)
         self._flush_raw(None)
         report = self.report
         report.ended = self.queue.ended
@@ -349,6 +360,7 @@ class LiveAnnotations:
         labels, ordinals, revisits = place_rows(places.graph, final)
         now = time.perf_counter()
         for i in range(self.placed, final):
+            self._publish_skipped(int(times[i]))
             place, overlay = place_messages(frame=int(frames[i]), stamp=int(stamps[i]),
                                             node=int(labels[i]), ordinal=int(ordinals[i]),
                                             revisit=bool(revisits[i]),
@@ -358,6 +370,29 @@ class LiveAnnotations:
             self.place_delays.append((now - float(self.releases[i])) * 1e3)
         self.placed = final
         self._publish_graph(places.graph, stamps, labels)
+
+    def _publish_skipped(self, before: int | None) -> None:
+        """Publish the empty overlay of each undecodable frame logged before ``before`` (None: all).
+
+        Interleaved with the decided frames' overlays in log-time order, as the file holds them.
+        """
+        new = self.skipped[self.skipped_seen:]
+        self.skipped_seen += len(new)
+        self.skipped_due += [f for f in new if f.topic == self.camera]
+        if not self.skipped_due:
+            return
+        self.skipped_due.sort(key=lambda f: f.log_time)
+        heights = self.heights.view
+        height = int(np.median(heights)) if len(heights) else 480
+        n = 0
+        for frame in self.skipped_due:
+            if before is not None and frame.log_time >= before:
+                break
+            self.sink.write(self.channel["place_overlay"], int(frame.log_time),
+                            overlay_message(stamp=int(frame.stamp), text=None,
+                                            image_height=height))
+            n += 1
+        del self.skipped_due[:n]
 
     def _publish_graph(self, graph: Any, stamps: np.ndarray, labels: np.ndarray) -> None:
         layout = layout_graph(graph, stamps, self.poses)

@@ -23,6 +23,7 @@ from topolog.pipeline.detection import Detectors
 from topolog.pipeline.options import DESCRIPTOR_OF, PipelineOptions, RunSpec, choose_methods
 from topolog.pipeline.results import RealtimeReport, StreamResult
 from topolog.recording.frames import Frame, StreamInfo
+from topolog.recording.stats import SkippedFrame
 
 if TYPE_CHECKING:
     from topolog.recording import Recording
@@ -154,12 +155,14 @@ class StreamObserver(Protocol):
     """
 
     def start(
-        self, info: StreamInfo, methods: Sequence[str], detectors: Detectors, reduce: int
+        self, info: StreamInfo, methods: Sequence[str], detectors: Detectors, reduce: int,
+        skipped: Sequence[SkippedFrame] = (),
     ) -> None:
         """Begin a stream.
 
         ``detectors`` are those the run feeds (read them after each frame); a frame's full height
-        is its image's times ``reduce``.
+        is its image's times ``reduce``; ``skipped`` is the reader's list of the frames that failed
+        to decode, which grows as the run reads.
         """
 
     def paced(
@@ -320,7 +323,7 @@ def run_stream(
     if observer is not None and not realtime:
         raise ValueError("an observer watches a real-time run (spec.realtime)")
     if observer is not None:
-        observer.start(info, methods, detectors, reduce)
+        observer.start(info, methods, detectors, reduce, recording.stats.skipped_frames)
     pacer = _paced if observer is None else observer.paced
     source: Iterator[tuple[Frame, float | None]] = (
         pacer(frames, speed, pace, options.max_gap_s) if realtime else ((f, None) for f in frames)
