@@ -284,6 +284,9 @@ def test_without_pyav_a_video_stream_says_what_to_install(
     with open_recording(path) as rec:
         (info,) = rec.streams()
     assert not info.supported and "pip install 'topolog[video]'" in info.reason
+    shown = CliRunner().invoke(app, ["info", str(path)])
+    assert shown.exit_code == 0 and "h264 (unsupported)" in shown.output
+    assert f"  unsupported: {info.reason}" in shown.output
     result = CliRunner().invoke(app, ["annotate", str(path), "--no-progress"])
     assert result.exit_code == 2, result.output
     lines = [line for line in result.output.splitlines() if line.startswith("topolog:")]

@@ -63,6 +63,8 @@ def info(
             f"{s.topic:<44} {s.message_type:<34} {enc:<28} {s.message_count:>6} {size:>10} "
             f"{s.rate_hz:>7.2f}"
         )
+        if not s.supported and s.reason:
+            typer.echo(f"  unsupported: {s.reason}")
         pairs = []
         if s.depth_topic:
             pairs.append(f"depth {s.depth_topic}")
