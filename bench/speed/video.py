@@ -5,8 +5,9 @@ the 7-Scenes kitchen's under ``--data DIR``), cycled: ``sensor_msgs/msg/Compress
 recorded, and ``foxglove.CompressedVideo`` H.264 (libx264 ``ultrafast``, ``zerolatency``, CRF 23,
 a keyframe every 30 frames: what a robot's compressed-video transport sends). It then times
 :meth:`Recording.frames` on each, to gray at the GIST's 1/2 size as ``annotate`` reads a camera
-(``gray=True, reduce=2``) and to full-size colour, and prints JSON: frames/s of each and the
-ratio video / JPEG. A JPEG decodes in a pool (``--workers``, 2 by default); a video stream decodes
+(``gray=True, reduce=2``) and to full-size colour, and ``annotate --method place`` of each log
+(to a sidecar, so the logs stay as written), and prints JSON: frames/s of each and the ratio
+video / JPEG. A JPEG decodes in a pool (``--workers``, 2 by default); a video stream decodes
 in order in one thread, whatever the workers. Needs PyAV (``pip install 'topolog[video]'``).
 
     python bench/speed/video.py [--frames 900] [--repeat 3] [--workers 2] [--data DIR]
@@ -89,6 +90,15 @@ def _read(path: Path, topic: str, workers: int, gray: bool, reduce: int) -> int:
     return n
 
 
+def _annotate(path: Path) -> int:
+    from topolog.annotate.job import annotate_log
+    from topolog.pipeline import RunSpec
+
+    result = annotate_log(path, RunSpec(method="place"), sidecar=True, overwrite=True,
+                          progress=False)
+    return sum(stream.n_frames for stream in result.streams)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--frames", type=int, default=900)
@@ -120,6 +130,12 @@ def main() -> None:
                 rates[name] = round(n / seconds, 1)
             rates["ratio_h264_to_jpeg"] = round(rates["h264"] / rates["jpeg"], 3)
             report[label] = rates
+        rates = {}
+        for name, path in (("jpeg", jpeg_log), ("h264", video_log)):
+            seconds, n = best_of(functools.partial(_annotate, path), args.repeat)
+            rates[name] = round(n / seconds, 1)
+        rates["ratio_h264_to_jpeg"] = round(rates["h264"] / rates["jpeg"], 3)
+        report["annotate_place"] = rates
     print(json.dumps(report, indent=2))
 
 
