@@ -364,3 +364,16 @@ def test_gray_is_the_luma_plane_as_libswscale_converts_it(pix_fmt: str,
         np.testing.assert_array_equal(video.picture_array(picture, 1, True), expected)
         np.testing.assert_array_equal(video.picture_array(picture, 2, True),
                                       images.shrink_image(expected, 2))
+
+
+def test_a_camera_that_changes_resolution_at_a_keyframe_goes_on(tmp_path: Path) -> None:
+    """A new parameter set at a keyframe (a driver reconfigured): the pictures take its size."""
+    small = encode_video(_corridor((160, 120))[:20], "h264", gop=10)
+    large = encode_video(_corridor((320, 240))[20:40], "h264", gop=10)
+    path = write_foxglove_mcap(tmp_path / "run.mcap", _messages(small + large, period=NS),
+                               "protobuf")
+    with open_recording(path) as rec:
+        shapes = [f.image.shape[:2] for f in rec.frames(TOPIC)]
+    assert shapes == [(120, 160)] * 20 + [(240, 320)] * 20
+    result = CliRunner().invoke(app, ["annotate", str(path), "--no-progress"])
+    assert result.exit_code == 0, result.output
