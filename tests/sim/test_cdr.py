@@ -73,6 +73,15 @@ def _messages() -> list[tuple[str, dict[str, Any]]]:
             "sensor_msgs/msg/CompressedImage",
             {"header": header, "format": "jpeg", "data": bytes(range(7))},
         ),
+        (
+            "foxglove_msgs/msg/CompressedVideo",
+            {"timestamp": header["stamp"], "frame_id": "cam", "data": bytes(range(5)),
+             "format": "h264"},
+        ),
+        (
+            "foxglove_msgs/msg/CompressedVideo",
+            {"timestamp": header["stamp"], "frame_id": "", "data": b"", "format": "h265"},
+        ),
     ]
 
 

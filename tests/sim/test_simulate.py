@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib.util
 import subprocess
 from collections.abc import Callable
 from pathlib import Path
@@ -101,6 +102,10 @@ def test_same_seed_byte_identical_other_seed_different(tmp_path: Path) -> None:
     c = run(tmp_path / "c/x.mcap", SimConfig(**{**SMALL, "seed": 8}, compressed=True))
     assert a.path.read_bytes() == b.path.read_bytes()
     assert a.path.read_bytes() != c.path.read_bytes()
+    if importlib.util.find_spec("av") is not None:  # the video encoder runs in one thread
+        v1 = run(tmp_path / "a/v.mcap", SimConfig(**SMALL, video="h264"))
+        v2 = run(tmp_path / "b/v.mcap", SimConfig(**SMALL, video="h264"))
+        assert v1.path.read_bytes() == v2.path.read_bytes()
 
 
 def test_rgbd_camera_info_is_kinect_like(tmp_path: Path) -> None:
@@ -140,3 +145,47 @@ def test_cli_sim_writes_and_refuses_bad_input(tmp_path: Path) -> None:
     assert bad.exit_code == 2
     assert "Traceback" not in bad.output
     assert len([line for line in bad.output.splitlines() if line.strip()]) == 1
+
+
+def test_a_video_camera_tour_gives_the_places_of_its_jpeg_tour(tmp_path: Path) -> None:
+    """``--video h264``: the same frames, as a robot's compressed-video transport sends them."""
+    from topolog.pipeline import run_stream
+
+    pytest.importorskip("av", reason="PyAV (the 'video' extra) is not installed")
+    tour = dict(frames=500, rate=4.0, width=256, height=128, seed=3,
+                nuisances=Nuisances.from_names("corrupt"))
+    video = run(tmp_path / "v.mcap", SimConfig(**tour, video="h264"))  # type: ignore[arg-type]
+    jpeg = run(tmp_path / "j.mcap", SimConfig(**tour, compressed=True))  # type: ignore[arg-type]
+    assert video.corrupt == jpeg.corrupt == 3
+    found = []
+    for path, topic in ((video.path, "/camera/video"), (jpeg.path, "/camera/image/compressed")):
+        with open_recording(path) as rec:
+            info = next(s for s in rec.streams() if s.topic == topic)
+            assert info.depth_topic == "/camera/depth"
+            result = run_stream(rec, info, methods=["place"])
+            # the junk packets; the frames after one decode with the decoder's concealment
+            assert rec.stats.frames_skipped == 3
+        found.append([c.index for c in result.methods["place"].change_points])
+    assert len(found[1]) >= 2, found
+    assert len(found[0]) == len(found[1])
+    assert all(abs(a - b) <= 2 for a, b in zip(*found, strict=True)), found
+
+
+@pytest.mark.parametrize(("fmt", "name"), [("bag", "v.bag"), ("rosbag2", "v2")])
+def test_a_video_camera_in_a_bag_decodes(tmp_path: Path, fmt: str, name: str) -> None:
+    pytest.importorskip("av", reason="PyAV (the 'video' extra) is not installed")
+    result = run(tmp_path / name, SimConfig(**{**SMALL, "frames": 30}, video="h264", format=fmt))
+    with open_recording(result.path) as rec:
+        frames = list(rec.frames("/camera/video"))
+    assert [f.index for f in frames] == list(range(30))
+    assert frames[0].image.shape == (32, 64, 3) and frames[0].depth is not None
+
+
+def test_a_video_camera_is_one_way_to_write_the_camera(tmp_path: Path) -> None:
+    result = CliRunner().invoke(app, ["sim", str(tmp_path / "x.mcap"), "--video", "h264",
+                                      "--compressed", "--frames", "3"])
+    assert result.exit_code == 2 and "choose one" in result.output
+    result = CliRunner().invoke(app, ["sim", str(tmp_path / "x.mcap"), "--video", "mjpeg",
+                                      "--frames", "3"])
+    assert result.exit_code == 2 and "h264, h265" in result.output
+    assert not (tmp_path / "x.mcap").exists()

@@ -18,6 +18,9 @@ def sim(
     camera_model: str = typer.Option("panoramic", "--camera-model", help="panoramic or rgbd."),
     size: str | None = typer.Option(None, "--size", help="WxH (default 512x256 / 640x480)."),
     compressed: bool = typer.Option(False, "--compressed", help="JPEG CompressedImage."),
+    video: str | None = typer.Option(
+        None, "--video", help="h264 or h265: the camera as Foxglove CompressedVideo (needs PyAV)."
+    ),
     fmt: str = typer.Option("mcap", "--format", help="mcap, bag (ROS1) or rosbag2."),
     storage: str = typer.Option("sqlite3", "--storage", help="rosbag2 storage: sqlite3 or mcap."),
     no_depth: bool = typer.Option(False, "--no-depth", help="Do not write the depth stream."),
@@ -38,8 +41,8 @@ def sim(
             raise ParameterError(f"--size {size!r}: expected WxH, e.g. 256x128") from None
     config = SimConfig(
         world=world, frames=frames, rate=rate, camera_model=camera_model, width=width,
-        height=height, compressed=compressed, depth=not no_depth, format=fmt, storage=storage,
-        seed=seed, nuisances=Nuisances.from_names(nuisances),
+        height=height, compressed=compressed, video=video, depth=not no_depth, format=fmt,
+        storage=storage, seed=seed, nuisances=Nuisances.from_names(nuisances),
     )
     result = simulate(out, config)
     typer.echo(

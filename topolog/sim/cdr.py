@@ -178,6 +178,18 @@ def encode_camera_info(message: dict[str, Any]) -> bytes:
     )
 
 
+def encode_video(message: dict[str, Any]) -> bytes:
+    """CDR bytes of a ``foxglove_msgs/msg/CompressedVideo`` dict (timestamp, not a header)."""
+    stamp = message["timestamp"]
+    head = struct.pack("<iI", int(stamp["sec"]), int(stamp["nanosec"]))
+    frame_id, size = _string(message["frame_id"], len(head))
+    data = bytes(message["data"])
+    pad = b"\x00" * ((-size) % 4)
+    body = pad + struct.pack("<I", len(data)) + data
+    fmt, _ = _string(message["format"], size + len(body))
+    return _ENCAPSULATION + head + frame_id + body + fmt
+
+
 #: Message type -> encoder of its dict.
 ENCODERS: dict[str, Callable[[dict[str, Any]], bytes]] = {
     "nav_msgs/msg/Odometry": encode_odometry,
@@ -185,6 +197,7 @@ ENCODERS: dict[str, Callable[[dict[str, Any]], bytes]] = {
     "std_msgs/msg/String": encode_string,
     "sensor_msgs/msg/Image": encode_image,
     "sensor_msgs/msg/CompressedImage": encode_compressed,
+    "foxglove_msgs/msg/CompressedVideo": encode_video,
     "sensor_msgs/msg/CameraInfo": encode_camera_info,
 }
 

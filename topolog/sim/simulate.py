@@ -40,6 +40,12 @@ log = logging.getLogger(__name__)
 
 IMAGE_TOPIC = "/camera/image"
 COMPRESSED_TOPIC = "/camera/image/compressed"
+VIDEO_TOPIC = "/camera/video"
+#: Formats ``video`` may name, and the PyAV (libavcodec) encoder of each.
+VIDEO_ENCODERS = {"h264": "libx264", "h265": "libx265"}
+#: A keyframe every this many frames (a robot's compressed-video transport sends one a second or
+#: so; a stream decodes from one).
+VIDEO_GOP = 10
 DEPTH_TOPIC = "/camera/depth"
 INFO_TOPIC = "/camera/camera_info"
 ODOM_TOPIC = "/odom"
@@ -67,6 +73,12 @@ class SimConfig:
         Image size; None = the camera's default.
     compressed : bool
         JPEG ``CompressedImage`` instead of raw ``rgb8``.
+    video : str or None
+        ``h264`` or ``h265``: the camera as ``foxglove_msgs/msg/CompressedVideo`` on
+        ``/camera/video`` instead (one frame a message, no B-frames, a keyframe every
+        :data:`VIDEO_GOP` frames; needs PyAV, the ``video`` extra). A corrupt frame's packet is
+        replaced by junk, so the frames after it show the decoder's concealment up to the next
+        keyframe.
     jpeg_quality : int
     depth : bool
         Write the depth stream.
@@ -88,6 +100,7 @@ class SimConfig:
     width: int | None = None
     height: int | None = None
     compressed: bool = False
+    video: str | None = None
     jpeg_quality: int = 90
     depth: bool = True
     format: str = "mcap"
@@ -293,6 +306,11 @@ def simulate(out: str | Path, config: SimConfig) -> SimResult:
         raise ParameterError(f"unknown format {config.format!r}; use {', '.join(FORMATS)}")
     if not 1 <= config.jpeg_quality <= 100:
         raise ParameterError("jpeg_quality must be 1..100")
+    if config.video is not None and config.video not in VIDEO_ENCODERS:
+        raise ParameterError(f"unknown video format {config.video!r}; use "
+                             f"{', '.join(VIDEO_ENCODERS)}")
+    if config.video is not None and config.compressed:
+        raise ParameterError("video and compressed are two ways to write the camera: choose one")
     world = get_world(config.world)
     cam = config.camera_spec()
     motion = config.motion
@@ -344,6 +362,43 @@ def simulate(out: str | Path, config: SimConfig) -> SimResult:
     )
 
 
+class _VideoEncoder:
+    """Encode the camera's frames one at a time, one packet each (Foxglove's CompressedVideo)."""
+
+    def __init__(self, fmt: str, cam: CameraSpec, rate: float) -> None:
+        import fractions
+
+        try:
+            import av
+        except ImportError:
+            raise ParameterError(f"{fmt} video needs PyAV: pip install 'topolog[video]'") from None
+        self._av = av
+        context: Any = av.CodecContext.create(VIDEO_ENCODERS[fmt], "w")
+        context.width, context.height, context.pix_fmt = cam.width, cam.height, "yuv420p"
+        context.time_base = fractions.Fraction(1, 1000)
+        context.framerate = fractions.Fraction(rate).limit_denominator(1000)
+        context.gop_size = VIDEO_GOP
+        context.max_b_frames = 0
+        # zerolatency: one packet out per frame in, none held back; one thread: the same bytes on
+        # every run (the simulator's promise)
+        options = {"preset": "veryfast", "tune": "zerolatency", "threads": "1"}
+        if fmt == "h265":
+            options["x265-params"] = "log-level=none:pools=1:frame-threads=1"
+        context.options = options
+        self._context = context
+        self._count = 0
+
+    def encode(self, image: np.ndarray) -> bytes:
+        """Return the packet of one ``(H, W, 3)`` RGB frame."""
+        picture = self._av.VideoFrame.from_ndarray(np.ascontiguousarray(image), format="rgb24")
+        picture.pts = self._count
+        self._count += 1
+        packets = self._context.encode(picture)
+        if len(packets) != 1:  # pragma: no cover - zerolatency encoders give one per frame
+            raise ParameterError(f"the video encoder gave {len(packets)} packets for one frame")
+        return bytes(packets[0])
+
+
 def _write_frames(
     writer: RecordingWriter,
     world: World,
@@ -361,6 +416,7 @@ def _write_frames(
     speed = np.hypot(np.gradient(traj.x), np.gradient(traj.y)) / period_s if n > 1 else np.zeros(n)
     events: list[tuple[int, str]] = []
     images = corrupt = dropped = 0
+    encoder = _VideoEncoder(config.video, cam, config.rate) if config.video else None
     for k in range(n):
         ns = int(traj.log_times[k])
         x, y, yaw = float(traj.x[k]), float(traj.y[k]), float(traj.yaw[k])
@@ -390,7 +446,19 @@ def _write_frames(
         )
         writer.write(INFO_TOPIC, "sensor_msgs/msg/CameraInfo", camera_info(cam, ns), ns)
         header = _header(ns, "camera")
-        if config.compressed:
+        if encoder is not None:
+            data = encoder.encode(image)
+            if plan.corrupt[k]:
+                data = b"\x00\x00\x00\x01" + garbage.integers(
+                    0, 256, size=max(64, len(data) // 2), dtype=np.uint8).tobytes()
+            writer.write(
+                VIDEO_TOPIC,
+                "foxglove_msgs/msg/CompressedVideo",
+                {"timestamp": header["stamp"], "frame_id": "camera", "data": data,
+                 "format": config.video},
+                ns,
+            )
+        elif config.compressed:
             ok, buf = cv2.imencode(
                 ".jpg",
                 cv2.cvtColor(image, cv2.COLOR_RGB2BGR),

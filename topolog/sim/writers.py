@@ -29,6 +29,11 @@ class RecordingWriter(Protocol):
         """Finish the file (summary, index)."""
 
 
+#: The video camera's message type (Foxglove's CompressedVideo as a ROS message), and its fields.
+VIDEO_TYPE = "foxglove_msgs/msg/CompressedVideo"
+VIDEO_MSG = "builtin_interfaces/Time timestamp\nstring frame_id\nuint8[] data\nstring format\n"
+
+
 def _typestore(ros1: bool) -> Any:
     from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
@@ -38,6 +43,8 @@ def _typestore(ros1: bool) -> Any:
         # definition of each type it holds, so readers need nothing more).
         tf = "geometry_msgs/TransformStamped[] transforms"
         store.register(get_types_from_msg(tf, "tf2_msgs/msg/TFMessage"))
+    if VIDEO_TYPE not in store.types:
+        store.register(get_types_from_msg(VIDEO_MSG, VIDEO_TYPE))
     return store
 
 
