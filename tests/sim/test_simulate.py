@@ -129,6 +129,8 @@ def test_written_mcaps_pass_the_foxglove_reader(
         ).path,
         run(tmp_path / "r2", SimConfig(**SMALL, format="rosbag2", storage="mcap")).path / "r2.mcap",
     ]
+    if importlib.util.find_spec("av") is not None:
+        paths.append(run(tmp_path / "v.mcap", SimConfig(**SMALL, video="h264")).path)
     for path in paths:
         foxglove_reader(path)
 
