@@ -63,6 +63,33 @@ def test_32fc1_and_mono16_byte_order() -> None:
         np.testing.assert_array_equal(_raw("mono16", mono, big=big).image, [[0x12, 0xFF]])
 
 
+SIXTEEN_BIT = {"rgb16": ("rgb8", 3), "bgr16": ("bgr8", 3), "rgba16": ("rgba8", 4),
+               "bgra16": ("bgra8", 4), "bayer_rggb16": ("bayer_rggb8", 1),
+               "bayer_bggr16": ("bayer_bggr8", 1), "bayer_gbrg16": ("bayer_gbrg8", 1),
+               "bayer_grbg16": ("bayer_grbg8", 1)}
+
+
+@pytest.mark.parametrize("encoding", list(SIXTEEN_BIT))
+@settings(max_examples=25, deadline=None)
+@given(data=st.data(), pad=st.integers(0, 3), big=st.booleans(), gray=st.booleans())
+def test_16_bit_colour_and_bayer_decode_as_their_high_bytes(
+    encoding: str, data: st.DataObject, pad: int, big: bool, gray: bool
+) -> None:
+    """Like mono16: the 8-bit image of each sample's high byte, whatever its low byte."""
+    eight, channels = SIXTEEN_BIT[encoding]
+    h, w = data.draw(st.integers(2, 8)), data.draw(st.integers(1, 4)) * 2  # Bayer: even sizes
+    shape = (h, w, channels) if channels > 1 else (h, w)
+    high = data.draw(hnp.arrays(np.uint8, shape))
+    low = data.draw(hnp.arrays(np.uint8, shape))
+    samples = (high.astype(np.uint16) << 8) | low
+    a = samples.astype(samples.dtype.newbyteorder(">")) if big else samples
+    rows = np.ascontiguousarray(a).reshape(h, -1).view(np.uint8)
+    rows = np.concatenate([rows, np.full((h, 2 * pad), 0xAB, np.uint8)], axis=1)
+    got = decode_raw(encoding, w, h, rows.shape[1], big, rows.tobytes(), gray=gray).image
+    want = decode_raw(eight, w, h, w * channels, False, high.tobytes(), gray=gray).image
+    np.testing.assert_array_equal(got, want)
+
+
 @pytest.mark.parametrize("pattern", ["rggb", "bggr", "gbrg", "grbg"])
 def test_bayer_patterns_recover_a_flat_colour(pattern: str) -> None:
     colour = {"r": 200, "g": 120, "b": 40}

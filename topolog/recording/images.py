@@ -60,6 +60,25 @@ _RAW_LAYOUT: dict[str, tuple[int, int]] = {
     "uyvy": (2, 2),
     "yuyv": (2, 2),
     "yuv422_yuy2": (2, 2),
+    "rgb16": (6, 3),
+    "bgr16": (6, 3),
+    "rgba16": (8, 4),
+    "bgra16": (8, 4),
+    "bayer_rggb16": (2, 1),
+    "bayer_bggr16": (2, 1),
+    "bayer_gbrg16": (2, 1),
+    "bayer_grbg16": (2, 1),
+}
+#: 16-bit intensity encodings and the 8-bit one each decodes as (its high bytes, as mono16 does).
+_SIXTEEN_BIT = {
+    "rgb16": "rgb8",
+    "bgr16": "bgr8",
+    "rgba16": "rgba8",
+    "bgra16": "bgra8",
+    "bayer_rggb16": "bayer_rggb8",
+    "bayer_bggr16": "bayer_bggr8",
+    "bayer_gbrg16": "bayer_gbrg8",
+    "bayer_grbg16": "bayer_grbg8",
 }
 
 #: Raw encodings that carry depth rather than intensity.
@@ -309,6 +328,14 @@ def _decode_rows(encoding: str, width: int, height: int, step: int, row: int, ne
         rows = buf.reshape(height, row)
     else:
         rows = np.lib.stride_tricks.as_strided(buf, shape=(height, row), strides=(step, 1))
+
+    eight = _SIXTEEN_BIT.get(encoding)
+    if eight is not None:
+        # 16-bit colour or Bayer: keep the high byte of each sample, then decode as 8-bit
+        dtype = np.dtype(np.uint16).newbyteorder(">" if is_bigendian else "<")
+        high = (np.ascontiguousarray(rows).view(dtype) >> 8).astype(np.uint8)
+        return _decode_rows(eight, width, height, row // 2, row // 2, high.size, bpp // 2,
+                            channels, False, memoryview(high.reshape(-1)), reduce, gray)
 
     if bpp == 2 and channels == 1 or encoding == "32FC1":
         dtype = np.dtype(np.uint16 if bpp == 2 else np.float32)
