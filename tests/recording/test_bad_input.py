@@ -130,12 +130,12 @@ def test_absurd_image_header_is_refused_before_allocating(tmp_path: Path, width:
 
 
 def test_unsupported_encoding_is_reported_and_named(tmp_path: Path) -> None:
-    msgs = [W.raw_msg("/cam/image_raw", T0, "bayer_rggb16", np.zeros((4, 4), np.uint16))]
+    msgs = [W.raw_msg("/cam/image_raw", T0, "64FC1", np.zeros((4, 4), np.float64))]
     path = W.write_ros2_mcap(tmp_path / "enc.mcap", msgs)
     with open_recording(path) as rec:
         (stream,) = rec.streams()
-        assert not stream.supported and "bayer_rggb16" in stream.reason
-        with pytest.raises(DecodeError, match=r"/cam/image_raw.*bayer_rggb16"):
+        assert not stream.supported and "64FC1" in stream.reason
+        with pytest.raises(DecodeError, match=r"/cam/image_raw.*64FC1"):
             list(rec.frames("/cam/image_raw"))
 
 
