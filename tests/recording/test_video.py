@@ -30,7 +30,6 @@ from tests.recording.writers import (
     write_ros2_mcap,
 )
 from topolog.cli import app
-from topolog.errors import RecordingError
 from topolog.pipeline import run_stream
 from topolog.recording import images, open_recording, video
 from topolog.recording.importer import import_folder
@@ -52,16 +51,20 @@ def _corridor(size: tuple[int, int] | None = (160, 120)) -> list[np.ndarray]:
 
 
 def _reference(packets: list[bytes], fmt: str = "h264") -> list[np.ndarray | None]:
-    """PyAV's decode of each packet in turn: its RGB picture, or None when it gives none."""
+    """PyAV's decode of the packets: each one's RGB picture, by stamp, or None when none came."""
     context = av.CodecContext.create(video.DECODERS[fmt], "r")
-    context.thread_count = 1  # frame threads would hold pictures back
-    out: list[np.ndarray | None] = []
-    for data in packets:
+    out: list[np.ndarray | None] = [None] * len(packets)
+    pictures = []
+    for i, data in enumerate(packets):
+        packet = av.Packet(data)
+        packet.pts = i
         try:
-            pictures = context.decode(av.Packet(data))
+            pictures += context.decode(packet)
         except av.FFmpegError:
-            pictures = []
-        out.append(pictures[-1].to_ndarray(format="rgb24") if pictures else None)
+            pass
+    pictures += context.decode(None)
+    for picture in pictures:
+        out[picture.pts] = picture.to_ndarray(format="rgb24")
     return out
 
 
@@ -226,14 +229,34 @@ def test_corrupt_packets_are_skipped_and_counted_and_the_stream_goes_on(
         np.testing.assert_array_equal(frame.image, reference[frame.index])
 
 
-def test_a_stream_that_reorders_frames_is_refused_with_what_to_do(tmp_path: Path) -> None:
-    packets = encode_video(_corridor()[:20], "h264", gop=10, b_frames=2)
+def test_a_stream_with_b_frames_gives_each_message_its_own_picture(tmp_path: Path) -> None:
+    """Pictures come out late and out of order: each still goes to the message that carried it."""
+    source = _corridor()[:30]
+    packets = encode_video(source, "h264", gop=10, b_frames=2)
+    reference = _reference(packets)
     path = write_foxglove_mcap(tmp_path / "run.mcap", _messages(packets), "protobuf")
-    with open_recording(path) as rec, pytest.raises(RecordingError) as caught:
-        list(rec.frames(TOPIC))
-    message = str(caught.value)
-    assert str(path) in message and TOPIC in message
-    assert "B-frames" in message and "re-encode" in message
+    with open_recording(path) as rec:
+        frames = list(rec.frames(TOPIC))
+        assert rec.stats.frames_skipped == 0
+    assert [f.index for f in frames] == list(range(30))
+    for frame in frames:  # the picture its own packet carries (a P-frame's before the B's)
+        np.testing.assert_array_equal(frame.image, reference[frame.index])
+
+
+def test_a_foreign_keyframe_in_a_stream_costs_only_its_own_frames(
+    tmp_path: Path, h264: tuple[list[bytes], list[np.ndarray]]
+) -> None:
+    """One keyframe of another encoder (whose parameter set declares reordering) mid-stream."""
+    packets, reference = h264
+    foreign = encode_video(_corridor()[50:60], "h264", gop=10, b_frames=2)[0]
+    mixed = packets[:15] + [foreign] + packets[16:]
+    path = write_foxglove_mcap(tmp_path / "run.mcap", _messages(mixed), "protobuf")
+    with open_recording(path) as rec:
+        frames = list(rec.frames(TOPIC))
+    assert len(frames) >= 80  # the foreign frame (and, at most, a few after it) skipped or shown
+    by_index = {f.index: f for f in frames}
+    for i in [*range(15), *range(20, 84)]:  # before it, and from the next keyframe on
+        np.testing.assert_array_equal(by_index[i].image, reference[i])
 
 
 def test_one_frame_decodes_from_the_keyframe_before_it(
@@ -359,7 +382,7 @@ def test_gray_is_the_luma_plane_as_libswscale_converts_it(pix_fmt: str,
     packets += [bytes(p) for p in encoder.encode(None)]
     decoder = video.VideoDecoder("h264")
     for data in packets:
-        picture = decoder.decode(data)
+        ((_, picture),) = decoder.send(data)
         expected = picture.to_ndarray(format="gray")
         np.testing.assert_array_equal(video.picture_array(picture, 1, True), expected)
         np.testing.assert_array_equal(video.picture_array(picture, 2, True),

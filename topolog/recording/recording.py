@@ -211,13 +211,21 @@ def _decode_still(fields: wire.ImageFields, mode: _Mode) -> tuple[images.Decoded
     return decoded, luma
 
 
-def _decode_video(fields: wire.ImageFields, mode: _Mode,
-                  decoder: video.VideoDecoder) -> tuple[images.Decoded, np.ndarray | None]:
-    """Decode the next frame of a video stream (once, in order), and its luma from the picture."""
-    picture = decoder.decode(fields.data)
+def _video_images(picture: Any, mode: _Mode) -> tuple[images.Decoded, np.ndarray | None]:
+    """Return a decoded video picture as the frame's image, and its luma when ``mode`` asks."""
     image = video.picture_array(picture, mode.reduce, mode.gray)
     luma = video.picture_array(picture, mode.luma_reduce, True) if mode.luma_reduce else None
     return images.Decoded(image, None), luma
+
+
+def _decode_depth(task: _Task, mode: _Mode) -> images.Decoded | DecodeError | None:
+    """Decode a frame's depth partner (None: it has none; the error: it is corrupt)."""
+    if task.depth is None:
+        return None
+    try:
+        return _decode(task.depth, mode.reduce)
+    except DecodeError as error:
+        return error
 
 
 #: CameraInfo ``distortion_model`` values that mark an equirectangular panorama
@@ -246,8 +254,6 @@ class _Mode:
     luma_reduce: int
     depth_only: bool = False
     guard: _SizeGuard | None = None
-    #: The stream's decoder when it is a video (stateful: its frames decode in order).
-    video_decoder: video.VideoDecoder | None = None
 
 
 class _Task:
@@ -423,12 +429,12 @@ class Recording:
             if data is None:
                 continue
             try:
-                picture = decoder.decode(wire.safe_call(parser, data, wire.VIDEO).data)
-            except video.ReorderedStream:
-                break  # frames() refuses the stream, and says why
+                settled = decoder.send(wire.safe_call(parser, data, wire.VIDEO).data)
             except DecodeError:
                 continue
-            return int(picture.width), int(picture.height)
+            for _, picture in settled:
+                if not isinstance(picture, DecodeError):
+                    return int(picture.width), int(picture.height)
         return 0, 0
 
     # ------------------------------------------------------------------------------ messages
@@ -565,8 +571,6 @@ class Recording:
             Unknown topic, or a topic that is not an image stream.
         DecodeError
             The stream's encoding is not supported (the message names topic and encoding).
-        RecordingError
-            Also for a video stream that reorders its frames (B-frames), when it shows.
         """
         images.check_reduce(reduce)
         if luma_reduce:
@@ -585,13 +589,7 @@ class Recording:
             depth_topic = self._resolve_depth(topic, depth)
         if not info.supported and info.encoding:
             raise DecodeError(f"{topic}: {info.reason}", self.path)
-        decoder = None
-        if kinds[topic] == wire.VIDEO:
-            decoder = video.VideoDecoder(info.encoding)
-            # one decoder holds the stream's state: its frames decode one after another, in order
-            workers = min(workers, 1)
-        mode = _Mode(reduce, gray, luma_reduce, info.is_depth, _SizeGuard(info.width, info.height),
-                     decoder)
+        mode = _Mode(reduce, gray, luma_reduce, info.is_depth, _SizeGuard(info.width, info.height))
         info_topic = info.camera_info_topic
         metas = self._source.topics()
         parse_image = wire.parser_for(metas[topic].message_encoding, kinds[topic])
@@ -607,6 +605,11 @@ class Recording:
                             start, end, depth_tolerance_ns, reduce, info.is_depth, warnings)
         finish = functools.partial(self._finish, mode=mode, warnings=warnings)
         try:
+            if kinds[topic] == wire.VIDEO:
+                # one decoder holds the stream's state: its frames decode in order, in this thread
+                decoder = video.VideoDecoder(info.encoding)
+                yield from self._video_frames(tasks, decoder, mode, finish, workers)
+                return
             if workers <= 0:
                 for task in tasks:
                     frame = finish(*self._decode_pair(task, mode))
@@ -614,8 +617,6 @@ class Recording:
                         yield frame
                 return
             yield from self._pooled(tasks, workers, mode, finish)
-        except video.ReorderedStream as error:
-            raise RecordingError(f"{topic}: {error.message}", self.path) from None
         finally:
             warnings.flush()
 
@@ -670,20 +671,67 @@ class Recording:
             _Task, images.Decoded | DecodeError, images.Decoded | DecodeError | None,
             np.ndarray | None]:
         try:
-            if mode.video_decoder is not None:
-                decoded, luma = _decode_video(task.image, mode, mode.video_decoder)
-            else:
-                decoded, luma = _decode_still(task.image, mode)
+            decoded, luma = _decode_still(task.image, mode)
         except DecodeError as error:
             return task, error, None, None
-        image: images.Decoded | DecodeError = decoded
-        depth: images.Decoded | DecodeError | None = None
-        if task.depth is not None:
-            try:
-                depth = _decode(task.depth, mode.reduce)
-            except DecodeError as error:
-                depth = error
-        return task, image, depth, luma
+        return task, decoded, _decode_depth(task, mode), luma
+
+    def _video_frames(self, tasks: Iterator[_Task], decoder: video.VideoDecoder, mode: _Mode,
+                      finish: Callable[..., Frame | None], workers: int) -> Iterator[Frame]:
+        """Decode a video stream's frames in order, each from its own picture (:mod:`.video`).
+
+        A frame is yielded once its message is settled: at once, or as many messages later as
+        the decoder holds pictures back. With ``workers``, the decoding runs in one helper thread
+        (it must stay in order), ahead of the frames taken here.
+        """
+        sent: deque[tuple[int, _Task]] = deque()  # by message number, not yet yielded
+        depths: dict[int, images.Decoded | DecodeError | None] = {}
+        settled: dict[int, Any] = {}
+
+        def decode(task: _Task | None) -> tuple[Any, list[tuple[int, Any]]]:
+            # the picture arrays and the depth are made here too, off the frames' thread
+            out = decoder.flush() if task is None else decoder.send(task.image.data)
+            depth = None if task is None else _decode_depth(task, mode)
+            return depth, [(n, p if isinstance(p, DecodeError) else _video_images(p, mode))
+                           for n, p in out]
+
+        def take(number: int | None, result: tuple[Any, list[tuple[int, Any]]]) -> Iterator[Frame]:
+            depth, done = result
+            if number is not None:
+                depths[number] = depth
+            settled.update(done)
+            while sent and sent[0][0] in settled:
+                first, task = sent.popleft()
+                image = settled.pop(first)
+                frame = (finish(task, image, None, None) if isinstance(image, DecodeError)
+                         else finish(task, image[0], depths.pop(first), image[1]))
+                depths.pop(first, None)
+                if frame is not None:
+                    yield frame
+
+        if workers <= 0:
+            for number, task in enumerate(tasks):
+                sent.append((number, task))
+                yield from take(number, decode(task))
+            yield from take(None, decode(None))
+            return
+        pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="topolog-video")
+        pending: deque[tuple[int, Future[tuple[Any, list[tuple[int, Any]]]]]] = deque()
+        try:
+            for number, task in enumerate(tasks):
+                sent.append((number, task))
+                pending.append((number, pool.submit(decode, task)))
+                if len(pending) >= 4:
+                    first, future = pending.popleft()
+                    yield from take(first, future.result())
+            while pending:
+                first, future = pending.popleft()
+                yield from take(first, future.result())
+            yield from take(None, pool.submit(decode, None).result())
+        finally:
+            for _, future in pending:
+                future.cancel()
+            pool.shutdown(wait=True)
 
     def _finish(self, task: _Task, image: images.Decoded | DecodeError,
                 depth: images.Decoded | DecodeError | None,

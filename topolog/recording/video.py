@@ -2,12 +2,13 @@
 
 A video frame is not a picture on its own: a P-frame holds what changed since the frames before
 it. So a stream decodes in message order, from a keyframe on, with one decoder that keeps its
-state (:class:`VideoDecoder`, one per stream and run). Foxglove's ``CompressedVideo`` puts exactly
-one frame in each message and allows no B-frames, so message k decodes to picture k at once, with
-no delay. topolog checks that rather than assume it: each packet carries its message number as
-its presentation stamp, and a picture that comes out with another number means the stream
-reorders frames. Every picture would then be given to the wrong message, so the stream is refused
-(:class:`ReorderedStream`), with what to do.
+state (:class:`VideoDecoder`, one per stream and run). Foxglove's ``CompressedVideo`` puts one
+frame in each message and allows no B-frames, but a decoder may still hold pictures back: an
+H.264 parameter set may declare reordering that the stream never uses, and a decoder then keeps
+that many pictures before it gives the first one out. So topolog does not take the picture that
+comes out of a packet for that packet's: it stamps each packet with its message number, and each
+picture goes to the message whose number it carries (:meth:`VideoDecoder.send`). A picture that
+comes out late, or out of order (a stream with B-frames), still reaches its own message.
 
 What a frame that cannot be decoded is skipped for (:class:`~topolog.errors.DecodeError`, counted
 like any corrupt frame):
@@ -15,7 +16,8 @@ like any corrupt frame):
 * the frames before the stream's first keyframe (a recording or a live subscription that starts
   inside a group of pictures): nothing can decode them;
 * an empty message, a packet the decoder rejects, or a picture it outputs flagged as corrupt;
-* a packet that gives no picture after the first one.
+* a message whose picture has not come out :data:`MAX_DELAY` packets later (no decoder holds
+  back more), or by the end of the stream.
 
 A packet that damages the decoder's reference frames without being rejected shows in the next
 pictures as concealment artefacts, up to the next keyframe; no decoder can tell those apart.
@@ -34,7 +36,7 @@ from typing import Any
 import cv2
 import numpy as np
 
-from topolog.errors import DecodeError, RecordingError
+from topolog.errors import DecodeError
 from topolog.recording import images
 from topolog.recording.quote import quoted
 
@@ -43,10 +45,12 @@ from topolog.recording.quote import quoted
 DECODERS: dict[str, str] = {"h264": "h264", "h265": "hevc", "vp9": "vp9", "av1": "libdav1d"}
 #: How to get the optional video decoder.
 INSTALL_HINT = "pip install 'topolog[video]'"
-
-
-class ReorderedStream(RecordingError):
-    """A video stream whose pictures come out in another order than its messages (B-frames)."""
+#: Packets after its own by which a message's picture must have come out (H.264 and H.265 allow a
+#: decoder to hold back at most 16 pictures); later, the message gave none.
+MAX_DELAY = 32
+#: What :meth:`VideoDecoder.send` gives for each message it has settled: the message's number and
+#: its picture (an ``av.VideoFrame``), or why it has none.
+Settled = tuple[int, "Any | DecodeError"]
 
 
 @functools.cache
@@ -80,7 +84,7 @@ def unsupported_reason(fmt: str) -> str:
 
 
 class VideoDecoder:
-    """Decode one video stream's messages, in order, one picture per message.
+    """Decode one video stream's messages, in order, each to its own picture.
 
     Parameters
     ----------
@@ -102,55 +106,83 @@ class VideoDecoder:
         self.format = fmt
         self._av = av
         self._codec = av.CodecContext.create(decoder_name(fmt), "r")
-        # Frame threads hold back one picture per thread: one thread keeps picture k on message k.
+        # Frame threads hold back one picture per thread: one thread gives each out at once.
         self._codec.thread_count = 1
         # libavcodec refuses a larger picture before it allocates one (a lying parameter set)
         self._codec.options = {"max_pixels": str(images.MAX_PIXELS)}
-        self._number = 0
+        self._next = 0  # the number of the next message
+        self._waiting: dict[int, None] = {}  # numbers sent, picture not out yet (in order)
         self._started = False  # a picture has come out (the stream's first keyframe decoded)
 
-    def decode(self, data: bytes | memoryview) -> Any:
-        """Decode the next message's frame: its picture, an ``av.VideoFrame``.
+    def send(self, data: bytes | memoryview) -> list[Settled]:
+        """Decode the next message's frame; return the messages this settled, in order.
 
-        Raises
-        ------
-        DecodeError
-            The frame cannot be decoded (see the module docstring); the decoder stays usable for
-            the next message.
-        ReorderedStream
-            The stream reorders frames: none of its pictures can be given to its message.
+        A message is settled when its picture comes out, or when it can have none: its packet
+        was refused, or :data:`MAX_DELAY` packets went by without its picture. Every message is
+        settled once, by this call or a later one, or by :meth:`flush`.
+
+        Returns
+        -------
+        list of (int, av.VideoFrame or DecodeError)
+            By message number (the count of :meth:`send` calls before the message's).
         """
-        number = self._number
-        self._number += 1
+        number = self._next
+        self._next += 1
+        settled: dict[int, Any] = {}
         if not len(data):
             # an empty packet tells libavcodec the stream has ended: it would decode nothing more
-            raise DecodeError(f"empty {self.format} frame")
-        packet = self._av.Packet(bytes(data))
-        packet.pts = number
-        try:
-            pictures = self._codec.decode(packet)
-        except self._av.FFmpegError as error:
-            if not self._started:
-                raise DecodeError(f"{self.format} frame before the stream's first keyframe "
-                                  f"(decoding starts at one): {error.strerror}") from None
-            raise DecodeError(f"corrupt {self.format} frame: {error.strerror}") from None
-        if not pictures:
-            raise DecodeError(
-                f"{self.format} frame before the stream's first keyframe (decoding starts at one)"
-                if not self._started else f"{self.format} frame gave no picture")
-        picture = pictures[-1]
-        self._started = True
-        if picture.pts != number:
-            raise ReorderedStream(
-                f"{self.format} message {number} decoded to the picture of message {picture.pts}: "
-                "the stream reorders frames (B-frames), which foxglove.CompressedVideo does not "
-                "allow; re-encode it without B-frames (x264: -bf 0 or -tune zerolatency)")
-        if picture.is_corrupt:
-            raise DecodeError(f"corrupt {self.format} frame: decoded with errors")
-        if picture.width * picture.height > images.MAX_PIXELS:
-            raise DecodeError(f"{self.format} frame of {picture.width}x{picture.height} pixels, "
-                              f"above the {images.MAX_PIXELS} pixel cap")
-        return picture
+            settled[number] = DecodeError(f"empty {self.format} frame")
+        else:
+            packet = self._av.Packet(bytes(data))
+            packet.pts = number
+            try:
+                pictures = self._codec.decode(packet)
+            except self._av.FFmpegError as error:
+                settled[number] = DecodeError(self._refused(error.strerror))
+            else:
+                self._waiting[number] = None
+                self._take(pictures, settled)
+        for old in [n for n in self._waiting if n <= number - MAX_DELAY]:
+            del self._waiting[old]
+            settled[old] = DecodeError(self._refused(None))
+        return sorted(settled.items())
+
+    def flush(self) -> list[Settled]:
+        """Take the pictures the decoder still holds at the end; settle every waiting message."""
+        settled: dict[int, Any] = {}
+        if self._waiting:
+            try:
+                self._take(self._codec.decode(None), settled)
+            except self._av.FFmpegError:  # pragma: no cover - draining does not decode anew
+                pass
+        for old in list(self._waiting):
+            del self._waiting[old]
+            settled[old] = DecodeError(self._refused(None))
+        return sorted(settled.items())
+
+    def _take(self, pictures: list[Any], settled: dict[int, Any]) -> None:
+        for picture in pictures:
+            number = picture.pts
+            if number not in self._waiting:
+                continue  # a second picture from one message, or one given up on
+            del self._waiting[number]
+            self._started = True
+            if picture.is_corrupt:
+                settled[number] = DecodeError(f"corrupt {self.format} frame: decoded with errors")
+            elif picture.width * picture.height > images.MAX_PIXELS:
+                settled[number] = DecodeError(
+                    f"{self.format} frame of {picture.width}x{picture.height} pixels, above the "
+                    f"{images.MAX_PIXELS} pixel cap")
+            else:
+                settled[number] = picture
+
+    def _refused(self, why: str | None) -> str:
+        if not self._started:
+            return (f"{self.format} frame before the stream's first keyframe (decoding starts at "
+                    f"one){': ' + why if why else ''}")
+        if why:
+            return f"corrupt {self.format} frame: {why}"
+        return f"{self.format} frame gave no picture"
 
 
 #: Pixel formats whose first plane is the luma at full resolution, one byte a pixel.
