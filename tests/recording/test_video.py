@@ -271,6 +271,9 @@ def test_one_frame_decodes_from_the_keyframe_before_it(
             assert frame is not None and frame.index == i
             np.testing.assert_array_equal(frame.image, reference[i])
         assert rec.frame_at(TOPIC, T0 + NS // 2) is None  # no message then
+        # what was read on the way is not the recording's count of frames
+        assert (rec.stats.frames_decoded, rec.stats.frames_skipped) == (0, 0)
+        assert rec.stats.skipped_frames == []
     assert "skipping" not in caplog.text
 
 
@@ -400,3 +403,32 @@ def test_a_camera_that_changes_resolution_at_a_keyframe_goes_on(tmp_path: Path) 
     assert shapes == [(120, 160)] * 20 + [(240, 320)] * 20
     result = CliRunner().invoke(app, ["annotate", str(path), "--no-progress"])
     assert result.exit_code == 0, result.output
+
+
+def test_a_stream_whose_first_messages_are_unreadable_decodes_from_the_first_good_one(
+    tmp_path: Path, h264: tuple[list[bytes], list[np.ndarray]]
+) -> None:
+    """Its format is not known when the stream is listed: the first readable message gives it."""
+    from mcap.writer import Writer
+
+    from tests.recording.writers import pb_video
+
+    packets, reference = h264
+    path = tmp_path / "run.mcap"
+    with path.open("wb") as handle:
+        writer = Writer(handle)
+        writer.start()
+        channel = writer.register_channel(
+            TOPIC, "protobuf", writer.register_schema("foxglove.CompressedVideo", "protobuf", b""))
+        for i in range(3):  # not protobuf at all
+            writer.add_message(channel, T0 + i, b"\xff\xff", T0 + i)
+        for msg in _messages(packets, period=NS):
+            writer.add_message(channel, msg.log_time + NS, pb_video(msg), msg.log_time + NS)
+        writer.finish()
+    with open_recording(path) as rec:
+        (info,) = rec.streams()
+        assert not info.supported and info.encoding == ""  # its first messages say nothing
+        frames = list(rec.frames(TOPIC))
+    assert [f.index for f in frames] == list(range(3, 87))
+    for frame in frames:
+        np.testing.assert_array_equal(frame.image, reference[frame.index - 3])

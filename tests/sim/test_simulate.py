@@ -190,4 +190,7 @@ def test_a_video_camera_is_one_way_to_write_the_camera(tmp_path: Path) -> None:
     result = CliRunner().invoke(app, ["sim", str(tmp_path / "x.mcap"), "--video", "mjpeg",
                                       "--frames", "3"])
     assert result.exit_code == 2 and "h264, h265" in result.output
+    result = CliRunner().invoke(app, ["sim", str(tmp_path / "x.mcap"), "--video", "h264",
+                                      "--size", "255x128", "--frames", "3"])
+    assert result.exit_code == 2 and "even width and height" in result.output, result.output
     assert not (tmp_path / "x.mcap").exists()

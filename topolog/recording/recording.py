@@ -211,6 +211,26 @@ def _decode_still(fields: wire.ImageFields, mode: _Mode) -> tuple[images.Decoded
     return decoded, luma
 
 
+def _with_decoder(
+    tasks: Iterator[_Task], fmt: str, finish: Callable[..., Frame | None]
+) -> Iterator[tuple[_Task, video.VideoDecoder]]:
+    """Pair each task of a video stream with the stream's one decoder.
+
+    The decoder is made for the stream's format, or, when its first messages were unreadable
+    (``fmt`` empty), for the format of the first message that names a supported one; the
+    messages before it are corrupt frames (``finish`` reports them).
+    """
+    decoder = video.VideoDecoder(fmt) if fmt else None
+    for task in tasks:
+        if decoder is None:
+            try:
+                decoder = video.VideoDecoder(task.image.encoding)
+            except DecodeError as error:
+                finish(task, error, None, None)
+                continue
+        yield task, decoder
+
+
 def _video_images(picture: Any, mode: _Mode) -> tuple[images.Decoded, np.ndarray | None]:
     """Return a decoded video picture as the frame's image, and its luma when ``mode`` asks."""
     image = video.picture_array(picture, mode.reduce, mode.gray)
@@ -606,9 +626,9 @@ class Recording:
         finish = functools.partial(self._finish, mode=mode, warnings=warnings)
         try:
             if kinds[topic] == wire.VIDEO:
-                # one decoder holds the stream's state: its frames decode in order, in this thread
-                decoder = video.VideoDecoder(info.encoding)
-                yield from self._video_frames(tasks, decoder, mode, finish, workers)
+                # one decoder holds the stream's state: its frames decode in order
+                yield from self._video_frames(_with_decoder(tasks, info.encoding, finish), mode,
+                                              finish, workers)
                 return
             if workers <= 0:
                 for task in tasks:
@@ -624,8 +644,9 @@ class Recording:
         """Decode the frame of an image topic logged at ``log_time``, without depth.
 
         A still image is read alone, through the index. A video frame decodes only after the
-        keyframe before it: its stream is read from :data:`VIDEO_LOOKBACK_NS` earlier, without
-        reporting the frames before that keyframe (which cannot decode).
+        keyframe before it: its stream is read from :data:`VIDEO_LOOKBACK_NS` earlier, and the
+        frames on the way are neither counted in :attr:`stats` nor reported (those before that
+        keyframe cannot decode).
 
         Returns
         -------
@@ -635,10 +656,15 @@ class Recording:
         if self._image_topics().get(topic) != wire.VIDEO:
             return next(iter(self.frames(topic, depth=None, start=log_time, end=log_time)), None)
         found = None
-        for frame in self.frames(topic, depth=None, start=max(0, log_time - VIDEO_LOOKBACK_NS),
-                                 end=log_time, quiet=True):
-            if frame.log_time == log_time:
-                found = frame
+        # the frames read on the way are not the run's: they go uncounted, and unreported
+        counted, self.stats = self.stats, ReadStats()
+        try:
+            for frame in self.frames(topic, depth=None, end=log_time, quiet=True,
+                                     start=max(0, log_time - VIDEO_LOOKBACK_NS)):
+                if frame.log_time == log_time:
+                    found = frame
+        finally:
+            self.stats = counted
         return found
 
     def _pooled(self, tasks: Iterator[_Task], workers: int, mode: _Mode,
@@ -676,7 +702,7 @@ class Recording:
             return task, error, None, None
         return task, decoded, _decode_depth(task, mode), luma
 
-    def _video_frames(self, tasks: Iterator[_Task], decoder: video.VideoDecoder, mode: _Mode,
+    def _video_frames(self, tasks: Iterator[tuple[_Task, video.VideoDecoder]], mode: _Mode,
                       finish: Callable[..., Frame | None], workers: int) -> Iterator[Frame]:
         """Decode a video stream's frames in order, each from its own picture (:mod:`.video`).
 
@@ -688,7 +714,10 @@ class Recording:
         depths: dict[int, images.Decoded | DecodeError | None] = {}
         settled: dict[int, Any] = {}
 
-        def decode(task: _Task | None) -> tuple[Any, list[tuple[int, Any]]]:
+        decoder: video.VideoDecoder | None = None  # the stream's, once a task brings it
+
+        def decode(task: _Task | None,
+                   decoder: video.VideoDecoder) -> tuple[Any, list[tuple[int, Any]]]:
             # the picture arrays and the depth are made here too, off the frames' thread
             out = decoder.flush() if task is None else decoder.send(task.image.data)
             depth = None if task is None else _decode_depth(task, mode)
@@ -710,24 +739,26 @@ class Recording:
                     yield frame
 
         if workers <= 0:
-            for number, task in enumerate(tasks):
+            for number, (task, decoder) in enumerate(tasks):
                 sent.append((number, task))
-                yield from take(number, decode(task))
-            yield from take(None, decode(None))
+                yield from take(number, decode(task, decoder))
+            if decoder is not None:
+                yield from take(None, decode(None, decoder))
             return
         pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="topolog-video")
         pending: deque[tuple[int, Future[tuple[Any, list[tuple[int, Any]]]]]] = deque()
         try:
-            for number, task in enumerate(tasks):
+            for number, (task, decoder) in enumerate(tasks):
                 sent.append((number, task))
-                pending.append((number, pool.submit(decode, task)))
+                pending.append((number, pool.submit(decode, task, decoder)))
                 if len(pending) >= 4:
                     first, future = pending.popleft()
                     yield from take(first, future.result())
             while pending:
                 first, future = pending.popleft()
                 yield from take(first, future.result())
-            yield from take(None, pool.submit(decode, None).result())
+            if decoder is not None:
+                yield from take(None, pool.submit(decode, None, decoder).result())
         finally:
             for _, future in pending:
                 future.cancel()

@@ -335,9 +335,11 @@ def simulate(out: str | Path, config: SimConfig) -> SimResult:
         "frames": str(len(traj)),
         "truth_csv": truth_csv.name,
     }
+    # before the file exists: an encoder that refuses the camera leaves nothing behind
+    encoder = _VideoEncoder(config.video, cam, config.rate) if config.video else None
     writer = open_writer(out, config.format, metadata=metadata, storage=config.storage)
     try:
-        counts = _write_frames(writer, world, renderer, traj, config, cam)
+        counts = _write_frames(writer, world, renderer, traj, config, cam, encoder)
     except BaseException:
         writer.close()
         raise
@@ -372,6 +374,9 @@ class _VideoEncoder:
             import av
         except ImportError:
             raise ParameterError(f"{fmt} video needs PyAV: pip install 'topolog[video]'") from None
+        if cam.width % 2 or cam.height % 2:
+            raise ParameterError(f"{fmt} video needs an even width and height (its colour is "
+                                 f"sampled in 2x2 blocks), got {cam.width}x{cam.height}")
         self._av = av
         context: Any = av.CodecContext.create(VIDEO_ENCODERS[fmt], "w")
         context.width, context.height, context.pix_fmt = cam.width, cam.height, "yuv420p"
@@ -385,6 +390,11 @@ class _VideoEncoder:
         if fmt == "h265":
             options["x265-params"] = "log-level=none:pools=1:frame-threads=1"
         context.options = options
+        try:
+            context.open()
+        except av.FFmpegError as error:
+            raise ParameterError(f"the {fmt} encoder refuses a {cam.width}x{cam.height} camera at "
+                                 f"{rate} Hz: {error.strerror}") from None
         self._context = context
         self._count = 0
 
@@ -406,6 +416,7 @@ def _write_frames(
     traj: Trajectory,
     config: SimConfig,
     cam: CameraSpec,
+    encoder: _VideoEncoder | None,
 ) -> dict[str, Any]:
     n = len(traj)
     plan = plan_frames(config.nuisances, n, config.seed)
@@ -416,7 +427,6 @@ def _write_frames(
     speed = np.hypot(np.gradient(traj.x), np.gradient(traj.y)) / period_s if n > 1 else np.zeros(n)
     events: list[tuple[int, str]] = []
     images = corrupt = dropped = 0
-    encoder = _VideoEncoder(config.video, cam, config.rate) if config.video else None
     for k in range(n):
         ns = int(traj.log_times[k])
         x, y, yaw = float(traj.x[k]), float(traj.y[k]), float(traj.yaw[k])
