@@ -633,32 +633,24 @@ FOXGLOVE_RAW_SCHEMA = json.dumps(
         },
     }
 ).encode()
-FOXGLOVE_COMPRESSED_SCHEMA = json.dumps(
-    {
-        "type": "object",
-        "title": "foxglove.CompressedImage",
-        "properties": {
-            "timestamp": {"type": "object"},
-            "frame_id": {"type": "string"},
-            "data": {"type": "string", "contentEncoding": "base64"},
-            "format": {"type": "string"},
-        },
-    }
-).encode()
+def _payload_schema(title: str) -> bytes:
+    """JSON schema of a foxglove message that carries one payload: CompressedImage or -Video."""
+    return json.dumps(
+        {
+            "type": "object",
+            "title": title,
+            "properties": {
+                "timestamp": {"type": "object"},
+                "frame_id": {"type": "string"},
+                "data": {"type": "string", "contentEncoding": "base64"},
+                "format": {"type": "string"},
+            },
+        }
+    ).encode()
 
 
-FOXGLOVE_VIDEO_SCHEMA = json.dumps(
-    {
-        "type": "object",
-        "title": "foxglove.CompressedVideo",
-        "properties": {
-            "timestamp": {"type": "object"},
-            "frame_id": {"type": "string"},
-            "data": {"type": "string", "contentEncoding": "base64"},
-            "format": {"type": "string"},
-        },
-    }
-).encode()
+FOXGLOVE_COMPRESSED_SCHEMA = _payload_schema("foxglove.CompressedImage")
+FOXGLOVE_VIDEO_SCHEMA = _payload_schema("foxglove.CompressedVideo")
 
 
 def fox_json(stamp_ns: int, fields: dict[str, Any], data: bytes) -> bytes:

@@ -2,8 +2,8 @@
 
 Writes two MCAPs of ``--frames`` 640x480 frames at 30 Hz (the bundled rtabmap JPEGs resized, or
 the 7-Scenes kitchen's under ``--data DIR``), cycled: ``sensor_msgs/msg/CompressedImage`` JPEG as
-recorded, and ``foxglove.CompressedVideo`` H.264 (libx264 ``ultrafast``, ``zerolatency``, CRF 23,
-a keyframe every 30 frames: what a robot's compressed-video transport sends). It then times
+recorded, and ``foxglove_msgs/msg/CompressedVideo`` H.264 (libx264 ``ultrafast``, ``zerolatency``,
+CRF 23, a keyframe every 30 frames: what a robot's compressed-video transport sends). It then times
 :meth:`Recording.frames` on each, to gray at the GIST's 1/2 size as ``annotate`` reads a camera
 (``gray=True, reduce=2``) and to full-size colour, and ``annotate --method place`` of each log
 (to a sidecar, so the logs stay as written), and prints JSON: frames/s of each and the ratio
@@ -28,6 +28,7 @@ import numpy as np
 from common import JPEG_TOPIC, add_data_argument, best_of, jpeg_sources, write_jpeg_log
 
 from topolog.recording import open_recording
+from topolog.sim.writers import VIDEO_TYPE, McapRos2Writer
 
 VIDEO_TOPIC = "/camera/h264"
 
@@ -54,32 +55,15 @@ def _h264(jpegs: list[bytes], frames: int) -> list[bytes]:
 
 
 def _write_video_log(path: Path, packets: list[bytes]) -> None:
-    """foxglove.CompressedVideo in protobuf: 1 timestamp, 3 data, 4 format."""
-    from mcap.writer import Writer
-
-    def field(number: int, payload: bytes) -> bytes:
-        return bytes([number << 3 | 2]) + _varint(len(payload)) + payload
-
+    """Write the packets as ``foxglove_msgs/msg/CompressedVideo`` with the simulator's writer."""
+    writer = McapRos2Writer(path)
     t0 = 1_700_000_000_000_000_000
-    with open(path, "wb") as f:
-        w = Writer(f)
-        w.start(profile="", library="topolog-bench")
-        sid = w.register_schema("foxglove.CompressedVideo", "protobuf", b"")
-        cid = w.register_channel(VIDEO_TOPIC, "protobuf", sid)
-        for i, data in enumerate(packets):
-            t = t0 + i * 33_333_333
-            stamp = field(1, b"\x08" + _varint(t // 10**9) + b"\x10" + _varint(t % 10**9))
-            w.add_message(cid, t, stamp + field(3, data) + field(4, b"h264"), t, i)
-        w.finish()
-
-
-def _varint(v: int) -> bytes:
-    out = bytearray()
-    while True:
-        out.append((v & 0x7F) | (0x80 if v > 0x7F else 0))
-        v >>= 7
-        if not v:
-            return bytes(out)
+    for i, data in enumerate(packets):
+        t = t0 + i * 33_333_333
+        stamp = {"sec": t // 10**9, "nanosec": t % 10**9}
+        writer.write(VIDEO_TOPIC, VIDEO_TYPE, {"timestamp": stamp, "frame_id": "camera",
+                                              "data": data, "format": "h264"}, t)
+    writer.close()
 
 
 def _read(path: Path, topic: str, workers: int, gray: bool, reduce: int) -> int:

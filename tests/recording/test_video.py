@@ -20,7 +20,6 @@ from typer.testing import CliRunner
 
 from tests.paths import FIXTURES
 from tests.recording.writers import (
-    VIDEO_MSG,
     Msg,
     encode_video,
     raw_msg,
@@ -33,6 +32,7 @@ from topolog.cli import app
 from topolog.pipeline import run_stream
 from topolog.recording import images, open_recording, video
 from topolog.recording.importer import import_folder
+from topolog.sim.writers import VIDEO_MSG
 
 RTABMAP = FIXTURES / "real" / "rtabmap" / "samples"
 TOPIC = "/camera/h264"

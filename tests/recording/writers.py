@@ -16,10 +16,9 @@ from pathlib import Path
 import numpy as np
 
 from topolog.recording.ros2msgs import CAMERA_INFO_MSG, COMPRESSED_MSG, IMAGE_MSG
+from topolog.sim.writers import VIDEO_MSG
 
 STRING_MSG = "string data\n"
-#: foxglove_msgs/msg/CompressedVideo (ROS 2; the ROS 1 one has ``time`` for its stamp)
-VIDEO_MSG = "builtin_interfaces/Time timestamp\nstring frame_id\nuint8[] data\nstring format\n"
 
 
 @dataclass
