@@ -998,6 +998,8 @@ LIES = {
         "data_len_overrun",
         "message_cut",
         "mono16_odd_step",
+        "nv12_odd_side",
+        "semi_planar_short",
     ],
     "json_raw": [
         "width_1e400",
@@ -1138,6 +1140,14 @@ def _lie_cdr_raw(lie: str, payload: bytes, rng: random.Random) -> bytes:
     elif lie == "mono16_odd_step":
         enc, step = "mono16", w * 2 + 1
         d = (d * 2)[: step * h]
+    elif lie == "nv12_odd_side":
+        w, h = w | 1, h | 1
+        enc, step = "nv12", w
+        d = (d * 2)[: w * h * 3 // 2]
+    elif lie == "semi_planar_short":
+        # the luma plane whole, the chroma plane cut anywhere
+        enc, step = rng.choice(["nv12", "nv21", "nv24"]), w
+        d = (d * 3)[: w * h + rng.randrange(0, w * h)]
     return M.cdr_image(c["stamp"], c["frame_id"], h, w, enc, step, d, be, data_len)
 
 

@@ -9,6 +9,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
+from tests.paths import FIXTURES
 from topolog.errors import DecodeError
 from topolog.recording.images import (
     MAX_PIXELS,
@@ -117,6 +118,70 @@ def test_yuv422_neutral_chroma_gives_gray(encoding: str, order: str) -> None:
     assert np.abs(image[:, :, 0].astype(int) - image[:, :, 2]).max() <= 1  # gray: R == B
 
 
+def _semi_planar(rgb: np.ndarray, encoding: str, pad: int = 0) -> tuple[int, bytes]:
+    """``rgb`` as ``nv12``, ``nv21`` or ``nv24`` (4:4:4 chroma repeated over 2x2), rows padded."""
+    h, w = rgb.shape[:2]
+    i420 = cv2.cvtColor(rgb, cv2.COLOR_RGB2YUV_I420)
+    y = i420[:h]
+    u = i420[h:h + h // 4].reshape(h // 2, w // 2)
+    v = i420[h + h // 4:].reshape(h // 2, w // 2)
+    first, second = (v, u) if encoding == "nv21" else (u, v)
+    chroma = np.dstack([first, second])  # (h/2, w/2, 2) interleaved pairs
+    if encoding == "nv24":
+        chroma = chroma.repeat(2, axis=0).repeat(2, axis=1)
+    step = w + pad
+    luma = np.pad(y, ((0, 0), (0, pad)), constant_values=0xAB)
+    rows = chroma.reshape(chroma.shape[0], -1)
+    chroma_step = 2 * step if encoding == "nv24" else step
+    rows = np.pad(rows, ((0, 0), (0, chroma_step - rows.shape[1])), constant_values=0xAB)
+    return step, luma.tobytes() + rows.tobytes()
+
+
+@pytest.mark.parametrize("pad", [0, 6])
+def test_semi_planar_yuv_decodes_as_opencv_converts_it_and_gray_is_the_luma(pad: int) -> None:
+    """nv12 (Foxglove, Jetson), nv21 and nv24 (ROS 2): one picture, one image, padded or not."""
+    bgr = cv2.imread(str(FIXTURES / "real" / "rtabmap" / "samples" / "1.jpg"))
+    rgb = cv2.cvtColor(cv2.resize(bgr, (96, 72), interpolation=cv2.INTER_AREA), cv2.COLOR_BGR2RGB)
+    step, data = _semi_planar(rgb, "nv12")
+    expected = cv2.cvtColor(np.frombuffer(data, np.uint8).reshape(108, 96), cv2.COLOR_YUV2RGB_NV12)
+    assert np.abs(expected.astype(int) - rgb).mean() < 4  # the conversion is the usual one
+    y = np.frombuffer(data, np.uint8)[: 96 * 72].reshape(72, 96)
+    for encoding in ("nv12", "nv21", "nv24"):
+        step, data = _semi_planar(rgb, encoding, pad)
+        colour = decode_raw(encoding, 96, 72, step, False, data).image
+        assert colour is not None and colour.shape == (72, 96, 3)
+        # nv24 converts 4:4:4 with OpenCV's 4:2:0 coefficients: the same picture within rounding
+        assert np.abs(colour.astype(int) - expected).max() <= (1 if encoding == "nv24" else 0)
+        gray = decode_raw(encoding, 96, 72, step, False, data, gray=True).image
+        assert gray is not None and gray.shape == (72, 96)
+        studio = np.clip(np.round((y.astype(float) - 16) * 255 / 219), 0, 255)
+        np.testing.assert_array_equal(gray, studio)
+        assert np.abs(gray.astype(int) - cv2.cvtColor(colour, cv2.COLOR_RGB2GRAY)).mean() < 2
+        reduced = decode_raw(encoding, 96, 72, step, False, data, reduce=4).image
+        assert reduced is not None and reduced.shape == (18, 24, 3)
+        # the last row's padding may be missing, as for any raw image
+        short = data[: len(data) - (2 * pad if encoding == "nv24" else pad)]
+        np.testing.assert_array_equal(decode_raw(encoding, 96, 72, step, False, short).image,
+                                      colour)
+
+
+def test_semi_planar_yuv_refuses_odd_sides_and_short_buffers() -> None:
+    with pytest.raises(DecodeError, match="nv12 image width and height must be even, got 95x72"):
+        decode_raw("nv12", 95, 72, 96, False, bytes(96 * 108))
+    with pytest.raises(DecodeError, match="nv21 image width and height must be even, got 96x71"):
+        decode_raw("nv21", 96, 71, 96, False, bytes(96 * 108))
+    with pytest.raises(DecodeError, match="nv12 96x72 image needs 10368 bytes of data, message "
+                                          "has 10367"):
+        decode_raw("nv12", 96, 72, 96, False, bytes(10367))
+    with pytest.raises(DecodeError, match="nv24 image row step 90 is shorter than 96 pixels"):
+        decode_raw("nv24", 96, 72, 90, False, bytes(96 * 72 * 3))
+    # 4:4:4 has a chroma pair per pixel: any size, and twice the luma's bytes of chroma
+    image = decode_raw("nv24", 5, 3, 0, False, bytes([16] * 15 + [128] * 30)).image
+    assert image is not None and image.shape == (3, 5, 3) and int(image.max()) == 0
+    with pytest.raises(DecodeError, match="nv24 5x3 image needs 45 bytes"):
+        decode_raw("nv24", 5, 3, 0, False, bytes(44))
+
+
 def test_reduce_matches_reduced_jpeg_decode_size() -> None:
     rng = np.random.default_rng(0)
     img = rng.integers(0, 256, (37, 50, 3), dtype=np.uint8)
@@ -139,7 +204,7 @@ def test_sizes_are_checked_before_allocating() -> None:
     with pytest.raises(DecodeError, match="step"):
         decode_raw("rgb8", 10, 10, 20, False, b"\x00" * 300)
     with pytest.raises(DecodeError, match="unsupported"):
-        decode_raw("nv12", 4, 4, 4, False, b"\x00" * 24)
+        decode_raw("64FC1", 4, 4, 32, False, b"\x00" * 128)
     # a PNG header claiming 10^5 x 10^5 is refused without decoding
     png = bytearray(cv2.imencode(".png", np.zeros((2, 2), np.uint8))[1].tobytes())
     png[16:24] = (100_000).to_bytes(4, "big") * 2

@@ -21,6 +21,8 @@ DEPTH_M = RNG.uniform(0.2, 9.0, (24, 32)).astype(np.float32)
 T0 = 1_700_000_000_000_000_000
 DT = 100_000_000
 K = [50.0, 0.0, 16.0, 0.0, 51.0, 12.0, 0.0, 0.0, 1.0]
+#: RGB as nv12: the 24 luma rows, then 12 rows of interleaved chroma pairs
+NV12 = RNG.integers(16, 236, (36, 32), dtype=np.uint8)
 
 
 def _png(img: np.ndarray) -> bytes:
@@ -51,6 +53,9 @@ def _messages(ros: bool) -> list[W.Msg]:
         W.raw_msg("/enc/mono16", t, "mono16", GRAY.astype(np.uint16) << 8,
                   bigendian=ros),
         W.raw_msg("/enc/32FC1", t, "32FC1", DEPTH_M),
+        # semi-planar: the header's height is the luma plane's, not the buffer's rows
+        W.Msg("/enc/nv12", t, "raw", dict(stamp=t, height=24, width=32, encoding="nv12",
+                                          is_bigendian=0, step=32, data=NV12.tobytes())),
         W.compressed_msg("/enc/rgb8_jpeg_bgr8", t, "rgb8; jpeg compressed bgr8",
                          _png(RGB[:, :, ::-1])),  # PNG bytes under a jpeg label decode the same
         W.compressed_msg("/enc/mono_png", t, "mono8; png compressed ", _png(GRAY)),
@@ -130,6 +135,7 @@ def test_camera_stream_with_depth_and_info(log: Path) -> None:
         ("/enc/bgr8", RGB), ("/enc/rgba8", RGB), ("/enc/bgra8", RGB), ("/enc/8UC3", RGB),
         ("/enc/mono8", GRAY), ("/enc/8UC1", GRAY), ("/enc/mono16", GRAY),
         ("/enc/rgb8_jpeg_bgr8", RGB), ("/enc/mono_png", GRAY),
+        ("/enc/nv12", cv2.cvtColor(NV12, cv2.COLOR_YUV2RGB_NV12)),
     ],
 )
 def test_every_intensity_encoding_is_pixel_exact(log: Path, topic: str,

@@ -11,6 +11,7 @@ from __future__ import annotations
 import hashlib
 import shutil
 from pathlib import Path
+from typing import Any
 
 import av
 import cv2
@@ -364,32 +365,58 @@ def test_a_picture_above_the_pixel_cap_is_refused_before_it_is_allocated(
     assert "pixel cap" not in caplog.text and "h264 frame" in caplog.text
 
 
+def _pictures(codec: str, pix_fmt: str, color_range: int | None, count: int) -> list[Any]:
+    """Encode the corridor's first frames in ``pix_fmt``; return topolog's decode of them."""
+    import fractions
+
+    encoder = av.CodecContext.create(codec, "w")
+    encoder.width, encoder.height, encoder.pix_fmt = 160, 120, pix_fmt
+    encoder.time_base = fractions.Fraction(1, 10)
+    encoder.options = {"preset": "ultrafast", "tune": "zerolatency"}
+    if codec == "libx265":
+        encoder.options = {**encoder.options, "x265-params": "log-level=0"}
+    if color_range is not None:
+        encoder.color_range = color_range
+    packets = []
+    for i, rgb in enumerate(_corridor()[:count]):
+        picture = av.VideoFrame.from_ndarray(rgb, format="rgb24").reformat(format=pix_fmt)
+        picture.pts = i
+        packets += [bytes(p) for p in encoder.encode(picture)]
+    packets += [bytes(p) for p in encoder.encode(None)]
+    decoder = video.VideoDecoder("h265" if codec == "libx265" else "h264")
+    pictures = [picture for data in packets for _, picture in decoder.send(data)]
+    pictures += [picture for _, picture in decoder.flush()]
+    assert len(pictures) == count
+    return pictures
+
+
 @pytest.mark.parametrize(("pix_fmt", "color_range"),
                          [("yuv420p", None), ("yuv420p", 2), ("yuvj420p", None), ("yuv444p", None)])
 def test_gray_is_the_luma_plane_as_libswscale_converts_it(pix_fmt: str,
                                                           color_range: int | None) -> None:
     """Studio range (the usual) and full range, 4:2:0 and 4:4:4: the same values, read faster."""
-    import fractions
-
-    encoder = av.CodecContext.create("libx264", "w")
-    encoder.width, encoder.height, encoder.pix_fmt = 160, 120, pix_fmt
-    encoder.time_base = fractions.Fraction(1, 10)
-    encoder.options = {"preset": "ultrafast", "tune": "zerolatency"}
-    if color_range is not None:
-        encoder.color_range = color_range
-    packets = []
-    for i, rgb in enumerate(_corridor()[:4]):
-        picture = av.VideoFrame.from_ndarray(rgb, format="rgb24").reformat(format=pix_fmt)
-        picture.pts = i
-        packets += [bytes(p) for p in encoder.encode(picture)]
-    packets += [bytes(p) for p in encoder.encode(None)]
-    decoder = video.VideoDecoder("h264")
-    for data in packets:
-        ((_, picture),) = decoder.send(data)
+    for picture in _pictures("libx264", pix_fmt, color_range, 4):
         expected = picture.to_ndarray(format="gray")
         np.testing.assert_array_equal(video.picture_array(picture, 1, True), expected)
         np.testing.assert_array_equal(video.picture_array(picture, 2, True),
                                       images.shrink_image(expected, 2))
+
+
+@pytest.mark.parametrize(("codec", "pix_fmt", "color_range"),
+                         [("libx265", "yuv420p10le", None), ("libx265", "yuv420p10le", 2),
+                          ("libx264", "yuv444p10le", None)])
+def test_ten_bit_gray_is_the_luma_scaled_to_eight_bits(
+        codec: str, pix_fmt: str, color_range: int | None) -> None:
+    """10-bit pictures (H.265 Main 10, HDR cameras): libswscale's gray, dithered to 8 bits."""
+    for picture in _pictures(codec, pix_fmt, color_range, 3):
+        assert picture.format.name == pix_fmt
+        plane = picture.planes[0]
+        luma = np.frombuffer(plane, np.uint16).reshape(120, plane.line_size // 2)[:, :160]
+        black, white = (0, 1023) if picture.color_range == 2 else (64, 940)
+        exact = np.clip(np.round((luma - black) * (255 / (white - black))), 0, 255)
+        gray = video.picture_array(picture, 1, True)
+        assert gray.dtype == np.uint8 and gray.shape == (120, 160)
+        assert np.abs(gray.astype(int) - exact).max() <= 1  # not the high byte, not 16 bits
 
 
 def test_a_camera_that_changes_resolution_at_a_keyframe_goes_on(tmp_path: Path) -> None:

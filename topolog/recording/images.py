@@ -68,6 +68,10 @@ _RAW_LAYOUT: dict[str, tuple[int, int]] = {
     "bayer_bggr16": (2, 1),
     "bayer_gbrg16": (2, 1),
     "bayer_grbg16": (2, 1),
+    # semi-planar YUV: the luma plane's bytes per pixel (the chroma plane follows it)
+    "nv12": (1, 3),
+    "nv21": (1, 3),
+    "nv24": (1, 3),
 }
 #: 16-bit intensity encodings and the 8-bit one each decodes as (its high bytes, as mono16 does).
 _SIXTEEN_BIT = {
@@ -99,6 +103,26 @@ _YUV = {
     "yuyv": cv2.COLOR_YUV2RGB_YUYV,
     "yuv422_yuy2": cv2.COLOR_YUV2RGB_YUYV,
 }
+
+#: Semi-planar YUV: a full-resolution luma plane of ``height`` rows ``step`` bytes apart, then one
+#: plane of interleaved chroma pairs. Per encoding: chroma subsampling per axis (4:2:0 or 4:4:4)
+#: and the OpenCV conversion (None: 4:4:4, converted by :data:`_YUV444_TO_RGB`). Chroma rows are
+#: ``step`` bytes apart in 4:2:0 (as Foxglove's ``nv12`` defines it) and ``2 * step`` in 4:4:4
+#: (libcamera's ``NV24``, which ROS 2's camera_ros publishes with its luma stride as ``step``).
+_SEMI_PLANAR: dict[str, tuple[int, int | None]] = {
+    "nv12": (2, cv2.COLOR_YUV2RGB_NV12),
+    "nv21": (2, cv2.COLOR_YUV2RGB_NV21),
+    "nv24": (1, None),
+}
+#: Studio-range luma (16-235, what cameras and video send) to full range (0-255), rounded.
+STUDIO_TO_FULL = np.clip(np.round((np.arange(256) - 16) * (255 / 219)), 0, 255).astype(np.uint8)
+#: BT.601 studio-range Y'CbCr (Y, U, V) to RGB with offsets, the coefficients of OpenCV's own
+#: 4:2:0 conversions (``ITUR_BT_601_*``), so that nv24 and nv12 of one picture give one image.
+_YUV444_TO_RGB = np.array([
+    [1.164, 0.0, 1.596, -1.164 * 16 - 1.596 * 128],
+    [1.164, -0.391, -0.813, -1.164 * 16 + (0.391 + 0.813) * 128],
+    [1.164, 2.018, 0.0, -1.164 * 16 - 2.018 * 128],
+])
 
 _REDUCED_COLOR = {1: cv2.IMREAD_COLOR, 2: cv2.IMREAD_REDUCED_COLOR_2, 4: cv2.IMREAD_REDUCED_COLOR_4,
                   8: cv2.IMREAD_REDUCED_COLOR_8}
@@ -297,6 +321,8 @@ def decode_raw(
         raise DecodeError(f"unsupported image encoding {quoted(encoding)}")
     bpp, channels = layout
     _check_pixels(width, height)
+    if encoding in _SEMI_PLANAR:
+        return _decode_semi_planar(encoding, width, height, step, data, reduce, gray)
     if encoding in _YUV and width % 2:
         # 4:2:2 shares one chroma pair between two pixels: an odd width cannot be laid out.
         raise DecodeError(f"{encoding} image width must be even, got {width}")
@@ -369,6 +395,45 @@ def _decode_rows(encoding: str, width: int, height: int, step: int, row: int, ne
             image = cv2.cvtColor(pixels, _YUV[encoding])
     if gray and image.ndim == 3:
         image = cv2.cvtColor(image, cv2.COLOR_RGB2GRAY)
+    return Decoded(shrink_image(image, reduce), None)
+
+
+def _decode_semi_planar(encoding: str, width: int, height: int, step: int,
+                        data: bytes | memoryview, reduce: int, gray: bool) -> Decoded:
+    """Decode ``nv12``, ``nv21`` or ``nv24`` (:data:`_SEMI_PLANAR`); gray is the luma plane."""
+    sub, code = _SEMI_PLANAR[encoding]
+    if sub == 2 and (width % 2 or height % 2):
+        # 4:2:0 shares one chroma pair between 2x2 pixels: an odd side cannot be laid out.
+        raise DecodeError(f"{encoding} image width and height must be even, got {width}x{height}")
+    if step == 0:
+        step = width
+    if step < width:
+        raise DecodeError(f"{encoding} image row step {step} is shorter than {width} pixels")
+    chroma_step, chroma_rows, chroma_row = 2 * step // sub, height // sub, 2 * width // sub
+    # The last chroma row may come without its padding, as the last row of any raw image.
+    need = step * height + chroma_step * (chroma_rows - 1) + chroma_row
+    if len(data) < need:
+        raise DecodeError(
+            f"{encoding} {width}x{height} image needs {need} bytes of data, message has {len(data)}"
+        )
+    buf = np.frombuffer(data, dtype=np.uint8, count=need)
+    luma = np.lib.stride_tricks.as_strided(buf, shape=(height, width), strides=(step, 1))
+    if gray:
+        # The luma plane is the picture's gray, as the video path reads it: no chroma touched.
+        return Decoded(shrink_image(cv2.LUT(np.ascontiguousarray(luma), STUDIO_TO_FULL), reduce),
+                       None)
+    chroma = np.lib.stride_tricks.as_strided(
+        buf[step * height:], shape=(chroma_rows, chroma_row), strides=(chroma_step, 1))
+    try:
+        if code is not None:
+            image = cv2.cvtColor(np.vstack([luma, chroma]), code)
+        else:
+            yuv = np.dstack([luma, chroma.reshape(height, width, 2)])
+            image = cv2.transform(yuv, _YUV444_TO_RGB)
+    except cv2.error as error:
+        raise DecodeError(
+            f"{encoding} {width}x{height} image could not be converted ({_cv_reason(error)})"
+        ) from None
     return Decoded(shrink_image(image, reduce), None)
 
 

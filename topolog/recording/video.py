@@ -188,8 +188,6 @@ class VideoDecoder:
 #: Pixel formats whose first plane is the luma at full resolution, one byte a pixel.
 _LUMA_FIRST = frozenset({"yuv420p", "yuvj420p", "yuv422p", "yuvj422p", "yuv440p", "yuvj440p",
                          "yuv444p", "yuvj444p", "nv12", "nv21", "gray"})
-#: Studio-range luma (16-235, video's usual) to full range (0-255), as libswscale converts it.
-_STUDIO_TO_FULL = np.clip(np.round((np.arange(256) - 16) * (255 / 219)), 0, 255).astype(np.uint8)
 #: ``AVColorRange`` of full-range ("JPEG") pictures.
 _FULL_RANGE = 2
 
@@ -198,7 +196,9 @@ def picture_array(picture: Any, reduce: int = 1, gray: bool = False) -> np.ndarr
     """Return a decoded picture as an image at 1/``reduce`` size (area-averaged, as raw frames).
 
     Gray is the picture's own luma plane, brought to full range: the same values as libswscale's
-    conversion to gray, at a quarter of its cost.
+    conversion to gray, at a quarter of its cost. Other formats (10-bit ones among them) go
+    through libswscale, which is as fast there (measured at 640x480: 0.3-0.6 ms a picture) and
+    dithers 10 bits down to 8.
 
     Parameters
     ----------
@@ -217,7 +217,7 @@ def picture_array(picture: Any, reduce: int = 1, gray: bool = False) -> np.ndarr
         rows = np.frombuffer(plane, np.uint8).reshape(picture.height, plane.line_size)
         luma = rows[:, : picture.width]
         full = name.startswith("yuvj") or name == "gray" or picture.color_range == _FULL_RANGE
-        array = np.array(luma) if full else cv2.LUT(luma, _STUDIO_TO_FULL)
+        array = np.array(luma) if full else cv2.LUT(luma, images.STUDIO_TO_FULL)
     else:
         array = np.ascontiguousarray(picture.to_ndarray(format="gray" if gray else "rgb24"))
     return images.shrink_image(array, reduce)
