@@ -78,7 +78,13 @@ def info(
 def import_(
     folder: Path = typer.Argument(..., help="A folder of PNG/JPEG frames (sorted by file number)."),
     out: Path = typer.Argument(..., help="The MCAP file to write."),
-    rate: float = typer.Option(..., "--rate", help="Frame rate in Hz (frame i at i/rate s)."),
+    rate: float | None = typer.Option(
+        None, "--rate", help="Frame rate in Hz (frame i at i/rate s); or give --times."
+    ),
+    times: str | None = typer.Option(
+        None, "--times", help="'names' (file names are times: TUM, EuRoC) or a text file of "
+        "times in seconds ('TIME PATH' lines as TUM's rgb.txt, or one 'TIME' per frame)."
+    ),
     depth: str | None = typer.Option(None, "--depth", help="Glob of 16-bit depth PNGs (mm)."),
     intrinsics: Path | None = typer.Option(
         None, "--intrinsics", help="3x3 matrix text file, or JSON/YAML with fx, fy, cx, cy."
@@ -92,8 +98,9 @@ def import_(
     """Turn a folder of frames into a ROS 2 MCAP (Image or CompressedImage, depth, CameraInfo)."""
     from topolog.recording.importer import import_folder
 
-    result = import_folder(folder, out, rate_hz=rate, depth_glob=depth, intrinsics=intrinsics,
-                           compressed=compressed, image_glob=images, force=force)
+    result = import_folder(folder, out, rate_hz=rate, times=times, depth_glob=depth,
+                           intrinsics=intrinsics, compressed=compressed, image_glob=images,
+                           force=force)
     typer.echo(
         f"{out}: {result.frames} frames on {result.image_topic}"
         + (f", {result.depth_frames} depth on {result.depth_topic}" if result.depth_topic else "")

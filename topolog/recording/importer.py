@@ -1,11 +1,15 @@
 """Turn a folder of image files (most public datasets come this way) into a ROS 2 MCAP log.
 
-Frames are sorted by the last number in their file name (``frame-000012.color.jpg`` → 12) and given
-log times ``i / rate`` seconds. Colour files become ``sensor_msgs/msg/Image`` (``rgb8`` / ``mono8``)
-on ``/camera/image``, or with ``compressed=True`` ``sensor_msgs/msg/CompressedImage`` on
-``/camera/image/compressed`` holding the original file bytes (no re-encoding). 16-bit depth PNGs in
-millimetres become ``16UC1`` images on ``/camera/depth/image`` (65535, 7-Scenes' invalid marker,
-becomes 0, ROS's), paired with colour frames by file number. An intrinsics file adds
+Frames are sorted by the last number in their file name (``frame-000012.color.jpg`` → 12; a name
+that is a decimal number, as TUM RGB-D's ``1305031102.175304.png``, by that number) and given log
+times: ``i / rate`` seconds, their names' times or a times file's
+(:mod:`topolog.recording.frame_times`), then ordered by time. Colour files become
+``sensor_msgs/msg/Image`` (``rgb8`` / ``mono8``) on ``/camera/image``, or with ``compressed=True``
+``sensor_msgs/msg/CompressedImage`` on ``/camera/image/compressed`` holding the original file
+bytes (no re-encoding). 16-bit depth PNGs in millimetres become ``16UC1`` images on
+``/camera/depth/image`` (65535, 7-Scenes' invalid marker, becomes 0, ROS's), paired with colour
+frames by file number, or, when the depth files have times of their own (TUM), with the colour
+frame nearest in time, within half the median colour frame interval. An intrinsics file adds
 ``sensor_msgs/msg/CameraInfo`` on ``/camera/camera_info``.
 
 Intrinsics file formats
@@ -19,7 +23,6 @@ from __future__ import annotations
 
 import json
 import logging
-import re
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -29,12 +32,19 @@ import numpy as np
 from topolog.errors import OutputError, ParameterError, RecordingError
 from topolog.output.atomic import atomic_output
 from topolog.recording import ros2msgs
+from topolog.recording.frame_times import (
+    NAMES,
+    FrameTimes,
+    file_number,
+    file_times,
+    name_times,
+    rate_times,
+)
 from topolog.recording.images import MAX_PIXELS, compressed_size
 
 log = logging.getLogger(__name__)
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg")
-_NUMBER = re.compile(r"\d+")
 
 
 @dataclass(frozen=True)
@@ -107,13 +117,8 @@ def read_intrinsics(path: str | Path) -> Intrinsics:
     return Intrinsics(np.array(values).reshape(3, 3))
 
 
-def _number(path: Path) -> int:
-    numbers = _NUMBER.findall(path.name)
-    return int(numbers[-1]) if numbers else -1
-
-
 def _sorted(paths: list[Path]) -> list[Path]:
-    return sorted(paths, key=lambda p: (_number(p), p.name))
+    return sorted(paths, key=lambda p: (file_number(p), p.name))
 
 
 def is_depth_png(path: Path) -> bool:
@@ -180,11 +185,66 @@ def _read_colour(path: Path) -> np.ndarray | None:
     return cv2.cvtColor(img, code)
 
 
+def _frame_times(folder: Path, images: list[Path], depths: list[Path], rate_hz: float | None,
+                 times: str | Path | None) -> FrameTimes:
+    """Every file's time, from the one source given, each within a ROS 2 stamp's range."""
+    if rate_hz is not None:
+        return rate_times(images, rate_hz)
+    if str(times) == NAMES:
+        clock = name_times(images, depths)
+    else:
+        clock = file_times(Path(str(times)), folder, images, depths)
+    latest = max([*clock.images.values(), *(clock.depths or {}).values()], default=0)
+    if latest >= _STAMP_LIMIT_NS:
+        raise ParameterError(f"--times: a time of {latest / 1e9:.0f} s is past what a ROS 2 "
+                             "stamp holds (2^31 s, January 2038)")
+    return clock
+
+
+def _timed(folder: Path, images: list[Path], clock: FrameTimes) -> list[Path]:
+    """Return the colour frames that have a time, in time order (file order among equal times)."""
+    timed = [p for p in images if p in clock.images]
+    if not timed:
+        raise RecordingError("no frame has a time in the times file (do its paths name the "
+                             "frames, relative to the folder?)", folder)
+    if len(timed) < len(images):
+        log.warning("%s: %d of %d frames have no time in the times file and are left out",
+                    folder, len(images) - len(timed), len(images))
+    return sorted(timed, key=lambda p: clock.images[p])  # sorted() is stable
+
+
+def _depth_pairing(folder: Path, images: list[Path], depths: list[Path],
+                   clock: FrameTimes) -> dict[Path, Path]:
+    """Return the depth file of each colour frame: same file number, or nearest in time.
+
+    In time: within half the median interval of the colour frames (any distance for one frame),
+    so a depth map is never paired with a colour frame taken nearer another one's time.
+    """
+    if clock.depths is None:
+        by_number = {file_number(p): p for p in depths}
+        return {p: d for p in images if (d := by_number.get(file_number(p))) is not None}
+    timed = sorted((t, p) for p, t in clock.depths.items())
+    if not timed:
+        return {}
+    depth_t = np.array([t for t, _ in timed], dtype=np.int64)
+    colour_t = [clock.images[p] for p in images]
+    tolerance = 0.5 * float(np.median(np.diff(colour_t))) if len(images) > 1 else np.inf
+    out: dict[Path, Path] = {}
+    for path, t in zip(images, colour_t, strict=True):
+        j = int(np.searchsorted(depth_t, t))
+        nearest = min((k for k in (j - 1, j) if 0 <= k < len(timed)),
+                      key=lambda k: abs(int(depth_t[k]) - t))
+        if abs(int(depth_t[nearest]) - t) <= tolerance:
+            out[path] = timed[nearest][1]
+    return out
+
+
 def import_folder(
     folder: str | Path,
     dst: str | Path,
     *,
-    rate_hz: float,
+    rate_hz: float | None = None,
+    times: str | Path | None = None,
     depth_glob: str | None = None,
     intrinsics: str | Path | None = None,
     compressed: bool = False,
@@ -200,8 +260,11 @@ def import_folder(
         The folder of PNG/JPEG frames.
     dst : str or Path
         The MCAP to write (under a temporary name, renamed at the end).
-    rate_hz : float
+    rate_hz : float, optional
         Frame rate: frame ``i`` is logged at ``i / rate_hz`` seconds.
+    times : ``"names"`` or str or Path, optional
+        Instead of a rate: the frames' times are their file names, or are read from this text
+        file (:mod:`topolog.recording.frame_times`). Exactly one of ``rate_hz`` and ``times``.
     depth_glob : str, optional
         Glob (relative to ``folder``) of 16-bit depth PNGs in millimetres.
     intrinsics : str or Path, optional
@@ -218,7 +281,7 @@ def import_folder(
     Raises
     ------
     ParameterError
-        Bad rate or intrinsics.
+        Bad rate, times or intrinsics.
     RecordingError
         The folder is missing or holds no frames.
     OutputError
@@ -228,7 +291,10 @@ def import_folder(
 
     src = Path(folder)
     out_path = Path(dst)
-    if not rate_hz or not np.isfinite(rate_hz) or rate_hz <= 0:
+    if (rate_hz is None) == (times is None):
+        raise ParameterError("give the frames' times one way: --rate HZ, --times names or "
+                             "--times FILE" + (", not both" if times is not None else ""))
+    if rate_hz is not None and (not np.isfinite(rate_hz) or rate_hz <= 0):
         raise ParameterError(f"--rate must be a positive frame rate in Hz, got {rate_hz}")
     if not src.is_dir():
         raise RecordingError("not a folder of frames", src)
@@ -238,14 +304,16 @@ def import_folder(
     images, depths = list_frames(src, image_glob, depth_glob)
     if not images:
         raise RecordingError("no PNG or JPEG frames found (check --images / --depth)", src)
-    depth_by_number = {_number(p): p for p in depths}
-    period = 1e9 / rate_hz
-    if (len(images) - 1) * period >= _STAMP_LIMIT_NS:  # a ROS 2 stamp's seconds are int32
+    if rate_hz is not None and (len(images) - 1) * 1e9 / rate_hz >= _STAMP_LIMIT_NS:
+        # a ROS 2 stamp's seconds are int32
         raise ParameterError(
             f"--rate {rate_hz:g} Hz puts the last of {len(images)} frames "
             f"{(len(images) - 1) / rate_hz:.3g} s in, past what a ROS 2 stamp holds (2^31 s): "
             "give the frames' real rate"
         )
+    clock = _frame_times(src, images, depths, rate_hz, times)
+    images = _timed(src, images, clock)
+    depth_for = _depth_pairing(src, images, depths, clock)
     image_topic = "/camera/image/compressed" if compressed else "/camera/image"
     depth_topic = "/camera/depth/image" if depths else None
     info_topic = "/camera/camera_info" if camera else None
@@ -267,8 +335,8 @@ def import_folder(
             info_schema = writer.register_schema("sensor_msgs/msg/CameraInfo", "ros2msg",
                                                  ros2msgs.CAMERA_INFO_MSG.encode())
             info_chan = writer.register_channel(info_topic, "cdr", info_schema)
-        for i, path in enumerate(images):
-            t = round(i * period)
+        for path in images:
+            t = clock.images[path]
             size: tuple[int, int] | None = None
             if compressed:
                 data = path.read_bytes()
@@ -299,7 +367,7 @@ def import_folder(
                 writer.add_message(info_chan, t, ros2msgs.encode_camera_info(
                     t, frame_id, w, h, camera.K.ravel().tolist(), camera.D,
                     camera.distortion_model), t)
-            dpath = depth_by_number.get(_number(path))
+            dpath = depth_for.get(path)
             if depth_topic and dpath is not None:
                 depth = cv2.imread(str(dpath), cv2.IMREAD_UNCHANGED)
                 if depth is None or depth.dtype != np.uint16 or depth.ndim != 2:
@@ -317,7 +385,8 @@ def import_folder(
         if written == 0:
             raise RecordingError("no frame could be read", src)
     if depths and depth_written < len(depths):
-        log.warning("%s: %d depth files had no colour frame of the same number", src,
-                    len(depths) - depth_written)
+        how = "of the same number" if clock.depths is None else "near them in time"
+        log.warning("%s: %d depth files had no colour frame %s", src,
+                    len(depths) - depth_written, how)
     return ImportResult(written, depth_written, skipped, last_t, image_topic, depth_topic,
                         info_topic)

@@ -1,0 +1,162 @@
+"""When each file of an imported folder was taken: a rate, the file names, or a times file.
+
+``topolog import`` needs a time per frame, because topolog's ``place`` method counts its windows
+in seconds. Three sources, one per dataset habit:
+
+``--rate HZ``
+    Frame ``i`` (in file-number order) at ``i / HZ`` seconds: folders without times (7-Scenes).
+``--times names``
+    Each file's name is its time, as in TUM RGB-D (``1305031102.175304.png``: seconds) or EuRoC
+    (``1403636579763555584.png``: nanoseconds). A name with a decimal point is in seconds; an
+    integer one is taken in the unit (s, ms, us or ns) that makes it a Unix time between 1990
+    and 2100, the same unit for every file, so frame numbers (``frame-000012``) are refused
+    rather than read as times.
+``--times FILE``
+    A text file of times in seconds, ``#`` comments and blank lines ignored: either ``TIME PATH``
+    lines (TUM's ``rgb.txt`` and ``depth.txt``; also the four columns ``TIME PATH TIME PATH`` of
+    TUM's ``associate.py``), each naming a file by its path relative to the folder or by its name,
+    or one ``TIME`` per line for the colour frames in file-number order (KITTI's ``times.txt``).
+
+A frame's file number (:func:`file_number`) is the last integer in its name, or the whole name
+when it is a decimal number (TUM), so a TUM folder sorts by time even under ``--rate``.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass
+from decimal import Decimal, InvalidOperation
+from pathlib import Path
+
+from topolog.errors import ParameterError
+
+_INTEGER = re.compile(r"\d+")
+_DECIMAL_STEM = re.compile(r"\d+\.\d+")
+#: Unix times a file name may stand for, in seconds (1990 to 2100): what picks an integer's unit.
+_PLAUSIBLE_S = (631_152_000, 4_102_444_800)
+#: Nanoseconds per unit of an integer file name, in the order tried.
+_UNITS = {"s": 10**9, "ms": 10**6, "us": 10**3, "ns": 1}
+NAMES = "names"
+
+
+def file_number(path: Path) -> Decimal:
+    """Return the number a frame file is sorted by (``-1`` when its name has none).
+
+    The whole stem when it is a decimal number (``1305031102.175304.png``), else the name's last
+    integer (``frame-000012.color.jpg`` -> 12).
+    """
+    if _DECIMAL_STEM.fullmatch(path.stem):
+        return Decimal(path.stem)
+    numbers = _INTEGER.findall(path.name)
+    return Decimal(numbers[-1]) if numbers else Decimal(-1)
+
+
+@dataclass(frozen=True)
+class FrameTimes:
+    """Log times of a folder's files, nanoseconds.
+
+    Attributes
+    ----------
+    images : dict of Path to int
+        Time of each colour frame that has one.
+    depths : dict of Path to int or None
+        Time of each depth file, or None when depth is paired by file number (``--rate``, or a
+        times file without paths).
+    """
+
+    images: dict[Path, int]
+    depths: dict[Path, int] | None
+
+
+def rate_times(images: list[Path], rate_hz: float) -> FrameTimes:
+    """Frame ``i`` of ``images`` (in order) at ``i / rate_hz`` seconds."""
+    period = 1e9 / rate_hz
+    return FrameTimes({p: round(i * period) for i, p in enumerate(images)}, None)
+
+
+def name_times(images: list[Path], depths: list[Path]) -> FrameTimes:
+    """Read the times from the file names (see the module docstring).
+
+    Raises
+    ------
+    ParameterError
+        A name without a number, or integer names that are no Unix time in any unit.
+    """
+    files = images + depths
+    numbers = {p: file_number(p) for p in files}
+    bad = next((p for p, n in numbers.items() if n < 0), None)
+    if bad is not None:
+        raise ParameterError(f"--times names: {bad.name!r} has no number for a time in its name")
+    integers = [n for n in numbers.values() if n == n.to_integral_value()]
+    unit = _integer_unit(integers, files[0]) if integers else _UNITS["s"]
+    out: dict[Path, int] = {}
+    for path, number in numbers.items():
+        scale = unit if number == number.to_integral_value() else _UNITS["s"]
+        out[path] = int(number * scale)
+    return FrameTimes({p: out[p] for p in images}, {p: out[p] for p in depths})
+
+
+def _integer_unit(numbers: list[Decimal], example: Path) -> int:
+    """Return the unit (ns per unit) that makes every integer name a plausible Unix time."""
+    low, high = min(numbers), max(numbers)
+    for scale in _UNITS.values():
+        seconds_low, seconds_high = low * scale / 10**9, high * scale / 10**9
+        if _PLAUSIBLE_S[0] <= seconds_low and seconds_high <= _PLAUSIBLE_S[1]:
+            return scale
+    raise ParameterError(
+        f"--times names: file names such as {example.name!r} are not Unix times in s, ms, us or "
+        "ns (frame numbers?); give the frame rate with --rate HZ or the times with --times FILE"
+    )
+
+
+def file_times(path: Path, folder: Path, images: list[Path], depths: list[Path]) -> FrameTimes:
+    """Read the times from a text file (see the module docstring).
+
+    Raises
+    ------
+    ParameterError
+        The file cannot be read, a line is not ``TIME [PATH [TIME PATH]]``, a time is not a
+        finite number of seconds, or a file without paths has another count than the frames.
+    """
+    try:
+        text = path.read_text(errors="replace")
+    except OSError as error:
+        raise ParameterError(f"cannot read times: {error.strerror}", path) from None
+    bare: list[int] = []
+    named: dict[str, int] = {}
+    for number, line in enumerate(text.splitlines(), start=1):
+        fields = line.split("#", 1)[0].split()
+        if not fields:
+            continue
+        if len(fields) not in (1, 2, 4):
+            raise ParameterError(f"line {number} is not 'TIME', 'TIME PATH' or "
+                                 "'TIME PATH TIME PATH'", path)
+        pairs = list(zip(fields[::2], fields[1::2], strict=False)) if len(fields) > 1 else []
+        if not pairs:
+            bare.append(_nanoseconds(fields[0], path, number))
+        for time, name in pairs:
+            named[name] = _nanoseconds(time, path, number)
+    if bare and named:
+        raise ParameterError("mixes 'TIME' lines with 'TIME PATH' lines", path)
+    if bare:
+        if len(bare) != len(images):
+            raise ParameterError(f"holds {len(bare)} times for {len(images)} frames", path)
+        return FrameTimes(dict(zip(images, bare, strict=True)), None)
+
+    def lookup(file: Path) -> int | None:
+        relative = file.relative_to(folder).as_posix()
+        return named.get(relative, named.get(file.name))
+
+    image_times = {p: t for p in images if (t := lookup(p)) is not None}
+    depth_times = {p: t for p in depths if (t := lookup(p)) is not None}
+    return FrameTimes(image_times, depth_times)
+
+
+def _nanoseconds(text: str, path: Path, line: int) -> int:
+    try:
+        seconds = Decimal(text)
+    except InvalidOperation:
+        raise ParameterError(f"line {line}: {text[:40]!r} is not a time in seconds", path) from None
+    if not seconds.is_finite() or seconds < 0:
+        raise ParameterError(f"line {line}: {text[:40]!r} is not a time in seconds", path)
+    return int(seconds * 10**9)
