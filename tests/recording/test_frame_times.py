@@ -138,7 +138,7 @@ def test_a_times_file_that_leaves_frames_out_imports_the_others(
     (seq / "some.txt").write_text("\n".join(lines[:3] + lines[4:]) + "\n")  # frame 0 left out
     result = import_folder(seq, tmp_path / "o.mcap", times=seq / "some.txt", image_glob="rgb/*.png")
     assert result.frames == 4
-    assert "1 of 5 frames have no time in the times file" in caplog.text
+    assert "1 of 5 frames have no time and are left out" in caplog.text
 
 
 def test_the_cli_takes_one_source_of_times_and_refuses_bad_ones_in_one_line(
@@ -155,7 +155,7 @@ def test_the_cli_takes_one_source_of_times_and_refuses_bad_ones_in_one_line(
     assert "4 frames" in ok.output and "4 depth" in ok.output
     out = tmp_path / "x.mcap"
     for folder, args, message in [
-        (seq, [], "give the frames' times one way: --rate HZ, --times names or --times FILE"),
+        (seq, [], "give the frames' times one way: --rate HZ, --times names|exif or --times FILE"),
         (seq, ["--rate", "30", "--times", "names"], "not both"),
         (seq, ["--images", "rgb/*.png", "--times", str(tmp_path / "nope.txt")],
          "cannot read times"),

@@ -11,6 +11,9 @@ in seconds. Three sources, one per dataset habit:
     integer one is taken in the unit (s, ms, us or ns) that makes it a Unix time between 1990
     and 2100, the same unit for every file, so frame numbers (``frame-000012``) are refused
     rather than read as times.
+``--times exif``
+    Each JPEG's EXIF ``DateTimeOriginal`` (:mod:`topolog.recording.exif`): a photo stream, a
+    wearable or a time-lapse camera. A photo without one is left out, with a count.
 ``--times FILE``
     A text file of times in seconds, ``#`` comments and blank lines ignored: either ``TIME PATH``
     lines (TUM's ``rgb.txt`` and ``depth.txt``; also the four columns ``TIME PATH TIME PATH`` of
@@ -29,6 +32,7 @@ from decimal import Decimal, InvalidOperation
 from pathlib import Path
 
 from topolog.errors import ParameterError
+from topolog.recording.exif import photo_time_ns
 
 _INTEGER = re.compile(r"\d+")
 _DECIMAL_STEM = re.compile(r"\d+\.\d+")
@@ -37,6 +41,7 @@ _PLAUSIBLE_S = (631_152_000, 4_102_444_800)
 #: Nanoseconds per unit of an integer file name, in the order tried.
 _UNITS = {"s": 10**9, "ms": 10**6, "us": 10**3, "ns": 1}
 NAMES = "names"
+EXIF = "exif"
 
 
 def file_number(path: Path) -> Decimal:
@@ -107,6 +112,12 @@ def _integer_unit(numbers: list[Decimal], example: Path) -> int:
         f"--times names: file names such as {example.name!r} are not Unix times in s, ms, us or "
         "ns (frame numbers?); give the frame rate with --rate HZ or the times with --times FILE"
     )
+
+
+def exif_times(images: list[Path]) -> FrameTimes:
+    """Read each photo's EXIF time; photos without one get none (depth pairs by file number)."""
+    found = {p: t for p in images if (t := photo_time_ns(p)) is not None}
+    return FrameTimes(found, None)
 
 
 def file_times(path: Path, folder: Path, images: list[Path], depths: list[Path]) -> FrameTimes:

@@ -33,8 +33,10 @@ from topolog.errors import OutputError, ParameterError, RecordingError
 from topolog.output.atomic import atomic_output
 from topolog.recording import ros2msgs
 from topolog.recording.frame_times import (
+    EXIF,
     NAMES,
     FrameTimes,
+    exif_times,
     file_number,
     file_times,
     name_times,
@@ -192,6 +194,8 @@ def _frame_times(folder: Path, images: list[Path], depths: list[Path], rate_hz: 
         return rate_times(images, rate_hz)
     if str(times) == NAMES:
         clock = name_times(images, depths)
+    elif str(times) == EXIF:
+        clock = exif_times(images)
     else:
         clock = file_times(Path(str(times)), folder, images, depths)
     latest = max([*clock.images.values(), *(clock.depths or {}).values()], default=0)
@@ -205,10 +209,11 @@ def _timed(folder: Path, images: list[Path], clock: FrameTimes) -> list[Path]:
     """Return the colour frames that have a time, in time order (file order among equal times)."""
     timed = [p for p in images if p in clock.images]
     if not timed:
-        raise RecordingError("no frame has a time in the times file (do its paths name the "
-                             "frames, relative to the folder?)", folder)
+        raise RecordingError("no frame has a time (--times exif: no photo has an EXIF "
+                             "DateTimeOriginal; a times file: do its paths name the frames, "
+                             "relative to the folder?)", folder)
     if len(timed) < len(images):
-        log.warning("%s: %d of %d frames have no time in the times file and are left out",
+        log.warning("%s: %d of %d frames have no time and are left out",
                     folder, len(images) - len(timed), len(images))
     return sorted(timed, key=lambda p: clock.images[p])  # sorted() is stable
 
@@ -292,7 +297,7 @@ def import_folder(
     src = Path(folder)
     out_path = Path(dst)
     if (rate_hz is None) == (times is None):
-        raise ParameterError("give the frames' times one way: --rate HZ, --times names or "
+        raise ParameterError("give the frames' times one way: --rate HZ, --times names|exif or "
                              "--times FILE" + (", not both" if times is not None else ""))
     if rate_hz is not None and (not np.isfinite(rate_hz) or rate_hz <= 0):
         raise ParameterError(f"--rate must be a positive frame rate in Hz, got {rate_hz}")
