@@ -154,6 +154,18 @@ def test_empty_and_foreign_files_fail_with_the_file_named(tmp_path: Path) -> Non
         open_recording(tmp_path / "missing.mcap")
 
 
+def test_a_folder_of_images_is_pointed_to_topolog_import(tmp_path: Path) -> None:
+    frames = tmp_path / "frames"
+    frames.mkdir()
+    (frames / "notes.txt").write_text("no frame")
+    with pytest.raises(RecordingError, match="not a rosbag2 bag"):
+        open_recording(frames)
+    (frames / "frame-000000.color.JPG").write_bytes(b"\xff\xd8")
+    with pytest.raises(RecordingError, match=r"is a folder of image files, not a log; turn it "
+                       r"into one with 'topolog import .*frames OUT.mcap --rate HZ'"):
+        open_recording(frames)
+
+
 def test_log_without_images_says_so(tmp_path: Path) -> None:
     msgs = [W.Msg("/chatter", T0, "string", {"data": "hi"})]
     path = W.write_ros2_mcap(tmp_path / "strings.mcap", msgs)

@@ -160,6 +160,8 @@ def test_the_cli_takes_one_source_of_times_and_refuses_bad_ones_in_one_line(
         (seq, ["--images", "rgb/*.png", "--times", str(tmp_path / "nope.txt")],
          "cannot read times"),
         (numbered, ["--times", "names"], "'frame-000000.color.png' are not Unix times"),
+        (numbered, ["--times", "exif"], "no frame has a time: no photo has an EXIF"),
+        (numbered, ["--times", str(seq / "rgb.txt")], "rgb.txt names none of them"),
     ]:
         bad = runner.invoke(app, ["import", str(folder), str(out), *args])
         assert bad.exit_code == 2, bad.output

@@ -8,6 +8,7 @@
 
 from __future__ import annotations
 
+import os
 import stat
 from pathlib import Path
 from typing import Any
@@ -35,6 +36,20 @@ def _kind(mode: int) -> str:
     return "a special file"
 
 
+def _holds_images(folder: Path) -> bool:
+    """Tell whether a folder holds PNG or JPEG files (a look at its first 1000 entries)."""
+    try:
+        with os.scandir(folder) as entries:
+            for i, entry in enumerate(entries):
+                if i >= 1000:
+                    break
+                if entry.name.lower().endswith((".png", ".jpg", ".jpeg")):
+                    return True
+    except OSError:
+        return False
+    return False
+
+
 def detect_format(path: str | Path) -> str:
     """``mcap``, ``ros1bag`` or ``rosbag2`` for a log path, by content first and suffix second.
 
@@ -57,6 +72,10 @@ def detect_format(path: str | Path) -> str:
     if stat.S_ISDIR(mode):
         if (p / "metadata.yaml").exists():
             return "rosbag2"
+        if _holds_images(p):
+            raise RecordingError("is a folder of image files, not a log; turn it into one with "
+                                 f"'topolog import {p} OUT.mcap --rate HZ' (or --times "
+                                 "names|exif|FILE)", p)
         raise RecordingError("folder is not a rosbag2 bag (no metadata.yaml); pass the bag "
                              "folder, a .db3 or an .mcap file", p)
     if not stat.S_ISREG(mode):

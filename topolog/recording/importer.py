@@ -205,13 +205,14 @@ def _frame_times(folder: Path, images: list[Path], depths: list[Path], rate_hz: 
     return clock
 
 
-def _timed(folder: Path, images: list[Path], clock: FrameTimes) -> list[Path]:
+def _timed(folder: Path, images: list[Path], clock: FrameTimes, source: str) -> list[Path]:
     """Return the colour frames that have a time, in time order (file order among equal times)."""
     timed = [p for p in images if p in clock.images]
     if not timed:
-        raise RecordingError("no frame has a time (--times exif: no photo has an EXIF "
-                             "DateTimeOriginal; a times file: do its paths name the frames, "
-                             "relative to the folder?)", folder)
+        why = ("no photo has an EXIF DateTimeOriginal; give --rate HZ" if source == EXIF else
+               f"the times file {source} names none of them (its paths are relative to the "
+               "folder, or bare file names)")
+        raise RecordingError(f"no frame has a time: {why}", folder)
     if len(timed) < len(images):
         log.warning("%s: %d of %d frames have no time and are left out",
                     folder, len(images) - len(timed), len(images))
@@ -317,7 +318,7 @@ def import_folder(
             "give the frames' real rate"
         )
     clock = _frame_times(src, images, depths, rate_hz, times)
-    images = _timed(src, images, clock)
+    images = _timed(src, images, clock, str(times))
     depth_for = _depth_pairing(src, images, depths, clock)
     image_topic = "/camera/image/compressed" if compressed else "/camera/image"
     depth_topic = "/camera/depth/image" if depths else None
