@@ -79,6 +79,12 @@ def test_a_times_file_is_tum_lines_kitti_lines_or_an_error(tmp_path: Path) -> No
     times = file_times(tum, tmp_path, frames, depth)
     assert times.images == {frames[0]: 1_500_000_000, frames[1]: 2_500_000_000}
     assert times.depths == {depth[0]: 1_510_000_000, depth[1]: 2_490_000_000}
+    euroc = tmp_path / "data.csv"  # EuRoC: integer nanoseconds, comma-separated, a # header
+    euroc.write_text("#timestamp [ns],filename\n" + "".join(
+        f"{1403636579763555584 + i * 50_000_000},{i:06d}.png\n" for i in range(3)))
+    times = file_times(euroc, tmp_path, frames, [])
+    assert [times.images[p] for p in frames] == [1403636579763555584 + i * 50_000_000
+                                                  for i in range(3)]
     bad = tmp_path / "bad.txt"
     for text, message in [("1.0\n2.0\n", "holds 2 times for 3 frames"),
                           ("1.0 a.png extra\n", "line 1 is not 'TIME'"),

@@ -15,10 +15,12 @@ in seconds. Three sources, one per dataset habit:
     Each JPEG's EXIF ``DateTimeOriginal`` (:mod:`topolog.recording.exif`): a photo stream, a
     wearable or a time-lapse camera. A photo without one is left out, with a count.
 ``--times FILE``
-    A text file of times in seconds, ``#`` comments and blank lines ignored: either ``TIME PATH``
-    lines (TUM's ``rgb.txt`` and ``depth.txt``; also the four columns ``TIME PATH TIME PATH`` of
-    TUM's ``associate.py``), each naming a file by its path relative to the folder or by its name,
-    or one ``TIME`` per line for the colour frames in file-number order (KITTI's ``times.txt``).
+    A text file of times in seconds, fields split by spaces or commas, ``#`` comments and blank
+    lines ignored: either ``TIME PATH`` lines (TUM's ``rgb.txt`` and ``depth.txt``; also the four
+    columns ``TIME PATH TIME PATH`` of TUM's ``associate.py``; EuRoC's ``data.csv``), each naming
+    a file by its path relative to the folder or by its name, or one ``TIME`` per line for the
+    colour frames in file-number order (KITTI's ``times.txt``). When every time is an integer
+    Unix time in ms, us or ns (EuRoC's nanoseconds), it is read in that unit.
 
 A frame's file number (:func:`file_number`) is the last integer in its name, or the whole name
 when it is a decimal number (TUM), so a TUM folder sorts by time even under ``--rate``.
@@ -93,7 +95,13 @@ def name_times(images: list[Path], depths: list[Path]) -> FrameTimes:
     if bad is not None:
         raise ParameterError(f"--times names: {bad.name!r} has no number for a time in its name")
     integers = [n for n in numbers.values() if n == n.to_integral_value()]
-    unit = _integer_unit(integers, files[0]) if integers else _UNITS["s"]
+    unit = _unix_unit(integers) if integers else _UNITS["s"]
+    if unit is None:
+        raise ParameterError(
+            f"--times names: file names such as {files[0].name!r} are not Unix times in s, ms, "
+            "us or ns (frame numbers?); give the frame rate with --rate HZ or the times with "
+            "--times FILE"
+        )
     out: dict[Path, int] = {}
     for path, number in numbers.items():
         scale = unit if number == number.to_integral_value() else _UNITS["s"]
@@ -101,17 +109,13 @@ def name_times(images: list[Path], depths: list[Path]) -> FrameTimes:
     return FrameTimes({p: out[p] for p in images}, {p: out[p] for p in depths})
 
 
-def _integer_unit(numbers: list[Decimal], example: Path) -> int:
-    """Return the unit (ns per unit) that makes every integer name a plausible Unix time."""
+def _unix_unit(numbers: list[Decimal]) -> int | None:
+    """Return the unit (ns per unit) that makes every number a plausible Unix time, if any."""
     low, high = min(numbers), max(numbers)
     for scale in _UNITS.values():
-        seconds_low, seconds_high = low * scale / 10**9, high * scale / 10**9
-        if _PLAUSIBLE_S[0] <= seconds_low and seconds_high <= _PLAUSIBLE_S[1]:
+        if _PLAUSIBLE_S[0] * 10**9 <= low * scale and high * scale <= _PLAUSIBLE_S[1] * 10**9:
             return scale
-    raise ParameterError(
-        f"--times names: file names such as {example.name!r} are not Unix times in s, ms, us or "
-        "ns (frame numbers?); give the frame rate with --rate HZ or the times with --times FILE"
-    )
+    return None
 
 
 def exif_times(images: list[Path]) -> FrameTimes:
@@ -127,16 +131,16 @@ def file_times(path: Path, folder: Path, images: list[Path], depths: list[Path])
     ------
     ParameterError
         The file cannot be read, a line is not ``TIME [PATH [TIME PATH]]``, a time is not a
-        finite number of seconds, or a file without paths has another count than the frames.
+        finite non-negative number, or a file without paths has another count than the frames.
     """
     try:
         text = path.read_text(errors="replace")
     except OSError as error:
         raise ParameterError(f"cannot read times: {error.strerror}", path) from None
-    bare: list[int] = []
-    named: dict[str, int] = {}
+    bare: list[Decimal] = []
+    named: dict[str, Decimal] = {}
     for number, line in enumerate(text.splitlines(), start=1):
-        fields = line.split("#", 1)[0].split()
+        fields = line.split("#", 1)[0].replace(",", " ").split()
         if not fields:
             continue
         if len(fields) not in (1, 2, 4):
@@ -144,30 +148,37 @@ def file_times(path: Path, folder: Path, images: list[Path], depths: list[Path])
                                  "'TIME PATH TIME PATH'", path)
         pairs = list(zip(fields[::2], fields[1::2], strict=False)) if len(fields) > 1 else []
         if not pairs:
-            bare.append(_nanoseconds(fields[0], path, number))
+            bare.append(_time(fields[0], path, number))
         for time, name in pairs:
-            named[name] = _nanoseconds(time, path, number)
+            named[name] = _time(time, path, number)
+    values = bare + list(named.values())
+    # Seconds, unless every time is an integer Unix time in a finer unit (EuRoC's data.csv: ns).
+    unit = _unix_unit(values) if values and all(
+        v == v.to_integral_value() for v in values) else None
+    unit = _UNITS["s"] if unit is None else unit
     if bare and named:
         raise ParameterError("mixes 'TIME' lines with 'TIME PATH' lines", path)
     if bare:
         if len(bare) != len(images):
             raise ParameterError(f"holds {len(bare)} times for {len(images)} frames", path)
-        return FrameTimes(dict(zip(images, bare, strict=True)), None)
+        return FrameTimes({p: int(t * unit) for p, t in zip(images, bare, strict=True)}, None)
 
     def lookup(file: Path) -> int | None:
         relative = file.relative_to(folder).as_posix()
-        return named.get(relative, named.get(file.name))
+        time = named.get(relative, named.get(file.name))
+        return None if time is None else int(time * unit)
 
     image_times = {p: t for p in images if (t := lookup(p)) is not None}
     depth_times = {p: t for p in depths if (t := lookup(p)) is not None}
     return FrameTimes(image_times, depth_times)
 
 
-def _nanoseconds(text: str, path: Path, line: int) -> int:
+def _time(text: str, path: Path, line: int) -> Decimal:
+    """Parse one time of a times file (a finite, non-negative number)."""
     try:
-        seconds = Decimal(text)
+        value = Decimal(text)
     except InvalidOperation:
         raise ParameterError(f"line {line}: {text[:40]!r} is not a time in seconds", path) from None
-    if not seconds.is_finite() or seconds < 0:
+    if not value.is_finite() or value < 0:
         raise ParameterError(f"line {line}: {text[:40]!r} is not a time in seconds", path)
-    return int(seconds * 10**9)
+    return value
