@@ -80,6 +80,12 @@ def test_without_an_exif_directory_the_file_time_stands_in_and_no_time_is_none(
         path.write_bytes(data)
         assert photo_time_ns(path) is None
     assert photo_time_ns(tmp_path / "missing.jpg") is None
+    # a clock never set (before 1970), or an offset that leaves the calendar: no time
+    for stamp, offset in [("1969:12:31 23:59:59", None), ("1970:01:01 00:00:00", "+01:00"),
+                          ("9999:12:31 23:59:59", "-01:00"), ("0001:01:01 00:00:00", "+01:00")]:
+        exif = [(0x9003, 2, _ascii(stamp))] + ([(0x9011, 2, _ascii(offset))] if offset else [])
+        path.write_bytes(_jpeg(_tiff("<", [], exif)))
+        assert photo_time_ns(path) is None, stamp
 
 
 def _time_of(data: bytes) -> int | None:

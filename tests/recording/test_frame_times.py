@@ -91,7 +91,9 @@ def test_a_times_file_is_tum_lines_kitti_lines_or_an_error(tmp_path: Path) -> No
                           ("x a.png\n", "line 1: 'x' is not a time in seconds"),
                           ("1\n-2\n3\n", "line 2: '-2' is not a time"),
                           ("nan\n1\n2\n", "line 1: 'nan'"),
-                          ("1.0\n2.0 a.png\n", "mixes 'TIME' lines with 'TIME PATH' lines")]:
+                          ("1.0\n2.0 a.png\n", "mixes 'TIME' lines with 'TIME PATH' lines"),
+                          ("1e400\n1\n2\n", "line 1: '1e400' is not a time"),
+                          ("1e999999 a.png\n", "line 1: '1e999999' is not a time")]:
         bad.write_text(text)
         with pytest.raises(ParameterError, match=message):
             file_times(bad, tmp_path, frames, [])
@@ -174,3 +176,32 @@ def test_the_cli_takes_one_source_of_times_and_refuses_bad_ones_in_one_line(
         assert message in bad.output and "Traceback" not in bad.output
         assert len(bad.output.strip().splitlines()) == 1
         assert not out.exists()
+
+
+def test_a_times_file_of_colour_frames_only_leaves_depth_paired_by_number(tmp_path: Path) -> None:
+    folder = tmp_path / "f"
+    folder.mkdir()
+    for i in range(3):
+        cv2.imwrite(str(folder / f"img_{i}.png"), np.full((4, 6, 3), 40 * i, np.uint8))
+        cv2.imwrite(str(folder / f"depth_{i}.png"), np.full((4, 6), 1000 + i, np.uint16))
+    (tmp_path / "t.txt").write_text("".join(f"{1.5 * i} img_{i}.png\n" for i in range(3)))
+    result = import_folder(folder, tmp_path / "o.mcap", times=tmp_path / "t.txt",
+                           image_glob="img_*.png", depth_glob="depth_*.png")
+    assert (result.frames, result.depth_frames) == (3, 3)
+
+
+def test_hostile_rates_globs_and_times_are_parameter_errors(tmp_path: Path) -> None:
+    folder = tmp_path / "one"
+    folder.mkdir()
+    cv2.imwrite(str(folder / "1305031102.5.png"), np.zeros((4, 4, 3), np.uint8))
+    out = tmp_path / "o.mcap"
+    with pytest.raises(ParameterError, match="positive frame rate"):
+        import_folder(folder, out, rate_hz=1e-300)  # one frame: 0 x inf was NaN
+    with pytest.raises(ParameterError, match="must be relative to the folder"):
+        import_folder(folder, out, rate_hz=1, image_glob=str(folder / "*.png"))
+    (tmp_path / "early.txt").write_text("0.5 1305031102.5.png\n")
+    assert import_folder(folder, out, times=tmp_path / "early.txt").frames == 1
+    (tmp_path / "late.txt").write_text("4102444800 1305031102.5.png\n")  # 2100
+    with pytest.raises(ParameterError, match="past what a ROS 2 stamp holds"):
+        import_folder(folder, out, times=tmp_path / "late.txt", force=True)
+    assert not list(tmp_path.glob("*.tmp"))

@@ -9,6 +9,7 @@
 from __future__ import annotations
 
 import os
+import shlex
 import stat
 from pathlib import Path
 from typing import Any
@@ -74,8 +75,8 @@ def detect_format(path: str | Path) -> str:
             return "rosbag2"
         if _holds_images(p):
             raise RecordingError("is a folder of image files, not a log; turn it into one with "
-                                 f"'topolog import {p} OUT.mcap --rate HZ' (or --times "
-                                 "names|exif|FILE)", p)
+                                 f"'topolog import {shlex.quote(str(p))} OUT.mcap --rate HZ' "
+                                 "(or --times names|exif|FILE)", p)
         raise RecordingError("folder is not a rosbag2 bag (no metadata.yaml); pass the bag "
                              "folder, a .db3 or an .mcap file", p)
     if not stat.S_ISREG(mode):

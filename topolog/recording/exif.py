@@ -89,11 +89,15 @@ def _tiff_time(tiff: bytes) -> int | None:
     offset = _OFFSET.fullmatch(_text(tiff, order, exif.get(_OFFSET_ORIGINAL)).strip())
     if offset is not None:
         sign = 1 if offset.group(1) == "+" else -1
-        when -= sign * dt.timedelta(hours=int(offset.group(2)), minutes=int(offset.group(3)))
+        try:
+            when -= sign * dt.timedelta(hours=int(offset.group(2)), minutes=int(offset.group(3)))
+        except OverflowError:  # year 1 or 9999 moved out of range
+            return None
     digits = "".join(c for c in _text(tiff, order, exif.get(_SUB_SEC_ORIGINAL)) if c.isdigit())
     fraction = int((digits + "000000000")[:9]) if digits else 0
     seconds = int((when - dt.datetime(1970, 1, 1, tzinfo=dt.timezone.utc)).total_seconds())
-    return seconds * 1_000_000_000 + fraction
+    # Before 1970 is a camera whose clock was never set, not a time a log can hold.
+    return seconds * 1_000_000_000 + fraction if seconds >= 0 else None
 
 
 def _entries(tiff: bytes, order: str, offset: int) -> dict[int, tuple[int, int, bytes]]:

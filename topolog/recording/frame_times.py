@@ -36,14 +36,16 @@ from pathlib import Path
 from topolog.errors import ParameterError
 from topolog.recording.exif import photo_time_ns
 
-_INTEGER = re.compile(r"\d+")
-_DECIMAL_STEM = re.compile(r"\d+\.\d+")
+_INTEGER = re.compile(r"\d+", re.ASCII)
+_DECIMAL_STEM = re.compile(r"\d+\.\d+", re.ASCII)
 #: Unix times a file name may stand for, in seconds (1990 to 2100): what picks an integer's unit.
 _PLAUSIBLE_S = (631_152_000, 4_102_444_800)
 #: Nanoseconds per unit of an integer file name, in the order tried.
 _UNITS = {"s": 10**9, "ms": 10**6, "us": 10**3, "ns": 1}
 NAMES = "names"
 EXIF = "exif"
+#: The largest number a times file may hold (Unix nanoseconds are about 2e18).
+_LARGEST_TIME = Decimal(10) ** 20
 
 
 def file_number(path: Path) -> Decimal:
@@ -170,7 +172,8 @@ def file_times(path: Path, folder: Path, images: list[Path], depths: list[Path])
 
     image_times = {p: t for p in images if (t := lookup(p)) is not None}
     depth_times = {p: t for p in depths if (t := lookup(p)) is not None}
-    return FrameTimes(image_times, depth_times)
+    # A file that times no depth file leaves depth to pair by file number.
+    return FrameTimes(image_times, depth_times or None)
 
 
 def _time(text: str, path: Path, line: int) -> Decimal:
@@ -179,6 +182,7 @@ def _time(text: str, path: Path, line: int) -> Decimal:
         value = Decimal(text)
     except InvalidOperation:
         raise ParameterError(f"line {line}: {text[:40]!r} is not a time in seconds", path) from None
-    if not value.is_finite() or value < 0:
+    # Above 1e20 no unit gives a time before the year 5000 (and Decimal would overflow scaling).
+    if not value.is_finite() or value < 0 or value > _LARGEST_TIME:
         raise ParameterError(f"line {line}: {text[:40]!r} is not a time in seconds", path)
     return value

@@ -147,6 +147,15 @@ def is_depth_png(path: Path) -> bool:
     return head[:8] == b"\x89PNG\r\n\x1a\n" and len(head) == 26 and head[24] == 16 and head[25] == 0
 
 
+def _glob(folder: Path, pattern: str) -> list[Path]:
+    """Return the files matching a glob relative to ``folder`` (an absolute one is refused)."""
+    try:
+        return list(folder.glob(pattern))
+    except (NotImplementedError, ValueError) as error:  # absolute or empty patterns
+        raise ParameterError(f"glob {pattern!r} must be relative to the folder ({error})",
+                             folder) from None
+
+
 def list_frames(folder: Path, image_glob: str | None, depth_glob: str | None
                 ) -> tuple[list[Path], list[Path]]:
     """Colour and depth files of a folder, each sorted by file number.
@@ -154,10 +163,10 @@ def list_frames(folder: Path, image_glob: str | None, depth_glob: str | None
     Without ``image_glob``, the colour frames are the PNG/JPEG files not taken as depth; 16-bit
     gray PNGs (depth maps) are left out of them and, when no ``depth_glob`` is given, reported.
     """
-    depth = _sorted([p for p in folder.glob(depth_glob) if p.is_file()]) if depth_glob else []
+    depth = _sorted([p for p in _glob(folder, depth_glob) if p.is_file()]) if depth_glob else []
     taken = set(depth)
     if image_glob:
-        images = [p for p in folder.glob(image_glob) if p.is_file() and p not in taken]
+        images = [p for p in _glob(folder, image_glob) if p.is_file() and p not in taken]
     else:
         candidates = [p for p in folder.iterdir()
                       if p.is_file() and p.suffix.lower() in IMAGE_SUFFIXES and p not in taken]
@@ -198,10 +207,13 @@ def _frame_times(folder: Path, images: list[Path], depths: list[Path], rate_hz: 
         clock = exif_times(images)
     else:
         clock = file_times(Path(str(times)), folder, images, depths)
-    latest = max([*clock.images.values(), *(clock.depths or {}).values()], default=0)
+    every = [*clock.images.values(), *(clock.depths or {}).values()]
+    latest = max(every, default=0)
     if latest >= _STAMP_LIMIT_NS:
-        raise ParameterError(f"--times: a time of {latest / 1e9:.0f} s is past what a ROS 2 "
+        raise ParameterError(f"--times: a time of {latest // 10**9} s is past what a ROS 2 "
                              "stamp holds (2^31 s, January 2038)")
+    if min(every, default=0) < 0:
+        raise ParameterError("--times: a time before 1970 (a log time is unsigned)")
     return clock
 
 
@@ -300,7 +312,8 @@ def import_folder(
     if (rate_hz is None) == (times is None):
         raise ParameterError("give the frames' times one way: --rate HZ, --times names|exif or "
                              "--times FILE" + (", not both" if times is not None else ""))
-    if rate_hz is not None and (not np.isfinite(rate_hz) or rate_hz <= 0):
+    if rate_hz is not None and (not np.isfinite(rate_hz) or rate_hz <= 0
+                                or not np.isfinite(1e9 / rate_hz)):
         raise ParameterError(f"--rate must be a positive frame rate in Hz, got {rate_hz}")
     if not src.is_dir():
         raise RecordingError("not a folder of frames", src)
