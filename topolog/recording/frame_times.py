@@ -1,7 +1,7 @@
 """When each file of an imported folder was taken: a rate, the file names, or a times file.
 
 ``topolog import`` needs a time per frame, because topolog's ``place`` method counts its windows
-in seconds. Three sources, one per dataset habit:
+in seconds. Four sources, one per dataset habit:
 
 ``--rate HZ``
     Frame ``i`` (in file-number order) at ``i / HZ`` seconds: folders without times (7-Scenes).

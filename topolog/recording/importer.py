@@ -231,8 +231,8 @@ def _timed(folder: Path, images: list[Path], clock: FrameTimes, source: str) -> 
     return sorted(timed, key=lambda p: clock.images[p])  # sorted() is stable
 
 
-def _depth_pairing(folder: Path, images: list[Path], depths: list[Path],
-                   clock: FrameTimes) -> dict[Path, Path]:
+def _depth_pairing(images: list[Path], depths: list[Path], clock: FrameTimes
+                   ) -> dict[Path, Path]:
     """Return the depth file of each colour frame: same file number, or nearest in time.
 
     In time: within half the median interval of the colour frames (any distance for one frame),
@@ -332,7 +332,7 @@ def import_folder(
         )
     clock = _frame_times(src, images, depths, rate_hz, times)
     images = _timed(src, images, clock, str(times))
-    depth_for = _depth_pairing(src, images, depths, clock)
+    depth_for = _depth_pairing(images, depths, clock)
     image_topic = "/camera/image/compressed" if compressed else "/camera/image"
     depth_topic = "/camera/depth/image" if depths else None
     info_topic = "/camera/camera_info" if camera else None
