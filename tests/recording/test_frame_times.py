@@ -118,13 +118,24 @@ def test_a_tum_sequence_imports_at_its_own_times_with_depth_nearest_in_time(
     for i, frame in enumerate(frames):
         np.testing.assert_array_equal(frame.image, colours[i])
         assert frame.depth is not None and np.allclose(frame.depth, (1000 + i) / 1000)
-    # depth ~6-16 ms off at 30 Hz is within half an interval; 40 ms is not
+    if times != "names":
+        return
+    # Depth 6-16 ms off at 30 Hz is within half an interval (16.7 ms); 20 ms off is not, and
+    # a depth map closer to another frame than that frame's own goes to it, its own to none.
     (seq / "depth" / f"{depth_times[5]:.6f}.png").rename(
-        seq / "depth" / f"{rgb_times[5] + 0.040:.6f}.png")
-    if times == "names":
-        again = import_folder(seq, out, times="names", image_glob="rgb/*.png",
-                              depth_glob="depth/*.png", force=True)
-        assert (again.frames, again.depth_frames) == (12, 11)
+        seq / "depth" / f"{rgb_times[5] + 0.020:.6f}.png")
+    (seq / "depth" / f"{depth_times[8]:.6f}.png").rename(
+        seq / "depth" / f"{rgb_times[9] - 0.002:.6f}.png")
+    again = import_folder(seq, out, times="names", image_glob="rgb/*.png",
+                          depth_glob="depth/*.png", force=True)
+    assert (again.frames, again.depth_frames) == (12, 10)
+    with open_recording(out) as rec:
+        depths = {f.index: f.depth for f in rec.frames("/camera/image")}
+    for i, depth in depths.items():
+        expected = {5: None, 8: None, 9: 1008}.get(i, 1000 + i)
+        assert (depth is None) == (expected is None), i
+        if depth is not None:
+            assert np.allclose(depth, expected / 1000), i
 
 
 def test_under_rate_a_tum_folder_is_in_time_order(tmp_path: Path) -> None:
@@ -205,3 +216,24 @@ def test_hostile_rates_globs_and_times_are_parameter_errors(tmp_path: Path) -> N
     with pytest.raises(ParameterError, match="past what a ROS 2 stamp holds"):
         import_folder(folder, out, times=tmp_path / "late.txt", force=True)
     assert not list(tmp_path.glob("*.tmp"))
+
+
+def test_depth_pairs_one_to_one_closest_first(tmp_path: Path) -> None:
+    """Colour at 0, 20, 66, 100 ms; depth at 10 ms is as near frame 0 as frame 1, whose own is at
+    36 ms: frame 0 gets the 10 ms one and frame 1 its own, never one depth map for both."""
+    folder = tmp_path / "seq"
+    folder.mkdir()
+    lines = []
+    for i, (colour_ms, depth_ms) in enumerate([(0, 10), (20, 36), (66, 66), (100, 100)]):
+        cv2.imwrite(str(folder / f"c{i}.png"), np.full((4, 6, 3), 50 * i, np.uint8))
+        cv2.imwrite(str(folder / f"d{i}.png"), np.full((4, 6), 1000 + i, np.uint16))
+        lines += [f"{colour_ms / 1000:.3f} c{i}.png", f"{depth_ms / 1000:.3f} d{i}.png"]
+    (tmp_path / "t.txt").write_text("\n".join(lines) + "\n")
+    out = tmp_path / "o.mcap"
+    result = import_folder(folder, out, times=tmp_path / "t.txt", image_glob="c*.png",
+                           depth_glob="d*.png")
+    assert result.depth_frames == 4
+    with open_recording(out) as rec:
+        depths = [f.depth for f in rec.frames("/camera/image")]
+    for i, depth in enumerate(depths):
+        assert depth is not None and np.allclose(depth, (1000 + i) / 1000), i

@@ -9,7 +9,8 @@ times: ``i / rate`` seconds, their names' times or a times file's
 bytes (no re-encoding). 16-bit depth PNGs in millimetres become ``16UC1`` images on
 ``/camera/depth/image`` (65535, 7-Scenes' invalid marker, becomes 0, ROS's), paired with colour
 frames by file number, or, when the depth files have times of their own (TUM), with the colour
-frame nearest in time, within half the median colour frame interval. An intrinsics file adds
+frame nearest in time, within half the median colour frame interval, one to one. An intrinsics
+file adds
 ``sensor_msgs/msg/CameraInfo`` on ``/camera/camera_info``.
 
 Intrinsics file formats
@@ -235,25 +236,29 @@ def _depth_pairing(images: list[Path], depths: list[Path], clock: FrameTimes
                    ) -> dict[Path, Path]:
     """Return the depth file of each colour frame: same file number, or nearest in time.
 
-    In time: within half the median interval of the colour frames (any distance for one frame),
-    so a depth map is never paired with a colour frame taken nearer another one's time.
+    In time, as TUM's ``associate.py`` pairs: the pairs closer than half the median interval of
+    the colour frames (any distance for one frame), closest first, each file in one pair at most.
     """
     if clock.depths is None:
         by_number = {file_number(p): p for p in depths}
         return {p: d for p in images if (d := by_number.get(file_number(p))) is not None}
     timed = sorted((t, p) for p, t in clock.depths.items())
-    if not timed:
-        return {}
     depth_t = np.array([t for t, _ in timed], dtype=np.int64)
     colour_t = [clock.images[p] for p in images]
     tolerance = 0.5 * float(np.median(np.diff(colour_t))) if len(images) > 1 else np.inf
+    candidates = []
+    for i, t in enumerate(colour_t):
+        lo = int(np.searchsorted(depth_t, t - tolerance, side="left"))
+        hi = int(np.searchsorted(depth_t, t + tolerance, side="right"))
+        candidates += [(abs(int(depth_t[k]) - t), i, k) for k in range(lo, hi)]
+    paired_colour: set[int] = set()
+    paired_depth: set[int] = set()
     out: dict[Path, Path] = {}
-    for path, t in zip(images, colour_t, strict=True):
-        j = int(np.searchsorted(depth_t, t))
-        nearest = min((k for k in (j - 1, j) if 0 <= k < len(timed)),
-                      key=lambda k: abs(int(depth_t[k]) - t))
-        if abs(int(depth_t[nearest]) - t) <= tolerance:
-            out[path] = timed[nearest][1]
+    for _, i, k in sorted(candidates):
+        if i not in paired_colour and k not in paired_depth:
+            paired_colour.add(i)
+            paired_depth.add(k)
+            out[images[i]] = timed[k][1]
     return out
 
 
