@@ -219,8 +219,11 @@ def test_hostile_rates_globs_and_times_are_parameter_errors(tmp_path: Path) -> N
 
 
 def test_depth_pairs_one_to_one_closest_first(tmp_path: Path) -> None:
-    """Colour at 0, 20, 66, 100 ms; depth at 10 ms is as near frame 0 as frame 1, whose own is at
-    36 ms: frame 0 gets the 10 ms one and frame 1 its own, never one depth map for both."""
+    """Pair depth maps with colour frames one to one, closest pairs first.
+
+    Colour at 0, 20, 66, 100 ms; depth at 10 ms is as near frame 0 as frame 1, whose own is at
+    36 ms: frame 0 gets the 10 ms one and frame 1 its own, never one depth map for both.
+    """
     folder = tmp_path / "seq"
     folder.mkdir()
     lines = []
