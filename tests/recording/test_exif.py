@@ -130,3 +130,22 @@ def test_a_photo_stream_imports_at_its_exif_times_gaps_included(
     with open_recording(out) as rec:
         times = [f.log_time for f in rec.frames("/camera/image/compressed")]
     assert times == [(T + s) * NS for s in offsets]
+
+
+@pytest.mark.parametrize("compressed", [False, True])
+def test_a_turned_photo_imports_upright_raw_or_compressed(tmp_path: Path, compressed: bool) -> None:
+    """EXIF orientation 6 (turn 90 degrees clockwise): both imports give the decoder's frame."""
+    folder = tmp_path / "photos"
+    folder.mkdir()
+    tiff = _tiff("<", [(0x0112, 3, struct.pack("<H", 6))],
+                 [(0x9003, 2, _ascii("2024:05:17 08:30:15"))])
+    data = _jpeg(tiff)
+    (folder / "IMG_0001.jpg").write_bytes(data)
+    upright = cv2.cvtColor(cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR),
+                           cv2.COLOR_BGR2RGB)
+    assert upright.shape == (24, 16, 3)  # stored 24 wide, 16 high
+    out = tmp_path / "o.mcap"
+    import_folder(folder, out, times="exif", compressed=compressed)
+    with open_recording(out) as rec:
+        (frame,) = list(rec.frames(next(s.topic for s in rec.streams())))
+    np.testing.assert_array_equal(frame.image, upright)

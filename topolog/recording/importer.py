@@ -182,11 +182,19 @@ def list_frames(folder: Path, image_glob: str | None, depth_glob: str | None
 
 
 def _read_colour(path: Path) -> np.ndarray | None:
+    """Decode a colour file as topolog's reader decodes the same bytes (None: unreadable).
+
+    A JPEG is turned upright by its EXIF orientation, as every decode of a compressed frame is
+    (``IMREAD_UNCHANGED`` would skip it, so a folder imported raw and one imported with
+    ``--compressed`` gave differently turned frames); a PNG keeps its bit depth and alpha here.
+    """
     data = np.fromfile(path, dtype=np.uint8)
     size = compressed_size(data.tobytes()[:4096] if data.size > 4096 else data.tobytes())
     if size is not None and size[0] * size[1] > MAX_PIXELS:
         return None
-    img: np.ndarray | None = cv2.imdecode(data, cv2.IMREAD_UNCHANGED)
+    jpeg = data[:2].tobytes() == b"\xff\xd8"
+    img: np.ndarray | None = cv2.imdecode(data, cv2.IMREAD_ANYCOLOR if jpeg else
+                                          cv2.IMREAD_UNCHANGED)
     if img is None:
         return None
     if img.ndim == 2:
