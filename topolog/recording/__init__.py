@@ -39,12 +39,14 @@ def _kind(mode: int) -> str:
 
 def _holds_images(folder: Path) -> bool:
     """Tell whether a folder holds PNG or JPEG files (a look at its first 1000 entries)."""
+    from topolog.recording.importer import IMAGE_SUFFIXES  # the files topolog import takes
+
     try:
         with os.scandir(folder) as entries:
             for i, entry in enumerate(entries):
                 if i >= 1000:
                     break
-                if entry.name.lower().endswith((".png", ".jpg", ".jpeg")):
+                if entry.name.lower().endswith(IMAGE_SUFFIXES):
                     return True
     except OSError:
         return False
