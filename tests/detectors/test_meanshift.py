@@ -152,6 +152,30 @@ def test_a_pause_of_repeated_frames_leaves_the_changes_where_they_were() -> None
     assert got[0] == base[0] and got[1] == base[1] + 10 * NS
 
 
+@pytest.mark.parametrize("rate_hz", [7.5, 30.0])
+def test_a_slowly_moving_view_keeps_its_clock_at_any_rate(rate_hz: float) -> None:
+    # a camera swaying slowly: frames closer than static_distance for a frame or two at a time
+    # at 30 Hz (none at 7.5 Hz), and a step at 30 s. Cutting each of those intervals from the
+    # clock would run it slower at 30 Hz: the first boundary judged late, the step misplaced.
+    n = int(60 * rate_hz)
+    t = times(n, rate_hz)
+    s = t / NS
+    phase = np.linspace(0.0, np.pi, 18)
+    z = 0.2 * np.sin(2 * np.pi * s[:, None] / 4.0 + phase)
+    z[s >= 30.0] += 2.0
+    det = detector()
+    first_judged = None
+    events = []
+    for i in range(n):
+        events += det.update(i, int(t[i]), raw(z[i]))
+        if first_judged is None and det.last_statistics:
+            first_judged = det.last_statistics[0][0]
+    events += det.finish()
+    found = [c.log_time / NS for c in change_points(events)]
+    assert first_judged is not None and abs(s[first_judged] - det.window_s) <= 0.5
+    assert len(found) == 1 and abs(found[0] - 30.0) <= 0.5
+
+
 def test_a_long_gap_is_cut_from_the_clock() -> None:
     # photos every 30 s with a 2 h gap inside one place: no change; a change at the gap is found
     rng = np.random.default_rng(6)
@@ -251,7 +275,7 @@ def whole_array(det: MeanShiftPlaceDetector, vectors: np.ndarray, log_times: np.
     z = logs[ok] / SCALE
     h = logs[ok] @ sharpness_weights(GIST_DIMENSION_BANDS)
     kept, clock, gap = [], [], []
-    cut, prev, last = 0, 0, None
+    cut, prev, last, repeating = 0, 0, None, 0
     intervals: list[int] = []  # of the frames past the blur gate
     for i in range(t.size):
         if not rule.sharp_enough(h, t, i):
@@ -263,11 +287,12 @@ def whole_array(det: MeanShiftPlaceDetector, vectors: np.ndarray, log_times: np.
         if last is not None and rule.static_distance is not None:
             d = z[i] - z[last]
             if math.sqrt(float(d @ d) / d.size) < rule.static_distance:
-                cut += dt
+                repeating += dt
                 prev = int(t[i])
                 continue
         g = rule.gap_cut(dt, recent) if last is not None else 0
-        cut += g
+        cut += g + max(0, repeating - rule.static_hold)
+        repeating = 0
         prev, last = int(t[i]), i
         kept.append(i)
         clock.append(int(t[i]) - cut)
@@ -300,6 +325,8 @@ def test_online_decisions_equal_the_whole_array_rule(decide_every_s: float, seed
     blur = 0.25 * np.sign(sharpness_weights(GIST_DIMENSION_BANDS)) / SCALE
     z[rng.integers(0, z.shape[0], 8)] -= blur
     z[50:60] = z[49]  # a pause
+    # a slow drift: runs of a few repeats, shorter than the hold
+    z[100:160] = z[99] + np.cumsum(np.full((60, 18), 0.006), axis=0)
     t[200:] += 3600 * NS  # a gap
     slow = np.r_[np.arange(300), np.arange(300, t.size, 4)]  # a quarter of the rate from 300 on
     z, t = z[slow], t[slow]
@@ -343,6 +370,7 @@ def test_memory_is_bounded_whatever_the_log_length() -> None:
         {"gap_s": 1e30},
         {"decide_every_s": 1e30},
         {"static_distance": -0.1},
+        {"static_hold_s": -1.0},
         {"reference_scale": (0.2,) * 17 + (0.0,)},
         {"reference_scale": (0.2,) * 17 + (float("nan"),)},
         {"bands": ("high",) * 17 + ("ultra",)},

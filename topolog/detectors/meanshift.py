@@ -16,13 +16,18 @@ Blur gate
     frames within ``blur_ref_s`` seconds (and ``blur_ref_frames`` frames) is skipped
     (``Ignored``, ``blurred``): motion blur, a smeared lens.
 Clock
-    A frame within RMS ``static_distance`` of the last kept frame repeats it (the robot stands
-    still): it is skipped and its interval cut from the detector's clock, so a pause of repeated
-    frames leaves the decisions as they were. An interval longer than ``gap_s`` (a window) and
-    than ``gap_ratio`` stream intervals (the median of the latest 16: the stream's rate where the
-    gap is, not at the log's start) is a gap: the camera off, a night. It is cut down to one
-    stream interval, so that windows in seconds span it and the views on either side are judged
-    against each other (the robot may have moved to another room while the camera was off).
+    A frame within RMS ``static_distance`` of the last kept frame repeats it: it is skipped. A
+    run of repeats that lasts longer than ``static_hold_s`` is a pause (the robot stands still):
+    what of it lasts longer is cut from the detector's clock, so a pause of repeated frames leaves
+    the decisions as they were (but for the hold's second). The hold keeps the clock in seconds
+    when the view moves slowly: a camera at 30 Hz panning slowly makes frames within
+    ``static_distance`` of each other for a few frames at a time, which the same pan at 7.5 Hz
+    does not; cutting each such interval would run the clock slower the faster the camera's
+    rate. An interval longer than ``gap_s`` (a window) and than ``gap_ratio`` stream intervals
+    (the median of the latest 16: the stream's rate where the gap is, not at the log's start) is
+    a gap: the camera off, a night. It is cut down to one stream interval, so that windows in
+    seconds span it and the views on either side are judged against each other (the robot may
+    have moved to another room while the camera was off).
 Statistic
     At each boundary between kept frames, around its midpoint ``m``: the root mean square over the
     dimensions of the difference between the per-dimension medians of the frames in
@@ -131,6 +136,7 @@ class MeanShiftRule:
     blur_ref_frames: int
     max_window_frames: int
     static_distance: float | None
+    static_hold: int
     gap: int | None
     gap_ratio: float
     gap_factor: float
@@ -353,6 +359,9 @@ class MeanShiftPlaceDetector:
     static_distance : float or None, default 0.02
         A frame within this RMS distance (reference units) of the last kept frame is a repeat;
         None: no repeat rule.
+    static_hold_s : float, default 1.0
+        What of a run of repeats lasts longer than this is cut from the clock (a pause). The
+        view moving slowly at a high frame rate makes short runs, and the clock keeps them.
     gap_s : float or None, default 8.0
         An interval longer than this and than ``gap_ratio`` stream intervals is a gap, cut from
         the clock; None: no gap rule. One window: across a longer dropout the windows would
@@ -389,6 +398,7 @@ class MeanShiftPlaceDetector:
         blur_ref_frames: int = 9,
         max_window_frames: int = 48,
         static_distance: float | None = 0.02,
+        static_hold_s: float = 1.0,
         gap_s: float | None = 8.0,
         gap_ratio: float = 5.0,
         gap_factor: float = 1.0,
@@ -407,13 +417,15 @@ class MeanShiftPlaceDetector:
             (max_window_frames >= 2, f"max_window_frames must be >= 2, got {max_window_frames}"),
             (static_distance is None or static_distance >= 0,
              f"static_distance must be >= 0, got {static_distance}"),
+            (static_hold_s >= 0, f"static_hold_s must be >= 0, got {static_hold_s}"),
             (gap_s is None or gap_s > 0, f"gap_s must be > 0, got {gap_s}"),
             (gap_ratio >= 1, f"gap_ratio must be >= 1, got {gap_ratio}"),
             (gap_factor > 0, f"gap_factor must be > 0, got {gap_factor}"),
             (decide_every_s >= 0, f"decide_every_s must be >= 0, got {decide_every_s}"),
         ]
         durations = {"window_s": window_s, "min_place_s": min_place_s, "blur_ref_s": blur_ref_s,
-                     "gap_s": gap_s, "decide_every_s": decide_every_s}
+                     "gap_s": gap_s, "decide_every_s": decide_every_s,
+                     "static_hold_s": static_hold_s}
         checks += [  # times are int64 ns: a longer duration would overflow the rule's arithmetic
             (value is None or value <= MAX_DURATION_S,
              f"{name} must be at most {MAX_DURATION_S:g} s, got {value}")
@@ -458,6 +470,7 @@ class MeanShiftPlaceDetector:
             blur_ref_frames=int(blur_ref_frames),
             max_window_frames=int(max_window_frames),
             static_distance=None if static_distance is None else float(static_distance),
+            static_hold=_ns(static_hold_s),
             gap=None if gap_s is None else _ns(gap_s),
             gap_ratio=float(gap_ratio),
             gap_factor=float(gap_factor),
@@ -484,6 +497,7 @@ class MeanShiftPlaceDetector:
         self._last_kept: np.ndarray | None = None  # for the repeat rule
         self._prev_t = 0  # time of the previous gated-in frame (repeat and gap rules)
         self._cut = 0  # ns cut from the clock so far
+        self._repeating = 0  # ns since the last kept frame spent in repeats of it
         self._decided: list[tuple[int, float, float]] = []
         self._judged = 0
         self._finished = False
@@ -650,13 +664,15 @@ class MeanShiftPlaceDetector:
             if last is not None and eps is not None:
                 d = z - last
                 if math.sqrt(float(d @ d) / d.size) < eps:
-                    self._cut += dt  # a repeat: its interval leaves the clock
+                    self._repeating += dt  # a repeat: how long the view has not moved
                     self._prev_t = t
                     if dt > 0:
                         self._recent.append(dt)
                     continue
             cut = rule.gap_cut(dt, self._recent) if last is not None else 0
-            self._cut += cut
+            # a pause: what of a run of repeats lasts longer than static_hold leaves the clock
+            self._cut += cut + max(0, self._repeating - rule.static_hold)
+            self._repeating = 0
             self._prev_t = t
             if last is not None and dt > 0:
                 self._recent.append(dt)
