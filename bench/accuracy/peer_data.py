@@ -204,7 +204,7 @@ def _load_log(name: str, mcap: Path) -> dict[str, np.ndarray | list[np.ndarray]]
     out: dict[str, np.ndarray | list[np.ndarray]] = {
         "log_times": result.log_times,
         "gist": result.methods["gist"].descriptors,
-        "bubble": bubble.descriptors,
+        "bubble": np.asarray(bubble.descriptors),  # the pipeline spills long runs to disk
         "eta00": bubble.extras["eta00"],
         "variance": bubble.extras["variance"],
     }

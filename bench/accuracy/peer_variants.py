@@ -14,9 +14,10 @@ variant log would give the same vectors), with its own clock:
 * ``<base>/gap60s``: every frame, with the clock jumping 60 s at a third of the log (the camera
   off for a minute while the robot stands still);
 * ``cut:<base>:<label>@<first>``: one true place of a labelled sequence (a single room);
-* ``neg:<kind>``: hard negatives made from one real frame (rtabmap corridor frame 30, 20 s at
-  10 Hz): the camera panning or rolling in place, lights changing, blur bursts, sensor noise, a
-  person walking past. These go through ``topolog import`` and the pipeline like the others.
+* ``neg:<kind>@<rate>Hz``: hard negatives made from one real frame (rtabmap corridor frame 30,
+  20 s at 10 Hz and at 30 Hz): the camera swaying across the view, and on top of that rolling,
+  lights changing, blur bursts, sensor noise, a person walking past, or a hand-held shake. These
+  go through ``topolog import`` and the pipeline like the others.
 
 The clock of a sequence is its assumed real rate (:data:`peer_data.REAL_RATE_HZ`): the image
 folders carry no time stamps, and the ``place`` method measures its windows in seconds.
@@ -111,65 +112,97 @@ def cuts(seq: Sequence) -> list[Sequence]:
     return out
 
 
-def _pan(base: np.ndarray, i: int) -> np.ndarray:
+# Each hard negative is a function of the base frame and the time in seconds, so that it is the
+# same motion at every frame rate. The camera always moves (a slow sway across the corridor):
+# on a camera that stands still the nuisances would be repeats of one view, which the detector
+# takes as a pause and does not judge, and the negative would test nothing.
+def _sway(base: np.ndarray, s: float) -> np.ndarray:
     h, w = base.shape[:2]
     width = int(0.8 * w)
-    x = int((w - width) / 2 * (1 + np.sin(2 * np.pi * i / 100)))
+    x = int((w - width) / 2 * (1 + np.sin(2 * np.pi * s / 10.0)))
     return cv2.resize(base[:, x : x + width], (w, h))
 
 
-def _roll(base: np.ndarray, i: int) -> np.ndarray:
+def _roll(base: np.ndarray, s: float) -> np.ndarray:
     h, w = base.shape[:2]
-    turn = cv2.getRotationMatrix2D((w / 2, h / 2), 15 * np.sin(2 * np.pi * i / 80), 1.1)
-    return cv2.warpAffine(base, turn, (w, h))
+    turn = cv2.getRotationMatrix2D((w / 2, h / 2), 15 * np.sin(2 * np.pi * s / 8.0), 1.1)
+    return cv2.warpAffine(_sway(base, s), turn, (w, h))
 
 
-def _lights(base: np.ndarray, i: int) -> np.ndarray:
-    return np.clip(base * (0.6 + 0.25 * (1 + np.sin(2 * np.pi * i / 150))), 0, 255).astype(
-        np.uint8
-    )
+def _lights(base: np.ndarray, s: float) -> np.ndarray:
+    gain = 0.6 + 0.25 * (1 + np.sin(2 * np.pi * s / 15.0))
+    return np.clip(_sway(base, s) * gain, 0, 255).astype(np.uint8)
 
 
-def _blur(base: np.ndarray, i: int) -> np.ndarray:
-    return cv2.GaussianBlur(base, (21, 21), 8) if (i // 20) % 3 == 1 else base
+#: a horizontal motion blur 15 pixels long (6 % of the width: a fast pan within one exposure)
+_SMEAR = np.full((1, 15), 1 / 15, np.float32)
 
 
-def _noise(base: np.ndarray, i: int) -> np.ndarray:
-    noise = np.random.default_rng(i).normal(0, 6, base.shape)
-    return np.clip(base + noise, 0, 255).astype(np.uint8)
+def _blur(base: np.ndarray, s: float) -> np.ndarray:
+    """Smear the swaying view 2 s of every 6 s (motion blur: the camera turning fast)."""
+    frame = _sway(base, s)
+    return cv2.filter2D(frame, -1, _SMEAR) if (s % 6.0) >= 4.0 else frame
 
 
-def _person(base: np.ndarray, i: int) -> np.ndarray:
+def _defocus(base: np.ndarray, s: float) -> np.ndarray:
+    """Defocus the swaying view heavily (Gaussian, sigma 8 pixels) 2 s of every 6 s."""
+    frame = _sway(base, s)
+    return cv2.GaussianBlur(frame, (21, 21), 8) if (s % 6.0) >= 4.0 else frame
+
+
+def _noise(base: np.ndarray, s: float) -> np.ndarray:
+    noise = np.random.default_rng(int(s * 1000)).normal(0, 6, base.shape)
+    return np.clip(_sway(base, s) + noise, 0, 255).astype(np.uint8)
+
+
+def _person(base: np.ndarray, s: float) -> np.ndarray:
     h, w = base.shape[:2]
-    out = base.copy()
-    if 50 <= i < 150:
-        x = int((i - 50) / 100 * w)
+    out = _sway(base, s)
+    if 5.0 <= s < 15.0:
+        x = int((s - 5.0) / 10.0 * w)
         cv2.rectangle(out, (x, int(0.2 * h)), (x + w // 6, h), (40, 40, 60), -1)
     return out
 
 
-HARD_NEGATIVES: dict[str, Callable[[np.ndarray, int], np.ndarray]] = {
-    "pan": _pan,
+def _handheld(base: np.ndarray, s: float) -> np.ndarray:
+    """Hold the camera by hand: the sway, a roll of a few degrees and a shake (smooth in time)."""
+    h, w = base.shape[:2]
+    shake = [sum(np.sin(2 * np.pi * s * f + p) for f, p in ((0.7, k), (1.9, 2 * k), (3.1, 3 * k)))
+             for k in (1.0, 2.0, 3.0)]
+    turn = cv2.getRotationMatrix2D(
+        (w / 2 + 4 * shake[0], h / 2 + 4 * shake[1]), 4 * shake[2], 1.15
+    )
+    return cv2.warpAffine(_sway(base, s), turn, (w, h))
+
+
+HARD_NEGATIVES: dict[str, Callable[[np.ndarray, float], np.ndarray]] = {
+    "pan": _sway,
     "roll": _roll,
     "lights": _lights,
     "blur_bursts": _blur,
+    "defocus_bursts": _defocus,
     "noise": _noise,
     "person": _person,
+    "handheld": _handheld,
 }
+#: the rates each hard negative is made at: the bench's import rate, and a camera's 30 Hz
+HARD_NEGATIVE_RATES_HZ = (10.0, 30.0)
+HARD_NEGATIVE_SECONDS = 20.0
 
 
 def hard_negatives() -> list[Sequence]:
     """Return the hard negatives made from rtabmap corridor frame 30 (one place each)."""
     base = cv2.resize(cv2.imread(str(RTABMAP / "samples" / "30.jpg")), (256, 192))
     out = []
-    for kind, make in HARD_NEGATIVES.items():
-        folder = CACHE / f"neg_{kind}"
-        if not folder.is_dir():
-            folder.mkdir(parents=True)
-            for i in range(200):
-                cv2.imwrite(str(folder / f"{i:04d}.jpg"), make(base, i))
-        mcap = _imported(f"neg_{kind}", folder, image_glob="*.jpg")
-        seq = _sequence(f"neg:{kind}", _load_log(f"neg_{kind}", mcap), None, 5, "real")
-        # written at the bench's import rate, 10 Hz, which is what they are
-        out.append(dataclasses.replace(seq, rate_hz=None))
+    for rate in HARD_NEGATIVE_RATES_HZ:
+        for kind, make in HARD_NEGATIVES.items():
+            name = f"neg_moving_{kind}_{rate:g}hz"
+            folder = CACHE / name
+            if not folder.is_dir():
+                folder.mkdir(parents=True)
+                for i in range(int(HARD_NEGATIVE_SECONDS * rate)):
+                    cv2.imwrite(str(folder / f"{i:04d}.jpg"), make(base, i / rate))
+            mcap = _imported(name, folder, image_glob="*.jpg")
+            seq = _sequence(f"neg:{kind}@{rate:g}Hz", _load_log(name, mcap), None, 5, "real")
+            out.append(dataclasses.replace(seq, rate_hz=rate))
     return out

@@ -353,6 +353,8 @@ def run_variants(seqs: list[Sequence], names: list[str] | None) -> dict[str, Any
     table = methods()
     out: dict[str, Any] = {
         "negatives": {},
+        # boundaries the place detector judged on each negative: one with none tests nothing
+        "negatives_judged_by_place": {seq.name: _place_judged(seq) for seq in negatives},
         "metamorphic": {},
         "revisits": corridor_revisits(),
         "revisits_by_label": revisit_rows([s for s in real if s.truth is not None], negatives),
@@ -390,6 +392,12 @@ def run_variants(seqs: list[Sequence], names: list[str] | None) -> dict[str, Any
         out["metamorphic"][name] = meta
         logging.info("variants: %s done", name)
     return out
+
+
+def _place_judged(seq: Sequence) -> int:
+    """Return how many boundaries of ``seq`` the place detector judged (had a statistic for)."""
+    result = topolog_result("place", seq, {})
+    return int(sum(np.isfinite(trace.get("median_shift", np.nan)) for trace in result.traces))
 
 
 #: the topolog methods whose place graphs the revisit rows report: name -> (method, normalisation)
@@ -475,6 +483,14 @@ def variants_table(report: dict[str, Any]) -> str:
         lines.append(
             f"{name[:28].ljust(28)} {row['sequences']:4d} {row['firing']:6d} "
             f"{row['detections']:4d} {row['per_500_frames']:7.2f} {row['worst_per_500']:10.1f}"
+        )
+    judged = report.get("negatives_judged_by_place", {})
+    if judged:
+        hard = {name: n for name, n in judged.items() if name.startswith("neg:")}
+        lines.append(
+            f"boundaries the place detector judged: {sum(n == 0 for n in judged.values())} of "
+            f"{len(judged)} negatives none; hard negatives "
+            + ", ".join(f"{name[4:]} {n}" for name, n in hard.items())
         )
     lines += ["", "metamorphic variants: agreement with the full-rate change points (F1 vs truth):"]
     variants = sorted({v for rows in report["metamorphic"].values() for v in rows})
