@@ -7,12 +7,14 @@ Descriptors here are raw GIST-like vectors built on the reference scale: ``exp(z
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
+import cv2
 import numpy as np
 import pytest
 
 from topolog.descriptors import GIST_DIMENSION_BANDS
-from topolog.descriptors.gist import GIST_REFERENCE_SCALE
+from topolog.descriptors.gist import GIST_REFERENCE_SCALE, PanoramicGist
 from topolog.detectors import ChangePoint, Ignored, MeanShiftPlaceDetector, run_detector
 from topolog.detectors.meanshift import (
     REASON_BLURRED,
@@ -23,6 +25,8 @@ from topolog.detectors.meanshift import (
 from topolog.errors import DetectorError
 
 SCALE = np.asarray(GIST_REFERENCE_SCALE)
+#: real corridor frames (bundled: fixtures/THIRD_PARTY.md)
+RTABMAP = Path(__file__).resolve().parents[2] / "fixtures" / "real" / "rtabmap" / "samples"
 NS = 1_000_000_000
 
 
@@ -241,8 +245,9 @@ def test_blurred_frames_are_skipped_and_said_so() -> None:
     rng = np.random.default_rng(7)
     logs = rng.normal(0.0, 0.05, (200, 18))
     blurred = np.arange(100, 106)
-    w = sharpness_weights(GIST_DIMENSION_BANDS)
-    logs[blurred] -= 0.6 * np.sign(w)  # high band down, low band up: sharpness falls by ~1.2
+    # blur lowers every value of a standardised image's GIST, the high band most
+    band_drop = {"high": 0.8, "medium": 0.6, "low": 0.4}
+    logs[blurred] -= np.array([band_drop[b] for b in GIST_DIMENSION_BANDS])
     events = run_detector(detector(), np.exp(logs), times(200, 10.0))
     ignored = sorted(e.index for e in events if isinstance(e, Ignored))
     assert ignored == list(blurred)
@@ -251,6 +256,30 @@ def test_blurred_frames_are_skipped_and_said_so() -> None:
     # without the gate, the same frames are plain frames
     plain = run_detector(detector(blur_drop=None), np.exp(logs), times(200, 10.0))
     assert not [e for e in plain if isinstance(e, Ignored)]
+
+
+@pytest.mark.parametrize("blur", ["smear", "defocus"])
+def test_the_blur_gate_skips_real_blurred_views(blur: str) -> None:
+    # a real corridor view swaying at 10 Hz, blurred 2 s of every 6 s: with half of a window
+    # blurred its median would move, so the blurred frames must be skipped. The earlier
+    # sharpness (high band minus low band) fell by only 0.16 under the defocus and let them in.
+    view = cv2.resize(cv2.imread(str(RTABMAP / "30.jpg"), cv2.IMREAD_GRAYSCALE), (256, 192))
+    gist = PanoramicGist()
+    smear = np.full((1, 15), 1 / 15, np.float32)
+    vectors, blurred = [], []
+    for i in range(200):
+        s = i / 10.0
+        x = int(26 * (1 + np.sin(2 * np.pi * s / 10.0)))
+        frame = cv2.resize(view[:, x : x + 204], (256, 192))
+        if s % 6.0 >= 4.0:
+            blurred.append(i)
+            frame = (cv2.filter2D(frame, -1, smear) if blur == "smear"
+                     else cv2.GaussianBlur(frame, (21, 21), 8))
+        vectors.append(gist.compute(frame))
+    events = run_detector(detector(), np.array(vectors), times(200, 10.0))
+    skipped = {e.index for e in events if isinstance(e, Ignored)}
+    assert skipped == set(blurred)
+    assert change_points(events) == []
 
 
 def test_a_vector_that_is_not_positive_and_finite_is_ignored() -> None:
@@ -321,8 +350,8 @@ def test_online_decisions_equal_the_whole_array_rule(decide_every_s: float, seed
     z, t = steps(400 / rate, rate, list(rng.uniform(5, 400 / rate - 5, 5)), 1.7, seed=seed)
     t = t + rng.integers(0, NS // (4 * int(rate + 1)), t.size)  # jittered stamps
     t.sort()
-    # a few blurred frames: sharpness down by 0.5 (high band down, low band up)
-    blur = 0.25 * np.sign(sharpness_weights(GIST_DIMENSION_BANDS)) / SCALE
+    # a few blurred frames: the high band down by 0.6
+    blur = 0.6 * (np.asarray(GIST_DIMENSION_BANDS) == "high") / SCALE
     z[rng.integers(0, z.shape[0], 8)] -= blur
     z[50:60] = z[49]  # a pause
     # a slow drift: runs of a few repeats, shorter than the hold

@@ -138,12 +138,14 @@ def test_a_rate_dropping_to_a_quarter_mid_log_keeps_the_change_points(name: str)
     assert agreement(dropped, full, 4) == 1.0, (dropped, full)
 
 
-@pytest.mark.parametrize(("step", "floor"), [(2, 0.6), (4, 0.7)])
+@pytest.mark.parametrize(("step", "floor"), [(2, 0.55), (4, 0.55)])
 def test_subsampled_corridor_keeps_most_change_points(
     corridor: StreamResult, step: int, floor: float
 ) -> None:
-    # The frame floors of the windows take over at 0.5 and 0.25 Hz: agreement 0.67 and 0.75 here
-    # (bench/accuracy/peers.py --variants). Issue 14 asks for the same places: see the xfail.
+    # The frame floors of the windows take over at 0.5 and 0.25 Hz, and the blur gate skips
+    # some of the corridor's blank-wall views at one rate and not at the other: agreement 0.57
+    # and 0.57 here (bench/accuracy/peers.py --variants; 0.67 and 0.75 with the earlier gate,
+    # which let heavy blur through). Issue 14 asks for the same places: see the xfail.
     gist, t = corridor.methods["place"].descriptors, corridor.log_times
     full = _cps(_place(gist, t))
     sub = [c * step for c in _cps(_place(gist[::step], t[::step]))]
@@ -152,8 +154,8 @@ def test_subsampled_corridor_keeps_most_change_points(
 
 @pytest.mark.xfail(
     strict=True,
-    reason="issue 14 target 3 not met on the corridor: every 2nd frame agrees 0.67, every 4th "
-    "0.75 (README, 'Where topolog loses')",
+    reason="issue 14 target 3 not met on the corridor: every 2nd frame agrees 0.57, every 4th "
+    "0.57 (README, 'Where topolog loses')",
 )
 @pytest.mark.parametrize("step", [2, 4])
 def test_subsampled_corridor_gives_the_same_change_points(

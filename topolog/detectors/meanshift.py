@@ -11,10 +11,17 @@ Reference units
     with a value that is not finite or not positive (GIST of a uniform image is all zeros) is
     skipped (:class:`~topolog.detectors.events.Ignored`, ``non-finite descriptor``).
 Blur gate
-    A frame whose sharpness (mean log value of the ``high`` band minus that of the ``low`` band:
-    ``bands`` names each dimension's band) falls more than ``blur_drop`` below the median of the
-    frames within ``blur_ref_s`` seconds (and ``blur_ref_frames`` frames) is skipped
-    (``Ignored``, ``blurred``): motion blur, a smeared lens.
+    A frame whose sharpness (the mean log value of the ``high`` band: ``bands`` names each
+    dimension's band) falls more than ``blur_drop`` below the median of the frames within
+    ``blur_ref_s`` seconds (and ``blur_ref_frames`` frames) is skipped (``Ignored``,
+    ``blurred``): motion blur, a lens out of focus or smeared, and a view too close to a blank
+    wall to tell anything of the place. GIST standardises the image, so blur moves its contrast
+    to frequencies below all of GIST's bands and lowers every value, the high band most: on a
+    real corridor view, a 15-pixel smear lowers the high band's mean log by about 0.7 and a
+    Gaussian defocus of 8 pixels by 1.0, while from one frame to the next of the real sequences
+    it falls by at most 0.35 below its 10 s median (the Pepper drive, the map keyframes, the
+    7-Scenes kitchen). The high band minus the low band, the earlier measure, fell by only
+    0.16 under that defocus, within the real frames' own variation.
 Clock
     A frame within RMS ``static_distance`` of the last kept frame repeats it: it is skipped. A
     run of repeats that lasts longer than ``static_hold_s`` is a pause (the robot stands still):
@@ -62,7 +69,11 @@ The defaults are topolog's own, chosen in issue 14's research on real recordings
 frame rates (README, "Accuracy"): one set for every sequence, picked so that no setting fires on
 any of 16 one-place sequences (a kitchen at several rates, hard negatives: a hand-held camera
 rolling and panning at 31 Hz, blur bursts, a person walking past, lights, standing still), then by
-mean F1 over labelled sequences at three rates each and subsampled.
+mean F1 over labelled sequences at three rates each and subsampled. ``blur_drop`` (0.5, on the
+high band) and ``static_hold_s`` came later, when the bench's hard negatives were given a moving
+camera at 10 and 30 Hz: the smallest drop that skips every frame of a 15-pixel smear, and a hold
+that leaves a slow sway's clock alone. The real sequences' F1 did not move (two of the
+corridor's change points moved, by one and two frames).
 """
 
 from __future__ import annotations
@@ -302,18 +313,17 @@ def _thin(start: int, stop: int, t2: np.ndarray, m2: int, side: int, span2: int,
 
 
 def sharpness_weights(bands: Sequence[str]) -> np.ndarray:
-    """Weights ``w`` with ``log_values @ w`` = mean log value of the ``high`` band minus ``low``.
+    """Weights ``w`` with ``log_values @ w`` = the mean log value of the ``high`` band.
 
     Raises
     ------
     DetectorError
-        When no dimension is in the ``high`` or in the ``low`` band.
+        When no dimension is in the ``high`` band.
     """
-    names = np.asarray(bands)
-    high, low = names == "high", names == "low"
-    if not high.any() or not low.any():
-        raise DetectorError("the blur gate needs dimensions of band 'high' and 'low'")
-    return high / high.sum() - low / low.sum()  # type: ignore[no-any-return]
+    high = np.asarray(bands) == "high"
+    if not high.any():
+        raise DetectorError("the blur gate needs dimensions of band 'high'")
+    return high / high.sum()  # type: ignore[no-any-return]
 
 
 # ------------------------------------------------------------------------------------ the detector
@@ -348,7 +358,7 @@ class MeanShiftPlaceDetector:
         place) ...
     min_place_frames : int, default 2
         ... and within this many boundaries.
-    blur_drop : float or None, default 0.25
+    blur_drop : float or None, default 0.5
         Sharpness drop (log units) that marks a blurred frame; None: no blur gate.
     blur_ref_s : float, default 10.0
         The blur gate compares with the median sharpness within this many seconds ...
@@ -393,7 +403,7 @@ class MeanShiftPlaceDetector:
         spread_ratio: float = 1.5,
         min_place_s: float = 4.0,
         min_place_frames: int = 2,
-        blur_drop: float | None = 0.25,
+        blur_drop: float | None = 0.5,
         blur_ref_s: float = 10.0,
         blur_ref_frames: int = 9,
         max_window_frames: int = 48,
