@@ -15,9 +15,10 @@ variant log would give the same vectors), with its own clock:
   off for a minute while the robot stands still);
 * ``cut:<base>:<label>@<first>``: one true place of a labelled sequence (a single room);
 * ``neg:<kind>@<rate>Hz``: hard negatives made from one real frame (rtabmap corridor frame 30,
-  20 s at 10 Hz and at 30 Hz): the camera swaying across the view, and on top of that rolling,
-  lights changing, blur bursts, sensor noise, a person walking past, or a hand-held shake. These
-  go through ``topolog import`` and the pipeline like the others.
+  20 s at 10 Hz and at 30 Hz): the camera swaying across the view, and on top of that rolling
+  (swinging, or turned by 30 degrees at 10 s and held), lights changing, bursts of motion blur
+  (15 and 31 pixels) or defocus, sensor noise, a person walking past, or a hand-held shake.
+  These go through ``topolog import`` and the pipeline like the others.
 
 The clock of a sequence is its assumed real rate (:data:`peer_data.REAL_RATE_HZ`): the image
 folders carry no time stamps, and the ``place`` method measures its windows in seconds.
@@ -144,10 +145,26 @@ def _blur(base: np.ndarray, s: float) -> np.ndarray:
     return cv2.filter2D(frame, -1, _SMEAR) if (s % 6.0) >= 4.0 else frame
 
 
+_HEAVY_SMEAR = np.full((1, 31), 1 / 31, np.float32)
+
+
+def _heavy_smear(base: np.ndarray, s: float) -> np.ndarray:
+    """Smear the swaying view by 31 pixels (12 % of the width) 2 s of every 6 s."""
+    frame = _sway(base, s)
+    return cv2.filter2D(frame, -1, _HEAVY_SMEAR) if (s % 6.0) >= 4.0 else frame
+
+
 def _defocus(base: np.ndarray, s: float) -> np.ndarray:
     """Defocus the swaying view heavily (Gaussian, sigma 8 pixels) 2 s of every 6 s."""
     frame = _sway(base, s)
     return cv2.GaussianBlur(frame, (21, 21), 8) if (s % 6.0) >= 4.0 else frame
+
+
+def _held_roll(base: np.ndarray, s: float) -> np.ndarray:
+    """Roll the swaying camera by 30 degrees at 10 s and hold it (mid-log: a judged boundary)."""
+    h, w = base.shape[:2]
+    turn = cv2.getRotationMatrix2D((w / 2, h / 2), 30.0 if s >= 10.0 else 0.0, 1.15)
+    return cv2.warpAffine(_sway(base, s), turn, (w, h), borderMode=cv2.BORDER_REFLECT)
 
 
 def _noise(base: np.ndarray, s: float) -> np.ndarray:
@@ -178,8 +195,10 @@ def _handheld(base: np.ndarray, s: float) -> np.ndarray:
 HARD_NEGATIVES: dict[str, Callable[[np.ndarray, float], np.ndarray]] = {
     "pan": _sway,
     "roll": _roll,
+    "held_roll": _held_roll,
     "lights": _lights,
     "blur_bursts": _blur,
+    "heavy_smear_bursts": _heavy_smear,
     "defocus_bursts": _defocus,
     "noise": _noise,
     "person": _person,
