@@ -18,10 +18,11 @@ Blur gate
     wall to tell anything of the place. GIST standardises the image, so blur moves its contrast
     to frequencies below all of GIST's bands and lowers every value, the high band most: on a
     real corridor view, a 15-pixel smear lowers the high band's mean log by about 0.7 and a
-    Gaussian defocus of 8 pixels by 1.0, while from one frame to the next of the real sequences
-    it falls by at most 0.35 below its 10 s median (the Pepper drive, the map keyframes, the
-    7-Scenes kitchen). The high band minus the low band, the earlier measure, fell by only
-    0.16 under that defocus, within the real frames' own variation.
+    Gaussian defocus of 8 pixels by 1.0, while no frame of the real sequences falls more than
+    0.35 below its 10 s median (the Pepper drive, the map keyframes, the 7-Scenes kitchen; on the
+    rtabmap corridor, views of a blank wall up to 1.1). The high band minus the low band, the
+    earlier measure, fell by only 0.16 under that defocus, within the real frames' own
+    variation.
 Clock
     A frame within RMS ``static_distance`` of the last kept frame repeats it: it is skipped. A
     run of repeats that lasts longer than ``static_hold_s`` is a pause (the robot stands still):
