@@ -161,10 +161,14 @@ def _defocus(base: np.ndarray, s: float) -> np.ndarray:
 
 
 def _held_roll(base: np.ndarray, s: float) -> np.ndarray:
-    """Roll the swaying camera by 30 degrees at 10 s and hold it (mid-log: a judged boundary)."""
+    """Roll the swaying camera by 30 degrees at 10 s and hold it (mid-log: a judged boundary).
+
+    Zoomed by 1.55 throughout, so that the rolled view has image content in its corners (no
+    border fill) and the zoom does not change when it rolls.
+    """
     h, w = base.shape[:2]
-    turn = cv2.getRotationMatrix2D((w / 2, h / 2), 30.0 if s >= 10.0 else 0.0, 1.15)
-    return cv2.warpAffine(_sway(base, s), turn, (w, h), borderMode=cv2.BORDER_REFLECT)
+    turn = cv2.getRotationMatrix2D((w / 2, h / 2), 30.0 if s >= 10.0 else 0.0, 1.55)
+    return cv2.warpAffine(_sway(base, s), turn, (w, h))
 
 
 def _noise(base: np.ndarray, s: float) -> np.ndarray:
