@@ -80,17 +80,27 @@ corridor's change points moved, by one and two frames).
 from __future__ import annotations
 
 import collections
-import functools
 import logging
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
 
 import numpy as np
 
 from topolog.detectors.events import ChangePoint, Event, Ignored
+from topolog.detectors.meanshift_rule import MeanShiftRule, reference_units, sharpness_weights
 from topolog.errors import DetectorError
 from topolog.growable import GrowableRows
+
+__all__ = [
+    "MAX_DURATION_S",
+    "REASON_BLURRED",
+    "REASON_NONFINITE",
+    "RECENT_INTERVALS",
+    "MeanShiftPlaceDetector",
+    "MeanShiftRule",
+    "reference_units",
+    "sharpness_weights",
+]
 
 logger = logging.getLogger(__name__)
 
@@ -105,226 +115,6 @@ RECENT_INTERVALS = 16
 #: The longest duration parameter, seconds (3 years: clock times and twice a window stay in int64
 #: ns however long the log).
 MAX_DURATION_S = 1e8
-
-
-def reference_units(vectors: np.ndarray, reference_scale: Sequence[float]) -> np.ndarray:
-    """Put positive descriptors on the detector's reference scale: ``log(v) / reference_scale``.
-
-    Parameters
-    ----------
-    vectors : (D,) or (N, D) float
-        Positive descriptor values (raw GIST energies).
-    reference_scale : sequence of D floats
-        The typical spread of ``log(v)`` per dimension.
-
-    Returns
-    -------
-    (D,) or (N, D) float64
-        NaN where a value is not finite or not positive.
-    """
-    values = np.asarray(vectors, dtype=np.float64)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        out = np.log(values) / np.asarray(reference_scale, dtype=np.float64)
-    out[~np.isfinite(out)] = np.nan
-    return out
-
-
-# ------------------------------------------------------------------------------- the rule's pieces
-@dataclass(frozen=True)
-class MeanShiftRule:
-    """The detector's parameters in the units its computations use (times in integer ns).
-
-    Built by :class:`MeanShiftPlaceDetector`; shared with the whole-array reference in the tests.
-    """
-
-    window: int
-    min_window_frames: int
-    threshold: float
-    spread_ratio: float
-    min_place: int
-    min_place_frames: int
-    blur_drop: float | None
-    blur_ref: int
-    blur_ref_frames: int
-    max_window_frames: int
-    static_distance: float | None
-    static_hold: int
-    gap: int | None
-    gap_ratio: float
-    gap_factor: float
-
-    def balanced(self, before: int, after: int) -> bool:
-        """Whether windows of ``before`` and ``after`` frames can be judged against each other.
-
-        Each needs ``min_window_frames`` and half the frames of the other: a window that reaches
-        into a dropout holds fewer. Counted, not derived from a rate, so that a camera throttled
-        mid-log, or one whose frames come in bursts, keeps its detector.
-        """
-        return min(before, after) >= max(self.min_window_frames, 0.5 * max(before, after))
-
-    def gap_cut(self, dt: int, recent: Sequence[int]) -> int:
-        """Nanoseconds of an interval ``dt`` that the gap rule cuts from the clock (0: no gap).
-
-        ``recent`` holds the stream's intervals just before it (positive, ns): their median is
-        the stream interval the gap is judged against and cut down to (none known: no gap).
-        """
-        if self.gap is None or dt <= self.gap or not recent:
-            return 0
-        interval = int(round(float(np.median(np.asarray(recent, np.float64)))))
-        if dt <= self.gap_ratio * interval:
-            return 0
-        return dt - interval
-
-    def sharp_enough(self, h: np.ndarray, t: np.ndarray, i: int) -> bool:
-        """Whether frame ``i`` passes the blur gate, given its neighbours' sharpness ``h``."""
-        if self.blur_drop is None:
-            return True
-        n = t.size
-        half = self.blur_ref_frames // 2
-        lo = int(t.searchsorted(t[i] - self.blur_ref, side="left"))
-        hi = int(t.searchsorted(t[i] + self.blur_ref, side="right"))
-        lo, hi = min(lo, max(0, i - half)), max(hi, min(n, i + half + 1))
-        return bool(h[i] >= _median0(h[lo:hi]) - self.blur_drop)
-
-    def inside(self, m2: int, start: int, end: int, interval: int) -> bool:
-        """Whether both windows around the midpoint lie within the log, to half an interval.
-
-        ``m2`` is twice the midpoint; ``start`` and ``end`` are the clock times of the log's first
-        and last kept frames (a frame stands for the half interval on either side of it).
-        """
-        reach2 = 2 * self.window - interval
-        return 2 * start <= m2 - reach2 and 2 * end >= m2 + reach2
-
-    def statistic(
-        self, z: np.ndarray, t: np.ndarray, c: int, gap: bool, ends: tuple[int, int],
-    ) -> tuple[float, float, np.ndarray] | None:
-        """Return the statistic at the boundary before kept frame ``c``, its bar and the shift.
-
-        Parameters
-        ----------
-        z : (K, D) float64
-            Kept frames in reference units.
-        t : (K,) int64
-            Their clock times, ns.
-        c : int
-            The first frame after the boundary (``c >= 1``).
-        gap : bool
-            A gap precedes frame ``c`` (the bar is then ``threshold x gap_factor``).
-        ends : (int, int)
-            Clock times of the log's first and last kept frames so far, ns (``z`` and ``t`` may
-            hold only the recent ones).
-
-        Returns
-        -------
-        (statistic, bar, shift) or None
-            ``shift`` is the (D,) difference of the medians (after minus before); None when a
-            window has too few frames or reaches beyond an end of the log. Where the statistic
-            does not exceed ``threshold`` the bar is given as ``threshold`` (the windows' spread
-            could only raise it).
-        """
-        k = self.min_window_frames
-        m2 = int(t[c - 1]) + int(t[c])  # twice the midpoint: integer arithmetic, exact symmetry
-        t2 = 2 * t
-        lo = int(t2.searchsorted(m2 - 2 * self.window, side="left"))
-        hi = int(t2.searchsorted(m2 + 2 * self.window, side="right"))
-        lo, hi = min(lo, max(0, c - k)), max(hi, min(t.size, c + k))
-        interval = (int(t[hi - 1]) - int(t[lo])) // max(hi - lo - 1, 1)  # the rate here
-        if not self.inside(m2, ends[0], ends[1], interval) or not self.balanced(c - lo, hi - c):
-            return None
-        left = _thin(lo, c, t2, m2, -1, max(2 * self.window, m2 - int(t2[lo])),
-                     self.max_window_frames)
-        right = _thin(c, hi, t2, m2, +1, max(2 * self.window, int(t2[hi - 1]) - m2),
-                      self.max_window_frames)
-        zl, zr = z[left], z[right]
-        ml, mr = _median0(zl), _median0(zr)
-        shift = mr - ml
-        stat = float(np.sqrt(np.dot(shift, shift) / shift.size))
-        floor = self.threshold * (self.gap_factor if gap else 1.0)
-        if stat <= floor or not self.spread_ratio:
-            # below the absolute bar nothing the spread adds can make it a change: the spread
-            # (half the cost of a statistic) is computed only where it can decide
-            return stat, floor, shift
-        spread = 0.5 * 1.4826 * (
-            float(_median0(_median0(np.abs(zl - ml)))) + float(_median0(_median0(np.abs(zr - mr))))
-        )
-        return stat, max(floor, self.spread_ratio * spread), shift
-
-    def peak_span(self, mid2: np.ndarray, c: int) -> tuple[int, int]:
-        """Boundaries compared with boundary ``c``: within ``min_place`` or ``min_place_frames``.
-
-        ``mid2`` holds twice each boundary's midpoint time (``mid2[0]`` is not a boundary).
-        """
-        n = mid2.size
-        j0 = int(mid2.searchsorted(mid2[c] - 2 * self.min_place, side="right"))
-        j1 = int(mid2.searchsorted(mid2[c] + 2 * self.min_place, side="left")) - 1
-        lo = max(1, min(j0, c - self.min_place_frames + 1))
-        hi = min(n - 1, max(j1, c + self.min_place_frames - 1))
-        return min(lo, c), max(hi, c)
-
-    @staticmethod
-    def is_change(stat: np.ndarray, bar: np.ndarray, lo: int, hi: int, c: int) -> bool:
-        """Whether boundary ``c`` is a change: above its bar and the largest in ``[lo, hi]``."""
-        v = stat[c]
-        if not np.isfinite(v) or v <= bar[c]:
-            return False
-        neighbours = stat[lo : hi + 1]
-        return bool(np.all(~np.isfinite(neighbours) | (neighbours <= v)))
-
-
-def _median0(a: np.ndarray) -> np.ndarray:
-    """``np.median(a, axis=0)`` without its per-call overhead (the same values)."""
-    n = a.shape[0]
-    k = n // 2
-    if n % 2:
-        return np.partition(a, k, axis=0)[k]
-    p = np.partition(a, (k - 1, k), axis=0)
-    return 0.5 * (p[k - 1] + p[k])
-
-
-@functools.lru_cache(maxsize=8)
-def _half_steps(side: int, cap: int) -> np.ndarray:
-    """``side * (k + 0.5)`` for ``k < cap`` (read-only: shared by every call)."""
-    steps = side * (np.arange(cap) + 0.5)
-    steps.flags.writeable = False
-    return steps
-
-
-def _thin(start: int, stop: int, t2: np.ndarray, m2: int, side: int, span2: int,
-          cap: int) -> np.ndarray:
-    """Frames ``start..stop-1`` of a window, at most ``cap`` of them.
-
-    When there are more, the ones nearest ``cap`` evenly spaced offsets from the midpoint, mirrored
-    on the two sides (with a mirrored tie rule), so that a reversed log picks the mirrored frames.
-    ``t2`` and ``m2`` are twice the times; ``span2`` twice the window's span.
-    """
-    if stop - start <= cap:
-        return np.arange(start, stop)
-    rel = (t2[start:stop] - m2).astype(np.float64)
-    offsets = _half_steps(side, cap) * (span2 / cap)
-    j = np.clip(rel.searchsorted(offsets), 1, rel.size - 1)
-    before, after = np.abs(offsets - rel[j - 1]), np.abs(rel[j] - offsets)
-    take_before = before < after if side < 0 else before <= after
-    pick = np.where(take_before, j - 1, j)
-    if side < 0:
-        pick = pick[::-1]  # the offsets run away from the midpoint: make the frames ascend
-    # monotone picks: dropping repeats is np.unique without its sort
-    new = np.ones(pick.size, dtype=bool)
-    np.not_equal(pick[1:], pick[:-1], out=new[1:])
-    return start + pick[new]
-
-
-def sharpness_weights(bands: Sequence[str]) -> np.ndarray:
-    """Weights ``w`` with ``log_values @ w`` = the mean log value of the ``high`` band.
-
-    Raises
-    ------
-    DetectorError
-        When no dimension is in the ``high`` band.
-    """
-    high = np.asarray(bands) == "high"
-    if not high.any():
-        raise DetectorError("the blur gate needs dimensions of band 'high'")
-    return high / high.sum()  # type: ignore[no-any-return]
 
 
 # ------------------------------------------------------------------------------------ the detector
