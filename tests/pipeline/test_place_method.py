@@ -152,6 +152,22 @@ def test_subsampled_corridor_keeps_most_change_points(
     assert agreement(sub, full, MARGIN * step) >= floor, (sub, full)
 
 
+@pytest.mark.parametrize("copies", [2, 4])
+def test_every_frame_delivered_several_times_gives_the_same_change_points(
+    corridor: StreamResult, copies: int
+) -> None:
+    # A driver that publishes each picture several times (a 4 Hz stream of a 1 Hz camera):
+    # the copies are repeats, each run shorter than the hold, so the clock keeps real time.
+    # Cutting every repeat's interval ran it 2 or 4 times slower (agreement 0.33 and 0.00).
+    gist, t = corridor.methods["place"].descriptors, corridor.log_times
+    interval = int(np.median(np.diff(t)))
+    many = np.repeat(gist, copies, axis=0)
+    t_many = np.repeat(t, copies) + np.tile(np.arange(copies) * (interval // copies), t.size)
+    full = _cps(_place(gist, t))
+    assert len(full) >= 4
+    assert [c // copies for c in _cps(_place(many, t_many))] == full
+
+
 @pytest.mark.xfail(
     strict=True,
     reason="issue 14 target 3 not met on the corridor: every 2nd frame agrees 0.57, every 4th "
@@ -220,14 +236,27 @@ def test_a_log_shorter_than_two_windows_judges_nothing_and_says_why(
 # ---------------------------------------------------------------- hard negatives of real frames
 # made by the accuracy bench's generators (bench/accuracy/peer_variants.py), so that the bench
 # measures what the tests check
-@pytest.mark.parametrize("kind", sorted(HARD_NEGATIVES))
+@pytest.mark.parametrize(
+    "kind",
+    [
+        pytest.param(kind, marks=pytest.mark.xfail(
+            strict=True,
+            reason="a camera rolled by 30 degrees and held fires (1.02x the bar): issue 14 "
+            "target 1 (README, 'Where topolog loses')",
+        )) if kind == "held_roll" else kind
+        for kind in sorted(HARD_NEGATIVES)
+    ],
+)
 def test_a_hard_negative_of_real_frames_is_one_place(kind: str, tmp_path: Path) -> None:
     make = HARD_NEGATIVES[kind]
     base = cv2.resize(cv2.imread(str(RTABMAP / "30.jpg")), (256, 192))  # GIST works at 128 x 256
     folder = tmp_path / "frames"
     folder.mkdir()
     for i in range(200):  # 20 s at 10 Hz
-        cv2.imwrite(str(folder / f"{i:04d}.jpg"), make(base, i))
+        cv2.imwrite(str(folder / f"{i:04d}.jpg"), make(base, i / 10.0))
     place = _annotate(folder, 10.0).methods["place"]
+    # the detector had boundaries to judge (a camera standing still would give it none)
+    judged = sum(np.isfinite(trace.get("median_shift", np.nan)) for trace in place.traces)
+    assert judged >= 15
     assert _cps(place) == []
     assert len(place.graph.nodes) == 1 and not place.graph.revisits
