@@ -13,6 +13,8 @@ variant log would give the same vectors), with its own clock:
   recorder throttled mid-log: a quarter of the rate from there on);
 * ``<base>/gap60s``: every frame, with the clock jumping 60 s at a third of the log (the camera
   off for a minute while the robot stands still);
+* ``<base>/repeat4``: every frame delivered 4 times, at 4 times the rate (a driver publishing
+  each picture of a slower camera several times);
 * ``cut:<base>:<label>@<first>``: one true place of a labelled sequence (a single room);
 * ``neg:<kind>@<rate>Hz``: hard negatives made from one real frame (rtabmap corridor frame 30,
   20 s at 10 Hz and at 30 Hz): the camera swaying across the view, and on top of that rolling
@@ -73,7 +75,7 @@ def derive(
 
 
 def metamorphic(seq: Sequence) -> list[Sequence]:
-    """Return the every-2nd, every-4th, 10 s pause, reversed, rate-drop and 60 s gap variants."""
+    """Return the every-2nd, every-4th, paused, reversed, rate-drop, 60 s gap and x4 variants."""
     t = seq.clock()
     n = seq.n
     out = []
@@ -93,6 +95,9 @@ def metamorphic(seq: Sequence) -> list[Sequence]:
     out.append(derive(seq, f"{seq.name}/ratedrop", index, t[index], -(-seq.margin // 4)))
     clock = np.r_[t[:at], t[at:] + 60 * NS]
     out.append(derive(seq, f"{seq.name}/gap60s", np.arange(n), clock))
+    copies = np.tile(np.arange(4) * (interval // 4), n)
+    out.append(derive(seq, f"{seq.name}/repeat4", np.repeat(np.arange(n), 4),
+                      np.repeat(t, 4) + copies))
     return out
 
 

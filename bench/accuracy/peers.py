@@ -335,6 +335,8 @@ def _to_base(name: str, points: np.ndarray, n_base: int, n_variant: int) -> np.n
         return np.where(points < at, points, at + 4 * (points - at))
     if kind == "gap60s":
         return points
+    if kind == "repeat4":
+        return points // 4
     return np.sort(n_base - points)  # reversed: the first frame after a boundary, mirrored
 
 
