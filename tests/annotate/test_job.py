@@ -247,6 +247,20 @@ def test_summary_counts_corrupt_frames(fixture_copy: Copy) -> None:
     assert f"{corrupt} skipped as corrupt" in result.output
 
 
+def test_summary_says_why_frames_were_ignored(fixture_copy: Copy) -> None:
+    # The RGB-D fixture turns fast at times, and its frames are then motion-blurred: the place
+    # detector's blur gate skips them, and the summary says that is the reason.
+    log = fixture_copy("office_rgbd.mcap")
+    args = ["annotate", str(log), "--method", "place", "--no-progress"]
+    result = runner.invoke(app, [*args, "--json"])
+    assert result.exit_code == 0, result.output
+    place = json.loads(result.stdout)["streams"][0]["methods"]["place"]
+    assert place["ignored"] > 0
+    assert place["ignored_by_reason"] == {"blurred": place["ignored"]}
+    again = runner.invoke(app, [*args, "--force"])
+    assert f"{place['ignored']} ignored frames ({place['ignored']} blurred)" in again.output
+
+
 def test_leftovers_of_a_killed_bag_conversion_do_not_block_the_next_run(
     fixture_copy: Copy,
 ) -> None:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import pickle
 import tracemalloc
+from collections import Counter
 
 from hypothesis import given
 from hypothesis import strategies as st
@@ -34,6 +35,7 @@ def test_an_event_log_reads_back_what_was_appended(events: list[Event]) -> None:
         assert log[start : start + 3] == events[start : start + 3]
     assert log[::2] == events[::2]
     assert log.ignored_count == sum(isinstance(e, Ignored) for e in events)
+    assert log.ignored_reasons == dict(Counter(e.reason for e in events if isinstance(e, Ignored)))
     assert log.others() == [e for e in events if not isinstance(e, Ignored)]
     assert pickle.loads(pickle.dumps(log)) == events
 

@@ -46,6 +46,7 @@ def summary_dict(result: AnnotateResult) -> dict[str, Any]:
                     "change_points": len(m.change_points),
                     "transitions": len(m.transitions),
                     "ignored": m.ignored_count,
+                    "ignored_by_reason": m.ignored_reasons,
                     "notes": m.notes,
                 }
                 for name, m in stream.methods.items()
@@ -68,6 +69,11 @@ def summary_dict(result: AnnotateResult) -> dict[str, Any]:
     }
 
 
+def _reasons(counts: dict[str, int]) -> str:
+    """`` (25 blurred, 3 non-finite descriptor)``, or nothing when no frame was ignored."""
+    return f" ({', '.join(f'{n} {reason}' for reason, n in counts.items())})" if counts else ""
+
+
 def format_summary(result: AnnotateResult) -> str:
     """Return a short human summary of one run."""
     data = summary_dict(result)
@@ -87,7 +93,7 @@ def format_summary(result: AnnotateResult) -> str:
             lines.append(
                 f"  {name:<6} {m['places']} places, {m['revisits']} revisits, "
                 f"{m['change_points']} change points, {m['transitions']} transitions, "
-                f"{m['ignored']} ignored frames"
+                f"{m['ignored']} ignored frames{_reasons(m['ignored_by_reason'])}"
             )
             for note in m["notes"]:
                 lines.append(f"         note: {note}")

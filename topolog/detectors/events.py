@@ -147,6 +147,7 @@ class EventLog(Sequence[Event]):
         self._starts = array("q")
         self._len = 0
         self._ignored = 0
+        self._reasons: dict[str, int] = {}
         self.extend(events)
 
     # ------------------------------------------------------------------------------ writing
@@ -154,6 +155,7 @@ class EventLog(Sequence[Event]):
         """Add one event after the others."""
         if isinstance(event, Ignored):
             self._ignored += 1
+            self._reasons[event.reason] = self._reasons.get(event.reason, 0) + 1
             last = self._items[-1] if self._items else None
             if isinstance(last, _IgnoredRun) and last.reason == event.reason:
                 last.add(event.index)
@@ -188,6 +190,11 @@ class EventLog(Sequence[Event]):
     def ignored_count(self) -> int:
         """How many :class:`Ignored` events there are (without making them)."""
         return self._ignored
+
+    @property
+    def ignored_reasons(self) -> dict[str, int]:
+        """How many :class:`Ignored` events there are for each reason, in order of first use."""
+        return dict(self._reasons)
 
     def __len__(self) -> int:
         return self._len

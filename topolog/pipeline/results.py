@@ -72,6 +72,11 @@ class MethodResult:
         """How many frames the detector left out (:class:`~topolog.detectors.events.Ignored`)."""
         return self.events.ignored_count
 
+    @property
+    def ignored_reasons(self) -> dict[str, int]:
+        """How many frames the detector left out for each reason (``blurred``, ...)."""
+        return self.events.ignored_reasons
+
 
 @dataclass
 class RealtimeReport:
