@@ -76,7 +76,10 @@ def info(
 
 @app.command("import")
 def import_(
-    folder: Path = typer.Argument(..., help="A folder of PNG/JPEG frames (sorted by file number)."),
+    folder: Path = typer.Argument(
+        ..., help="A folder of PNG/JPEG frames (sorted by file number), or a video file (MP4, "
+        "MOV, MKV, AVI, WebM: its pictures at their own times)."
+    ),
     out: Path = typer.Argument(..., help="The MCAP file to write."),
     rate: float | None = typer.Option(
         None, "--rate", help="Frame rate in Hz (frame i at i/rate s); or give --times."
@@ -96,12 +99,24 @@ def import_(
     images: str | None = typer.Option(None, "--images", help="Glob of the colour frames."),
     force: bool = typer.Option(False, "--force", help="Overwrite OUT if it exists."),
 ) -> None:
-    """Turn a folder of frames into a ROS 2 MCAP (Image or CompressedImage, depth, CameraInfo)."""
+    """Turn a folder of frames or a video into a ROS 2 MCAP (images, depth, CameraInfo)."""
+    from topolog.errors import ParameterError
     from topolog.recording.importer import import_folder
+    from topolog.recording.video_import import import_video, is_video
 
-    result = import_folder(folder, out, rate_hz=rate, times=times, depth_glob=depth,
-                           intrinsics=intrinsics, compressed=compressed, image_glob=images,
-                           force=force)
+    if folder.is_file() and is_video(folder):
+        given = [name for name, value in (("--times", times), ("--depth", depth),
+                                          ("--images", images)) if value is not None]
+        if given:
+            raise ParameterError(
+                f"{folder}: a video has its own times and no depth; {', '.join(given)} "
+                "apply to a folder of frames (--rate overrides the video's times)"
+            )
+        result = import_video(folder, out, rate_hz=rate, intrinsics=intrinsics, force=force)
+    else:
+        result = import_folder(folder, out, rate_hz=rate, times=times, depth_glob=depth,
+                               intrinsics=intrinsics, compressed=compressed, image_glob=images,
+                               force=force)
     typer.echo(
         f"{out}: {result.frames} frames on {result.image_topic}"
         + (f", {result.depth_frames} depth on {result.depth_topic}" if result.depth_topic else "")

@@ -100,6 +100,11 @@ def detect_format(path: str | Path) -> str:
         return "rosbag2"
     if head.startswith(b"#ROSBAG"):
         raise RecordingError(f"unsupported ROS bag version {head[:12]!r} (only V2.0)", p)
+    from topolog.recording.video_import import is_video
+
+    if is_video(p):
+        raise RecordingError("is a video file, not a log; turn it into one with 'topolog import "
+                             f"{shlex.quote(str(p))} OUT.mcap'", p)
     raise RecordingError("not a recording topolog can read (expected MCAP, ROS1 .bag, "
                          "rosbag2 folder or .db3)", p)
 

@@ -270,6 +270,28 @@ def _depth_pairing(images: list[Path], depths: list[Path], clock: FrameTimes
     return out
 
 
+def check_rate(rate_hz: float | None) -> None:
+    """Refuse a ``--rate`` that is not a positive frame rate with a finite interval.
+
+    Raises
+    ------
+    ParameterError
+    """
+    if rate_hz is not None and (not np.isfinite(rate_hz) or rate_hz <= 0
+                                or not np.isfinite(1e9 / rate_hz)):
+        raise ParameterError(f"--rate must be a positive frame rate in Hz, got {rate_hz}")
+
+
+def camera_info(camera: Intrinsics, t: int, frame_id: str, size: tuple[int, int] | None) -> bytes:
+    """Return the ``CameraInfo`` message of a frame of ``size`` (w, h) logged at ``t`` ns.
+
+    The intrinsics file's own width and height win over the frame's when it gives them.
+    """
+    w, h = (camera.width, camera.height) if camera.width or size is None else size
+    return ros2msgs.encode_camera_info(t, frame_id, w, h, camera.K.ravel().tolist(), camera.D,
+                                       camera.distortion_model)
+
+
 def import_folder(
     folder: str | Path,
     dst: str | Path,
@@ -325,9 +347,7 @@ def import_folder(
     if (rate_hz is None) == (times is None):
         raise ParameterError("give the frames' times one way: --rate HZ, --times names|exif or "
                              "--times FILE" + (", not both" if times is not None else ""))
-    if rate_hz is not None and (not np.isfinite(rate_hz) or rate_hz <= 0
-                                or not np.isfinite(1e9 / rate_hz)):
-        raise ParameterError(f"--rate must be a positive frame rate in Hz, got {rate_hz}")
+    check_rate(rate_hz)
     if not src.is_dir():
         raise RecordingError("not a folder of frames", src)
     if out_path.exists() and not force:
@@ -395,10 +415,7 @@ def import_folder(
             written += 1
             last_t = t
             if info_topic and camera is not None:
-                w, h = (camera.width, camera.height) if camera.width else size
-                writer.add_message(info_chan, t, ros2msgs.encode_camera_info(
-                    t, frame_id, w, h, camera.K.ravel().tolist(), camera.D,
-                    camera.distortion_model), t)
+                writer.add_message(info_chan, t, camera_info(camera, t, frame_id, size), t)
             dpath = depth_for.get(path)
             if depth_topic and dpath is not None:
                 depth = cv2.imread(str(dpath), cv2.IMREAD_UNCHANGED)

@@ -1,0 +1,187 @@
+"""``topolog import clip.mp4 OUT.mcap``: a video's pictures become JPEG frames at their times."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from collections.abc import Callable
+from pathlib import Path
+
+import av
+import cv2
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from tests.paths import FIXTURES
+from topolog.cli import app
+from topolog.recording import open_recording
+from topolog.recording.video_import import import_video
+
+runner = CliRunner()
+RTABMAP = FIXTURES / "real" / "rtabmap" / "samples"
+
+
+def _pictures(n: int) -> list[np.ndarray]:
+    """``n`` RGB pictures, 128 x 96: a gradient that slides and a white block that moves."""
+    out = []
+    for i in range(n):
+        img = np.zeros((96, 128, 3), np.uint8)
+        img[:, :, 0] = (np.arange(128) * 2 + i * 5) % 256
+        img[:, :, 1] = 90
+        x = (i * 3) % 100
+        img[20:40, x : x + 20] = 255
+        out.append(img)
+    return out
+
+
+def _clip(path: Path, pictures: list[np.ndarray], fps: int = 10, codec: str = "libx264") -> Path:
+    with av.open(str(path), "w") as container:
+        stream = container.add_stream(codec, rate=fps)
+        stream.width, stream.height, stream.pix_fmt = 128, 96, "yuv420p"
+        for picture in pictures:
+            for packet in stream.encode(av.VideoFrame.from_ndarray(picture, format="rgb24")):
+                container.mux(packet)
+        for packet in stream.encode():
+            container.mux(packet)
+    return path
+
+
+def _frames(log: Path) -> tuple[list[int], list[np.ndarray]]:
+    with open_recording(log) as recording:
+        (info,) = recording.streams()
+        frames = list(recording.frames(info.topic, depth=None))
+    return [f.log_time for f in frames], [f.image for f in frames]
+
+
+@pytest.mark.parametrize("suffix", [".mp4", ".mkv"])
+def test_every_picture_is_a_frame_at_its_own_time(tmp_path: Path, suffix: str) -> None:
+    pictures = _pictures(40)
+    clip = _clip(tmp_path / f"clip{suffix}", pictures)
+    out = tmp_path / "clip.mcap"
+    result = runner.invoke(app, ["import", str(clip), str(out)])
+    assert result.exit_code == 0, result.output
+    assert "40 frames on /camera/image/compressed" in result.output
+    times, images = _frames(out)
+    assert times == [i * 100_000_000 for i in range(40)]  # 10 fps from 0 s
+    for picture, image in zip(pictures, images, strict=True):
+        # decoded, written as JPEG, read back: the same picture up to the two codecs
+        assert np.abs(image.astype(int) - picture).mean() < 6
+
+
+def test_a_rate_replaces_the_videos_times(tmp_path: Path) -> None:
+    # a time-lapse: one picture every 2 s, played at 10 fps
+    clip = _clip(tmp_path / "lapse.mp4", _pictures(12))
+    result = import_video(clip, tmp_path / "lapse.mcap", rate_hz=0.5)
+    assert result.frames == 12
+    times, _ = _frames(tmp_path / "lapse.mcap")
+    assert times == [i * 2_000_000_000 for i in range(12)]
+
+
+def test_intrinsics_add_a_camera_info_per_picture(tmp_path: Path) -> None:
+    (tmp_path / "k.txt").write_text("100.0 0 64\n0 100.0 48\n0 0 1\n")
+    out = tmp_path / "clip.mcap"
+    result = import_video(_clip(tmp_path / "clip.mp4", _pictures(6)), out,
+                          intrinsics=tmp_path / "k.txt")
+    assert result.camera_info_topic == "/camera/camera_info"
+    with open_recording(out) as recording:
+        (info,) = recording.streams()
+        assert info.camera_info_topic == "/camera/camera_info"
+        frames = list(recording.frames(info.topic, depth=None))
+    assert len(frames) == 6
+    for frame in frames:
+        assert frame.camera is not None and frame.camera.K[0, 0] == 100.0
+        assert (frame.camera.width, frame.camera.height) == (128, 96)
+
+
+def test_the_imported_video_is_annotated_like_any_log(tmp_path: Path) -> None:
+    # 20 s of one real corridor view swaying, then 20 s of another: place finds the one change
+    views = [cv2.cvtColor(cv2.imread(str(RTABMAP / f"{n}.jpg")), cv2.COLOR_BGR2RGB)
+             for n in (30, 5)]
+
+    def sway(view: np.ndarray, s: float) -> np.ndarray:
+        x = int(0.1 * view.shape[1] * (1 + np.sin(2 * np.pi * s / 10.0)))
+        return cv2.resize(view[:, x : x + int(0.8 * view.shape[1])], (128, 96))
+
+    pictures = [sway(views[i >= 200], i / 10.0) for i in range(400)]
+    out = tmp_path / "walk.mcap"
+    import_video(_clip(tmp_path / "walk.mp4", pictures), out)
+    result = runner.invoke(app, ["annotate", str(out), "--method", "place", "--no-progress",
+                                 "--json"])
+    assert result.exit_code == 0, result.output
+    place = json.loads(result.stdout)["streams"][0]["methods"]["place"]
+    assert place["change_points"] == 1 and place["places"] == 2
+
+
+def _one_error_line(result: object) -> str:
+    output: str = result.output  # type: ignore[attr-defined]
+    lines = [line for line in output.splitlines() if line.startswith("topolog:")]
+    assert len(lines) == 1 and "Traceback" not in output, output
+    return lines[0]
+
+
+@pytest.mark.parametrize(
+    ("content", "extra", "says"),
+    [
+        (b"not a video at all " * 100, [], "not a video file topolog can read"),
+        (None, ["--times", "names"], "a video has its own times"),
+        (None, ["--depth", "*.png"], "--depth"),
+        (None, ["--rate", "0"], "--rate must be a positive frame rate"),
+    ],
+)
+def test_a_bad_video_or_option_is_one_line_exit_2_and_nothing_written(
+    tmp_path: Path, content: bytes | None, extra: list[str], says: str
+) -> None:
+    clip = tmp_path / "clip.mp4"
+    if content is None:
+        _clip(clip, _pictures(5))
+    else:
+        clip.write_bytes(content)
+    out = tmp_path / "out.mcap"
+    result = runner.invoke(app, ["import", str(clip), str(out), *extra])
+    assert result.exit_code == 2, result.output
+    line = _one_error_line(result)
+    assert says in line and ("clip.mp4" in line or "--rate" in line), line
+    assert not out.exists() and not list(tmp_path.glob("*.mcap*"))
+
+
+def test_a_video_cut_short_keeps_the_pictures_before_the_cut(tmp_path: Path) -> None:
+    # MKV can be read up to where it breaks off (an MP4 without its index cannot)
+    clip = _clip(tmp_path / "clip.mkv", _pictures(40))
+    data = clip.read_bytes()
+    clip.write_bytes(data[: len(data) * 2 // 3])
+    result = import_video(clip, tmp_path / "cut.mcap")
+    assert 10 <= result.frames < 40
+    times, _ = _frames(tmp_path / "cut.mcap")
+    assert times == [i * 100_000_000 for i in range(result.frames)]
+
+
+@pytest.mark.parametrize("command", ["annotate", "info"])
+def test_a_video_given_as_a_log_says_how_to_import_it(tmp_path: Path, command: str) -> None:
+    clip = _clip(tmp_path / "clip.mp4", _pictures(5))
+    before = clip.read_bytes()
+    result = runner.invoke(app, [command, str(clip)])
+    assert result.exit_code == 2
+    line = _one_error_line(result)
+    assert "is a video file, not a log" in line and "topolog import" in line, line
+    assert clip.read_bytes() == before and not list(tmp_path.glob("*.mcap"))
+
+
+def test_without_pyav_the_error_says_what_to_install(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    clip = _clip(tmp_path / "clip.mp4", _pictures(5))
+    monkeypatch.setitem(sys.modules, "av", None)  # "import av" raises ImportError
+    result = runner.invoke(app, ["import", str(clip), str(tmp_path / "out.mcap")])
+    assert result.exit_code == 2
+    assert "topolog[video]" in _one_error_line(result)
+
+
+@pytest.mark.foxglove_reader
+def test_an_imported_video_passes_the_foxglove_reader(
+    tmp_path: Path, foxglove_reader: Callable[..., subprocess.CompletedProcess[str]]
+) -> None:
+    out = tmp_path / "clip.mcap"
+    import_video(_clip(tmp_path / "clip.mp4", _pictures(20)), out)
+    foxglove_reader(out)
