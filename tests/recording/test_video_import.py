@@ -16,7 +16,7 @@ from typer.testing import CliRunner
 
 from tests.paths import FIXTURES
 from topolog.cli import app
-from topolog.recording import open_recording
+from topolog.recording import open_recording, video_import
 from topolog.recording.video_import import import_video
 
 runner = CliRunner()
@@ -166,6 +166,17 @@ def test_a_video_given_as_a_log_says_how_to_import_it(tmp_path: Path, command: s
     line = _one_error_line(result)
     assert "is a video file, not a log" in line and "topolog import" in line, line
     assert clip.read_bytes() == before and not list(tmp_path.glob("*.mcap"))
+
+
+def test_pictures_above_the_pixel_cap_are_refused_before_decoding(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setattr(video_import, "MAX_PIXELS", 128 * 96 - 1)
+    clip = _clip(tmp_path / "clip.mp4", _pictures(5))
+    result = runner.invoke(app, ["import", str(clip), str(tmp_path / "out.mcap")])
+    assert result.exit_code == 2
+    assert "128x96 are larger than topolog decodes" in _one_error_line(result)
+    assert not list(tmp_path.glob("*.mcap*"))
 
 
 def test_without_pyav_the_error_says_what_to_install(

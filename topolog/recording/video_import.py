@@ -115,6 +115,11 @@ def import_video(
         if not container.streams.video:
             raise RecordingError("has no video stream", src)
         stream = container.streams.video[0]
+        declared = (stream.width or 0) * (stream.height or 0)
+        if declared > MAX_PIXELS:  # refused before FFmpeg allocates a picture of that size
+            raise RecordingError(
+                f"pictures of {stream.width}x{stream.height} are larger than topolog decodes "
+                f"({MAX_PIXELS} pixels)", src)
         writer = Writer(f)
         writer.start(profile="ros2", library="topolog import")
         schema = writer.register_schema("sensor_msgs/msg/CompressedImage", "ros2msg",
