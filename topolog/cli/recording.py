@@ -113,7 +113,9 @@ def import_(
                 "apply to a folder of frames (--rate overrides the video's times)"
             )
         result = import_video(folder, out, rate_hz=rate, intrinsics=intrinsics, force=force)
+        skipped_what = "undecodable packets"
     else:
+        skipped_what = "unreadable files"
         result = import_folder(folder, out, rate_hz=rate, times=times, depth_glob=depth,
                                intrinsics=intrinsics, compressed=compressed, image_glob=images,
                                force=force)
@@ -121,5 +123,5 @@ def import_(
         f"{out}: {result.frames} frames on {result.image_topic}"
         + (f", {result.depth_frames} depth on {result.depth_topic}" if result.depth_topic else "")
         + (f", camera info on {result.camera_info_topic}" if result.camera_info_topic else "")
-        + (f" ({result.skipped} unreadable files skipped)" if result.skipped else "")
+        + (f" ({result.skipped} {skipped_what} skipped)" if result.skipped else "")
     )
