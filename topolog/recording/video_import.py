@@ -115,11 +115,8 @@ def import_video(
         if not container.streams.video:
             raise RecordingError("has no video stream", src)
         stream = container.streams.video[0]
-        declared = (stream.width or 0) * (stream.height or 0)
-        if declared > MAX_PIXELS:  # refused before FFmpeg allocates a picture of that size
-            raise RecordingError(
-                f"pictures of {stream.width}x{stream.height} are larger than topolog decodes "
-                f"({MAX_PIXELS} pixels)", src)
+        # refused before FFmpeg allocates a picture of that size
+        _check_size(stream.width or 0, stream.height or 0, src)
         writer = Writer(f)
         writer.start(profile="ros2", library="topolog import")
         schema = writer.register_schema("sensor_msgs/msg/CompressedImage", "ros2msg",
@@ -132,10 +129,7 @@ def import_video(
             info_channel = writer.register_channel(INFO_TOPIC, "cdr", info_schema)
         undecodable = [0]
         for frame in _pictures(av, container, stream, src, undecodable):
-            if frame.width * frame.height > MAX_PIXELS:
-                raise RecordingError(
-                    f"pictures of {frame.width}x{frame.height} are larger than topolog decodes "
-                    f"({MAX_PIXELS} pixels)", src)
+            _check_size(frame.width, frame.height, src)
             if rate_hz is not None:
                 t = int(round(written * 1e9 / rate_hz))
             else:
@@ -188,6 +182,14 @@ def _pictures(av: Any, container: Any, stream: Any, src: Path, undecodable: list
         # the container itself breaks off (a truncated file): keep what was decoded
         undecodable[0] += 1
         log.debug("%s: demuxing stopped: %s", src, error)
+
+
+def _check_size(width: int, height: int, src: Path) -> None:
+    """Refuse pictures above the pixel cap (:class:`RecordingError`)."""
+    if width * height > MAX_PIXELS:
+        raise RecordingError(
+            f"pictures of {width}x{height} are larger than topolog decodes ({MAX_PIXELS} pixels)",
+            src)
 
 
 def _rate(stream: Any) -> float:
