@@ -20,7 +20,12 @@ variant log would give the same vectors), with its own clock:
   20 s at 10 Hz and at 30 Hz): the camera swaying across the view, and on top of that rolling
   (swinging, or turned by 30 degrees at 10 s and held), lights changing, bursts of motion blur
   (15 and 31 pixels) or defocus, sensor noise, a person walking past, or a hand-held shake.
-  These go through ``topolog import`` and the pipeline like the others.
+  These go through ``topolog import`` and the pipeline like the others;
+* ``photos:<base>#<k>``: a photo-stream proxy (a wearable camera's day, one photo every ~30 s):
+  17 events, each a true place of ``<base>`` seen from its frames in a random order (a person
+  looks around; no two events in a row in the same place), 20 to 89 photos long, the clock
+  jumping 10 to 60 minutes between one event in five (the camera off). Labelled: each event
+  start is a true change, matched within 3 photos.
 
 The clock of a sequence is its assumed real rate (:data:`peer_data.REAL_RATE_HZ`): the image
 folders carry no time stamps, and the ``place`` method measures its windows in seconds.
@@ -115,6 +120,51 @@ def cuts(seq: Sequence) -> list[Sequence]:
         name = f"cut:{seq.name}:{seq.truth.labels[frames[0]]}@{frames[0]}"
         cut = derive(seq, name, frames, t[frames] - t[frames[0]])
         out.append(dataclasses.replace(cut, truth=None))
+    return out
+
+
+#: the photo-stream proxies: streams per labelled sequence, events per stream, seconds between
+#: photos (each interval drawn within +-20 % of it)
+PHOTO_STREAMS = 6
+PHOTO_EVENTS = 17
+PHOTO_INTERVAL_S = 30.0
+
+
+def photo_streams(seq: Sequence) -> list[Sequence]:
+    """Return photo-stream proxies of a labelled sequence (seeded: the same every run).
+
+    A wearable camera's photos of one event are views of one place in no order: each event draws
+    its photos from one true place's frames, never the same frame twice in a row (a repeat would
+    be a pause). The stream's truth is the places' labels, so each event start is a change.
+    """
+    if seq.truth is None:
+        return []
+    labels = np.asarray(seq.truth.labels)
+    places = {
+        label: np.flatnonzero((labels == label) & (np.asarray(seq.truth.kinds) == "place"))
+        for label in dict.fromkeys(seq.truth.labels)
+    }
+    places = {label: frames for label, frames in places.items() if frames.size >= 4}
+    out = []
+    for k in range(PHOTO_STREAMS):
+        rng = np.random.default_rng(1000 + k)
+        index: list[int] = []
+        clock: list[float] = []
+        now, previous = 0.0, None
+        for event in range(PHOTO_EVENTS):
+            label = str(rng.choice([p for p in places if p != previous]))
+            previous = label
+            if event and rng.random() < 0.2:
+                now += rng.uniform(600.0, 3600.0)  # the camera off between two events
+            last = -1
+            for _ in range(int(rng.integers(20, 90))):
+                pool = places[label][places[label] != last]
+                last = int(rng.choice(pool))
+                index.append(last)
+                clock.append(now)
+                now += PHOTO_INTERVAL_S * rng.uniform(0.8, 1.2)
+        times = np.round(np.asarray(clock) * NS).astype(np.int64)
+        out.append(derive(seq, f"photos:{seq.name}#{k}", np.asarray(index), times, margin=3))
     return out
 
 

@@ -342,7 +342,7 @@ def _to_base(name: str, points: np.ndarray, n_base: int, n_variant: int) -> np.n
 
 def run_variants(seqs: list[Sequence], names: list[str] | None) -> dict[str, Any]:
     """Run the single-room negatives and metamorphic variants at every method's defaults."""
-    from peer_variants import cuts, hard_negatives, metamorphic
+    from peer_variants import cuts, hard_negatives, metamorphic, photo_streams
 
     real = [s for s in seqs if s.kind == "real"]
     negatives = [s for s in real if s.truth is None]
@@ -360,7 +360,9 @@ def run_variants(seqs: list[Sequence], names: list[str] | None) -> dict[str, Any
         "metamorphic": {},
         "revisits": corridor_revisits(),
         "revisits_by_label": revisit_rows([s for s in real if s.truth is not None], negatives),
+        "photo_streams": {},
     }
+    photos = [p for seq in real for p in photo_streams(seq)]
     for name in chosen:
         runner = table[name][0]
         rows = {}
@@ -392,8 +394,32 @@ def run_variants(seqs: list[Sequence], names: list[str] | None) -> dict[str, Any
                     "same": bool(np.array_equal(np.sort(mapped), np.sort(base))),
                 }
         out["metamorphic"][name] = meta
+        out["photo_streams"][name] = photo_stream_rows(photos, runner)
         logging.info("variants: %s done", name)
     return out
+
+
+def photo_stream_rows(photos: list[Sequence], runner: Any) -> dict[str, Any]:
+    """F1 on the photo-stream proxies, by the sequence they were drawn from (mean over streams)."""
+    by_base: dict[str, list[dict[str, Any]]] = {}
+    for seq in photos:
+        row = score(seq, runner(seq, {}))
+        row["random"] = _random(seq, row["detections"])
+        by_base.setdefault(seq.name.split(":", 1)[1].split("#")[0], []).append(row)
+    rows = {
+        base: {
+            "streams": len(scores),
+            "mean_f1": round(float(np.mean([r["f1"] for r in scores])), 3),
+            # as many change points at random: mean F1
+            "random_f1": round(float(np.mean([r["random"]["mean_f1"] for r in scores])), 3),
+            "detections": sum(r["detections"] for r in scores),
+        }
+        for base, scores in by_base.items()
+    }
+    every = [r["f1"] for scores in by_base.values() for r in scores]
+    rows["all"] = {"streams": len(every), "mean_f1": round(float(np.mean(every)), 3) if every
+                   else None}
+    return rows
 
 
 def _place_judged(seq: Sequence) -> int:
@@ -503,6 +529,16 @@ def variants_table(report: dict[str, Any]) -> str:
             for v in variants
         ]
         lines.append(name[:28].ljust(28) + "".join(cells))
+    photos = report.get("photo_streams", {})
+    if photos:
+        lines += ["", "photo-stream proxies (events of one place's frames in random order, a photo "
+                  "every ~30 s; mean F1 over the streams drawn from each sequence, and of as many "
+                  "change points at random):"]
+        for name, rows in photos.items():
+            cells = [f"{base}: {r['mean_f1']:.2f} (rnd {r['random_f1']:.2f})"
+                     for base, r in rows.items() if base != "all"]
+            lines.append(name[:28].ljust(28) + " | ".join(cells)
+                         + f" | all {rows['all']['streams']}: {rows['all']['mean_f1']:.2f}")
     lines += ["", "revisits right by truth label (claimed / right / precision; nodes):"]
     for name, rows in report.get("revisits_by_label", {}).items():
         cells = [

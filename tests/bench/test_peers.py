@@ -83,3 +83,32 @@ def test_every_method_runs_and_the_obvious_cut_is_found(tmp_path: Path) -> None:
         assert 0.0 <= cell["default"]["f1"] <= 1.0
         assert cell["default"]["random"]["mean_f1"] < 1.0
     assert "topolog_gist" in peers.table(report)
+
+
+def test_photo_stream_proxies_are_events_of_one_place_each() -> None:
+    from peer_variants import PHOTO_EVENTS, PHOTO_INTERVAL_S, PHOTO_STREAMS, photo_streams
+
+    seq = _made_up_sequence()
+    streams = photo_streams(seq)  # type: ignore[arg-type]
+    assert len(streams) == PHOTO_STREAMS
+    assert len({s.gist.tobytes() for s in streams}) == PHOTO_STREAMS  # each its own draw
+    again = photo_streams(seq)  # type: ignore[arg-type]
+    pairs = zip(streams, again, strict=True)
+    assert all(np.array_equal(a.log_times, b.log_times) for a, b in pairs)  # seeded
+    base_labels = np.asarray(seq.truth.labels)  # type: ignore[attr-defined]
+    for s in streams:
+        assert s.truth is not None and len(s.truth.regions) == PHOTO_EVENTS - 1
+        assert s.margin == 3
+        # every photo is a frame of the place its truth names (GIST rows identify the frame)
+        gist = seq.gist  # type: ignore[attr-defined]
+        rows = [int(np.flatnonzero((gist == g).all(axis=1))[0]) for g in s.gist]
+        assert list(base_labels[rows]) == list(s.truth.labels)
+        assert all(a != b for a, b in zip(rows[:-1], rows[1:], strict=True))  # never a repeat
+        steps = np.diff(s.log_times) / 1e9
+        photo = (steps >= 0.8 * PHOTO_INTERVAL_S - 1e-6) & (steps <= 1.2 * PHOTO_INTERVAL_S + 1e-6)
+        off = steps >= 600.0
+        assert bool((photo | off).all())
+        assert 1 <= int(off.sum()) < PHOTO_EVENTS  # the camera is off between some events only
+        # and only between two events
+        starts = {int(r[0]) for r in s.truth.regions}
+        assert all(int(i) + 1 in starts for i in np.flatnonzero(off))
