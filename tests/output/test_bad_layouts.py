@@ -28,7 +28,7 @@ from tests.output.badlogs import (
 )
 from topolog.errors import OutputError
 from topolog.output import AnnotationSink, read_topolog_metadata
-from topolog.output.mcap_append import TOPOLOG_METADATA
+from topolog.output.append_base import TOPOLOG_METADATA
 
 T0 = 1_700_000_000_000_000_000
 SCHEMA = b'{"title": "t", "type": "object"}'

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
-from topolog.output.mcap_append import AnnotationSink, read_topolog_metadata, recover
+from topolog.output.append_base import read_topolog_metadata
+from topolog.output.mcap_append import AnnotationSink, recover
 
 __all__ = ["AnnotationSink", "read_topolog_metadata", "recover"]

@@ -20,7 +20,8 @@ from mcap.exceptions import McapError
 from mcap.reader import make_reader
 
 from topolog.errors import OutputError
-from topolog.output.mcap_append import RESERVED_KEYS, TOPOLOG_METADATA, AnnotationSink
+from topolog.output.append_base import RESERVED_KEYS, TOPOLOG_METADATA
+from topolog.output.mcap_append import AnnotationSink
 from topolog.output.sidecar import IDENTITY_KEYS, check_sidecar, sidecar_path
 from topolog.recording.remote import is_url
 

@@ -40,18 +40,16 @@ from typing import Any
 from mcap.records import Header, Statistics
 
 from topolog.errors import OutputError, TopologError
-from topolog.output.atomic import atomic_output
-from topolog.output.journal import fsync_dir, journal_path, journal_temp_path
-from topolog.output.lock import LogLock
-from topolog.output.mcap_append import (
+from topolog.output.append_base import (
     TOPOLOG_METADATA,
-    AnnotationSink,
-    _Base,
-    _real,
-    _Tail,
+    AppendBase,
     inspect_file,
     topolog_metadata_in,
 )
+from topolog.output.atomic import atomic_output
+from topolog.output.journal import fsync_dir, journal_path, journal_temp_path
+from topolog.output.lock import LogLock
+from topolog.output.mcap_append import AnnotationSink, TailFile, real_path
 from topolog.output.mcap_layout import MAGIC, Summary, read_layout, serialize
 from topolog.recording.remote import (
     RemoteFile,
@@ -313,7 +311,7 @@ class SidecarSink(AnnotationSink):
         """
         lock: Any = _NoLock()
         if not is_url(log_path):
-            real = _real(Path(log_path))
+            real = real_path(Path(log_path))
             lock = LogLock(real, shared=True)  # only read, as for a copy
         try:
             if not is_url(log_path) and (journal_path(real).exists() or
@@ -347,7 +345,7 @@ class SidecarSink(AnnotationSink):
                                   channel_message_counts={}),
             chunk_indexes=(), attachment_indexes=(), metadata_indexes=(), other=(),
         )
-        on_empty = _Base(
+        on_empty = AppendBase(
             cut=len(prefix), data_crc=zlib.crc32(prefix), summary=empty,
             identity=base.identity, first_schema_id=base.first_schema_id,
             first_channel_id=base.first_channel_id, size=len(prefix),
@@ -385,7 +383,7 @@ class SidecarSink(AnnotationSink):
                     raise OutputError(
                         "changed size while it was being annotated; nothing written", self._log
                     )
-                pieces = itertools.chain([self._prefix], _Tail(tail.fileno(), length).pieces())
+                pieces = itertools.chain([self._prefix], TailFile(tail.fileno(), length).pieces())
                 write_file(self.target, pieces)
             return self.target  # type: ignore[return-value]
         finally:
