@@ -36,10 +36,19 @@ def _pictures(n: int) -> list[np.ndarray]:
     return out
 
 
-def _clip(path: Path, pictures: list[np.ndarray], fps: int = 10, codec: str = "libx264") -> Path:
+def _clip(
+    path: Path,
+    pictures: list[np.ndarray],
+    fps: int = 10,
+    codec: str = "libx264",
+    rotation: int | None = None,
+) -> Path:
+    """Encode ``pictures`` (128 x 96 RGB); ``rotation``: the display matrix's angle (CCW)."""
     with av.open(str(path), "w") as container:
         stream = container.add_stream(codec, rate=fps)
         stream.width, stream.height, stream.pix_fmt = 128, 96, "yuv420p"
+        if rotation is not None:
+            stream.set_display_rotation(rotation)
         for picture in pictures:
             for packet in stream.encode(av.VideoFrame.from_ndarray(picture, format="rgb24")):
                 container.mux(packet)
@@ -93,6 +102,33 @@ def test_intrinsics_add_a_camera_info_per_picture(tmp_path: Path) -> None:
     for frame in frames:
         assert frame.camera is not None and frame.camera.K[0, 0] == 100.0
         assert (frame.camera.width, frame.camera.height) == (128, 96)
+
+
+@pytest.mark.parametrize("rotation", [-90, 90, 180])
+def test_a_turned_video_comes_out_as_a_player_shows_it(tmp_path: Path, rotation: int) -> None:
+    # A phone held upright stores landscape pictures and a display matrix: -90 is a quarter
+    # turn clockwise (the usual portrait clip), 90 counter-clockwise. The white block at the
+    # top left must land where that turn puts it, and the camera info must have the turned size.
+    pictures = _pictures(6)
+    for picture in pictures:
+        picture[:24, :32] = 255
+    (tmp_path / "k.txt").write_text("100.0 0 48\n0 100.0 64\n0 0 1\n")
+    out = tmp_path / "clip.mcap"
+    import_video(_clip(tmp_path / "clip.mp4", pictures, rotation=rotation), out,
+                 intrinsics=tmp_path / "k.txt")
+    with open_recording(out) as recording:
+        (info,) = recording.streams()
+        frames = list(recording.frames(info.topic, depth=None))
+    assert len(frames) == 6
+    corner = {-90: (slice(0, 32), slice(-24, None)), 90: (slice(-32, None), slice(0, 24)),
+              180: (slice(-24, None), slice(-32, None))}[rotation]
+    for picture, frame in zip(pictures, frames, strict=True):
+        expected = np.rot90(picture, rotation // 90 % 4)
+        assert frame.image.shape == expected.shape
+        assert np.abs(frame.image.astype(int) - expected).mean() < 6
+        assert frame.image[corner].min() > 200  # the block, turned
+        assert frame.camera is not None
+        assert (frame.camera.width, frame.camera.height) == expected.shape[1::-1]
 
 
 def test_the_imported_video_is_annotated_like_any_log(tmp_path: Path) -> None:
@@ -196,3 +232,34 @@ def test_an_imported_video_passes_the_foxglove_reader(
     out = tmp_path / "clip.mcap"
     import_video(_clip(tmp_path / "clip.mp4", _pictures(20)), out)
     foxglove_reader(out)
+
+
+class _Frame:
+    """A decoded picture as PyAV gives it, with or without ``rotation`` (older PyAV)."""
+
+    def __init__(self, picture: np.ndarray, **rotation: float) -> None:
+        self._picture = picture
+        self.__dict__.update(rotation)
+
+    def to_ndarray(self, format: str) -> np.ndarray:
+        assert format == "bgr24"
+        return self._picture
+
+
+def test_an_angle_that_is_not_a_quarter_turn_or_unknown_is_said_once(
+    caplog: pytest.LogCaptureFixture,
+) -> None:
+    picture = np.arange(4 * 6 * 3, dtype=np.uint8).reshape(4, 6, 3)
+    warned: set[str] = set()
+    with caplog.at_level("WARNING", logger="topolog"):
+        # 80 degrees: turned by the nearest quarter turn, with a warning (once)
+        for _ in range(3):
+            turned = video_import._upright(_Frame(picture, rotation=80.0), Path("a.mp4"), warned)
+            assert np.array_equal(turned, np.rot90(picture, 1))
+        # a PyAV without VideoFrame.rotation: left as stored, with a warning (once)
+        for _ in range(3):
+            kept = video_import._upright(_Frame(picture), Path("a.mp4"), warned)
+            assert kept is picture
+    messages = [r.getMessage() for r in caplog.records]
+    assert sum("80.0 degrees" in m for m in messages) == 1
+    assert sum("does not expose the video's rotation" in m for m in messages) == 1

@@ -8,8 +8,10 @@ its playback rate). An intrinsics file adds ``sensor_msgs/msg/CameraInfo`` as fo
 (:mod:`topolog.recording.importer`). Decoding uses PyAV, FFmpeg's decoders in a wheel (the
 ``video`` extra); a packet FFmpeg cannot decode is skipped and counted, never fatal.
 
-The video's rotation metadata (a phone held upright records a display matrix, not turned
-pixels) is not applied: the frames come out as stored.
+A phone held upright stores its pictures on their side, with a display matrix that says how to
+turn them: each picture is turned by it (:attr:`av.VideoFrame.rotation`, rounded to a quarter
+turn), so the frames come out as a player shows them, and their CameraInfo has the turned size
+(an intrinsics file describes the upright pictures). A mirroring in the matrix is not applied.
 """
 
 from __future__ import annotations
@@ -19,6 +21,7 @@ from pathlib import Path
 from typing import Any
 
 import cv2
+import numpy as np
 
 from topolog.errors import OutputError, ParameterError, RecordingError
 from topolog.output.atomic import atomic_output
@@ -128,6 +131,7 @@ def import_video(
                                                  ros2msgs.CAMERA_INFO_MSG.encode())
             info_channel = writer.register_channel(INFO_TOPIC, "cdr", info_schema)
         undecodable = [0]
+        warned: set[str] = set()
         for frame in _pictures(av, container, stream, src, undecodable):
             _check_size(frame.width, frame.height, src)
             if rate_hz is not None:
@@ -140,15 +144,15 @@ def import_video(
                 raise ParameterError(
                     f"picture {written} would be logged {t / 1e9:.3g} s in, past what a ROS 2 "
                     "stamp holds (2^31 s): give the video's real rate with --rate")
-            ok, jpeg = cv2.imencode(".jpg", frame.to_ndarray(format="bgr24"),
-                                    [cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY])
+            picture = _upright(frame, src, warned)
+            ok, jpeg = cv2.imencode(".jpg", picture, [cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY])
             if not ok:
                 skipped += 1
                 continue
             writer.add_message(channel, t,
                                ros2msgs.encode_compressed(t, frame_id, "jpeg", jpeg.tobytes()), t)
             if info_channel is not None and camera is not None:
-                size = (frame.width, frame.height)
+                size = (picture.shape[1], picture.shape[0])
                 writer.add_message(info_channel, t, camera_info(camera, t, frame_id, size), t)
             written += 1
             last_t = t
@@ -182,6 +186,32 @@ def _pictures(av: Any, container: Any, stream: Any, src: Path, undecodable: list
         # the container itself breaks off (a truncated file): keep what was decoded
         undecodable[0] += 1
         log.debug("%s: demuxing stopped: %s", src, error)
+
+
+def _upright(frame: Any, src: Path, warned: set[str]) -> np.ndarray:
+    """Return a decoded picture turned as the video's display matrix says, (H, W, 3) uint8 BGR.
+
+    ``VideoFrame.rotation`` is the counter-clockwise angle the matrix turns the picture by, and
+    ``np.rot90`` turns an image counter-clockwise. A warning is logged once (``warned`` holds the
+    ones given) for an angle that is not a quarter turn (rounded to one) and for a PyAV too old
+    to expose the angle (the pictures are then left as stored).
+    """
+    picture = frame.to_ndarray(format="bgr24")
+    angle = getattr(frame, "rotation", None)
+    if angle is None:
+        if "old" not in warned:
+            warned.add("old")
+            log.warning("%s: this PyAV does not expose the video's rotation; pictures are "
+                        "written as stored (upgrade: pip install -U av)", src)
+        return picture
+    quarters = round(float(angle) / 90.0)
+    if abs(float(angle) - 90.0 * quarters) > 1.0 and "angle" not in warned:
+        warned.add("angle")
+        log.warning("%s: the video is turned by %.1f degrees; its pictures are turned by %d",
+                    src, float(angle), 90 * quarters)
+    if quarters % 4 == 0:
+        return picture
+    return np.ascontiguousarray(np.rot90(picture, quarters % 4))
 
 
 def _check_size(width: int, height: int, src: Path) -> None:
