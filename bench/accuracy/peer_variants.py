@@ -145,6 +145,8 @@ def photo_streams(seq: Sequence) -> list[Sequence]:
         for label in dict.fromkeys(seq.truth.labels)
     }
     places = {label: frames for label, frames in places.items() if frames.size >= 4}
+    if len(places) < 2:
+        return []  # a day of one place has no change to find
     out = []
     for k in range(PHOTO_STREAMS):
         rng = np.random.default_rng(1000 + k)

@@ -341,7 +341,7 @@ def _to_base(name: str, points: np.ndarray, n_base: int, n_variant: int) -> np.n
 
 
 def run_variants(seqs: list[Sequence], names: list[str] | None) -> dict[str, Any]:
-    """Run the single-room negatives and metamorphic variants at every method's defaults."""
+    """Run the single-room negatives, metamorphic variants and photo streams at the defaults."""
     from peer_variants import cuts, hard_negatives, metamorphic, photo_streams
 
     real = [s for s in seqs if s.kind == "real"]
@@ -537,8 +537,10 @@ def variants_table(report: dict[str, Any]) -> str:
         for name, rows in photos.items():
             cells = [f"{base}: {r['mean_f1']:.2f} (rnd {r['random_f1']:.2f})"
                      for base, r in rows.items() if base != "all"]
+            every = rows["all"]
+            mean = "-" if every["mean_f1"] is None else f"{every['mean_f1']:.2f}"
             lines.append(name[:28].ljust(28) + " | ".join(cells)
-                         + f" | all {rows['all']['streams']}: {rows['all']['mean_f1']:.2f}")
+                         + f" | all {every['streams']}: {mean}")
     lines += ["", "revisits right by truth label (claimed / right / precision; nodes):"]
     for name, rows in report.get("revisits_by_label", {}).items():
         cells = [

@@ -86,9 +86,17 @@ def test_every_method_runs_and_the_obvious_cut_is_found(tmp_path: Path) -> None:
 
 
 def test_photo_stream_proxies_are_events_of_one_place_each() -> None:
+    import dataclasses
+
     from peer_variants import PHOTO_EVENTS, PHOTO_INTERVAL_S, PHOTO_STREAMS, photo_streams
 
     seq = _made_up_sequence()
+    # three places, so that which place follows which is drawn, not forced
+    rows = (TruthSegment(0, 27, "a", "place"), TruthSegment(27, 54, "b", "place"),
+            TruthSegment(54, 80, "c", "place"))
+    seq = dataclasses.replace(seq, truth=Truth(rows, unit="frame").at(seq.log_times))  # type: ignore[attr-defined]
+    one = Truth((TruthSegment(0, 80, "a", "place"),), unit="frame").at(seq.log_times)  # type: ignore[attr-defined]
+    assert photo_streams(dataclasses.replace(seq, truth=one)) == []  # one place: nothing to find
     streams = photo_streams(seq)  # type: ignore[arg-type]
     assert len(streams) == PHOTO_STREAMS
     assert len({s.gist.tobytes() for s in streams}) == PHOTO_STREAMS  # each its own draw
@@ -96,6 +104,8 @@ def test_photo_stream_proxies_are_events_of_one_place_each() -> None:
     pairs = zip(streams, again, strict=True)
     assert all(np.array_equal(a.log_times, b.log_times) for a, b in pairs)  # seeded
     base_labels = np.asarray(seq.truth.labels)  # type: ignore[attr-defined]
+    gaps = 0
+    orders = set()
     for s in streams:
         assert s.truth is not None and len(s.truth.regions) == PHOTO_EVENTS - 1
         assert s.margin == 3
@@ -108,7 +118,11 @@ def test_photo_stream_proxies_are_events_of_one_place_each() -> None:
         photo = (steps >= 0.8 * PHOTO_INTERVAL_S - 1e-6) & (steps <= 1.2 * PHOTO_INTERVAL_S + 1e-6)
         off = steps >= 600.0
         assert bool((photo | off).all())
-        assert 1 <= int(off.sum()) < PHOTO_EVENTS  # the camera is off between some events only
-        # and only between two events
+        gaps += int(off.sum())
+        # the camera is off only between two events
         starts = {int(r[0]) for r in s.truth.regions}
         assert all(int(i) + 1 in starts for i in np.flatnonzero(off))
+        events = [s.truth.labels[0]] + [s.truth.labels[i] for i in sorted(starts)]
+        orders.add(tuple(events))
+    assert 1 <= gaps < PHOTO_STREAMS * (PHOTO_EVENTS - 1)  # between some events, not all
+    assert len(orders) > 1  # the places' order is drawn

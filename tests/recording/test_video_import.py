@@ -41,14 +41,14 @@ def _clip(
     pictures: list[np.ndarray],
     fps: int = 10,
     codec: str = "libx264",
-    rotation: int | None = None,
+    matrix: list[int] | None = None,
 ) -> Path:
-    """Encode ``pictures`` (128 x 96 RGB); ``rotation``: the display matrix's angle (CCW)."""
+    """Encode ``pictures`` (128 x 96 RGB); ``matrix``: a display matrix for the container."""
     with av.open(str(path), "w") as container:
         stream = container.add_stream(codec, rate=fps)
         stream.width, stream.height, stream.pix_fmt = 128, 96, "yuv420p"
-        if rotation is not None:
-            stream.set_display_rotation(rotation)
+        if matrix is not None:
+            stream.set_display_matrix(matrix)
         for picture in pictures:
             for packet in stream.encode(av.VideoFrame.from_ndarray(picture, format="rgb24")):
                 container.mux(packet)
@@ -104,31 +104,64 @@ def test_intrinsics_add_a_camera_info_per_picture(tmp_path: Path) -> None:
         assert (frame.camera.width, frame.camera.height) == (128, 96)
 
 
-@pytest.mark.parametrize("rotation", [-90, 90, 180])
-def test_a_turned_video_comes_out_as_a_player_shows_it(tmp_path: Path, rotation: int) -> None:
-    # A phone held upright stores landscape pictures and a display matrix: -90 is a quarter
-    # turn clockwise (the usual portrait clip), 90 counter-clockwise. The white block at the
-    # top left must land where that turn puts it, and the camera info must have the turned size.
+# Display matrices as MP4's track header holds them (16.16 fixed point, the last 2.30): the one
+# a phone held upright writes turns the stored landscape picture a quarter turn clockwise for
+# display (ISO/IEC 14496-12's rotation by 90 degrees); its transpose turns it the other way.
+ONE = 1 << 16
+PORTRAIT = [0, ONE, 0, -ONE, 0, 0, 0, 0, 1 << 30]
+PORTRAIT_OTHER_WAY = [0, -ONE, 0, ONE, 0, 0, 0, 0, 1 << 30]
+UPSIDE_DOWN = [-ONE, 0, 0, 0, -ONE, 0, 0, 0, 1 << 30]
+MIRRORED = [-ONE, 0, 0, 0, ONE, 0, 0, 0, 1 << 30]  # a front camera's left-right mirror
+
+
+def _block_clip(tmp_path: Path, matrix: list[int]) -> tuple[list[np.ndarray], Path]:
+    """Return pictures with a white block at the top left, their clip, and intrinsics."""
     pictures = _pictures(6)
     for picture in pictures:
         picture[:24, :32] = 255
     (tmp_path / "k.txt").write_text("100.0 0 48\n0 100.0 64\n0 0 1\n")
+    return pictures, _clip(tmp_path / "clip.mp4", pictures, matrix=matrix)
+
+
+@pytest.mark.parametrize(
+    ("matrix", "turns", "corner"),
+    [
+        (PORTRAIT, 3, (slice(0, 32), slice(-24, None))),  # clockwise: the top left goes right
+        (PORTRAIT_OTHER_WAY, 1, (slice(-32, None), slice(0, 24))),  # to the bottom left
+        (UPSIDE_DOWN, 2, (slice(-24, None), slice(-32, None))),  # to the bottom right
+    ],
+)
+def test_a_turned_video_comes_out_as_a_player_shows_it(
+    tmp_path: Path, matrix: list[int], turns: int, corner: tuple[slice, slice]
+) -> None:
+    pictures, clip = _block_clip(tmp_path, matrix)
     out = tmp_path / "clip.mcap"
-    import_video(_clip(tmp_path / "clip.mp4", pictures, rotation=rotation), out,
-                 intrinsics=tmp_path / "k.txt")
+    import_video(clip, out, intrinsics=tmp_path / "k.txt")
     with open_recording(out) as recording:
         (info,) = recording.streams()
         frames = list(recording.frames(info.topic, depth=None))
     assert len(frames) == 6
-    corner = {-90: (slice(0, 32), slice(-24, None)), 90: (slice(-32, None), slice(0, 24)),
-              180: (slice(-24, None), slice(-32, None))}[rotation]
     for picture, frame in zip(pictures, frames, strict=True):
-        expected = np.rot90(picture, rotation // 90 % 4)
+        assert frame.image[corner].min() > 200  # the block, where the turn puts it
+        expected = np.rot90(picture, turns)  # and every other pixel with it
         assert frame.image.shape == expected.shape
         assert np.abs(frame.image.astype(int) - expected).mean() < 6
-        assert frame.image[corner].min() > 200  # the block, turned
-        assert frame.camera is not None
+        assert frame.camera is not None  # the camera info has the turned size
         assert (frame.camera.width, frame.camera.height) == expected.shape[1::-1]
+
+
+def test_a_mirroring_matrix_leaves_the_pictures_as_stored(
+    tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    # PyAV reads a left-right mirror's angle as -180: turning by it would put the picture
+    # upside down
+    pictures, clip = _block_clip(tmp_path, MIRRORED)
+    with caplog.at_level("WARNING", logger="topolog"):
+        import_video(clip, tmp_path / "clip.mcap")
+    _, images = _frames(tmp_path / "clip.mcap")
+    for picture, image in zip(pictures, images, strict=True):
+        assert np.abs(image.astype(int) - picture).mean() < 6
+    assert sum("mirrors its pictures" in r.getMessage() for r in caplog.records) == 1
 
 
 def test_the_imported_video_is_annotated_like_any_log(tmp_path: Path) -> None:
@@ -262,4 +295,4 @@ def test_an_angle_that_is_not_a_quarter_turn_or_unknown_is_said_once(
             assert kept is picture
     messages = [r.getMessage() for r in caplog.records]
     assert sum("80.0 degrees" in m for m in messages) == 1
-    assert sum("does not expose the video's rotation" in m for m in messages) == 1
+    assert sum("cannot read the video's rotation" in m for m in messages) == 1

@@ -78,6 +78,7 @@ APPEND_FORMAT = "1"
 #: the reserved keys that describe the original file (copied unchanged on re-annotation)
 _IDENTITY_KEYS = RESERVED_KEYS[:5]
 
+
 @dataclass(frozen=True)
 class AppendBase:
     """What the new tail is built on: the original file's data end and summary.

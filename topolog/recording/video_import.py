@@ -11,12 +11,14 @@ its playback rate). An intrinsics file adds ``sensor_msgs/msg/CameraInfo`` as fo
 A phone held upright stores its pictures on their side, with a display matrix that says how to
 turn them: each picture is turned by it (:attr:`av.VideoFrame.rotation`, rounded to a quarter
 turn), so the frames come out as a player shows them, and their CameraInfo has the turned size
-(an intrinsics file describes the upright pictures). A mirroring in the matrix is not applied.
+(an intrinsics file describes the upright pictures). A matrix that mirrors (a front camera) is
+not applied at all: those pictures are written as stored, with a warning.
 """
 
 from __future__ import annotations
 
 import logging
+import math
 from pathlib import Path
 from typing import Any
 
@@ -191,27 +193,65 @@ def _pictures(av: Any, container: Any, stream: Any, src: Path, undecodable: list
 def _upright(frame: Any, src: Path, warned: set[str]) -> np.ndarray:
     """Return a decoded picture turned as the video's display matrix says, (H, W, 3) uint8 BGR.
 
-    ``VideoFrame.rotation`` is the counter-clockwise angle the matrix turns the picture by, and
-    ``np.rot90`` turns an image counter-clockwise. A warning is logged once (``warned`` holds the
-    ones given) for an angle that is not a quarter turn (rounded to one) and for a PyAV too old
-    to expose the angle (the pictures are then left as stored).
+    ``VideoFrame.rotation`` is the counter-clockwise angle the matrix turns the picture by (a
+    portrait phone clip's ``[0 1; -1 0]`` reads -90: a quarter turn clockwise), and ``np.rot90``
+    turns an image counter-clockwise. The angle is only the matrix's turn when the matrix does
+    not mirror (a left-right mirror reads -180), so a mirroring matrix leaves the picture as
+    stored. A warning is logged once each (``warned`` holds the ones given) for that, for an
+    angle that is not a quarter turn (rounded to one), and for an angle PyAV cannot give (too old
+    a PyAV, or a singular matrix): the picture is then left as stored.
     """
     picture = frame.to_ndarray(format="bgr24")
-    angle = getattr(frame, "rotation", None)
-    if angle is None:
-        if "old" not in warned:
-            warned.add("old")
-            log.warning("%s: this PyAV does not expose the video's rotation; pictures are "
-                        "written as stored (upgrade: pip install -U av)", src)
+    if _mirrors(frame):
+        _warn_once(warned, "mirror", "%s: the video's display matrix mirrors its pictures; they "
+                   "are written as stored", src)
         return picture
-    quarters = round(float(angle) / 90.0)
-    if abs(float(angle) - 90.0 * quarters) > 1.0 and "angle" not in warned:
-        warned.add("angle")
-        log.warning("%s: the video is turned by %.1f degrees; its pictures are turned by %d",
-                    src, float(angle), 90 * quarters)
+    try:
+        angle = float(frame.rotation)  # absent from an older PyAV
+    except (AttributeError, TypeError, ValueError, OverflowError):
+        _warn_once(warned, "angle?", "%s: cannot read the video's rotation (PyAV too old, or a "
+                   "broken display matrix); pictures are written as stored", src)
+        return picture
+    if not math.isfinite(angle):
+        _warn_once(warned, "angle?", "%s: the video's display matrix has no rotation; pictures "
+                   "are written as stored", src)
+        return picture
+    quarters = round(angle / 90.0)
+    if abs(angle - 90.0 * quarters) > 1.0:
+        _warn_once(warned, "angle", "%s: the video is turned by %.1f degrees; its pictures are "
+                   "turned by %d", src, angle, 90 * quarters)
     if quarters % 4 == 0:
         return picture
     return np.ascontiguousarray(np.rot90(picture, quarters % 4))
+
+
+def _mirrors(frame: Any) -> bool:
+    """Whether the picture's display matrix mirrors it (its 2 x 2 part has a negative determinant).
+
+    The matrix is nine native-endian int32 (libavutil/display.h); a frame without one, or side
+    data PyAV does not expose, does not mirror.
+    """
+    try:
+        data = frame.side_data.get(_display_matrix_type())
+        values = np.frombuffer(bytes(data), dtype=np.int32, count=9) if data is not None else None
+    except (AttributeError, TypeError, ValueError, ImportError):
+        return False
+    if values is None:
+        return False
+    a, b, c, d = (int(v) for v in values[[0, 1, 3, 4]])
+    return a * d - b * c < 0
+
+
+def _display_matrix_type() -> Any:
+    from av.sidedata.sidedata import Type
+
+    return Type.DISPLAYMATRIX
+
+
+def _warn_once(warned: set[str], key: str, message: str, *args: object) -> None:
+    if key not in warned:
+        warned.add(key)
+        log.warning(message, *args)
 
 
 def _check_size(width: int, height: int, src: Path) -> None:
