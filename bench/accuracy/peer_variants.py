@@ -19,7 +19,8 @@ variant log would give the same vectors), with its own clock:
 * ``neg:<kind>@<rate>Hz``: hard negatives made from one real frame (rtabmap corridor frame 30,
   20 s at 10 Hz and at 30 Hz): the camera swaying across the view, and on top of that rolling
   (swinging, or turned by 30 degrees at 10 s and held), lights changing, bursts of motion blur
-  (15 and 31 pixels) or defocus, sensor noise, a person walking past, or a hand-held shake.
+  (15 and 31 pixels) or defocus, sensor noise, a person walking past, or a hand-held shake;
+  and a hand-held camera turned about its three axes in turn (yaw, pitch, roll: ``rpy``).
   These go through ``topolog import`` and the pipeline like the others;
 * ``photos:<base>#<k>``: a photo-stream proxy (a wearable camera's day, one photo every ~30 s):
   17 events, each a true place of ``<base>`` seen from its frames in a random order (a person
@@ -253,6 +254,26 @@ def _handheld(base: np.ndarray, s: float) -> np.ndarray:
     return cv2.warpAffine(_sway(base, s), turn, (w, h))
 
 
+def _rpy(base: np.ndarray, s: float) -> np.ndarray:
+    """Turn a hand-held camera about its three axes in turn, as at a desk (TUM's fr1/rpy).
+
+    The view is a 2x zoom into the frame (the frame stands for the scene around the camera). It
+    yaws across the whole frame for 7 s, pitches over its whole height for the next 7 s, then
+    rolls by up to 35 degrees, each swing 3.5 s long: larger turns than the sway, and each
+    window's views differ from the other window's (the medians of a yawing and of a pitching
+    camera).
+    """
+    h, w = base.shape[:2]
+    swing = np.sin(2 * np.pi * s / 3.5)
+    yaw = swing if s < 7.0 else 0.0
+    pitch = swing if 7.0 <= s < 14.0 else 0.0
+    roll = 35.0 * swing if s >= 14.0 else 0.0
+    cx, cy = w / 2 * (1 + yaw / 2), h / 2 * (1 + pitch / 2)
+    turn = cv2.getRotationMatrix2D((cx, cy), roll, 2.0)  # 2x zoom about the view's centre
+    turn[:, 2] += (w / 2 - cx, h / 2 - cy)
+    return cv2.warpAffine(base, turn, (w, h), borderMode=cv2.BORDER_REFLECT)
+
+
 HARD_NEGATIVES: dict[str, Callable[[np.ndarray, float], np.ndarray]] = {
     "pan": _sway,
     "roll": _roll,
@@ -264,6 +285,7 @@ HARD_NEGATIVES: dict[str, Callable[[np.ndarray, float], np.ndarray]] = {
     "noise": _noise,
     "person": _person,
     "handheld": _handheld,
+    "rpy": _rpy,
 }
 #: the rates each hard negative is made at: the bench's import rate, and a camera's 30 Hz
 HARD_NEGATIVE_RATES_HZ = (10.0, 30.0)
