@@ -213,7 +213,7 @@ def _upright(frame: Any, src: Path, warned: set[str]) -> np.ndarray:
                    "broken display matrix); pictures are written as stored", src)
         return picture
     if not math.isfinite(angle):
-        _warn_once(warned, "angle?", "%s: the video's display matrix has no rotation; pictures "
+        _warn_once(warned, "angle?", "%s: the video's display matrix is singular; pictures "
                    "are written as stored", src)
         return picture
     quarters = round(angle / 90.0)
