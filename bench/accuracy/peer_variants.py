@@ -26,7 +26,9 @@ variant log would give the same vectors), with its own clock:
   17 events, each a true place of ``<base>`` seen from its frames in a random order (a person
   looks around; no two events in a row in the same place), 20 to 89 photos long, the clock
   jumping 10 to 60 minutes between one event in five (the camera off). Labelled: each event
-  start is a true change, matched within 3 photos.
+  start is a true change, matched within 3 photos;
+* ``walk:<base>#<k>``: the same, with views that drift through the place (each photo at most 2
+  frames of the place from the one before) instead of coming in no order.
 
 The clock of a sequence is its assumed real rate (:data:`peer_data.REAL_RATE_HZ`): the image
 folders carry no time stamps, and the ``place`` method measures its windows in seconds.
@@ -131,12 +133,19 @@ PHOTO_EVENTS = 17
 PHOTO_INTERVAL_S = 30.0
 
 
-def photo_streams(seq: Sequence) -> list[Sequence]:
+#: the walking proxies' largest step through a place's frames from one photo to the next
+PHOTO_WALK_STEP = 2
+
+
+def photo_streams(seq: Sequence, *, walk: bool = False) -> list[Sequence]:
     """Return photo-stream proxies of a labelled sequence (seeded: the same every run).
 
-    A wearable camera's photos of one event are views of one place in no order: each event draws
-    its photos from one true place's frames, never the same frame twice in a row (a repeat would
-    be a pause). The stream's truth is the places' labels, so each event start is a change.
+    A wearable camera's photos of one event are views of one place: each event draws its photos
+    from one true place's frames, never the same frame twice in a row (a repeat would be a
+    pause). Without ``walk`` they come in no order (a person looking around); with it, each
+    photo is at most :data:`PHOTO_WALK_STEP` frames of the place from the one before (views that
+    drift through the place, as when sitting or walking in it). The stream's truth is the places'
+    labels, so each event start is a change.
     """
     if seq.truth is None:
         return []
@@ -159,15 +168,23 @@ def photo_streams(seq: Sequence) -> list[Sequence]:
             previous = label
             if event and rng.random() < 0.2:
                 now += rng.uniform(600.0, 3600.0)  # the camera off between two events
-            last = -1
+            frames = places[label]
+            at, last = (int(rng.integers(frames.size)) if walk else 0), -1
             for _ in range(int(rng.integers(20, 90))):
-                pool = places[label][places[label] != last]
-                last = int(rng.choice(pool))
+                if walk:
+                    at = int(np.clip(at + rng.integers(-PHOTO_WALK_STEP, PHOTO_WALK_STEP + 1),
+                                     0, frames.size - 1))
+                    if frames[at] == last:  # stood still: take the next frame instead
+                        at = at + 1 if at + 1 < frames.size else at - 1
+                    last = int(frames[at])
+                else:
+                    last = int(rng.choice(frames[frames != last]))
                 index.append(last)
                 clock.append(now)
                 now += PHOTO_INTERVAL_S * rng.uniform(0.8, 1.2)
         times = np.round(np.asarray(clock) * NS).astype(np.int64)
-        out.append(derive(seq, f"photos:{seq.name}#{k}", np.asarray(index), times, margin=3))
+        name = f"{'walk' if walk else 'photos'}:{seq.name}#{k}"
+        out.append(derive(seq, name, np.asarray(index), times, margin=3))
     return out
 
 

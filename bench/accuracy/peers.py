@@ -362,7 +362,7 @@ def run_variants(seqs: list[Sequence], names: list[str] | None) -> dict[str, Any
         "revisits_by_label": revisit_rows([s for s in real if s.truth is not None], negatives),
         "photo_streams": {},
     }
-    photos = [p for seq in real for p in photo_streams(seq)]
+    photos = [p for seq in real for walk in (False, True) for p in photo_streams(seq, walk=walk)]
     for name in chosen:
         runner = table[name][0]
         rows = {}
@@ -405,7 +405,7 @@ def photo_stream_rows(photos: list[Sequence], runner: Any) -> dict[str, Any]:
     for seq in photos:
         row = score(seq, runner(seq, {}))
         row["random"] = _random(seq, row["detections"])
-        by_base.setdefault(seq.name.split(":", 1)[1].split("#")[0], []).append(row)
+        by_base.setdefault(seq.name.split("#")[0], []).append(row)  # "photos:<base>"
     rows = {
         base: {
             "streams": len(scores),
@@ -416,9 +416,11 @@ def photo_stream_rows(photos: list[Sequence], runner: Any) -> dict[str, Any]:
         }
         for base, scores in by_base.items()
     }
-    every = [r["f1"] for scores in by_base.values() for r in scores]
-    rows["all"] = {"streams": len(every), "mean_f1": round(float(np.mean(every)), 3) if every
-                   else None}
+    for kind in ("photos", "walk"):
+        every = [r["f1"] for base, scores in by_base.items() if base.startswith(kind + ":")
+                 for r in scores]
+        rows[f"all {kind}"] = {"streams": len(every),
+                               "mean_f1": round(float(np.mean(every)), 3) if every else None}
     return rows
 
 
@@ -531,16 +533,17 @@ def variants_table(report: dict[str, Any]) -> str:
         lines.append(name[:28].ljust(28) + "".join(cells))
     photos = report.get("photo_streams", {})
     if photos:
-        lines += ["", "photo-stream proxies (events of one place's frames in random order, a photo "
-                  "every ~30 s; mean F1 over the streams drawn from each sequence, and of as many "
-                  "change points at random):"]
+        lines += ["", "photo-stream proxies (events of one place's frames, a photo every ~30 s, in "
+                  "random order (photos:) or drifting through the place (walk:); mean F1 over the "
+                  "streams drawn from each sequence, and of as many change points at random):"]
         for name, rows in photos.items():
             cells = [f"{base}: {r['mean_f1']:.2f} (rnd {r['random_f1']:.2f})"
-                     for base, r in rows.items() if base != "all"]
-            every = rows["all"]
-            mean = "-" if every["mean_f1"] is None else f"{every['mean_f1']:.2f}"
-            lines.append(name[:28].ljust(28) + " | ".join(cells)
-                         + f" | all {every['streams']}: {mean}")
+                     for base, r in rows.items() if not base.startswith("all")]
+            means = [
+                f"{key} {r['streams']}: " + ("-" if r["mean_f1"] is None else f"{r['mean_f1']:.2f}")
+                for key, r in rows.items() if key.startswith("all")
+            ]
+            lines.append(name[:28].ljust(28) + " | ".join(cells + means))
     lines += ["", "revisits right by truth label (claimed / right / precision; nodes):"]
     for name, rows in report.get("revisits_by_label", {}).items():
         cells = [

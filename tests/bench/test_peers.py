@@ -88,7 +88,13 @@ def test_every_method_runs_and_the_obvious_cut_is_found(tmp_path: Path) -> None:
 def test_photo_stream_proxies_are_events_of_one_place_each() -> None:
     import dataclasses
 
-    from peer_variants import PHOTO_EVENTS, PHOTO_INTERVAL_S, PHOTO_STREAMS, photo_streams
+    from peer_variants import (
+        PHOTO_EVENTS,
+        PHOTO_INTERVAL_S,
+        PHOTO_STREAMS,
+        PHOTO_WALK_STEP,
+        photo_streams,
+    )
 
     seq = _made_up_sequence()
     # three places, so that which place follows which is drawn, not forced
@@ -126,3 +132,20 @@ def test_photo_stream_proxies_are_events_of_one_place_each() -> None:
         orders.add(tuple(events))
     assert 1 <= gaps < PHOTO_STREAMS * (PHOTO_EVENTS - 1)  # between some events, not all
     assert len(orders) > 1  # the places' order is drawn
+    # in random order, a photo may be anywhere in its place; walking, near the one before
+    assert max(_largest_step(s, gist, base_labels) for s in streams) > PHOTO_WALK_STEP + 1
+    for s in photo_streams(seq, walk=True):  # type: ignore[arg-type]
+        assert s.name.startswith("walk:") and len(s.truth.regions) == PHOTO_EVENTS - 1
+        assert 1 <= _largest_step(s, gist, base_labels) <= PHOTO_WALK_STEP + 1
+
+
+def _largest_step(stream: object, gist: np.ndarray, labels: np.ndarray) -> int:
+    """Largest move, in positions among its place's frames, between two photos of one event."""
+    rows = [int(np.flatnonzero((gist == g).all(axis=1))[0]) for g in stream.gist]  # type: ignore[attr-defined]
+    largest = 0
+    for a, b in zip(rows[:-1], rows[1:], strict=True):
+        if labels[a] == labels[b]:
+            frames = np.flatnonzero(labels == labels[a])
+            step = int(np.searchsorted(frames, b) - np.searchsorted(frames, a))
+            largest = max(largest, abs(step))
+    return largest
