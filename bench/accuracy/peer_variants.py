@@ -28,7 +28,11 @@ variant log would give the same vectors), with its own clock:
   jumping 10 to 60 minutes between one event in five (the camera off). Labelled: each event
   start is a true change, matched within 3 photos;
 * ``walk:<base>#<k>``: the same, with views that drift through the place (each photo at most 2
-  frames of the place from the one before) instead of coming in no order.
+  frames of the place from the one before) instead of coming in no order;
+* ``photos:pooled#<k>``, ``walk:pooled#<k>``: the same drawn from the places of every real
+  sequence at once (:func:`pooled`: the Pepper office floor, the rtabmap corridor's building and
+  the 7-Scenes kitchen), so that an event may follow one in another building, as a day's events
+  do (home, a street, an office).
 
 The clock of a sequence is its assumed real rate (:data:`peer_data.REAL_RATE_HZ`): the image
 folders carry no time stamps, and the ``place`` method measures its windows in seconds.
@@ -135,6 +139,35 @@ PHOTO_INTERVAL_S = 30.0
 
 #: the walking proxies' largest step through a place's frames from one photo to the next
 PHOTO_WALK_STEP = 2
+
+
+def pooled(seqs: list[Sequence]) -> Sequence:
+    """Return the real sequences one after another as one labelled sequence (for photo streams).
+
+    Each frame is labelled ``<sequence>:<its place>``, a one-place sequence's frames
+    ``<sequence>:room``; transitions (and frames without truth) stay transitions, so no event is
+    drawn from them. The clock is not meant to be run: :func:`photo_streams` gives its own.
+    """
+    labels: list[str] = []
+    for seq in seqs:
+        if seq.truth is None:
+            labels += [f"{seq.name}:room"] * seq.n
+            continue
+        for label, kind in zip(seq.truth.labels, seq.truth.kinds, strict=True):
+            labels.append(f"{seq.name}:{label}" if kind == "place" else f"transition:{seq.name}")
+    stamps = np.arange(len(labels), dtype=np.int64) * NS
+    return dataclasses.replace(
+        seqs[0],
+        name="pooled",
+        images=[image for seq in seqs for image in seq.images],
+        log_times=stamps,
+        gist=np.concatenate([seq.gist for seq in seqs]),
+        bubble=np.concatenate([seq.bubble for seq in seqs]),
+        eta00=np.concatenate([seq.eta00 for seq in seqs]),
+        variance=np.concatenate([seq.variance for seq in seqs]),
+        truth=truth_from_labels(stamps, labels).at(stamps),
+        rate_hz=None,
+    )
 
 
 def photo_streams(seq: Sequence, *, walk: bool = False) -> list[Sequence]:

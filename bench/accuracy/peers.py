@@ -342,7 +342,7 @@ def _to_base(name: str, points: np.ndarray, n_base: int, n_variant: int) -> np.n
 
 def run_variants(seqs: list[Sequence], names: list[str] | None) -> dict[str, Any]:
     """Run the single-room negatives, metamorphic variants and photo streams at the defaults."""
-    from peer_variants import cuts, hard_negatives, metamorphic, photo_streams
+    from peer_variants import cuts, hard_negatives, metamorphic, photo_streams, pooled
 
     real = [s for s in seqs if s.kind == "real"]
     negatives = [s for s in real if s.truth is None]
@@ -362,7 +362,9 @@ def run_variants(seqs: list[Sequence], names: list[str] | None) -> dict[str, Any
         "revisits_by_label": revisit_rows([s for s in real if s.truth is not None], negatives),
         "photo_streams": {},
     }
-    photos = [p for seq in real for walk in (False, True) for p in photo_streams(seq, walk=walk)]
+    # per labelled sequence, then from all of them at once (events in several buildings)
+    bases = real + [pooled(real)] if len(real) > 1 else real
+    photos = [p for seq in bases for walk in (False, True) for p in photo_streams(seq, walk=walk)]
     for name in chosen:
         runner = table[name][0]
         rows = {}
@@ -417,8 +419,9 @@ def photo_stream_rows(photos: list[Sequence], runner: Any) -> dict[str, Any]:
         for base, scores in by_base.items()
     }
     for kind in ("photos", "walk"):
-        every = [r["f1"] for base, scores in by_base.items() if base.startswith(kind + ":")
-                 for r in scores]
+        # the streams of each labelled sequence (the pooled ones have their own row)
+        every = [r["f1"] for base, scores in by_base.items()
+                 if base.startswith(kind + ":") and base != f"{kind}:pooled" for r in scores]
         rows[f"all {kind}"] = {"streams": len(every),
                                "mean_f1": round(float(np.mean(every)), 3) if every else None}
     return rows

@@ -149,3 +149,29 @@ def _largest_step(stream: object, gist: np.ndarray, labels: np.ndarray) -> int:
             step = int(np.searchsorted(frames, b) - np.searchsorted(frames, a))
             largest = max(largest, abs(step))
     return largest
+
+
+def test_the_pooled_sequence_keeps_each_frame_and_names_its_sequence() -> None:
+    import dataclasses
+
+    from peer_variants import photo_streams, pooled
+
+    first = _made_up_sequence()
+    rows = (TruthSegment(0, 30, "a", "place"), TruthSegment(30, 40, "a", "transition"),
+            TruthSegment(40, 80, "b", "place"))
+    first = dataclasses.replace(first, truth=Truth(rows, unit="frame").at(first.log_times))  # type: ignore[attr-defined]
+    room = dataclasses.replace(_made_up_sequence(), name="room_only", truth=None)
+    room = dataclasses.replace(room, gist=room.gist * 7.0)  # other frames than the first's
+    both = pooled([first, room])  # type: ignore[list-item]
+    assert both.n == 160 and both.truth is not None
+    assert np.array_equal(both.gist, np.concatenate([first.gist, room.gist]))  # type: ignore[attr-defined]
+    labels, kinds = both.truth.labels, both.truth.kinds
+    assert labels[0] == "made_up:a" and labels[45] == "made_up:b"
+    assert list(kinds[30:40]) == ["transition"] * 10  # no event is drawn from a transition
+    assert set(labels[80:]) == {"room_only:room"} and set(kinds[80:]) == {"place"}
+    # a place of the same label in two sequences stays two places
+    twin = dataclasses.replace(first, name="twin", gist=first.gist * 3.0)  # type: ignore[attr-defined]
+    assert len(set(pooled([first, twin]).truth.place_ids) - {-1}) == 4  # type: ignore[list-item, union-attr]
+    # its photo streams draw events from the places of both sequences
+    drawn = {label.split(":")[0] for s in photo_streams(both) for label in s.truth.labels}  # type: ignore[union-attr]
+    assert drawn == {"made_up", "room_only"}
