@@ -51,11 +51,12 @@ Statistic
 Decision
     A change point at the first frame after the boundary when the statistic exceeds its bar,
     ``max(threshold, spread_ratio x spread)`` (``threshold x gap_factor`` across a gap), and is the
-    largest statistic within ``min_place_s`` seconds and ``min_place_frames`` boundaries on either
-    side. ``threshold`` is absolute (reference units); ``spread`` is the windows' own robust spread
-    (the median over dimensions of ``1.4826 x`` the median absolute deviation, averaged over the
-    two windows): a camera sweeping one room widens it and raises its bar, a clean change between
-    two steady views does not, and it can never lower the bar below ``threshold``.
+    largest statistic within ``min_place_s`` seconds and ``min_place_frames - 1`` boundaries on
+    either side. ``threshold`` is absolute (reference units); ``spread`` is the windows' own
+    robust spread (the median over dimensions of ``1.4826 x`` the median absolute deviation,
+    averaged over the two windows): a camera sweeping one room widens it and raises its bar, a
+    clean change between two steady views does not, and it can never lower the bar below
+    ``threshold``.
 
 Causal and offline are one computation. The rule uses the frames within a fixed span of log time
 around a boundary, and nothing fitted to the whole log, so :class:`MeanShiftPlaceDetector` decides
@@ -147,8 +148,12 @@ class MeanShiftPlaceDetector:
     min_place_s : float, default 4.0
         A change is the largest statistic within this many seconds on either side (the shortest
         place) ...
-    min_place_frames : int, default 2
-        ... and within this many boundaries.
+    min_place_frames : int, default 3
+        ... and over the ``min_place_frames - 1`` boundaries on either side (the shortest place
+        in frames). 3: two boundaries, half the window's frame floor, as ``min_place_s`` is half
+        of ``window_s``; where the floor holds (photo streams, sparse keyframes) the statistic
+        around a change stays high over that floor, and a span of one boundary let its noise
+        make two change points of one change.
     blur_drop : float or None, default 0.5
         Sharpness drop (log units) that marks a blurred frame; None: no blur gate.
     blur_ref_s : float, default 10.0
@@ -193,7 +198,7 @@ class MeanShiftPlaceDetector:
         threshold: float = 1.3,
         spread_ratio: float = 1.5,
         min_place_s: float = 4.0,
-        min_place_frames: int = 2,
+        min_place_frames: int = 3,
         blur_drop: float | None = 0.5,
         blur_ref_s: float = 10.0,
         blur_ref_frames: int = 9,
