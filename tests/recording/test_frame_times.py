@@ -1,7 +1,8 @@
-"""``topolog import --times``: frame times from file names (TUM, EuRoC) or a times file (KITTI)."""
+"""``topolog import --times``: frame times from file names (TUM, EuRoC, dates) or a times file."""
 
 from __future__ import annotations
 
+from decimal import Decimal
 from pathlib import Path
 
 import cv2
@@ -12,7 +13,7 @@ from typer.testing import CliRunner
 from topolog.cli import app
 from topolog.errors import ParameterError
 from topolog.recording import open_recording
-from topolog.recording.frame_times import file_number, file_times, name_times
+from topolog.recording.frame_times import date_time_ns, file_number, file_times, name_times
 from topolog.recording.importer import import_folder
 
 NS = 1_000_000_000
@@ -64,6 +65,59 @@ def test_frame_numbers_are_not_taken_for_times(tmp_path: Path) -> None:
         name_times([tmp_path / f"frame-{i:06d}.color.png" for i in range(3)], [])
     with pytest.raises(ParameterError, match="'depth.png' has no number"):
         name_times([tmp_path / "1305031102.1.png"], [tmp_path / "depth.png"])
+
+
+#: 2015-06-01 09:30:12 UTC, s since 1970
+JUNE_1 = 1433151012
+
+
+@pytest.mark.parametrize(("name", "seconds"), [
+    ("IMG_20150601_093012.jpg", JUNE_1),  # Android
+    ("IMG_20150601_093012_1.jpg", JUNE_1),  # its burst counter is no fraction
+    ("PXL_20150601_093012123.jpg", JUNE_1 + Decimal("0.123")),  # Pixel: ms appended
+    ("20150601_093012_000.jpg", JUNE_1),  # wearable cameras
+    ("B00000123_21I5H3_20150601_093012E.JPG", JUNE_1),  # Autographer
+    ("2015-06-01 09.30.12.jpg", JUNE_1),  # desktop photo imports
+    ("Screenshot_2015-06-01-09-30-12.png", JUNE_1),
+    ("2015-06-01T09:30:12.25.jpg", JUNE_1 + Decimal("0.25")),  # ISO 8601
+    ("20150601093012.jpg", JUNE_1),
+    ("20151301_093012.jpg", None),  # month 13
+    ("20150601_253012.jpg", None),  # hour 25
+    ("2015-06_01 09.30.12.jpg", None),  # the date's separators differ
+    ("frame-000012.color.jpg", None),
+    ("1403636579763555584.png", None),  # EuRoC: year 1403
+    ("120150601_093012.jpg", None),  # inside a longer number
+])
+def test_a_date_and_time_in_a_name_is_read_as_utc(name: str, seconds: Decimal | None) -> None:
+    got = date_time_ns(Path(name))
+    assert got == (None if seconds is None else int(seconds * NS))
+
+
+def test_photos_named_by_date_import_at_their_times_in_time_order(tmp_path: Path) -> None:
+    """The last integer of a phone's names is the time of day: it used to mix two days."""
+    folder = tmp_path / "phone"
+    folder.mkdir()
+    names = ["IMG_20150601_233000.jpg", "IMG_20150601_233030.jpg",  # the evening
+             "IMG_20150602_000500.jpg", "IMG_20150602_000530.jpg"]  # then after midnight
+    colours = []
+    for i, name in enumerate(names):
+        colour = np.full((8, 8, 3), 40 * (i + 1), np.uint8)
+        cv2.imwrite(str(folder / name), colour)
+        colours.append(colour)
+    assert sorted(names, key=lambda n: file_number(Path(n))) == names
+    for options, stamps in [({"times": "names"}, [0, 30, 2100, 2130]),
+                            ({"rate_hz": 1.0}, [0, 1, 2, 3])]:
+        out = tmp_path / f"{len(stamps)}-{options}.mcap"
+        import_folder(folder, out, **options)  # type: ignore[arg-type]
+        with open_recording(out) as rec:
+            frames = list(rec.frames("/camera/image"))
+        assert [(f.log_time - frames[0].log_time) / NS for f in frames] == stamps
+        for frame, colour in zip(frames, colours, strict=True):  # each frame in its place
+            assert abs(int(frame.image.mean()) - int(colour.mean())) <= 2
+    # names that are numbers keep their meaning, even where one would also read as a date
+    unix = [tmp_path / "2010101010101010101.png", tmp_path / "2010101010101010102.png"]
+    assert [name_times(unix, []).images[p] for p in unix] == [2010101010101010101,
+                                                               2010101010101010102]
 
 
 def test_a_times_file_is_tum_lines_kitti_lines_or_an_error(tmp_path: Path) -> None:

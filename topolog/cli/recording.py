@@ -85,9 +85,9 @@ def import_(
         None, "--rate", help="Frame rate in Hz (frame i at i/rate s); or give --times."
     ),
     times: str | None = typer.Option(
-        None, "--times", help="'names' (file names are times: TUM, EuRoC), 'exif' (photos' "
-        "EXIF DateTimeOriginal) or a text file of times in seconds ('TIME PATH' lines as TUM's "
-        "rgb.txt, or one 'TIME' per frame)."
+        None, "--times", help="'names' (file names are times: TUM, EuRoC, or dates as "
+        "IMG_20150601_093012.jpg), 'exif' (photos' EXIF DateTimeOriginal) or a text file of "
+        "times in seconds ('TIME PATH' lines as TUM's rgb.txt, or one 'TIME' per frame)."
     ),
     depth: str | None = typer.Option(None, "--depth", help="Glob of 16-bit depth PNGs (mm)."),
     intrinsics: Path | None = typer.Option(

@@ -10,7 +10,12 @@ in seconds. Four sources, one per dataset habit:
     (``1403636579763555584.png``: nanoseconds). A name with a decimal point is in seconds; an
     integer one is taken in the unit (s, ms, us or ns) that makes it a Unix time between 1990
     and 2100, the same unit for every file, so frame numbers (``frame-000012``) are refused
-    rather than read as times.
+    rather than read as times. When every name holds a date and time instead (phones, wearable
+    and time-lapse cameras: ``IMG_20150601_093012.jpg``, ``PXL_20230101_120000123.jpg`` with its
+    milliseconds, ``20150601_093012_000.jpg``, ``2015-06-01 09.30.12.jpg``), that is the time,
+    read as UTC (only the intervals matter to topolog). Digits after the seconds belong to it
+    only when they follow directly or after ``.`` or ``,``: ``_1`` (a phone's burst counter) and
+    ``_000`` are not a fraction.
 ``--times exif``
     Each JPEG's EXIF ``DateTimeOriginal`` (:mod:`topolog.recording.exif`): a photo stream, a
     wearable or a time-lapse camera. A photo without one is left out, with a count.
@@ -23,11 +28,14 @@ in seconds. Four sources, one per dataset habit:
     Unix time in ms, us or ns (EuRoC's nanoseconds), it is read in that unit.
 
 A frame's file number (:func:`file_number`) is the last integer in its name, or the whole name
-when it is a decimal number (TUM), so a TUM folder sorts by time even under ``--rate``.
+when it is a decimal number (TUM), or its date and time (in seconds) when it holds one, so a TUM
+folder or a phone's photos sort by time even under ``--rate`` (the last integer of
+``IMG_20150601_093012.jpg`` is the time of day, which would mix the days of a folder).
 """
 
 from __future__ import annotations
 
+import datetime as dt
 import re
 from dataclasses import dataclass
 from decimal import Decimal, InvalidOperation
@@ -38,6 +46,15 @@ from topolog.recording.exif import photo_time_ns
 
 _INTEGER = re.compile(r"\d+", re.ASCII)
 _DECIMAL_STEM = re.compile(r"\d+\.\d+", re.ASCII)
+#: A date and time in a file name: year (1900-2099), month, day, hour, minute, second, each pair
+#: of the date and of the time split by one same separator or none, then digits of a fraction
+#: appended directly or after "." / ",". Not inside a longer number.
+_DATE_TIME = re.compile(
+    r"(?<!\d)((?:19|20)\d\d)([-_.]?)(\d\d)\2(\d\d)[-_ T.]?(\d\d)([-_.:]?)(\d\d)\6(\d\d)"
+    r"(?:(\d{1,9})|[.,](\d{1,9}))?(?!\d)",
+    re.ASCII,
+)
+_EPOCH = dt.datetime(1970, 1, 1, tzinfo=dt.timezone.utc)
 #: Unix times a file name may stand for, in seconds (1990 to 2100): what picks an integer's unit.
 _PLAUSIBLE_S = (631_152_000, 4_102_444_800)
 #: Nanoseconds per unit of an integer file name, in the order tried.
@@ -56,8 +73,32 @@ def file_number(path: Path) -> Decimal:
     """
     if _DECIMAL_STEM.fullmatch(path.stem):
         return Decimal(path.stem)
+    stamp = None if path.stem.isdigit() else date_time_ns(path)  # a bare integer is a number
+    if stamp is not None:
+        return Decimal(stamp) / 10**9
     numbers = _INTEGER.findall(path.name)
     return Decimal(numbers[-1]) if numbers else Decimal(-1)
+
+
+def date_time_ns(path: Path) -> int | None:
+    """Return the date and time a file's name holds, ns since 1970 read as UTC (None: none).
+
+    The last date and time of the name without its suffix (see the module docstring); one that is
+    no real date (``20151301_...``), or before 1970, is none.
+    """
+    matches = list(_DATE_TIME.finditer(path.stem))
+    if not matches:
+        return None
+    year, _, month, day, hour, _, minute, second, appended, separated = matches[-1].groups()
+    try:
+        when = dt.datetime(int(year), int(month), int(day), int(hour), int(minute), int(second),
+                           tzinfo=dt.timezone.utc)
+    except ValueError:  # month 13, 31 February, hour 24, ...
+        return None
+    digits = appended or separated or ""
+    fraction = int((digits + "000000000")[:9]) if digits else 0
+    seconds = int((when - _EPOCH).total_seconds())
+    return seconds * 10**9 + fraction if seconds >= 0 else None
 
 
 @dataclass(frozen=True)
@@ -92,6 +133,9 @@ def name_times(images: list[Path], depths: list[Path]) -> FrameTimes:
         A name without a number, or integer names that are no Unix time in any unit.
     """
     files = images + depths
+    stamps = _date_times(files)
+    if stamps is not None:
+        return FrameTimes({p: stamps[p] for p in images}, {p: stamps[p] for p in depths})
     numbers = {p: file_number(p) for p in files}
     bad = next((p for p, n in numbers.items() if n < 0), None)
     if bad is not None:
@@ -101,14 +145,29 @@ def name_times(images: list[Path], depths: list[Path]) -> FrameTimes:
     if unit is None:
         raise ParameterError(
             f"--times names: file names such as {files[0].name!r} are not Unix times in s, ms, "
-            "us or ns (frame numbers?); give the frame rate with --rate HZ or the times with "
-            "--times FILE"
+            "us or ns, nor all dates and times (frame numbers?); give the frame rate with "
+            "--rate HZ or the times with --times FILE"
         )
     out: dict[Path, int] = {}
     for path, number in numbers.items():
         scale = unit if number == number.to_integral_value() else _UNITS["s"]
         out[path] = int(number * scale)
     return FrameTimes({p: out[p] for p in images}, {p: out[p] for p in depths})
+
+
+def _date_times(files: list[Path]) -> dict[Path, int] | None:
+    """Return each file's date and time, when every name holds one and the names are not numbers.
+
+    Decimal names (TUM) are seconds, and integer names that are Unix times in one unit (EuRoC)
+    are read so: a 19-digit Unix time in ns may also read as a date (``2010101010101010101``).
+    """
+    if any(_DECIMAL_STEM.fullmatch(p.stem) for p in files):
+        return None
+    if all(p.stem.isdigit() for p in files) and _unix_unit([Decimal(p.stem) for p in files]):
+        return None
+    stamps = {p: date_time_ns(p) for p in files}
+    found = {p: t for p, t in stamps.items() if t is not None}
+    return found if len(found) == len(files) else None
 
 
 def _unix_unit(numbers: list[Decimal]) -> int | None:
