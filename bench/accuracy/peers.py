@@ -85,8 +85,8 @@ def _topolog(method: str, normalization: str = "offline", clock: str = "real") -
     return run
 
 
-#: around the place method's defaults (threshold 1.3, window_s 8): what a per-sequence tuning buys
-PLACE_GRID = [{"threshold": t, "window_s": w} for w in (6.0, 8.0, 12.0) for t in (1.1, 1.3, 1.5)]
+#: around the place method's defaults (threshold 1.15, window_s 8): what a per-sequence tuning buys
+PLACE_GRID = [{"threshold": t, "window_s": w} for w in (6.0, 8.0, 12.0) for t in (1.0, 1.15, 1.3)]
 KALMAN_GRID = [{"nu": nu, "window": w} for w in (10, 20) for nu in (0.3, 0.45, 0.6, 0.8, 1.0, 1.4)]
 #: the earlier defaults, kept for comparison: the paper's 20-frame window with nu 0.6
 PAPER_WINDOW_KALMAN: Setting = {"window": 20, "nu": 0.6}

@@ -22,6 +22,7 @@ from topolog.detectors.meanshift import (
     RECENT_INTERVALS,
     sharpness_weights,
 )
+from topolog.detectors.meanshift_rule import trimmed_rms
 from topolog.errors import DetectorError
 
 SCALE = np.asarray(GIST_REFERENCE_SCALE)
@@ -87,6 +88,33 @@ def test_a_real_step_fires_once_at_its_time_at_any_rate(rate_hz: float) -> None:
     # declared once the windows after it have arrived: about latency_s later, never before
     assert cp.declared_at > cp.index
     assert (cp.declared_at - cp.index) / rate_hz >= 8.0
+
+
+def test_a_shift_of_two_dimensions_alone_is_not_a_change_of_place() -> None:
+    # A camera rolled and held moves energy between neighbouring orientations: few of GIST's
+    # values. Two dimensions stepping by 6 reference units have a root mean square of 2.0 over
+    # all 18, above the bar; the statistic leaves out the two that moved most, and sees noise.
+    rng = np.random.default_rng(4)
+    z = rng.normal(0.0, 0.3, (600, 18))
+    few = z.copy()
+    few[300:, [3, 4]] += 6.0
+    t = times(600, 10.0)
+    assert change_points(run_detector(detector(), raw(few), t)) == []
+    (cp,) = change_points(run_detector(detector(trim_dimensions=0), raw(few), t))
+    assert abs(cp.index - 300) <= 10 and set(cp.dimensions) == {3, 4}  # within 1 s
+    # the same root mean square over every dimension is a change
+    every = z.copy()
+    every[300:] += 2.0
+    (cp,) = change_points(run_detector(detector(), raw(every), t))
+    assert abs(cp.index - 300) <= 2
+
+
+def test_the_trimmed_root_mean_square_leaves_out_the_largest_magnitudes() -> None:
+    shift = np.array([0.5, -9.0, 1.0, 7.0, -1.0, 0.5])
+    assert trimmed_rms(shift, 0) == pytest.approx(float(np.sqrt(np.mean(shift**2))))
+    assert trimmed_rms(shift, 2) == pytest.approx(float(np.sqrt((0.25 + 1 + 1 + 0.25) / 4)))
+    assert trimmed_rms(-shift, 2) == trimmed_rms(shift, 2)  # a reversed log: the same
+    assert trimmed_rms(shift[::-1], 2) == trimmed_rms(shift, 2)  # not the dimensions' order
 
 
 @pytest.mark.parametrize("rate_hz", [3.0, 30.0])
@@ -404,6 +432,8 @@ def test_memory_is_bounded_whatever_the_log_length() -> None:
         {"reference_scale": (0.2,) * 17 + (float("nan"),)},
         {"bands": ("high",) * 17 + ("ultra",)},
         {"bands": ("high", "low")},
+        {"trim_dimensions": -1},
+        {"trim_dimensions": 1.5},
     ],
 )
 def test_bad_parameters_are_refused_at_construction(options: dict[str, object]) -> None:
@@ -416,6 +446,8 @@ def test_the_descriptor_must_fit_the_reference_scale() -> None:
         MeanShiftPlaceDetector(blur_drop=None).update(0, 0, np.ones(18))
     with pytest.raises(DetectorError, match="18"):
         detector().update(0, 0, np.ones(12))
+    with pytest.raises(DetectorError, match="trim_dimensions is 18 but the descriptor has 18"):
+        detector(trim_dimensions=18).update(0, 0, np.ones(18))
     det = detector()
     det.update(0, 0, np.ones(18))
     with pytest.raises(DetectorError, match="increase"):

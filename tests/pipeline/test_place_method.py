@@ -138,14 +138,14 @@ def test_a_rate_dropping_to_a_quarter_mid_log_keeps_the_change_points(name: str)
     assert agreement(dropped, full, 4) == 1.0, (dropped, full)
 
 
-@pytest.mark.parametrize(("step", "floor"), [(2, 0.55), (4, 0.55)])
+@pytest.mark.parametrize(("step", "floor"), [(2, 0.85), (4, 0.7)])
 def test_subsampled_corridor_keeps_most_change_points(
     corridor: StreamResult, step: int, floor: float
 ) -> None:
     # The frame floors of the windows take over at 0.5 and 0.25 Hz, and the blur gate skips
-    # some of the corridor's blank-wall views at one rate and not at the other: agreement 0.57
-    # and 0.57 here (bench/accuracy/peers.py --variants; 0.67 and 0.75 with the earlier gate,
-    # which let heavy blur through). Issue 14 asks for the same places: see the xfail.
+    # some of the corridor's blank-wall views at one rate and not at the other: agreement 0.89
+    # and 0.75 here (bench/accuracy/peers.py --variants; 0.57 and 0.57 with the root mean square
+    # over all 18 dimensions). Issue 14 asks for the same places: see the xfail.
     gist, t = corridor.methods["place"].descriptors, corridor.log_times
     full = _cps(_place(gist, t))
     sub = [c * step for c in _cps(_place(gist[::step], t[::step]))]
@@ -170,8 +170,8 @@ def test_every_frame_delivered_several_times_gives_the_same_change_points(
 
 @pytest.mark.xfail(
     strict=True,
-    reason="issue 14 target 3 not met on the corridor: every 2nd frame agrees 0.57, every 4th "
-    "0.57 (README, 'Where topolog loses')",
+    reason="issue 14 target 3 not met on the corridor: every 2nd frame agrees 0.89, every 4th "
+    "0.75 (README, 'Where topolog loses')",
 )
 @pytest.mark.parametrize("step", [2, 4])
 def test_subsampled_corridor_gives_the_same_change_points(
@@ -239,12 +239,9 @@ def test_a_log_shorter_than_two_windows_judges_nothing_and_says_why(
 @pytest.mark.parametrize(
     "kind",
     [
-        pytest.param(kind, marks=pytest.mark.xfail(
-            strict=True,
-            reason="a camera rolled by 30 degrees and held fires (1.02x the bar): issue 14 "
-            "target 1 (README, 'Where topolog loses')",
-        )) if kind == "held_roll" else kind
-        for kind in sorted(HARD_NEGATIVES)
+        # held_roll (30 degrees, held) fired at 1.02x the bar until the statistic left out the
+        # two dimensions that moved most: 0.87x now
+        kind for kind in sorted(HARD_NEGATIVES)
     ],
 )
 def test_a_hard_negative_of_real_frames_is_one_place(kind: str, tmp_path: Path) -> None:

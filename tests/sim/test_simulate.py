@@ -170,7 +170,9 @@ def test_a_video_camera_tour_gives_the_places_of_its_jpeg_tour(tmp_path: Path) -
         found.append([c.index for c in result.methods["place"].change_points])
     assert len(found[1]) >= 2, found
     assert len(found[0]) == len(found[1])
-    assert all(abs(a - b) <= 2 for a, b in zip(*found, strict=True)), found
+    # within 1 s: around the first change the median shift is a plateau, 1.36-1.39 from frame 74
+    # to 81 on either tour, and the video's small differences move its maximum by 4 frames
+    assert all(abs(a - b) <= 4 for a, b in zip(*found, strict=True)), found
 
 
 @pytest.mark.parametrize(("fmt", "name"), [("bag", "v.bag"), ("rosbag2", "v2")])

@@ -202,7 +202,8 @@ DETECTOR_FIELDS: dict[str, tuple[dict[str, object], str]] = {
             "type": "number",
             "description": "Place (mean-shift) detector's decision variable: RMS shift of the "
             "per-dimension median GIST between the window_s before and after the boundary "
-            "before this frame, in reference units; a change point where it peaks above "
+            "before this frame, over the dimensions but the trim_dimensions that moved most, "
+            "in reference units; a change point where it peaks above "
             "median_shift_bar (absent where the windows hold too few frames, and on frames "
             "the detector skipped: blurred, repeated)",
         },

@@ -37,11 +37,17 @@ Clock
     seconds span it and the views on either side are judged against each other (the robot may
     have moved to another room while the camera was off).
 Statistic
-    At each boundary between kept frames, around its midpoint ``m``: the root mean square over the
-    dimensions of the difference between the per-dimension medians of the frames in
-    ``(m - window_s, m)`` and in ``(m, m + window_s)``. A window holds at least
-    ``min_window_frames`` frames (the floor takes over on sparse streams: keyframes, photos) and
-    at least half the frames of the other window: one that reaches into a dropout holds fewer.
+    At each boundary between kept frames, around its midpoint ``m``: the difference between the
+    per-dimension medians of the frames in ``(m - window_s, m)`` and in ``(m, m + window_s)``,
+    and its root mean square over the dimensions but the ``trim_dimensions`` that moved most. A
+    change of place moves most of the descriptor; a camera rolled and held moves energy between
+    neighbouring orientations, and a few views can move one dimension alone: measured on the
+    bench's one-place sequences, the two largest of GIST's 18 shifts carried a held roll to
+    1.02-1.04 of the bar, and left out, it stays at 0.87-0.89 (README, "Accuracy").
+
+    A window holds at least ``min_window_frames`` frames (the floor takes over on sparse
+    streams: keyframes, photos) and at least half the frames of the other window: one that
+    reaches into a dropout holds fewer.
     Counted, not derived from a rate measured once, so a camera throttled mid-log, or one whose
     frames come in bursts, keeps its detector. Both windows must lie within the log (to half a
     frame interval): a boundary less than ``window_s`` from the first or the last frame has no
@@ -75,7 +81,11 @@ mean F1 over labelled sequences at three rates each and subsampled. ``blur_drop`
 high band) and ``static_hold_s`` came later, when the bench's hard negatives were given a moving
 camera at 10 and 30 Hz: the smallest drop that skips every frame of a 15-pixel smear, and a hold
 that leaves a slow sway's clock alone. The real sequences' F1 did not move (two of the
-corridor's change points moved, by one and two frames).
+corridor's change points moved, by one and two frames). ``trim_dimensions`` (2) came with the
+bar scaled to it (``threshold`` 1.3 to 1.15, ``spread_ratio`` 1.5 to 1.3: the same proportion):
+the held roll went quiet, sparse streams kept more of their change points (the corridor at
+every 2nd and 4th frame agrees 0.89 and 0.75 with its full rate, against 0.57 and 0.57), and
+the real sequences' F1 did not move; 1.1 to 1.15 is its plateau.
 """
 
 from __future__ import annotations
@@ -141,9 +151,12 @@ class MeanShiftPlaceDetector:
         Each window's span, seconds.
     min_window_frames : int, default 4
         Frames a window holds at least (sparse streams).
-    threshold : float, default 1.3
+    threshold : float, default 1.15
         Absolute bar on the statistic, reference units.
-    spread_ratio : float, default 1.5
+    trim_dimensions : int, default 2
+        The statistic leaves out this many dimensions: those whose medians moved most (0: the
+        root mean square over all of them).
+    spread_ratio : float, default 1.3
         The bar is raised to this times the windows' own spread (0: off).
     min_place_s : float, default 4.0
         A change is the largest statistic within this many seconds on either side (the shortest
@@ -195,8 +208,9 @@ class MeanShiftPlaceDetector:
         bands: Sequence[str] | None = None,
         window_s: float = 8.0,
         min_window_frames: int = 4,
-        threshold: float = 1.3,
-        spread_ratio: float = 1.5,
+        threshold: float = 1.15,
+        trim_dimensions: int = 2,
+        spread_ratio: float = 1.3,
         min_place_s: float = 4.0,
         min_place_frames: int = 3,
         blur_drop: float | None = 0.5,
@@ -214,6 +228,8 @@ class MeanShiftPlaceDetector:
             (window_s > 0, f"window_s must be > 0, got {window_s}"),
             (min_window_frames >= 1, f"min_window_frames must be >= 1, got {min_window_frames}"),
             (threshold > 0, f"threshold must be > 0, got {threshold}"),
+            (isinstance(trim_dimensions, int) and trim_dimensions >= 0,
+             f"trim_dimensions must be an integer >= 0, got {trim_dimensions!r}"),
             (spread_ratio >= 0, f"spread_ratio must be >= 0, got {spread_ratio}"),
             (min_place_s >= 0, f"min_place_s must be >= 0, got {min_place_s}"),
             (min_place_frames >= 1, f"min_place_frames must be >= 1, got {min_place_frames}"),
@@ -268,6 +284,7 @@ class MeanShiftPlaceDetector:
             window=_ns(window_s),
             min_window_frames=int(min_window_frames),
             threshold=float(threshold),
+            trim_dimensions=int(trim_dimensions),
             spread_ratio=float(spread_ratio),
             min_place=_ns(min_place_s),
             min_place_frames=int(min_place_frames),
@@ -335,6 +352,11 @@ class MeanShiftPlaceDetector:
         scale = np.asarray(self.reference_scale, dtype=np.float64)
         if not np.all(np.isfinite(scale) & (scale > 0)):
             raise DetectorError("every reference_scale value must be a positive number")
+        if self.rule.trim_dimensions >= dim:
+            raise DetectorError(
+                f"trim_dimensions is {self.rule.trim_dimensions} but the descriptor has {dim} "
+                "values: leave at least one in the statistic"
+            )
         if self.rule.blur_drop is not None:
             if self.bands is None or len(self.bands) != dim:
                 known = "none" if self.bands is None else len(self.bands)

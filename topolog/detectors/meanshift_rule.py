@@ -50,6 +50,7 @@ class MeanShiftRule:
     window: int
     min_window_frames: int
     threshold: float
+    trim_dimensions: int
     spread_ratio: float
     min_place: int
     min_place_frames: int
@@ -148,7 +149,7 @@ class MeanShiftRule:
         zl, zr = z[left], z[right]
         ml, mr = _median0(zl), _median0(zr)
         shift = mr - ml
-        stat = float(np.sqrt(np.dot(shift, shift) / shift.size))
+        stat = trimmed_rms(shift, self.trim_dimensions)
         floor = self.threshold * (self.gap_factor if gap else 1.0)
         if stat <= floor or not self.spread_ratio:
             # below the absolute bar nothing the spread adds can make it a change: the spread
@@ -179,6 +180,29 @@ class MeanShiftRule:
             return False
         neighbours = stat[lo : hi + 1]
         return bool(np.all(~np.isfinite(neighbours) | (neighbours <= v)))
+
+
+def trimmed_rms(shift: np.ndarray, trim: int) -> float:
+    """Root mean square of ``shift`` without its ``trim`` largest values in magnitude.
+
+    Parameters
+    ----------
+    shift : (D,) float
+        The difference of the windows' medians.
+    trim : int
+        Values left out, ``0 <= trim < D``: a change of place moves most of the descriptor,
+        while a camera rolled and held, or one dimension's noise, moves a few of its values.
+
+    Returns
+    -------
+    float
+        The statistic; the same for ``shift`` and ``-shift`` (a reversed log).
+    """
+    squares = shift * shift
+    keep = squares.size - trim
+    if trim:
+        squares = np.partition(squares, keep - 1)[:keep]
+    return float(np.sqrt(squares.sum() / keep))
 
 
 def _median0(a: np.ndarray) -> np.ndarray:

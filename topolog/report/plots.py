@@ -303,7 +303,7 @@ def meanshift_png(
     _mark_detections(ax, change_times, declared_times,
                      float(np.nanmax(shift)) if known.any() else 1.0)
     ax.set_ylim(bottom=0)
-    ax.set_ylabel("RMS median shift (reference units)")
+    ax.set_ylabel("median shift, trimmed RMS (reference units)")
     ax.set_title("Place detector: shift of the median GIST between the windows either side")
     _legend(ax)
     _time_axis(ax, times_s)
