@@ -148,6 +148,24 @@ def test_two_steps_closer_than_the_shortest_place_give_one_change() -> None:
     assert len(change_points(run_detector(detector(), raw(z), t))) == 2
 
 
+@pytest.mark.parametrize("rate_hz", [1.0, 3.0, 10.0, 30.0])
+@pytest.mark.parametrize("views", [2, 3, 5])
+def test_a_step_between_views_that_repeat_exactly_is_one_change_at_the_step(
+    views: int, rate_hz: float
+) -> None:
+    # A simulator, or a camera cycling between presets, repeats a few views exactly: the medians
+    # then equal the new place's over about a window around the step, and every boundary of
+    # that run has the same statistic. Each was taken as a change (up to 105 change points at
+    # 30 Hz); the run is one change, at its middle.
+    rng = np.random.default_rng(views)
+    cycle = rng.normal(0.0, 0.3, (views, 18))
+    n = int(60 * rate_hz)
+    z = np.where(np.arange(n)[:, None] < n // 2, 0.0, 2.0) + cycle[np.arange(n) % views]
+    (cp,) = change_points(run_detector(detector(), raw(z), times(n, rate_hz)))
+    # within a frame: at 1 Hz a window of 8 frames does not hold whole cycles of 5 views
+    assert abs(cp.index - n // 2) <= 1
+
+
 def test_the_reversed_log_gives_the_same_change_points() -> None:
     z, t = steps(180, 5.0, [40, 90, 130], 1.8, seed=3)
     forward = [c.index for c in change_points(run_detector(detector(), raw(z), t))]

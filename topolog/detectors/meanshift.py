@@ -58,11 +58,12 @@ Decision
     A change point at the first frame after the boundary when the statistic exceeds its bar,
     ``max(threshold, spread_ratio x spread)`` (``threshold x gap_factor`` across a gap), and is the
     largest statistic within ``min_place_s`` seconds and ``min_place_frames - 1`` boundaries on
-    either side. ``threshold`` is absolute (reference units); ``spread`` is the windows' own
-    robust spread (the median over dimensions of ``1.4826 x`` the median absolute deviation,
-    averaged over the two windows): a camera sweeping one room widens it and raises its bar, a
-    clean change between two steady views does not, and it can never lower the bar below
-    ``threshold``.
+    either side; of equal largest ones, the middle one (views that repeat exactly make a run of
+    equal statistics about a window long around a step). ``threshold`` is absolute (reference
+    units); ``spread`` is the windows' own robust spread (the median over dimensions of
+    ``1.4826 x`` the median absolute deviation, averaged over the two windows): a camera
+    sweeping one room widens it and raises its bar, a clean change between two steady views
+    does not, and it can never lower the bar below ``threshold``.
 
 Causal and offline are one computation. The rule uses the frames within a fixed span of log time
 around a boundary, and nothing fitted to the whole log, so :class:`MeanShiftPlaceDetector` decides

@@ -17,6 +17,10 @@ import numpy as np
 
 from topolog.errors import DetectorError
 
+#: Relative difference under which two boundaries' statistics are equal (the peak rule's ties):
+#: the same medians reached through different windows may differ in the last bits.
+TIE_TOLERANCE = 1e-9
+
 
 def reference_units(vectors: np.ndarray, reference_scale: Sequence[float]) -> np.ndarray:
     """Put positive descriptors on the detector's reference scale: ``log(v) / reference_scale``.
@@ -174,12 +178,25 @@ class MeanShiftRule:
 
     @staticmethod
     def is_change(stat: np.ndarray, bar: np.ndarray, lo: int, hi: int, c: int) -> bool:
-        """Whether boundary ``c`` is a change: above its bar and the largest in ``[lo, hi]``."""
+        """Whether boundary ``c`` is a change: above its bar and the largest in ``[lo, hi]``.
+
+        Equal statistics (to :data:`TIE_TOLERANCE`) above their bars are one change, at the
+        middle one: a median moves to the new place's once more than half of a window is in it,
+        so a clean step gives a run of equal statistics about a window long, centred on the
+        step. Frames that repeat a few views exactly (a simulator, a camera cycling between
+        presets) make such runs; taking each as a change drew a change point at every frame of
+        the run. Of an even number, the earlier of the two middle ones.
+        """
         v = stat[c]
         if not np.isfinite(v) or v <= bar[c]:
             return False
-        neighbours = stat[lo : hi + 1]
-        return bool(np.all(~np.isfinite(neighbours) | (neighbours <= v)))
+        near = stat[lo : hi + 1]
+        known = np.isfinite(near)
+        if np.any(known & (near > v * (1.0 + TIE_TOLERANCE))):
+            return False
+        tied = known & (near >= v * (1.0 - TIE_TOLERANCE)) & (near > bar[lo : hi + 1])
+        before, after = int(tied[: c - lo].sum()), int(tied[c - lo + 1 :].sum())
+        return before in (after, after - 1)
 
 
 def trimmed_rms(shift: np.ndarray, trim: int) -> float:
