@@ -202,6 +202,24 @@ def test_a_pause_of_repeated_frames_leaves_the_changes_where_they_were() -> None
     assert got[0] == base[0] and got[1] == base[1] + 10 * NS
 
 
+@pytest.mark.parametrize("rate_hz", [3.0, 10.0, 30.0])
+def test_a_log_that_stands_drives_through_a_door_and_stands_has_the_change(
+    rate_hz: float
+) -> None:
+    # 30 s standing in one room, 6 s driving (through a door at its middle), 30 s standing in
+    # the next. A pause lasts a second of the detector's clock, so the 66 s log lasted 8 s
+    # there, and with the log's ends judged on that clock no boundary was inside it: the
+    # change went unseen. The ends are judged with pauses left in.
+    rng = np.random.default_rng(4)
+    still, drive = int(30 * rate_hz), int(6 * rate_hz)
+    room = rng.normal(0.0, 0.3, 18)
+    moving = room + rng.normal(0.0, 0.3, (drive, 18)) + np.where(
+        np.arange(drive)[:, None] < drive // 2, 0.0, 2.0)
+    z = np.vstack([np.tile(room, (still, 1)), moving, np.tile(room + 2.0, (still, 1))])
+    (cp,) = change_points(run_detector(detector(), raw(z), times(z.shape[0], rate_hz)))
+    assert abs(cp.index - (still + drive // 2)) <= max(1, rate_hz / 4)
+
+
 @pytest.mark.parametrize("rate_hz", [7.5, 30.0])
 def test_a_slowly_moving_view_keeps_its_clock_at_any_rate(rate_hz: float) -> None:
     # a camera swaying slowly: frames closer than static_distance for a frame or two at a time
@@ -349,8 +367,8 @@ def whole_array(det: MeanShiftPlaceDetector, vectors: np.ndarray, log_times: np.
     t = np.maximum.accumulate(log_times[ok] - log_times[ok[0]])
     z = logs[ok] / SCALE
     h = logs[ok] @ sharpness_weights(GIST_DIMENSION_BANDS)
-    kept, clock, gap = [], [], []
-    cut, prev, last, repeating = 0, 0, None, 0
+    kept, clock, held, gap = [], [], [], []
+    cut, gaps_cut, prev, last, repeating = 0, 0, 0, None, 0
     intervals: list[int] = []  # of the frames past the blur gate
     for i in range(t.size):
         if not rule.sharp_enough(h, t, i):
@@ -367,16 +385,19 @@ def whole_array(det: MeanShiftPlaceDetector, vectors: np.ndarray, log_times: np.
                 continue
         g = rule.gap_cut(dt, recent) if last is not None else 0
         cut += g + max(0, repeating - rule.static_hold)
+        gaps_cut += g
         repeating = 0
         prev, last = int(t[i]), i
         kept.append(i)
         clock.append(int(t[i]) - cut)
+        held.append(int(t[i]) - gaps_cut)
         gap.append(g > 0)
-    zk, tk = z[kept], np.asarray(clock, np.int64)
+    zk, tk, hk = z[kept], np.asarray(clock, np.int64), np.asarray(held, np.int64)
+    ends = (int(hk[0]), prev - gaps_cut)  # a pause at the end counts for the log's end
     stat = np.full(len(kept), np.nan)
     bar = np.full(len(kept), np.nan)
     for c in range(1, len(kept)):
-        found = rule.statistic(zk, tk, c, gap[c], (int(tk[0]), int(tk[-1])))
+        found = rule.statistic(zk, tk, c, gap[c], ends, hk)
         if found is not None:
             stat[c], bar[c] = found[0], found[1]
     mid2 = np.r_[2 * tk[:1], tk[1:] + tk[:-1]]

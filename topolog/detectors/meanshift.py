@@ -52,7 +52,10 @@ Statistic
     frames come in bursts, keeps its detector. Both windows must lie within the log (to half a
     frame interval): a boundary less than ``window_s`` from the first or the last frame has no
     statistic, so the ends of a log wait instead of judging a full window against its first or
-    last few seconds (a robot starting up, a camera's exposure settling). Dense windows are
+    last few seconds (a robot starting up, a camera's exposure settling). That distance is
+    measured with the pauses left in (the camera saw the place all along): a robot that stands
+    30 s, drives 6 s through a door and stands 30 s has its change judged, where on the clock
+    with pauses cut the log lasts 8 s and had no boundary inside it. Dense windows are
     thinned to ``max_window_frames`` frames evenly spread in time.
 Decision
     A change point at the first frame after the boundary when the statistic exceeds its bar,
@@ -314,13 +317,14 @@ class MeanShiftPlaceDetector:
         self._recent: collections.deque[int] = collections.deque(maxlen=RECENT_INTERVALS)
         # frames past the gate and the repeat rule (_setup)
         self._kept: dict[str, GrowableRows] = {}
-        self._start_clock: int | None = None  # clock time of the first kept frame
+        self._start_held: int | None = None  # time of the first kept frame, pauses not cut
         self._offset = 0  # kept position of the first of them
         self._next_stat = 1  # kept positions before this have their statistic
         self._next_peak = 1  # kept positions before this are decided
         self._last_kept: np.ndarray | None = None  # for the repeat rule
         self._prev_t = 0  # time of the previous gated-in frame (repeat and gap rules)
         self._cut = 0  # ns cut from the clock so far
+        self._gaps_cut = 0  # of which by the gap rule (the ends' clock cuts only these)
         self._repeating = 0  # ns since the last kept frame spent in repeats of it
         self._decided: list[tuple[int, float, float]] = []
         self._judged = 0
@@ -380,7 +384,8 @@ class MeanShiftPlaceDetector:
         }
         self._kept = {
             "index": column(np.int64), "log_time": column(np.int64), "clock": column(np.int64),
-            "gap": column(np.bool_), "z": vectors(), "stat": column(np.float64, np.nan),
+            "held": column(np.int64), "gap": column(np.bool_), "z": vectors(),
+            "stat": column(np.float64, np.nan),
             "bar": column(np.float64, np.nan), "shift": vectors(np.nan),
         }
 
@@ -501,6 +506,7 @@ class MeanShiftPlaceDetector:
             cut = rule.gap_cut(dt, self._recent) if last is not None else 0
             # a pause: what of a run of repeats lasts longer than static_hold leaves the clock
             self._cut += cut + max(0, self._repeating - rule.static_hold)
+            self._gaps_cut += cut
             self._repeating = 0
             self._prev_t = t
             if last is not None and dt > 0:
@@ -508,13 +514,13 @@ class MeanShiftPlaceDetector:
             self._last_kept = z
             row: dict[str, object] = {
                 "index": index, "log_time": int(frames["log_time"].view[j]),
-                "clock": t - self._cut, "gap": cut > 0, "z": z,
+                "clock": t - self._cut, "held": t - self._gaps_cut, "gap": cut > 0, "z": z,
                 "stat": np.nan, "bar": np.nan, "shift": np.nan,
             }
             for name, value in row.items():
                 kept[name].append(value)
-            if self._start_clock is None:
-                self._start_clock = t - self._cut
+            if self._start_held is None:
+                self._start_held = t - self._gaps_cut
         self._trim_frames()
         return events + self._advance(final)
 
@@ -571,8 +577,10 @@ class MeanShiftPlaceDetector:
             # one the whole log gives)
             if not final and (last2 <= m2 + 2 * rule.window or n - c <= rule.min_window_frames):
                 break
-            assert self._start_clock is not None
-            found = rule.statistic(z, t, c, bool(gap[c]), (self._start_clock, int(t[-1])))
+            assert self._start_held is not None
+            # the log's last frame so far, a repeat or kept: a pause at the end counts for it
+            ends = (self._start_held, self._prev_t - self._gaps_cut)
+            found = rule.statistic(z, t, c, bool(gap[c]), ends, kept["held"].view)
             if found is not None:
                 stat[c], bar[c], shift[c] = found
                 self._decided.append((int(index[c]), found[0], found[1]))

@@ -104,14 +104,16 @@ class MeanShiftRule:
     def inside(self, m2: int, start: int, end: int, interval: int) -> bool:
         """Whether both windows around the midpoint lie within the log, to half an interval.
 
-        ``m2`` is twice the midpoint; ``start`` and ``end`` are the clock times of the log's first
-        and last kept frames (a frame stands for the half interval on either side of it).
+        ``m2`` is twice the midpoint; ``start`` and ``end`` are the times of the log's first and
+        last frames (a frame stands for the half interval on either side of it), all on the
+        ends' clock: the one in which pauses are not cut (see :meth:`statistic`).
         """
         reach2 = 2 * self.window - interval
         return 2 * start <= m2 - reach2 and 2 * end >= m2 + reach2
 
     def statistic(
         self, z: np.ndarray, t: np.ndarray, c: int, gap: bool, ends: tuple[int, int],
+        held: np.ndarray,
     ) -> tuple[float, float, np.ndarray] | None:
         """Return the statistic at the boundary before kept frame ``c``, its bar and the shift.
 
@@ -126,8 +128,14 @@ class MeanShiftRule:
         gap : bool
             A gap precedes frame ``c`` (the bar is then ``threshold x gap_factor``).
         ends : (int, int)
-            Clock times of the log's first and last kept frames so far, ns (``z`` and ``t`` may
-            hold only the recent ones).
+            Times of the log's first kept frame and of its last frame so far (kept or a repeat),
+            ns, on the clock of ``held`` (``z`` and ``t`` may hold only the recent frames).
+        held : (K,) int64
+            The kept frames' times with pauses not cut (gaps are), ns: the clock the ends are
+            judged on. A pause is the camera seeing the place, so a log that starts or ends
+            standing still has its first or last seconds of motion judged; on ``t``, where a
+            pause lasts a second, a robot that stood, drove through a door and stood again had
+            no boundary inside the log.
 
         Returns
         -------
@@ -144,7 +152,8 @@ class MeanShiftRule:
         hi = int(t2.searchsorted(m2 + 2 * self.window, side="right"))
         lo, hi = min(lo, max(0, c - k)), max(hi, min(t.size, c + k))
         interval = (int(t[hi - 1]) - int(t[lo])) // max(hi - lo - 1, 1)  # the rate here
-        if not self.inside(m2, ends[0], ends[1], interval) or not self.balanced(c - lo, hi - c):
+        held2 = int(held[c - 1]) + int(held[c])
+        if not self.inside(held2, ends[0], ends[1], interval) or not self.balanced(c - lo, hi - c):
             return None
         left = _thin(lo, c, t2, m2, -1, max(2 * self.window, m2 - int(t2[lo])),
                      self.max_window_frames)
