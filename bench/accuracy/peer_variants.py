@@ -15,6 +15,11 @@ variant log would give the same vectors), with its own clock:
   off for a minute while the robot stands still);
 * ``<base>/repeat4``: every frame delivered 4 times, at 4 times the rate (a driver publishing
   each picture of a slower camera several times);
+* ``<base>/still_ends``, ``/pause_at_changes``, ``/stand_drive_stand@<frame>`` (labelled
+  sequences, :func:`pauses`): the robot standing still (its frame repeated) for 30 s before the
+  first and after the last frame; for 30 s at the middle frame of every true change (waiting at
+  a door); and each true change alone, 4 s of frames on either side, standing 30 s before and
+  after (a short log that stands, drives through a door and stands). Scored against the truth;
 * ``cut:<base>:<label>@<first>``: one true place of a labelled sequence (a single room);
 * ``neg:<kind>@<rate>Hz``: hard negatives made from one real frame (rtabmap corridor frame 30,
   20 s at 10 Hz and at 30 Hz): the camera swaying across the view, and on top of that rolling
@@ -110,6 +115,58 @@ def metamorphic(seq: Sequence) -> list[Sequence]:
     copies = np.tile(np.arange(4) * (interval // 4), n)
     out.append(derive(seq, f"{seq.name}/repeat4", np.repeat(np.arange(n), 4),
                       np.repeat(t, 4) + copies))
+    return out
+
+
+#: how long the robot stands still in the pause variants, and how much of the log either side
+#: of a change the stand-drive-stand variants keep, seconds
+PAUSE_S = 30.0
+DRIVE_SIDE_S = 4.0
+
+
+def pauses(seq: Sequence) -> list[Sequence]:
+    """Return the pause variants of a labelled sequence (module docstring), scored on truth.
+
+    A pause repeats one frame (label included) at the stream's interval. The robot standing
+    still is the common case that the repeat rule cuts from the detector's clock; these check
+    that no change is lost to it.
+    """
+    if seq.truth is None:
+        return []
+    t = seq.clock()
+    n = seq.n
+    interval = int(np.median(np.diff(t)))
+    still = max(1, round(PAUSE_S * NS / interval))
+
+    def stand(frame: int) -> tuple[np.ndarray, np.ndarray]:
+        return np.full(still, frame), interval * np.arange(1, still + 1)
+
+    def joined(pieces: list[tuple[np.ndarray, np.ndarray]]) -> tuple[np.ndarray, np.ndarray]:
+        """Frames and clock of pieces played one after another (each clock starts at 0)."""
+        index, clock, now = [], [], 0
+        for frames, times in pieces:
+            if not frames.size:
+                continue
+            index.append(frames)
+            clock.append(now + times - times[0])
+            now += int(times[-1] - times[0]) + interval
+        return np.concatenate(index), np.concatenate(clock)
+
+    every = (np.arange(n), t)
+    out = [derive(seq, f"{seq.name}/still_ends", *joined([stand(0), every, stand(n - 1)]))]
+    pieces, start = [], 0
+    for first, last in seq.truth.regions:
+        middle = int(first + last) // 2
+        pieces += [(np.arange(start, middle), t[start:middle]), stand(middle)]
+        start = middle
+    pieces.append((np.arange(start, n), t[start:]))
+    out.append(derive(seq, f"{seq.name}/pause_at_changes", *joined(pieces)))
+    side = max(2, round(DRIVE_SIDE_S * NS / interval))
+    for first, last in seq.truth.regions:
+        a, b = max(0, int(first) - side), min(n - 1, int(last) + side)
+        drive = (np.arange(a, b + 1), t[a : b + 1])
+        out.append(derive(seq, f"{seq.name}/stand_drive_stand@{first}",
+                          *joined([stand(a), drive, stand(b)])))
     return out
 
 

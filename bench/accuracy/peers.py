@@ -342,7 +342,7 @@ def _to_base(name: str, points: np.ndarray, n_base: int, n_variant: int) -> np.n
 
 def run_variants(seqs: list[Sequence], names: list[str] | None) -> dict[str, Any]:
     """Run the single-room negatives, metamorphic variants and photo streams at the defaults."""
-    from peer_variants import cuts, hard_negatives, metamorphic, photo_streams, pooled
+    from peer_variants import cuts, hard_negatives, metamorphic, pauses, photo_streams, pooled
 
     real = [s for s in seqs if s.kind == "real"]
     negatives = [s for s in real if s.truth is None]
@@ -358,6 +358,7 @@ def run_variants(seqs: list[Sequence], names: list[str] | None) -> dict[str, Any
         # boundaries the place detector judged on each negative: one with none tests nothing
         "negatives_judged_by_place": {seq.name: _place_judged(seq) for seq in negatives},
         "metamorphic": {},
+        "pauses": {},
         "revisits": corridor_revisits(),
         "revisits_by_label": revisit_rows([s for s in real if s.truth is not None], negatives),
         "photo_streams": {},
@@ -396,9 +397,21 @@ def run_variants(seqs: list[Sequence], names: list[str] | None) -> dict[str, Any
                     "same": bool(np.array_equal(np.sort(mapped), np.sort(base))),
                 }
         out["metamorphic"][name] = meta
+        out["pauses"][name] = pause_rows(
+            [v for seq in real for v in pauses(seq)], runner)
         out["photo_streams"][name] = photo_stream_rows(photos, runner)
         logging.info("variants: %s done", name)
     return out
+
+
+def pause_rows(variants: list[Sequence], runner: Any) -> dict[str, Any]:
+    """F1 against truth on the pause variants: ``<base>/<kind>`` (mean over the changes alone)."""
+    scores: dict[str, list[float]] = {}
+    for seq in variants:
+        key = seq.name.split("@")[0]  # the stand-drive-stand variants: one per true change
+        scores.setdefault(key, []).append(score(seq, runner(seq, {}))["f1"])
+    return {key: {"variants": len(f1), "mean_f1": round(float(np.mean(f1)), 3)}
+            for key, f1 in scores.items()}
 
 
 def photo_stream_rows(photos: list[Sequence], runner: Any) -> dict[str, Any]:
@@ -534,6 +547,15 @@ def variants_table(report: dict[str, Any]) -> str:
             for v in variants
         ]
         lines.append(name[:28].ljust(28) + "".join(cells))
+    pause = report.get("pauses", {})
+    if pause:
+        lines += ["", "pauses (F1 vs truth; stand_drive_stand: mean over the true changes, each "
+                  "alone with 4 s of frames either side and 30 s standing before and after):"]
+        kinds = sorted({v for rows in pause.values() for v in rows})
+        lines.append("method".ljust(28) + "".join(k[-30:].rjust(32) for k in kinds))
+        for name, rows in pause.items():
+            lines.append(name[:28].ljust(28) + "".join(
+                (f"{rows[k]['mean_f1']:.2f}" if k in rows else "-").rjust(32) for k in kinds))
     photos = report.get("photo_streams", {})
     if photos:
         lines += ["", "photo-stream proxies (events of one place's frames, a photo every ~30 s, in "

@@ -175,3 +175,29 @@ def test_the_pooled_sequence_keeps_each_frame_and_names_its_sequence() -> None:
     # its photo streams draw events from the places of both sequences
     drawn = {label.split(":")[0] for s in photo_streams(both) for label in s.truth.labels}  # type: ignore[union-attr]
     assert drawn == {"made_up", "room_only"}
+
+
+def test_the_pause_variants_repeat_one_frame_with_its_label_and_keep_the_change() -> None:
+    import peers
+    from peer_variants import PAUSE_S, pauses
+
+    seq = _made_up_sequence()  # 80 frames at 10 Hz, a change at frame 41
+    still_ends, at_changes, alone = pauses(seq)  # type: ignore[arg-type]
+    still = int(PAUSE_S * 10)
+    assert still_ends.n == seq.n + 2 * still
+    assert np.array_equal(still_ends.gist[:still], np.repeat(seq.gist[:1], still, axis=0))  # type: ignore[attr-defined]
+    assert set(still_ends.truth.labels[:still]) == {"a"}  # type: ignore[union-attr]
+    assert set(still_ends.truth.labels[-still:]) == {"b"}  # type: ignore[union-attr]
+    # the pause is at the change: 30 s of its first frame, then the rest of the log
+    assert at_changes.n == seq.n + still
+    assert np.array_equal(at_changes.gist[41 : 41 + still], np.repeat(seq.gist[41:42], still, 0))  # type: ignore[attr-defined]
+    # the change alone: 4 s of frames either side (frames 1 to 79), standing 30 s before, after
+    assert alone.name == "made_up/stand_drive_stand@41"
+    assert alone.n == still + 79 + still
+    assert np.all(np.diff(alone.log_times) == 100_000_000)  # one clock, no jump
+    # each is scored against its truth: the clean step is found in every one (the made-up
+    # change is 4 s from the log's start, too near it to be judged: paused at the change, the
+    # log standing still at its ends is)
+    runner = peers.methods()["topolog_place"][0]
+    for variant in (still_ends, pauses(still_ends)[1], alone):  # type: ignore[arg-type]
+        assert peers.score(variant, runner(variant, {}))["f1"] == 1.0, variant.name
