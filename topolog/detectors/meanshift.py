@@ -24,14 +24,16 @@ Blur gate
     earlier measure, fell by only 0.16 under that defocus, within the real frames' own
     variation.
 Clock
-    A frame within RMS ``static_distance`` of the last kept frame repeats it: it is skipped. A
+    A frame within RMS ``static_distance`` of the last frame that was not one repeats it. A
     run of repeats that lasts longer than ``static_hold_s`` is a pause (the robot stands still):
-    what of it lasts longer is cut from the detector's clock, so a pause of repeated frames leaves
-    the decisions as they were (but for the hold's second). The hold keeps the clock in seconds
-    when the view moves slowly: a camera at 30 Hz panning slowly makes frames within
-    ``static_distance`` of each other for a few frames at a time, which the same pan at 7.5 Hz
-    does not; cutting each such interval would run the clock slower the faster the camera's
-    rate. An interval longer than ``gap_s`` (a window) and than ``gap_ratio`` stream intervals
+    what of it lasts longer is skipped and cut from the detector's clock, so a pause of repeated
+    frames leaves the decisions nearly as they were, its view counting for the hold's second.
+    The repeats within the hold are frames like any other: a camera at 30 Hz panning slowly
+    makes frames within ``static_distance`` of each other for a few frames at a time, which the
+    same pan at 7.5 Hz does not, and cutting them (the earlier rule cut their frames, not their
+    time) left the 30 Hz windows with fewer frames than its rate gives, and different
+    statistics: the bench's hard negatives at 30 Hz had 47-101 boundaries judged against 121
+    now. An interval longer than ``gap_s`` (a window) and than ``gap_ratio`` stream intervals
     (the median of the latest 16: the stream's rate where the gap is, not at the log's start) is
     a gap: the camera off, a night. It is cut down to one stream interval, so that windows in
     seconds span it and the views on either side are judged against each other (the robot may
@@ -180,11 +182,11 @@ class MeanShiftPlaceDetector:
     max_window_frames : int, default 48
         Dense windows are thinned to this many frames (cost only).
     static_distance : float or None, default 0.02
-        A frame within this RMS distance (reference units) of the last kept frame is a repeat;
+        A frame within this RMS distance (reference units) of the last frame not a repeat is one;
         None: no repeat rule.
     static_hold_s : float, default 1.0
-        What of a run of repeats lasts longer than this is cut from the clock (a pause). The
-        view moving slowly at a high frame rate makes short runs, and the clock keeps them.
+        What of a run of repeats lasts longer than this is skipped and cut from the clock (a
+        pause). The view moving slowly at a high frame rate makes short runs: they are frames.
     gap_s : float or None, default 8.0
         An interval longer than this and than ``gap_ratio`` stream intervals is a gap, cut from
         the clock; None: no gap rule. One window: across a longer dropout the windows would
@@ -321,11 +323,11 @@ class MeanShiftPlaceDetector:
         self._offset = 0  # kept position of the first of them
         self._next_stat = 1  # kept positions before this have their statistic
         self._next_peak = 1  # kept positions before this are decided
-        self._last_kept: np.ndarray | None = None  # for the repeat rule
+        self._anchor: np.ndarray | None = None  # the last frame not a repeat: repeats are of it
         self._prev_t = 0  # time of the previous gated-in frame (repeat and gap rules)
         self._cut = 0  # ns cut from the clock so far
         self._gaps_cut = 0  # of which by the gap rule (the ends' clock cuts only these)
-        self._repeating = 0  # ns since the last kept frame spent in repeats of it
+        self._repeating = 0  # ns since the anchor spent in repeats of it
         self._decided: list[tuple[int, float, float]] = []
         self._judged = 0
         self._finished = False
@@ -493,25 +495,27 @@ class MeanShiftPlaceDetector:
                 continue
             t = int(frames["t"].view[j])
             z = frames["z"].view[j].copy()
-            last = self._last_kept
+            anchor = self._anchor
             dt = t - self._prev_t
-            if last is not None and eps is not None:
-                d = z - last
-                if math.sqrt(float(d @ d) / d.size) < eps:
-                    self._repeating += dt  # a repeat: how long the view has not moved
-                    self._prev_t = t
-                    if dt > 0:
-                        self._recent.append(dt)
+            cut = 0
+            if anchor is not None and eps is not None and _rms(z - anchor) < eps:
+                # a repeat: a frame within the hold, skipped past it (a pause)
+                self._repeating += dt
+                self._prev_t = t
+                if dt > 0:
+                    self._recent.append(dt)
+                if self._repeating > rule.static_hold:
                     continue
-            cut = rule.gap_cut(dt, self._recent) if last is not None else 0
-            # a pause: what of a run of repeats lasts longer than static_hold leaves the clock
-            self._cut += cut + max(0, self._repeating - rule.static_hold)
-            self._gaps_cut += cut
-            self._repeating = 0
-            self._prev_t = t
-            if last is not None and dt > 0:
-                self._recent.append(dt)
-            self._last_kept = z
+            else:
+                cut = rule.gap_cut(dt, self._recent) if anchor is not None else 0
+                # what of a run of repeats lasted longer than static_hold leaves the clock
+                self._cut += cut + max(0, self._repeating - rule.static_hold)
+                self._gaps_cut += cut
+                self._repeating = 0
+                self._prev_t = t
+                if anchor is not None and dt > 0:
+                    self._recent.append(dt)
+                self._anchor = z
             row: dict[str, object] = {
                 "index": index, "log_time": int(frames["log_time"].view[j]),
                 "clock": t - self._cut, "held": t - self._gaps_cut, "gap": cut > 0, "z": z,
@@ -637,6 +641,10 @@ class MeanShiftPlaceDetector:
         for rows in self._kept.values():
             rows.drop(drop)
         self._offset += drop
+
+
+def _rms(d: np.ndarray) -> float:
+    return math.sqrt(float(d @ d) / d.size)
 
 
 def _ns(seconds: float) -> int:
