@@ -240,7 +240,7 @@ def test_a_log_shorter_than_two_windows_judges_nothing_and_says_why(
     "kind",
     [
         # held_roll (30 degrees, held) fired at 1.02x the bar until the statistic left out the
-        # two dimensions that moved most: 0.87x now
+        # two dimensions that moved most: 0.83x now
         kind for kind in sorted(HARD_NEGATIVES)
     ],
 )

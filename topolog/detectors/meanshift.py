@@ -45,7 +45,7 @@ Statistic
     change of place moves most of the descriptor; a camera rolled and held moves energy between
     neighbouring orientations, and a few views can move one dimension alone: measured on the
     bench's one-place sequences, the two largest of GIST's 18 shifts carried a held roll to
-    1.02-1.04 of the bar, and left out, it stays at 0.87-0.89 (README, "Accuracy").
+    1.02-1.04 of the bar, and left out, it stays at 0.83 (README, "Accuracy").
 
     A window holds at least ``min_window_frames`` frames (the floor takes over on sparse
     streams: keyframes, photos) and at least half the frames of the other window: one that
