@@ -194,7 +194,11 @@ class MeanShiftRule:
         so a clean step gives a run of equal statistics about a window long, centred on the
         step. Frames that repeat a few views exactly (a simulator, a camera cycling between
         presets) make such runs; taking each as a change drew a change point at every frame of
-        the run. Of an even number, the earlier of the two middle ones.
+        the run. Of an even number, the earlier of the two middle ones. Only ties within the
+        span are seen, so a run is one change while it is no longer than the span (a run
+        longer than it has several middles, each with as many equal ones on either side): a
+        step's run lasts at most a window, which the default span (``min_place_s``, half a
+        window, on either side) holds.
         """
         v = stat[c]
         if not np.isfinite(v) or v <= bar[c]:
