@@ -220,6 +220,41 @@ def test_a_log_that_stands_drives_through_a_door_and_stands_has_the_change(
     assert abs(cp.index - (still + drive // 2)) <= max(1, rate_hz / 4)
 
 
+def _statistics(vectors: np.ndarray, log_times: np.ndarray) -> dict[int, float]:
+    """Return the detector's statistic at each judged boundary: first frame after it -> value."""
+    det = detector()
+    out: dict[int, float] = {}
+    for i, (v, t) in enumerate(zip(vectors, log_times, strict=True)):
+        det.update(i, int(t), v)
+        out.update({k: s for k, s, _ in det.last_statistics})
+    det.finish()
+    out.update({k: s for k, s, _ in det.last_statistics})
+    return out
+
+
+@pytest.mark.parametrize("rate_hz", [0.5, 1.0, 3.0])
+def test_a_slow_camera_whose_frames_are_each_delivered_four_times_is_judged_the_same(
+    rate_hz: float
+) -> None:
+    # A driver publishing each picture of a slow camera 4 times (keyframes every 2 s sent at
+    # 2 Hz): a run of copies shorter than the stream takes to show a new view is no pause. At
+    # 0.5 Hz a run lasts 1.5 s, past the 1 s hold, and its last half second was cut from the
+    # clock, so 8 s windows spanned 10.7 s of frames. Between the copies of two frames the
+    # windows hold the same frames 4 times, so the statistics are the ones without copies.
+    z, t = steps(300, rate_hz, [150], 1.6, seed=9)
+    base = _statistics(raw(z), t)
+    interval = int(NS / rate_hz)
+    many = np.repeat(z, 4, axis=0)
+    t_many = np.repeat(t, 4) + np.tile(np.arange(4) * (interval // 4), t.size)
+    copies = _statistics(raw(many), t_many)
+    firsts = {k // 4: v for k, v in copies.items() if k % 4 == 0}  # before a frame's first copy
+    # the first and last judged boundaries of the two logs may differ: the copies of the last
+    # frame make that log 1.5 s longer at 0.5 Hz
+    inner = sorted(base)[1:-1]
+    assert len(inner) > 100 * rate_hz
+    np.testing.assert_allclose([firsts[k] for k in inner], [base[k] for k in inner])
+
+
 @pytest.mark.parametrize("rate_hz", [7.5, 30.0])
 def test_a_slowly_moving_view_keeps_its_clock_at_any_rate(rate_hz: float) -> None:
     # a camera swaying slowly: frames closer than static_distance for a frame or two at a time
@@ -369,6 +404,7 @@ def whole_array(det: MeanShiftPlaceDetector, vectors: np.ndarray, log_times: np.
     h = logs[ok] @ sharpness_weights(GIST_DIMENSION_BANDS)
     kept, clock, held, gap = [], [], [], []
     cut, gaps_cut, prev, last, repeating = 0, 0, 0, None, 0
+    views: list[int] = []  # intervals between frames that were not repeats
     intervals: list[int] = []  # of the frames past the blur gate
     for i in range(t.size):
         if not rule.sharp_enough(h, t, i):
@@ -382,15 +418,17 @@ def whole_array(det: MeanShiftPlaceDetector, vectors: np.ndarray, log_times: np.
             if math.sqrt(float(d @ d) / d.size) < rule.static_distance:
                 repeating += dt
                 prev = int(t[i])
-                if repeating <= rule.static_hold:  # within the hold: a frame like any other
+                if repeating <= rule.hold(views[-RECENT_INTERVALS:]):  # a frame like any other
                     kept.append(i)
                     clock.append(int(t[i]) - cut)
                     held.append(int(t[i]) - gaps_cut)
                     gap.append(False)
                 continue
         g = rule.gap_cut(dt, recent) if last is not None else 0
-        cut += g + max(0, repeating - rule.static_hold)
+        cut += g + max(0, repeating - rule.hold(views[-RECENT_INTERVALS:]))
         gaps_cut += g
+        if last is not None and int(t[i]) > int(t[last]):
+            views.append(int(t[i]) - int(t[last]))
         repeating = 0
         prev, last = int(t[i]), i
         kept.append(i)

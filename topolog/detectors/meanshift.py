@@ -25,7 +25,9 @@ Blur gate
     variation.
 Clock
     A frame within RMS ``static_distance`` of the last frame that was not one repeats it. A
-    run of repeats that lasts longer than ``static_hold_s`` is a pause (the robot stands still):
+    run of repeats that lasts longer than ``static_hold_s``, and than the median interval
+    between the latest 16 views that were not repeats, is a pause (the robot stands still; a
+    slow camera's frames each delivered several times are not):
     what of it lasts longer is skipped and cut from the detector's clock, so a pause of repeated
     frames leaves the decisions nearly as they were, its view counting for the hold's second.
     The repeats within the hold are frames like any other: a camera at 30 Hz panning slowly
@@ -185,8 +187,9 @@ class MeanShiftPlaceDetector:
         A frame within this RMS distance (reference units) of the last frame not a repeat is one;
         None: no repeat rule.
     static_hold_s : float, default 1.0
-        What of a run of repeats lasts longer than this is skipped and cut from the clock (a
-        pause). The view moving slowly at a high frame rate makes short runs: they are frames.
+        What of a run of repeats lasts longer than this (and than the stream's median interval
+        between views that are not repeats) is skipped and cut from the clock (a pause). The
+        view moving slowly at a high frame rate makes short runs: they are frames.
     gap_s : float or None, default 8.0
         An interval longer than this and than ``gap_ratio`` stream intervals is a gap, cut from
         the clock; None: no gap rule. One window: across a longer dropout the windows would
@@ -327,6 +330,9 @@ class MeanShiftPlaceDetector:
         self._prev_t = 0  # time of the previous gated-in frame (repeat and gap rules)
         self._cut = 0  # ns cut from the clock so far
         self._gaps_cut = 0  # of which by the gap rule (the ends' clock cuts only these)
+        # intervals between the latest views that were not repeats (the repeat rule's hold)
+        self._views: collections.deque[int] = collections.deque(maxlen=RECENT_INTERVALS)
+        self._anchor_t = 0  # time of the anchor
         self._repeating = 0  # ns since the anchor spent in repeats of it
         self._decided: list[tuple[int, float, float]] = []
         self._judged = 0
@@ -504,12 +510,15 @@ class MeanShiftPlaceDetector:
                 self._prev_t = t
                 if dt > 0:
                     self._recent.append(dt)
-                if self._repeating > rule.static_hold:
+                if self._repeating > rule.hold(self._views):
                     continue
             else:
                 cut = rule.gap_cut(dt, self._recent) if anchor is not None else 0
                 # what of a run of repeats lasted longer than static_hold leaves the clock
-                self._cut += cut + max(0, self._repeating - rule.static_hold)
+                self._cut += cut + max(0, self._repeating - rule.hold(self._views))
+                if anchor is not None and t > self._anchor_t:
+                    self._views.append(t - self._anchor_t)
+                self._anchor_t = t
                 self._gaps_cut += cut
                 self._repeating = 0
                 self._prev_t = t
