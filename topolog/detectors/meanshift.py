@@ -510,12 +510,15 @@ class MeanShiftPlaceDetector:
                 self._prev_t = t
                 if dt > 0:
                     self._recent.append(dt)
-                if self._repeating > rule.hold(self._views):
+                # the hold is at least static_hold: its median is needed only past that
+                if self._repeating > rule.static_hold and self._repeating > rule.hold(self._views):
                     continue
             else:
                 cut = rule.gap_cut(dt, self._recent) if anchor is not None else 0
-                # what of a run of repeats lasted longer than static_hold leaves the clock
-                self._cut += cut + max(0, self._repeating - rule.hold(self._views))
+                # what of a run of repeats lasted longer than the hold leaves the clock
+                self._cut += cut
+                if self._repeating > rule.static_hold:
+                    self._cut += max(0, self._repeating - rule.hold(self._views))
                 if anchor is not None and t > self._anchor_t:
                     self._views.append(t - self._anchor_t)
                 self._anchor_t = t
