@@ -15,12 +15,19 @@ variant log would give the same vectors), with its own clock:
   off for a minute while the robot stands still);
 * ``<base>/repeat4``: every frame delivered 4 times, at 4 times the rate (a driver publishing
   each picture of a slower camera several times);
+* ``<base>/rate4x``: 4 times the rate, three new frames between each two, their descriptors
+  interpolated (GIST in log space, the others linearly): a faster camera on the same drive. A
+  proxy (a blend of two frames' descriptors is not the descriptor of the frame between them),
+  the one variant whose descriptors are not the base's;
 * ``<base>/still_ends``, ``/pause_at_changes``, ``/stand_drive_stand@<frame>`` (labelled
   sequences, :func:`pauses`): the robot standing still (its frame repeated) for 30 s before the
   first and after the last frame; for 30 s at the middle frame of every true change (waiting at
   a door); and each true change alone, 4 s of frames on either side, standing 30 s before and
   after (a short log that stands, drives through a door and stands). Scored against the truth;
 * ``cut:<base>:<label>@<first>``: one true place of a labelled sequence (a single room);
+* ``patrol:<base>``: a long log in one place (:func:`patrols`): the frames of a one-place
+  sequence (the kitchen, a cut) played forwards and backwards, turning at random, for
+  :data:`PATROL_FRAMES` frames at its rate (a robot patrolling one room or corridor);
 * ``neg:<kind>@<rate>Hz``: hard negatives made from one real frame (rtabmap corridor frame 30,
   20 s at 10 Hz and at 30 Hz): the camera swaying across the view, and on top of that rolling
   (swinging, or turned by 30 degrees at 10 s and held), lights changing, bursts of motion blur
@@ -115,6 +122,69 @@ def metamorphic(seq: Sequence) -> list[Sequence]:
     copies = np.tile(np.arange(4) * (interval // 4), n)
     out.append(derive(seq, f"{seq.name}/repeat4", np.repeat(np.arange(n), 4),
                       np.repeat(t, 4) + copies))
+    out.append(faster(seq, RATE_FACTOR))
+    return out
+
+
+#: how many times the base's rate the ``rate4x`` variant runs at
+RATE_FACTOR = 4
+
+
+def faster(seq: Sequence, factor: int) -> Sequence:
+    """Return ``seq`` at ``factor`` times its rate, descriptors interpolated between frames.
+
+    Frame ``j`` lies at ``j / factor`` of the base's frames: its GIST is interpolated in log
+    space (the ``place`` method's units), the bubble descriptors and their extras linearly; its
+    image and truth label are those of the nearest base frame.
+    """
+    t = seq.clock().astype(np.float64)
+    n = (seq.n - 1) * factor + 1
+    at = np.arange(n) / factor
+    lo = np.minimum(np.floor(at).astype(np.int64), seq.n - 2)
+    w = (at - lo)[:, None]
+
+    def blend(values: np.ndarray, log: bool = False) -> np.ndarray:
+        v = np.log(values.astype(np.float64)) if log else values.astype(np.float64)
+        out = (1 - w) * v[lo] + w * v[lo + 1]
+        return (np.exp(out) if log else out).astype(values.dtype)
+
+    nearest = np.rint(at).astype(np.int64)
+    variant = derive(seq, f"{seq.name}/rate{factor}x", nearest,
+                     np.rint((1 - w[:, 0]) * t[lo] + w[:, 0] * t[lo + 1]).astype(np.int64),
+                     seq.margin * factor)
+    return dataclasses.replace(
+        variant, gist=blend(seq.gist, log=True), bubble=blend(seq.bubble),
+        eta00=blend(seq.eta00), variance=blend(seq.variance),
+    )
+
+
+#: frames of a patrol variant (7 minutes of the kitchen at 7.5 Hz, 17 of a drive cut at 3 Hz)
+PATROL_FRAMES = 3000
+#: a patrol turns back at each frame with this probability (and at either end)
+PATROL_TURN = 0.02
+
+
+def patrols(places: list[Sequence]) -> list[Sequence]:
+    """Return a patrol of each one-place sequence of at least 60 frames (module docstring).
+
+    The frames are played at the sequence's own interval, one step a frame, forwards or
+    backwards, so that neighbouring frames stay neighbours (no jump a real camera could not
+    make) while the log lasts far longer than the place's own: every view of the place comes
+    back many times, as in a robot's patrol. Seeded (the same every run).
+    """
+    out = []
+    for k, place in enumerate(p for p in places if p.truth is None and p.n >= 60):
+        rng = np.random.default_rng(2000 + k)
+        index, at, step = [], 0, 1
+        for _ in range(PATROL_FRAMES):
+            index.append(at)
+            if rng.random() < PATROL_TURN or not 0 <= at + step < place.n:
+                step = -step
+            at += step
+        interval = int(np.median(np.diff(place.clock())))
+        frames = np.asarray(index, np.int64)
+        out.append(derive(place, f"patrol:{place.name.removeprefix('cut:')}", frames,
+                          interval * np.arange(frames.size, dtype=np.int64)))
     return out
 
 

@@ -39,6 +39,7 @@ import numpy as np
 from peer_data import CACHE, Sequence, add_data_argument, data_folder, load_sequences
 from peer_methods import Setting, peers
 
+from topolog.detectors import ChangePoint
 from topolog.evaluation.baseline import random_baseline
 from topolog.evaluation.outputs import method_output
 from topolog.evaluation.scores import evaluate_method
@@ -337,12 +338,23 @@ def _to_base(name: str, points: np.ndarray, n_base: int, n_variant: int) -> np.n
         return points
     if kind == "repeat4":
         return points // 4
+    if kind.startswith("rate") and kind.endswith("x"):
+        factor = int(kind[len("rate") : -1])
+        return np.unique((points + factor // 2) // factor)  # the nearest base frame
     return np.sort(n_base - points)  # reversed: the first frame after a boundary, mirrored
 
 
 def run_variants(seqs: list[Sequence], names: list[str] | None) -> dict[str, Any]:
     """Run the single-room negatives, metamorphic variants and photo streams at the defaults."""
-    from peer_variants import cuts, hard_negatives, metamorphic, pauses, photo_streams, pooled
+    from peer_variants import (
+        cuts,
+        hard_negatives,
+        metamorphic,
+        patrols,
+        pauses,
+        photo_streams,
+        pooled,
+    )
 
     real = [s for s in seqs if s.kind == "real"]
     negatives = [s for s in real if s.truth is None]
@@ -362,6 +374,8 @@ def run_variants(seqs: list[Sequence], names: list[str] | None) -> dict[str, Any
         "revisits": corridor_revisits(),
         "revisits_by_label": revisit_rows([s for s in real if s.truth is not None], negatives),
         "photo_streams": {},
+        "patrols": patrol_rows(patrols([s for s in negatives if s.name.startswith("cut:")]
+                                       + [s for s in real if s.truth is None])),
     }
     # per labelled sequence, then from all of them at once (events in several buildings)
     bases = real + [pooled(real)] if len(real) > 1 else real
@@ -401,6 +415,21 @@ def run_variants(seqs: list[Sequence], names: list[str] | None) -> dict[str, Any
             [v for seq in real for v in pauses(seq)], runner)
         out["photo_streams"][name] = photo_stream_rows(photos, runner)
         logging.info("variants: %s done", name)
+    return out
+
+
+def patrol_rows(variants: list[Sequence]) -> dict[str, Any]:
+    """Change points and place-graph nodes of each method on the patrols (long one-place logs)."""
+    out: dict[str, Any] = {}
+    for name, (method, normalization) in GRAPH_METHODS.items():
+        rows = {}
+        for seq in variants:
+            result = topolog_result(method, seq, {}, normalization)
+            found = int(sum(isinstance(e, ChangePoint) for e in result.events))
+            rows[seq.name] = {"frames": seq.n, "detections": found,
+                              "nodes": len(result.graph.nodes),
+                              "revisits": len(result.graph.revisits)}
+        out[name] = rows
     return out
 
 
@@ -521,6 +550,16 @@ def corridor_revisits() -> dict[str, dict[str, float]]:
     return out
 
 
+def _column_table(rows_by_method: dict[str, dict[str, Any]], cell: Any) -> list[str]:
+    """Lines of a table: a row per method, a column per sequence name, ``cell(row)`` in each."""
+    names = sorted({v for rows in rows_by_method.values() for v in rows})
+    lines = ["method".ljust(28) + "".join(v[-30:].rjust(32) for v in names)]
+    for name, rows in rows_by_method.items():
+        lines.append(name[:28].ljust(28) + "".join(
+            (cell(rows[v]) if v in rows else "-").rjust(32) for v in names))
+    return lines
+
+
 def variants_table(report: dict[str, Any]) -> str:
     """Format the negatives (change points) and the metamorphic agreement, a row per method."""
     lines = ["", "single-room negatives (kitchen and variants, one-place cuts, hard negatives):"]
@@ -547,15 +586,16 @@ def variants_table(report: dict[str, Any]) -> str:
             for v in variants
         ]
         lines.append(name[:28].ljust(28) + "".join(cells))
+    patrol = report.get("patrols", {})
+    if patrol:
+        lines += ["", "patrols (a one-place sequence played back and forth for 3000 frames): "
+                  "change points / place nodes:"]
+        lines += _column_table(patrol, lambda row: f"{row['detections']} / {row['nodes']}")
     pause = report.get("pauses", {})
     if pause:
         lines += ["", "pauses (F1 vs truth; stand_drive_stand: mean over the true changes, each "
                   "alone with 4 s of frames either side and 30 s standing before and after):"]
-        kinds = sorted({v for rows in pause.values() for v in rows})
-        lines.append("method".ljust(28) + "".join(k[-30:].rjust(32) for k in kinds))
-        for name, rows in pause.items():
-            lines.append(name[:28].ljust(28) + "".join(
-                (f"{rows[k]['mean_f1']:.2f}" if k in rows else "-").rjust(32) for k in kinds))
+        lines += _column_table(pause, lambda row: f"{row['mean_f1']:.2f}")
     photos = report.get("photo_streams", {})
     if photos:
         lines += ["", "photo-stream proxies (events of one place's frames, a photo every ~30 s, in "

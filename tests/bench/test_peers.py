@@ -201,3 +201,44 @@ def test_the_pause_variants_repeat_one_frame_with_its_label_and_keep_the_change(
     runner = peers.methods()["topolog_place"][0]
     for variant in (still_ends, pauses(still_ends)[1], alone):  # type: ignore[arg-type]
         assert peers.score(variant, runner(variant, {}))["f1"] == 1.0, variant.name
+
+
+def test_the_faster_variant_keeps_the_base_frames_and_blends_between_them() -> None:
+    import peers
+    from peer_variants import faster
+
+    seq = _made_up_sequence()  # 80 frames at 10 Hz, a change at frame 41
+    quick = faster(seq, 4)  # type: ignore[arg-type]
+    assert quick.name == "made_up/rate4x" and quick.n == 79 * 4 + 1
+    assert np.all(np.diff(quick.log_times) == 25_000_000)  # 40 Hz, one clock
+    # every 4th frame is a base frame; the ones between lie between their neighbours (log space)
+    assert np.allclose(quick.gist[::4], seq.gist, rtol=1e-6)  # type: ignore[attr-defined]
+    low = np.minimum(np.log(seq.gist[:-1]), np.log(seq.gist[1:]))  # type: ignore[attr-defined]
+    high = np.maximum(np.log(seq.gist[:-1]), np.log(seq.gist[1:]))  # type: ignore[attr-defined]
+    middle = np.log(quick.gist[2::4].astype(np.float64))
+    assert np.all((middle >= low - 1e-6) & (middle <= high + 1e-6))
+    # the truth is the nearest base frame's, and the step is found where it is at the base rate
+    assert quick.truth.labels[4 * 41 - 1] == "b" and quick.truth.labels[4 * 41 - 3] == "a"  # type: ignore[union-attr]
+    runner = peers.methods()["topolog_place"][0]
+    found = peers._points(runner(quick, {}))
+    assert list(peers._to_base(quick.name, found, seq.n, quick.n)) == list(  # type: ignore[attr-defined]
+        peers._points(runner(seq, {})))
+
+
+def test_a_patrol_walks_a_place_back_and_forth_one_frame_a_step() -> None:
+    import dataclasses
+
+    from peer_variants import PATROL_FRAMES, patrols
+
+    room = dataclasses.replace(_made_up_sequence(), name="cut:made_up:a@0", truth=None)
+    short = dataclasses.replace(room, name="cut:short", truth=None, gist=room.gist[:59],  # type: ignore[attr-defined]
+                                log_times=room.log_times[:59])  # type: ignore[attr-defined]
+    labelled = _made_up_sequence()
+    (patrol,) = patrols([room, short, labelled])  # type: ignore[list-item]
+    assert patrol.name == "patrol:made_up:a@0" and patrol.n == PATROL_FRAMES
+    # which frame each step shows: the rows of the base's descriptors, one step apart
+    index = [int(np.flatnonzero((room.gist == row).all(axis=1))[0]) for row in patrol.gist]  # type: ignore[attr-defined]
+    assert set(np.abs(np.diff(index))) == {1}
+    assert min(index) == 0 and max(index) == room.n - 1  # type: ignore[attr-defined]
+    assert np.sum(np.diff(np.sign(np.diff(index))) != 0) > 10  # it turns back, many times
+    assert np.all(np.diff(patrol.log_times) == 100_000_000) and patrol.truth is None
