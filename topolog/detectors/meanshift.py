@@ -20,26 +20,22 @@ Blur gate
     real corridor view, a 15-pixel smear lowers the high band's mean log by about 0.7 and a
     Gaussian defocus of 8 pixels by 1.0, while no frame of the real sequences falls more than
     0.35 below its 10 s median (the Pepper drive, the map keyframes, the 7-Scenes kitchen; on the
-    rtabmap corridor, views of a blank wall up to 1.1). The high band minus the low band, the
-    earlier measure, fell by only 0.16 under that defocus, within the real frames' own
-    variation.
+    rtabmap corridor, views of a blank wall up to 1.1). The high band minus the low band fell
+    by only 0.16 under that defocus, within the real frames' own variation.
 Clock
     A frame within RMS ``static_distance`` of the last frame that was not one repeats it. A
     run of repeats that lasts longer than ``static_hold_s``, and than the median interval
     between the latest 16 views that were not repeats, is a pause (the robot stands still; a
-    slow camera's frames each delivered several times are not):
-    what of it lasts longer is skipped and cut from the detector's clock, so a pause of repeated
-    frames leaves the decisions nearly as they were, its view counting for the hold's second.
-    The repeats within the hold are frames like any other: a camera at 30 Hz panning slowly
-    makes frames within ``static_distance`` of each other for a few frames at a time, which the
-    same pan at 7.5 Hz does not, and cutting them (the earlier rule cut their frames, not their
-    time) left the 30 Hz windows with fewer frames than its rate gives, and different
-    statistics: the bench's hard negatives at 30 Hz had 47-101 boundaries judged against 121
-    now. An interval longer than ``gap_s`` (a window) and than ``gap_ratio`` stream intervals
-    (the median of the latest 16: the stream's rate where the gap is, not at the log's start) is
-    a gap: the camera off, a night. It is cut down to one stream interval, so that windows in
-    seconds span it and the views on either side are judged against each other (the robot may
-    have moved to another room while the camera was off).
+    slow camera's frames each delivered several times are not): what of it lasts longer is
+    skipped and cut from the detector's clock, so a pause leaves the decisions nearly as they
+    were, its view counting for the hold. The repeats within the hold are frames like any
+    other: a camera at 30 Hz panning slowly makes a few near-identical frames in a row, which
+    the same pan at 7.5 Hz does not, and dropping them would leave the 30 Hz windows with
+    fewer frames than the rate gives. An interval longer than ``gap_s`` (a window) and than
+    ``gap_ratio`` stream intervals (the median of the latest 16: the rate where the gap is, not
+    at the log's start) is a gap: the camera off, a night. It is cut down to one stream
+    interval, so that windows in seconds span it and the views on either side are judged
+    against each other (the robot may have moved to another room while the camera was off).
 Statistic
     At each boundary between kept frames, around its midpoint ``m``: the difference between the
     per-dimension medians of the frames in ``(m - window_s, m)`` and in ``(m, m + window_s)``,
@@ -57,10 +53,10 @@ Statistic
     frame interval): a boundary less than ``window_s`` from the first or the last frame has no
     statistic, so the ends of a log wait instead of judging a full window against its first or
     last few seconds (a robot starting up, a camera's exposure settling). That distance is
-    measured with the pauses left in (the camera saw the place all along): a robot that stands
-    30 s, drives 6 s through a door and stands 30 s has its change judged, where on the clock
-    with pauses cut the log lasts 8 s and had no boundary inside it. Dense windows are
-    thinned to ``max_window_frames`` frames evenly spread in time.
+    measured with the pauses left in (the camera saw the place all along), so a robot that
+    stands 30 s, drives 6 s through a door and stands 30 s has its change judged (on the clock
+    with pauses cut that log lasts 8 s). Dense windows are thinned to ``max_window_frames``
+    frames evenly spread in time.
 Decision
     A change point at the first frame after the boundary when the statistic exceeds its bar,
     ``max(threshold, spread_ratio x spread)`` (``threshold x gap_factor`` across a gap), and is the
