@@ -175,6 +175,32 @@ def test_the_reversed_log_gives_the_same_change_points() -> None:
     assert sorted(z.shape[0] - c.index for c in backward) == forward
 
 
+@pytest.mark.parametrize("rate_hz", [1.0, 3.0, 10.0, 30.0])
+@pytest.mark.parametrize("seconds", [58.0, 70.0])
+def test_a_pause_over_a_change_gives_the_same_change_points_reversed(
+    rate_hz: float, seconds: float
+) -> None:
+    # The view at 30 s repeated until 55 s (a camera whose driver republished its last picture
+    # while the robot drove on), hiding the change at 40 s: the view changes at 55 s. Where the
+    # log goes on for a window after that, the change point is there in either direction of
+    # time; where it ends sooner, that boundary cannot be judged, and the change is found
+    # across the pause, at its start, in either direction too. The repeats kept of a run are
+    # its first ones as the log is read (its start forwards, its end reversed): when the
+    # boundaries between them could be change points, 5 of these 8 logs gave other change
+    # points reversed (forwards one at the pause's first repeat where its end was judged).
+    z, t = steps(seconds, rate_hz, [12, 40], 2.0, seed=7)
+    start, end = int(30 * rate_hz), int(55 * rate_hz)
+    z[start:end] = z[start - 1]
+    forward = [c.index for c in change_points(run_detector(detector(), raw(z), t))]
+    backward = change_points(run_detector(detector(), raw(z[::-1]), t[-1] - t[::-1]))
+    assert sorted(z.shape[0] - c.index for c in backward) == forward
+    assert len(forward) == 2 and abs(forward[0] - 12 * rate_hz) <= 0.2 * rate_hz + 1
+    if seconds - 55 >= 8:  # a window of frames after the pause
+        assert abs(forward[1] - end) <= 0.1 * rate_hz
+    else:  # the boundary before the run (whose first frame is start - 1)
+        assert start - 1 - 0.3 * rate_hz <= forward[1] <= start
+
+
 def test_a_camera_that_sweeps_widely_raises_its_own_bar() -> None:
     # Windows whose frames are spread wide (a camera sweeping a room) judge a moderate shift
     # against that spread; the same shift between two steady views is a change.
@@ -402,7 +428,7 @@ def whole_array(det: MeanShiftPlaceDetector, vectors: np.ndarray, log_times: np.
     t = np.maximum.accumulate(log_times[ok] - log_times[ok[0]])
     z = logs[ok] / SCALE
     h = logs[ok] @ sharpness_weights(GIST_DIMENSION_BANDS)
-    kept, clock, held, gap = [], [], [], []
+    kept, clock, held, held_until, gap, repeat = [], [], [], [], [], []
     cut, gaps_cut, prev, last, repeating = 0, 0, 0, None, 0
     views: list[int] = []  # intervals between frames that were not repeats
     intervals: list[int] = []  # of the frames past the blur gate
@@ -422,7 +448,11 @@ def whole_array(det: MeanShiftPlaceDetector, vectors: np.ndarray, log_times: np.
                     kept.append(i)
                     clock.append(int(t[i]) - cut)
                     held.append(int(t[i]) - gaps_cut)
+                    held_until.append(int(t[i]) - gaps_cut)
                     gap.append(False)
+                    repeat.append(True)
+                else:  # skipped: the last kept frame stands for it on the ends' clock
+                    held_until[-1] = int(t[i]) - gaps_cut
                 continue
         g = rule.gap_cut(dt, recent) if last is not None else 0
         cut += g + max(0, repeating - rule.hold(views[-RECENT_INTERVALS:]))
@@ -434,20 +464,23 @@ def whole_array(det: MeanShiftPlaceDetector, vectors: np.ndarray, log_times: np.
         kept.append(i)
         clock.append(int(t[i]) - cut)
         held.append(int(t[i]) - gaps_cut)
+        held_until.append(int(t[i]) - gaps_cut)
         gap.append(g > 0)
+        repeat.append(False)
     zk, tk, hk = z[kept], np.asarray(clock, np.int64), np.asarray(held, np.int64)
+    hu = np.asarray(held_until, np.int64)
     ends = (int(hk[0]), prev - gaps_cut)  # a pause at the end counts for the log's end
     stat = np.full(len(kept), np.nan)
     bar = np.full(len(kept), np.nan)
     for c in range(1, len(kept)):
-        found = rule.statistic(zk, tk, c, gap[c], ends, hk)
+        found = rule.statistic(zk, tk, c, gap[c], ends, hk, hu)
         if found is not None:
             stat[c], bar[c] = found[0], found[1]
     mid2 = np.r_[2 * tk[:1], tk[1:] + tk[:-1]]
     out = []
     for c in range(1, len(kept)):
         lo, hi = rule.peak_span(mid2, c)
-        if rule.is_change(stat, bar, lo, hi, c):
+        if rule.is_change(stat, bar, lo, hi, c, np.asarray(repeat)):
             out.append(int(ok[kept[c]]))
     return out
 

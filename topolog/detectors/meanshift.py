@@ -55,14 +55,17 @@ Statistic
     last few seconds (a robot starting up, a camera's exposure settling). That distance is
     measured with the pauses left in (the camera saw the place all along), so a robot that
     stands 30 s, drives 6 s through a door and stands 30 s has its change judged (on the clock
-    with pauses cut that log lasts 8 s). Dense windows are thinned to ``max_window_frames``
-    frames evenly spread in time.
+    with pauses cut that log lasts 8 s); a boundary after a pause lies at the pause's end. Dense
+    windows are thinned to ``max_window_frames`` frames evenly spread in time.
 Decision
     A change point at the first frame after the boundary when the statistic exceeds its bar,
     ``max(threshold, spread_ratio x spread)`` (``threshold x gap_factor`` across a gap), and is the
     largest statistic within ``min_place_s`` seconds and ``min_place_frames - 1`` boundaries on
     either side; of equal largest ones, the middle one (views that repeat exactly make a run of
-    equal statistics about a window long around a step). ``threshold`` is absolute (reference
+    equal statistics about a window long around a step). A boundary between a frame and its
+    repeat is never a change, nor compared: the view did not change there, and the repeats kept
+    of a run are its first ones as the log is read, so that such boundaries lie at a pause's
+    start in a log and at its end in the reversed log. ``threshold`` is absolute (reference
     units); ``spread`` is the windows' own robust spread (the median over dimensions of
     ``1.4826 x`` the median absolute deviation, averaged over the two windows): a camera
     sweeping one room widens it and raises its bar, a clean change between two steady views
@@ -388,7 +391,8 @@ class MeanShiftPlaceDetector:
         }
         self._kept = {
             "index": column(np.int64), "log_time": column(np.int64), "clock": column(np.int64),
-            "held": column(np.int64), "gap": column(np.bool_), "z": vectors(),
+            "held": column(np.int64), "held_until": column(np.int64), "gap": column(np.bool_),
+            "repeat": column(np.bool_), "z": vectors(),
             "stat": column(np.float64, np.nan),
             "bar": column(np.float64, np.nan), "shift": vectors(np.nan),
         }
@@ -500,7 +504,8 @@ class MeanShiftPlaceDetector:
             anchor = self._anchor
             dt = t - self._prev_t
             cut = 0
-            if anchor is not None and eps is not None and _rms(z - anchor) < eps:
+            repeat = anchor is not None and eps is not None and _rms(z - anchor) < eps
+            if repeat:
                 # a repeat: a frame within the hold, skipped past it (a pause)
                 self._repeating += dt
                 self._prev_t = t
@@ -508,6 +513,8 @@ class MeanShiftPlaceDetector:
                     self._recent.append(dt)
                 # the hold is at least static_hold: its median is needed only past that
                 if self._repeating > rule.static_hold and self._repeating > rule.hold(self._views):
+                    # skipped: the last kept frame stands for it on the ends' clock
+                    kept["held_until"].view[-1] = t - self._gaps_cut
                     continue
             else:
                 cut = rule.gap_cut(dt, self._recent) if anchor is not None else 0
@@ -526,7 +533,8 @@ class MeanShiftPlaceDetector:
                 self._anchor = z
             row: dict[str, object] = {
                 "index": index, "log_time": int(frames["log_time"].view[j]),
-                "clock": t - self._cut, "held": t - self._gaps_cut, "gap": cut > 0, "z": z,
+                "clock": t - self._cut, "held": t - self._gaps_cut,
+                "held_until": t - self._gaps_cut, "gap": cut > 0, "repeat": repeat, "z": z,
                 "stat": np.nan, "bar": np.nan, "shift": np.nan,
             }
             for name, value in row.items():
@@ -592,7 +600,8 @@ class MeanShiftPlaceDetector:
             assert self._start_held is not None
             # the log's last frame so far, a repeat or kept: a pause at the end counts for it
             ends = (self._start_held, self._prev_t - self._gaps_cut)
-            found = rule.statistic(z, t, c, bool(gap[c]), ends, kept["held"].view)
+            found = rule.statistic(z, t, c, bool(gap[c]), ends, kept["held"].view,
+                                   kept["held_until"].view)
             if found is not None:
                 stat[c], bar[c], shift[c] = found
                 self._decided.append((int(index[c]), found[0], found[1]))
@@ -607,7 +616,7 @@ class MeanShiftPlaceDetector:
             lo, hi = rule.peak_span(mid2, c)
             if not final and (hi >= n - 1 or hi + base >= self._next_stat - 1):
                 break  # the boundaries beside it are not all known yet
-            if rule.is_change(stat, bar, lo, hi, c):
+            if rule.is_change(stat, bar, lo, hi, c, kept["repeat"].view):
                 events.append(self._change_point(c))
             self._next_peak += 1
         self._trim_kept(t, mid2)

@@ -125,7 +125,7 @@ class MeanShiftRule:
 
     def statistic(
         self, z: np.ndarray, t: np.ndarray, c: int, gap: bool, ends: tuple[int, int],
-        held: np.ndarray,
+        held: np.ndarray, held_until: np.ndarray,
     ) -> tuple[float, float, np.ndarray] | None:
         """Return the statistic at the boundary before kept frame ``c``, its bar and the shift.
 
@@ -148,6 +148,12 @@ class MeanShiftRule:
             standing still has its first or last seconds of motion judged; on ``t``, where a
             pause lasts a second, a robot that stood, drove through a door and stood again had
             no boundary inside the log.
+        held_until : (K,) int64
+            On the same clock, the time of the last frame each kept frame stands for: its own, or
+            that of the last repeat skipped after it. A boundary after a pause lies at the pause's
+            end; taken at the kept frame's time it lay at the pause's start in a log and at its
+            end in the reversed log, and a change just after a pause near a log's end was judged
+            in one direction of time only.
 
         Returns
         -------
@@ -164,7 +170,7 @@ class MeanShiftRule:
         hi = int(t2.searchsorted(m2 + 2 * self.window, side="right"))
         lo, hi = min(lo, max(0, c - k)), max(hi, min(t.size, c + k))
         interval = (int(t[hi - 1]) - int(t[lo])) // max(hi - lo - 1, 1)  # the rate here
-        held2 = int(held[c - 1]) + int(held[c])
+        held2 = int(held_until[c - 1]) + int(held[c])
         if not self.inside(held2, ends[0], ends[1], interval) or not self.balanced(c - lo, hi - c):
             return None
         left = _thin(lo, c, t2, m2, -1, max(2 * self.window, m2 - int(t2[lo])),
@@ -198,8 +204,16 @@ class MeanShiftRule:
         return min(lo, c), max(hi, c)
 
     @staticmethod
-    def is_change(stat: np.ndarray, bar: np.ndarray, lo: int, hi: int, c: int) -> bool:
+    def is_change(
+        stat: np.ndarray, bar: np.ndarray, lo: int, hi: int, c: int, repeat: np.ndarray
+    ) -> bool:
         """Whether boundary ``c`` is a change: above its bar and the largest in ``[lo, hi]``.
+
+        ``repeat[j]`` marks a kept frame that repeats the one before it (a run of repeats within
+        the hold): the boundary before it is no change, since the view did not change there, and
+        is not compared either. The frames kept of a run are its first ones in the order the
+        log is read, so its inner boundaries lie at a pause's start in a log and at its end in
+        the reversed log: compared, they moved a change between the two ends of a pause.
 
         Equal statistics (to :data:`TIE_TOLERANCE`) above their bars are one change, at the
         middle one: a median moves to the new place's once more than half of a window is in it,
@@ -213,10 +227,10 @@ class MeanShiftRule:
         window, on either side) holds.
         """
         v = stat[c]
-        if not np.isfinite(v) or v <= bar[c]:
+        if repeat[c] or not np.isfinite(v) or v <= bar[c]:
             return False
         near = stat[lo : hi + 1]
-        known = np.isfinite(near)
+        known = np.isfinite(near) & ~repeat[lo : hi + 1]
         if np.any(known & (near > v * (1.0 + TIE_TOLERANCE))):
             return False
         tied = known & (near >= v * (1.0 - TIE_TOLERANCE)) & (near > bar[lo : hi + 1])
