@@ -201,6 +201,26 @@ def test_a_pause_over_a_change_gives_the_same_change_points_reversed(
         assert start - 1 - 0.3 * rate_hz <= forward[1] <= start
 
 
+@pytest.mark.parametrize("rate_hz", [3.0, 10.0, 30.0])
+@pytest.mark.parametrize("seed", [0, 1])
+def test_the_camera_off_while_the_robot_stands_still_changes_nothing(
+    rate_hz: float, seed: int
+) -> None:
+    # A pause from 30 s to 55 s over a change, and the same pause with the camera off for an
+    # hour in its first second or so: the gap is cut as a gap (to one stream interval), not
+    # counted as time of the pause, whose first second of repeats stays frames. Counted as
+    # pause time, it used up the hold at once and moved the change point of one of these logs
+    # from the pause's end to its start, and others by a frame.
+    z, t = steps(70, rate_hz, [12, 40], 2.0, seed=seed)
+    start, end = int(30 * rate_hz), int(55 * rate_hz)
+    z[start:end] = z[start - 1]
+    off = t.copy()
+    off[start + int(rate_hz * (0.2 + 0.5 * seed)) :] += 3600 * NS
+    plain = [c.index for c in change_points(run_detector(detector(), raw(z), t))]
+    assert len(plain) == 2 and abs(plain[1] - end) <= 0.5 * rate_hz  # where the view changes
+    assert [c.index for c in change_points(run_detector(detector(), raw(z), off))] == plain
+
+
 def test_a_camera_that_sweeps_widely_raises_its_own_bar() -> None:
     # Windows whose frames are spread wide (a camera sweeping a room) judge a moderate shift
     # against that spread; the same shift between two steady views is a change.
@@ -442,7 +462,10 @@ def whole_array(det: MeanShiftPlaceDetector, vectors: np.ndarray, log_times: np.
         if last is not None and rule.static_distance is not None:
             d = z[i] - z[last]
             if math.sqrt(float(d @ d) / d.size) < rule.static_distance:
-                repeating += dt
+                g = rule.gap_cut(dt, recent)  # the camera off during a pause: a gap
+                cut += g
+                gaps_cut += g
+                repeating += dt - g
                 prev = int(t[i])
                 if repeating <= rule.hold(views[-RECENT_INTERVALS:]):  # a frame like any other
                     kept.append(i)

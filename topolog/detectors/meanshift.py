@@ -33,7 +33,8 @@ Clock
     the same pan at 7.5 Hz does not, and dropping them would leave the 30 Hz windows with
     fewer frames than the rate gives. An interval longer than ``gap_s`` (a window) and than
     ``gap_ratio`` stream intervals (the median of the latest 16: the rate where the gap is, not
-    at the log's start) is a gap: the camera off, a night. It is cut down to one stream
+    at the log's start) is a gap: the camera off, a night, also between two frames of a pause
+    (not time of the pause, which would use up its hold). It is cut down to one stream
     interval, so that windows in seconds span it and the views on either side are judged
     against each other (the robot may have moved to another room while the camera was off).
 Statistic
@@ -506,8 +507,12 @@ class MeanShiftPlaceDetector:
             cut = 0
             repeat = anchor is not None and eps is not None and _rms(z - anchor) < eps
             if repeat:
-                # a repeat: a frame within the hold, skipped past it (a pause)
-                self._repeating += dt
+                # a repeat: a frame within the hold, skipped past it (a pause); the camera off
+                # during a pause is a gap, cut as one, not time of the pause
+                cut = rule.gap_cut(dt, self._recent)
+                self._cut += cut
+                self._gaps_cut += cut
+                self._repeating += dt - cut
                 self._prev_t = t
                 if dt > 0:
                     self._recent.append(dt)
@@ -534,7 +539,8 @@ class MeanShiftPlaceDetector:
             row: dict[str, object] = {
                 "index": index, "log_time": int(frames["log_time"].view[j]),
                 "clock": t - self._cut, "held": t - self._gaps_cut,
-                "held_until": t - self._gaps_cut, "gap": cut > 0, "repeat": repeat, "z": z,
+                "held_until": t - self._gaps_cut, "gap": cut > 0 and not repeat, "repeat": repeat,
+                "z": z,
                 "stat": np.nan, "bar": np.nan, "shift": np.nan,
             }
             for name, value in row.items():
