@@ -67,3 +67,19 @@ def test_every_public_name_resolves_to_topolog_code() -> None:
         and not getattr(topolog, name).__module__.startswith("topolog.")
     ]
     assert foreign == []
+
+
+def test_log_records_after_a_run_go_to_the_stderr_of_the_moment(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # A run configures the log handler while the test runner has swapped sys.stderr; a record
+    # emitted after the run (a live server's thread, a later caller) must reach the stderr of
+    # that moment, not the runner's closed stream.
+    import logging
+
+    result = runner.invoke(app, ["info", str(tmp_path / "nope.mcap")])
+    assert result.exit_code == 2
+    logging.getLogger("topolog.live.server").warning("a client went away")
+    captured = capsys.readouterr().err
+    assert "a client went away" in captured
+    assert "Logging error" not in captured

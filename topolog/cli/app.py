@@ -136,6 +136,26 @@ def _version(value: bool) -> None:
         raise typer.Exit(0)
 
 
+class _StderrHandler(logging.StreamHandler):
+    """A log handler that writes to ``sys.stderr`` as it is when a record is emitted.
+
+    A handler bound to the stream of the moment breaks when a host swaps ``sys.stderr`` for a
+    while (a test runner invoking the CLI, a GUI capturing it): later records, from a live
+    server's threads say, went to the closed stream ("I/O operation on closed file").
+    """
+
+    def __init__(self) -> None:
+        super().__init__(sys.stderr)
+
+    @property
+    def stream(self) -> Any:
+        return sys.stderr
+
+    @stream.setter
+    def stream(self, value: Any) -> None:
+        """Ignored: the stream is always the current ``sys.stderr``."""
+
+
 @app.callback()
 def main(
     debug: bool = typer.Option(
@@ -151,6 +171,6 @@ def main(
     logging.basicConfig(
         level=logging.DEBUG if verbose else logging.INFO,
         format="topolog: %(levelname)s: %(message)s",
-        stream=sys.stderr,
+        handlers=[_StderrHandler()],
         force=True,
     )
