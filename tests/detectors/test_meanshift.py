@@ -201,6 +201,22 @@ def test_a_pause_over_a_change_gives_the_same_change_points_reversed(
         assert start - 1 - 0.3 * rate_hz <= forward[1] <= start
 
 
+@pytest.mark.parametrize("rate_hz", [0.3, 0.5])
+def test_a_sparse_log_that_ends_standing_still_gives_the_same_change_points_reversed(
+    rate_hz: float,
+) -> None:
+    # 16 keyframes, a change at the 9th, the last 6 repeating the 10th: reversed, the log starts
+    # standing still, before any interval between views is known. The hold then fell back to
+    # static_hold (1 s), under the stream's interval, so reversed the pause kept one frame fewer
+    # than forwards, and at the windows' frame floor the change was lost.
+    z, t = steps(16 / rate_hz, rate_hz, [8 / rate_hz], 2.0, seed=0)
+    z[10:] = z[9]
+    forward = [c.index for c in change_points(run_detector(detector(), raw(z), t))]
+    backward = change_points(run_detector(detector(), raw(z[::-1]), t[-1] - t[::-1]))
+    assert len(forward) == 1 and abs(forward[0] - 8) <= 1
+    assert sorted(z.shape[0] - c.index for c in backward) == forward
+
+
 @pytest.mark.parametrize("rate_hz", [3.0, 10.0, 30.0])
 @pytest.mark.parametrize("seed", [0, 1])
 def test_the_camera_off_while_the_robot_stands_still_changes_nothing(
@@ -467,7 +483,8 @@ def whole_array(det: MeanShiftPlaceDetector, vectors: np.ndarray, log_times: np.
                 gaps_cut += g
                 repeating += dt - g
                 prev = int(t[i])
-                if repeating <= rule.hold(views[-RECENT_INTERVALS:]):  # a frame like any other
+                # a frame like any other (the stream's intervals so far: this one's too)
+                if repeating <= rule.hold(views[-RECENT_INTERVALS:], intervals[-RECENT_INTERVALS:]):
                     kept.append(i)
                     clock.append(int(t[i]) - cut)
                     held.append(int(t[i]) - gaps_cut)
@@ -478,7 +495,7 @@ def whole_array(det: MeanShiftPlaceDetector, vectors: np.ndarray, log_times: np.
                     held_until[-1] = int(t[i]) - gaps_cut
                 continue
         g = rule.gap_cut(dt, recent) if last is not None else 0
-        cut += g + max(0, repeating - rule.hold(views[-RECENT_INTERVALS:]))
+        cut += g + max(0, repeating - rule.hold(views[-RECENT_INTERVALS:], recent))
         gaps_cut += g
         if last is not None and int(t[i]) > int(t[last]):
             views.append(int(t[i]) - int(t[last]))

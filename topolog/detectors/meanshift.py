@@ -517,7 +517,8 @@ class MeanShiftPlaceDetector:
                 if dt > 0:
                     self._recent.append(dt)
                 # the hold is at least static_hold: its median is needed only past that
-                if self._repeating > rule.static_hold and self._repeating > rule.hold(self._views):
+                if (self._repeating > rule.static_hold
+                        and self._repeating > rule.hold(self._views, self._recent)):
                     # skipped: the last kept frame stands for it on the ends' clock
                     kept["held_until"].view[-1] = t - self._gaps_cut
                     continue
@@ -526,7 +527,7 @@ class MeanShiftPlaceDetector:
                 # what of a run of repeats lasted longer than the hold leaves the clock
                 self._cut += cut
                 if self._repeating > rule.static_hold:
-                    self._cut += max(0, self._repeating - rule.hold(self._views))
+                    self._cut += max(0, self._repeating - rule.hold(self._views, self._recent))
                 if anchor is not None and t > self._anchor_t:
                     self._views.append(t - self._anchor_t)
                 self._anchor_t = t

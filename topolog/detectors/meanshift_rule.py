@@ -90,17 +90,21 @@ class MeanShiftRule:
             return 0
         return dt - interval
 
-    def hold(self, views: Sequence[int]) -> int:
+    def hold(self, views: Sequence[int], stream: Sequence[int] = ()) -> int:
         """How long a run of repeats may last before it is a pause, ns.
 
         ``static_hold``, or the median interval between the latest views that were not repeats
         (``views``, ns) when longer: a view repeated for less than the stream takes to show a
         new one is no robot standing still, but a slow camera's frames delivered several times,
-        or republished.
+        or republished. Before any such interval is known (a log that starts standing still),
+        the median of the stream's latest intervals (``stream``, ns) stands for it: a sparse
+        stream that starts with a pause keeps as much of it as one that ends with one (the
+        reversed log).
         """
-        if not views:
+        known = views or stream
+        if not known:
             return self.static_hold
-        return max(self.static_hold, int(round(float(np.median(np.asarray(views, np.float64))))))
+        return max(self.static_hold, int(round(float(np.median(np.asarray(known, np.float64))))))
 
     def sharp_enough(self, h: np.ndarray, t: np.ndarray, i: int) -> bool:
         """Whether frame ``i`` passes the blur gate, given its neighbours' sharpness ``h``."""
