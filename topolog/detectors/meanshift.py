@@ -504,16 +504,16 @@ class MeanShiftPlaceDetector:
             z = frames["z"].view[j].copy()
             anchor = self._anchor
             dt = t - self._prev_t
-            cut = 0
+            # a gap is cut from both clocks, within a pause too (the camera off while the robot
+            # stands is not time of the pause)
+            cut = rule.gap_cut(dt, self._recent) if anchor is not None else 0
+            self._cut += cut
+            self._gaps_cut += cut
+            self._prev_t = t
             repeat = anchor is not None and eps is not None and _rms(z - anchor) < eps
             if repeat:
-                # a repeat: a frame within the hold, skipped past it (a pause); the camera off
-                # during a pause is a gap, cut as one, not time of the pause
-                cut = rule.gap_cut(dt, self._recent)
-                self._cut += cut
-                self._gaps_cut += cut
+                # a repeat: a frame within the hold, skipped past it (a pause)
                 self._repeating += dt - cut
-                self._prev_t = t
                 if dt > 0:
                     self._recent.append(dt)
                 # the hold is at least static_hold: its median is needed only past that
@@ -523,17 +523,13 @@ class MeanShiftPlaceDetector:
                     kept["held_until"].view[-1] = t - self._gaps_cut
                     continue
             else:
-                cut = rule.gap_cut(dt, self._recent) if anchor is not None else 0
                 # what of a run of repeats lasted longer than the hold leaves the clock
-                self._cut += cut
                 if self._repeating > rule.static_hold:
                     self._cut += max(0, self._repeating - rule.hold(self._views, self._recent))
                 if anchor is not None and t > self._anchor_t:
                     self._views.append(t - self._anchor_t)
                 self._anchor_t = t
-                self._gaps_cut += cut
                 self._repeating = 0
-                self._prev_t = t
                 if anchor is not None and dt > 0:
                     self._recent.append(dt)
                 self._anchor = z
