@@ -83,7 +83,9 @@ def test_matches_full_spectrum_formula(
     )
     want = _reference_gist(gray, pad_rows=padded[0], pad_cols=padded[1], energy=energy)
     assert got.shape == (18,) and got.dtype == np.float32
-    np.testing.assert_allclose(got, want, rtol=2e-5)
+    # float32 spectrum and product against a float64 reference: measured within 3.3e-7 (the
+    # product as one dot per filter; einsum's running sum was 1e-5 off and fails this)
+    np.testing.assert_allclose(got, want, rtol=2e-6)
     assert np.all(got > 0)
 
 

@@ -180,22 +180,23 @@ def _packed_magnitude(
     """
     height, width = gray.shape
     rows, cols = _padded_shape(height, width, panoramic=panoramic, pad_factor=pad_factor)
-    padded = np.zeros((rows, cols), np.float32)
+    # Fold the 1/sqrt(H W) DFT scaling into the standardisation: one OpenCV pass makes the
+    # float image, another pads it (with the DFT, 18 % faster than numpy's zeros, copy,
+    # subtract and scale at 128 x 256).
+    gain, offset = 1.0 / np.sqrt(height * width), 0.0
     if normalize:
         # Statistics in float64 by OpenCV: the same whatever the column order (shift invariance).
         mean, std = cv2.meanStdDev(gray)
         std_v = float(std[0, 0])
         if std_v <= 0.0:
             return np.zeros(0, np.float32), (rows, cols)
-        scale = 1.0 / (std_v * np.sqrt(height * width))
-        # Fold the 1/sqrt(H W) DFT scaling into the standardisation: one pass over the pixels.
-        padded[:height, :width] = gray
-        padded[:height, :width] -= np.float32(mean[0, 0])
-        padded[:height, :width] *= np.float32(scale)
-    else:
-        padded[:height, :width] = gray
-        padded[:height, :width] *= np.float32(1.0 / np.sqrt(height * width))
-    ccs = cv2.dft(padded)
+        gain /= std_v
+        offset = -float(mean[0, 0]) * gain
+    scaled = cv2.addWeighted(gray, gain, gray, 0.0, offset, dtype=cv2.CV_32F)
+    padded = cv2.copyMakeBorder(scaled, 0, rows - height, 0, cols - width,
+                                cv2.BORDER_CONSTANT, value=0)
+    # the rows below the image are zeros: the first pass of the 2D DFT skips them
+    ccs = cv2.dft(padded, nonzeroRows=height)
     n_pairs = (cols - 1) // 2
     n_edge = rows // 2 + 1
     n_interior = rows * n_pairs
@@ -258,12 +259,12 @@ def panoramic_gist(
         return np.zeros(GIST_DIMENSION, np.float32)
     if integration == "energy":
         magnitude = magnitude * magnitude
-    # einsum, not ``@``: OpenBLAS runs this 18 x P product on every core it finds, and on a
-    # loaded machine (or beside other workers of a batch) its threads wait on each other: measured
-    # 3-30 ms instead of 0.3-0.6 ms. einsum's own single-threaded SIMD loop is as fast as
-    # one-thread BLAS and never oversubscribes; it sums in another order (values change by ~1e-7
-    # relative).
-    return np.einsum("ij,j->i", _packed_bank(rows, cols), magnitude)
+    # vecdot, not ``@``: OpenBLAS runs an 18 x P matrix-vector product on every core it finds,
+    # and on a loaded machine (or beside other workers of a batch) its threads wait on each
+    # other: measured 3-30 ms instead of 0.3-0.6 ms. vecdot takes one dot product per filter,
+    # which runs in the calling thread (CPU time = wall time, measured), 2.7x faster than
+    # einsum's loop and with a tenth of its float32 rounding (4e-7 against 1e-5 relative).
+    return np.vecdot(_packed_bank(rows, cols), magnitude)
 
 
 def _check_options(integration: str, pad_factor: float) -> None:
