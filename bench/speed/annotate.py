@@ -15,6 +15,9 @@ measures in the same run:
   beside the calling thread),
   and ``annotate_one_thread`` with ``pipeline.decode_workers = 0`` (everything in one thread:
   what it costs above the floor per frame);
+* ``annotate_in_place``: the same annotate in place (what ``topolog annotate LOG`` does: the
+  annotations replace the previous run's at the log's end), on a copy of the log annotated once
+  before the timing; ``--output`` also copies the whole log to the new file and fsyncs it;
 * ``write phase``: the time inside ``AnnotationSink.commit`` of an in-place annotate (journal,
   truncate, append, fsync), on the short log and on a long variant (``--big``: 2 GB, default
   256 MB) that holds the same camera frames plus filler messages on another topic, in their own
@@ -47,6 +50,7 @@ import argparse
 import json
 import logging
 import os
+import shutil
 import signal
 import statistics
 import struct
@@ -102,18 +106,20 @@ def floor(path: Path, mode: str) -> tuple[int, float]:
 
 
 def annotate(
-    path: Path, out: Path, workers: int | None = None, method: str = "place"
+    path: Path, out: Path | None, workers: int | None = None, method: str = "place"
 ) -> tuple[int, float]:
     """Time ``annotate_log(method=method)`` into ``out``; return frames and seconds.
 
-    ``workers`` sets ``pipeline.decode_workers`` (0: everything in the calling thread).
+    ``out`` None annotates ``path`` in place. ``workers`` sets ``pipeline.decode_workers`` (0:
+    everything in the calling thread).
     """
     params = Parameters()
     if workers is not None:
         params = params.with_values({"pipeline": {"decode_workers": workers}})
     start = time.perf_counter()
     result = annotate_log(
-        path, RunSpec(method=method, params=params), output=out, progress=False, overwrite=True
+        path, RunSpec(method=method, params=params), output=out, progress=False,
+        overwrite=out is not None,
     )
     return result.frames, time.perf_counter() - start
 
@@ -353,11 +359,17 @@ def main() -> None:
             pstats.Stats(profiler, stream=sys.stderr).sort_stats("cumulative").print_stats(40)
             pstats.Stats(profiler, stream=sys.stderr).sort_stats("tottime").print_stats(30)
         floor(log_path, "full")  # warm the page cache and OpenCV
+        # in-place runs re-annotate copies annotated once: each timed run does the same work
+        in_place = {m: tmp / f"in_place_{m}.mcap" for m in (args.method, args.compare) if m}
+        for method, path in in_place.items():
+            shutil.copyfile(log_path, path)
+            annotate(path, None, None, method)
         times: dict[str, list[float]] = {
             "full": [],
             "reduced": [],
             "annotate": [],
             "annotate_one_thread": [],
+            "annotate_in_place": [],
         }
         frames = {}
         for _ in range(args.repeat):
@@ -371,15 +383,25 @@ def main() -> None:
                 log_path, tmp / "out.mcap", 0, args.method
             )
             times["annotate_one_thread"].append(seconds)
+            frames["annotate_in_place"], seconds = annotate(
+                in_place[args.method], None, None, args.method
+            )
+            times["annotate_in_place"].append(seconds)
             if args.compare:
                 for key, workers in (("compare", None), ("compare_one_thread", 0)):
                     frames[key], seconds = annotate(
                         log_path, tmp / "out.mcap", workers, args.compare
                     )
                     times.setdefault(key, []).append(seconds)
+                frames["compare_in_place"], seconds = annotate(
+                    in_place[args.compare], None, None, args.compare
+                )
+                times.setdefault("compare_in_place", []).append(seconds)
         fps = {k: frames[k] / statistics.median(v) for k, v in times.items()}
         floor_fps = max(fps["full"], fps["reduced"])
 
+        for path in in_place.values():
+            path.unlink()
         short = write_phase(log_path, args.repeat)
         log_path.unlink()
         (tmp / "out.mcap").unlink(missing_ok=True)
@@ -402,12 +424,14 @@ def main() -> None:
                 "ratio_to_floor": round(fps["annotate"] / floor_fps, 3),
                 "ratio_to_full_decode_floor": round(fps["annotate"] / fps["full"], 3),
                 "one_thread_ratio_to_floor": round(fps["annotate_one_thread"] / floor_fps, 3),
+                "in_place_ratio_to_floor": round(fps["annotate_in_place"] / floor_fps, 3),
                 "compare": None
                 if not args.compare
                 else {
                     "method": args.compare,
                     "ratio_to_floor": round(fps["compare"] / floor_fps, 3),
                     "one_thread_ratio_to_floor": round(fps["compare_one_thread"] / floor_fps, 3),
+                    "in_place_ratio_to_floor": round(fps["compare_in_place"] / floor_fps, 3),
                 },
                 "target_ratio": 0.85,
                 "write_phase": {"short": short, "long": long},
