@@ -188,6 +188,24 @@ def test_scene_update_draws_nodes_labels_and_edges() -> None:
         scene_update_message(stamp=5, nodes=nodes, edges=[(0, 7)])
 
 
+def test_scene_update_bytes_do_not_depend_on_what_was_encoded_before() -> None:
+    """Point texts are cached across messages: -0.0 and 0.0 (equal keys) must not swap texts."""
+    import topolog.channels.messages as messages
+
+    def graph(zero: float) -> bytes:
+        nodes = [GraphNode(0, (zero, 1.5, 0.0), "a"), GraphNode(1, (2.0, zero, 0.0), "b")]
+        return scene_update_message(stamp=5, nodes=nodes, edges=[(0, 1)],
+                                    path=[(zero, 0.0, 0.0), (1.0, 0.0, 0.0)])
+
+    messages._point_text.cache_clear()
+    negative_first = graph(-0.0), graph(0.0)
+    messages._point_text.cache_clear()
+    positive_first = graph(0.0), graph(-0.0)
+    assert negative_first[0] == negative_first[1] == positive_first[0] == positive_first[1]
+    assert json.loads(negative_first[0])["entities"][0]["spheres"][0]["pose"]["position"] == {
+        "x": 0.0, "y": 1.5, "z": 0.0}
+
+
 CAM = "/cam/image"
 
 

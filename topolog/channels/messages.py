@@ -385,12 +385,13 @@ def _num(value: float) -> str:
     return repr(v)
 
 
-def _finite_nums(values: Sequence[float]) -> tuple[str, list[int]]:
-    """``[v0,v1,...]`` with each non-finite value as 0, and the indices of those values."""
-    bad = [i for i, v in enumerate(values) if not math.isfinite(v)]
-    if bad:
-        values = [0.0 if not math.isfinite(v) else v for v in values]
-    return "[" + ",".join(repr(float(v)) for v in values) + "]", bad
+def _finite_nums(values: np.ndarray) -> tuple[str, list[int]]:
+    """Encode ``(n,) float64`` values as ``[v0,v1,...]``, non-finite ones as 0 (listed)."""
+    finite = np.isfinite(values)
+    if finite.all():
+        return "[" + ",".join(map(repr, values.tolist())) + "]", []
+    bad = np.flatnonzero(~finite).tolist()
+    return "[" + ",".join(map(repr, np.where(finite, values, 0.0).tolist())) + "]", bad
 
 
 def _str(text: str) -> str:
@@ -404,8 +405,13 @@ def _key(name: str) -> str:
 
 
 def _color(rgba: Sequence[float]) -> str:
-    r, g, b, a = (_num(c) for c in rgba)
-    return f'{{"r":{r},"g":{g},"b":{b},"a":{a}}}'
+    return _color_text(*(float(c) for c in rgba))
+
+
+@functools.lru_cache(maxsize=256)
+def _color_text(r: float, g: float, b: float, a: float) -> str:
+    """Encode a colour (a few constants: each is encoded once)."""
+    return f'{{"r":{_num(r)},"g":{_num(g)},"b":{_num(b)},"a":{_num(a)}}}'
 
 
 #: the text of a float32 descriptor value (shortest 9 significant digits)
@@ -482,7 +488,7 @@ def detector_message(
         elif kind == "curve":
             if isinstance(value, str) or not isinstance(value, np.ndarray | Sequence):
                 raise ValueError(f"detector value {name!r} is a curve, got {value!r}")
-            text, bad = _finite_nums(np.asarray(value, dtype=np.float64).ravel().tolist())
+            text, bad = _finite_nums(np.asarray(value, dtype=np.float64).ravel())
             nonfinite += [f"{name}[{i}]" for i in bad]
         else:
             if isinstance(value, str | bool | np.bool_) or isinstance(value, np.ndarray | Sequence):
@@ -813,7 +819,17 @@ PATH_COLOR = (0.5, 0.5, 0.55, 0.7)
 
 
 def _point(p: Sequence[float]) -> str:
-    return f'{{"x":{_num(p[0])},"y":{_num(p[1])},"z":{_num(p[2])}}}'
+    # + 0.0 makes -0.0 0.0: the cache holds one text for the two (equal) keys
+    return _point_text(float(p[0]) + 0.0, float(p[1]) + 0.0, float(p[2]) + 0.0)
+
+
+@functools.lru_cache(maxsize=1 << 16)
+def _point_text(x: float, y: float, z: float) -> str:
+    """Encode a point, once: every graph snapshot holds each node, edge and path point so far.
+
+    Cached, the 3 ``repr`` calls of a point drawn in every later snapshot become one lookup.
+    """
+    return f'{{"x":{_num(x)},"y":{_num(y)},"z":{_num(z)}}}'
 
 
 def _pose(p: Sequence[float]) -> str:
