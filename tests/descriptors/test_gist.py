@@ -195,6 +195,9 @@ def test_uniform_image_gives_zeros() -> None:
         (np.zeros((4, 64), np.uint8), {}),
         (np.zeros((32, 64), np.uint8), {"integration": "sum"}),
         (np.zeros((32, 64), np.uint8), {"pad_factor": 0}),
+        (np.zeros((32, 64), bool), {}),  # OpenCV takes no bool, int64 or float16 pixels
+        (np.zeros((32, 64), np.int64), {}),
+        (np.zeros((32, 64), np.float16), {}),
     ],
 )
 def test_bad_input_is_a_descriptor_error(image: np.ndarray, kwargs: dict[str, object]) -> None:

@@ -160,10 +160,20 @@ def _packed_bank(rows: int, cols: int) -> np.ndarray:
     return bank
 
 
+#: the pixel types OpenCV's statistics and arithmetic take
+_PIXEL_TYPES = tuple(np.dtype(t) for t in (np.uint8, np.int8, np.uint16, np.int16, np.int32,
+                                            np.float32, np.float64))
+
+
 def _check_gray(gray: np.ndarray) -> None:
     if not isinstance(gray, np.ndarray) or gray.ndim != 2:
         shape = getattr(gray, "shape", None)
         raise DescriptorError(f"panoramic GIST needs a (H, W) grayscale image, got shape {shape}")
+    if gray.dtype not in _PIXEL_TYPES:
+        raise DescriptorError(
+            f"panoramic GIST needs pixels of type uint8, int8, uint16, int16, int32, float32 or "
+            f"float64, got {gray.dtype}"
+        )
     if min(gray.shape) < 8:
         raise DescriptorError(
             f"panoramic GIST needs an image of at least 8x8 pixels, got {gray.shape}"
@@ -228,7 +238,7 @@ def panoramic_gist(
 
     Parameters
     ----------
-    gray : (H, W) uint8 or float
+    gray : (H, W) uint8, int8, uint16, int16, int32, float32 or float64
         Grayscale image; an equirectangular panorama when ``panoramic``.
     panoramic : bool
         True: zero-pad rows only (the columns wrap around). False: pad rows and columns.
