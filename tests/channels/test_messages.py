@@ -204,6 +204,11 @@ def test_scene_update_bytes_do_not_depend_on_what_was_encoded_before() -> None:
     assert negative_first[0] == negative_first[1] == positive_first[0] == positive_first[1]
     assert json.loads(negative_first[0])["entities"][0]["spheres"][0]["pose"]["position"] == {
         "x": 0.0, "y": 1.5, "z": 0.0}
+    colours = []
+    for first, second in ((-0.0, 0.0), (0.0, -0.0)):
+        messages._color_text.cache_clear()
+        colours += [messages._color((first, 0.5, 1, 1)), messages._color((second, 0.5, 1, 1))]
+    assert len(set(colours)) == 1
 
 
 CAM = "/cam/image"

@@ -12,6 +12,7 @@ from hypothesis.extra import numpy as hnp
 
 from topolog.camera import CameraModel
 from topolog.descriptors import GIST_DIMENSION_BANDS, Descriptor, PanoramicGist, panoramic_gist
+from topolog.descriptors import gist as gist_module
 from topolog.descriptors.gist import _padded_shape
 from topolog.errors import DescriptorError
 
@@ -63,6 +64,9 @@ def _smallest_even_5_smooth(n: int) -> int:
 #   64 rows -> 128 = 2^7;  48 -> 96 = 2^5 * 3;  80 columns -> 160 = 2^5 * 5;  40 -> 80 = 2^4 * 5;
 #   37 -> 74 = 2 * 37, not 5-smooth; 75 = 3 * 5^2 is odd; 76 = 4 * 19, 77, 78 = 2 * 3 * 13 and 79
 #   are not; 80 = 2^4 * 5.  53 columns -> 106 = 2 * 53; 107 is prime; 108 = 2^2 * 3^3.
+# float32 spectrum and sums against a float64 reference: with numpy's vecdot within 3.3e-7
+# (measured); einsum's running sum, the numpy 1.x path, up to 3e-6 here (1e-5 at 128 x 256)
+@pytest.mark.parametrize(("product", "rtol"), [("vecdot", 2e-6), ("einsum", 2e-5)])
 @pytest.mark.parametrize("energy", [False, True])
 @pytest.mark.parametrize(
     ("shape", "panoramic", "padded"),
@@ -74,8 +78,13 @@ def _smallest_even_5_smooth(n: int) -> int:
     ],
 )
 def test_matches_full_spectrum_formula(
-    shape: tuple[int, int], panoramic: bool, padded: tuple[int, int], energy: bool
+    shape: tuple[int, int], panoramic: bool, padded: tuple[int, int], energy: bool,
+    product: str, rtol: float, monkeypatch: pytest.MonkeyPatch,
 ) -> None:
+    if product == "einsum":
+        monkeypatch.setattr(gist_module, "_VECDOT", None)
+    else:
+        assert gist_module._VECDOT is not None, "numpy >= 2.0 has vecdot: the CI's path"
     rng = np.random.default_rng(1)
     gray = _smooth_image(rng, shape)
     got = panoramic_gist(
@@ -83,9 +92,7 @@ def test_matches_full_spectrum_formula(
     )
     want = _reference_gist(gray, pad_rows=padded[0], pad_cols=padded[1], energy=energy)
     assert got.shape == (18,) and got.dtype == np.float32
-    # float32 spectrum and product against a float64 reference: measured within 3.3e-7 (the
-    # product as one dot per filter; einsum's running sum was 1e-5 off and fails this)
-    np.testing.assert_allclose(got, want, rtol=2e-6)
+    np.testing.assert_allclose(got, want, rtol=rtol)
     assert np.all(got > 0)
 
 
@@ -188,6 +195,17 @@ def test_uniform_image_gives_zeros() -> None:
     assert g.shape == (18,) and not np.any(g)
 
 
+@pytest.mark.parametrize("dtype", [bool, np.int64, np.uint32, np.float16, ">f4", ">u2"])
+def test_pixel_types_opencv_does_not_take_give_the_gist_of_their_values(dtype: str) -> None:
+    values = (np.random.default_rng(2).random((32, 64)) > 0.5) * (1 if dtype is bool else 200)
+    gray = values.astype(dtype)
+    for normalize in (True, False):
+        np.testing.assert_allclose(
+            panoramic_gist(gray, normalize=normalize),
+            panoramic_gist(values.astype(np.float64), normalize=normalize), rtol=1e-6,
+        )
+
+
 @pytest.mark.parametrize(
     ("image", "kwargs"),
     [
@@ -195,9 +213,8 @@ def test_uniform_image_gives_zeros() -> None:
         (np.zeros((4, 64), np.uint8), {}),
         (np.zeros((32, 64), np.uint8), {"integration": "sum"}),
         (np.zeros((32, 64), np.uint8), {"pad_factor": 0}),
-        (np.zeros((32, 64), bool), {}),  # OpenCV takes no bool, int64 or float16 pixels
-        (np.zeros((32, 64), np.int64), {}),
-        (np.zeros((32, 64), np.float16), {}),
+        (np.zeros((32, 64), np.complex64), {}),
+        (np.zeros((32, 64), object), {}),
     ],
 )
 def test_bad_input_is_a_descriptor_error(image: np.ndarray, kwargs: dict[str, object]) -> None:

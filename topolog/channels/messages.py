@@ -405,7 +405,7 @@ def _key(name: str) -> str:
 
 
 def _color(rgba: Sequence[float]) -> str:
-    return _color_text(*(float(c) for c in rgba))
+    return _color_text(*(float(c) + 0.0 for c in rgba))  # -0.0 as 0.0: see _point
 
 
 @functools.lru_cache(maxsize=256)

@@ -136,6 +136,20 @@ def _ccs_layout(rows: int, cols: int) -> tuple[np.ndarray, np.ndarray, np.ndarra
     return np.concatenate(ky_parts), np.concatenate(kx_parts), np.concatenate(paired_parts)
 
 
+#: Length of the pieces the filter sums are taken in. OpenBLAS spreads a dot product longer than
+#: 10000 over every core on some CPUs (its arm64 kernels), where its threads would wait on the
+#: pipeline's; pieces of 8192 stay in the calling thread everywhere, and are summed in a fixed
+#: order (the same bits whatever the thread count).
+DOT_CHUNK = 8192
+#: numpy >= 2.0: one BLAS dot product per filter and piece, 2.7x faster than einsum's loop (and
+#: with a tenth of its float32 rounding); einsum on numpy 1.x.
+_VECDOT = getattr(np, "vecdot", None)
+
+
+def _n_chunks(n_bins: int) -> int:
+    return -(-n_bins // DOT_CHUNK)
+
+
 @functools.lru_cache(maxsize=16)
 def _packed_bank(rows: int, cols: int) -> np.ndarray:
     """Fold the 18 filters onto the packed (CCS) half-spectrum, divided by ``rows * cols``.
@@ -146,7 +160,8 @@ def _packed_bank(rows: int, cols: int) -> np.ndarray:
 
     Returns
     -------
-    (18, P) float32, read-only
+    (18, C, DOT_CHUNK) float32, read-only
+        The ``P`` packed bins in ``C = ceil(P / DOT_CHUNK)`` pieces, zeros after the last bin.
     """
     full = gabor_bank(rows, cols, (N_ORIENTATIONS,) * N_SCALES)
     ky, kx, paired = _ccs_layout(rows, cols)
@@ -155,25 +170,38 @@ def _packed_bank(rows: int, cols: int) -> np.ndarray:
     # Far tails of exp() underflow to float32 denormals, which make the product ~4x slower; their
     # contribution is below 1e-20 of a pixel's weight, so drop them.
     bank[bank < 1e-20 * bank.max()] = 0.0
-    bank = np.ascontiguousarray(bank, dtype=np.float32)
-    bank.setflags(write=False)
-    return bank
+    pieces = np.zeros((bank.shape[0], _n_chunks(bank.shape[1]) * DOT_CHUNK), np.float32)
+    pieces[:, : bank.shape[1]] = bank
+    pieces = pieces.reshape(bank.shape[0], -1, DOT_CHUNK)
+    pieces.setflags(write=False)
+    return pieces
 
 
-#: the pixel types OpenCV's statistics and arithmetic take
-_PIXEL_TYPES = tuple(np.dtype(t) for t in (np.uint8, np.int8, np.uint16, np.int16, np.int32,
-                                            np.float32, np.float64))
+def _filter_sums(bank: np.ndarray, magnitude: np.ndarray) -> np.ndarray:
+    """``sum_k bank[i, k] magnitude[k]`` for each filter ``i``: ``(18, C, L)``, ``(C, L)`` -> (18,).
+
+    Not ``bank @ magnitude`` on the whole spectrum: OpenBLAS runs a matrix-vector product that
+    large on every core it finds, and on a loaded machine (or beside other workers of a batch)
+    its threads wait on each other: measured 3-30 ms instead of 0.3-0.6 ms.
+    """
+    if _VECDOT is None:
+        return np.einsum("ijk,jk->i", bank, magnitude)  # type: ignore[no-any-return]
+    return _VECDOT(bank, magnitude).sum(axis=1)  # type: ignore[no-any-return]
+
+
+#: pixel types that every OpenCV 4 takes in its statistics and arithmetic (others, e.g.
+#: bool, int64, float16 or big-endian, are converted to float64 first)
+_OPENCV_PIXEL_TYPES = tuple(
+    np.dtype(t) for t in (np.uint8, np.int8, np.uint16, np.int16, np.int32, np.float32, np.float64)
+)
 
 
 def _check_gray(gray: np.ndarray) -> None:
     if not isinstance(gray, np.ndarray) or gray.ndim != 2:
         shape = getattr(gray, "shape", None)
         raise DescriptorError(f"panoramic GIST needs a (H, W) grayscale image, got shape {shape}")
-    if gray.dtype not in _PIXEL_TYPES:
-        raise DescriptorError(
-            f"panoramic GIST needs pixels of type uint8, int8, uint16, int16, int32, float32 or "
-            f"float64, got {gray.dtype}"
-        )
+    if gray.dtype.kind not in "biuf":
+        raise DescriptorError(f"panoramic GIST needs real pixel values, got dtype {gray.dtype}")
     if min(gray.shape) < 8:
         raise DescriptorError(
             f"panoramic GIST needs an image of at least 8x8 pixels, got {gray.shape}"
@@ -190,6 +218,8 @@ def _packed_magnitude(
     """
     height, width = gray.shape
     rows, cols = _padded_shape(height, width, panoramic=panoramic, pad_factor=pad_factor)
+    if gray.dtype not in _OPENCV_PIXEL_TYPES:
+        gray = gray.astype(np.float64)
     # Fold the 1/sqrt(H W) DFT scaling into the standardisation: one OpenCV pass makes the
     # float image, another pads it (with the DFT, 18 % faster than numpy's zeros, copy,
     # subtract and scale at 128 x 256).
@@ -210,7 +240,9 @@ def _packed_magnitude(
     n_pairs = (cols - 1) // 2
     n_edge = rows // 2 + 1
     n_interior = rows * n_pairs
-    out = np.empty(n_interior + n_edge * (2 - cols % 2), np.float32)
+    n_bins = n_interior + n_edge * (2 - cols % 2)
+    out = np.empty(_n_chunks(n_bins) * DOT_CHUNK, np.float32)
+    out[n_bins:] = 0.0  # the last piece's padding (the bank is zero there too)
     # Columns 2k-1, 2k are (real, imaginary) pairs: a complex view of them, and numpy's complex
     # abs (40% faster than cv2.magnitude on the strided halves, and the same bits every run).
     np.abs(
@@ -223,7 +255,7 @@ def _packed_magnitude(
         edge[0] = abs(line[0])
         edge[1:-1] = np.hypot(line[1 : rows - 1 : 2], line[2 : rows - 1 : 2])
         edge[-1] = abs(line[rows - 1])
-    return out, (rows, cols)
+    return out.reshape(-1, DOT_CHUNK), (rows, cols)
 
 
 def panoramic_gist(
@@ -238,7 +270,7 @@ def panoramic_gist(
 
     Parameters
     ----------
-    gray : (H, W) uint8, int8, uint16, int16, int32, float32 or float64
+    gray : (H, W) real (uint8, or any integer, float or bool type)
         Grayscale image; an equirectangular panorama when ``panoramic``.
     panoramic : bool
         True: zero-pad rows only (the columns wrap around). False: pad rows and columns.
@@ -269,12 +301,7 @@ def panoramic_gist(
         return np.zeros(GIST_DIMENSION, np.float32)
     if integration == "energy":
         magnitude = magnitude * magnitude
-    # vecdot, not ``@``: OpenBLAS runs an 18 x P matrix-vector product on every core it finds,
-    # and on a loaded machine (or beside other workers of a batch) its threads wait on each
-    # other: measured 3-30 ms instead of 0.3-0.6 ms. vecdot takes one dot product per filter,
-    # which runs in the calling thread (CPU time = wall time, measured), 2.7x faster than
-    # einsum's loop and with a tenth of its float32 rounding (4e-7 against 1e-5 relative).
-    return np.vecdot(_packed_bank(rows, cols), magnitude)
+    return _filter_sums(_packed_bank(rows, cols), magnitude)
 
 
 def _check_options(integration: str, pad_factor: float) -> None:
