@@ -141,7 +141,7 @@ def _ccs_layout(rows: int, cols: int) -> tuple[np.ndarray, np.ndarray, np.ndarra
 #: pipeline's; pieces of 8192 stay in the calling thread everywhere, and are summed in a fixed
 #: order (the same bits whatever the thread count).
 DOT_CHUNK = 8192
-#: numpy >= 2.0: one BLAS dot product per filter and piece, 2.7x faster than einsum's loop (and
+#: numpy >= 2.0: one BLAS dot product per filter and piece, 2.5x faster than einsum's loop (and
 #: with a tenth of its float32 rounding); einsum on numpy 1.x.
 _VECDOT = getattr(np, "vecdot", None)
 
