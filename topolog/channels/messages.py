@@ -827,7 +827,9 @@ def _point(p: Sequence[float]) -> str:
 def _point_text(x: float, y: float, z: float) -> str:
     """Encode a point, once: every graph snapshot holds each node, edge and path point so far.
 
-    Cached, the 3 ``repr`` calls of a point drawn in every later snapshot become one lookup.
+    Cached, the 3 ``repr`` calls of a point drawn in every later snapshot become one lookup. The
+    cache holds at most 65536 points (about 20 MB), several times a snapshot's: at most
+    ``topolog.places.positions.PATH_POINTS`` of the path, and the nodes and their edges' points.
     """
     return f'{{"x":{_num(x)},"y":{_num(y)},"z":{_num(z)}}}'
 
