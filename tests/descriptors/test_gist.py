@@ -83,8 +83,8 @@ def test_matches_full_spectrum_formula(
 ) -> None:
     if product == "einsum":
         monkeypatch.setattr(gist_module, "_VECDOT", None)
-    else:
-        assert gist_module._VECDOT is not None, "numpy >= 2.0 has vecdot: the CI's path"
+    elif gist_module._VECDOT is None:
+        pytest.skip("numpy < 2.0 has no vecdot: the einsum case is its path")
     rng = np.random.default_rng(1)
     gray = _smooth_image(rng, shape)
     got = panoramic_gist(
@@ -196,7 +196,7 @@ def test_uniform_image_gives_zeros() -> None:
 
 
 @pytest.mark.parametrize("dtype", [bool, np.int64, np.uint32, np.float16, ">f4", ">u2"])
-def test_pixel_types_opencv_does_not_take_give_the_gist_of_their_values(dtype: str) -> None:
+def test_pixel_types_opencv_does_not_take_give_the_gist_of_their_values(dtype: object) -> None:
     values = (np.random.default_rng(2).random((32, 64)) > 0.5) * (1 if dtype is bool else 200)
     gray = values.astype(dtype)
     for normalize in (True, False):
