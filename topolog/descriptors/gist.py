@@ -213,8 +213,9 @@ def _packed_magnitude(
 ) -> tuple[np.ndarray, tuple[int, int]]:
     """Return ``|F| / sqrt(H W)`` of the standardised, zero-padded image, and the padded shape.
 
-    ``|F|`` is taken on the packed bins of :func:`_ccs_layout`. Returns an empty array for a uniform
-    image when ``normalize`` (it has no spectrum left).
+    ``|F|`` is taken on the packed bins of :func:`_ccs_layout`, in ``(C, DOT_CHUNK)`` float32
+    pieces as :func:`_packed_bank` holds the filters (zeros after the last bin). Returns an empty
+    array for a uniform image when ``normalize`` (it has no spectrum left).
     """
     height, width = gray.shape
     rows, cols = _padded_shape(height, width, panoramic=panoramic, pad_factor=pad_factor)
