@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
+import topolog.pipeline.spilled as spilled
 from tests.paths import FIXTURES
 from topolog.detectors import Ignored
 from topolog.pipeline import choose_methods, detect, run_stream
@@ -35,6 +37,27 @@ def test_detect_from_arrays_equals_the_frame_pipeline() -> None:
         assert np.array_equal(again[method.name].labels, method.labels)
     assert gist.change_points, "the office loop has place changes"
     assert place.change_points, "the office loop has place changes"
+
+
+def test_offline_gist_traces_are_the_same_in_memory_and_spilled(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    # In memory the offline Kalman detector runs in its whole-array form; spilled descriptors
+    # are fed to it frame by frame. The events and every frame's trace must not tell them apart.
+    with open_recording(FIXTURE) as recording:
+        info = next(s for s in recording.streams() if not s.is_depth)
+        stream = run_stream(recording, info, methods=["gist"])
+    gist = stream.methods["gist"].descriptors
+    in_memory = detect(stream.log_times, gist=gist)["gist"]
+    monkeypatch.setattr(spilled, "SPILL_BYTES", 4096)
+    monkeypatch.setattr(spilled, "BLOCK_BYTES", 8192)
+    on_disk = detect(stream.log_times, gist=gist)["gist"]
+    assert isinstance(on_disk.descriptors, spilled.SpilledRows)
+    assert isinstance(in_memory.descriptors, np.ndarray)
+    assert in_memory.events == on_disk.events and in_memory.change_points
+    assert len(in_memory.traces) == len(gist)
+    assert list(in_memory.traces) == list(on_disk.traces)
+    assert any(any(row["abs_k_peak"]) for row in in_memory.traces)
 
 
 def test_parameters_change_the_result_and_causal_differs_from_offline() -> None:

@@ -16,6 +16,7 @@ exactly the same events. They compute the filter and the per-dimension peaks eac
 
 from __future__ import annotations
 
+import statistics
 from collections import deque
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -122,6 +123,11 @@ class VoteFusion:
         """Votes waiting for agreement."""
         return len(self._votes)
 
+    @property
+    def pending_declared(self) -> tuple[int, ...]:
+        """Internal positions at which the pending votes were cast, oldest first."""
+        return tuple(v.declared for v in self._votes)
+
     def add(self, new_votes: Sequence[Vote], t: int, index: int, frame_at: FrameAt) -> list[Event]:
         """Add the votes cast at internal position ``t``; declare a change where enough agree.
 
@@ -153,7 +159,8 @@ class VoteFusion:
             if cluster is None:
                 continue
             self._votes = [v for v in self._votes if v not in cluster]
-            instant = int(np.round(np.median([v.instant for v in cluster])))
+            # round half to even, as np.round(np.median(...)) did (a tenth of its cost)
+            instant = round(statistics.median(v.instant for v in cluster))
             if any(abs(instant - d) < self.separation for d in self._declared):
                 continue  # too close to a change already declared: the same change seen late
             self._declared.append(instant)

@@ -174,7 +174,8 @@ class Detectors:
     """The online detectors of a run, fed one frame at a time.
 
     Offline normalisation needs the whole GIST sequence, so in that mode the Kalman detector is fed
-    at :meth:`finish`; the causal mode feeds it frame by frame through a
+    at :meth:`finish` (in its whole-array form, which returns the same events and traces); the
+    causal mode feeds it frame by frame through a
     :class:`~topolog.detectors.NormalizedDetector`. Either way it is the same online detector. The
     ``place`` method's detector is fed frame by frame in both modes.
 
@@ -341,12 +342,7 @@ class Detectors:
                 z = self.graph_vectors.get("gist")
                 if z is None:
                     z = self.graph_vectors["gist"] = graph_vectors(gist)
-                for i, row in enumerate(iter_rows(z)):
-                    if i >= n:
-                        break
-                    self.events["gist"] += self.kalman.update(i, int(log_times[i]), row)
-                    if self.keep_traces:
-                        self.traces["gist"].append(self.kalman.trace())
+                self._feed_kalman(z, n, log_times)
             last = self.kalman.finish()
             self.events["gist"] += last
             if "gist" in self.places:
@@ -382,6 +378,29 @@ class Detectors:
                     "place.window_s for logs this short)"
                 )
         return results
+
+    def _feed_kalman(self, z: Rows, n: int, log_times: np.ndarray) -> None:
+        """Run the offline Kalman detector over the normalised GIST ``z : (n, 18)``.
+
+        In memory, through its whole-array form (the same events and traces, tested, at a
+        fraction of the per-frame cost: this runs after the last frame, while nothing else
+        does); spilled descriptors frame by frame, a block in memory at a time.
+        """
+        from topolog.detectors.arrays.kalman import kalman_events_with_traces
+
+        if isinstance(z, np.ndarray):
+            events, traces = kalman_events_with_traces(self.kalman, z[:n], log_times[:n])
+            self.events["gist"] += events
+            if self.keep_traces:
+                for trace in traces:
+                    self.traces["gist"].append(trace)
+            return
+        for i, row in enumerate(iter_rows(z)):
+            if i >= n:
+                break
+            self.events["gist"] += self.kalman.update(i, int(log_times[i]), row)
+            if self.keep_traces:
+                self.traces["gist"].append(self.kalman.trace())
 
     def _result(self, name: str, descriptors: Rows, n: int, log_times: np.ndarray) -> MethodResult:
         normalized = self.graph_vectors.get(name)

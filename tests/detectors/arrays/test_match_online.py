@@ -23,7 +23,12 @@ from topolog.detectors import (
     chi_square_distance,
 )
 from topolog.detectors.arrays.bubble import bubble_distances, bubble_events
-from topolog.detectors.arrays.kalman import RESUM_PERIOD, kalman_curves, kalman_events
+from topolog.detectors.arrays.kalman import (
+    RESUM_PERIOD,
+    kalman_curves,
+    kalman_events,
+    kalman_events_with_traces,
+)
 from topolog.detectors.arrays.normalized import causal_feed, normalized_kalman_events
 from topolog.errors import DetectorError
 
@@ -45,6 +50,19 @@ def online_kalman(
             ks.append(detector.trace()["k"])
     events += detector.finish()
     return events, np.array(ks, dtype=np.float64).reshape(-1, x.shape[1])
+
+
+def online_kalman_traces(
+    options: dict[str, Any], x: np.ndarray, times: np.ndarray, idx: np.ndarray
+) -> tuple[list[Any], list[dict[str, Any]]]:
+    """Events of the online detector, and its trace after every row."""
+    detector = KalmanChangeDetector(**options)
+    events: list[Any] = []
+    traces = []
+    for i in range(x.shape[0]):
+        events += detector.update(int(idx[i]), int(times[i]), x[i])
+        traces.append(detector.trace())
+    return events + detector.finish(), traces
 
 
 def online_bubble(
@@ -148,6 +166,8 @@ def test_kalman_batch_equals_online(
     assert kalman_events(KalmanChangeDetector(**options), x, times, idx) == expected
     curves = kalman_curves(KalmanChangeDetector(**options), x)
     assert np.array_equal(curves.k, k)  # the filter itself, bit for bit
+    events, traces = kalman_events_with_traces(KalmanChangeDetector(**options), x, times, idx)
+    assert (events, list(traces)) == online_kalman_traces(options, x, times, idx)
 
 
 def test_kalman_long_sequence_across_resums_and_reused_curves() -> None:

@@ -2,12 +2,14 @@
 
 :func:`kalman_events` returns exactly the events the online detector returns when it is fed the
 same rows one by one (``update`` for each row, then ``finish``): the same change points with the
-same ``declared_at``, scores and dimensions, and one :class:`Ignored` per non-finite row. It is
-meant for parameter sweeps, where the online detector's many tiny numpy operations per frame
+same ``declared_at``, scores and dimensions, and one :class:`Ignored` per non-finite row;
+:func:`kalman_events_with_traces` also gives the online detector's trace after every row. They
+serve parameter sweeps and the offline run of ``annotate`` (after the last frame, when nothing
+else runs beside it), where the online detector's many tiny numpy operations per frame
 dominate. It uses the online detector only through its public interface (its settings,
 :meth:`~topolog.detectors.kalman.KalmanChangeDetector.filter_setting` and
-:meth:`~topolog.detectors.kalman.KalmanChangeDetector.vote_fusion`), and the rules both forms share
-are in :mod:`topolog.detectors.kalman_rules`.
+:meth:`~topolog.detectors.kalman.KalmanChangeDetector.vote_fusion`), and the rules both forms
+share are in :mod:`topolog.detectors.kalman_rules`.
 
 How it stays identical rather than merely close:
 
@@ -33,13 +35,14 @@ The filter's curves (``k`` per frame) depend only on ``window``, ``process_std``
 from __future__ import annotations
 
 from collections import defaultdict
+from collections.abc import Iterator
 from dataclasses import dataclass
 
 import numpy as np
 
 from topolog.detectors.arrays.axes import frame_axes
 from topolog.detectors.events import Event
-from topolog.detectors.kalman import KalmanChangeDetector
+from topolog.detectors.kalman import FilterSetting, KalmanChangeDetector
 from topolog.detectors.kalman_rules import Vote, non_finite, remembered
 from topolog.errors import DetectorError
 
@@ -211,16 +214,83 @@ def kalman_curves(detector: KalmanChangeDetector, vectors: np.ndarray) -> Kalman
     return KalmanCurves(key=setting.key, finite=finite, k=k)
 
 
+@dataclass(frozen=True)
+class _Excursions:
+    """The per-dimension excursions of ``|k|`` above ``nu``, every dimension's run end to end.
+
+    Positions are flattened dimension-major: position ``p`` is ready position ``p % R`` of
+    dimension ``p // R``.
+
+    Attributes
+    ----------
+    n_ready : int
+        Ready positions R.
+    a : (R * D,) float64
+        ``|k|``.
+    above : (R * D,) bool
+        ``|k| > nu``: in an excursion (the online ``_in_exc`` after the frame).
+    start : (R * D,) bool
+        An excursion starts: ``|k|`` rises above ``nu``, or ``k`` changes sign while above.
+    seg : (R * D,) int64
+        Excursion id, counting from 1 (meaningful where ``above``).
+    peak_at : (R * D,) int64
+        Position of the excursion's running peak (the online peak while it is not spent).
+    held_pos : (H,) int64
+        First position at which each held excursion's peak became final (``hold`` frames old).
+    held_seg : (H,) int64
+        Their excursion ids, ascending.
+    """
+
+    n_ready: int
+    a: np.ndarray
+    above: np.ndarray
+    start: np.ndarray
+    seg: np.ndarray
+    peak_at: np.ndarray
+    held_pos: np.ndarray
+    held_seg: np.ndarray
+
+
+def _excursions(k: np.ndarray, *, nu: float, hold: int) -> _Excursions:
+    """Find the excursions and peaks of the online peak rule in ``k : (R, D)``, all at once."""
+    n_ready = k.shape[0]
+    # One row per dimension, time along the row, flattened: every dimension's run is contiguous.
+    kt = np.ascontiguousarray(k.T)
+    a = np.abs(kt).ravel()
+    sign = np.sign(kt).ravel()
+    above = a > nu
+    first_col = np.zeros(a.size, dtype=bool)
+    first_col[:: max(n_ready, 1)] = True
+    prev_above = np.r_[False, above[:-1]] & ~first_col
+    prev_sign = np.r_[0.0, sign[:-1]]
+    start = above & (~prev_above | (sign != prev_sign))
+    seg = np.cumsum(start)
+    # Integer keys ordered by (excursion, |k|): exact ties, so the running maximum's first
+    # position is the online peak (which moves only on a strictly larger |k|).
+    levels, rank = np.unique(a[above], return_inverse=True)
+    key = np.zeros(a.size, dtype=np.int64)
+    key[above] = seg[above] * (levels.size + 1) + rank + 1
+    runmax = np.maximum.accumulate(key)
+    prev_max = np.r_[0, runmax[:-1]]
+    new_peak = above & (start | (key > prev_max))
+    position = np.arange(a.size)
+    peak_at = np.maximum.accumulate(np.where(new_peak, position, 0))
+    held = above & (position - peak_at >= hold)
+    held_pos = np.flatnonzero(held)
+    held_seg, first = np.unique(seg[held_pos], return_index=True)
+    return _Excursions(n_ready, a, above, start, seg, peak_at, held_pos[first], held_seg)
+
+
 def _segment_votes(
-    k: np.ndarray, *, nu: float, hold: int, window: int, delay: np.ndarray
+    ex: _Excursions, *, window: int, delay: np.ndarray
 ) -> tuple[list[tuple[int, int, int, Vote]], list[Vote]]:
     """Find the per-dimension votes of the online peak rule.
 
     Parameters
     ----------
-    k : (R, D) float64
-        ``k`` at ready positions ``window - 1 ...``.
-    nu, hold, window : see :class:`KalmanChangeDetector`.
+    ex : _Excursions
+        Of ``k`` at ready positions ``window - 1 ...``.
+    window : see :class:`KalmanChangeDetector`.
     delay : (D,) int64
         Filter delay per dimension.
 
@@ -232,50 +302,23 @@ def _segment_votes(
     at_finish : list of Vote
         Votes of excursions still open at the end, dimensions ascending.
     """
-    n_ready, dim = k.shape
-    if n_ready == 0:
+    n_ready, a, peak_at = ex.n_ready, ex.a, ex.peak_at
+    if n_ready == 0 or not ex.above.any():
         return [], []
-    # One row per dimension, time along the row, flattened: every dimension's run is contiguous.
-    kt = np.ascontiguousarray(k.T)
-    a = np.abs(kt).ravel()
-    sign = np.sign(kt).ravel()
-    above = a > nu
-    if not above.any():
-        return [], []
-    first_col = np.zeros(a.size, dtype=bool)
-    first_col[::n_ready] = True
-    prev_above = np.r_[False, above[:-1]] & ~first_col
-    prev_sign = np.r_[0.0, sign[:-1]]
-    # An excursion starts where |k| rises above nu, or k changes sign while above.
-    start = above & (~prev_above | (sign != prev_sign))
-    seg = np.cumsum(start)  # excursion id (valid where above)
-    # Integer keys ordered by (excursion, |k|): exact ties, so the running maximum's first
-    # position is the online peak (which moves only on a strictly larger |k|).
-    levels, rank = np.unique(a[above], return_inverse=True)
-    key = np.zeros(a.size, dtype=np.int64)
-    key[above] = seg[above] * (levels.size + 1) + rank + 1
-    runmax = np.maximum.accumulate(key)
-    prev_max = np.r_[0, runmax[:-1]]
-    new_peak = above & (start | (key > prev_max))
     position = np.arange(a.size)
-    peak_at = np.maximum.accumulate(np.where(new_peak, position, 0))
     col = position % n_ready  # ready position within the dimension
-    held = above & (position - peak_at >= hold)
-    held_pos = np.flatnonzero(held)
-    held_seg, first = np.unique(seg[held_pos], return_index=True)
-    held_pos = held_pos[first]
     # Last member of every excursion: the position before the next start, or the end of its row.
-    starts = np.flatnonzero(start)
-    member = np.flatnonzero(above)
+    starts = np.flatnonzero(ex.start)
+    member = np.flatnonzero(ex.above)
     last_pos = member[np.searchsorted(member, np.r_[starts[1:], a.size]) - 1]
     is_held = np.zeros(starts.size, dtype=bool)
-    is_held[held_seg - 1] = True
+    is_held[ex.held_seg - 1] = True
 
     offset = window - 1
     stepped: list[tuple[int, int, int, Vote]] = []
     at_finish: list[Vote] = []
     dims = position // n_ready
-    for p in held_pos.tolist():
+    for p in ex.held_pos.tolist():
         d, pk = int(dims[p]), int(peak_at[p])
         t = int(col[p]) + offset
         vote = Vote(int(col[pk]) + offset - int(delay[d]), d, float(a[pk]), t)
@@ -292,6 +335,27 @@ def _segment_votes(
     stepped.sort(key=lambda item: item[:3])
     at_finish.sort(key=lambda v: v.dim)
     return stepped, at_finish
+
+
+def _open_peaks(ex: _Excursions, dim: int) -> np.ndarray:
+    """Return the online ``abs_k_peak`` trace: each dimension's open peak of ``|k|`` (0 outside).
+
+    Returns
+    -------
+    (R, D) float64
+        The excursion's running peak up to the frame its peak became final, that peak after it.
+    """
+    peaks = np.zeros(ex.a.size)
+    inside = np.flatnonzero(ex.above)
+    if inside.size:
+        source = ex.peak_at[inside]
+        first_held = np.full(int(ex.seg[-1]) + 1, ex.a.size, dtype=np.int64)
+        first_held[ex.held_seg] = ex.held_pos
+        held_at = first_held[ex.seg[inside]]
+        frozen = inside >= held_at
+        source[frozen] = ex.peak_at[held_at[frozen]]
+        peaks[inside] = ex.a[source]
+    return peaks.reshape(dim, ex.n_ready).T
 
 
 def kalman_events_by_row(
@@ -332,13 +396,52 @@ def kalman_events_by_row(
         The detector is not fresh or its noise setting does not fit ``D``, ``vectors`` is not
         2-D, the log times or indices are wrong, or ``curves`` do not match.
     """
+    by_row, at_end, _ = _run(detector, vectors, log_times, indices, curves, traces=False)
+    return by_row, at_end
+
+
+def kalman_events_with_traces(
+    detector: KalmanChangeDetector,
+    vectors: np.ndarray,
+    log_times: np.ndarray,
+    indices: np.ndarray | None = None,
+) -> tuple[list[Event], Iterator[dict[str, object]]]:
+    """Run :func:`kalman_events` and return the detector's trace after every row as well.
+
+    What a run that writes the detector's internals needs (``annotate``), without the online
+    detector's per-frame cost. The parameters are those of :func:`kalman_events`.
+
+    Returns
+    -------
+    events : list of Event
+        Exactly :func:`kalman_events`.
+    traces : iterator of dict
+        ``N`` dicts, made as they are read: row ``i``'s is what
+        :meth:`KalmanChangeDetector.trace` returns after the online ``update`` of row ``i``
+        (tested equal).
+    """
+    by_row, at_end, traces = _run(detector, vectors, log_times, indices, None, traces=True)
+    events = [event for _, found in by_row for event in found]
+    return events + at_end, traces
+
+
+def _run(
+    detector: KalmanChangeDetector,
+    vectors: np.ndarray,
+    log_times: np.ndarray,
+    indices: np.ndarray | None,
+    curves: KalmanCurves | None,
+    *,
+    traces: bool,
+) -> tuple[list[tuple[int, list[Event]]], list[Event], Iterator[dict[str, object]]]:
+    """Events by row, events at finish, and (with ``traces``) the trace after every row."""
     _check_fresh(detector)
     values = _as_rows(vectors)
     n, dim = values.shape
     times, idx = frame_axes(n, log_times, indices)
     if n == 0:
         detector.finish()
-        return [], []
+        return [], [], iter(())
     setting = detector.filter_setting(dim)
     if curves is None:
         curves = kalman_curves(detector, values)
@@ -348,13 +451,8 @@ def kalman_events_by_row(
         )
     finite = curves.finite
     pos_idx, pos_times = idx[finite], times[finite]
-    stepped, at_finish = _segment_votes(
-        curves.k,
-        nu=detector.nu,
-        hold=detector.hold,
-        window=detector.window,
-        delay=setting.delay,
-    )
+    excursions = _excursions(curves.k, nu=detector.nu, hold=detector.hold)
+    stepped, at_finish = _segment_votes(excursions, window=detector.window, delay=setting.delay)
 
     keep = setting.keep
     fusion = detector.vote_fusion()
@@ -372,16 +470,95 @@ def kalman_events_by_row(
     step_votes: dict[int, list[Vote]] = defaultdict(list)
     for t, _, _, vote in stepped:
         step_votes[t].append(vote)
+    # (position, the positions the pending votes were cast at) after every fusion
+    pending: list[tuple[int, tuple[int, ...]]] = []
     for t in sorted(step_votes):
         found = fuse(step_votes[t], t, int(pos_idx[t]))
         if found:
             by_row[int(rows_of_position[t])].extend(found)
+        pending.append((t, fusion.pending_declared))
     for row in np.flatnonzero(~finite).tolist():
         by_row[row].append(non_finite(int(idx[row])))
     m = int(finite.sum())
     at_end = fuse(at_finish, m - 1, int(idx[-1])) if m else []
     detector.finish()  # used up, as after the online run (it was never fed: it returns nothing)
-    return sorted(by_row.items()), at_end
+    rows: Iterator[dict[str, object]] = iter(())
+    if traces:
+        rows = _traces(detector, setting, curves, _open_peaks(excursions, dim), pending, pos_idx)
+    return sorted(by_row.items()), at_end, rows
+
+
+#: rows whose traces are built at once (their lists of floats are made a block at a time)
+TRACE_BLOCK = 1024
+
+
+def _traces(
+    detector: KalmanChangeDetector,
+    setting: FilterSetting,
+    curves: KalmanCurves,
+    open_peaks: np.ndarray,
+    pending: list[tuple[int, tuple[int, ...]]],
+    pos_idx: np.ndarray,
+) -> Iterator[dict[str, object]]:
+    """Yield the online trace after every row (see :meth:`KalmanChangeDetector.trace`).
+
+    Parameters
+    ----------
+    detector, setting, curves
+        The run's.
+    open_peaks : (R, D) float64
+        :func:`_open_peaks` at the ready positions.
+    pending : list of (int, tuple of int)
+        After each fusion at a position, the positions its pending votes were cast at.
+    pos_idx : (M,) int64
+        Frame index of every internal position.
+    """
+    m, dim = pos_idx.size, curves.k.shape[1]
+    w = detector.window
+    # Every per-position value with a first row for the fresh detector: a non-finite row leaves
+    # the detector as it was, so its trace is that of the last finite row before it, or that one.
+    k = np.zeros((m + 1, dim))
+    peaks = np.zeros((m + 1, dim))
+    k[w:] = curves.k
+    peaks[w:] = open_peaks
+    ready = np.r_[False, np.arange(m) >= w - 1]
+    # Votes pending after each position: those cast within a window of it (the online fusion
+    # forgets older ones at every ready frame), counted from the last fusion before it.
+    count = np.zeros(m + 1, dtype=np.int64)
+    for j, (t, declared) in enumerate(pending):
+        stop = pending[j + 1][0] if j + 1 < len(pending) else m
+        cast = np.asarray(declared, dtype=np.int64)
+        after = cast.size - np.searchsorted(cast, np.arange(t, stop) - w, side="left")
+        count[t + 1 : stop + 1] = after
+    # The frame a peak now would be dated to, by the memory rule (remembered() at every position).
+    position = np.arange(m)
+    wanted = np.maximum(position - int(np.median(setting.delay)), position + 1 - setting.keep)
+    instant = np.r_[0, pos_idx[np.minimum(wanted.clip(0), position)]]
+    index = np.r_[0, pos_idx]
+    state = np.cumsum(curves.finite)  # row -> its row of the arrays above
+    nu = detector.nu
+    for start in range(0, state.size, TRACE_BLOCK):
+        rows = state[start : start + TRACE_BLOCK]
+        yield from (
+            {
+                "index": i,
+                "ready": r,
+                "k": k_row,
+                "abs_k_peak": peak_row,
+                "threshold": nu,
+                "instant_index": at,
+                "pending_votes": votes,
+            }
+            for i, r, k_row, peak_row, at, votes in zip(
+                index[rows].tolist(),
+                ready[rows].tolist(),
+                k[rows].tolist(),
+                peaks[rows].tolist(),
+                instant[rows].tolist(),
+                count[rows].tolist(),
+                strict=True,
+            )
+        )
 
 
 def kalman_events(
