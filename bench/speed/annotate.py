@@ -24,7 +24,10 @@ measures in the same run:
   chunks. It must not grow with the log's size (``write_ratio`` ~ 1).
 
 Each measurement is repeated (``--repeat``, default 3) interleaved, and the median is reported;
-absolute figures drift with machine load, so read the ratios. Everything is deleted afterwards.
+absolute figures drift with machine load, so read the ratios. Each run's ratio is to the reduced
+floor timed just before and just after it (their mean), so that a drift between rounds does not
+enter it; ``ratio_spread`` gives the lowest and highest of the repeats. Everything is deleted
+afterwards.
 
 ``--long N[,N...]`` measures memory instead (issue 15): for each N it writes a log of N real
 frames (the same JPEGs cycled, streamed to the file, ``--size WxH`` to shrink them so that 100k
@@ -364,41 +367,37 @@ def main() -> None:
         for method, path in in_place.items():
             shutil.copyfile(log_path, path)
             annotate(path, None, None, method)
-        times: dict[str, list[float]] = {
-            "full": [],
-            "reduced": [],
-            "annotate": [],
-            "annotate_one_thread": [],
-            "annotate_in_place": [],
+        runs: dict[str, tuple[Path, Path | None, int | None, str]] = {
+            "annotate": (log_path, tmp / "out.mcap", None, args.method),
+            # the same run with no thread at all: the per-frame cost above the floor
+            "annotate_one_thread": (log_path, tmp / "out.mcap", 0, args.method),
+            "annotate_in_place": (in_place[args.method], None, None, args.method),
         }
-        frames = {}
+        if args.compare:
+            runs["compare"] = (log_path, tmp / "out.mcap", None, args.compare)
+            runs["compare_one_thread"] = (log_path, tmp / "out.mcap", 0, args.compare)
+            runs["compare_in_place"] = (in_place[args.compare], None, None, args.compare)
+        times: dict[str, list[float]] = {"full": [], "reduced": [], **{k: [] for k in runs}}
+        # Each run's ratio is taken against the reduced floor timed just before and just after
+        # it: the machine's speed drifts by tens of percent within a minute (other tenants), and
+        # a floor timed once per round left the ratios of one build 0.61-0.89 in one hour.
+        ratios: dict[str, list[float]] = {k: [] for k in runs}
+        frames: dict[str, int] = {}
         for _ in range(args.repeat):
-            for mode in ("full", "reduced"):
-                frames[mode], seconds = floor(log_path, mode)
-                times[mode].append(seconds)
-            frames["annotate"], seconds = annotate(log_path, tmp / "out.mcap", None, args.method)
-            times["annotate"].append(seconds)
-            # The same run with no thread at all: the per-frame cost above the floor.
-            frames["annotate_one_thread"], seconds = annotate(
-                log_path, tmp / "out.mcap", 0, args.method
-            )
-            times["annotate_one_thread"].append(seconds)
-            frames["annotate_in_place"], seconds = annotate(
-                in_place[args.method], None, None, args.method
-            )
-            times["annotate_in_place"].append(seconds)
-            if args.compare:
-                for key, workers in (("compare", None), ("compare_one_thread", 0)):
-                    frames[key], seconds = annotate(
-                        log_path, tmp / "out.mcap", workers, args.compare
-                    )
-                    times.setdefault(key, []).append(seconds)
-                frames["compare_in_place"], seconds = annotate(
-                    in_place[args.compare], None, None, args.compare
-                )
-                times.setdefault("compare_in_place", []).append(seconds)
+            frames["full"], seconds = floor(log_path, "full")
+            times["full"].append(seconds)
+            frames["reduced"], before = floor(log_path, "reduced")
+            times["reduced"].append(before)
+            for key, (path, out, workers, method) in runs.items():
+                frames[key], seconds = annotate(path, out, workers, method)
+                times[key].append(seconds)
+                _, after = floor(log_path, "reduced")
+                times["reduced"].append(after)
+                ratios[key].append(0.5 * (before + after) / seconds)
+                before = after
         fps = {k: frames[k] / statistics.median(v) for k, v in times.items()}
         floor_fps = max(fps["full"], fps["reduced"])
+        ratio = {k: round(statistics.median(v), 3) for k, v in ratios.items()}
 
         for path in in_place.values():
             path.unlink()
@@ -421,17 +420,19 @@ def main() -> None:
                 "repeat": args.repeat,
                 "frames_per_s": {k: round(v, 1) for k, v in fps.items()},
                 "floor_frames_per_s": round(floor_fps, 1),
-                "ratio_to_floor": round(fps["annotate"] / floor_fps, 3),
+                "ratio_to_floor": ratio["annotate"],
                 "ratio_to_full_decode_floor": round(fps["annotate"] / fps["full"], 3),
-                "one_thread_ratio_to_floor": round(fps["annotate_one_thread"] / floor_fps, 3),
-                "in_place_ratio_to_floor": round(fps["annotate_in_place"] / floor_fps, 3),
+                "one_thread_ratio_to_floor": ratio["annotate_one_thread"],
+                "in_place_ratio_to_floor": ratio["annotate_in_place"],
+                "ratio_spread": {k: [round(min(v), 3), round(max(v), 3)]
+                                 for k, v in ratios.items()},
                 "compare": None
                 if not args.compare
                 else {
                     "method": args.compare,
-                    "ratio_to_floor": round(fps["compare"] / floor_fps, 3),
-                    "one_thread_ratio_to_floor": round(fps["compare_one_thread"] / floor_fps, 3),
-                    "in_place_ratio_to_floor": round(fps["compare_in_place"] / floor_fps, 3),
+                    "ratio_to_floor": ratio["compare"],
+                    "one_thread_ratio_to_floor": ratio["compare_one_thread"],
+                    "in_place_ratio_to_floor": ratio["compare_in_place"],
                 },
                 "target_ratio": 0.85,
                 "write_phase": {"short": short, "long": long},
