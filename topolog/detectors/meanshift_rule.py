@@ -295,14 +295,18 @@ def _thin(start: int, stop: int, t2: np.ndarray, m2: int, side: int, span2: int,
         return np.arange(start, stop)
     rel = (t2[start:stop] - m2).astype(np.float64)
     offsets = _half_steps(side, cap) * (span2 / cap)
-    j = np.clip(rel.searchsorted(offsets), 1, rel.size - 1)
+    j = rel.searchsorted(offsets)
+    # clamp to [1, size - 1] with ufuncs (np.clip's wrapper costs more than the rest here)
+    np.maximum(j, 1, out=j)
+    np.minimum(j, rel.size - 1, out=j)
     before, after = np.abs(offsets - rel[j - 1]), np.abs(rel[j] - offsets)
     take_before = before < after if side < 0 else before <= after
-    pick = np.where(take_before, j - 1, j)
+    pick = j - take_before
     if side < 0:
         pick = pick[::-1]  # the offsets run away from the midpoint: make the frames ascend
     # monotone picks: dropping repeats is np.unique without its sort
-    new = np.ones(pick.size, dtype=bool)
+    new = np.empty(pick.size, dtype=bool)
+    new[0] = True
     np.not_equal(pick[1:], pick[:-1], out=new[1:])
     return start + pick[new]
 
