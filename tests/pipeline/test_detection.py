@@ -9,6 +9,7 @@ import topolog.pipeline.spilled as spilled
 from tests.paths import FIXTURES
 from topolog.detectors import Ignored
 from topolog.pipeline import choose_methods, detect, run_stream
+from topolog.pipeline.detection import Detectors
 from topolog.pipeline.params import Parameters
 from topolog.recording import open_recording
 
@@ -58,6 +59,12 @@ def test_offline_gist_traces_are_the_same_in_memory_and_spilled(
     assert len(in_memory.traces) == len(gist)
     assert list(in_memory.traces) == list(on_disk.traces)
     assert any(any(row["abs_k_peak"]) for row in in_memory.traces)
+    monkeypatch.undo()
+    untraced = Detectors(["gist"], Parameters(), "offline", keep_traces=False)
+    for i, row in enumerate(gist):
+        untraced.update(i, int(stream.log_times[i]), gist=row)
+    result = untraced.finish(len(gist), stream.log_times)["gist"]
+    assert result.events == in_memory.events and len(result.traces) == 0
 
 
 def test_parameters_change_the_result_and_causal_differs_from_offline() -> None:

@@ -386,14 +386,16 @@ class Detectors:
         fraction of the per-frame cost: this runs after the last frame, while nothing else
         does); spilled descriptors frame by frame, a block in memory at a time.
         """
-        from topolog.detectors.arrays.kalman import kalman_events_with_traces
+        from topolog.detectors.arrays.kalman import kalman_events, kalman_events_with_traces
 
         if isinstance(z, np.ndarray):
+            if not self.keep_traces:
+                self.events["gist"] += kalman_events(self.kalman, z[:n], log_times[:n])
+                return
             events, traces = kalman_events_with_traces(self.kalman, z[:n], log_times[:n])
             self.events["gist"] += events
-            if self.keep_traces:
-                for trace in traces:
-                    self.traces["gist"].append(trace)
+            for trace in traces:
+                self.traces["gist"].append(trace)
             return
         for i, row in enumerate(iter_rows(z)):
             if i >= n:

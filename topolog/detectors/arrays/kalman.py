@@ -26,6 +26,10 @@ How it stays identical rather than merely close:
   (:class:`~topolog.detectors.kalman_rules.VoteFusion`), called once per frame that has votes,
   dating change instants by the same memory rule (the frames the online detector still remembers
   at that frame).
+* The traces read those same arrays: a dimension's open peak is its excursion's running maximum
+  until the peak is held, then that peak; the votes pending after a frame are those the fusion
+  kept at its last call, less those cast more than a window before the frame (which the online
+  fusion forgets at every frame); a non-finite row repeats the row before it.
 
 The filter's curves (``k`` per frame) depend only on ``window``, ``process_std`` and
 ``measurement_std``; :func:`kalman_curves` computes them once so that a sweep over ``nu``,
