@@ -393,7 +393,8 @@ def main() -> None:
                 times[key].append(seconds)
                 _, after = floor(log_path, "reduced")
                 times["reduced"].append(after)
-                ratios[key].append(0.5 * (before + after) / seconds)
+                floor_rate = frames["reduced"] / (0.5 * (before + after))
+                ratios[key].append(frames[key] / seconds / floor_rate)
                 before = after
         fps = {k: frames[k] / statistics.median(v) for k, v in times.items()}
         floor_fps = max(fps["full"], fps["reduced"])

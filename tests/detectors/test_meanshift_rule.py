@@ -27,6 +27,7 @@ def test_thinned_windows_mirror_each_other(seed: int, n: int, cap: int, step: in
     span2 = int(half[-1]) + int(rng.integers(0, 3)) * step
     left = _thin(0, n, t2, m2, -1, span2, cap)
     right = _thin(n, 2 * n, t2, m2, +1, span2, cap)
-    assert left.size == right.size == n if n <= cap else left.size == right.size <= cap
+    assert left.size == right.size
+    assert left.size == n if n <= cap else left.size <= cap
     assert np.all(np.diff(left) > 0) and np.all(np.diff(right) > 0)
     assert np.array_equal((2 * n - 1) - left[::-1], right)
