@@ -5,6 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+import topolog.detectors.arrays.kalman as arrays_kalman
+import topolog.pipeline.detection as detection
 import topolog.pipeline.spilled as spilled
 from tests.paths import FIXTURES
 from topolog.detectors import Ignored
@@ -43,8 +45,9 @@ def test_detect_from_arrays_equals_the_frame_pipeline() -> None:
 def test_offline_gist_traces_are_the_same_in_memory_and_spilled(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
-    # In memory the offline Kalman detector runs in its whole-array form; spilled descriptors
-    # are fed to it frame by frame. The events and every frame's trace must not tell them apart.
+    # In memory the offline Kalman detector runs in its whole-array form; spilled descriptors,
+    # and long ones, are fed to it frame by frame. The events and every frame's trace must not
+    # tell them apart.
     with open_recording(FIXTURE) as recording:
         info = next(s for s in recording.streams() if not s.is_depth)
         stream = run_stream(recording, info, methods=["gist"])
@@ -59,6 +62,18 @@ def test_offline_gist_traces_are_the_same_in_memory_and_spilled(
     assert len(in_memory.traces) == len(gist)
     assert list(in_memory.traces) == list(on_disk.traces)
     assert any(any(row["abs_k_peak"]) for row in in_memory.traces)
+    monkeypatch.undo()
+    # past ARRAY_FORM_ROWS, in memory too, frame by frame (bounded memory): the same again
+    monkeypatch.setattr(detection, "ARRAY_FORM_ROWS", 10)
+
+    def whole_array_form(*_: object) -> None:
+        raise AssertionError("the whole-array form ran past ARRAY_FORM_ROWS")
+
+    monkeypatch.setattr(arrays_kalman, "kalman_events_with_traces", whole_array_form)
+    long_log = detect(stream.log_times, gist=gist)["gist"]
+    assert isinstance(long_log.descriptors, np.ndarray) and len(gist) > 10
+    assert long_log.events == in_memory.events
+    assert list(long_log.traces) == list(in_memory.traces)
     monkeypatch.undo()
     untraced = Detectors(["gist"], Parameters(), "offline", keep_traces=False)
     for i, row in enumerate(gist):

@@ -170,6 +170,13 @@ def detect(
     return detectors.finish(times.size, times)
 
 
+#: Rows up to which the offline Kalman detector runs in its whole-array form. Its temporary
+#: arrays take ~1.8 KB a row (25 MB at 14k rows, against 1.6 MB frame by frame; tracemalloc),
+#: so beyond this the frame-by-frame form keeps a long log's memory flat (~7 MB at most here,
+#: about what the spill budgets of the per-frame containers allow together).
+ARRAY_FORM_ROWS = 4096
+
+
 class Detectors:
     """The online detectors of a run, fed one frame at a time.
 
@@ -382,13 +389,14 @@ class Detectors:
     def _feed_kalman(self, z: Rows, n: int, log_times: np.ndarray) -> None:
         """Run the offline Kalman detector over the normalised GIST ``z : (n, 18)``.
 
-        In memory, through its whole-array form (the same events and traces, tested, at a
-        fraction of the per-frame cost: this runs after the last frame, while nothing else
-        does); spilled descriptors frame by frame, a block in memory at a time.
+        Up to :data:`ARRAY_FORM_ROWS` rows in memory, through its whole-array form (the same
+        events and traces, tested, at a seventh of the per-frame cost: this runs after the last
+        frame, while nothing else does); longer or spilled descriptors frame by frame, a block
+        in memory at a time.
         """
         from topolog.detectors.arrays.kalman import kalman_events, kalman_events_with_traces
 
-        if isinstance(z, np.ndarray):
+        if isinstance(z, np.ndarray) and n <= ARRAY_FORM_ROWS:
             if not self.keep_traces:
                 self.events["gist"] += kalman_events(self.kalman, z[:n], log_times[:n])
                 return

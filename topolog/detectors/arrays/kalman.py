@@ -220,24 +220,19 @@ def kalman_curves(detector: KalmanChangeDetector, vectors: np.ndarray) -> Kalman
 
 @dataclass(frozen=True)
 class _Excursions:
-    """The per-dimension excursions of ``|k|`` above ``nu``, every dimension's run end to end.
-
-    Positions are flattened dimension-major: position ``p`` is ready position ``p % R`` of
-    dimension ``p // R``.
+    """One dimension's excursions of ``|k|`` above ``nu``, over its ready positions.
 
     Attributes
     ----------
-    n_ready : int
-        Ready positions R.
-    a : (R * D,) float64
+    a : (R,) float64
         ``|k|``.
-    above : (R * D,) bool
+    above : (R,) bool
         ``|k| > nu``: in an excursion (the online ``_in_exc`` after the frame).
-    start : (R * D,) bool
+    start : (R,) bool
         An excursion starts: ``|k|`` rises above ``nu``, or ``k`` changes sign while above.
-    seg : (R * D,) int64
+    seg : (R,) int64
         Excursion id, counting from 1 (meaningful where ``above``).
-    peak_at : (R * D,) int64
+    peak_at : (R,) int64
         Position of the excursion's running peak (the online peak while it is not spent).
     held_pos : (H,) int64
         First position at which each held excursion's peak became final (``hold`` frames old).
@@ -245,7 +240,6 @@ class _Excursions:
         Their excursion ids, ascending.
     """
 
-    n_ready: int
     a: np.ndarray
     above: np.ndarray
     start: np.ndarray
@@ -256,16 +250,14 @@ class _Excursions:
 
 
 def _excursions(k: np.ndarray, *, nu: float, hold: int) -> _Excursions:
-    """Find the excursions and peaks of the online peak rule in ``k : (R, D)``, all at once."""
-    n_ready = k.shape[0]
-    # One row per dimension, time along the row, flattened: every dimension's run is contiguous.
-    kt = np.ascontiguousarray(k.T)
-    a = np.abs(kt).ravel()
-    sign = np.sign(kt).ravel()
+    """Find the excursions and peaks of the online peak rule in one dimension's ``k : (R,)``.
+
+    One dimension at a time, so that the temporary arrays hold ``R`` values, not ``R * D``.
+    """
+    a = np.abs(k)
+    sign = np.sign(k)
     above = a > nu
-    first_col = np.zeros(a.size, dtype=bool)
-    first_col[:: max(n_ready, 1)] = True
-    prev_above = np.r_[False, above[:-1]] & ~first_col
+    prev_above = np.r_[False, above[:-1]]
     prev_sign = np.r_[0.0, sign[:-1]]
     start = above & (~prev_above | (sign != prev_sign))
     seg = np.cumsum(start)
@@ -282,21 +274,23 @@ def _excursions(k: np.ndarray, *, nu: float, hold: int) -> _Excursions:
     held = above & (position - peak_at >= hold)
     held_pos = np.flatnonzero(held)
     held_seg, first = np.unique(seg[held_pos], return_index=True)
-    return _Excursions(n_ready, a, above, start, seg, peak_at, held_pos[first], held_seg)
+    return _Excursions(a, above, start, seg, peak_at, held_pos[first], held_seg)
 
 
 def _segment_votes(
-    ex: _Excursions, *, window: int, delay: np.ndarray
+    ex: _Excursions, *, window: int, delay: int, dim: int
 ) -> tuple[list[tuple[int, int, int, Vote]], list[Vote]]:
-    """Find the per-dimension votes of the online peak rule.
+    """Find one dimension's votes of the online peak rule.
 
     Parameters
     ----------
     ex : _Excursions
-        Of ``k`` at ready positions ``window - 1 ...``.
+        Of the dimension's ``k`` at ready positions ``window - 1 ...``.
     window : see :class:`KalmanChangeDetector`.
-    delay : (D,) int64
-        Filter delay per dimension.
+    delay : int
+        The dimension's filter delay.
+    dim : int
+        The dimension.
 
     Returns
     -------
@@ -304,49 +298,43 @@ def _segment_votes(
         Votes declared during ``update``; kind 0 for an excursion that ended, 1 for a held peak
         (the online detector emits them in that order, dimensions ascending, within a frame).
     at_finish : list of Vote
-        Votes of excursions still open at the end, dimensions ascending.
+        The vote of an excursion still open at the end, if any.
     """
-    n_ready, a, peak_at = ex.n_ready, ex.a, ex.peak_at
+    a, peak_at = ex.a, ex.peak_at
+    n_ready = a.size
     if n_ready == 0 or not ex.above.any():
         return [], []
-    position = np.arange(a.size)
-    col = position % n_ready  # ready position within the dimension
-    # Last member of every excursion: the position before the next start, or the end of its row.
+    # Last member of every excursion: the position before the next start, or the end.
     starts = np.flatnonzero(ex.start)
     member = np.flatnonzero(ex.above)
-    last_pos = member[np.searchsorted(member, np.r_[starts[1:], a.size]) - 1]
+    last_pos = member[np.searchsorted(member, np.r_[starts[1:], n_ready]) - 1]
     is_held = np.zeros(starts.size, dtype=bool)
     is_held[ex.held_seg - 1] = True
 
     offset = window - 1
     stepped: list[tuple[int, int, int, Vote]] = []
     at_finish: list[Vote] = []
-    dims = position // n_ready
     for p in ex.held_pos.tolist():
-        d, pk = int(dims[p]), int(peak_at[p])
-        t = int(col[p]) + offset
-        vote = Vote(int(col[pk]) + offset - int(delay[d]), d, float(a[pk]), t)
-        stepped.append((t, 1, d, vote))
+        pk = int(peak_at[p])
+        t = p + offset
+        stepped.append((t, 1, dim, Vote(pk + offset - delay, dim, float(a[pk]), t)))
     for p in last_pos[~is_held].tolist():
-        d, pk = int(dims[p]), int(peak_at[p])
-        peak_t = int(col[pk]) + offset
-        instant, peak = peak_t - int(delay[d]), float(a[pk])
-        if col[p] == n_ready - 1:
-            at_finish.append(Vote(instant, d, peak, n_ready - 1 + offset))
+        pk = int(peak_at[p])
+        instant, peak = pk + offset - delay, float(a[pk])
+        if p == n_ready - 1:
+            at_finish.append(Vote(instant, dim, peak, n_ready - 1 + offset))
         else:
-            t = int(col[p]) + 1 + offset  # the first frame outside the excursion ends it
-            stepped.append((t, 0, d, Vote(instant, d, peak, t)))
-    stepped.sort(key=lambda item: item[:3])
-    at_finish.sort(key=lambda v: v.dim)
+            t = p + 1 + offset  # the first frame outside the excursion ends it
+            stepped.append((t, 0, dim, Vote(instant, dim, peak, t)))
     return stepped, at_finish
 
 
-def _open_peaks(ex: _Excursions, dim: int) -> np.ndarray:
-    """Return the online ``abs_k_peak`` trace: each dimension's open peak of ``|k|`` (0 outside).
+def _open_peaks(ex: _Excursions) -> np.ndarray:
+    """Return the online ``abs_k_peak`` trace of one dimension: its open peak (0 outside one).
 
     Returns
     -------
-    (R, D) float64
+    (R,) float64
         The excursion's running peak up to the frame its peak became final, that peak after it.
     """
     peaks = np.zeros(ex.a.size)
@@ -359,7 +347,40 @@ def _open_peaks(ex: _Excursions, dim: int) -> np.ndarray:
         frozen = inside >= held_at
         source[frozen] = ex.peak_at[held_at[frozen]]
         peaks[inside] = ex.a[source]
-    return peaks.reshape(dim, ex.n_ready).T
+    return peaks
+
+
+def _peak_rule(
+    k: np.ndarray, detector: KalmanChangeDetector, delay: np.ndarray, traces: bool
+) -> tuple[list[tuple[int, int, int, Vote]], list[Vote], np.ndarray | None]:
+    """Every dimension's votes, in the online order, and (with ``traces``) its open peaks.
+
+    Parameters
+    ----------
+    k : (R, D) float64
+        ``k`` at the ready positions.
+    detector : KalmanChangeDetector
+    delay : (D,) int64
+        Filter delay per dimension.
+    traces : bool
+
+    Returns
+    -------
+    stepped, at_finish : see :func:`_segment_votes`, all dimensions
+    open_peaks : (R, D) float64 or None
+    """
+    stepped: list[tuple[int, int, int, Vote]] = []
+    at_finish: list[Vote] = []
+    open_peaks = np.zeros(k.shape) if traces else None
+    for d in range(k.shape[1]):
+        ex = _excursions(k[:, d], nu=detector.nu, hold=detector.hold)
+        found, last = _segment_votes(ex, window=detector.window, delay=int(delay[d]), dim=d)
+        stepped += found
+        at_finish += last  # dimensions ascending, as the online finish emits them
+        if open_peaks is not None:
+            open_peaks[:, d] = _open_peaks(ex)
+    stepped.sort(key=lambda item: item[:3])
+    return stepped, at_finish, open_peaks
 
 
 def kalman_events_by_row(
@@ -455,8 +476,7 @@ def _run(
         )
     finite = curves.finite
     pos_idx, pos_times = idx[finite], times[finite]
-    excursions = _excursions(curves.k, nu=detector.nu, hold=detector.hold)
-    stepped, at_finish = _segment_votes(excursions, window=detector.window, delay=setting.delay)
+    stepped, at_finish, open_peaks = _peak_rule(curves.k, detector, setting.delay, traces)
 
     keep = setting.keep
     fusion = detector.vote_fusion()
@@ -488,7 +508,8 @@ def _run(
     detector.finish()  # used up, as after the online run (it was never fed: it returns nothing)
     rows: Iterator[dict[str, object]] = iter(())
     if traces:
-        rows = _traces(detector, setting, curves, _open_peaks(excursions, dim), pending, pos_idx)
+        assert open_peaks is not None
+        rows = _traces(detector, setting, curves, open_peaks, pending, pos_idx)
     return sorted(by_row.items()), at_end, rows
 
 
