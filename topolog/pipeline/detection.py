@@ -171,10 +171,11 @@ def detect(
 
 
 #: Rows up to which the offline Kalman detector runs in its whole-array form. Its temporary
-#: arrays take ~1.8 KB a row (25 MB at 14k rows, against 1.6 MB frame by frame; tracemalloc),
-#: so beyond this the frame-by-frame form keeps a long log's memory flat (~7 MB at most here,
-#: about what the spill budgets of the per-frame containers allow together).
-ARRAY_FORM_ROWS = 4096
+#: arrays (k, the open peaks and the gains of every row) reach 7.5 MB at 8192 rows and 10.7 MB
+#: at 14k, against 1.6 MB frame by frame (tracemalloc, traces included), so beyond this the
+#: frame-by-frame form keeps a long log's memory flat: about what the spill budgets of the
+#: per-frame containers allow together.
+ARRAY_FORM_ROWS = 8192
 
 
 class Detectors:

@@ -88,8 +88,10 @@ def _as_rows(vectors: np.ndarray) -> np.ndarray:
     return values
 
 
-def _half_sums(values: np.ndarray, window: int) -> tuple[np.ndarray, np.ndarray]:
-    """Return the online running half-window sums after each row.
+def _half_sum_blocks(
+    values: np.ndarray, window: int
+) -> Iterator[tuple[int, np.ndarray, np.ndarray]]:
+    """Yield the online running half-window sums after each row, a block of rows at a time.
 
     Parameters
     ----------
@@ -97,41 +99,37 @@ def _half_sums(values: np.ndarray, window: int) -> tuple[np.ndarray, np.ndarray]
         Finite rows, in order.
     window : int
 
-    Returns
-    -------
-    sum0, sum1 : (M, D) float64
-        The first- and second-half sums held by the online detector after row ``t``.
+    Yields
+    ------
+    start : int
+        The block's first row (blocks of :data:`RESUM_PERIOD` rows, the online re-sum period).
+    sum0, sum1 : (B, D) float64
+        The first- and second-half sums held by the online detector after each row of the block.
     """
     m, dim = values.shape
     half = window // 2
     # Rows before the first one are zeros, as the online buffer starts zeroed.
     padded = np.concatenate([np.zeros((window, dim)), values])
-    mid = padded[window - half : window - half + m]  # row t - half (zeros before the start)
-    old = padded[:m]  # row t - window
-    inc1 = values - mid  # online: sum1 += value - mid (value itself while t < half)
-    # online: sum0 += mid, then sum0 -= old; interleaved so one cumsum replays both adds in order
-    inc0 = np.empty((2 * m, dim))
-    inc0[0::2] = mid
-    inc0[1::2] = -old
-    sum0 = np.empty((m, dim))
-    sum1 = np.empty((m, dim))
     start0 = np.zeros(dim)
     start1 = np.zeros(dim)
     for block in range(0, m, RESUM_PERIOD):
         stop = min(block + RESUM_PERIOD, m)
-        acc0 = np.cumsum(np.concatenate([start0[None], inc0[2 * block : 2 * stop]]), axis=0)
-        acc1 = np.cumsum(np.concatenate([start1[None], inc1[block:stop]]), axis=0)
-        sum0[block:stop] = acc0[2::2]
-        sum1[block:stop] = acc1[1:]
+        mid = padded[window - half + block : window - half + stop]  # rows t - half
+        old = padded[block:stop]  # rows t - window
+        inc1 = values[block:stop] - mid  # online: sum1 += value - mid (value while t < half)
+        # online: sum0 += mid, then sum0 -= old; interleaved so one cumsum replays both in order
+        inc0 = np.empty((2 * (stop - block), dim))
+        inc0[0::2] = mid
+        inc0[1::2] = -old
+        sum0 = np.cumsum(np.concatenate([start0[None], inc0]), axis=0)[2::2]
+        sum1 = np.cumsum(np.concatenate([start1[None], inc1]), axis=0)[1:]
         if stop - block == RESUM_PERIOD:
             # online _resum(t): exact sums over the buffered window, same shapes and order
             t = stop - 1
-            first = padded[t - window + 1 + window : t - half + 1 + window]
-            second = padded[t - half + 1 + window : t + 1 + window]
-            sum0[t] = first.sum(axis=0)
-            sum1[t] = second.sum(axis=0)
-        start0, start1 = sum0[stop - 1], sum1[stop - 1]
-    return sum0, sum1
+            sum0[-1] = padded[t - window + 1 + window : t - half + 1 + window].sum(axis=0)
+            sum1[-1] = padded[t - half + 1 + window : t + 1 + window].sum(axis=0)
+        start0, start1 = sum0[-1], sum1[-1]
+        yield block, sum0, sum1
 
 
 def _gains(q: np.ndarray, r: np.ndarray, steps: int) -> np.ndarray:
@@ -168,29 +166,46 @@ def _gains(q: np.ndarray, r: np.ndarray, steps: int) -> np.ndarray:
 
 
 def _curves(values: np.ndarray, window: int, q: np.ndarray, r: np.ndarray) -> np.ndarray:
-    """``k`` at every ready position, as the online filter computes it."""
+    """``k`` at every ready position, as the online filter computes it.
+
+    A block of rows at a time, so that the temporary arrays hold :data:`RESUM_PERIOD` rows.
+    """
     m, dim = values.shape
     if m < window:
         return np.zeros((0, dim))
     half = window // 2
-    sum0, sum1 = _half_sums(values, window)
-    # State and measurement as one (2D,) row per position: [mu_0 (D), mu_1 (D)].
-    z = np.concatenate([sum0[window - 1 :] / half, sum1[window - 1 :] / half], axis=1)
-    gains = _gains(q, r, z.shape[0] - 1)
-    gains = np.concatenate([gains, gains], axis=1)
-    x = np.empty_like(z)
-    x[0] = z[0]
+    first_ready = window - 1
+    gains = _gains(q, r, m - first_ready - 1)
+    k = np.empty((m - first_ready, dim))
     tmp = np.empty(2 * dim)
     subtract, multiply, add = np.subtract, np.multiply, np.add
-    rows_x = list(x)  # views made once: the loop below is all ufunc calls
-    previous = rows_x[0]
-    for z_j, x_j, gain in zip(list(z)[1:], rows_x[1:], list(gains), strict=True):
-        # online: x + gain * (z - x), for both halves at once
-        subtract(z_j, previous, out=tmp)
-        multiply(gain, tmp, out=tmp)
-        add(previous, tmp, out=x_j)
-        previous = x_j
-    return x[:, :dim] - x[:, dim:]
+    previous: np.ndarray | None = None
+    for block, sum0, sum1 in _half_sum_blocks(values, window):
+        skip = max(first_ready - block, 0)  # rows of the block before the first ready one
+        if skip >= sum0.shape[0]:
+            continue
+        # State and measurement as one (2D,) row per position: [mu_0 (D), mu_1 (D)].
+        z = np.concatenate([sum0[skip:] / half, sum1[skip:] / half], axis=1)
+        j0 = block + skip - first_ready  # ready position of the block's first ready row
+        x = np.empty_like(z)
+        rows = list(x)  # views made once: the loop below is all ufunc calls
+        if previous is None:
+            x[0] = z[0]
+            previous, rows, z_rows, j0 = rows[0], rows[1:], list(z)[1:], j0 + 1
+        else:
+            z_rows = list(z)
+        block_gains = gains[j0 - 1 : j0 - 1 + len(rows)]
+        for z_j, x_j, gain in zip(
+            z_rows, rows, list(np.concatenate([block_gains, block_gains], axis=1)), strict=True
+        ):
+            # online: x + gain * (z - x), for both halves at once
+            subtract(z_j, previous, out=tmp)
+            multiply(gain, tmp, out=tmp)
+            add(previous, tmp, out=x_j)
+            previous = x_j
+        start = block + skip - first_ready
+        k[start : start + x.shape[0]] = x[:, :dim] - x[:, dim:]
+    return k
 
 
 def kalman_curves(detector: KalmanChangeDetector, vectors: np.ndarray) -> KalmanCurves:
@@ -538,14 +553,11 @@ def _traces(
     pos_idx : (M,) int64
         Frame index of every internal position.
     """
-    m, dim = pos_idx.size, curves.k.shape[1]
+    m = pos_idx.size
     w = detector.window
     # Every per-position value with a first row for the fresh detector: a non-finite row leaves
     # the detector as it was, so its trace is that of the last finite row before it, or that one.
-    k = np.zeros((m + 1, dim))
-    peaks = np.zeros((m + 1, dim))
-    k[w:] = curves.k
-    peaks[w:] = open_peaks
+    # Row p of these stands for position p - 1, whose k is ``curves.k[p - w]`` once ready.
     ready = np.r_[False, np.arange(m) >= w - 1]
     # Votes pending after each position: those cast within a window of it (the online fusion
     # forgets older ones at every ready frame), counted from the last fusion before it.
@@ -564,6 +576,15 @@ def _traces(
     nu = detector.nu
     for start in range(0, state.size, TRACE_BLOCK):
         rows = state[start : start + TRACE_BLOCK]
+        at_ready = rows - w
+        not_ready = at_ready < 0
+        np.maximum(at_ready, 0, out=at_ready)
+        if curves.k.shape[0]:
+            k, peaks = curves.k[at_ready], open_peaks[at_ready]  # a block's copies, not the log's
+            k[not_ready] = 0.0
+            peaks[not_ready] = 0.0
+        else:  # never ready
+            k = peaks = np.zeros((rows.size, curves.k.shape[1]))
         yield from (
             {
                 "index": i,
@@ -577,8 +598,8 @@ def _traces(
             for i, r, k_row, peak_row, at, votes in zip(
                 index[rows].tolist(),
                 ready[rows].tolist(),
-                k[rows].tolist(),
-                peaks[rows].tolist(),
+                k.tolist(),
+                peaks.tolist(),
                 instant[rows].tolist(),
                 count[rows].tolist(),
                 strict=True,
