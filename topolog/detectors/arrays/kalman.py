@@ -184,26 +184,23 @@ def _curves(values: np.ndarray, window: int, q: np.ndarray, r: np.ndarray) -> np
         skip = max(first_ready - block, 0)  # rows of the block before the first ready one
         if skip >= sum0.shape[0]:
             continue
+        start = block + skip - first_ready  # ready position of the block's first ready row
         # State and measurement as one (2D,) row per position: [mu_0 (D), mu_1 (D)].
         z = np.concatenate([sum0[skip:] / half, sum1[skip:] / half], axis=1)
-        j0 = block + skip - first_ready  # ready position of the block's first ready row
         x = np.empty_like(z)
-        rows = list(x)  # views made once: the loop below is all ufunc calls
-        if previous is None:
+        x_rows, z_rows = list(x), list(z)  # views made once: the loop below is all ufunc calls
+        if previous is None:  # the filter starts at its first measurement
             x[0] = z[0]
-            previous, rows, z_rows, j0 = rows[0], rows[1:], list(z)[1:], j0 + 1
-        else:
-            z_rows = list(z)
-        block_gains = gains[j0 - 1 : j0 - 1 + len(rows)]
-        for z_j, x_j, gain in zip(
-            z_rows, rows, list(np.concatenate([block_gains, block_gains], axis=1)), strict=True
-        ):
+            previous, x_rows, z_rows = x_rows[0], x_rows[1:], z_rows[1:]
+        first = start + x.shape[0] - len(x_rows)  # the first position updated here ...
+        block_gains = gains[first - 1 : first - 1 + len(x_rows)]  # ... takes gain first - 1
+        both = np.concatenate([block_gains, block_gains], axis=1)
+        for z_j, x_j, gain in zip(z_rows, x_rows, list(both), strict=True):
             # online: x + gain * (z - x), for both halves at once
             subtract(z_j, previous, out=tmp)
             multiply(gain, tmp, out=tmp)
             add(previous, tmp, out=x_j)
             previous = x_j
-        start = block + skip - first_ready
         k[start : start + x.shape[0]] = x[:, :dim] - x[:, dim:]
     return k
 
