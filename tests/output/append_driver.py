@@ -1,9 +1,10 @@
 """A real append in its own process, for the fault-injection tests (run as a script).
 
-usage: python append_driver.py LOG SEED [hold]
+usage: python append_driver.py LOG SEED [hold | OUTPUT]
 
 Prints ``commit`` just before the sink commits (so a test can kill it at a random moment of the
-commit), or with ``hold``, prints ``locked`` and keeps the lock until stdin closes.
+commit), or with ``hold``, prints ``locked`` and keeps the lock until stdin closes. With
+``OUTPUT``, writes the annotated copy there (overwriting it) instead of appending in place.
 """
 
 from __future__ import annotations
@@ -18,10 +19,11 @@ T0 = 1_700_000_000_000_000_000
 
 
 def main() -> None:
-    path, seed = sys.argv[1], int(sys.argv[2])
+    path, seed, rest = sys.argv[1], int(sys.argv[2]), sys.argv[3:]
     rng = random.Random(seed)  # not numpy: every interpreter start counts in these tests
-    with AnnotationSink.open(path) as sink:
-        if sys.argv[3:] == ["hold"]:
+    output = rest[0] if rest and rest != ["hold"] else None
+    with AnnotationSink.open(path, output=output, force=True) as sink:
+        if rest == ["hold"]:
             print("locked", flush=True)
             sys.stdin.read()
             return

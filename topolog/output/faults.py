@@ -21,6 +21,8 @@ SLOW_ENV = "TOPOLOG_FAULT_SLOW"
 
 #: every checkpoint, in protocol order (tests iterate over these)
 STEPS = (
+    "copy_piece",  # --output: a piece of the original part copied (background thread, repeats)
+    "copy_prefix_synced",  # --output: the original part copied and flushed
     "spill_flushed",  # a channel's buffered messages written to its spill file (repeats)
     "tail_piece_built",  # a chunk of the new tail written to its temporary file (repeats)
     "tail_built",  # the whole new tail in its temporary file; the log not yet touched
@@ -35,6 +37,8 @@ STEPS = (
     "tail_fsynced",
     "journal_unlinked",
     "committed",
+    "copy_built",  # --output: the copy complete and flushed, still anonymous
+    "copy_linked",  # --output over an existing file: linked under the temporary name
     "restore_piece",  # recover: a piece of the original tail written back (repeats)
     "restored",
 )

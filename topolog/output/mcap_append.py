@@ -17,7 +17,10 @@ The protocol (docs/design.md, "Never lose the user's data"):
    fsync, rename, fsync dir); truncate the log to the cut; copy the tail in after it
    (``copy_file_range``); fsync; delete the journal; fsync the directory. A kill before the
    journal leaves the log untouched and the temporary files gone (the kernel frees unlinked
-   files); after it, the journal restores the original as before.
+   files); after it, the journal restores the original as before. A copy (``output``) needs no
+   journal: its original part is copied and flushed by a background thread from step 2 on
+   (:mod:`topolog.output.copy_ahead`, into an anonymous file), and the commit adds the tail,
+   flushes and links the file into place.
 
 Everything written is a function of the original tail and the buffered messages only (no wall clock,
 no library version string, sorted messages), so annotating twice gives the same bytes as annotating
@@ -46,7 +49,7 @@ from collections.abc import Iterator, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from types import TracebackType
-from typing import IO, BinaryIO
+from typing import IO
 
 from mcap.records import (
     Channel,
@@ -61,6 +64,7 @@ from topolog.output.append_base import (
     AppendBase,
     inspect_path,
 )
+from topolog.output.copy_ahead import PrefixCopy, copy_temp
 from topolog.output.faults import checkpoint
 from topolog.output.interrupt import shielded
 from topolog.output.journal import (
@@ -194,46 +198,6 @@ def _check_writable(real: Path, shown: Path) -> None:
         )
 
 
-def _copy_temp(target: Path) -> Path:
-    """Name the temporary file a copy is written under, beside ``target``.
-
-    Parameters
-    ----------
-    target : Path
-        The copy's final path.
-
-    Returns
-    -------
-    Path
-        ``.<name>.topolog-tmp`` in the target's directory.
-    """
-    return target.with_name(f".{target.name}.topolog-tmp")
-
-
-def _copy_prefix(src: BinaryIO, dst: BinaryIO, length: int, path: Path) -> None:
-    """Copy the first ``length`` bytes of ``src`` to ``dst``, in the kernel where it can."""
-    copied = 0
-    try:
-        while copied < length:
-            n = os.copy_file_range(src.fileno(), dst.fileno(), length - copied, copied, copied)
-            if n == 0:
-                raise OutputError("ended early while being copied", path)
-            copied += n
-        return
-    except OSError as error:
-        # Some file systems (and cross-device copies on older kernels) refuse copy_file_range.
-        if error.errno not in (errno.EXDEV, errno.ENOSYS, errno.EINVAL, errno.EOPNOTSUPP):
-            raise
-    src.seek(copied)
-    dst.seek(copied)
-    while copied < length:
-        block = src.read(min(PIECE, length - copied))
-        if not block:
-            raise OutputError("ended early while being copied", path)
-        dst.write(block)
-        copied += len(block)
-
-
 def _pwrite_all(fd: int, data: bytes, offset: int) -> None:
     view = memoryview(data)
     while view:
@@ -333,6 +297,8 @@ class AnnotationSink:
         self._real = source
         #: a rewritten copy of the source (module mcap_rewrite) that becomes ``output`` on commit
         self._rewritten: Path | None = None
+        #: the copy of the source's original part that becomes ``output`` on commit
+        self._copy: PrefixCopy | None = None
 
     # ------------------------------------------------------------------------------------- opening
     @classmethod
@@ -400,7 +366,7 @@ class AnnotationSink:
                     raise OutputError("has no such parent directory", target)
             layout, base = inspect_path(real, in_place=target is None, shown=source)
             if target is not None and layout.rewrite:
-                rewritten = _copy_temp(target)
+                rewritten = copy_temp(target)
                 log.warning(
                     "%s: %s; the copy rewrites its messages into new indexed chunks",
                     source,
@@ -431,6 +397,15 @@ class AnnotationSink:
             temp_dir=(real if target is None else target).parent,
         )
         sink._real, sink._rewritten = real, rewritten
+        if target is not None and rewritten is None:
+            try:
+                # The original part of the copy is known now: copy it while the frames decode.
+                sink._copy = PrefixCopy.start(real, base.kept, target, shown=source)
+            except BaseException as error:
+                lock.release()
+                if isinstance(error, OSError):
+                    raise OutputError(f"cannot write ({describe(error)})", target) from None
+                raise
         return sink
 
     @property
@@ -633,6 +608,9 @@ class AnnotationSink:
 
     def _close(self) -> None:
         self._pending = []
+        if self._copy is not None:
+            self._copy.cancel()
+            self._copy = None
         if self._spill is not None:
             self._spill.close()
             self._spill = None
@@ -696,25 +674,16 @@ class AnnotationSink:
             os.close(fd)
 
     def _commit_copy(self, tail: TailFile, target: Path) -> None:
+        """Add the bridge and the tail to the prefix copied since :meth:`open`; rename it."""
+        assert self._copy is not None
         b = self._base
-        temp = _copy_temp(target)
-        try:
-            with open(self._real, "rb") as src, open(temp, "wb") as dst:
-                if os.fstat(src.fileno()).st_size != b.size:
-                    raise OutputError("changed size while it was being annotated", self.source)
-                _copy_prefix(src, dst, b.kept, self.source)
-                dst.seek(b.kept)
-                dst.write(b.bridge)
-                dst.flush()
-                tail.copy_to(dst.fileno(), b.cut)
-                os.fsync(dst.fileno())
-            os.replace(temp, target)
-            fsync_dir(target.parent)
-        except BaseException as error:
-            temp.unlink(missing_ok=True)
-            if isinstance(error, OSError):
-                raise OutputError(f"cannot write ({describe(error)})", target) from None
-            raise
+
+        def write_rest(fd: int) -> None:
+            _pwrite_all(fd, b.bridge, b.kept)
+            tail.copy_to(fd, b.cut)
+
+        self._copy.finish(write_rest, expected_size=b.size)
+        self._copy = None
 
     def _commit_rewritten(self, tail: TailFile, rewritten: Path, target: Path) -> None:
         """Append ``tail`` to the rewritten copy (ours: no journal needed) and rename it."""
