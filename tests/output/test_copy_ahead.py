@@ -35,7 +35,7 @@ def run_driver(log: Path, output: Path, kill_at: str | None = None) -> int:
 
 @pytest.fixture(scope="module")
 def logs(tmp_path_factory: pytest.TempPathFactory) -> tuple[bytes, bytes]:
-    """(a log's bytes, the bytes of that log annotated in place by the driver)."""
+    """Make a log; return its bytes and those of it annotated in place by the driver."""
     d = tmp_path_factory.mktemp("copy")
     log = make_ros2_mcap(d / "log.mcap", n_images=40)
     before = log.read_bytes()

@@ -76,3 +76,35 @@ def test_a_kill_while_spilling_or_building_the_tail_leaves_the_log_as_it_was(
     assert log.read_bytes() == before
     assert not journal_path(log).exists() and not journal_temp_path(log).exists()
     assert [p.name for p in tmp_path.iterdir()] == ["log.mcap"]  # spill files were unlinked
+
+
+def _no_space(*args: object, **kwargs: object) -> None:
+    raise OSError(28, os.strerror(28))
+
+
+@pytest.mark.parametrize("full_at", ["spill", "tail"])
+@pytest.mark.parametrize("copy", [False, True], ids=["in-place", "output"])
+def test_a_full_disk_is_one_clear_error_and_nothing_written(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, full_at: str, copy: bool
+) -> None:
+    import topolog.output.mcap_append as mcap_append
+    from topolog.errors import OutputError
+    from topolog.output.spill import MessageSpill
+
+    path = make_ros2_mcap(tmp_path / "log.mcap")
+    before = path.read_bytes()
+    out = tmp_path / "out.mcap" if copy else None
+    if full_at == "spill":
+        monkeypatch.setattr(MessageSpill, "add", _no_space)
+    else:
+        monkeypatch.setattr(mcap_append, "write_tail", _no_space)
+    shown = "out.mcap" if copy else "log.mcap"
+    with pytest.raises(OutputError, match=rf"{shown}: cannot write temporary files in "
+                                          r".*\(No space left on device\); nothing written"):
+        with AnnotationSink.open(path, output=out, spill_bytes=2000) as sink:
+            blob = sink.add_channel("/topolog/cam/blob", schema_name="", schema_data=b"",
+                                    message_encoding="application/octet-stream")
+            for i in range(10):
+                sink.write(blob, T0 + i, bytes(1000))
+    assert path.read_bytes() == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["log.mcap"]

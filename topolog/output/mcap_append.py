@@ -40,6 +40,7 @@ against the layout (``append_base._previous_base``) before its cut is used.
 
 from __future__ import annotations
 
+import contextlib
 import errno
 import logging
 import os
@@ -482,10 +483,13 @@ class AnnotationSink:
 
     def _spill_pending(self) -> None:
         """Move the buffered messages to the spill (created on first use), in arrival order."""
-        if self._spill is None:
-            self._spill = MessageSpill(self._temp_dir)
-        for log_time, cid, _, publish, data in self._pending:
-            self._spill.add(cid, log_time, publish, data)
+        try:
+            if self._spill is None:
+                self._spill = MessageSpill(self._temp_dir)
+            for log_time, cid, _, publish, data in self._pending:
+                self._spill.add(cid, log_time, publish, data)
+        except OSError as error:
+            raise self._temp_error(error) from None
         self._pending = []
         self._pending_bytes = 0
 
@@ -551,10 +555,21 @@ class AnnotationSink:
             length = write_tail(handle, self._tail_plan(), self._sorted_messages())
             handle.flush()
             checkpoint("tail_built")
-        except BaseException:
-            handle.close()
+        except BaseException as error:
+            with contextlib.suppress(OSError):  # closing flushes again: a full disk fails again
+                handle.close()
+            if isinstance(error, OSError):
+                raise self._temp_error(error) from None
             raise
         return handle, length
+
+    def _temp_error(self, error: OSError) -> OutputError:
+        """Say that temporary files (spill, tail) cannot be written, so nothing was."""
+        return OutputError(
+            f"cannot write temporary files in {self._temp_dir or '.'} ({describe(error)}); "
+            "nothing written",
+            self.path,
+        )
 
     def build_tail(self) -> bytes:
         """Every byte that goes after the cut: new chunks, indexes, metadata, summary and footer.
