@@ -149,23 +149,15 @@ class PrefixCopy:
             raise
         return copy
 
-    @property
-    def source_state(self) -> tuple[int, int]:
-        """The source's (size, modification time in ns) when the copy began."""
-        return self._source_state
-
     # -------------------------------------------------------------------------------- the thread
     def _run(self) -> None:
         try:
-            self._copy()
+            copy_range(self._src, self._dst, self._length, self._shown, stop=self._stop)
             if not self._stop.is_set():
                 os.fdatasync(self._dst)  # the bulk of the flush, while the frames are decoded
                 checkpoint("copy_prefix_synced")
         except BaseException as error:  # handed to finish()
             self._error = error
-
-    def _copy(self) -> None:
-        copy_range(self._src, self._dst, self._length, self._shown, stop=self._stop)
 
     # ----------------------------------------------------------------------------- the commit
     def finish(self, write_rest: Callable[[int], None], *, expected_size: int) -> Path:
