@@ -142,6 +142,20 @@ def test_detector_message_holds_scalars_flags_and_curves() -> None:
         detector_message(frame=0, stamp=0, detector="x", values={"tau_3": "abc"})
 
 
+@given(arrays(np.float64, st.integers(1, 40),
+              elements=st.floats(allow_nan=False, allow_infinity=False, width=64)))
+def test_detector_numbers_keep_nine_significant_digits_as_valid_json(k: np.ndarray) -> None:
+    # Written with 9 significant digits (plotted values), never more; exponents stay valid JSON.
+    text = detector_message(frame=0, stamp=0, detector="kalman",
+                            values={"k": k, "distance": float(k[0])}).decode()
+    msg = json.loads(text)
+    assert np.allclose(msg["k"], k, rtol=5e-9, atol=0) and len(msg["k"]) == k.size
+    assert math.isclose(msg["distance"], float(k[0]), rel_tol=5e-9)
+    for number in text.split('"k":[')[1].split("]")[0].split(","):
+        mantissa = number.lower().split("e")[0].lstrip("-").replace(".", "").lstrip("0")
+        assert len(mantissa) <= 9, number
+
+
 def test_event_messages_carry_each_event_kind() -> None:
     cp = json.loads(event_message(ChangePoint(10, T0, 1.5, 14, (2, 5)), stamp=T0))
     assert (cp["kind"], cp["frame"], cp["declared_at"], cp["delay_frames"], cp["dimensions"]) == (

@@ -386,12 +386,12 @@ def _num(value: float) -> str:
 
 
 def _finite_nums(values: np.ndarray) -> tuple[str, list[int]]:
-    """Encode ``(n,) float64`` values as ``[v0,v1,...]``, non-finite ones as 0 (listed)."""
+    """Encode ``(n,) float64`` values as ``[v0,...]`` (9 digits), non-finite ones as 0 (listed)."""
     finite = np.isfinite(values)
     if finite.all():
-        return "[" + ",".join(map(repr, values.tolist())) + "]", []
+        return "[" + ",".join(map(_NINE_DIGITS, values.tolist())) + "]", []
     bad = np.flatnonzero(~finite).tolist()
-    return "[" + ",".join(map(repr, np.where(finite, values, 0.0).tolist())) + "]", bad
+    return "[" + ",".join(map(_NINE_DIGITS, np.where(finite, values, 0.0).tolist())) + "]", bad
 
 
 def _str(text: str) -> str:
@@ -414,8 +414,9 @@ def _color_text(r: float, g: float, b: float, a: float) -> str:
     return f'{{"r":{_num(r)},"g":{_num(g)},"b":{_num(b)},"a":{_num(a)}}}'
 
 
-#: the text of a float32 descriptor value (shortest 9 significant digits)
-_FLOAT32_TEXT = "{:.9g}".format
+#: a number as text with 9 significant digits: exact for a float32 (a descriptor value), and
+#: for the detectors' float64 curves, plotted values, twice as fast to write as ``repr``
+_NINE_DIGITS = "{:.9g}".format
 
 
 def descriptor_message(values: np.ndarray, *, frame: int, stamp: int, descriptor: str) -> bytes:
@@ -444,7 +445,7 @@ def descriptor_message(values: np.ndarray, *, frame: int, stamp: int, descriptor
     if arr.dtype == np.float32:
         # 9 significant digits round-trip any float32; "g" is ~2x faster than repr per value,
         # and map over a bound format 1.6x faster than a generator of format() calls.
-        body = "[" + ",".join(map(_FLOAT32_TEXT, arr.tolist())) + "]"
+        body = "[" + ",".join(map(_NINE_DIGITS, arr.tolist())) + "]"
     else:
         body = "[" + ",".join(map(repr, arr.astype(np.float64).tolist())) + "]"
     tail = f',"finite":false,"nonfinite":{json.dumps(bad)}' if bad else ',"finite":true'
@@ -468,8 +469,10 @@ def detector_message(
     values : mapping
         Field name (one of :data:`DETECTOR_FIELDS`) -> number, flag or curve (``(n,)`` array),
         e.g. ``{"k": k, "abs_k_max": m, "threshold": nu}``; plotted as ``…/detector.k[3]``,
-        ``…/detector.abs_k_max``. A non-finite number is left out, a non-finite curve entry
-        written as 0, and both are named in ``nonfinite`` (``"distance"``, ``"k[3]"``).
+        ``…/detector.abs_k_max``. Numbers are written with 9 significant digits (values to plot:
+        twice as fast as ``repr``'s 17, which took most of the message's time). A non-finite
+        number is left out, a non-finite curve entry written as 0, and both are named in
+        ``nonfinite`` (``"distance"``, ``"k[3]"``).
     """
     parts = [f'"timestamp":{_time(stamp)}', f'"frame":{int(frame)}', f'"detector":{_key(detector)}']
     nonfinite: list[str] = []
@@ -497,7 +500,7 @@ def detector_message(
             if not math.isfinite(v):
                 nonfinite.append(name)
                 continue
-            text = repr(v)
+            text = _NINE_DIGITS(v)
         parts.append(f"{_key(name)}:{text}")
     if nonfinite:
         parts.append(f'"nonfinite":{json.dumps(nonfinite)}')
