@@ -17,7 +17,8 @@ measures in the same run:
   what it costs above the floor per frame);
 * ``annotate_in_place``: the same annotate in place (what ``topolog annotate LOG`` does: the
   annotations replace the previous run's at the log's end), on a copy of the log annotated once
-  before the timing; ``--output`` also copies the whole log to the new file and fsyncs it;
+  before the timing; ``--output`` also copies the whole log to the new file and fsyncs it (a
+  thread does it while the frames decode);
 * ``write phase``: the time inside ``AnnotationSink.commit`` of an in-place annotate (journal,
   truncate, append, fsync), on the short log and on a long variant (``--big``: 2 GB, default
   256 MB) that holds the same camera frames plus filler messages on another topic, in their own
