@@ -114,7 +114,7 @@ def _refuse(code: int):  # type: ignore[no-untyped-def]
     return refused
 
 
-@pytest.mark.parametrize("refused", ["anonymous", "link", "kernel_copy"])
+@pytest.mark.parametrize("refused", ["anonymous", "link", "link_taken", "kernel_copy"])
 def test_without_anonymous_files_linking_or_kernel_copies_the_copy_is_the_same(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch, refused: str
 ) -> None:
@@ -127,6 +127,8 @@ def test_without_anonymous_files_linking_or_kernel_copies_the_copy_is_the_same(
         monkeypatch.setattr(copy_ahead, "_open_anonymous", lambda folder: None)
     elif refused == "link":
         monkeypatch.setattr(copy_ahead.os, "link", _refuse(errno.EPERM))
+    elif refused == "link_taken":  # the target and then the temporary name exist (a race)
+        monkeypatch.setattr(copy_ahead.os, "link", _refuse(errno.EEXIST))
     else:
         monkeypatch.setattr(copy_ahead.os, "copy_file_range", _refuse(errno.EXDEV))
     out = annotate_copy(log, tmp_path / "out.mcap",

@@ -211,7 +211,8 @@ class PrefixCopy:
                     return
                 # An existing target (--force) cannot be linked over: link beside it, rename.
                 temp.unlink(missing_ok=True)  # a copy left by a run killed between the two
-                self._link(temp.name)
+                if not self._link(temp.name):
+                    raise FileExistsError(errno.EEXIST, "another run is writing it", str(temp))
                 self._named = temp  # removed again if the rename fails
                 checkpoint("copy_linked")
             except OSError:
