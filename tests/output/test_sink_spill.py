@@ -13,9 +13,11 @@ from pathlib import Path
 import pytest
 
 from tests.output.mcapgen import T0, make_ros2_mcap
-from topolog.output import AnnotationSink
+from topolog.errors import OutputError
+from topolog.output import AnnotationSink, mcap_append
 from topolog.output.faults import KILL_AT_ENV
 from topolog.output.journal import journal_path, journal_temp_path
+from topolog.output.spill import MessageSpill
 
 SCHEMA = b'{"title": "topolog.Test", "type": "object"}'
 
@@ -87,10 +89,6 @@ def _no_space(*args: object, **kwargs: object) -> None:
 def test_a_full_disk_is_one_clear_error_and_nothing_written(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch, full_at: str, copy: bool
 ) -> None:
-    import topolog.output.mcap_append as mcap_append
-    from topolog.errors import OutputError
-    from topolog.output.spill import MessageSpill
-
     path = make_ros2_mcap(tmp_path / "log.mcap")
     before = path.read_bytes()
     out = tmp_path / "out.mcap" if copy else None
