@@ -18,7 +18,9 @@ measures in the same run:
 * ``annotate_in_place``: the same annotate in place (what ``topolog annotate LOG`` does: the
   annotations replace the previous run's at the log's end), on a copy of the log annotated once
   before the timing; ``--output`` also copies the whole log to the new file and fsyncs it (a
-  thread does it while the frames decode);
+  thread does it while the frames decode); ``output_to_in_place`` is the ``--output`` run's speed
+  over the in-place run's of the same repeat (median), what the copy costs, which a drifting
+  floor does not blur;
 * ``write phase``: the time inside ``AnnotationSink.commit`` of an in-place annotate (journal,
   truncate, append, fsync), on the short log and on a long variant (``--big``: 2 GB, default
   256 MB) that holds the same camera frames plus filler messages on another topic, in their own
@@ -400,6 +402,13 @@ def main() -> None:
         fps = {k: frames[k] / statistics.median(v) for k, v in times.items()}
         floor_fps = max(fps["full"], fps["reduced"])
         ratio = {k: round(statistics.median(v), 3) for k, v in ratios.items()}
+        # The copy's cost as the in-place run's speed over the same repeat's: the two runs are
+        # seconds apart, so this holds where the floor drifts too much to read the target.
+        output_to_in_place = {
+            key: round(statistics.median(t / o for t, o in zip(
+                times[f"{key}_in_place"], times[key], strict=True)), 3)
+            for key in ("annotate", "compare") if key in runs
+        }
 
         for path in in_place.values():
             path.unlink()
@@ -426,6 +435,7 @@ def main() -> None:
                 "ratio_to_full_decode_floor": round(fps["annotate"] / fps["full"], 3),
                 "one_thread_ratio_to_floor": ratio["annotate_one_thread"],
                 "in_place_ratio_to_floor": ratio["annotate_in_place"],
+                "output_to_in_place": output_to_in_place["annotate"],
                 "ratio_spread": {k: [round(min(v), 3), round(max(v), 3)]
                                  for k, v in ratios.items()},
                 "compare": None
@@ -435,6 +445,7 @@ def main() -> None:
                     "ratio_to_floor": ratio["compare"],
                     "one_thread_ratio_to_floor": ratio["compare_one_thread"],
                     "in_place_ratio_to_floor": ratio["compare_in_place"],
+                    "output_to_in_place": output_to_in_place["compare"],
                 },
                 "target_ratio": 0.85,
                 "write_phase": {"short": short, "long": long},
