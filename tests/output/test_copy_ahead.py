@@ -95,8 +95,8 @@ def test_a_kill_leaves_the_log_and_the_target_as_they_were(
     assert out.read_bytes() == after and hidden(tmp_path) == []
 
 
-def annotate_copy(log: Path, out: Path, *, during: object = None) -> Path:
-    """Append one small channel into a copy; call ``during(sink)`` before the commit."""
+def annotate_copy(log: Path, out: Path | None, *, during: object = None) -> Path:
+    """Append one small channel into a copy (None: in place); ``during(sink)`` before commit."""
     with AnnotationSink.open(log, output=out, force=True) as sink:
         cid = sink.add_channel("/topolog/cam/x", schema_name="t",
                                schema_data=b'{"type": "object"}')
@@ -104,7 +104,7 @@ def annotate_copy(log: Path, out: Path, *, during: object = None) -> Path:
             sink.write(cid, 1_700_000_000_000_000_000 + i, b'{"i": %d}' % i)
         if callable(during):
             during(sink)
-    return out
+    return out or log
 
 
 def _refuse(code: int):  # type: ignore[no-untyped-def]
@@ -122,7 +122,6 @@ def test_without_anonymous_files_linking_or_kernel_copies_the_copy_is_the_same(
     expected = annotate_copy(log, tmp_path / "expected.mcap").read_bytes()
     seen: list[list[str]] = []
     monkeypatch.setattr(copy_ahead, "COPY_PIECE", 4096)  # several pieces, each path
-    monkeypatch.setattr(copy_ahead, "PIECE", 4096)
     if refused == "anonymous":
         monkeypatch.setattr(copy_ahead, "_open_anonymous", lambda folder: None)
     elif refused == "link":
@@ -174,17 +173,30 @@ def test_a_failed_run_drops_the_copy_and_stops_its_thread(tmp_path: Path) -> Non
     snapshot(annotate_copy(log, tmp_path / "out.mcap"))  # the lock was released
 
 
-def test_a_stopped_copy_copies_nothing_more(tmp_path: Path) -> None:
+def test_copy_range_stops_when_told_and_at_a_short_source(tmp_path: Path) -> None:
     src, dst = tmp_path / "src", tmp_path / "dst"
     src.write_bytes(bytes(range(256)) * 64)
     stop = threading.Event()
     with open(src, "rb") as s, open(dst, "wb") as d:
-        copy_ahead.copy_range(s.fileno(), d.fileno(), 16384, src, stop=stop)
-    assert dst.read_bytes() == src.read_bytes()
+        copy_ahead.copy_range(s.fileno(), d.fileno(), 16000, src_offset=384, dst_offset=10,
+                              piece=4096, stop=stop)
+    assert dst.read_bytes() == bytes(10) + src.read_bytes()[384:16384]
     stop.set()
     with open(src, "rb") as s, open(dst, "wb") as d:
-        copy_ahead.copy_range(s.fileno(), d.fileno(), 16384, src, stop=stop)
+        copy_ahead.copy_range(s.fileno(), d.fileno(), 16384, stop=stop)
     assert dst.read_bytes() == b""
     with open(src, "rb") as s, open(dst, "wb") as d:
-        with pytest.raises(OutputError, match="src: ended early while being copied"):
-            copy_ahead.copy_range(s.fileno(), d.fileno(), 16385, src)
+        with pytest.raises(EOFError, match="ended early while being copied"):
+            copy_ahead.copy_range(s.fileno(), d.fileno(), 16385)
+
+
+def test_without_copy_file_range_at_all_the_copy_is_the_same(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # macOS has no os.copy_file_range: every copy is read and written instead.
+    log = make_ros2_mcap(tmp_path / "log.mcap", n_images=40)
+    expected = annotate_copy(log, tmp_path / "expected.mcap").read_bytes()
+    monkeypatch.delattr(os, "copy_file_range")
+    assert annotate_copy(log, tmp_path / "out.mcap").read_bytes() == expected
+    annotate_copy(log, None)  # in place: the tail is copied in the same way
+    assert log.read_bytes() == expected

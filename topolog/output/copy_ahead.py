@@ -24,7 +24,7 @@ from pathlib import Path
 
 from topolog.errors import OutputError
 from topolog.output.faults import checkpoint
-from topolog.output.journal import PIECE, fsync_dir
+from topolog.output.journal import fsync_dir
 from topolog.output.mcap_layout import describe
 
 #: bytes per ``copy_file_range`` call of the background copy: big enough that the calls cost
@@ -66,34 +66,51 @@ def _open_anonymous(folder: Path) -> int | None:
 
 
 def copy_range(
-    src: int, dst: int, length: int, shown: Path, *, stop: threading.Event | None = None
+    src: int,
+    dst: int,
+    length: int,
+    *,
+    src_offset: int = 0,
+    dst_offset: int = 0,
+    piece: int | None = None,
+    step: str = "copy_piece",
+    stop: threading.Event | None = None,
 ) -> None:
-    """Copy bytes ``[0, length)`` of ``src`` to the same offsets of ``dst``.
+    """Copy ``length`` bytes of ``src`` from ``src_offset`` to ``dst`` at ``dst_offset``.
 
-    In the kernel (``copy_file_range``) where the file system allows it, else read and written a
-    piece at a time; ``stop`` set ends the copy early. A source shorter than ``length`` raises
-    :class:`OutputError` naming ``shown``.
+    In the kernel (``copy_file_range``) where the system and file system allow it, else read and
+    written; at most ``piece`` bytes a call (default :data:`COPY_PIECE`), passing the checkpoint
+    ``step`` after each (none if empty). ``stop`` set ends the copy early.
+
+    Raises
+    ------
+    EOFError
+        ``src`` ended before ``length`` bytes.
     """
-    done, kernel = 0, True
+    kernel_copy = getattr(os, "copy_file_range", None)  # Linux only
+    piece = piece or COPY_PIECE
+    done = 0
     while done < length and not (stop is not None and stop.is_set()):
-        if kernel:
+        n = min(piece, length - done)
+        if kernel_copy is not None:
             try:
-                n = os.copy_file_range(src, dst, min(COPY_PIECE, length - done), done, done)
+                n = kernel_copy(src, dst, n, src_offset + done, dst_offset + done)
             except OSError as error:
                 if error.errno not in _NO_KERNEL_COPY:
                     raise
-                kernel = False
+                kernel_copy = None
                 continue
         else:
-            piece = os.pread(src, min(PIECE, length - done), done)
-            n = len(piece)
-            view = memoryview(piece)
+            data = os.pread(src, n, src_offset + done)
+            n = len(data)
+            view = memoryview(data)
             while view:
-                view = view[os.pwrite(dst, view, done + n - len(view)):]
+                view = view[os.pwrite(dst, view, dst_offset + done + n - len(view)):]
         if n == 0:
-            raise OutputError("ended early while being copied", shown)
+            raise EOFError("ended early while being copied")
         done += n
-        checkpoint("copy_piece")
+        if step:
+            checkpoint(step)
 
 
 class PrefixCopy:
@@ -152,7 +169,7 @@ class PrefixCopy:
     # -------------------------------------------------------------------------------- the thread
     def _run(self) -> None:
         try:
-            copy_range(self._src, self._dst, self._length, self._shown, stop=self._stop)
+            copy_range(self._src, self._dst, self._length, stop=self._stop)
             if not self._stop.is_set():
                 os.fdatasync(self._dst)  # the bulk of the flush, while the frames are decoded
                 checkpoint("copy_prefix_synced")
@@ -184,6 +201,8 @@ class PrefixCopy:
         """
         try:
             self._thread.join()
+            if isinstance(self._error, EOFError):
+                raise OutputError("ended early while being copied", self._shown)
             if self._error is not None:
                 raise self._error
             info = os.fstat(self._src)
@@ -221,7 +240,7 @@ class PrefixCopy:
                 self._named = temp
                 fd = os.open(temp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC | os.O_CLOEXEC, 0o666)
                 try:
-                    copy_range(self._dst, fd, os.fstat(self._dst).st_size, self._shown)
+                    copy_range(self._dst, fd, os.fstat(self._dst).st_size, step="")
                     os.fsync(fd)
                 finally:
                     os.close(fd)

@@ -65,7 +65,7 @@ from topolog.output.append_base import (
     AppendBase,
     inspect_path,
 )
-from topolog.output.copy_ahead import PrefixCopy, copy_temp
+from topolog.output.copy_ahead import PrefixCopy, copy_range, copy_temp
 from topolog.output.faults import checkpoint
 from topolog.output.interrupt import shielded
 from topolog.output.journal import (
@@ -219,29 +219,10 @@ class TailFile:
         The copy is done in the kernel where it can; ``step`` names the checkpoint passed after
         each piece.
         """
-        done = 0
-        kernel = True
-        while done < self.length:
-            n = min(PIECE, self.length - done)
-            if kernel:
-                try:
-                    n = os.copy_file_range(self.fd, fd, n, done, offset + done)
-                except OSError as error:
-                    if error.errno not in (errno.EXDEV, errno.ENOSYS, errno.EINVAL,
-                                           errno.EOPNOTSUPP):
-                        raise
-                    kernel = False
-                    continue
-                if n == 0:
-                    raise OSError(errno.EIO, "the tail's temporary file ended early")
-            else:
-                piece = os.pread(self.fd, n, done)
-                if len(piece) != n:
-                    raise OSError(errno.EIO, "the tail's temporary file ended early")
-                _pwrite_all(fd, piece, offset + done)
-            done += n
-            if step:
-                checkpoint(step)
+        try:
+            copy_range(self.fd, fd, self.length, dst_offset=offset, piece=PIECE, step=step)
+        except EOFError:
+            raise OSError(errno.EIO, "the tail's temporary file ended early") from None
 
     def pieces(self) -> Iterator[bytes]:
         """Yield the tail's bytes in order, at most ``PIECE`` bytes at a time."""
