@@ -30,6 +30,8 @@ from topolog.output.mcap_layout import describe
 #: bytes per ``copy_file_range`` call of the background copy: big enough that the calls cost
 #: nothing, small enough that a cancelled copy stops within a few milliseconds
 COPY_PIECE = 8 << 20
+#: flush a file's data (``fdatasync``; macOS has only ``fsync``)
+_datasync = getattr(os, "fdatasync", os.fsync)
 #: errors with which a file system refuses ``copy_file_range`` (and older kernels across devices)
 _NO_KERNEL_COPY = (errno.EXDEV, errno.ENOSYS, errno.EINVAL, errno.EOPNOTSUPP)
 #: errors with which a file system or kernel refuses ``O_TMPFILE``
@@ -171,7 +173,7 @@ class PrefixCopy:
         try:
             copy_range(self._src, self._dst, self._length, stop=self._stop)
             if not self._stop.is_set():
-                os.fdatasync(self._dst)  # the bulk of the flush, while the frames are decoded
+                _datasync(self._dst)  # the bulk of the flush, while the frames are decoded
                 checkpoint("copy_prefix_synced")
         except BaseException as error:  # handed to finish()
             self._error = error
