@@ -67,6 +67,14 @@ def _open_anonymous(folder: Path) -> int | None:
         raise
 
 
+def pwrite_all(fd: int, data: bytes, offset: int) -> None:
+    """Write all of ``data`` into ``fd`` at ``offset`` (``os.pwrite`` may write less)."""
+    view = memoryview(data)
+    while view:
+        written = os.pwrite(fd, view, offset)
+        view, offset = view[written:], offset + written
+
+
 def copy_range(
     src: int,
     dst: int,
@@ -105,9 +113,7 @@ def copy_range(
         else:
             data = os.pread(src, n, src_offset + done)
             n = len(data)
-            view = memoryview(data)
-            while view:
-                view = view[os.pwrite(dst, view, dst_offset + done + n - len(view)):]
+            pwrite_all(dst, data, dst_offset + done)
         if n == 0:
             raise EOFError("ended early while being copied")
         done += n

@@ -65,7 +65,7 @@ from topolog.output.append_base import (
     AppendBase,
     inspect_path,
 )
-from topolog.output.copy_ahead import PrefixCopy, copy_range, copy_temp
+from topolog.output.copy_ahead import PrefixCopy, copy_range, copy_temp, pwrite_all
 from topolog.output.faults import checkpoint
 from topolog.output.interrupt import shielded
 from topolog.output.journal import (
@@ -197,13 +197,6 @@ def _check_writable(real: Path, shown: Path) -> None:
             "with --output",
             shown,
         )
-
-
-def _pwrite_all(fd: int, data: bytes, offset: int) -> None:
-    view = memoryview(data)
-    while view:
-        written = os.pwrite(fd, view, offset)
-        view, offset = view[written:], offset + written
 
 
 @dataclass(frozen=True)
@@ -670,12 +663,12 @@ class AnnotationSink:
             os.close(fd)
 
     def _commit_copy(self, tail: TailFile, target: Path) -> None:
-        """Add the bridge and the tail to the prefix copied since :meth:`open`; rename it."""
+        """Add the bridge and the tail to the prefix copied since :meth:`open`; put it in place."""
         assert self._copy is not None
         b = self._base
 
         def write_rest(fd: int) -> None:
-            _pwrite_all(fd, b.bridge, b.kept)
+            pwrite_all(fd, b.bridge, b.kept)
             tail.copy_to(fd, b.cut)
 
         self._copy.finish(write_rest, expected_size=b.size)
