@@ -29,14 +29,24 @@ T0 = 1_700_000_000_000_000_000
 
 
 def make_ros2_mcap(path: Path, *, n_images: int = 30, seed: int = 0) -> Path:
-    """Write a ROS 2 log: compressed images, a string topic, 2 attachments, 2 metadata records."""
-    from mcap_ros2.writer import Writer as Ros2Writer
+    """Write a ROS 2 log: compressed images, a string topic, 2 attachments, 2 metadata records.
+
+    Written with mcap's own Writer and topolog's CDR encoders: mcap_ros2's Writer has
+    ``add_attachment`` and ``add_metadata`` only from 0.6 (which needs mcap 1.6), and the tests
+    run at the lowest versions ``pyproject.toml`` allows as well.
+    """
+    from topolog.sim.cdr import encode
 
     rng = np.random.default_rng(seed)
     with open(path, "wb") as f:
-        w = Ros2Writer(f, chunk_size=64 * 1024)
-        img = w.register_msgdef("sensor_msgs/msg/CompressedImage", COMPRESSED_IMAGE)
-        txt = w.register_msgdef("std_msgs/msg/String", "string data\n")
+        w = Writer(f, chunk_size=64 * 1024)
+        w.start(profile="ros2", library="test-writer")
+        img_schema = w.register_schema(
+            "sensor_msgs/msg/CompressedImage", "ros2msg", COMPRESSED_IMAGE.encode()
+        )
+        txt_schema = w.register_schema("std_msgs/msg/String", "ros2msg", b"string data\n")
+        img = w.register_channel("/cam/image/compressed", "cdr", img_schema)
+        txt = w.register_channel("/chatter", "cdr", txt_schema)
         for i in range(n_images):
             t = T0 + i * 100_000_000
             payload = rng.integers(0, 256, size=int(rng.integers(2000, 9000)), dtype=np.uint8)
@@ -45,32 +55,14 @@ def make_ros2_mcap(path: Path, *, n_images: int = 30, seed: int = 0) -> Path:
                 "format": "jpeg",
                 "data": payload.tobytes(),
             }
-            w.write_message(
-                "/cam/image/compressed", img, msg, log_time=t, publish_time=t + 7, sequence=i
+            w.add_message(
+                img, t, encode("sensor_msgs/msg/CompressedImage", msg), t + 7, sequence=i
             )
             if i % 3 == 0:
-                w.write_message(
-                    "/chatter",
-                    txt,
-                    {"data": f"hello {i}"},
-                    log_time=t + 1,
-                    publish_time=t + 2,
-                    sequence=1000 + i,
-                )
-        w.add_attachment(
-            create_time=T0,
-            log_time=T0 + 5,
-            name="calib.yaml",
-            media_type="application/yaml",
-            data=b"K: [1, 0, 0]\n",
-        )
-        w.add_attachment(
-            create_time=0,
-            log_time=T0 + 9,
-            name="map.bin",
-            media_type="application/octet-stream",
-            data=rng.bytes(3000),
-        )
+                data = encode("std_msgs/msg/String", {"data": f"hello {i}"})
+                w.add_message(txt, t + 1, data, t + 2, sequence=1000 + i)
+        w.add_attachment(T0, T0 + 5, "calib.yaml", "application/yaml", b"K: [1, 0, 0]\n")
+        w.add_attachment(0, T0 + 9, "map.bin", "application/octet-stream", rng.bytes(3000))
         w.add_metadata("robot", {"name": "r2", "site": "lab"})
         w.add_metadata("run", {"operator": "x"})
         w.finish()
