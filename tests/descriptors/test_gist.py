@@ -12,7 +12,6 @@ from hypothesis.extra import numpy as hnp
 
 from topolog.camera import CameraModel
 from topolog.descriptors import GIST_DIMENSION_BANDS, Descriptor, PanoramicGist, panoramic_gist
-from topolog.descriptors import gist as gist_module
 from topolog.descriptors.gist import _padded_shape
 from topolog.errors import DescriptorError
 
@@ -64,9 +63,7 @@ def _smallest_even_5_smooth(n: int) -> int:
 #   64 rows -> 128 = 2^7;  48 -> 96 = 2^5 * 3;  80 columns -> 160 = 2^5 * 5;  40 -> 80 = 2^4 * 5;
 #   37 -> 74 = 2 * 37, not 5-smooth; 75 = 3 * 5^2 is odd; 76 = 4 * 19, 77, 78 = 2 * 3 * 13 and 79
 #   are not; 80 = 2^4 * 5.  53 columns -> 106 = 2 * 53; 107 is prime; 108 = 2^2 * 3^3.
-# float32 spectrum and sums against a float64 reference: with numpy's vecdot within 3.3e-7
-# (measured); einsum's running sum, the numpy 1.x path, up to 3e-6 here (1e-5 at 128 x 256)
-@pytest.mark.parametrize(("product", "rtol"), [("vecdot", 2e-6), ("einsum", 2e-5)])
+# float32 spectrum and sums against a float64 reference: within 3.3e-7 (measured)
 @pytest.mark.parametrize("energy", [False, True])
 @pytest.mark.parametrize(
     ("shape", "panoramic", "padded"),
@@ -79,12 +76,7 @@ def _smallest_even_5_smooth(n: int) -> int:
 )
 def test_matches_full_spectrum_formula(
     shape: tuple[int, int], panoramic: bool, padded: tuple[int, int], energy: bool,
-    product: str, rtol: float, monkeypatch: pytest.MonkeyPatch,
 ) -> None:
-    if product == "einsum":
-        monkeypatch.setattr(gist_module, "_VECDOT", None)
-    elif gist_module._VECDOT is None:
-        pytest.skip("numpy < 2.0 has no vecdot: the einsum case is its path")
     rng = np.random.default_rng(1)
     gray = _smooth_image(rng, shape)
     got = panoramic_gist(
@@ -92,7 +84,7 @@ def test_matches_full_spectrum_formula(
     )
     want = _reference_gist(gray, pad_rows=padded[0], pad_cols=padded[1], energy=energy)
     assert got.shape == (18,) and got.dtype == np.float32
-    np.testing.assert_allclose(got, want, rtol=rtol)
+    np.testing.assert_allclose(got, want, rtol=2e-6)
     assert np.all(got > 0)
 
 

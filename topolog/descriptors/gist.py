@@ -141,9 +141,6 @@ def _ccs_layout(rows: int, cols: int) -> tuple[np.ndarray, np.ndarray, np.ndarra
 #: pipeline's; pieces of 8192 stay in the calling thread everywhere, and are summed in a fixed
 #: order (the same bits whatever the thread count).
 DOT_CHUNK = 8192
-#: numpy >= 2.0: one BLAS dot product per filter and piece, 2.5x faster than einsum's loop (and
-#: with a tenth of its float32 rounding); einsum on numpy 1.x.
-_VECDOT = getattr(np, "vecdot", None)
 
 
 def _n_chunks(n_bins: int) -> int:
@@ -182,11 +179,11 @@ def _filter_sums(bank: np.ndarray, magnitude: np.ndarray) -> np.ndarray:
 
     Not ``bank @ magnitude`` on the whole spectrum: OpenBLAS runs a matrix-vector product that
     large on every core it finds, and on a loaded machine (or beside other workers of a batch)
-    its threads wait on each other: measured 3-30 ms instead of 0.3-0.6 ms.
+    its threads wait on each other: measured 3-30 ms instead of 0.3-0.6 ms. ``np.vecdot`` (numpy
+    2) makes one BLAS dot product per filter and piece: 2.5x faster than ``einsum``'s loop, with a
+    tenth of its float32 rounding.
     """
-    if _VECDOT is None:
-        return np.einsum("ijk,jk->i", bank, magnitude)  # type: ignore[no-any-return]
-    return _VECDOT(bank, magnitude).sum(axis=1)  # type: ignore[no-any-return]
+    return np.vecdot(bank, magnitude).sum(axis=1)  # type: ignore[no-any-return]
 
 
 #: pixel types that every OpenCV 4 takes in its statistics and arithmetic (others, e.g.

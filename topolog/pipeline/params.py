@@ -34,7 +34,6 @@ import importlib
 import inspect
 import json
 import math
-import sys
 import types
 import typing
 from collections.abc import Mapping
@@ -140,6 +139,11 @@ def stage_types(stage: str) -> dict[str, Any]:
 
 
 def _describe(hint: Any) -> str:
+    """Name a type as the user reads it: ``int | None`` on every Python (3.10: Optional[int])."""
+    if typing.get_origin(hint) in (typing.Union, types.UnionType):
+        return " | ".join(_describe(arg) for arg in typing.get_args(hint))
+    if hint is type(None):
+        return "None"
     if typing.get_origin(hint) is None and hasattr(hint, "__name__"):
         return str(hint.__name__)
     return str(hint).replace("typing.", "").replace("collections.abc.", "")
@@ -348,10 +352,8 @@ class Parameters:
     @classmethod
     def from_file(cls, path: str | Path) -> Parameters:
         """Read a TOML parameter file (one table per stage)."""
-        if sys.version_info >= (3, 11):
-            import tomllib
-        else:  # pragma: no cover - exercised on Python 3.10 only
-            import tomli as tomllib
+        from topolog.compat import tomllib
+
         try:
             with open(path, "rb") as handle:
                 data = tomllib.load(handle)

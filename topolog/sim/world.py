@@ -471,12 +471,8 @@ def load_world(path: str | Path) -> World:
     except OSError as error:
         raise ParameterError(f"cannot read world file: {error.strerror}", path=str(path)) from None
     if path.suffix.lower() == ".toml":
-        try:
-            import tomllib
-        except ModuleNotFoundError:  # Python 3.10
-            raise ParameterError(
-                "TOML worlds need Python >= 3.11; write JSON", path=str(path)
-            ) from None
+        from topolog.compat import tomllib
+
         try:
             data = tomllib.loads(text)
         except tomllib.TOMLDecodeError as error:
