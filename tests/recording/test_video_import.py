@@ -46,7 +46,8 @@ def _clip(
     """Encode ``pictures`` (128 x 96 RGB); ``matrix``: a display matrix for the container."""
     with av.open(str(path), "w") as container:
         stream = container.add_stream(codec, rate=fps)
-        stream.width, stream.height, stream.pix_fmt = 128, 96, "yuv420p"
+        codec_context = stream.codec_context
+        codec_context.width, codec_context.height, codec_context.pix_fmt = 128, 96, "yuv420p"
         if matrix is not None:
             if not hasattr(stream, "set_display_matrix"):
                 pytest.skip("PyAV < 18 (all Python 3.10 has) cannot write a display matrix: "

@@ -121,7 +121,7 @@ def import_video(
             raise RecordingError("has no video stream", src)
         stream = container.streams.video[0]
         # refused before FFmpeg allocates a picture of that size
-        _check_size(stream.width or 0, stream.height or 0, src)
+        _check_size(stream.codec_context.width or 0, stream.codec_context.height or 0, src)
         writer = Writer(f)
         writer.start(profile="ros2", library="topolog import")
         schema = writer.register_schema("sensor_msgs/msg/CompressedImage", "ros2msg",
