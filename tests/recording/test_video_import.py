@@ -50,8 +50,8 @@ def _clip(
         codec_context.width, codec_context.height, codec_context.pix_fmt = 128, 96, "yuv420p"
         if matrix is not None:
             if not hasattr(stream, "set_display_matrix"):
-                pytest.skip("PyAV < 18 (all Python 3.10 has) cannot write a display matrix: "
-                            "turned videos are tested on Python >= 3.11")
+                pytest.skip("PyAV < 18 (the newest for Python 3.10 is 17) cannot write a display "
+                            "matrix: turned videos are tested on Python >= 3.11")
             stream.set_display_matrix(matrix)
         for picture in pictures:
             for packet in stream.encode(av.VideoFrame.from_ndarray(picture, format="rgb24")):
