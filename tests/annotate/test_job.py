@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 import shutil
 from collections.abc import Callable
 from pathlib import Path
@@ -258,7 +259,22 @@ def test_summary_says_why_frames_were_ignored(fixture_copy: Copy) -> None:
     assert place["ignored"] > 0
     assert place["ignored_by_reason"] == {"blurred": place["ignored"]}
     again = runner.invoke(app, [*args, "--force"])
-    assert f"{place['ignored']} ignored frames ({place['ignored']} blurred)" in again.output
+    frames = "frame" if place["ignored"] == 1 else "frames"
+    assert f"{place['ignored']} ignored {frames} ({place['ignored']} blurred)" in again.output
+
+
+def test_summary_counts_agree_with_their_nouns(fixture_copy: Copy) -> None:
+    # "1 revisits" read wrong in every run with one of something
+    result = runner.invoke(app, ["annotate", str(fixture_copy("office_pano.mcap")),
+                                 "--no-progress"])
+    assert result.exit_code == 0, result.output
+    counts = [item for line in result.output.splitlines() if line.startswith("  ")
+              for item in re.findall(r"(\d+) (place|revisit|change point|transition|ignored frame)"
+                                     r"(s?)\b", line)]
+    assert len(counts) == 15, result.output  # five counts for each of the three methods
+    assert {n for n, _, _ in counts} >= {"0", "1"}, result.output  # both forms are checked
+    for n, noun, plural in counts:
+        assert (plural == "") == (n == "1"), f"{n} {noun}{plural}"
 
 
 def test_leftovers_of_a_killed_bag_conversion_do_not_block_the_next_run(

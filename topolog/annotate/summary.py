@@ -69,6 +69,11 @@ def summary_dict(result: AnnotateResult) -> dict[str, Any]:
     }
 
 
+def _count(n: int, noun: str) -> str:
+    """``1 place``, ``2 places``: ``noun`` is the singular; its plural adds an s."""
+    return f"{n} {noun}" if n == 1 else f"{n} {noun}s"
+
+
 def _reasons(counts: dict[str, int]) -> str:
     """`` (25 blurred, 3 non-finite descriptor)``, or nothing when no frame was ignored."""
     return f" ({', '.join(f'{n} {reason}' for reason, n in counts.items())})" if counts else ""
@@ -90,11 +95,10 @@ def format_summary(result: AnnotateResult) -> str:
             f"{row['seconds']:.1f} s ({row['frames_per_s']:.0f} frames/s)"
         )
         for name, m in row["methods"].items():
-            lines.append(
-                f"  {name:<6} {m['places']} places, {m['revisits']} revisits, "
-                f"{m['change_points']} change points, {m['transitions']} transitions, "
-                f"{m['ignored']} ignored frames{_reasons(m['ignored_by_reason'])}"
-            )
+            counts = ", ".join(_count(m[key], noun) for key, noun in (
+                ("places", "place"), ("revisits", "revisit"), ("change_points", "change point"),
+                ("transitions", "transition"), ("ignored", "ignored frame")))
+            lines.append(f"  {name:<6} {counts}{_reasons(m['ignored_by_reason'])}")
             for note in m["notes"]:
                 lines.append(f"         note: {note}")
         if "realtime" in row:
