@@ -7,6 +7,7 @@ frame / chunk; never another exception.
 from __future__ import annotations
 
 import logging
+import shutil
 import struct
 from pathlib import Path
 
@@ -189,6 +190,43 @@ def test_truncated_real_bag_is_refused_at_open_naming_the_file(
     with pytest.raises(RecordingError, match="cannot read this bag") as error:
         open_recording(cut)
     assert str(cut) in str(error.value) and "\n" not in str(error.value)
+
+
+def test_damaged_rosbag2_database_is_read_up_to_the_damage(
+    tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    # One flipped byte on a leaf page of the bundled rosbag2's messages table: sqlite says
+    # "database disk image is malformed" when the messages are read. Listing the streams reads
+    # each topic's times, which escaped as a traceback (apsw.CorruptError); it now ends at the
+    # damage with a warning, as reading the frames does.
+    bag = tmp_path / "office_rosbag2"
+    shutil.copytree(FIXTURES / "office_rosbag2", bag)
+    db = bag / "office_rosbag2.db3"
+    data = bytearray(db.read_bytes())
+    data[733595] ^= 0xFF
+    db.write_bytes(bytes(data))
+    with caplog.at_level(logging.WARNING), open_recording(bag) as rec:
+        topics = {s.topic for s in rec.streams()}
+    assert "/camera/image" in topics
+    assert any("stopped reading at a damaged part of the bag (database disk image is malformed)"
+               in r.getMessage() and str(bag) in r.getMessage() for r in caplog.records)
+
+
+def test_a_bag_rosbags_cannot_parse_says_what_in_one_line(tmp_path: Path) -> None:
+    # rosbags' error spans many lines ("Could not parse:" and the whole definition): the line
+    # says what could not be parsed, and a rosbag2 bag stored as MCAP how to read its file.
+    bag = tmp_path / "services"
+    bag.mkdir()
+    (bag / "metadata.yaml").write_text("rosbag2_bagfile_information: {version: 8}\n")
+    (bag / "services.mcap").write_bytes(b"")
+    from topolog.recording.rosbag import _reader_error
+
+    error = _reader_error(bag, ValueError("Could not parse:\n'MSG: pkg/srv/Thing_Event\\nbool b"
+                                          "\\n'\n296\n---\nbool b\n"))
+    text = str(error)
+    assert "\n" not in text and str(bag) in text
+    assert "cannot read this bag: Could not parse: MSG: pkg/srv/Thing_Event (" in text
+    assert f"topolog annotate {bag / 'services.mcap'} --output OUT.mcap" in text
 
 
 @pytest.fixture(scope="module")

@@ -19,7 +19,19 @@ log = logging.getLogger(__name__)
 
 
 def _reader_error(path: Path, error: Exception) -> RecordingError:
-    text = str(error).strip().splitlines()[0] if str(error).strip() else type(error).__name__
+    """Return the one-line error for a bag rosbags cannot open, and how else to read it.
+
+    rosbags' messages may span lines (``Could not parse:`` and then the whole message
+    definition): the first line is kept, with the first line of what it introduces.
+    """
+    lines = [line.strip() for line in str(error).splitlines() if line.strip()]
+    text = lines[0] if lines else type(error).__name__
+    if text.endswith(":") and len(lines) > 1:
+        what = lines[1].strip("'\"").split("\\n")[0]  # a repr'd definition: its first line
+        text = f"{text} {what[:80]}"
+    mcaps = sorted(path.glob("*.mcap")) if path.is_dir() else []
+    if mcaps:  # a rosbag2 bag stored as MCAP: topolog reads the file itself
+        text += f" (its MCAP file reads on its own: topolog annotate {mcaps[0]} --output OUT.mcap)"
     return RecordingError(f"cannot read this bag: {text}", path)
 
 
@@ -100,7 +112,8 @@ class RosbagSource:
             if isinstance(index, dict) and conn.id in index:
                 stamps = [entry.time for entry in index[conn.id]]
             else:
-                stamps = [t for _, t, _ in self.reader.messages(connections=[conn])]
+                messages = self._guarded(self.reader.messages(connections=[conn]))
+                stamps = [t for _, t, _ in messages]
             if stamps:
                 first = min(stamps) if first < 0 else min(first, min(stamps))
                 last = max(last, max(stamps))
