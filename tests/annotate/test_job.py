@@ -235,6 +235,23 @@ def test_thread_count_changes_nothing_in_the_output(fixture_copy: Copy, tmp_path
     assert outs[0] == outs[1]
 
 
+def test_a_camera_named_twice_is_annotated_once(fixture_copy: Copy, tmp_path: Path) -> None:
+    # With or without its leading slash, the same stream: its channels are written once (naming
+    # it twice was a traceback, "channel ... was already added"), and the output is the one
+    # of naming it once.
+    log = fixture_copy("office_pano.mcap")
+    outs = []
+    for cameras in (["/camera/image/compressed"],
+                    ["/camera/image/compressed", "camera/image/compressed"]):
+        out = tmp_path / f"cameras{len(cameras)}.mcap"
+        args = [a for camera in cameras for a in ("--camera", camera)]
+        result = runner.invoke(app, ["annotate", str(log), "-o", str(out), "--method", "gist",
+                                     *args])
+        assert result.exit_code == 0, result.output
+        outs.append(out.read_bytes())
+    assert outs[0] == outs[1]
+
+
 def test_summary_counts_corrupt_frames(fixture_copy: Copy) -> None:
     # The RGB-D fixture has corrupt JPEGs (its nuisance CSV lists them): skipped and counted.
     log = fixture_copy("office_rgbd.mcap")

@@ -68,8 +68,9 @@ def select_cameras(
     Returns
     -------
     list of StreamInfo
-        The named streams in the order given, or every supported camera stream in log order
-        (unsupported or unreadable ones are skipped with a warning).
+        The named streams in the order given (a stream named twice, with or without its leading
+        ``/``, once), or every supported camera stream in log order (unsupported or unreadable
+        ones are skipped with a warning).
 
     Raises
     ------
@@ -78,7 +79,7 @@ def select_cameras(
     """
     candidates = camera_streams(streams)
     if cameras:
-        chosen = []
+        chosen: list[StreamInfo] = []
         for name in cameras:
             match = next((s for s in candidates if same_topic(s.topic, name)), None)
             if match is None:  # a paired depth stream, named on purpose, is read on its own
@@ -89,7 +90,8 @@ def select_cameras(
             if not match.supported:
                 reason = match.reason or f"unsupported encoding {match.encoding}"
                 raise RecordingError(f"{match.topic}: {reason}", path)
-            chosen.append(match)
+            if all(c.topic != match.topic for c in chosen):  # its channels are written once
+                chosen.append(match)
         return chosen
     if not candidates:
         raise RecordingError("has no image stream to annotate (see `topolog info`)", path)
