@@ -194,3 +194,6 @@ def test_a_signal_while_the_log_is_cut_restores_it_at_once(
     assert path.read_bytes() == original  # without `recover`
     assert not journal_path(path).exists() and not journal_temp_path(path).exists()
     assert "Traceback" not in err
+    # the last line says why it stopped, Ctrl-C too (typer exited 130 without a word)
+    name = signal.Signals(code - 128).name
+    assert err.strip().splitlines()[-1] == f"topolog: interrupted by {name}"

@@ -2,8 +2,8 @@
 
 Every command maps :class:`~topolog.errors.TopologError` to exit code 2 and a one-line message on
 stderr (``topolog: <file>: <problem>``); ``topolog --debug ...`` shows the traceback instead.
-SIGTERM and SIGHUP stop a command as Ctrl-C does (an append in progress is rolled back) and exit
-with 128 + the signal number.
+SIGTERM and SIGHUP stop a command as Ctrl-C does (an append in progress is rolled back); each of
+the three prints ``topolog: interrupted by SIG...`` and exits with 128 + the signal number.
 Commands keep their work in the library so that batch jobs and tests use the same code.
 """
 
@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import functools
 import logging
+import signal
 import sys
 from collections.abc import Callable
 from typing import Any, TypeVar
@@ -50,6 +51,10 @@ class _Typer(typer.Typer):
                 except Terminated as stop:
                     typer.echo(f"topolog: interrupted by {stop.name}", err=True)
                     raise typer.Exit(128 + stop.signum) from None
+                except KeyboardInterrupt:
+                    # Ctrl-C: typer would exit 130 without a word (the rollback has run)
+                    typer.echo("topolog: interrupted by SIGINT", err=True)
+                    raise typer.Exit(128 + signal.SIGINT) from None
 
             register(wrapper)
             return func
