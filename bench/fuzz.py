@@ -1678,7 +1678,10 @@ def _one_run(
         if lost:
             flags.append(("index_loss", "--output naming a link to the input: " + detail))
     elif cmd == "annotate_output" and proc.rc == 0:
-        lost, detail = _loss(before, run_dir / "out.mcap")
+        # a chunk whose CRC fails is left out where the copy is rewritten (Foxglove refuses it)
+        refused = M.crc_refused(recipe.data) if before is not None else set()
+        kept = None if before is None else {k: v - refused for k, v in before.items()}
+        lost, detail = _loss(kept, run_dir / "out.mcap")
         if lost:
             flags.append(("index_loss", "in the --output copy: " + detail))
     if cmd == "recover" and recipe.kind == "symlink" and proc.rc == 0 and before is not None:

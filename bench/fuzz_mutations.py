@@ -1083,6 +1083,42 @@ def message_sets(data: bytes) -> dict[str, Any]:
     return out
 
 
+def crc_refused(data: bytes) -> set[MessageKey]:
+    """Return the messages of top-level chunks whose CRC does not match their records.
+
+    Foxglove's reader refuses such a chunk, and topolog follows it where it rewrites a log into
+    new chunks (the ``--output`` copy of a log without a usable index): those messages are left
+    out of the copy by design, so their absence there is no loss.
+    """
+    topics: dict[int, str] = {}
+    refused: list[tuple[int, int, bytes]] = []
+
+    def walk(buf: bytes, recs: list[Rec], bad: bool) -> None:
+        for r in recs:
+            if not r.complete:
+                return
+            try:
+                if r.op == 0x04:  # channel: id, schema id, topic
+                    cid, _, n = struct.unpack_from("<HHI", buf, r.body)
+                    topics.setdefault(cid, buf[r.body + 8 : r.body + 8 + n].decode("utf-8",
+                                                                                   "replace"))
+                elif r.op == 0x05 and bad:  # message: channel, sequence, log and publish time
+                    cid, _, log_time, _ = struct.unpack_from("<HIQQ", buf, r.body)
+                    refused.append((cid, log_time, bytes(buf[r.body + 22 : r.end])))
+                elif r.op == 0x06 and buf is data:
+                    parts = chunk_parts(data, r)
+                    at = parts["records_off"]
+                    raw = decompress(parts["compression"], data[at : at + parts["records_len"]],
+                                     parts["usize"])
+                    walk(raw, inner_records(raw), bool(parts["crc"]) and zlib.crc32(raw) !=
+                         parts["crc"])
+            except Exception:  # noqa: BLE001, S112 - a record that does not parse refuses nothing
+                continue
+
+    walk(data, parse_top(data).recs, False)
+    return {(topics.get(cid, ""), t, hashlib.sha1(body).hexdigest()) for cid, t, body in refused}
+
+
 def read_metadata(data: bytes, name: str) -> dict[str, str] | None:
     from mcap.reader import SeekingReader
 

@@ -143,6 +143,30 @@ def test_a_record_whose_opcode_was_zeroed_is_skipped_and_the_records_after_it_ke
     no_leftovers(tmp_path)
 
 
+def test_a_chunk_whose_crc_fails_is_left_out_of_a_rewritten_copy_and_said_so(
+    tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    # (fuzz seed 83, case 129: the warnings said the copy rewrites the messages, then that the
+    # chunk was skipped.) Foxglove's reader refuses a chunk whose CRC fails, and the copy of a
+    # log without a summary leaves it out, saying so; every other message is kept, indexed.
+    path = camera_log(tmp_path / "run.mcap", summary=False)
+    data = bytearray(path.read_bytes())
+    hit = [pos for pos, op, _ in records(bytes(data)) if op == 0x06][1]
+    without = bytearray(data)
+    without[hit] = 0  # the same log with that chunk an unknown record: what should be kept
+    data[hit + 9 + 24] ^= 0xFF  # its uncompressed CRC (after start, end and size)
+    path.write_bytes(bytes(data))
+    kept = originals(bytes(without))[1]
+    assert 0 < len(kept) < len(originals(bytes(data))[1])
+    with caplog.at_level("WARNING"):
+        out = annotate(path, output=tmp_path / "out.mcap")
+    assert indexed_by_summary(out) == kept
+    said = [r.getMessage() for r in caplog.records]
+    assert any(f"skipping the corrupt chunk at offset {hit} (its CRC does not match its "
+               "records): its messages are left out of the copy" in m for m in said), said
+    no_leftovers(tmp_path)
+
+
 def test_chunks_missing_from_the_summary_are_indexed_by_a_scan(tmp_path: Path) -> None:
     path = camera_log(tmp_path / "no_chunk_index.mcap", chunk_index=False)
     before = originals(path.read_bytes())

@@ -157,7 +157,10 @@ def rewrite(f: BinaryIO, path: str | Path, layout: McapLayout, out: BinaryIO) ->
                 m = Metadata.read(ReadDataStream(io.BytesIO(f.read(length))))
                 writer.add_metadata(m.name, dict(m.metadata))
         except CorruptChunk as error:
-            log.warning("%s: skipping the corrupt chunk at offset %d (%s)", path, pos, error)
+            log.warning(
+                "%s: skipping the corrupt chunk at offset %d (%s): its messages are left out of "
+                "the copy, as Foxglove's reader cannot read them either", path, pos, error,
+            )
         except PARSE_ERRORS:
             log.warning("%s: skipping the unreadable record at offset %d", path, pos)
         pos = end
