@@ -10,7 +10,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from topolog.errors import ParameterError
-from topolog.sim import Motion, get_world, make_trajectory
+from topolog.sim import Motion, get_world, make_trajectory, world_from_dict
 
 
 @settings(max_examples=10, deadline=None)
@@ -37,6 +37,18 @@ def test_frames_option_gives_exactly_that_many_frames() -> None:
     traj = make_trajectory(get_world("office"), frames=777, rate=20.0, seed=3)
     assert len(traj) == 777 and len(traj.labels) == 777
     assert traj.log_times[1] - traj.log_times[0] == 50_000_000
+
+
+@pytest.mark.parametrize("route", [["lab"], ["lab", "lab"]])
+def test_a_route_of_one_place_wanders_in_it(route: list[str]) -> None:
+    # (planning this drive looped for ever: the next place of a one-place route is no step)
+    world = world_from_dict({"name": "room", "places": [
+        {"name": "lab", "rect": [0, 0, 8, 6], "walls": "bricks", "floor": "planks"}],
+        "route": route})
+    traj = make_trajectory(world, frames=600, rate=10.0, seed=2)
+    assert len(traj) == 600 and set(traj.labels) == {"lab"}
+    assert np.ptp(traj.x) > 2 and np.ptp(traj.y) > 1  # it goes round the room
+    assert len(make_trajectory(world, rate=10.0, seed=2)) > 1  # one pass: a wander
 
 
 def test_same_seed_same_drive_other_seed_other_drive() -> None:

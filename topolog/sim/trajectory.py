@@ -133,7 +133,8 @@ def _visits(world: World, route: tuple[str, ...]) -> Iterator[str]:
     Yields
     ------
     str
-        The name of each place entered, starting with ``route[0]``.
+        The name of each place entered, starting with ``route[0]``; on a route of one place,
+        that place again and again (the robot stays in it).
 
     Raises
     ------
@@ -145,10 +146,13 @@ def _visits(world: World, route: tuple[str, ...]) -> Iterator[str]:
     current = route[0]
     yield current
     while True:
+        moved = False
         for target in route[1:] + route[:1]:
             for step in _path(world, current, target)[1:]:
                 yield step
-                current = step
+                current, moved = step, True
+        if not moved:  # a route of one place: the robot stays and wanders in it
+            yield current
 
 
 class _Planner:
@@ -283,6 +287,8 @@ def make_trajectory(
         if (plan.t >= needed) if needed is not None else (steps >= passes):
             break
         nxt = next(visits)
+        if nxt == current:  # one place: wander on (no door to cross)
+            continue
         door = _door_between(world, current, nxt)
         n = np.array(door.normal) * (1.0 if door.a == current else -1.0)
         at = np.array(door.at)
