@@ -20,6 +20,7 @@ from topolog import __version__
 from topolog.annotate.progress import Progress
 from topolog.annotate.target import AnnotationTarget, current_sidecar, sidecar_target
 from topolog.errors import OutputError, RecordingError
+from topolog.output.targets import check_output
 from topolog.pipeline import RunSpec, StreamResult, choose_methods, run_stream
 from topolog.recording.remote import describe_transfer
 
@@ -210,6 +211,11 @@ def annotate_log(
         digest = run_digest(resolved, [spec.method], topics)
         sidecar = sidecar and recording.format == "mcap"  # a bag is converted, never modified
         target = sidecar_target(source, output, recording.format, sidecar)
+        if isinstance(target, Path):
+            # the log itself is a target only of an MCAP append in place (journaled); a sidecar
+            # or a bag's conversion written over it would replace the recording
+            reads = (source,) if sidecar or recording.format != "mcap" else ()
+            check_output(target, inputs=reads)
         result = AnnotateResult(input=source, output=target or source, sidecar=sidecar)
         if skip_if_current:
             existing = (current_sidecar(target, source, recording.remote) if sidecar else

@@ -157,8 +157,11 @@ def _failure_line(row: LogRow) -> str:
 
 
 def _open_summary(path: Path | None) -> IO[str] | None:
+    from topolog.output.targets import check_text_output
+
     if path is None:
         return None
+    check_text_output(path)
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         # A batch's summary describes that batch: a rerun rewrites it, and its skipped rows stand

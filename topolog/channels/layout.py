@@ -306,7 +306,10 @@ def write_layout(path: str | Path, layout: dict[str, Any]) -> Path:
     OutputError
         When the file cannot be written.
     """
+    from topolog.output.targets import check_text_output
+
     path = Path(path)
+    check_text_output(path)
     try:
         path.write_text(json.dumps(layout, indent=2) + "\n", encoding="utf-8")
     except OSError as error:

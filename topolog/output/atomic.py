@@ -16,8 +16,21 @@ def atomic_output(dst: Path) -> Iterator[BinaryIO]:
     """Open ``<dst>.tmp`` for writing; on success fsync and rename it to ``dst``.
 
     A failure (or a crash) never leaves a half-written file under ``dst``: the temporary file is
-    removed and the error re-raised (an ``OSError`` as :class:`OutputError` naming ``dst``).
+    removed and the error re-raised (an ``OSError`` as :class:`OutputError` naming ``dst``). A
+    ``dst`` that exists and is no regular file (``/dev/null``, ``/dev/stdout``, a pipe) is written
+    as it is: renamed over, a device would become a plain file. A path that is no file name or a
+    folder is refused (:func:`~topolog.output.targets.check_output`).
     """
+    from topolog.output.targets import check_output
+
+    check_output(dst)
+    if dst.exists() and not dst.is_file():
+        try:
+            with open(dst, "wb") as f:
+                yield f
+        except OSError as error:
+            raise OutputError(f"cannot write: {error.strerror or error}", dst) from None
+        return
     tmp = dst.with_name(dst.name + ".tmp")
     try:
         with open(tmp, "wb") as f:

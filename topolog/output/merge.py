@@ -61,8 +61,11 @@ def merge_sidecar(
         if location is not None and is_url(location):
             raise OutputError("merge works on local files; download the log and sidecar first",
                               location)
+    from topolog.output.targets import check_output
+
     log_path = Path(log_path)
     side = Path(sidecar) if sidecar is not None else Path(sidecar_path(log_path))
+    check_output(Path(output), inputs=(log_path, side))
     if not side.exists():
         raise OutputError(f"has no sidecar (no {side}); run `topolog annotate --sidecar` first",
                           log_path)

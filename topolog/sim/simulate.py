@@ -304,6 +304,10 @@ def simulate(out: str | Path, config: SimConfig) -> SimResult:
     out = Path(out)
     if config.format not in FORMATS:
         raise ParameterError(f"unknown format {config.format!r}; use {', '.join(FORMATS)}")
+    if config.format != "rosbag2":  # (a rosbag2 bag is a folder)
+        from topolog.output.targets import check_output
+
+        check_output(out)
     if not 1 <= config.jpeg_quality <= 100:
         raise ParameterError("jpeg_quality must be 1..100")
     if config.video is not None and config.video not in VIDEO_ENCODERS:

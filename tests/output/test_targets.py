@@ -1,0 +1,128 @@
+"""No command writes over what it reads, a folder, or (with text) a recording; devices stay devices.
+
+(A probe of every command's options found five that replaced the user's log: `layout -o LOG`,
+`evaluate --junit LOG`, `batch --summary LOG`, `report -o SIDECAR`, `merge -o LOG`, and with
+`--force` an annotate sidecar or a bag's conversion written over the recording; `-o .` was a
+traceback, and `-o /dev/null` turned the device into a plain file.)
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import stat
+import threading
+from pathlib import Path
+
+import pytest
+from typer.testing import CliRunner
+
+from tests.paths import FIXTURES
+from topolog.cli import app
+from topolog.errors import OutputError
+from topolog.output.atomic import atomic_output
+from topolog.output.targets import check_output, check_text_output
+
+runner = CliRunner()
+TRUTH = FIXTURES / "office_pano.truth.csv"
+
+
+def test_no_file_name_a_folder_and_an_input_are_refused(tmp_path: Path) -> None:
+    log = tmp_path / "run.mcap"
+    log.write_bytes(b"x")
+    bag = tmp_path / "bag"
+    bag.mkdir()
+    (bag / "bag.db3").write_bytes(b"x")
+    link = tmp_path / "link.mcap"
+    link.symlink_to(log)
+    for path, why in [(Path(""), "is not a file name"), (Path("."), "is not a file name"),
+                      (tmp_path, "is a folder"), (log, "is what this command reads"),
+                      (link, "is what this command reads"), (bag / "bag.db3", "reads"),
+                      (tmp_path / "sub" / ".." / "run.mcap", "reads")]:
+        with pytest.raises(OutputError, match=why):
+            check_output(path, inputs=(log, bag, None, "s3://bucket/run.mcap"))
+    check_output(tmp_path / "other.mcap", inputs=(log, bag))  # a new file is fine
+
+
+@pytest.mark.parametrize("magic", [b"\x89MCAP0\r\n", b"#ROSBAG V2.0\n", b"SQLite format 3\x00"])
+def test_text_is_never_written_over_a_recording(tmp_path: Path, magic: bytes) -> None:
+    victim = tmp_path / "named_like_a_report.html"
+    victim.write_bytes(magic + b"\x00" * 64)
+    with pytest.raises(OutputError, match="is a recording"):
+        check_text_output(victim)
+    old = tmp_path / "old.html"
+    old.write_text("<html>an earlier report</html>")
+    check_text_output(old)  # an earlier report is replaced, as a rerun should
+
+
+def test_a_pipe_given_as_output_is_written_not_replaced(tmp_path: Path) -> None:
+    fifo = tmp_path / "pipe"
+    os.mkfifo(fifo)
+    got: list[bytes] = []
+    reader = threading.Thread(target=lambda: got.append(fifo.read_bytes()))
+    reader.start()
+    with atomic_output(fifo) as f:
+        f.write(b"report")
+    reader.join(timeout=30)
+    assert got == [b"report"]
+    assert stat.S_ISFIFO(fifo.stat().st_mode)  # renamed over, it was a plain file
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["pipe"]
+
+
+@pytest.fixture(scope="module")
+def annotated(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    folder = tmp_path_factory.mktemp("targets")
+    log = folder / "office_pano.mcap"
+    shutil.copy(FIXTURES / "office_pano.mcap", log)
+    result = runner.invoke(app, ["annotate", str(log), "--no-progress", "--method", "gist"])
+    assert result.exit_code == 0, result.output
+    result = runner.invoke(app, ["annotate", str(log), "--no-progress", "--method", "gist",
+                                 "--sidecar"])
+    assert result.exit_code == 0, result.output
+    return log
+
+
+@pytest.mark.parametrize(
+    ("args", "victim", "why"),
+    [
+        (["layout", "{log}", "-o", "{log}"], "{log}", "is a recording"),
+        (["evaluate", "{log}", "--truth", str(TRUTH), "--junit", "{log}"], "{log}",
+         "is a recording"),
+        (["batch", "{log}", "--summary", "{log}"], "{log}", "is a recording"),
+        (["report", "{log}", "-o", "{log}.topolog.mcap"], "{log}.topolog.mcap", "is a recording"),
+        (["merge", "{log}", "-o", "{log}"], "{log}", "is what this command reads"),
+        (["merge", "{log}", "-o", "{log}.topolog.mcap", "--force"], "{log}.topolog.mcap",
+         "is what this command reads"),
+        (["annotate", "{log}", "--sidecar", "-o", "{log}", "--force"], "{log}",
+         "is what this command reads"),
+        (["annotate", "{log}", "-o", ".", "--force"], "{log}", "is not a file name"),
+    ],
+    ids=["layout", "junit", "batch-summary", "report-over-sidecar", "merge", "merge-sidecar",
+         "annotate-sidecar", "annotate-dot"],
+)
+def test_no_command_writes_over_the_log_it_reads(
+    annotated: Path, args: list[str], victim: str, why: str
+) -> None:
+    target = Path(victim.format(log=annotated))
+    before = target.read_bytes()
+    result = runner.invoke(app, [a.format(log=annotated) for a in args])
+    assert result.exit_code == 2, result.output
+    assert why in result.output and "Traceback" not in result.output
+    assert target.read_bytes() == before
+
+
+@pytest.mark.parametrize("bag", ["office_ros1.bag", "office_rosbag2"])
+def test_a_bags_conversion_is_never_written_over_the_bag(tmp_path: Path, bag: str) -> None:
+    source = tmp_path / bag
+    if (FIXTURES / bag).is_dir():
+        shutil.copytree(FIXTURES / bag, source)
+        victim = source / f"{bag}.db3"
+    else:
+        shutil.copy(FIXTURES / bag, source)
+        victim = source
+    before = victim.read_bytes()
+    result = runner.invoke(app, ["annotate", str(source), "-o", str(victim), "--force",
+                                 "--no-progress"])
+    assert result.exit_code == 2, result.output
+    assert "is what this command reads" in result.output
+    assert victim.read_bytes() == before
