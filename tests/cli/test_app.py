@@ -83,3 +83,65 @@ def test_log_records_after_a_run_go_to_the_stderr_of_the_moment(
     captured = capsys.readouterr().err
     assert "a client went away" in captured
     assert "Logging error" not in captured
+
+
+ANNOTATED = "{annotated}"
+
+
+@pytest.fixture(scope="module")
+def annotated(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    import shutil
+
+    from tests.paths import FIXTURES
+
+    log = tmp_path_factory.mktemp("edge") / "office_pano.mcap"
+    shutil.copy(FIXTURES / "office_pano.mcap", log)
+    result = runner.invoke(app, ["annotate", str(log), "--no-progress", "--method", "gist"])
+    assert result.exit_code == 0, result.output
+    return log
+
+
+# (each of these was a traceback, a hang or a value taken without a word: a probe of every
+# command's options this round)
+@pytest.mark.parametrize(
+    ("args", "says"),
+    [
+        (["annotate", ANNOTATED, "-o", "{tmp}/o.mcap", "-p", "bubble.harmonics=2"],
+         "the pipeline writes bubble space's 700 values"),
+        (["annotate", ANNOTATED, "-o", "{tmp}/o.mcap", "-p", "kalman.process_std=1e308"],
+         "kalman.process_std must be at most 1e+09"),
+        (["annotate", ANNOTATED, "-o", "{tmp}/o.mcap", "-p",
+          "keyframe_graph.keyframe_interval_s=1e300"], "must be at most 1e+09"),
+        (["annotate", ANNOTATED, "-o", "{tmp}/o.mcap", "-p",
+          "pipeline.depth_tolerance_ms=1e308"], "must be at most 1e+09"),
+        (["sweep", ANNOTATED, "-p", "pipeline.normalization=offline,bogus"],
+         "pipeline.normalization must be 'offline' or 'causal', got 'bogus'"),
+        (["evaluate", ANNOTATED, "--truth", "{tmp}/huge.csv"], "end_frame must be at most"),
+        (["layout", "--camera", ""], "the topic is empty"),
+        (["layout", ANNOTATED, "--camera", "/nope"], "has no topolog channels of /nope"),
+        (["sim", "{tmp}/s.mcap", "--frames", "5", "--seed", "-1"], "--seed must be >= 0"),
+        (["sim", "{tmp}/s.mcap", "--frames", "5", "--size", "0x0"], "must be positive"),
+        (["sim", ".", "--frames", "5"], "is not a file name"),
+        (["live", "ws://127.0.0.1:1", "--camera", "/c", "--connect-timeout", "nan"],
+         "--connect-timeout must be a positive number"),
+        (["live", "ws://127.0.0.1:1", "--camera", "/c", "--idle", "-1"],
+         "--idle must be a positive number"),
+        (["live", "ws://127.0.0.1:1", "--camera", "/c", "--record", "{tmp}/no/r.mcap"],
+         "has no such parent directory"),
+        (["serve", "{tmp}/nope.mcap"], "no such file"),
+    ],
+    ids=["harmonics", "process_std", "keyframe_interval", "depth_tolerance", "sweep-value",
+         "truth-int64", "layout-empty-camera", "layout-unknown-camera", "sim-seed", "sim-size",
+         "sim-dot", "live-timeout", "live-idle", "live-record", "serve-missing"],
+)
+def test_bad_arguments_are_one_line_before_any_work(
+    annotated: Path, tmp_path: Path, args: list[str], says: str
+) -> None:
+    (tmp_path / "huge.csv").write_text("start_frame,end_frame,label,kind\n"
+                                       "0,99999999999999999999999,a,place\n")
+    argv = [a.format(annotated=annotated, tmp=tmp_path) for a in args]
+    result = runner.invoke(app, argv)
+    assert result.exit_code == 2, result.output
+    lines = [line for line in result.output.splitlines() if line.strip()]
+    assert len(lines) == 1 and says in lines[0], result.output  # no "serving on ..." first
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["huge.csv"]  # nothing written

@@ -141,8 +141,15 @@ def layout(
                 "%s: %d annotated cameras; laying out %s (use --camera for another)",
                 log, len(cameras), camera,
             )
+    elif not camera.strip("/"):
+        raise ParameterError(f"--camera {camera!r}: the topic is empty")
     elif log is not None:
-        methods = annotated_cameras(log).get("/" + camera.strip("/"), methods) or methods
+        cameras = annotated_cameras(log)
+        if "/" + camera.strip("/") not in cameras:
+            known = ", ".join(cameras) or "none"
+            raise ParameterError(f"{log}: has no topolog channels of {camera}; annotated cameras: "
+                                 f"{known}")
+        methods = cameras["/" + camera.strip("/")] or methods
     graph = annotated_graph(log, camera) if log is not None else {}
     result = foxglove_layout(camera, methods=methods,
                              place_statistic=log is None or judges_place(log), **graph)

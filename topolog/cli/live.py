@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated
 
@@ -92,6 +93,10 @@ def serve(
 
     spec = run_spec(camera=camera, depth=depth, method=method, params_file=params_file,
                     param=param, realtime=True, speed=speed)
+    from topolog.recording import open_recording, select_cameras
+
+    with open_recording(log) as recording:  # a bad log fails before the server starts
+        select_cameras(recording.streams(), spec.cameras, log)
     with start_server(host, port, f"topolog serve {log.name}") as server:
         result = serve_log(log, spec, server, drop_when_late=drop_when_late, wait=wait)
         time.sleep(max(0.0, linger))  # the server sends from its own queues: let them drain
@@ -126,6 +131,18 @@ def live(
 
     if not url.startswith(("ws://", "wss://")):
         raise ParameterError(f"{url!r} is not a ws:// or wss:// URL")
+    for name, seconds in (("--connect-timeout", connect_timeout), ("--idle", idle)):
+        if seconds is not None and not (math.isfinite(seconds) and seconds > 0):
+            raise ParameterError(f"{name} must be a positive number of seconds, got {seconds}")
+    if record is not None:  # before connecting: a wrong path fails now, not after the session
+        from topolog.errors import OutputError
+        from topolog.output.targets import check_output
+
+        check_output(record)
+        if record.exists() and not force:
+            raise OutputError("exists; pass --force to overwrite it", record)
+        if not record.parent.is_dir():
+            raise OutputError("has no such parent directory", record)
     spec = run_spec(camera=[camera], depth=depth or "none", method=method,
                     params_file=params_file, param=param, realtime=True)
     with start_server(host, port, f"topolog live {camera}") as server:

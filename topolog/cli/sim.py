@@ -39,6 +39,10 @@ def sim(
             width, height = (int(v) for v in size.lower().split("x"))
         except ValueError:
             raise ParameterError(f"--size {size!r}: expected WxH, e.g. 256x128") from None
+        if width < 1 or height < 1:  # (0 would fall back to the camera's default size)
+            raise ParameterError(f"--size {size!r}: width and height must be positive")
+    if seed < 0:
+        raise ParameterError(f"--seed must be >= 0, got {seed}")
     config = SimConfig(
         world=world, frames=frames, rate=rate, camera_model=camera_model, width=width,
         height=height, compressed=compressed, video=video, depth=not no_depth, format=fmt,

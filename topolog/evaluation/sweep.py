@@ -319,6 +319,7 @@ def sweep_results(
     -------
     SweepResult
     """
+    from topolog.pipeline import RunSpec
     from topolog.pipeline.detection import detect, graph_vectors
 
     base = base or Parameters()
@@ -336,8 +337,11 @@ def sweep_results(
     detector_caches: dict[str, dict[Any, Any]] = {m: {} for m in chosen}
     cache: dict[tuple[str, str], Metrics] = {}
     rows: list[SweepRow] = []
-    for setting in settings(axes):
-        params = base.with_flags([f"{k}={v}" for k, v in setting.items()])
+    grid = [(setting, base.with_flags([f"{k}={v}" for k, v in setting.items()]))
+            for setting in settings(axes)]
+    for _, params in grid:
+        RunSpec(params=params)  # every value is checked as annotate checks it, before any run
+    for setting, params in grid:
         normalization = str(params.kwargs("pipeline").get("normalization", "offline"))
         for method in chosen:
             key = (method, _relevant(params, method))

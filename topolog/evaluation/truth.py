@@ -30,6 +30,9 @@ import numpy.typing as npt
 
 from topolog.errors import EvaluationError
 
+#: the largest log time (int64 ns)
+INT64_MAX = 2**63 - 1
+
 logger = logging.getLogger(__name__)
 
 Unit = Literal["ns", "frame"]
@@ -327,6 +330,9 @@ def _parse_row(fields: list[str], line: int, header: tuple[str, ...], path: Path
     label, kind = fields[2].strip(), fields[3].strip().lower()
     if start < 0:
         raise EvaluationError(f"line {line}: {header[0]} must be >= 0, got {start}", path)
+    if end > INT64_MAX:  # log times are int64 ns
+        raise EvaluationError(f"line {line}: {header[1]} must be at most {INT64_MAX}, got {end}",
+                              path)
     if end <= start:
         raise EvaluationError(
             f"line {line}: {header[1]} {end} must be greater than {header[0]} {start} (ends are "

@@ -36,6 +36,8 @@ METHODS = ("gist", "bubble", "place")
 DESCRIPTOR_OF = {"gist": "gist", "bubble": "bubble", "place": "gist"}
 #: what ``--method`` accepts: one method, or ``all`` of them
 METHOD_CHOICES = ("all", *METHODS)
+#: bubble space's values per frame as the pipeline writes and reads them (9 harmonics, 7 features)
+BUBBLE_DIM = 700
 #: the slowest real-time replay accepted (1/1000 of the recorded pace)
 MIN_SPEED = 1e-3
 
@@ -209,10 +211,21 @@ def _check_as_built(params: Parameters) -> None:
     ParameterError
         Naming the stage and what its constructor refused.
     """
+    from topolog.descriptors.bubble import BubbleSpace
     from topolog.detectors import BubblePlaceDetector, KalmanChangeDetector
     from topolog.errors import TopologError
     from topolog.pipeline.detection import bubble_detector_kwargs, kalman_kwargs
 
+    try:
+        dim = BubbleSpace(**params.kwargs("bubble")).dim
+    except (TopologError, TypeError, ValueError):
+        dim = BUBBLE_DIM  # (Parameters.validate names that)
+    if dim != BUBBLE_DIM:
+        # its channel, the read-back and the detectors are laid out for the papers' 700 values
+        raise ParameterError(
+            f"[bubble] the pipeline writes bubble space's {BUBBLE_DIM} values (9 harmonics of 7 "
+            f"features); these parameters give {dim} (BubbleSpace takes them in the Python API)"
+        )
     for stage, build in (
         ("kalman", lambda: KalmanChangeDetector(**kalman_kwargs(params))),
         ("bubble_detector", lambda: BubblePlaceDetector(**bubble_detector_kwargs(params))),

@@ -196,8 +196,23 @@ def _non_finite(value: Any) -> bool:
     return False
 
 
+#: the largest magnitude any parameter takes: no setting means anything beyond (a duration of 31
+#: years, a billion frames), and beyond it durations overflow the int64 nanoseconds they become
+MAX_MAGNITUDE = 1e9
+
+
+def _too_large(value: Any) -> bool:
+    if isinstance(value, (int, float)) and not isinstance(value, bool):
+        return abs(value) > MAX_MAGNITUDE
+    if isinstance(value, (list, tuple)):
+        return any(_too_large(v) for v in value)
+    if isinstance(value, Mapping):
+        return any(_too_large(v) for v in value.values())
+    return False
+
+
 def check_value(stage: str, name: str, value: Any) -> None:
-    """Refuse a value that does not fit the parameter's declared type, or is not finite.
+    """Refuse a value that does not fit the parameter's declared type, is not finite, or is huge.
 
     Raises
     ------
@@ -209,6 +224,10 @@ def check_value(stage: str, name: str, value: Any) -> None:
         raise ParameterError(f"{stage}.{name} must be {_describe(hint)}, got {value!r}")
     if _non_finite(value):
         raise ParameterError(f"{stage}.{name} must be a finite number, got {value!r}")
+    if _too_large(value):
+        raise ParameterError(
+            f"{stage}.{name} must be at most {MAX_MAGNITUDE:g} in magnitude, got {value!r}"
+        )
 
 
 def _coerce(text: str, default: Any, where: str) -> Any:
