@@ -129,17 +129,24 @@ def annotated(tmp_path_factory: pytest.TempPathFactory) -> Path:
         (["live", "ws://127.0.0.1:1", "--camera", "/c", "--record", "{tmp}/no/r.mcap"],
          "has no such parent directory"),
         (["serve", "{tmp}/nope.mcap"], "no such file"),
+        (["import", "{frames}", "{tmp}/i.mcap", "--rate", "1e300"], "at most 1e+06"),
+        (["import", "{frames}", "{tmp}/i.mcap", "--rate", "1", "--depth", "*.nothing"],
+         "--depth '*.nothing' matches no file"),
     ],
     ids=["harmonics", "process_std", "keyframe_interval", "depth_tolerance", "sweep-value",
          "truth-int64", "layout-empty-camera", "layout-unknown-camera", "sim-seed", "sim-size",
-         "sim-dot", "live-timeout", "live-idle", "live-record", "serve-missing"],
+         "sim-dot", "live-timeout", "live-idle", "live-record", "serve-missing", "import-rate",
+         "import-depth"],
 )
 def test_bad_arguments_are_one_line_before_any_work(
     annotated: Path, tmp_path: Path, args: list[str], says: str
 ) -> None:
     (tmp_path / "huge.csv").write_text("start_frame,end_frame,label,kind\n"
                                        "0,99999999999999999999999,a,place\n")
-    argv = [a.format(annotated=annotated, tmp=tmp_path) for a in args]
+    from tests.paths import FIXTURES
+
+    frames = FIXTURES / "real" / "rtabmap" / "samples"
+    argv = [a.format(annotated=annotated, tmp=tmp_path, frames=frames) for a in args]
     result = runner.invoke(app, argv)
     assert result.exit_code == 2, result.output
     lines = [line for line in result.output.splitlines() if line.strip()]

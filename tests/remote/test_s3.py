@@ -109,6 +109,21 @@ def test_bad_urls_are_one_line_errors(s3: S3, url: str, problem: str) -> None:
     assert s3.fs.ls(s3.bucket, refresh=True) == []
 
 
+def test_a_server_that_does_not_answer_is_said_so() -> None:
+    # (fsspec's HTTP filesystem raises FileNotFoundError for a refused connection: the line
+    # said "no such object")
+    import socket
+
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        port = probe.getsockname()[1]  # closed once the block ends: nothing listens there
+    url = f"http://127.0.0.1:{port}/run.mcap"
+    result = runner.invoke(app, ["info", url])
+    assert result.exit_code == 2, result.output
+    line = one_line(result.output)
+    assert url in line and "cannot reach the server" in line and "no such object" not in line
+
+
 def test_no_credentials_is_a_one_line_error(s3: S3, log: Path, tmp_path: Path) -> None:
     url = upload(s3, log, "run.mcap")
     env = {k: v for k, v in os.environ.items() if not k.startswith("AWS_")}

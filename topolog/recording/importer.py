@@ -165,6 +165,8 @@ def list_frames(folder: Path, image_glob: str | None, depth_glob: str | None
     gray PNGs (depth maps) are left out of them and, when no ``depth_glob`` is given, reported.
     """
     depth = _sorted([p for p in _glob(folder, depth_glob) if p.is_file()]) if depth_glob else []
+    if depth_glob and not depth:  # asked for, so a log without it would be a surprise
+        raise RecordingError(f"--depth {depth_glob!r} matches no file in it", folder)
     taken = set(depth)
     if image_glob:
         images = [p for p in _glob(folder, image_glob) if p.is_file() and p not in taken]
@@ -270,6 +272,10 @@ def _depth_pairing(images: list[Path], depths: list[Path], clock: FrameTimes
     return out
 
 
+#: the fastest ``--rate``: no camera is faster, and at 1e9 Hz every frame would share one ns
+MAX_RATE_HZ = 1e6
+
+
 def check_rate(rate_hz: float | None) -> None:
     """Refuse a ``--rate`` that is not a positive frame rate with a finite interval.
 
@@ -278,8 +284,10 @@ def check_rate(rate_hz: float | None) -> None:
     ParameterError
     """
     if rate_hz is not None and (not np.isfinite(rate_hz) or rate_hz <= 0
-                                or not np.isfinite(1e9 / rate_hz)):
-        raise ParameterError(f"--rate must be a positive frame rate in Hz, got {rate_hz}")
+                                or not np.isfinite(1e9 / rate_hz) or rate_hz > MAX_RATE_HZ):
+        raise ParameterError(
+            f"--rate must be a positive frame rate in Hz, at most {MAX_RATE_HZ:g}, got {rate_hz}"
+        )
 
 
 def camera_info(camera: Intrinsics, t: int, frame_id: str, size: tuple[int, int] | None) -> bytes:

@@ -105,6 +105,13 @@ def explain(error: BaseException) -> str:
     """
     name = type(error).__name__
     text = " ".join(str(error).split())[:200]
+    cause = error.__cause__
+    if isinstance(error, FileNotFoundError) and (
+        isinstance(cause, ConnectionError) or "Connect" in type(cause).__name__
+    ):
+        # (fsspec's HTTP filesystem says "not found" for a server that does not answer)
+        reason = " ".join(str(cause).split())[:200]
+        return f"cannot reach the server ({type(cause).__name__}: {reason})"
     if isinstance(error, FileNotFoundError):
         # (s3fs: "The specified bucket does not exist"; a missing key's message is its path)
         bucket = "specified bucket" in text.lower() or "nosuchbucket" in text.lower()
