@@ -156,6 +156,9 @@ def test_cli_usage_errors_exit_2(tmp_path: Path) -> None:
         (["batch", str(tmp_path / "missing.mcap")], "no such file"),
         (["batch", str(a), "--jobs", "0"], "--jobs must be at least 1"),
         (["batch", str(a), "--engine", "spark"], "--engine must be"),
+        # (said "no logs matched" of a file that is there, and "File exists")
+        (["batch", str(a), "--output-dir", str(tmp_path)], "lie in the output folder"),
+        (["batch", str(a), "--output-dir", str(a)], "is a file, not a folder"),
     ]:
         result = runner.invoke(app, args)
         assert result.exit_code == 2, (args, result.output)

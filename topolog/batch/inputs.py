@@ -95,6 +95,7 @@ def expand_inputs(
     excluded_urls = tuple(str(e) for e in exclude if is_url(e))
     seen: set[Path | str] = set()
     logs: list[Path | str] = []
+    left_out = 0
     for pattern in patterns:
         text = str(pattern)
         if is_url(pattern):
@@ -126,6 +127,7 @@ def expand_inputs(
                 candidates = [p]
         for p in candidates:
             if excluded and _inside(p, excluded):
+                left_out += 1
                 continue
             key: Path | str = p.resolve()
             if key not in seen:
@@ -133,6 +135,12 @@ def expand_inputs(
                 logs.append(p)
     if not logs:
         shown = " ".join(str(p) for p in patterns)
+        if left_out:
+            raise ParameterError(
+                f"the {left_out} log(s) matching {shown!r} lie in the output folder "
+                f"({', '.join(str(e) for e in excluded)}), whose logs are taken as outputs: "
+                "give another --output-dir"
+            )
         raise ParameterError(
             f"no logs matched {shown!r} (looked for {', '.join(LOG_SUFFIXES)} files and rosbag2 "
             f"folders, .mcap objects in object storage; {OUTPUT_SUFFIX} outputs are left out "

@@ -252,6 +252,8 @@ def run_batch(
         raise ParameterError("is in object storage, where nothing is annotated in place: pass "
                              "--sidecar (beside each log) or --output-dir (local or a URL)",
                              remote[0])
+    if isinstance(out_dir, Path) and out_dir.exists() and not out_dir.is_dir():
+        raise OutputError("is a file, not a folder: give --output-dir a folder", out_dir)
     logs = expand_inputs(inputs, exclude=[out_dir] if out_dir is not None else [])
     sidecars = [sidecar or is_url(p) for p in logs]
     outputs: list[Path | str | None] = (
