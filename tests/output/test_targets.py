@@ -87,7 +87,11 @@ def annotated(tmp_path_factory: pytest.TempPathFactory) -> Path:
     [
         (["layout", "{log}", "-o", "{log}"], "{log}", "is a recording"),
         (["evaluate", "{log}", "--truth", str(TRUTH), "--junit", "{log}"], "{log}",
-         "is a recording"),
+         "is what this command reads"),
+        (["evaluate", "{log}", "--truth", "{truth}", "--junit", "{truth}"], "{truth}",
+         "is what this command reads"),
+        (["report", "{log}", "--truth", "{truth}", "-o", "{truth}"], "{truth}",
+         "is what this command reads"),
         (["batch", "{log}", "--summary", "{log}"], "{log}", "is a recording"),
         (["report", "{log}", "-o", "{log}.topolog.mcap"], "{log}.topolog.mcap", "is a recording"),
         (["merge", "{log}", "-o", "{log}"], "{log}", "is what this command reads"),
@@ -97,17 +101,21 @@ def annotated(tmp_path_factory: pytest.TempPathFactory) -> Path:
          "is what this command reads"),
         (["annotate", "{log}", "-o", ".", "--force"], "{log}", "is not a file name"),
     ],
-    ids=["layout", "junit", "batch-summary", "report-over-sidecar", "merge", "merge-sidecar",
-         "annotate-sidecar", "annotate-dot"],
+    ids=["layout", "junit", "junit-over-truth", "report-over-truth", "batch-summary",
+         "report-over-sidecar", "merge", "merge-sidecar", "annotate-sidecar", "annotate-dot"],
 )
 def test_no_command_writes_over_the_log_it_reads(
     annotated: Path, args: list[str], victim: str, why: str
 ) -> None:
-    target = Path(victim.format(log=annotated))
+    truth = annotated.with_name("office_pano.truth.csv")
+    if not truth.exists():
+        shutil.copy(TRUTH, truth)
+    target = Path(victim.format(log=annotated, truth=truth))
     before = target.read_bytes()
-    result = runner.invoke(app, [a.format(log=annotated) for a in args])
+    result = runner.invoke(app, [a.format(log=annotated, truth=truth) for a in args])
     assert result.exit_code == 2, result.output
     assert why in result.output and "Traceback" not in result.output
+    assert len([line for line in result.output.splitlines() if line.strip()]) == 1  # before work
     assert target.read_bytes() == before
 
 

@@ -77,6 +77,10 @@ def evaluate(
     from topolog.evaluation.suite import SuiteEvaluation, Unevaluated, evaluate_logs
 
     gates = parse_gates(fail_under or (), fail_over or ())  # a bad gate fails before any work
+    if junit is not None:
+        from topolog.output.targets import check_text_output
+
+        check_text_output(junit, inputs=[*logs, truth if truth != "channel" else None])
     spec = run_spec(camera=camera, method=method, params_file=params_file, param=param)
     margins = Margins.from_options(margin_frames, margin_s)
     single = _one_log(logs)
@@ -200,6 +204,9 @@ def report(
     if output is None:
         name = log.name[: -len(log.suffix)] if log.suffix else log.name
         output = Path(f"{name}.report.html")
+    from topolog.output.targets import check_text_output
+
+    check_text_output(output, inputs=[log, truth if truth != "channel" else None])
     result = write_report(
         log,
         output,
