@@ -143,6 +143,12 @@ def test_cli_sim_writes_and_refuses_bad_input(tmp_path: Path) -> None:
     assert out.exists() and (tmp_path / "cli.truth.csv").exists()
     again = runner.invoke(app, ["sim", str(out), "--frames", "5"])
     assert again.exit_code == 2 and "already exists" in again.output
+    # a truth file of that name, with no log beside it, may be hand-written: it is kept
+    hand = tmp_path / "real.truth.csv"
+    hand.write_text("start_frame,end_frame,label,kind\n0,10,lab,place\n")
+    kept = runner.invoke(app, ["sim", str(tmp_path / "real.mcap"), "--frames", "5"])
+    assert kept.exit_code == 2 and "real.truth.csv: already exists" in kept.output
+    assert not (tmp_path / "real.mcap").exists() and "0,10,lab" in hand.read_text()
     bad = runner.invoke(app, ["sim", str(tmp_path / "x.mcap"), "--camera-model", "fisheye"])
     assert bad.exit_code == 2
     assert "Traceback" not in bad.output

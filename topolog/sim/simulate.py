@@ -28,7 +28,7 @@ from typing import Any
 import cv2
 import numpy as np
 
-from topolog.errors import ParameterError
+from topolog.errors import OutputError, ParameterError
 from topolog.sim.nuisance import NuisanceApplier, Nuisances, plan_frames
 from topolog.sim.render import CameraSpec, Renderer
 from topolog.sim.trajectory import Motion, Trajectory, make_trajectory
@@ -330,6 +330,9 @@ def simulate(out: str | Path, config: SimConfig) -> SimResult:
     )
     renderer = Renderer(world, cam, seed=config.seed)
     truth_csv = sidecar(out, ".truth.csv")
+    if truth_csv.exists():  # (it may be the user's own, written by hand for a real log)
+        raise OutputError("already exists; remove it or choose another name for the log",
+                          truth_csv)
     metadata = {
         "world": world.name,
         "seed": str(config.seed),
