@@ -69,6 +69,17 @@ def test_a_pipe_given_as_output_is_written_not_replaced(tmp_path: Path) -> None:
     assert sorted(p.name for p in tmp_path.iterdir()) == ["pipe"]
 
 
+def test_a_link_given_as_output_is_written_through(tmp_path: Path) -> None:
+    # (/dev/stdout is a link: renamed over, the link itself would become a plain file)
+    real = tmp_path / "real.html"
+    real.write_text("old")
+    link = tmp_path / "link.html"
+    link.symlink_to(real)
+    with atomic_output(link) as f:
+        f.write(b"new")
+    assert link.is_symlink() and real.read_text() == "new"
+
+
 @pytest.fixture(scope="module")
 def annotated(tmp_path_factory: pytest.TempPathFactory) -> Path:
     folder = tmp_path_factory.mktemp("targets")

@@ -17,14 +17,15 @@ def atomic_output(dst: Path) -> Iterator[BinaryIO]:
 
     A failure (or a crash) never leaves a half-written file under ``dst``: the temporary file is
     removed and the error re-raised (an ``OSError`` as :class:`OutputError` naming ``dst``). A
-    ``dst`` that exists and is no regular file (``/dev/null``, ``/dev/stdout``, a pipe) is written
-    as it is: renamed over, a device would become a plain file. A path that is no file name or a
-    folder is refused (:func:`~topolog.output.targets.check_output`).
+    ``dst`` that exists and is no regular file (``/dev/null``, a pipe), or is a symbolic link
+    (``/dev/stdout``), is written through as it is: renamed over, a device would become a plain
+    file and a link would be replaced. A path that is no file name or a folder is refused
+    (:func:`~topolog.output.targets.check_output`).
     """
     from topolog.output.targets import check_output
 
     check_output(dst)
-    if dst.exists() and not dst.is_file():
+    if dst.is_symlink() or (dst.exists() and not dst.is_file()):
         try:
             with open(dst, "wb") as f:
                 yield f
