@@ -33,6 +33,10 @@ def test_no_file_name_a_folder_and_an_input_are_refused(tmp_path: Path) -> None:
     bag = tmp_path / "bag"
     bag.mkdir()
     (bag / "bag.db3").write_bytes(b"x")
+    (bag / "metadata.yaml").write_text("rosbag2_bagfile_information: {}\n")
+    loop = tmp_path / "loop1"
+    loop.symlink_to(tmp_path / "loop2")
+    (tmp_path / "loop2").symlink_to(loop)
     link = tmp_path / "link.mcap"
     link.symlink_to(log)
     for path, why in [(Path(""), "is not a file name"), (Path("."), "is not a file name"),
@@ -42,6 +46,8 @@ def test_no_file_name_a_folder_and_an_input_are_refused(tmp_path: Path) -> None:
         with pytest.raises(OutputError, match=why):
             check_output(path, inputs=(log, bag, None, "s3://bucket/run.mcap"))
     check_output(tmp_path / "other.mcap", inputs=(log, bag))  # a new file is fine
+    check_output(tmp_path / "junit.xml", inputs=(tmp_path,))  # beside logs of a folder too
+    check_output(loop, inputs=(log,))  # a loop of links is no input (writing it will fail)
 
 
 @pytest.mark.parametrize("magic", [b"\x89MCAP0\r\n", b"#ROSBAG V2.0\n", b"SQLite format 3\x00"])
@@ -103,7 +109,9 @@ def annotated(tmp_path_factory: pytest.TempPathFactory) -> Path:
          "is what this command reads"),
         (["report", "{log}", "--truth", "{truth}", "-o", "{truth}"], "{truth}",
          "is what this command reads"),
-        (["batch", "{log}", "--summary", "{log}"], "{log}", "is a recording"),
+        (["batch", "{log}", "--summary", "{log}"], "{log}", "is what this command reads"),
+        (["batch", "{log}", "--summary", "{log}.topolog.mcap"], "{log}.topolog.mcap",
+         "is a recording"),
         (["report", "{log}", "-o", "{log}.topolog.mcap"], "{log}.topolog.mcap", "is a recording"),
         (["merge", "{log}", "-o", "{log}"], "{log}", "is what this command reads"),
         (["merge", "{log}", "-o", "{log}.topolog.mcap", "--force"], "{log}.topolog.mcap",
@@ -113,6 +121,7 @@ def annotated(tmp_path_factory: pytest.TempPathFactory) -> Path:
         (["annotate", "{log}", "-o", ".", "--force"], "{log}", "is not a file name"),
     ],
     ids=["layout", "junit", "junit-over-truth", "report-over-truth", "batch-summary",
+         "batch-summary-over-a-recording",
          "report-over-sidecar", "merge", "merge-sidecar", "annotate-sidecar", "annotate-dot"],
 )
 def test_no_command_writes_over_the_log_it_reads(
@@ -145,3 +154,70 @@ def test_a_bags_conversion_is_never_written_over_the_bag(tmp_path: Path, bag: st
     assert result.exit_code == 2, result.output
     assert "is what this command reads" in result.output
     assert victim.read_bytes() == before
+
+
+def test_a_junit_file_or_a_report_never_replaces_the_truth_beside_the_log(
+    tmp_path: Path, annotated: Path
+) -> None:
+    fleet = tmp_path / "fleet"
+    fleet.mkdir()
+    log = fleet / "a.mcap"
+    shutil.copy(annotated, log)
+    truth = fleet / "a.truth.csv"  # found beside the log, not named
+    shutil.copy(TRUTH, truth)
+    before = truth.read_bytes()
+    for args in (["evaluate", str(log), "--junit", str(truth)],
+                 ["evaluate", str(fleet), "--junit", str(truth)],
+                 ["report", str(log), "-o", str(truth)]):
+        result = runner.invoke(app, args)
+        assert result.exit_code == 2, result.output
+        assert "is what this command reads" in result.output
+        assert truth.read_bytes() == before
+    # a JUnit file beside the logs of a folder is the usual CI layout
+    result = runner.invoke(app, ["evaluate", str(fleet), "--junit", str(fleet / "junit.xml")])
+    assert result.exit_code == 0, result.output
+    assert (fleet / "junit.xml").read_text().startswith("<?xml")
+
+
+def test_a_batch_summary_never_replaces_a_file_of_a_bag_and_is_checked_first(
+    tmp_path: Path,
+) -> None:
+    bag = tmp_path / "rb2"
+    shutil.copytree(FIXTURES / "office_rosbag2", bag)
+    before = (bag / "metadata.yaml").read_bytes()
+    out = tmp_path / "out"
+    result = runner.invoke(app, ["batch", str(bag), "--output-dir", str(out), "--summary",
+                                 str(bag / "metadata.yaml"), "--jobs", "1", "--no-progress"])
+    assert result.exit_code == 2, result.output
+    assert "is what this command reads" in result.output
+    assert (bag / "metadata.yaml").read_bytes() == before and not out.exists()
+
+
+def test_import_never_writes_over_a_frame(tmp_path: Path) -> None:
+    frames = tmp_path / "frames"
+    shutil.copytree(FIXTURES / "real" / "rtabmap" / "samples", frames)
+    first = sorted(frames.iterdir())[0]
+    before = first.read_bytes()
+    result = runner.invoke(app, ["import", str(frames), str(first), "--rate", "1", "--force"])
+    assert result.exit_code == 2, result.output
+    assert "is what this command reads" in result.output and first.read_bytes() == before
+
+
+def test_report_to_stdout_writes_the_page_alone(tmp_path: Path, annotated: Path) -> None:
+    # (the status line went into the page: over its first bytes with stdout in a file, after
+    # its end in a pipe)
+    import subprocess
+    import sys
+
+    page = tmp_path / "page.html"
+    with open(page, "wb") as out:
+        done = subprocess.run([sys.executable, "-m", "topolog.cli", "report", str(annotated),
+                               "-o", "/dev/stdout"], stdout=out, stderr=subprocess.PIPE,
+                              timeout=300, check=False)
+    assert done.returncode == 0, done.stderr
+    text = page.read_text()
+    assert text.startswith("<!DOCTYPE html>") and text.rstrip().endswith("</html>")
+    assert b"report on" in done.stderr
+    piped = subprocess.run([sys.executable, "-m", "topolog.cli", "report", str(annotated),
+                            "-o", "/dev/stdout"], capture_output=True, timeout=300, check=False)
+    assert piped.returncode == 0 and piped.stdout.rstrip().endswith(b"</html>")

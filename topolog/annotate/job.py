@@ -206,9 +206,6 @@ def annotate_log(
         if not outcome.startswith("nothing"):
             log.warning("%s: %s", source, outcome)
     with open_recording(source) as recording:
-        streams = select_cameras(recording.streams(), spec.cameras, source)
-        topics = [s.topic for s in streams]
-        digest = run_digest(resolved, [spec.method], topics)
         sidecar = sidecar and recording.format == "mcap"  # a bag is converted, never modified
         target = sidecar_target(source, output, recording.format, sidecar)
         if isinstance(target, Path):
@@ -216,6 +213,9 @@ def annotate_log(
             # or a bag's conversion written over it would replace the recording
             reads = (source,) if sidecar or recording.format != "mcap" else ()
             check_output(target, inputs=reads)
+        streams = select_cameras(recording.streams(), spec.cameras, source)
+        topics = [s.topic for s in streams]
+        digest = run_digest(resolved, [spec.method], topics)
         result = AnnotateResult(input=source, output=target or source, sidecar=sidecar)
         if skip_if_current:
             existing = (current_sidecar(target, source, recording.remote) if sidecar else

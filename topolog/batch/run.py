@@ -157,11 +157,8 @@ def _failure_line(row: LogRow) -> str:
 
 
 def _open_summary(path: Path | None) -> IO[str] | None:
-    from topolog.output.targets import check_text_output
-
     if path is None:
         return None
-    check_text_output(path)
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         # A batch's summary describes that batch: a rerun rewrites it, and its skipped rows stand
@@ -252,9 +249,14 @@ def run_batch(
         raise ParameterError("is in object storage, where nothing is annotated in place: pass "
                              "--sidecar (beside each log) or --output-dir (local or a URL)",
                              remote[0])
-    if isinstance(out_dir, Path) and out_dir.exists() and not out_dir.is_dir():
+    if isinstance(out_dir, Path) and os.path.exists(out_dir) and not os.path.isdir(out_dir):
         raise OutputError("is a file, not a folder: give --output-dir a folder", out_dir)
     logs = expand_inputs(inputs, exclude=[out_dir] if out_dir is not None else [])
+    summary_path = None if summary is None else Path(summary)
+    if summary_path is not None:  # before anything is made: never over a log of the batch
+        from topolog.output.targets import check_text_output
+
+        check_text_output(summary_path, inputs=logs)
     sidecars = [sidecar or is_url(p) for p in logs]
     outputs: list[Path | str | None] = (
         list(output_paths(logs, out_dir, sidecars=sidecars)) if out_dir is not None
@@ -275,7 +277,6 @@ def run_batch(
                  sidecar=s)
         for p, o, s in zip(logs, outputs, sidecars, strict=True)
     ]
-    summary_path = None if summary is None else Path(summary)
     handle = _open_summary(summary_path)
     done: dict[str, LogRow] = {}
     started = time.perf_counter()

@@ -156,4 +156,7 @@ def layout(
     if output is None:
         typer.echo(json.dumps(result, indent=2))
     else:
-        typer.echo(f"{write_layout(output, result)}: Foxglove layout for {camera}")
+        from topolog.output.targets import is_stdout
+
+        written = write_layout(output, result)
+        typer.echo(f"{written}: Foxglove layout for {camera}", err=is_stdout(output))

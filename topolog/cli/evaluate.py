@@ -78,9 +78,7 @@ def evaluate(
 
     gates = parse_gates(fail_under or (), fail_over or ())  # a bad gate fails before any work
     if junit is not None:
-        from topolog.output.targets import check_text_output
-
-        check_text_output(junit, inputs=[*logs, truth if truth != "channel" else None])
+        _check_junit(junit, logs, truth)
     spec = run_spec(camera=camera, method=method, params_file=params_file, param=param)
     margins = Margins.from_options(margin_frames, margin_s)
     single = _one_log(logs)
@@ -180,6 +178,22 @@ def sweep(
         typer.echo("\n\n".join(r.format() for r in results))
 
 
+def _check_junit(junit: Path, logs: list[str], truth: str | None) -> None:
+    """Refuse a ``--junit`` file that is a log evaluated or a truth it is scored against."""
+    from topolog.batch.inputs import expand_inputs
+    from topolog.errors import TopologError
+    from topolog.evaluation.logs import truth_files
+    from topolog.output.targets import check_text_output
+
+    try:
+        found = expand_inputs([log for log in logs if "://" not in log])  # (local: no listing)
+    except TopologError:
+        found = []  # (the evaluation says what is wrong with the logs)
+    truths = [t for log in found if not isinstance(log, str) for t in truth_files(log)]
+    check_text_output(junit, inputs=[*logs, *found, *truths,
+                                     truth if truth != "channel" else None])
+
+
 @app.command()
 def report(
     log: Path = typer.Argument(..., help="An annotated MCAP, or any log (run in memory)."),
@@ -204,9 +218,11 @@ def report(
     if output is None:
         name = log.name[: -len(log.suffix)] if log.suffix else log.name
         output = Path(f"{name}.report.html")
-    from topolog.output.targets import check_text_output
+    from topolog.evaluation.logs import truth_files
+    from topolog.output.targets import check_text_output, is_stdout
 
-    check_text_output(output, inputs=[log, truth if truth != "channel" else None])
+    truths = [*truth_files(log), truth if truth != "channel" else None]
+    check_text_output(output, inputs=[log, *truths])
     result = write_report(
         log,
         output,
@@ -218,7 +234,8 @@ def report(
     typer.echo(
         f"{result.path}: report on {result.camera} ({result.n_frames} frames, "
         f"{', '.join(result.methods)}; results {result.source}; {result.images} images, "
-        f"{result.seconds:.1f} s)"
+        f"{result.seconds:.1f} s)",
+        err=is_stdout(output),  # (-o /dev/stdout: the page alone on the standard output)
     )
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import os
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated
 
@@ -139,9 +140,9 @@ def live(
         from topolog.output.targets import check_output
 
         check_output(record)
-        if record.exists() and not force:
+        if os.path.exists(record) and not force:
             raise OutputError("exists; pass --force to overwrite it", record)
-        if not record.parent.is_dir():
+        if not os.path.isdir(record.parent):
             raise OutputError("has no such parent directory", record)
     spec = run_spec(camera=[camera], depth=depth or "none", method=method,
                     params_file=params_file, param=param, realtime=True)

@@ -17,15 +17,19 @@ def atomic_output(dst: Path) -> Iterator[BinaryIO]:
 
     A failure (or a crash) never leaves a half-written file under ``dst``: the temporary file is
     removed and the error re-raised (an ``OSError`` as :class:`OutputError` naming ``dst``). A
-    ``dst`` that exists and is no regular file (``/dev/null``, a pipe), or is a symbolic link
-    (``/dev/stdout``), is written through as it is: renamed over, a device would become a plain
-    file and a link would be replaced. A path that is no file name or a folder is refused
-    (:func:`~topolog.output.targets.check_output`).
+    ``dst`` that exists and is no regular file (``/dev/null``, a pipe) is written through as it
+    is: renamed over, it would become a plain file. A symbolic link (``/dev/stdout``) is followed:
+    the file it names is replaced (the link stays), or written through when it is a pipe. A path
+    that is no file name or a folder is refused (:func:`~topolog.output.targets.check_output`).
     """
     from topolog.output.targets import check_output
 
     check_output(dst)
-    if dst.is_symlink() or (dst.exists() and not dst.is_file()):
+    if os.path.islink(dst):
+        real = Path(os.path.realpath(dst))
+        if os.path.isfile(real) or not os.path.exists(dst):  # a file, or a link to none yet
+            dst = real  # replaced where it lies, under a temporary name beside it: the link stays
+    if os.path.exists(dst) and not os.path.isfile(dst):
         try:
             with open(dst, "wb") as f:
                 yield f

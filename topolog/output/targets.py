@@ -3,15 +3,17 @@
 Every command that writes a file names it from the command line (``--output``, ``-o``,
 ``--junit``, ``--summary``), so a slip of the user's (the log's name twice, a tab completion one
 file too far) must not replace what they recorded. :func:`check_output` refuses a path that is no
-file name, a folder, or one of the command's inputs (a rosbag2 folder's files count as the
-folder); :func:`check_text_output` also refuses to put a report, a layout, a JUnit file or a
+file name, a folder, or one of the command's inputs (a rosbag2 bag's files count as the
+bag); :func:`check_text_output` also refuses to put a report, a layout, a JUnit file or a
 summary over an existing recording (an MCAP file, a ROS 1 bag, a rosbag2 database), whatever its
 name.
 """
 
 from __future__ import annotations
 
+import io
 import os
+import sys
 from collections.abc import Iterable
 from pathlib import Path
 
@@ -22,14 +24,31 @@ RECORDING_MAGICS = (b"\x89MCAP", b"#ROSBAG", b"SQLite format 3\x00")
 
 
 def _is_input(path: Path, source: Path) -> bool:
-    """Whether writing ``path`` would write ``source``, or a file inside the folder ``source``."""
+    """Whether writing ``path`` would write ``source``, or a file of the rosbag2 bag ``source``.
+
+    A folder of logs is no input of its own (a JUnit file may go beside the logs it scores); a
+    rosbag2 bag is one recording, every file of it.
+    """
     try:
-        if path.exists() and source.exists() and os.path.samefile(path, source):
+        if os.path.exists(path) and os.path.exists(source) and os.path.samefile(path, source):
             return True
-        real, folder = path.resolve(), source.resolve()
-    except OSError:
+        real, folder = Path(os.path.realpath(path)), Path(os.path.realpath(source))
+    except (OSError, RuntimeError, ValueError):  # (a loop of links; a NUL in the name)
         return False
-    return real == folder or (source.is_dir() and folder in real.parents)
+    bag = os.path.isfile(folder / "metadata.yaml")
+    return real == folder or (bag and folder in real.parents)
+
+
+def is_stdout(path: Path) -> bool:
+    """Whether ``path`` is the file or pipe the standard output writes (``-o /dev/stdout``).
+
+    A command then says what it wrote on the standard error, not into its own output.
+    """
+    try:
+        a, b = os.stat(path), os.fstat(sys.stdout.fileno())
+    except (OSError, ValueError, AttributeError, io.UnsupportedOperation):
+        return False
+    return (a.st_dev, a.st_ino) == (b.st_dev, b.st_ino)
 
 
 def check_output(path: Path, *, inputs: Iterable[Path | str | None] = ()) -> None:
@@ -49,7 +68,7 @@ def check_output(path: Path, *, inputs: Iterable[Path | str | None] = ()) -> Non
     """
     if path.name in ("", ".", ".."):
         raise OutputError("is not a file name; name the file to write", path)
-    if path.is_dir():
+    if os.path.isdir(path):
         raise OutputError("is a folder; name the file to write in it", path)
     for source in inputs:
         if source is None or "://" in str(source):
@@ -73,7 +92,7 @@ def check_text_output(path: Path, *, inputs: Iterable[Path | str | None] = ()) -
     """
     check_output(path, inputs=inputs)
     try:
-        if not path.is_file():
+        if not os.path.isfile(path):
             return
         with open(path, "rb") as f:
             head = f.read(16)

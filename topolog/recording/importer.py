@@ -364,6 +364,9 @@ def import_folder(
     images, depths = list_frames(src, image_glob, depth_glob)
     if not images:
         raise RecordingError("no PNG or JPEG frames found (check --images / --depth)", src)
+    from topolog.output.targets import check_output
+
+    check_output(out_path, inputs=[*images, *depths])  # (an OUT named like a frame: --force)
     if rate_hz is not None and (len(images) - 1) * 1e9 / rate_hz >= _STAMP_LIMIT_NS:
         # a ROS 2 stamp's seconds are int32
         raise ParameterError(

@@ -105,6 +105,9 @@ def import_video(
     check_rate(rate_hz)
     if not src.is_file():
         raise RecordingError("no such video file", src)
+    from topolog.output.targets import check_output
+
+    check_output(out_path, inputs=[src])
     if out_path.exists() and not force:
         raise OutputError("exists; pass --force to overwrite it", out_path)
     camera = read_intrinsics(intrinsics) if intrinsics else None
