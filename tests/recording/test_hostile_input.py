@@ -369,8 +369,9 @@ def test_a_chunk_index_giving_a_chunk_no_length_skips_that_chunk(
 _PAST_2262 = 2**64 - 1  # MCAP log times are uint64; topolog holds times as int64 ns
 
 
-def _with_one_message_past_2262(tmp_path: Path, topic: str, nth: int = 100) -> Path:
-    """office_pano with the ``nth`` message of ``topic`` moved to log time 2**64 - 1."""
+def _with_one_message_past_2262(tmp_path: Path, topic: str, nth: int = 100,
+                                every: bool = False) -> Path:
+    """office_pano with the ``nth`` message of ``topic`` (or ``every`` one) at 2**64 - 1 - k."""
     from mcap.reader import make_reader
     from mcap.writer import Writer
 
@@ -391,7 +392,10 @@ def _with_one_message_past_2262(tmp_path: Path, topic: str, nth: int = 100) -> P
             log_time = message.log_time
             if channel.topic == topic:
                 seen += 1
-                log_time = _PAST_2262 if seen == nth else log_time
+                if every:
+                    log_time = _PAST_2262 - 10**9 * (300 - seen)  # in order, 1 s apart
+                elif seen == nth:
+                    log_time = _PAST_2262
             writer.add_message(channels[channel.id], log_time, message.data, message.publish_time)
         writer.finish()
     return out
@@ -407,10 +411,26 @@ def test_a_frame_past_the_year_2262_is_a_skipped_frame(
     with caplog.at_level(logging.WARNING):
         indices, stats = _frames(path, "/camera/image/compressed")
     assert len(indices) == 209 and stats.frames_skipped == 1  # type: ignore[attr-defined]
+    assert stats.frames_out_of_time == 1  # type: ignore[attr-defined]
     assert "past the year 2262" in caplog.text
     # the whole run goes through and appends (it raised OverflowError, a traceback, before)
     result = annotate_log(path, RunSpec(method="place"), progress=False)
     assert result.streams[0].n_frames == 209
+
+
+def test_a_camera_whose_every_frame_is_past_2262_says_so_not_corrupt(tmp_path: Path) -> None:
+    # (it said "none of its frames could be decoded (210 skipped as corrupt)" of valid JPEGs)
+    from typer.testing import CliRunner
+
+    from topolog.cli import app
+
+    path = _with_one_message_past_2262(tmp_path, "/camera/image/compressed", every=True)
+    result = CliRunner().invoke(app, ["annotate", str(path), "--no-progress", "-o",
+                                      str(tmp_path / "out.mcap"), "--method", "gist"])
+    assert result.exit_code == 2, result.output
+    last = result.output.strip().splitlines()[-1]
+    assert "none of its 210 frames has a log time topolog can hold" in last, last
+    assert "corrupt" not in last and not (tmp_path / "out.mcap").exists()
 
 
 @pytest.mark.parametrize("topic", ["/ground_truth/place", "/odom", "/tf", "/camera/depth"])

@@ -304,6 +304,10 @@ def _nothing_decoded(stream: StreamResult) -> str:
     """Why a stream produced no frame, from its read counters."""
     skipped = int(stream.stats.get("frames_skipped", 0))
     chunks = int(stream.stats.get("corrupt_chunks", 0))
+    timeless = int(stream.stats.get("frames_out_of_time", 0))
+    if skipped and timeless == skipped and not chunks:  # well-formed frames at impossible times
+        return (f"none of its {skipped} frames has a log time topolog can hold (before 1970 or "
+                "past the year 2262, as int64 ns)")
     what = f"none of its frames could be decoded ({skipped} skipped as corrupt"
     return what + (f", {chunks} corrupt chunks)" if chunks else ")")
 

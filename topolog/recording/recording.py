@@ -869,6 +869,7 @@ class Recording:
                     # record is corrupt, and no frame or overlay of topolog's (written as uint64,
                     # held as int64 ns) can stand at it
                     stats.frames_skipped += 1
+                    stats.frames_out_of_time += 1
                     warnings.warn("corrupt", "%s: skipping frame %d: log time %d ns is %s", path,
                                   index, log_time,
                                   "before 1970" if log_time < 0 else "past the year 2262")

@@ -21,6 +21,9 @@ class ReadStats:
     frames_skipped : int
         Image or depth messages that could not be decoded (corrupt data, absurd header); each is
         skipped, logged and counted, never fatal.
+    frames_out_of_time : int
+        Of ``frames_skipped``, the image messages whose log time is before 1970 or past 2262
+        (int64 ns): well-formed, but no frame or annotation of topolog's can stand at it.
     depth_unmatched : int
         Frames yielded with ``depth=None`` because no depth message was within the tolerance.
     corrupt_chunks : list of int
@@ -36,6 +39,7 @@ class ReadStats:
     messages_read: int = 0
     frames_decoded: int = 0
     frames_skipped: int = 0
+    frames_out_of_time: int = 0
     depth_unmatched: int = 0
     corrupt_chunks: list[int] = field(default_factory=list)
     truncated: bool = False
