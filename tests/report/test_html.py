@@ -337,3 +337,20 @@ def test_thumbnails_shrink_never_enlarge(
         # Not resized: the exact pixels (RGB in, BGR on disk, so compare after the swap).
         expected = image[..., ::-1] if color else image
         assert np.array_equal(back, expected)
+
+
+@pytest.mark.parametrize("n", [1, 2, 5])
+def test_plots_of_frames_at_one_time_raise_no_warning(n: int) -> None:
+    # (frames that share one log time gave matplotlib's "identical low and high xlims" warnings,
+    # printed with their source lines)
+    import warnings
+
+    from topolog.report.plots import kalman_png, signals_png, timeline_png
+
+    times = np.zeros(n)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        pngs = [signals_png(times, np.zeros((n, 18)), line_dims=[0]),
+                kalman_png(times, np.zeros((n, 18)), 0.45),
+                timeline_png(times, {"place": np.zeros(n, dtype=np.int64)})]
+    assert all(p.startswith(b"\x89PNG") for p in pngs)

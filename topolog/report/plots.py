@@ -133,9 +133,16 @@ def _legend(ax: Any, *, right: bool = False) -> None:
                   ncols=min(len(handles), 6), frameon=False)
 
 
+def _span(times_s: np.ndarray) -> tuple[float, float]:
+    """Return the time axis' ``(start, end)``, s, with ``end > start`` (frames at one time too)."""
+    t0 = float(times_s[0]) if times_s.size else 0.0
+    t1 = float(times_s[-1]) if times_s.size > 1 else t0
+    return t0, (t1 if t1 > t0 else t0 + 1.0)
+
+
 def _time_axis(ax: Any, times_s: np.ndarray) -> None:
     if times_s.size:
-        ax.set_xlim(float(times_s[0]), float(times_s[-1]) if times_s.size > 1 else 1.0)
+        ax.set_xlim(*_span(times_s))
     ax.set_xlabel("time since first frame (s)")
 
 
@@ -180,8 +187,7 @@ def signals_png(
     axes = fig.subplots(len(panels), 1, sharex=True,
                         gridspec_kw={"height_ratios": [heights[p] for p in panels]})
     axes = np.atleast_1d(axes)
-    t0 = float(times_s[0]) if times_s.size else 0.0
-    t1 = float(times_s[-1]) if times_s.size > 1 else t0 + 1.0
+    t0, t1 = _span(times_s)
     for ax, panel in zip(axes, panels, strict=True):
         if panel == "gist" and gist_z is not None:
             image = ax.imshow(np.clip(gist_z.T, -3, 3), aspect="auto", cmap="viridis",
@@ -389,8 +395,7 @@ def timeline_png(times_s: np.ndarray, rows: dict[str, np.ndarray]) -> bytes:
         labels[labels < 0] = np.nan
         # Cyclic colours: ids beyond 20 repeat, which only matters for very long logs.
         shown = np.where(np.isnan(labels), np.nan, np.mod(labels, 20))
-        t0 = float(times_s[0])
-        t1 = float(times_s[-1]) if times_s.size > 1 else t0 + 1.0
+        t0, t1 = _span(times_s)
         ax.imshow(shown, aspect="auto", cmap="tab20", vmin=0, vmax=19, interpolation="nearest",
                   extent=(t0, t1, len(rows) - 0.5, -0.5))
         ax.set_yticks(range(len(rows)), list(rows))
