@@ -366,7 +366,7 @@ def import_folder(
         raise RecordingError("no PNG or JPEG frames found (check --images / --depth)", src)
     from topolog.output.targets import check_output
 
-    check_output(out_path, inputs=[*images, *depths])  # (an OUT named like a frame: --force)
+    check_output(out_path, inputs=[*images, *depths])  # never over a frame, even with --force
     if rate_hz is not None and (len(images) - 1) * 1e9 / rate_hz >= _STAMP_LIMIT_NS:
         # a ROS 2 stamp's seconds are int32
         raise ParameterError(
