@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-import os
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated
 
@@ -135,15 +134,10 @@ def live(
     for name, seconds in (("--connect-timeout", connect_timeout), ("--idle", idle)):
         if seconds is not None and not (math.isfinite(seconds) and seconds > 0):
             raise ParameterError(f"{name} must be a positive number of seconds, got {seconds}")
-    if record is not None:  # before connecting: a wrong path fails now, not after the session
-        from topolog.errors import OutputError
-        from topolog.output.targets import check_output
+    if record is not None:  # before the server starts: a wrong path fails alone, at once
+        from topolog.live.run import check_record
 
-        check_output(record)
-        if os.path.exists(record) and not force:
-            raise OutputError("exists; pass --force to overwrite it", record)
-        if not os.path.isdir(record.parent):
-            raise OutputError("has no such parent directory", record)
+        check_record(record, force)
     spec = run_spec(camera=[camera], depth=depth or "none", method=method,
                     params_file=params_file, param=param, realtime=True)
     with start_server(host, port, f"topolog live {camera}") as server:

@@ -180,6 +180,25 @@ def serve_log(path: str | Path, spec: RunSpec, server: LiveServer, *,
     return result
 
 
+def check_record(record: Path, overwrite: bool) -> None:
+    """Refuse a ``--record`` file that cannot be written, before anything connects.
+
+    Raises
+    ------
+    OutputError
+        ``record`` is no file name or a folder, exists (without ``overwrite``), or has no parent
+        folder.
+    """
+    from topolog.errors import OutputError
+    from topolog.output.targets import check_output
+
+    check_output(record)
+    if os.path.exists(record) and not overwrite:
+        raise OutputError("exists; pass --force to overwrite it", record)
+    if not os.path.isdir(record.parent):
+        raise OutputError("has no such parent directory", record)
+
+
 def live_run(url: str, spec: RunSpec, server: LiveServer, *, depth: str | None = None,
              record: Path | None = None, overwrite: bool = False, drop_when_late: bool = False,
              connect_timeout: float = 10.0, idle_timeout: float | None = None,
@@ -217,15 +236,14 @@ def live_run(url: str, spec: RunSpec, server: LiveServer, *, depth: str | None =
     TopologError
         The server is unreachable, the camera is not advertised, ``record`` exists.
     """
-    from topolog.errors import OutputError
     from topolog.live.source import LiveSource
     from topolog.recording import select_cameras
     from topolog.recording.recording import Recording
     from topolog.recording.stats import ReadStats
 
     camera = spec.cameras[0]
-    if record is not None and record.exists() and not overwrite:
-        raise OutputError("exists; pass --force to overwrite it", record)
+    if record is not None:
+        check_record(record, overwrite)
     info_topic = _info_topic(camera)
     topics = [camera, info_topic] + ([depth] if depth else [])
     result = LiveResult()

@@ -36,7 +36,7 @@ import json
 import math
 import types
 import typing
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field, is_dataclass
 from pathlib import Path
 from typing import Any
@@ -186,29 +186,29 @@ def _matches(value: Any, hint: Any) -> bool:
     return True  # a type this check does not know: the stage's constructor checks it
 
 
-def _non_finite(value: Any) -> bool:
-    if isinstance(value, float):
-        return not math.isfinite(value)
-    if isinstance(value, (list, tuple)):
-        return any(_non_finite(v) for v in value)
-    if isinstance(value, Mapping):
-        return any(_non_finite(v) for v in value.values())
-    return False
-
-
 #: the largest magnitude any parameter takes: no setting means anything beyond (a duration of 31
 #: years, a billion frames), and beyond it durations overflow the int64 nanoseconds they become
 MAX_MAGNITUDE = 1e9
 
 
-def _too_large(value: Any) -> bool:
+def _numbers(value: Any) -> Iterator[int | float]:
+    """Every number in a parameter value (nested lists, tuples and tables included)."""
     if isinstance(value, (int, float)) and not isinstance(value, bool):
-        return abs(value) > MAX_MAGNITUDE
-    if isinstance(value, (list, tuple)):
-        return any(_too_large(v) for v in value)
-    if isinstance(value, Mapping):
-        return any(_too_large(v) for v in value.values())
-    return False
+        yield value
+    elif isinstance(value, (list, tuple)):
+        for v in value:
+            yield from _numbers(v)
+    elif isinstance(value, Mapping):
+        for v in value.values():
+            yield from _numbers(v)
+
+
+def _non_finite(value: Any) -> bool:
+    return any(isinstance(v, float) and not math.isfinite(v) for v in _numbers(value))
+
+
+def _too_large(value: Any) -> bool:
+    return any(abs(v) > MAX_MAGNITUDE for v in _numbers(value))
 
 
 def check_value(stage: str, name: str, value: Any) -> None:
