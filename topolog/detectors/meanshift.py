@@ -44,7 +44,7 @@ Statistic
     change of place moves most of the descriptor; a camera rolled and held moves energy between
     neighbouring orientations, and a few views can move one dimension alone: measured on the
     bench's one-place sequences, the two largest of GIST's 18 shifts carried a held roll to
-    1.02-1.04 of the bar, and left out, it stays at 0.83 (README, "Accuracy").
+    1.02-1.04 of the bar, and left out, it stays at 0.83 (docs/accuracy.md).
 
     A window holds at least ``min_window_frames`` frames (the floor takes over on sparse
     streams: keyframes, photos) and at least half the frames of the other window: one that
@@ -82,7 +82,7 @@ the rule). The rule is symmetric in time (midpoint windows, a symmetric statisti
 rule, mirrored thinning), so a reversed log gives the same change points.
 
 The defaults are topolog's own, chosen in issue 14's research on real recordings at their assumed
-frame rates (README, "Accuracy"): one set for every sequence, picked so that no setting fires on
+frame rates (docs/accuracy.md): one set for every sequence, picked so that no setting fires on
 any of 16 one-place sequences (a kitchen at several rates, hard negatives: a hand-held camera
 rolling and panning at 31 Hz, blur bursts, a person walking past, lights, standing still), then by
 mean F1 over labelled sequences at three rates each and subsampled. ``blur_drop`` (0.5, on the
@@ -207,7 +207,7 @@ class MeanShiftPlaceDetector:
 
     Notes
     -----
-    Not from a paper: topolog's own method. How each default was chosen: README, "Accuracy".
+    Not from a paper: topolog's own method. How each default was chosen: docs/accuracy.md.
     """
 
     def __init__(
