@@ -314,6 +314,7 @@ REFUSED_PARAMETERS: list[tuple[str, list[str], str]] = [
     ("488-gist.size=[20000,40000]", ["--param", "gist.size=[20000,40000]"], "GIST working size"),
     ("906-bubble.grid=[4000,8000]", ["--param", "bubble.grid=[4000,8000]"], "bubble grid"),
     ("kalman.min_dimensions=100", ["--param", "kalman.min_dimensions=100"], "min_dimensions"),
+    ("place.trim_dimensions=18", ["--param", "place.trim_dimensions=18"], "trim_dimensions"),
     ("speed-nan-without-realtime", ["--speed", "nan"], "--speed"),
 ]
 

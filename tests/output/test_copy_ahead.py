@@ -114,7 +114,7 @@ def _refuse(code: int):  # type: ignore[no-untyped-def]
     return refused
 
 
-@pytest.mark.parametrize("refused", ["anonymous", "link", "link_taken", "kernel_copy"])
+@pytest.mark.parametrize("refused", ["anonymous", "link", "kernel_copy"])
 def test_without_anonymous_files_linking_or_kernel_copies_the_copy_is_the_same(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch, refused: str
 ) -> None:
@@ -126,8 +126,6 @@ def test_without_anonymous_files_linking_or_kernel_copies_the_copy_is_the_same(
         monkeypatch.setattr(copy_ahead, "_open_anonymous", lambda folder: None)
     elif refused == "link":
         monkeypatch.setattr(copy_ahead.os, "link", _refuse(errno.EPERM))
-    elif refused == "link_taken":  # the target and then the temporary name exist (a race)
-        monkeypatch.setattr(copy_ahead.os, "link", _refuse(errno.EEXIST))
     else:
         monkeypatch.setattr(copy_ahead.os, "copy_file_range", _refuse(errno.EXDEV))
     out = annotate_copy(log, tmp_path / "out.mcap",
@@ -136,6 +134,31 @@ def test_without_anonymous_files_linking_or_kernel_copies_the_copy_is_the_same(
     # Without anonymous files the copy is made under its temporary name from the start.
     assert seen == [[".out.mcap.topolog-tmp"] if refused == "anonymous" else []]
     assert hidden(tmp_path) == []
+
+
+def test_a_temporary_name_another_run_holds_is_not_written_over(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # The target exists (--force) and, after a stale copy is removed, the temporary name is
+    # taken again at once: another run is placing its copy. This run fails and leaves it alone.
+    log = make_ros2_mcap(tmp_path / "log.mcap", n_images=40)
+    out = tmp_path / "out.mcap"
+    out.write_bytes(b"the previous output")
+    theirs = copy_ahead.copy_temp(out)
+    linked: list[str] = []
+
+    def link(src: str, dst: str, **kwargs: object) -> None:
+        linked.append(dst)
+        if dst == theirs.name:
+            theirs.write_bytes(b"another run's copy")
+        raise FileExistsError(errno.EEXIST, os.strerror(errno.EEXIST))
+
+    monkeypatch.setattr(copy_ahead.os, "link", link)
+    with pytest.raises(OutputError, match="another run is writing it"):
+        annotate_copy(log, out)
+    assert linked == [out.name, theirs.name]
+    assert out.read_bytes() == b"the previous output"
+    assert theirs.read_bytes() == b"another run's copy"
 
 
 @pytest.mark.parametrize("change", ["grown", "touched"])

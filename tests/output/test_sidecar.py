@@ -136,6 +136,17 @@ def test_annotating_again_replaces_the_sidecar_and_a_stale_one_is_redone(tmp_pat
     assert annotations_of(log) == Path(first.output)
 
 
+def test_a_run_with_another_depth_pairing_is_not_skipped(tmp_path: Path) -> None:
+    # batch resumes with skip_if_current: a log annotated with depth must be redone when the
+    # run asks for none (bubble space reads the depth), and skipped when asked the same again
+    log = camera_log(tmp_path / "run.mcap", frames=12)
+    annotate_log(log, sidecar=True, progress=False)
+    assert annotate_log(log, sidecar=True, progress=False, skip_if_current=True).skipped
+    other = RunSpec(depth=None)
+    assert not annotate_log(log, other, sidecar=True, progress=False, skip_if_current=True).skipped
+    assert annotate_log(log, other, sidecar=True, progress=False, skip_if_current=True).skipped
+
+
 def test_a_file_of_another_kind_at_the_sidecar_name_is_kept_without_force(tmp_path: Path) -> None:
     log = camera_log(tmp_path / "run.mcap", frames=12)
     other = sidecar_path(log)

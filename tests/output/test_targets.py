@@ -8,6 +8,7 @@ traceback, and `-o /dev/null` turned the device into a plain file.)
 
 from __future__ import annotations
 
+import errno
 import os
 import shutil
 import stat
@@ -19,7 +20,7 @@ from typer.testing import CliRunner
 
 from tests.paths import FIXTURES
 from topolog.cli import app
-from topolog.errors import OutputError
+from topolog.errors import OutputError, RecordingError
 from topolog.output.atomic import atomic_output
 from topolog.output.targets import check_output, check_text_output
 
@@ -221,3 +222,17 @@ def test_report_to_stdout_writes_the_page_alone(tmp_path: Path, annotated: Path)
     piped = subprocess.run([sys.executable, "-m", "topolog.cli", "report", str(annotated),
                             "-o", "/dev/stdout"], capture_output=True, timeout=300, check=False)
     assert piped.returncode == 0 and piped.stdout.rstrip().endswith(b"</html>")
+
+
+def test_a_read_error_in_the_body_blames_the_file_read_and_writes_nothing(tmp_path: Path) -> None:
+    # a conversion reads the bag while it writes: the bag's error is not the output's
+    out = tmp_path / "out.mcap"
+    source = tmp_path / "run.bag"
+    with pytest.raises(RecordingError, match=r"run\.bag: cannot read: Input/output error"):
+        with atomic_output(out) as f:
+            f.write(b"half")
+            raise OSError(errno.EIO, os.strerror(errno.EIO), str(source))
+    with pytest.raises(OutputError, match=r"out\.mcap: cannot write: No space left"):
+        with atomic_output(out) as f:
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))  # a write names no file
+    assert list(tmp_path.iterdir()) == []

@@ -55,6 +55,13 @@ def test_unknown_method_and_depth_none() -> None:
         ("bubble.harmonics=-3", r"\[bubble\] bubble harmonics must be between 1 and 32"),
         ("harmonics=0", r"\[bubble\] bubble harmonics must be between 1 and 32"),
         ("kalman.min_dimensions=100", r"\[kalman\] min_dimensions \(100\) must be at most the 18"),
+        # refused at a log's first frame before, after the log was opened (review)
+        ("place.trim_dimensions=18", r"\[place\] trim_dimensions is 18 but the descriptor has 18"),
+        ("place.reference_scale=null", r"\[place\] .*the reference scale has none"),
+        ('kalman.measurement_std={"low": 1}', r"\[kalman\] no measurement_std for band"),
+        ('bubble_detector.tau_1={"foo": 1}', r"\[bubble_detector\] tau_1 names unknown feature"),
+        ("pipeline.decode_workers=-1", r"pipeline.decode_workers must be 0 to 64 threads"),
+        ("pipeline.decode_workers=1000000000", r"pipeline.decode_workers must be 0 to 64"),
     ],
 )
 def test_nonsense_values_are_refused(flag: str, message: str) -> None:

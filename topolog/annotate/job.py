@@ -14,7 +14,7 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from topolog import __version__
 from topolog.annotate.progress import Progress
@@ -23,6 +23,9 @@ from topolog.errors import OutputError, RecordingError
 from topolog.output.targets import check_output
 from topolog.pipeline import RunSpec, StreamResult, choose_methods, run_stream
 from topolog.recording.remote import describe_transfer
+
+if TYPE_CHECKING:
+    from topolog.live.publish import LiveAnnotations
 
 log = logging.getLogger(__name__)
 
@@ -42,8 +45,9 @@ class AnnotateResult:
         Things the run could not do as asked (e.g. no depth for bubble space).
     wall_seconds : float
     skipped : bool
-        True when the log already carried annotations of this version and parameters and the run
-        was skipped (batch resume).
+        True when the log already carried annotations of this run's version, parameters,
+        method, cameras and depth pairing (:func:`run_digest`) and the run was skipped (batch
+        resume).
     sidecar : bool
         True when ``output`` is a sidecar (:mod:`topolog.output.sidecar`).
     transfer : dict or None
@@ -99,31 +103,37 @@ class AnnotateResult:
         return out
 
 
-def run_digest(parameters: dict[str, Any], methods: Sequence[str], cameras: Sequence[str]) -> str:
-    """Digest what determines a run's output.
+def run_digest(
+    parameters: dict[str, Any], method: str, cameras: Sequence[str], depth: str | None
+) -> str:
+    """Digest what determines a run's output, for batch resume.
 
-    The digest covers the topolog version, the parameters, the methods and the cameras.
+    A log whose ``topolog`` metadata carries the same digest is skipped: the digest covers the
+    topolog version, the parameters, the method asked for, the cameras and the depth pairing.
 
     Parameters
     ----------
     parameters : dict of str to Any
         The run's parameters; must be JSON-serialisable.
-    methods : sequence of str
-        The methods run, in order.
+    method : str
+        The method asked for (``place``, ``gist``, ``bubble`` or ``all``).
     cameras : sequence of str
         The camera streams used, in order.
+    depth : str or None
+        The depth pairing asked for (``"auto"``, a depth topic, or None): bubble space reads it.
 
     Returns
     -------
     str
-        The first 16 hex digits of the SHA-256 of the four as sorted-key JSON.
+        The first 16 hex digits of the SHA-256 of the five as sorted-key JSON.
     """
     payload = json.dumps(
         {
             "version": __version__,
             "parameters": parameters,
-            "methods": list(methods),
+            "methods": [method],
             "cameras": list(cameras),
+            "depth": depth,
         },
         sort_keys=True,
     )
@@ -139,7 +149,7 @@ def annotate_log(
     progress: bool | None = None,
     skip_if_current: bool = False,
     on_frame: Callable[[int], None] | None = None,
-    live: Any = None,
+    live: LiveAnnotations | None = None,
     sidecar: bool = False,
 ) -> AnnotateResult:
     """Annotate one log: every (or the chosen) camera stream with every method its data allows.
@@ -215,7 +225,7 @@ def annotate_log(
             check_output(target, inputs=reads)
         streams = select_cameras(recording.streams(), spec.cameras, source)
         topics = [s.topic for s in streams]
-        digest = run_digest(resolved, [spec.method], topics)
+        digest = run_digest(resolved, spec.method, topics, spec.depth)
         result = AnnotateResult(input=source, output=target or source, sidecar=sidecar)
         if skip_if_current:
             existing = (current_sidecar(target, source, recording.remote) if sidecar else

@@ -183,11 +183,11 @@ class BubblePlaceDetector:
 
     Parameters
     ----------
-    tau_1 : mapping feature -> float, sequence, float or None, default None
+    tau_1 : mapping feature -> float, sequence, float or None, default {"intensity": 0.001}
         Least mean deformation ``eta_00`` of an informative frame, per feature (None: not checked; a
-        mapping checks only the features it names).
-    tau_2 : mapping feature -> float, sequence, float or None, default None
-        Least surface variance of an informative frame, per feature.
+        mapping checks only the features it names). The default: :data:`DEFAULT_TAU_1`.
+    tau_2 : mapping feature -> float, sequence, float or None, default {"intensity": 0.0001}
+        Least surface variance of an informative frame, per feature (:data:`DEFAULT_TAU_2`).
     tau_3 : float, default 10.0
         A frame whose scaled chi-square distance to the previous informative frame exceeds it is
         incoherent. Paper (best ImageCLEF setting): 10, on the paper's descriptor scale.

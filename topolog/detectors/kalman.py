@@ -41,13 +41,14 @@ logger = logging.getLogger(__name__)
 PAPER_MEASUREMENT_STD: dict[str, float] = {"low": 2.4, "medium": 3.2, "high": 3.6}
 #: The paper's threshold on |k|, on its (unstated) descriptor scale.
 PAPER_NU = 0.35
-#: Working threshold on the log + median/MAD normalised scale, the default of the pipeline's GIST
-#: detector (which always normalises first). Measured with ``bench/accuracy/segment_real.py --data
-#: DIR --sweep`` over nu in 0.3..1.0 on the Pepper drive and the Pepper topological-map keyframes at
-#: one set of defaults: offline F1 0.67 / 0.43 and causal 0.38 / 0.57 at 0.6, falling on both sides.
-#: (A first look with a different prototype filter had put it near 1.4; with this filter, whose
-#: Kalman smoothing lowers the peak of |k| to ~0.75 of the step, 1.4 finds almost nothing on the
-#: drive.)
+#: Working threshold on the log + median/MAD normalised scale at the paper's 20-frame window: the
+#: pipeline's GIST detector's earlier default (it now runs a 10-frame window with nu 0.45:
+#: ``PIPELINE_DEFAULTS`` in :mod:`topolog.pipeline.params`). Measured with
+#: ``bench/accuracy/segment_real.py --data DIR --sweep`` over nu in 0.3..1.0 on the Pepper drive
+#: and the Pepper topological-map keyframes at one set of defaults: offline F1 0.67 / 0.43 and
+#: causal 0.38 / 0.57 at 0.6, falling on both sides. (A first look with a different prototype
+#: filter had put it near 1.4; with this filter, whose Kalman smoothing lowers the peak of |k| to
+#: ~0.75 of the step, 1.4 finds almost nothing on the drive.)
 NORMALIZED_NU = 0.6
 #: Longest window (and hold), frames: 100 s at 10 Hz, 33 s at 30 Hz, five times anything tuned on
 #: real logs (README, "Accuracy"). The filter's set-up simulates a step over 14 windows and keeps

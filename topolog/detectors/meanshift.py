@@ -354,7 +354,18 @@ class MeanShiftPlaceDetector:
         return sum(len(rows) for rows in (self._frames.get("t"), self._kept.get("clock")) if rows)
 
     # -- set-up ------------------------------------------------------------------------------------
-    def _setup(self, dim: int) -> None:
+    def check_dimension(self, dim: int) -> None:
+        """Check that this detector can take ``dim``-dimensional vectors.
+
+        What its first :meth:`update` checks, so that a caller can refuse its parameters before
+        any frame (the pipeline does, before a log is opened).
+
+        Raises
+        ------
+        DetectorError
+            The reference scale or the bands do not have ``dim`` values, a scale value is not
+            positive, or ``trim_dimensions`` would leave no value in the statistic.
+        """
         if self.reference_scale is None or len(self.reference_scale) != dim:
             known = "none" if self.reference_scale is None else len(self.reference_scale)
             raise DetectorError(
@@ -378,8 +389,14 @@ class MeanShiftPlaceDetector:
                     f"bands {known}; pass bands=... (GIST: topolog.descriptors."
                     "GIST_DIMENSION_BANDS) or blur_drop=None"
                 )
+
+    def _setup(self, dim: int) -> None:
+        self.check_dimension(dim)
+        if self.rule.blur_drop is not None:
+            assert self.bands is not None  # (check_dimension)
             self._sharpness = sharpness_weights(self.bands)
-        self._scale = scale
+        self._scale = np.asarray(self.reference_scale, dtype=np.float64)
+
         def column(dtype: type, fill: float = 0) -> GrowableRows:
             return GrowableRows((), dtype, fill)
 

@@ -8,7 +8,7 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import BinaryIO
 
-from topolog.errors import OutputError
+from topolog.errors import OutputError, RecordingError, TopologError
 
 
 @contextlib.contextmanager
@@ -34,7 +34,7 @@ def atomic_output(dst: Path) -> Iterator[BinaryIO]:
             with open(dst, "wb") as f:
                 yield f
         except OSError as error:
-            raise OutputError(f"cannot write: {error.strerror or error}", dst) from None
+            raise _blamed(error, dst, dst) from None
         return
     tmp = dst.with_name(dst.name + ".tmp")
     try:
@@ -46,8 +46,23 @@ def atomic_output(dst: Path) -> Iterator[BinaryIO]:
     except OSError as error:
         with contextlib.suppress(OSError):
             tmp.unlink()
-        raise OutputError(f"cannot write: {error.strerror or error}", dst) from None
+        raise _blamed(error, dst, tmp) from None
     except BaseException:
         with contextlib.suppress(OSError):
             tmp.unlink()
         raise
+
+
+def _blamed(error: OSError, dst: Path, tmp: Path) -> TopologError:
+    """Return the error to raise for an ``OSError`` met while ``dst`` was written (as ``tmp``).
+
+    The body of :func:`atomic_output` may read as it writes (a conversion reads the bag): an
+    error that names another file is that file's (a :class:`RecordingError`), not the output's.
+    A write error names no file (``ENOSPC``), so one that names none is the output's.
+    """
+    reason = error.strerror or str(error)
+    named = error.filename
+    if named is not None and os.fspath(named) not in (os.fspath(dst), os.fspath(tmp)):
+        return RecordingError(f"cannot read: {reason}", Path(os.fsdecode(named)))
+    return OutputError(f"cannot write: {reason}", dst)
+

@@ -242,11 +242,14 @@ class PrefixCopy:
                     raise FileExistsError(errno.EEXIST, "another run is writing it", str(temp))
                 self._named = temp  # removed again if the rename fails
                 checkpoint("copy_linked")
+            except FileExistsError:
+                raise  # another run's copy: never written over (the OSError fallback would)
             except OSError:
                 # No linking through /proc here (a restricted container): copy it under the
                 # temporary name instead, as the commit did before copies were made ahead.
-                self._named = temp
-                fd = os.open(temp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC | os.O_CLOEXEC, 0o666)
+                temp.unlink(missing_ok=True)  # a copy left by a run killed before its rename
+                fd = os.open(temp, os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_CLOEXEC, 0o666)
+                self._named = temp  # ours now: removed again if the copy or rename fails
                 try:
                     copy_range(self._dst, fd, os.fstat(self._dst).st_size, step="")
                     os.fsync(fd)

@@ -112,15 +112,18 @@ def detect(
         Raw GIST descriptors (runs the ``gist`` method when given).
     bubble : (N, 700) float32, optional
         Bubble invariants (runs the ``bubble`` method when given) ...
+    place : (N, 18) float32, optional
+        Raw GIST descriptors for the ``place`` method (runs it when given; usually the same
+        array as ``gist``).
     eta00, variance : (N, 8) float32, optional
         ... with the per-feature mean deformation and surface variance.
     params : Parameters, optional
     normalization : {"offline", "causal"}
     keep_traces : bool
         Keep every frame's detector internals (for writing them); a sweep does not need them.
-    graph_inputs : dict of str to (N, D) float64, optional
+    graph_inputs : dict of str to (N, D) float64 rows, optional
         :func:`graph_vectors` of each method's descriptors, when already computed (a sweep passes
-        them to avoid refitting for every setting).
+        them to avoid refitting for every setting). Read whole into memory.
     cache : dict, optional
         With ``keep_traces=False``: a dict kept between calls on the same descriptors, holding
         what does not depend on the detector parameters (a sweep passes one).
@@ -204,6 +207,8 @@ class Detectors:
         graph_vectors: dict[str, Rows] | None = None,
         online_places: bool = False,
     ) -> None:
+        from topolog.descriptors.bubble import FEATURE_NAMES
+        from topolog.descriptors.gist import GIST_DIMENSION
         from topolog.detectors import (
             BubblePlaceDetector,
             CausalNormalizer,
@@ -211,18 +216,19 @@ class Detectors:
             MeanShiftPlaceDetector,
             NormalizedDetector,
         )
+        from topolog.pipeline.options import BUBBLE_DIM
 
         self.params = params
         self.keep_traces = keep_traces
         self.graph_vectors: dict[str, Rows] = dict(graph_vectors or {})
         # Per-frame values: in memory while small, then on disk (topolog.pipeline.spilled).
-        self.gist_rows = RowWriter(18)
-        self.bubble_rows = RowWriter(700)
-        self.eta00_rows = RowWriter(8)
-        self.variance_rows = RowWriter(8)
+        self.gist_rows = RowWriter(GIST_DIMENSION)
+        self.bubble_rows = RowWriter(BUBBLE_DIM)
+        self.eta00_rows = RowWriter(len(FEATURE_NAMES))
+        self.variance_rows = RowWriter(len(FEATURE_NAMES))
         self.events: dict[str, EventLog] = {m: EventLog() for m in methods}
         self.traces: dict[str, TraceList] = {m: TraceList() for m in methods}
-        self.kalman: Any = None
+        self.kalman: KalmanChangeDetector | NormalizedDetector | None = None
         self.online_gist = False
         if "gist" in methods:
             self.kalman = KalmanChangeDetector(**kalman_kwargs(params))
@@ -237,7 +243,7 @@ class Detectors:
         self.meanshift = (
             MeanShiftPlaceDetector(**meanshift_kwargs(params)) if "place" in methods else None
         )
-        self.place_rows = RowWriter(18)
+        self.place_rows = RowWriter(GIST_DIMENSION)
         #: Each method's causal place graph (``online_places``; needs causal normalisation).
         self.places: dict[str, OnlinePlaces] = {}
         if online_places and (self.kalman is None or self.online_gist):
@@ -395,13 +401,16 @@ class Detectors:
         frame, while nothing else does); longer or spilled descriptors frame by frame, a block
         in memory at a time.
         """
+        from topolog.detectors import KalmanChangeDetector
         from topolog.detectors.arrays.kalman import kalman_events, kalman_events_with_traces
 
+        kalman = self.kalman
+        assert isinstance(kalman, KalmanChangeDetector)  # offline: not normalised as it goes
         if isinstance(z, np.ndarray) and n <= ARRAY_FORM_ROWS:
             if not self.keep_traces:
-                self.events["gist"] += kalman_events(self.kalman, z[:n], log_times[:n])
+                self.events["gist"] += kalman_events(kalman, z[:n], log_times[:n])
                 return
-            events, traces = kalman_events_with_traces(self.kalman, z[:n], log_times[:n])
+            events, traces = kalman_events_with_traces(kalman, z[:n], log_times[:n])
             self.events["gist"] += events
             for trace in traces:
                 self.traces["gist"].append(trace)
@@ -409,9 +418,9 @@ class Detectors:
         for i, row in enumerate(iter_rows(z)):
             if i >= n:
                 break
-            self.events["gist"] += self.kalman.update(i, int(log_times[i]), row)
+            self.events["gist"] += kalman.update(i, int(log_times[i]), row)
             if self.keep_traces:
-                self.traces["gist"].append(self.kalman.trace())
+                self.traces["gist"].append(kalman.trace())
 
     def _result(self, name: str, descriptors: Rows, n: int, log_times: np.ndarray) -> MethodResult:
         normalized = self.graph_vectors.get(name)

@@ -38,6 +38,8 @@ DESCRIPTOR_OF = {"gist": "gist", "bubble": "bubble", "place": "gist"}
 METHOD_CHOICES = ("all", *METHODS)
 #: bubble space's values per frame as the pipeline writes and reads them (9 harmonics, 7 features)
 BUBBLE_DIM = 700
+#: the most decode threads (each queues frames ahead: a few per core is all they can use)
+MAX_DECODE_WORKERS = 64
 #: the slowest real-time replay accepted (1/1000 of the recorded pace)
 MIN_SPEED = 1e-3
 
@@ -89,6 +91,11 @@ class PipelineOptions:
             raise ParameterError(f"pipeline.reduce must be 0, 1, 2, 4 or 8, got {self.reduce}")
         if self.primary not in METHODS:
             raise ParameterError(f"pipeline.primary must be one of {METHODS}, got {self.primary!r}")
+        if not 0 <= self.decode_workers <= MAX_DECODE_WORKERS:
+            raise ParameterError(
+                f"pipeline.decode_workers must be 0 to {MAX_DECODE_WORKERS} threads, got "
+                f"{self.decode_workers}"
+            )
         if not (math.isfinite(self.max_gap_s) and self.max_gap_s > 0):
             raise ParameterError(
                 f"pipeline.max_gap_s must be a positive number of seconds, got {self.max_gap_s!r}"
@@ -203,18 +210,29 @@ def _check_as_built(params: Parameters) -> None:
     """Build the detectors as the pipeline does, so that a bad value fails before a log is opened.
 
     They are built with what they know of the descriptors (the 18 GIST bands, the bubble feature
-    names: :mod:`topolog.pipeline.detection`), so a value that only fails against them
-    (``kalman.min_dimensions=100`` on 18 dimensions) fails here.
+    names: :mod:`topolog.pipeline.detection`) and checked against the size of what they will be
+    fed, so a value that only fails against them (``kalman.min_dimensions=100`` on 18
+    dimensions, ``place.trim_dimensions=18``, a ``kalman.measurement_std`` missing a band) fails
+    here, not at a log's first frame.
 
     Raises
     ------
     ParameterError
         Naming the stage and what its constructor refused.
     """
-    from topolog.descriptors.bubble import BubbleSpace
-    from topolog.detectors import BubblePlaceDetector, KalmanChangeDetector
+    from topolog.descriptors.bubble import FEATURE_NAMES, BubbleSpace
+    from topolog.descriptors.gist import GIST_DIMENSION
+    from topolog.detectors import (
+        BubblePlaceDetector,
+        KalmanChangeDetector,
+        MeanShiftPlaceDetector,
+    )
     from topolog.errors import TopologError
-    from topolog.pipeline.detection import bubble_detector_kwargs, kalman_kwargs
+    from topolog.pipeline.detection import (
+        bubble_detector_kwargs,
+        kalman_kwargs,
+        meanshift_kwargs,
+    )
 
     try:
         dim = BubbleSpace(**params.kwargs("bubble")).dim
@@ -226,9 +244,15 @@ def _check_as_built(params: Parameters) -> None:
             f"[bubble] the pipeline writes bubble space's {BUBBLE_DIM} values (9 harmonics of 7 "
             f"features); these parameters give {dim} (BubbleSpace takes them in the Python API)"
         )
+    # Each is also given the size of what it will be fed: some values only fail against it
+    # (a per-band measurement_std missing a band, a threshold naming an unknown feature).
     for stage, build in (
-        ("kalman", lambda: KalmanChangeDetector(**kalman_kwargs(params))),
-        ("bubble_detector", lambda: BubblePlaceDetector(**bubble_detector_kwargs(params))),
+        ("kalman", lambda: KalmanChangeDetector(**kalman_kwargs(params)).filter_setting(
+            GIST_DIMENSION)),
+        ("bubble_detector", lambda: BubblePlaceDetector(
+            **bubble_detector_kwargs(params)).informativeness_limits(len(FEATURE_NAMES))),
+        ("place", lambda: MeanShiftPlaceDetector(**meanshift_kwargs(params)).check_dimension(
+            GIST_DIMENSION)),
     ):
         try:
             build()

@@ -108,14 +108,15 @@ class RealtimeReport:
         """Whether no frame arrived while the pipeline was busy with an earlier one."""
         return self.busy_arrivals == 0
 
-    def summary(self) -> dict[str, float]:
+    def summary(self) -> dict[str, float | int | bool]:
         """Return the report as a JSON-able dict.
 
         Returns
         -------
         dict
             ``latency_median_ms`` and ``latency_p99_ms`` (0 without frames), ``busy_arrivals``,
-            ``kept_up`` and ``speed``.
+            ``kept_up``, ``speed``, ``gaps_cut`` (gaps longer than ``pipeline.max_gap_s`` cut
+            short) and ``gap_time_skipped_s`` (the log time they skipped).
         """
         lat = self.latencies_ns / 1e6 if self.latencies_ns.size else np.zeros(1)
         return {

@@ -26,6 +26,8 @@ from topolog.recording.frames import Frame, StreamInfo
 from topolog.recording.stats import SkippedFrame
 
 if TYPE_CHECKING:
+    from topolog.descriptors.bubble import BubbleResult, BubbleSpace
+    from topolog.descriptors.gist import PanoramicGist
     from topolog.recording import Recording
 
 log = logging.getLogger(__name__)
@@ -64,8 +66,8 @@ def _reduce_factor(info: StreamInfo, options: PipelineOptions, gist_size: tuple[
 
 
 def _descriptors_of(
-    frame: Frame, *, gist: Any = None, bubble: Any = None
-) -> tuple[np.ndarray | None, Any]:
+    frame: Frame, *, gist: PanoramicGist | None = None, bubble: BubbleSpace | None = None
+) -> tuple[np.ndarray | None, BubbleResult | None]:
     """``(GIST vector or None, BubbleResult or None)`` of one frame.
 
     The descriptors take arrays, not frames; this is where a frame becomes them. GIST gets the
@@ -171,7 +173,9 @@ class StreamObserver(Protocol):
         """Release the frames at their pace, as :func:`_paced` does (same ``report`` keys)."""
         ...
 
-    def frame(self, position: int, frame: Frame, gist: np.ndarray | None, bubble: Any) -> None:
+    def frame(
+        self, position: int, frame: Frame, gist: np.ndarray | None, bubble: BubbleResult | None
+    ) -> None:
         """One frame went through the detectors (``gist``: its vector; ``bubble``: its result)."""
 
     def finish(self, result: StreamResult) -> None:
@@ -288,9 +292,9 @@ def run_stream(
     uses_gist = any(DESCRIPTOR_OF[m] == "gist" for m in methods)
     gist = PanoramicGist(**params.kwargs("gist")) if uses_gist else None
     bubble = BubbleSpace(**params.kwargs("bubble")) if "bubble" in methods else None
-    gist_size = tuple(getattr(gist, "size", (128, 256)))
-    gist_reduce = _reduce_factor(info, options, gist_size)  # type: ignore[arg-type]
-    reduce = gist_reduce
+    # GIST reads a reduced decode; bubble space, when it runs too, the full-resolution one
+    gist_reduce = _reduce_factor(info, options, gist.size) if gist is not None else 0
+    reduce = gist_reduce or 1
     if bubble is not None:
         reduce = 1 if options.reduce == 0 else options.reduce  # bubble works on full-res depth
 
@@ -317,7 +321,7 @@ def run_stream(
         # bubble space too, the luma is decoded separately the same way, so that the GIST of a
         # frame does not depend on which other methods run.
         gray=bubble is None,
-        luma_reduce=gist_reduce if gist is not None else 0,
+        luma_reduce=gist_reduce,
     )
     pace: dict[str, Any] = {}
     if observer is not None and not realtime:

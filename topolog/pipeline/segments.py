@@ -105,7 +105,8 @@ def spilled_summary(
     columns : ColumnCopy
         The column-major copy of ``rows``.
     start, stop : int
-        The segment's rows (frame indices).
+        The segment's rows, indices into ``rows`` (frame indices less the first row's frame,
+        when ``rows`` starts after frame 0); the summary's keyframe is such an index too.
 
     Returns
     -------

@@ -92,15 +92,11 @@ class SpilledRows:
             raise IndexError(f"row {key} out of range for {n} rows")
         return self._read(index, index + 1)[0]
 
-    def blocks(
-        self, columns: slice | None = None, start: int = 0, stop: int | None = None
-    ) -> Iterator[tuple[int, np.ndarray]]:
+    def blocks(self, start: int = 0, stop: int | None = None) -> Iterator[tuple[int, np.ndarray]]:
         """Yield ``(first row, rows)`` over rows ``start .. stop - 1`` in order, ~1 MiB at a time.
 
         Parameters
         ----------
-        columns : slice, optional
-            Only these columns of each block (a copy).
         start, stop : int, optional
             The rows to cover (default: all of them).
         """
@@ -108,7 +104,7 @@ class SpilledRows:
         step = max(1, BLOCK_BYTES // max(self._row, 1))
         for first in range(max(start, 0), end, step):
             block = self._read(first, min(first + step, end))
-            yield first, block if columns is None else block[:, columns].copy()
+            yield first, block
 
     def __array__(self, dtype: Any = None, copy: Any = None) -> np.ndarray:
         whole = self._read(0, self.shape[0])
