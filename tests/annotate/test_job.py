@@ -170,6 +170,52 @@ def test_bags_are_never_modified_and_get_a_topolog_mcap(
     assert any(t.endswith("/gist") for t in counts)
 
 
+def test_annotating_a_bag_again_replaces_its_own_conversion_only(
+    annotated_bag: tuple[Path, dict[Path, bytes], Path], tmp_path: Path
+) -> None:
+    # as annotating an MCAP log again replaces its annotations: the same bytes, no --force
+    log, files_before, out = annotated_bag
+    first = out.read_bytes()
+    again = runner.invoke(app, ["annotate", str(log), "--no-progress"])
+    assert again.exit_code == 0, again.output
+    assert out.read_bytes() == first
+    # at another bag's default name it is another bag's conversion: kept without --force
+    other = tmp_path / (f"other{log.suffix}" if log.is_file() else "other")
+    if log.is_dir():
+        shutil.copytree(log, other)
+    else:
+        shutil.copy2(log, other)
+    theirs = tmp_path / "other.topolog.mcap"
+    shutil.copy2(out, theirs)
+    refused = runner.invoke(app, ["annotate", str(other), "--no-progress"])
+    assert refused.exit_code == 2 and "pass --force" in refused.output
+    assert theirs.read_bytes() == first
+    theirs.write_text("a file of the user's")
+    refused = runner.invoke(app, ["annotate", str(other), "--no-progress"])
+    assert refused.exit_code == 2 and theirs.read_text() == "a file of the user's"
+
+
+def test_commands_that_read_annotations_find_a_bags_conversion(
+    annotated_bag: tuple[Path, dict[Path, bytes], Path], tmp_path: Path
+) -> None:
+    log, _, out = annotated_bag
+    layout = runner.invoke(app, ["layout", str(log), "-o", str(tmp_path / "layout.json")])
+    assert layout.exit_code == 0, layout.output
+    scored = runner.invoke(app, ["evaluate", str(log)])
+    assert scored.exit_code == 0 and "results channels" in scored.output  # read, not re-run
+    # a bag not annotated: said so, with where its annotations would be
+    bare = tmp_path / log.name
+    if log.is_dir():
+        shutil.copytree(log, bare)
+    else:
+        shutil.copy2(log, bare)
+    for args in (["layout", str(bare)], ["diff", str(bare), str(log)]):
+        result = runner.invoke(app, args)
+        assert result.exit_code == 2
+        assert f"not annotated: 'topolog annotate' writes its annotations to {out.name}" in (
+            result.output)
+
+
 @pytest.mark.foxglove_reader
 def test_bag_output_passes_the_foxglove_reader(
     annotated_bag: tuple[Path, dict[Path, bytes], Path], foxglove_reader: Callable[..., object]

@@ -33,6 +33,15 @@ def test_missing_file_is_one_line_exit_2(tmp_path: Path) -> None:
     assert "Traceback" not in result.output
 
 
+def test_debug_shows_the_traceback_and_keeps_the_exit_code(tmp_path: Path) -> None:
+    bad = tmp_path / "bad.mcap"
+    bad.write_bytes(b"not a log")
+    result = runner.invoke(app, ["--debug", "info", str(bad)])
+    assert result.exit_code == 2  # a script gates on it, with --debug or not
+    assert "Traceback" in result.output
+    assert result.output.splitlines()[-1].startswith(f"topolog: {bad}")
+
+
 def test_the_commands_are_all_there() -> None:
     assert sorted(typer.main.get_command(app).commands) == COMMANDS  # type: ignore[attr-defined]
     top = runner.invoke(app, ["--help"], terminal_width=200)

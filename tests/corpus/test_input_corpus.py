@@ -316,6 +316,10 @@ REFUSED_PARAMETERS: list[tuple[str, list[str], str]] = [
     ("kalman.min_dimensions=100", ["--param", "kalman.min_dimensions=100"], "min_dimensions"),
     ("place.trim_dimensions=18", ["--param", "place.trim_dimensions=18"], "trim_dimensions"),
     ("speed-nan-without-realtime", ["--speed", "nan"], "--speed"),
+    # options of a mode not asked for were ignored without a word (README walkthrough)
+    ("speed-without-realtime", ["--speed", "2"], "--speed paces a real-time run"),
+    ("port-without-live", ["--realtime", "--port", "9000"], "--port is an option of a live run"),
+    ("drop-when-late-without-live", ["--drop-when-late"], "--drop-when-late is an option"),
 ]
 
 

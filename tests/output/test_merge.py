@@ -52,7 +52,7 @@ def test_merge_of_a_log_annotated_in_place_before(tmp_path: Path) -> None:
     assert (tmp_path / "merged.mcap").read_bytes() == expected.read_bytes()
 
 
-def test_merge_refuses_a_sidecar_of_another_version_of_the_log(tmp_path: Path) -> None:
+def test_merge_refuses_the_sidecar_of_another_log_and_names_it(tmp_path: Path) -> None:
     log = camera_log(tmp_path / "run.mcap", frames=24)
     annotate_log(log, sidecar=True, progress=False)
     other = camera_log(tmp_path / "other.mcap", frames=30)
@@ -62,7 +62,8 @@ def test_merge_refuses_a_sidecar_of_another_version_of_the_log(tmp_path: Path) -
     result = runner.invoke(app, ["merge", str(other), "--sidecar", stale, "-o", str(out)])
     assert result.exit_code == 2
     lines = [line for line in result.output.splitlines() if line.strip()]
-    assert len(lines) == 1 and "another version" in lines[0] and "Traceback" not in result.output
+    assert len(lines) == 1 and "Traceback" not in result.output
+    assert "is the topolog sidecar of another log (run.mcap), not of" in lines[0]
     assert not out.exists()
 
 

@@ -207,3 +207,4 @@ def test_a_log_with_an_unfinished_append_is_refused_and_left_as_it_is(tmp_path: 
     assert "topolog recover" in one_line(result.output)
     assert log.read_bytes() == before and journal.exists()  # a sidecar run never writes the log
     assert not Path(sidecar_path(log)).exists()
+

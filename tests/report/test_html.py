@@ -13,6 +13,7 @@ import base64
 import builtins
 import hashlib
 import re
+import shutil
 from collections.abc import Iterator
 from html.parser import HTMLParser
 from pathlib import Path
@@ -25,6 +26,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from typer.testing import CliRunner
 
+from tests.paths import FIXTURES
 from topolog.cli import app
 from topolog.detectors.events import ChangePoint
 from topolog.errors import MissingExtraError, OutputError, RecordingError
@@ -354,3 +356,16 @@ def test_plots_of_frames_at_one_time_raise_no_warning(n: int) -> None:
                 kalman_png(times, np.zeros((n, 18)), 0.45),
                 timeline_png(times, {"place": np.zeros(n, dtype=np.int64)})]
     assert all(p.startswith(b"\x89PNG") for p in pngs)
+
+
+def test_without_truth_the_report_finds_it_as_evaluate_does(tmp_path: Path) -> None:
+    # a report and a gate of the same log must score against the same truth
+    from topolog.report.html import report_truth
+
+    log = Path(shutil.copy(FIXTURES / "office_pano.mcap", tmp_path / "run.mcap"))
+    truth, source = report_truth(None, log)
+    assert truth is not None and source == f"{log}:/ground_truth/place"
+    csv = Path(shutil.copy(FIXTURES / "office_pano.truth.csv", tmp_path / "run.truth.csv"))
+    truth, source = report_truth(None, log)
+    assert truth is not None and source == str(csv)
+    assert report_truth("channel", log)[1] == f"{log}:/ground_truth/place"

@@ -103,9 +103,10 @@ def format_summary(result: AnnotateResult) -> str:
                 lines.append(f"         note: {note}")
         if "realtime" in row:
             rt = row["realtime"]
-            kept = (
-                "kept up" if rt["kept_up"] else f"fell behind ({rt['busy_arrivals']} frames queued)"
-            )
+            late = int(rt["busy_arrivals"])
+            kept = "kept up" if rt["kept_up"] else (
+                f"fell behind ({late} frame{'' if late == 1 else 's'} arrived while one was in "
+                "work)")
             lines.append(
                 f"  realtime x{rt['speed']:g}: latency median {rt['latency_median_ms']:.1f} ms, "
                 f"p99 {rt['latency_p99_ms']:.1f} ms, {kept}"

@@ -125,7 +125,7 @@ class AnnotationTarget:
         from topolog.recording.convert import to_mcap
 
         assert isinstance(self.target, Path) and isinstance(self.source, Path)
-        if self.target.exists() and not self.overwrite:
+        if self.target.exists() and not self.overwrite and not self._own_conversion():
             raise OutputError("exists; pass --force to overwrite it", self.target)
         self.temporary = self.target.with_name(self.target.name + ".tmp")
         # A run killed earlier may have left its temporary conversion and that file's journal:
@@ -135,6 +135,25 @@ class AnnotationTarget:
         to_mcap(self.source, self.temporary)
         temporary = self.temporary
         return lambda: AnnotationSink.open(temporary, output=None, force=True)
+
+    def _own_conversion(self) -> bool:
+        """Whether the file at the bag's default output is topolog's conversion of this bag.
+
+        Annotating a bag again then replaces it, as annotating an MCAP log again replaces its
+        annotations; any other file there (another tool's, another bag's, ``--output``) needs
+        ``--force``.
+        """
+        from topolog.output import read_topolog_metadata
+
+        assert isinstance(self.target, Path) and isinstance(self.source, Path)
+        if self.target != default_output(self.source, self.format):
+            return False
+        try:
+            metadata = read_topolog_metadata(self.target) if self.target.is_file() else None
+        except OutputError:  # not an indexed MCAP: not ours
+            return False
+        return metadata is not None and (metadata.get("input"), metadata.get("input_format")) == (
+            self.source.name, self.format)
 
     def __exit__(
         self,

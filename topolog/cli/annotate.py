@@ -39,15 +39,21 @@ def annotate(
         "LOG.topolog.mcap beside it."
     ),
     realtime: bool = typer.Option(False, "--realtime", help="Release frames at log-time pace."),
-    speed: float = typer.Option(1.0, "--speed", help="Real-time speed factor (with --realtime)."),
+    speed: float | None = typer.Option(
+        None, "--speed", help="Real-time speed factor (with --realtime; default 1)."
+    ),
     progress: ProgressOption = None,
     force: bool = typer.Option(False, "--force", help="Overwrite an existing output file."),
     as_json: bool = typer.Option(False, "--json", help="Print the summary as JSON."),
     live: bool = typer.Option(
         False, "--live", help="With --realtime: also publish live over a Foxglove WebSocket."
     ),
-    host: str = typer.Option("127.0.0.1", "--host", help="With --live: interface to serve on."),
-    port: int = typer.Option(8765, "--port", help="With --live: WebSocket port (0: any)."),
+    host: str | None = typer.Option(
+        None, "--host", help="With --live: interface to serve on (default 127.0.0.1)."
+    ),
+    port: int | None = typer.Option(
+        None, "--port", help="With --live: WebSocket port (0: any; default 8765)."
+    ),
     drop_when_late: bool = typer.Option(
         False, "--drop-when-late", help="With --live: skip to the newest frame when late."
     ),
@@ -61,8 +67,16 @@ def annotate(
 
     if live and not realtime:
         raise ParameterError("--live publishes a real-time run: add --realtime")
+    # an option of a mode not asked for would be ignored without a word
+    if speed is not None and not realtime:
+        raise ParameterError("--speed paces a real-time run: add --realtime")
+    given = [name for name, value in (("--host", host), ("--port", port),
+                                      ("--drop-when-late", drop_when_late or None))
+             if value is not None]
+    if given and not live:
+        raise ParameterError(f"{given[0]} is an option of a live run: add --realtime --live")
     spec = run_spec(camera=camera, depth=depth, method=method, params_file=params_file,
-                    param=param, realtime=realtime, speed=speed)
+                    param=param, realtime=realtime, speed=1.0 if speed is None else speed)
     with ExitStack() as stack:
         publisher = None
         if live:
@@ -70,7 +84,8 @@ def annotate(
             from topolog.live.publish import LiveAnnotations, LiveSink
 
             name = log.rstrip("/").rsplit("/", 1)[-1]
-            server = stack.enter_context(start_server(host, port, f"topolog annotate {name}"))
+            server = stack.enter_context(start_server(
+                host or "127.0.0.1", 8765 if port is None else port, f"topolog annotate {name}"))
             publisher = LiveAnnotations(LiveSink(server), drop_when_late=drop_when_late)
         result = annotate_log(log, spec, output=output, overwrite=force, progress=progress,
                               sidecar=sidecar, live=publisher)
@@ -124,11 +139,11 @@ def layout(
         write_layout,
     )
     from topolog.errors import ParameterError
-    from topolog.evaluation.logs import annotations_of
+    from topolog.evaluation.logs import annotated_mcap
     from topolog.pipeline.options import METHODS
 
     methods: tuple[str, ...] = METHODS
-    log = None if log is None else annotations_of(log)  # its sidecar, when it has one
+    log = None if log is None else annotated_mcap(log)  # its sidecar, when it has one
     if camera is None:
         if log is None:
             raise ParameterError("give --camera TOPIC or an annotated LOG to take it from")

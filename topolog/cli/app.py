@@ -1,7 +1,7 @@
 """The ``topolog`` command line: thin commands that call the library.
 
 Every command maps :class:`~topolog.errors.TopologError` to exit code 2 and a one-line message on
-stderr (``topolog: <file>: <problem>``); ``topolog --debug ...`` shows the traceback instead.
+stderr (``topolog: <file>: <problem>``); ``topolog --debug ...`` prints the traceback first.
 SIGTERM and SIGHUP stop a command as Ctrl-C does (an append in progress is rolled back); each of
 the three prints ``topolog: interrupted by SIG...`` and exits with 128 + the signal number.
 Commands keep their work in the library so that batch jobs and tests use the same code.
@@ -13,6 +13,7 @@ import functools
 import logging
 import signal
 import sys
+import traceback
 from collections.abc import Callable
 from typing import Any, TypeVar
 
@@ -45,7 +46,8 @@ class _Typer(typer.Typer):
                         return func(*a, **kw)
                 except TopologError as error:
                     if _state["debug"]:
-                        raise
+                        # the traceback, and the exit code a script checks stays the same
+                        traceback.print_exc()
                     typer.echo(f"topolog: {error}", err=True)
                     raise typer.Exit(error.exit_code) from None
                 except Terminated as stop:

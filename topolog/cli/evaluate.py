@@ -202,7 +202,8 @@ def report(
     ),
     truth: str | None = typer.Option(
         None, "--truth", "-t",
-        help="Truth CSV or 'channel'; default: the log's /ground_truth/place if it has one.",
+        help="Truth CSV or 'channel'; default: <name>.truth.csv beside the log, else its "
+        "/ground_truth/place if it has one.",
     ),
     camera: str | None = typer.Option(None, "--camera", "-c", help="Image topic to report on."),
     method: MethodOption = "all",

@@ -35,7 +35,7 @@ import numpy.typing as npt
 
 from topolog.channels.read import CameraResults, LogResults, read_results
 from topolog.errors import EvaluationError
-from topolog.evaluation.logs import DEFAULT_MARGINS, Margins, annotations_of
+from topolog.evaluation.logs import DEFAULT_MARGINS, Margins, annotated_mcap
 from topolog.evaluation.outputs import method_output
 from topolog.evaluation.scores import margin_text
 
@@ -569,7 +569,7 @@ def diff_runs(
     for path in (Path(a), Path(b)):
         if not path.exists():
             raise RecordingError("no such file or folder", path)
-        runs.append(read_results(annotations_of(path), cameras))
+        runs.append(read_results(annotated_mcap(path), cameras))
     ra, rb = runs
     same = check_same_recording(ra, rb)
     pa, pb = _flat(ra.metadata.get("parameters", "{}")), _flat(rb.metadata.get("parameters", "{}"))

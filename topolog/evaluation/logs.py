@@ -22,7 +22,7 @@ import numpy.typing as npt
 
 from topolog.channels.read import CameraResults, is_annotated, read_results, results_from_stream
 from topolog.detectors.events import Event
-from topolog.errors import EvaluationError, RecordingError
+from topolog.errors import EvaluationError, OutputError, RecordingError, TopologError
 from topolog.evaluation.baseline import BaselineResult, random_baseline
 from topolog.evaluation.metrics import DEFAULT_MARGIN_FRAMES
 from topolog.evaluation.outputs import method_output
@@ -225,11 +225,13 @@ def truth_from_channel(recording: Recording, topic: str = TRUTH_TOPIC) -> Truth:
 def annotations_of(log_path: str | Path) -> Path:
     """Return the file that holds a log's topolog annotations: its sidecar, else the log itself.
 
-    Every command that reads annotations back (``evaluate``, ``diff``, ``sweep``, ``report``
-    through :func:`load_results`, ``layout``) asks here. A sidecar ``<file name>.topolog.mcap``
-    beside the log (``topolog annotate --sidecar``) is used once its recorded size and digest are
-    the log's (:func:`topolog.output.sidecar.check_sidecar`); otherwise the log itself is
-    returned. The file returned may hold no annotations at all: callers check with
+    A ROS 1 bag or a rosbag2 folder is never annotated itself: its annotations are in
+    ``<name>.topolog.mcap`` beside it, returned when that is there. Every command that reads
+    annotations back (``evaluate``, ``diff``, ``sweep``, ``report`` through :func:`load_results`,
+    ``layout``) asks here. A sidecar ``<file name>.topolog.mcap`` beside the log (``topolog
+    annotate --sidecar``) is used once its recorded size and digest are the log's
+    (:func:`topolog.output.sidecar.check_sidecar`); otherwise the log itself is returned. The file
+    returned may hold no annotations at all: callers check with
     :func:`~topolog.channels.read.is_annotated`.
 
     Parameters
@@ -250,10 +252,54 @@ def annotations_of(log_path: str | Path) -> Path:
     from topolog.output.sidecar import find_sidecar
 
     path = Path(log_path)
+    converted = _conversion_of(path)
+    if converted is not None:
+        return converted
     if not path.is_file():
         return path
     found = find_sidecar(path)
     return path if found is None else Path(found)
+
+
+def annotated_mcap(log_path: str | Path) -> Path:
+    """Return :func:`annotations_of` for a command that reads only annotated MCAP files.
+
+    Raises
+    ------
+    OutputError
+        ``log_path`` is a bag that has not been annotated: says where its annotations would be.
+    """
+    found = annotations_of(log_path)
+    fmt = _bag_format(found)
+    if fmt is not None:
+        from topolog.annotate.target import default_output
+
+        kind = "ROS 1 bag" if fmt == "ros1bag" else "rosbag2 bag"
+        out = default_output(found, fmt)
+        name = out.name if out is not None else "<name>.topolog.mcap"
+        raise OutputError(f"is a {kind}, not annotated: 'topolog annotate' writes its "
+                          f"annotations to {name} beside it; annotate it first", found)
+    return found
+
+
+def _bag_format(path: Path) -> str | None:
+    """``ros1bag`` or ``rosbag2`` when ``path`` is such a bag, else None (an MCAP, or unknown)."""
+    from topolog.recording import detect_format
+
+    try:
+        fmt = detect_format(path)
+    except TopologError:  # not a recording: the caller's reader says what it is
+        return None
+    return fmt if fmt in ("ros1bag", "rosbag2") else None
+
+
+def _conversion_of(path: Path) -> Path | None:
+    """Return a bag's ``<name>.topolog.mcap`` (its conversion, annotated) when it is there."""
+    from topolog.annotate.target import default_output
+
+    fmt = _bag_format(path)
+    out = None if fmt is None else default_output(path, fmt)
+    return out if out is not None and out.is_file() else None
 
 
 def truth_files(log_path: str | Path) -> list[Path]:

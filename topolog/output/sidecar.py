@@ -189,6 +189,11 @@ def check_sidecar(
     else:
         now = digest_of(log_file)
     if any(metadata.get(k) != now[k] for k in ("log_size", "log_tail_sha256", "log_digest_of")):
+        recorded = metadata.get("input")
+        if recorded and recorded != (url_name(str(log_path)) if is_url(log_path)
+                                     else Path(log_path).name):
+            raise OutputError(f"is the topolog sidecar of another log ({recorded}), not of "
+                              f"{log_path}", location)
         raise OutputError(
             f"is a topolog sidecar of another version of {log_path} (it records "
             f"{metadata.get('log_size', '?')} bytes and tail digest "

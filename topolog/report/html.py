@@ -201,8 +201,10 @@ def write_report(
 def report_truth(spec: str | Path | None, log_path: Path) -> tuple[Truth | None, str | None]:
     """Load the truth to report against, and say where it came from.
 
-    The truth is ``spec`` if given (a CSV or ``channel``), else the log's ``/ground_truth/place``
-    channel when it has one, else none.
+    The truth is ``spec`` if given (a CSV or ``channel``), else the log's own as ``topolog
+    evaluate`` finds it (:func:`~topolog.evaluation.logs.truth_files`: ``<name>.truth.csv``
+    beside the log, else its ``/ground_truth/place`` channel), else none: a report and a gate
+    of the same log score against the same truth.
 
     Parameters
     ----------
@@ -217,9 +219,11 @@ def report_truth(spec: str | Path | None, log_path: Path) -> tuple[Truth | None,
     source : str or None
         The CSV, or ``<log>:/ground_truth/place``; None without a truth.
     """
-    from topolog.evaluation.logs import TRUTH_TOPIC, load_truth, truth_from_channel
+    from topolog.evaluation.logs import TRUTH_TOPIC, load_truth, truth_files, truth_from_channel
     from topolog.recording import open_recording
 
+    if spec is None:
+        spec = next((c for c in truth_files(log_path) if c.is_file()), None)
     if spec is not None:
         source = f"{log_path}:{TRUTH_TOPIC}" if str(spec) == "channel" else str(spec)
         return load_truth(spec, log_path), source
