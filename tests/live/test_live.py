@@ -48,7 +48,7 @@ def test_live_annotates_a_robot_and_records_what_the_file_run_writes(
     assert "210 frames, 0 skipped by policy" in out and "source lost 0" in out
     assert file_messages(record, PLACE) == file_messages(causal_file, PLACE)
     assert len(file_messages(record, CAMERA, decode=False)) == 210
-    assert not (tmp_path / "live.mcap.tmp").exists()
+    assert sorted(p.name for p in tmp_path.iterdir() if p.name.startswith(".")) == []  # no temporary
 
 
 def test_the_robot_going_away_and_coming_back_does_not_end_the_run() -> None:
@@ -117,3 +117,24 @@ def test_clients_of_serve_may_come_and_go() -> None:
         code, _, err = proc.finish()
     assert code == 0, err
     assert final is not None and final["frames"] == 210
+
+
+def test_a_recording_whose_commit_fails_leaves_the_earlier_one(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from topolog.errors import OutputError
+    from topolog.live.run import _RecordFile
+    from topolog.output import AnnotationSink
+
+    record = tmp_path / "live.mcap"
+    record.write_bytes(b"yesterday's recording")  # replaced with --force, only once complete
+
+    def fail(self: object) -> None:
+        raise OutputError("disk full", record)
+
+    monkeypatch.setattr(AnnotationSink, "commit", fail)
+    with pytest.raises(OutputError, match="disk full"):
+        with _RecordFile(record):
+            pass
+    assert record.read_bytes() == b"yesterday's recording"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["live.mcap"]

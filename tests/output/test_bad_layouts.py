@@ -264,6 +264,24 @@ def test_a_message_index_whose_length_lies_is_never_cut_and_the_copy_keeps_every
     assert indexed_by_summary(out) == all_before
 
 
+def test_a_message_index_whose_array_length_is_damaged_loses_nothing_after_it(
+    tmp_path: Path,
+) -> None:
+    # (fuzz seed 131, case 85: one byte of a message index's array length made the walk read on
+    # from the array's supposed end, in the next chunk's bytes, and the copy kept nothing after
+    # it; the record's own length still lands on the next record, and an index is rebuilt)
+    path = camera_log(tmp_path / "no_summary.mcap", summary=False)
+    data = bytearray(path.read_bytes())
+    all_before = originals(bytes(data))[1]
+    hit = _message_index_offsets(bytes(data))[3]
+    struct.pack_into("<I", data, hit + 9 + 2, 0xC820)  # the records' byte length, after the id
+    path.write_bytes(bytes(data))
+    refused_in_place(path, "longer than its length field says.*never cuts")
+    out = annotate(path, output=tmp_path / "out.mcap")
+    assert indexed_by_summary(out) == all_before
+    no_leftovers(tmp_path)
+
+
 @pytest.mark.parametrize("damage", ["gzip", "zeros"])
 def test_a_corrupt_chunk_in_a_log_without_summary_is_never_cut_and_never_indexed(
     tmp_path: Path, damage: str

@@ -145,3 +145,41 @@ def test_a_read_only_log_is_never_modified_even_by_root(tmp_path: Path) -> None:
     with AnnotationSink.open(path, output=tmp_path / "out.mcap") as sink:
         sink.set_metadata("topolog", {"version": "x"})
     assert (tmp_path / "out.mcap").exists() and path.read_bytes() == original
+
+
+def test_a_restore_through_short_writes_puts_every_byte_back(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # a nearly full disk: pwrite writes less than asked; an unchecked one left holes of zeros
+    from topolog.output import journal as journal_module
+
+    log = tmp_path / "run.mcap"
+    original = bytes(range(256)) * 64
+    log.write_bytes(original)
+    fd = os.open(log, os.O_RDWR)
+    try:
+        path = write_journal(log, fd, original_size=len(original), cut=1000)
+        os.ftruncate(fd, 1000)
+        os.pwrite(fd, b"topolog's tail" * 100, 1000)  # what the interrupted append wrote
+        real_pwrite = os.pwrite
+        monkeypatch.setattr(os, "pwrite", lambda f, data, at: real_pwrite(f, bytes(data)[:7], at))
+        found = journal_module.read_journal(path)
+        assert found is not None
+        journal_module.restore(log, fd, found)
+    finally:
+        os.close(fd)
+    assert log.read_bytes() == original
+
+
+def test_a_write_that_writes_nothing_is_an_error_not_a_loop(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from topolog.fileio import pwrite_all
+
+    fd = os.open(tmp_path / "f", os.O_RDWR | os.O_CREAT)
+    try:
+        monkeypatch.setattr(os, "pwrite", lambda f, data, at: 0)
+        with pytest.raises(OSError, match="No space left"):
+            pwrite_all(fd, b"data", 0)
+    finally:
+        os.close(fd)

@@ -236,3 +236,18 @@ def test_a_read_error_in_the_body_blames_the_file_read_and_writes_nothing(tmp_pa
         with atomic_output(out) as f:
             raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))  # a write names no file
     assert list(tmp_path.iterdir()) == []
+
+
+def test_a_file_of_the_users_at_the_old_temporary_name_is_never_touched(tmp_path: Path) -> None:
+    # the temporary file was <dst>.tmp, opened "wb" and removed on failure: a user's own
+    # report.xml.tmp was truncated, then gone
+    theirs = tmp_path / "report.xml.tmp"
+    theirs.write_text("the user's notes")
+    with atomic_output(tmp_path / "report.xml") as f:
+        f.write(b"<xml/>")
+    with pytest.raises(RuntimeError):
+        with atomic_output(tmp_path / "report.xml") as f:
+            raise RuntimeError("the body fails")
+    assert theirs.read_text() == "the user's notes"
+    assert (tmp_path / "report.xml").read_bytes() == b"<xml/>"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["report.xml", "report.xml.tmp"]

@@ -130,4 +130,4 @@ def test_converting_an_mcap_or_a_broken_bag_fails_cleanly(tmp_path: Path) -> Non
     with pytest.raises(RecordingError):
         to_mcap(cut, tmp_path / "c.mcap")
     assert not (tmp_path / "c.mcap").exists()
-    assert not (tmp_path / "c.mcap.tmp").exists()
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".c.mcap.")]  # no temporary

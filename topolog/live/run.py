@@ -252,7 +252,7 @@ def live_run(url: str, spec: RunSpec, server: LiveServer, *, depth: str | None =
                             **source_options)
         recording = stack.enter_context(Recording(url, source, ReadStats()))
         streams = select_cameras(recording.streams(), [camera], url)
-        also = stack.enter_context(_RecordFile(record, overwrite)) if record else None
+        also = stack.enter_context(_RecordFile(record)) if record else None
         live = LiveAnnotations(LiveSink(server, also=also), drop_when_late=drop_when_late,
                                pace=False, source_dropped=lambda: source.dropped,
                                idle_timeout=idle_timeout)
@@ -277,33 +277,47 @@ def _info_topic(camera: str) -> str:
 class _RecordFile:
     """An :class:`~topolog.output.AnnotationSink` on a new MCAP file, renamed into place when done.
 
-    The file starts as an empty indexed MCAP at ``<record>.tmp``; the sink appends to it with the
-    same checks and journal as every topolog output, and only a complete file gets the final name.
+    The file starts as an empty indexed MCAP under a new temporary name beside ``record``
+    (:func:`~topolog.fileio.exclusive_temp`); the sink appends to it with the same checks and
+    journal as every topolog output, and only a file whose commit succeeded gets the final name
+    (an earlier recording there, replaced with ``--force``, stays until then).
     """
 
-    def __init__(self, record: Path, overwrite: bool) -> None:
+    def __init__(self, record: Path) -> None:
         self.record = record
-        self.overwrite = overwrite
-        self.temporary = record.with_name(record.name + ".tmp")
+        self.temporary: Path | None = None
         self._sink: Any = None
 
     def __enter__(self) -> Any:
         from mcap.writer import Writer
 
+        from topolog.errors import OutputError
+        from topolog.fileio import exclusive_temp
         from topolog.output import AnnotationSink
 
-        with open(self.temporary, "wb") as f:
-            writer = Writer(f)
-            writer.start(profile="", library="topolog live")
-            writer.finish()
-        self._sink = AnnotationSink.open(self.temporary, force=True)
-        return self._sink.__enter__()
+        try:
+            fd, self.temporary = exclusive_temp(self.record)
+        except OSError as error:
+            raise OutputError(f"cannot write ({error.strerror or error})", self.record) from None
+        try:
+            with os.fdopen(fd, "wb") as f:
+                writer = Writer(f)
+                writer.start(profile="", library="topolog live")
+                writer.finish()
+            self._sink = AnnotationSink.open(self.temporary, force=True)
+            return self._sink.__enter__()
+        except BaseException:
+            self.temporary.unlink(missing_ok=True)
+            raise
 
     def __exit__(self, exc_type: Any, exc: Any, tb: Any) -> None:
+        assert self.temporary is not None
         try:
-            self._sink.__exit__(exc_type, exc, tb)
-        finally:
-            if exc_type is None:
-                os.replace(self.temporary, self.record)
-            else:
-                self.temporary.unlink(missing_ok=True)
+            self._sink.__exit__(exc_type, exc, tb)  # the commit, or the rollback
+        except BaseException:
+            self.temporary.unlink(missing_ok=True)
+            raise
+        if exc_type is None:
+            os.replace(self.temporary, self.record)
+        else:
+            self.temporary.unlink(missing_ok=True)

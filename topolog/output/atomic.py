@@ -9,11 +9,12 @@ from pathlib import Path
 from typing import BinaryIO
 
 from topolog.errors import OutputError, RecordingError, TopologError
+from topolog.fileio import exclusive_temp
 
 
 @contextlib.contextmanager
 def atomic_output(dst: Path) -> Iterator[BinaryIO]:
-    """Open ``<dst>.tmp`` for writing; on success fsync and rename it to ``dst``.
+    """Open a new temporary file beside ``dst`` for writing; on success fsync, rename to ``dst``.
 
     A failure (or a crash) never leaves a half-written file under ``dst``: the temporary file is
     removed and the error re-raised (an ``OSError`` as :class:`OutputError` naming ``dst``). A
@@ -36,9 +37,12 @@ def atomic_output(dst: Path) -> Iterator[BinaryIO]:
         except OSError as error:
             raise _blamed(error, dst, dst) from None
         return
-    tmp = dst.with_name(dst.name + ".tmp")
     try:
-        with open(tmp, "wb") as f:
+        fd, tmp = exclusive_temp(dst)
+    except OSError as error:  # (it names the temporary file: the output's, whatever it says)
+        raise OutputError(f"cannot write: {error.strerror or error}", dst) from None
+    try:
+        with os.fdopen(fd, "wb") as f:
             yield f
             f.flush()
             os.fsync(f.fileno())

@@ -23,6 +23,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 from topolog.errors import OutputError
+from topolog.fileio import pwrite_all
 from topolog.output.faults import checkpoint
 from topolog.output.journal import fsync_dir
 from topolog.output.mcap_layout import describe
@@ -65,14 +66,6 @@ def _open_anonymous(folder: Path) -> int | None:
         if error.errno in _NO_ANONYMOUS:
             return None
         raise
-
-
-def pwrite_all(fd: int, data: bytes, offset: int) -> None:
-    """Write all of ``data`` into ``fd`` at ``offset`` (``os.pwrite`` may write less)."""
-    view = memoryview(data)
-    while view:
-        written = os.pwrite(fd, view, offset)
-        view, offset = view[written:], offset + written
 
 
 def copy_range(

@@ -26,6 +26,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from topolog.errors import OutputError
+from topolog.fileio import pwrite_all
 from topolog.output.faults import checkpoint
 
 log = logging.getLogger(__name__)
@@ -190,7 +191,7 @@ def restore(log_path: Path, fd: int, journal: Journal) -> None:
             log_path,
         )
     for start in range(0, len(journal.payload), PIECE):
-        os.pwrite(fd, journal.payload[start : start + PIECE], journal.cut + start)
+        pwrite_all(fd, journal.payload[start : start + PIECE], journal.cut + start)
         checkpoint("restore_piece")
     os.ftruncate(fd, journal.original_size)
     os.fsync(fd)

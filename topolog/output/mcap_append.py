@@ -58,6 +58,7 @@ from mcap.records import (
 )
 
 from topolog.errors import OutputError
+from topolog.fileio import exclusive_temp, pwrite_all
 from topolog.output.append_base import (
     APPEND_FORMAT,
     RESERVED_KEYS,
@@ -65,7 +66,7 @@ from topolog.output.append_base import (
     AppendBase,
     inspect_path,
 )
-from topolog.output.copy_ahead import PrefixCopy, copy_range, copy_temp, pwrite_all
+from topolog.output.copy_ahead import PrefixCopy, copy_range
 from topolog.output.faults import checkpoint
 from topolog.output.interrupt import shielded
 from topolog.output.journal import (
@@ -341,13 +342,15 @@ class AnnotationSink:
                     raise OutputError("has no such parent directory", target)
             layout, base = inspect_path(real, in_place=target is None, shown=source)
             if target is not None and layout.rewrite:
-                rewritten = copy_temp(target)
+                # a name of its own, created exclusively: never another run's copy, nor a file
+                # of the user's (see PrefixCopy for the copy of a log that needs no rewrite)
+                fd, rewritten = exclusive_temp(target)
                 log.warning(
                     "%s: %s; the copy rewrites its messages into new indexed chunks",
                     source,
                     layout.problem,
                 )
-                with open(real, "rb") as f, open(rewritten, "wb") as out:
+                with open(real, "rb") as f, os.fdopen(fd, "wb") as out:
                     rewrite(f, source, layout, out)
                 _, base = inspect_path(rewritten, shown=source)
         except OSError as error:

@@ -223,8 +223,11 @@ def record_end(f: BinaryIO, pos: int, opcode: int, length: int, size: int) -> tu
     """Where the record at ``pos`` ends, as a reader that parses its fields finds it.
 
     A record whose fields run past its length field is read to the end of its fields (as the
-    reference StreamReader does: its length lies); bytes after its fields and before the length
-    field's end are padding (allowed: future versions may add fields).
+    reference StreamReader does: its length lies), unless a record follows at the end its length
+    field gives and none at the end of its fields: then a field is what is damaged (an array
+    length in a message index), and reading on from its fields' end would lose every record
+    after it. Bytes after its fields and before the length field's end are padding (allowed:
+    future versions may add fields).
 
     Returns
     -------
@@ -240,14 +243,26 @@ def record_end(f: BinaryIO, pos: int, opcode: int, length: int, size: int) -> tu
         else:
             width = 4 if item == "I" else 8
             if at + width > size:
-                return -1, True
+                at = size + 1
+                break
             f.seek(at)
             at += width + int.from_bytes(f.read(width), "little")
         if at > size:
-            return -1, True
+            break
     if at > declared:
-        return at, True
+        if _record_at(f, declared, size) and (at > size or not _record_at(f, at, size)):
+            return declared, True
+        return (at, True) if at <= size else (-1, True)
     return (declared, False) if declared <= size else (-1, False)
+
+
+def _record_at(f: BinaryIO, pos: int, size: int) -> bool:
+    """Whether a record of a known opcode that fits in the file starts at ``pos``."""
+    if pos + 9 > size:
+        return False
+    f.seek(pos)
+    opcode, length = _HEAD.unpack(f.read(9))
+    return opcode in _KNOWN_OPCODES and pos + 9 + length <= size
 
 
 def _read(kind, body: bytes):  # type: ignore[no-untyped-def]
@@ -416,8 +431,11 @@ def _scan_layout(
         if opcode == Opcode.MESSAGE_INDEX and scan.pending is not None:
             entries = _message_index(scan.read(pos + 9, length))
             if entries is None:
-                stop = f"the message index at offset {pos} is corrupt"
-                break
+                # Only an index: the chunk it lists is read from its own records, and a copy
+                # rewritten into new chunks indexes them anew, so the records after it are kept.
+                scan.flag(f"the message index at offset {pos} is corrupt", rewrite=True)
+                pos = end
+                continue
             cid, records = entries
             if cid in scan.pending_found:
                 stop = f"the message index at offset {pos} repeats channel {cid}"

@@ -25,6 +25,8 @@ from typing import IO, TYPE_CHECKING, Any, overload
 
 import numpy as np
 
+from topolog.fileio import pwrite_all
+
 if TYPE_CHECKING:
     from topolog.detectors.normalize import OfflineNormalizer
 
@@ -277,7 +279,7 @@ def _write_columns(fd: int, block: np.ndarray, start: int, n: int) -> None:
     """
     size = block.dtype.itemsize
     for j in range(block.shape[1]):
-        os.pwrite(fd, np.ascontiguousarray(block[:, j]).tobytes(), (j * n + start) * size)
+        pwrite_all(fd, np.ascontiguousarray(block[:, j]).tobytes(), (j * n + start) * size)
 
 
 class ColumnCopy:
