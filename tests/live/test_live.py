@@ -48,7 +48,7 @@ def test_live_annotates_a_robot_and_records_what_the_file_run_writes(
     assert "210 frames, 0 skipped by policy" in out and "source lost 0" in out
     assert file_messages(record, PLACE) == file_messages(causal_file, PLACE)
     assert len(file_messages(record, CAMERA, decode=False)) == 210
-    assert sorted(p.name for p in tmp_path.iterdir() if p.name.startswith(".")) == []  # no temporary
+    assert [p.name for p in tmp_path.iterdir() if p.name.startswith(".")] == []  # no temporary
 
 
 def test_the_robot_going_away_and_coming_back_does_not_end_the_run() -> None:
