@@ -184,3 +184,30 @@ def test_a_rebuilt_summary_passes_the_foxglove_reader(
 ) -> None:
     path, _ = _without_repeated_channels(tmp_path / "norepeat.mcap")
     foxglove_reader(_annotate(path))
+
+
+@pytest.mark.parametrize("compression", ["zstd", "lz4", ""])
+def test_the_copy_takes_a_chunk_as_sound_exactly_when_the_reader_does(compression: str) -> None:
+    # the scan refused chunks claiming over 1 GiB that the reader (2 GiB) read: a copy left
+    # their messages out
+    import lz4.frame
+    import zstandard
+
+    from topolog.output.mcap_scan import CorruptChunk, decompress
+    from topolog.recording.mcap import _CorruptChunk, _decompress
+
+    records = b"records " * 64
+    data = {"zstd": zstandard.ZstdCompressor().compress(records),
+            "lz4": lz4.frame.compress(records), "": records}[compression]
+    def outcome(function, error, claim):  # type: ignore[no-untyped-def]
+        try:
+            return function(compression, data, claim)
+        except error as refused:
+            return f"refused: {str(refused).removeprefix('it ')}"  # (the scan's sentence)
+
+    # (claiming fewer than the records: zstd and none refuse it, lz4 stops at the claim and the
+    # chunk's CRC refuses it)
+    for claim in (len(records), len(records) - 1, (1 << 30) + 10, 1 << 31, (1 << 31) + 1):
+        copied = outcome(decompress, CorruptChunk, claim)
+        assert copied == outcome(_decompress, _CorruptChunk, claim)
+        assert (copied == records) == (claim >= len(records) and claim <= 1 << 31)

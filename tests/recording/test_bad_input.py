@@ -77,7 +77,7 @@ def _chunk_offsets(path: Path) -> list[tuple[int, int]]:
 
 @pytest.mark.parametrize(("compression", "why"), [
     (CompressionType.NONE, "CRC mismatch"),
-    (CompressionType.ZSTD, "zstd decompression failed"),
+    (CompressionType.ZSTD, "does not decompress"),
     (CompressionType.LZ4, "CRC mismatch"),  # a flipped lz4 literal decompresses: CRC catches it
 ])
 def test_corrupt_chunk_is_skipped_with_its_offset(tmp_path: Path, caplog: pytest.LogCaptureFixture,

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib
 import importlib.util
 import subprocess
 from collections.abc import Callable
@@ -202,3 +203,28 @@ def test_a_video_camera_is_one_way_to_write_the_camera(tmp_path: Path) -> None:
                                       "--size", "255x128", "--frames", "3"])
     assert result.exit_code == 2 and "even width and height" in result.output, result.output
     assert not (tmp_path / "x.mcap").exists()
+
+
+@pytest.mark.parametrize("fmt", ["mcap", "rosbag2"])
+def test_a_run_that_fails_midway_leaves_nothing_behind(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, fmt: str
+) -> None:
+    # a log cut short was left under the final name, taken for a whole one; the next run
+    # refused its name
+    module = importlib.import_module("topolog.sim.simulate")  # (topolog.sim.simulate: the function)
+
+    real = module._write_frames
+    seen: list[int] = []
+
+    def interrupted(writer, *args, **kwargs):  # type: ignore[no-untyped-def]
+        seen.append(1)
+        real(writer, *args, **kwargs)
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(module, "_write_frames", interrupted)
+    out = tmp_path / ("run.mcap" if fmt == "mcap" else "run")
+    with pytest.raises(KeyboardInterrupt):
+        run(out, SimConfig(frames=6, format=fmt))
+    assert seen and list(tmp_path.iterdir()) == []
+    monkeypatch.setattr(module, "_write_frames", real)
+    assert run(out, SimConfig(frames=6, format=fmt)).frames == 6  # the name is free again

@@ -29,8 +29,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import BinaryIO
 
-import lz4.frame
-import zstandard
 from mcap.data_stream import ReadDataStream
 from mcap.opcode import Opcode
 from mcap.records import (
@@ -44,6 +42,7 @@ from mcap.records import (
     Statistics,
 )
 
+from topolog.chunk_codec import MAX_CHUNK_BYTES, ChunkDecodeError, decompress_chunk
 from topolog.errors import OutputError
 from topolog.output.mcap_layout import (
     MAGIC,
@@ -56,10 +55,9 @@ from topolog.output.mcap_layout import (
 
 log = logging.getLogger(__name__)
 
-#: a chunk that claims to decompress to more than this is refused (bounded decompression)
-MAX_CHUNK_UNCOMPRESSED = 1 << 30
-#: a chunk record longer than this is refused before it is read (incompressible data grows a bit)
-MAX_CHUNK_RECORD = MAX_CHUNK_UNCOMPRESSED + (MAX_CHUNK_UNCOMPRESSED >> 6) + 4096
+#: a chunk record longer than this is refused before it is read (incompressible data grows a bit;
+#: the uncompressed bound is the reader's: topolog.chunk_codec)
+MAX_CHUNK_RECORD = MAX_CHUNK_BYTES + (MAX_CHUNK_BYTES >> 6) + 4096
 #: a schema, channel or metadata record longer than this is refused before it is read
 MAX_DEFINITION = 64 << 20
 #: bytes of an attachment record read to index it (its data is never read)
@@ -84,46 +82,17 @@ class CorruptChunk(Exception):
 
 
 def decompress(compression: str, data: bytes, size: int) -> bytes:
-    """Decompress the records of a chunk (sizes are checked, never trusted).
-
-    Parameters
-    ----------
-    compression : str
-        ``"zstd"``, ``"lz4"`` or ``""`` (none).
-    data : bytes
-        The chunk's compressed records.
-    size : int
-        The uncompressed size the chunk claims (at least that of its records).
-
-    Returns
-    -------
-    bytes
-        The chunk's records.
+    """Decompress the records of a chunk (:func:`topolog.chunk_codec.decompress_chunk`).
 
     Raises
     ------
     CorruptChunk
         When the size is too large or wrong, the compression unknown, or the data undecodable.
     """
-    if size > MAX_CHUNK_UNCOMPRESSED:
-        raise CorruptChunk(f"it claims {size} bytes uncompressed")
     try:
-        if compression == "zstd":
-            out = bytes(zstandard.ZstdDecompressor().decompress(data, max_output_size=size))
-        elif compression == "lz4":
-            out = bytes(lz4.frame.LZ4FrameDecompressor().decompress(data, max_length=size))
-        elif compression == "":
-            out = data
-        else:
-            raise CorruptChunk(f"it uses unknown compression {compression!r}")
-    except (zstandard.ZstdError, RuntimeError, ValueError) as error:
-        raise CorruptChunk(f"it does not decompress ({describe(error)})") from None
-    if len(out) > size:
-        raise CorruptChunk(f"it decompresses to {len(out)} bytes, not the {size} it claims")
-    # Fewer bytes than claimed is read: @mcap/core (Foxglove's reader) decompresses into the
-    # claimed size and reads what the records hold, and their CRC, when there is one, still
-    # checks them. A claim smaller than the records fails there, and here.
-    return out
+        return decompress_chunk(compression, data, size)
+    except ChunkDecodeError as error:
+        raise CorruptChunk(f"it {error}") from None
 
 
 @dataclass

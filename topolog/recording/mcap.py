@@ -30,8 +30,8 @@ from mcap.reader import SeekingReader
 from mcap.records import Channel, Schema
 from mcap.summary import Summary
 
+from topolog.chunk_codec import ChunkDecodeError, decompress_chunk
 from topolog.errors import RecordingError
-from topolog.recording.quote import quoted
 from topolog.recording.stats import ReadStats
 
 log = logging.getLogger(__name__)
@@ -39,8 +39,6 @@ log = logging.getLogger(__name__)
 MAGIC = b"\x89MCAP0\r\n"
 _OP_HEADER, _OP_FOOTER, _OP_SCHEMA, _OP_CHANNEL, _OP_MESSAGE = 0x01, 0x02, 0x03, 0x04, 0x05
 _OP_CHUNK, _OP_MESSAGE_INDEX, _OP_DATA_END = 0x06, 0x07, 0x0F
-#: A chunk claiming to decompress to more than this is treated as corrupt (bounded decompression).
-MAX_CHUNK_BYTES = 1 << 31
 #: Unchunked messages are grouped into segments of about this size when scanning.
 _SEGMENT_BYTES = 4 << 20
 _MSG = struct.Struct("<HIQQ")
@@ -92,22 +90,10 @@ class ChannelTimes:
 
 
 def _decompress(compression: str, data: bytes, size: int) -> bytes:
-    if size > MAX_CHUNK_BYTES:
-        raise _CorruptChunk(f"claims {size} uncompressed bytes")
-    if compression == "":
-        return data
-    if compression == "zstd":
-        import zstandard
-
-        declared = zstandard.frame_content_size(data)
-        if declared > size:  # fewer is read, as @mcap/core reads it (see mcap_scan.decompress)
-            raise _CorruptChunk(f"zstd frame declares {declared} bytes, chunk says {size}")
-        return zstandard.ZstdDecompressor().decompress(data, max_output_size=size)
-    if compression == "lz4":
-        import lz4.frame
-
-        return lz4.frame.LZ4FrameDecompressor().decompress(data, max_length=size)
-    raise _CorruptChunk(f"unsupported compression {quoted(compression)}")
+    try:
+        return decompress_chunk(compression, data, size)
+    except ChunkDecodeError as error:
+        raise _CorruptChunk(str(error)) from None
 
 
 class McapSource:
@@ -427,14 +413,7 @@ class McapSource:
             raise _CorruptChunk(f"bad chunk header: {error}") from None
         if pos + dlen > len(raw):
             raise _CorruptChunk("chunk data runs past the chunk record")
-        try:
-            data = _decompress(compression, raw[pos : pos + dlen], usize)
-        except _CorruptChunk:
-            raise
-        except Exception as error:  # noqa: BLE001 - zstd/lz4 raise their own error types
-            raise _CorruptChunk(f"{compression} decompression failed: {error}") from None
-        if len(data) > usize:
-            raise _CorruptChunk(f"decompressed to {len(data)} bytes, header says {usize}")
+        data = _decompress(compression, raw[pos : pos + dlen], usize)
         if self.verify_crc and crc != 0 and zlib.crc32(data) != crc:
             raise _CorruptChunk("CRC mismatch")
         return memoryview(data)

@@ -19,8 +19,10 @@ made, ``<stem>.nuisance.csv`` (``log_time_ns,kind`` with kind ``dark``, ``closeu
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import math
+import shutil
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -330,9 +332,11 @@ def simulate(out: str | Path, config: SimConfig) -> SimResult:
     )
     renderer = Renderer(world, cam, seed=config.seed)
     truth_csv = sidecar(out, ".truth.csv")
-    if truth_csv.exists():  # (it may be the user's own, written by hand for a real log)
-        raise OutputError("already exists; remove it or choose another name for the log",
-                          truth_csv)
+    nuisance_path = sidecar(out, ".nuisance.csv")
+    for beside in (truth_csv, nuisance_path):
+        if beside.exists():  # (it may be the user's own: a truth written by hand for a real log)
+            raise OutputError("already exists; remove it or choose another name for the log",
+                              beside)
     metadata = {
         "world": world.name,
         "seed": str(config.seed),
@@ -345,20 +349,26 @@ def simulate(out: str | Path, config: SimConfig) -> SimResult:
     # before the file exists: an encoder that refuses the camera leaves nothing behind
     encoder = _VideoEncoder(config.video, cam, config.rate) if config.video else None
     writer = open_writer(out, config.format, metadata=metadata, storage=config.storage)
-    try:
-        counts = _write_frames(writer, world, renderer, traj, config, cam, encoder)
-    except BaseException:
-        writer.close()
-        raise
-    writer.close()
-    segments = segments_from_labels(traj.log_times.tolist(), traj.labels, traj.period_ns)
-    write_truth_csv(truth_csv, segments)
     nuisance_csv = None
-    events = counts.pop("events")
-    if events:
-        nuisance_csv = sidecar(out, ".nuisance.csv")
-        lines = ["log_time_ns,kind"] + [f"{t},{k}" for t, k in events]
-        nuisance_csv.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    try:
+        try:
+            counts = _write_frames(writer, world, renderer, traj, config, cam, encoder)
+        finally:
+            writer.close()
+        segments = segments_from_labels(traj.log_times.tolist(), traj.labels, traj.period_ns)
+        write_truth_csv(truth_csv, segments)
+        events = counts.pop("events")
+        if events:
+            nuisance_csv = nuisance_path
+            lines = ["log_time_ns,kind"] + [f"{t},{k}" for t, k in events]
+            nuisance_csv.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    except BaseException as error:
+        # A log cut short (an error, Ctrl-C) would be taken for a whole one, and the next run
+        # refuses its name: what this run wrote goes (none of it existed before: open_writer).
+        _remove_written(out, truth_csv, nuisance_path)
+        if isinstance(error, OSError):
+            raise OutputError(f"cannot write ({error.strerror or error})", out) from None
+        raise
     log.info("wrote %s: %d frames, %d images", out, len(traj), counts["images"])
     return SimResult(
         out,
@@ -532,3 +542,15 @@ def _write_frames(
                 ns,
             )
     return {"images": images, "corrupt": corrupt, "dropped": dropped, "events": events}
+
+
+def _remove_written(out: Path, *beside: Path) -> None:
+    """Remove the log (a file, or a rosbag2 folder) and the CSVs a failed run wrote."""
+    with contextlib.suppress(OSError):
+        if out.is_dir() and not out.is_symlink():
+            shutil.rmtree(out)
+        else:
+            out.unlink(missing_ok=True)
+    for path in beside:
+        with contextlib.suppress(OSError):
+            path.unlink(missing_ok=True)
