@@ -215,3 +215,15 @@ def test_ray_engine_equals_single_runs(
     assert drawn and drawn[-1] == result.totals()["frames"] and drawn == sorted(drawn)
     assert len(summary.read_text().splitlines()) == 4
     assert not ray.is_initialized()  # the local Ray the batch started is shut down
+
+
+@pytest.mark.skipif(not os.path.exists("/dev/full"), reason="needs Linux's /dev/full")
+def test_a_summary_that_cannot_be_written_midway_does_not_stop_the_batch(
+    tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    # /dev/full: every write fails with ENOSPC, as a disk filling up midway would
+    log = Path(shutil.copy(FIXTURES / "office_pano.mcap", tmp_path / "run.mcap"))
+    with caplog.at_level(logging.WARNING, logger="topolog"):
+        result = run_batch([log], SPEC, jobs=1, summary=Path("/dev/full"), progress=False)
+    assert [r.status for r in result.rows] == ["ok"] and result.exit_code == 0
+    assert "cannot write the summary any more" in caplog.text

@@ -183,3 +183,21 @@ def test_a_write_that_writes_nothing_is_an_error_not_a_loop(
             pwrite_all(fd, b"data", 0)
     finally:
         os.close(fd)
+
+
+def test_a_file_system_without_locks_is_a_clear_error(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import errno
+    import fcntl
+
+    from topolog.output.lock import LogLock
+
+    log = make_plain_mcap(tmp_path / "run.mcap")
+
+    def no_locks(fd: int, operation: int) -> None:
+        raise OSError(errno.ENOLCK, os.strerror(errno.ENOLCK))
+
+    monkeypatch.setattr(fcntl, "flock", no_locks)
+    with pytest.raises(OutputError, match="cannot be locked .*copy it to a local disk"):
+        LogLock(log)

@@ -363,11 +363,13 @@ def _ticker(
 
 
 def _is_mcap(path: Path) -> bool:
+    from topolog.recording.mcap import MAGIC
+
     if not path.is_file():  # a FIFO would block open(); open_recording says what it is
         return False
     try:
         with open(path, "rb") as handle:
-            return handle.read(8) == b"\x89MCAP0\r\n"
+            return handle.read(len(MAGIC)) == MAGIC
     except OSError:
         return False
 

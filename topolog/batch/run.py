@@ -9,6 +9,7 @@ rest.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import logging
 import os
@@ -278,6 +279,7 @@ def run_batch(
         for p, o, s in zip(logs, outputs, sidecars, strict=True)
     ]
     handle = _open_summary(summary_path)
+    writing = True
     done: dict[str, LogRow] = {}
     started = time.perf_counter()
     try:
@@ -297,9 +299,14 @@ def run_batch(
                 if "traceback" in raw:
                     log.debug("%s:\n%s", raw["path"], raw["traceback"])
                 row = LogRow.from_dict(raw)
-                if handle is not None:
-                    handle.write(row.to_json() + "\n")
-                    handle.flush()
+                if handle is not None and writing:
+                    try:
+                        handle.write(row.to_json() + "\n")
+                        handle.flush()
+                    except OSError as error:  # (a disk full midway: the runs go on, said once)
+                        log.warning("%s: cannot write the summary any more (%s)", summary_path,
+                                    error.strerror or error)
+                        writing = False
                 if row.status == "failed":
                     log.warning("%s", _failure_line(row))
                 else:
@@ -308,7 +315,8 @@ def run_batch(
                 bar.log_done(raw)
     finally:
         if handle is not None:
-            handle.close()
+            with contextlib.suppress(OSError):  # (its last write failed: said above)
+                handle.close()
     wall = time.perf_counter() - started
     rows = tuple(done[str(p)] for p in logs if str(p) in done)
     return BatchResult(rows=rows, engine=engine, workers=workers, wall_seconds=wall,

@@ -158,11 +158,12 @@ def is_annotated(path: str | Path) -> bool:
         When it looks like an MCAP file but its summary cannot be read.
     """
     from topolog.output import read_topolog_metadata
+    from topolog.recording.mcap import MAGIC
 
     p = Path(path)
     try:
         with open(p, "rb") as handle:
-            if handle.read(8) != b"\x89MCAP0\r\n":
+            if handle.read(len(MAGIC)) != MAGIC:
                 return False
     except OSError:
         return False

@@ -66,6 +66,10 @@ class LogLock:
             raise OutputError(
                 f"is being {what} by another process ({who}); wait for it to finish", path
             ) from None
+        except OSError as error:  # no locks on this file system (ENOLCK on some NFS mounts)
+            os.close(self.fd)
+            raise OutputError(f"cannot be locked ({error.strerror or error}): topolog locks a "
+                              "log while it annotates it; copy it to a local disk", path) from None
 
     def release(self) -> None:
         """Drop the lock (closing the descriptor releases it)."""

@@ -615,7 +615,10 @@ class AnnotationSink:
 
     def _commit_in_place(self, tail: TailFile) -> None:
         shown, path, cut = self.source, self._real, self._base.cut
-        fd = os.open(path, os.O_RDWR | os.O_CLOEXEC)
+        try:
+            fd = os.open(path, os.O_RDWR | os.O_CLOEXEC)
+        except OSError as error:  # (nothing written yet)
+            raise OutputError(f"cannot be opened to append ({describe(error)})", shown) from None
         try:
             size = os.fstat(fd).st_size
             if size != self._base.size:
@@ -660,7 +663,11 @@ class AnnotationSink:
             with shielded():  # the new tail is durable: finish the commit, then take a signal
                 journal.unlink()
                 checkpoint("journal_unlinked")
-                fsync_dir(path.parent)
+                try:
+                    fsync_dir(path.parent)
+                except OSError as error:  # the log is whole: only the journal's removal may
+                    log.warning("%s: annotations appended, but the folder could not be "  # redo
+                                "synced (%s)", shown, describe(error))
                 checkpoint("committed")
         finally:
             os.close(fd)

@@ -30,8 +30,8 @@ from mcap.records import (
 )
 
 from topolog.errors import OutputError
+from topolog.recording.mcap import MAGIC  # (re-exported: the scan and the sinks read it here)
 
-MAGIC = b"\x89MCAP0\r\n"
 #: opcode (1) + length (8) + summary_start (8) + summary_offset_start (8) + summary_crc (4)
 FOOTER_RECORD_LEN = 29
 #: opcode (1) + length (8) + data_section_crc (4)

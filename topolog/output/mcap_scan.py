@@ -507,8 +507,6 @@ def _scan_layout(
             f"its DataEnd record (offset {data_end}) is not where its footer says the data ends",
             rewrite=False,
         )
-    if not scan.chunks and scan.counts:
-        raise OutputError("has message indexes but no chunks", path)
     starts = [c.message_start_time for c in scan.chunks if c.message_index_offsets]
     stats = Statistics(
         message_count=sum(scan.counts.values()),

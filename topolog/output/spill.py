@@ -136,11 +136,6 @@ class MessageSpill:
             return None
         return min(r.first_time for r in runs), max(r.last_time for r in runs)
 
-    @property
-    def disk_bytes(self) -> int:
-        """Bytes the runs take on disk (headers included)."""
-        return sum(r.bytes_written for r in self._runs.values())
-
     # ------------------------------------------------------------------------------------ reading
     def merged(self) -> Iterator[tuple[int, int, int, bytes]]:
         """Yield every message as ``(log_time, channel_id, publish_time, data)``, sorted.

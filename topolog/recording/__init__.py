@@ -16,6 +16,7 @@ from typing import Any
 
 from topolog.errors import RecordingError
 from topolog.recording.frames import Frame, StreamInfo
+from topolog.recording.mcap import MAGIC as MCAP_MAGIC
 from topolog.recording.recording import Recording
 from topolog.recording.select import same_topic, select_cameras
 from topolog.recording.stats import ReadStats
@@ -23,7 +24,6 @@ from topolog.recording.stats import ReadStats
 __all__ = ["Frame", "ReadStats", "Recording", "StreamInfo", "detect_format", "open_recording",
            "same_topic", "select_cameras"]
 
-_MCAP_MAGIC = b"\x89MCAP0\r\n"
 _BAG_MAGIC = b"#ROSBAG V2.0\n"
 
 
@@ -92,7 +92,7 @@ def detect_format(path: str | Path) -> str:
             head = f.read(16)
     except OSError as error:
         raise RecordingError(f"cannot read it ({error.strerror})", p) from None
-    if head.startswith(_MCAP_MAGIC):
+    if head.startswith(MCAP_MAGIC):
         return "mcap"
     if head.startswith(_BAG_MAGIC):
         return "ros1bag"

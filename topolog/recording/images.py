@@ -130,7 +130,6 @@ _REDUCED_GRAY = {1: cv2.IMREAD_GRAYSCALE, 2: cv2.IMREAD_REDUCED_GRAYSCALE_2,
                  4: cv2.IMREAD_REDUCED_GRAYSCALE_4, 8: cv2.IMREAD_REDUCED_GRAYSCALE_8}
 # OpenCV >= 4.10 can hand back RGB directly, saving a colour conversion per frame.
 _RGB_FLAG: int = int(getattr(cv2, "IMREAD_COLOR_RGB", 0))
-_LITTLE = np.little_endian
 
 
 @dataclass(frozen=True)

@@ -181,11 +181,8 @@ class McapSource:
         try:
             self._file.seek(0)
             return SeekingReader(self._file, record_size_limit=max(size, 4096)).get_summary()
-        except (McapError, struct.error, ValueError, UnicodeDecodeError, EOFError) as error:
-            log.warning("%s: unreadable MCAP summary (%s); scanning the file instead",
-                        self.path, error)
-            return None
-        except Exception as error:  # noqa: BLE001 - any parse failure of a damaged summary
+        except Exception as error:  # noqa: BLE001 - McapError, struct.error, ValueError, ...:
+            # any parse failure of a damaged summary
             log.warning("%s: unreadable MCAP summary (%s); scanning the file instead",
                         self.path, error)
             return None
@@ -592,9 +589,6 @@ class McapSource:
 
 
 # ------------------------------------------------------------------------------------ as a Source
-_ENCODINGS = {"cdr": "cdr", "ros1": "ros1", "protobuf": "protobuf", "json": "json"}
-
-
 class McapFileSource:
     """:class:`~topolog.recording.source.Source` over an MCAP file."""
 

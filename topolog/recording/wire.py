@@ -112,7 +112,6 @@ def _held(stamp: int) -> int:
 
 
 _u32 = struct.Struct("<I").unpack_from
-_u32be = struct.Struct(">I").unpack_from
 
 
 def _fail(what: str, error: Exception) -> DecodeError:
