@@ -115,36 +115,62 @@ def prefix_digest(fd: int, cut: int) -> bytes:
 
 @dataclass(frozen=True)
 class Journal:
-    """A validated journal: the bytes to put back at ``cut`` (log then ``original_size`` long)."""
+    """A validated journal: the bytes to put back at ``cut`` (log then ``original_size`` long).
 
+    The payload stays in the journal file (``path``, from byte :data:`HEADER_LEN`), read in
+    pieces when restored: a re-annotation's journal holds the earlier annotations too, which
+    for a day-long log are far more than a run keeps in memory.
+    """
+
+    path: Path
     original_size: int
     cut: int
     prefix_sha256: bytes
-    payload: bytes
+
+    @property
+    def payload_size(self) -> int:
+        """Bytes of the payload (``original_size - cut``)."""
+        return self.original_size - self.cut
 
 
 def write_journal(log_path: Path, fd: int, *, original_size: int, cut: int) -> Path:
     """Back up bytes ``[cut, original_size)`` of the open log ``fd`` into its journal, durably.
 
+    The bytes are copied a piece at a time (memory does not grow with them); the checksum, which
+    the header holds before them, is written last, before the fsync and the rename.
+
     Returns
     -------
     Path
         The journal's final path.
+
+    Raises
+    ------
+    OutputError
+        The log's bytes cannot all be read (the caller removes the temporary journal).
+    OSError
+        The journal cannot be written.
     """
-    payload = os.pread(fd, original_size - cut, cut)
-    if len(payload) != original_size - cut:
-        raise OutputError(f"could not read its last {original_size - cut} bytes", log_path)
-    fields = _FIELDS.pack(JOURNAL_MAGIC, original_size, cut, len(payload), prefix_digest(fd, cut))
-    checksum = hashlib.sha256(fields + payload).digest()
+    size = original_size - cut
+    fields = _FIELDS.pack(JOURNAL_MAGIC, original_size, cut, size, prefix_digest(fd, cut))
+    digest = hashlib.sha256(fields)
     temp, final = journal_temp_path(log_path), journal_path(log_path)
     with open(temp, "wb") as out:
-        out.write(fields + checksum)
+        out.write(fields + bytes(32))  # the checksum's place, filled in below
         out.flush()
         checkpoint("journal_header")
-        for start in range(0, len(payload), PIECE):
-            out.write(payload[start : start + PIECE])
+        for start in range(0, size, PIECE):
+            want = min(PIECE, size - start)
+            piece = os.pread(fd, want, cut + start)
+            if len(piece) != want:
+                raise OutputError(f"could not read its last {size} bytes", log_path)
+            digest.update(piece)
+            out.write(piece)
             out.flush()
             checkpoint("journal_payload")
+        out.seek(_FIELDS.size)
+        out.write(digest.digest())
+        out.flush()
         os.fsync(out.fileno())
     checkpoint("journal_fsynced")
     os.replace(temp, final)
@@ -155,24 +181,51 @@ def write_journal(log_path: Path, fd: int, *, original_size: int, cut: int) -> P
 
 
 def read_journal(path: Path) -> Journal | None:
-    """Read and check a journal; ``None`` when it is damaged (wrong size, magic or checksum)."""
+    """Check a journal, reading it in pieces; ``None`` when it is damaged (size, magic, checksum).
+
+    Raises
+    ------
+    OutputError
+        The journal cannot be read.
+    """
     try:
-        data = path.read_bytes()
+        with open(path, "rb") as f:
+            head = f.read(HEADER_LEN)
+            if len(head) < HEADER_LEN:
+                return None
+            magic, original_size, cut, payload_size, prefix = _FIELDS.unpack_from(head, 0)
+            if (
+                magic != JOURNAL_MAGIC
+                or original_size != cut + payload_size
+                or os.fstat(f.fileno()).st_size != HEADER_LEN + payload_size
+            ):
+                return None
+            digest = hashlib.sha256(head[: _FIELDS.size])
+            while piece := f.read(PIECE):
+                digest.update(piece)
     except OSError as error:
         raise OutputError(f"cannot read the journal ({error.strerror})", path) from None
-    if len(data) < HEADER_LEN:
+    if digest.digest() != head[_FIELDS.size : HEADER_LEN]:
         return None
-    magic, original_size, cut, payload_size, prefix = _FIELDS.unpack_from(data, 0)
-    checksum = data[_FIELDS.size : HEADER_LEN]
-    payload = data[HEADER_LEN:]
-    if (
-        magic != JOURNAL_MAGIC
-        or payload_size != len(payload)
-        or original_size != cut + payload_size
-        or hashlib.sha256(data[: _FIELDS.size] + payload).digest() != checksum
-    ):
-        return None
-    return Journal(original_size=original_size, cut=cut, prefix_sha256=prefix, payload=payload)
+    return Journal(path=path, original_size=original_size, cut=cut, prefix_sha256=prefix)
+
+
+def _unreadable(log_path: Path, journal: Journal, error: OSError | str) -> OutputError:
+    why = error if isinstance(error, str) else (error.strerror or str(error))
+    return OutputError(f"cannot read the journal {journal.path.name} to restore from it ({why}); "
+                       "keep it and run topolog recover again", log_path)
+
+
+def _read_piece(log_path: Path, journal: Journal, backup: int, start: int) -> bytes:
+    """Return the payload's piece at ``start`` (:data:`PIECE` bytes, fewer at the end)."""
+    want = min(PIECE, journal.payload_size - start)
+    try:
+        piece = os.pread(backup, want, HEADER_LEN + start)
+    except OSError as error:
+        raise _unreadable(log_path, journal, error) from None
+    if len(piece) != want:
+        raise _unreadable(log_path, journal, f"it is {journal.payload_size - start} bytes short")
+    return piece
 
 
 def restore(log_path: Path, fd: int, journal: Journal) -> None:
@@ -181,7 +234,8 @@ def restore(log_path: Path, fd: int, journal: Journal) -> None:
     Raises
     ------
     OutputError
-        When the journal does not belong to this log (its bytes before the cut differ).
+        When the journal does not belong to this log (its bytes before the cut differ), or
+        cannot be read again (it is left in place: a later ``recover`` tries again).
     """
     size = os.fstat(fd).st_size
     if size < journal.cut or prefix_digest(fd, journal.cut) != journal.prefix_sha256:
@@ -190,9 +244,17 @@ def restore(log_path: Path, fd: int, journal: Journal) -> None:
             f"{journal_path(log_path).name} away if the log is known to be good",
             log_path,
         )
-    for start in range(0, len(journal.payload), PIECE):
-        pwrite_all(fd, journal.payload[start : start + PIECE], journal.cut + start)
-        checkpoint("restore_piece")
+    try:
+        backup = os.open(journal.path, os.O_RDONLY | os.O_CLOEXEC)
+    except OSError as error:
+        raise _unreadable(log_path, journal, error) from None
+    try:
+        for start in range(0, journal.payload_size, PIECE):
+            piece = _read_piece(log_path, journal, backup, start)
+            pwrite_all(fd, piece, journal.cut + start)  # (a failed write: OSError, as it is)
+            checkpoint("restore_piece")
+    finally:
+        os.close(backup)
     os.ftruncate(fd, journal.original_size)
     os.fsync(fd)
     checkpoint("restored")

@@ -157,11 +157,25 @@ def filesystem(url: str, error: type[TopologError] = RecordingError) -> tuple[An
         raise error(f"cannot open the object store ({explain(other)})", url) from None
 
 
+class _KeepFailed(Exception):
+    """The local disk refused the fetched bytes (full, or no temporary folder)."""
+
+
 class _Fetched:
-    """The byte ranges of a remote file fetched so far, kept in a sparse temporary file."""
+    """The byte ranges of a remote file fetched so far, kept in a sparse temporary file.
+
+    Raises
+    ------
+    _KeepFailed
+        The temporary file cannot be made, written or read (never a failed transfer: the
+        caller tells the two apart).
+    """
 
     def __init__(self) -> None:
-        self.file = tempfile.TemporaryFile(prefix="topolog-fetched-")  # noqa: SIM115 - close()
+        try:
+            self.file = tempfile.TemporaryFile(prefix="topolog-fetched-")  # noqa: SIM115 - close()
+        except OSError as error:
+            raise _KeepFailed from error
         # the fetched ranges [starts[i], ends[i]): sorted, disjoint, touching ones merged (one
         # per chunk read: bisected, a log of 10^5 chunks costs no quadratic walk)
         self.starts: list[int] = []
@@ -188,8 +202,12 @@ class _Fetched:
 
     def put(self, start: int, data: bytes) -> None:
         """Keep ``data``, fetched at ``start``."""
-        self.file.seek(start)
-        self.file.write(data)
+        try:
+            self.file.seek(start)
+            if self.file.write(data) != len(data):
+                raise OSError("short write")
+        except OSError as error:
+            raise _KeepFailed from error
         end = start + len(data)
         first = bisect.bisect_left(self.ends, start)  # the first range that ends at or after it
         last = first
@@ -202,8 +220,11 @@ class _Fetched:
 
     def get(self, start: int, end: int) -> bytes:
         """Return ``[start, end)`` (fetched already)."""
-        self.file.seek(start)
-        return self.file.read(end - start)
+        try:
+            self.file.seek(start)
+            return self.file.read(end - start)
+        except OSError as error:
+            raise _KeepFailed from error
 
     def close(self) -> None:
         """Delete the file."""
@@ -234,8 +255,12 @@ class RemoteFile:
         try:
             self._handle = fs.open(path, "rb", block_size=block_size, cache_type="blockcache",
                                    cache_options={"maxblocks": CACHED_BLOCKS})
+        except Exception as error:  # noqa: BLE001 - see explain()
+            raise RecordingError(f"cannot open ({explain(error)})", url) from None
+        try:
             self.size = int(self._handle.size)
         except Exception as error:  # noqa: BLE001 - see explain()
+            self._handle.close()  # (the handle would outlive the error otherwise)
             raise RecordingError(f"cannot open ({explain(error)})", url) from None
         cache: Any = getattr(self._handle, "cache", None)
         self._fetch: Any = None
@@ -262,7 +287,8 @@ class RemoteFile:
                 if len(data) < hi - lo:
                     break  # the object ended early
             return self._kept.get(start, end)
-        except OSError:  # no room on the local disk: fetch without keeping it
+        except _KeepFailed:  # no room on the local disk: fetch without keeping it (a failed
+            # transfer is not caught here: read() reports it, and it is not tried twice)
             if self._kept is not None:
                 self._kept.close()
             self._kept = None
