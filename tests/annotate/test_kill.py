@@ -176,6 +176,9 @@ def test_a_signal_while_the_log_is_cut_restores_it_at_once(
     proc = subprocess.Popen(
         [sys.executable, "-m", "topolog.cli", "annotate", str(path), "--no-progress"],
         env={**os.environ, SLOW_ENV: "0.25"},  # every checkpoint of the commit sleeps
+        # SIGINT at its default, whatever this test's parent ignored (a background job of a
+        # shell without job control starts with it ignored, and topolog keeps it so, as nohup)
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
         stdout=subprocess.DEVNULL,
         stderr=subprocess.PIPE,
         text=True,

@@ -5,6 +5,7 @@ from __future__ import annotations
 import os
 import signal
 import time
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -15,6 +16,18 @@ from topolog.output.interrupt import Terminated, shielded, terminate_as_exit
 from topolog.output.journal import journal_path, journal_temp_path
 
 SCHEMA = b'{"title": "t", "type": "object"}'
+
+
+@pytest.fixture(autouse=True)
+def _ctrl_c_raises() -> Iterator[None]:
+    """Give SIGINT Python's own handler, whatever the parent ignored.
+
+    A shell without job control starts a background job with SIGINT ignored, and an ignored
+    signal stays ignored (as under nohup, by design).
+    """
+    before = signal.signal(signal.SIGINT, signal.default_int_handler)
+    yield
+    signal.signal(signal.SIGINT, before)
 
 
 def _wait_for_signal() -> None:
