@@ -114,3 +114,21 @@ def test_output_names_are_distinct_for_distinct_logs(parts: list[tuple[str, str,
     for log, out in zip(logs, outs, strict=True):
         assert out.parent == Path("/out") and out.name.endswith(".topolog.mcap")
         assert out.name.startswith(log_stem(log))
+
+
+@pytest.mark.parametrize("command", ["batch", "evaluate"])
+def test_an_empty_path_is_refused_not_taken_for_the_current_folder(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, command: str
+) -> None:
+    # `topolog batch "$LOGS"` with LOGS unset would annotate every log under the current folder
+    from typer.testing import CliRunner
+
+    from topolog.cli import app
+
+    files = _tree(tmp_path)
+    monkeypatch.chdir(tmp_path)
+    before = {p: p.read_bytes() for p in files.values() if p.is_file()}
+    result = CliRunner().invoke(app, [command, ""])
+    assert result.exit_code == 2 and "an empty path was given" in result.output
+    assert {p: p.read_bytes() for p in before} == before
+    assert expand_inputs(["."])  # the current folder, when named, is still taken

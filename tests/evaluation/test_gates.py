@@ -63,6 +63,9 @@ def test_parse_names_and_refusals() -> None:
             Gate.parse(bad)
     with pytest.raises(ParameterError, match="--fail-over"):
         Gate.parse("recall", "over")
+    with pytest.raises(ParameterError, match="f1=0.5 and --fail-over f1=0.2 cannot both pass"):
+        parse_gates(["f1=0.5"], ["f1=0.2"])
+    assert len(parse_gates(["f1=0.5"], ["f1=0.5", "recall=0.1"])) == 3  # a band of one value
 
 
 def test_the_bound_itself_passes() -> None:

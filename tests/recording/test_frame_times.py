@@ -127,6 +127,9 @@ def test_a_times_file_is_tum_lines_kitti_lines_or_an_error(tmp_path: Path) -> No
     times = file_times(kitti, tmp_path, frames, [])
     assert [times.images[p] for p in frames] == [0, 103622400, 207244800]
     assert times.depths is None
+    kitti.write_bytes(b"\xef\xbb\xbf0\r\n0.5\r\n1\r\n")  # written by a Windows editor
+    assert [file_times(kitti, tmp_path, frames, []).images[p] for p in frames] == [
+        0, 500_000_000, 1_000_000_000]
     tum = tmp_path / "assoc.txt"  # associate.py: colour then depth on each line
     tum.write_text("1.5 rgb/000000.png 1.51 d0.png  # a comment\n2.5 000001.png 2.49 d1.png\n")
     depth = [tmp_path / "d0.png", tmp_path / "d1.png"]

@@ -15,7 +15,7 @@ from typer.testing import CliRunner
 from tests.paths import FIXTURES
 from tests.recording.helpers import shared
 from topolog.cli import app
-from topolog.errors import ParameterError, RecordingError
+from topolog.errors import OutputError, ParameterError, RecordingError
 from topolog.recording import open_recording
 from topolog.recording.importer import ImportResult, import_folder, read_intrinsics
 
@@ -174,3 +174,72 @@ def test_depth_maps_are_not_taken_for_colour_frames(tmp_path: Path) -> None:
         frames = list(rec.frames("/camera/image"))
     for f, rgb in zip(frames, colours, strict=True):
         np.testing.assert_array_equal(f.image, rgb)
+
+
+@pytest.mark.parametrize("given", ["intrinsics", "times"])
+def test_import_never_writes_over_a_file_it_reads_even_with_force(tmp_path: Path,
+                                                                  given: str) -> None:
+    folder, _, _ = _folder(tmp_path)
+    read = folder / ("k.txt" if given == "intrinsics" else "times.txt")
+    read.write_text(K_TEXT if given == "intrinsics" else "\n".join(str(i) for i in range(12)))
+    before = read.read_bytes()
+    source = {"intrinsics": read} if given == "intrinsics" else {"times": read}
+    with pytest.raises(OutputError, match="is what this command reads"):
+        import_folder(folder, read, rate_hz=None if given == "times" else 5.0,
+                      image_glob="img_*.png", force=True, **source)  # type: ignore[arg-type]
+    assert read.read_bytes() == before
+
+
+@pytest.mark.parametrize("compressed", [False, True])
+def test_an_empty_image_file_is_skipped_and_counted(tmp_path: Path, compressed: bool) -> None:
+    folder, _, _ = _folder(tmp_path)
+    (folder / "img_50.png").write_bytes(b"")
+    result = import_folder(folder, tmp_path / "o.mcap", rate_hz=5.0, image_glob="img_*.png",
+                           compressed=compressed)
+    assert (result.frames, result.skipped) == (6, 1)
+
+
+@pytest.mark.parametrize("side", [1, 4, 7, 8])
+def test_tiny_images_import_compressed_as_raw(tmp_path: Path, side: int) -> None:
+    folder = tmp_path / "frames"
+    folder.mkdir()
+    for i in range(3):
+        cv2.imwrite(str(folder / f"f{i}.png"), RNG.integers(0, 256, (side, side, 3), np.uint8))
+    counts = [import_folder(folder, tmp_path / f"{c}.mcap", rate_hz=5.0, compressed=c).frames
+              for c in (False, True)]
+    assert counts == [3, 3]
+
+
+@pytest.mark.parametrize(
+    ("text", "problem"),
+    [
+        ('{"fx": "nan", "fy": 1, "cx": 1, "cy": 1}', "finite numbers"),
+        ('{"fx": true, "fy": 1, "cx": 1, "cy": 1}', "finite numbers"),
+        ('{"fx": 0, "fy": 1, "cx": 1, "cy": 1}', "focal lengths must be > 0"),
+        ('{"fx": 1, "fy": 1, "cx": 1}', r"missing: cy"),
+        ('{"fx": 1, "fy": 1, "cx": 1, "cy": 1, "width": -5}', "whole number of pixels"),
+        ('{"fx": 1, "fy": 1, "cx": 1, "cy": 1, "width": 1e20}', "whole number of pixels"),
+        ('{"fx": 1, "fy": 1, "cx": 1, "cy": 1, "height": 64.7}', "whole number of pixels"),
+        ('{"fx": 1, "fy": 1, "cx": 1, "cy": 1, "D": "12"}', "D must be a list"),
+        ('{"fx": 1, "fy": 1, "cx": 1, "cy": 1, "D": [0.1, null]}', "D must be a list"),
+        ('{"fx": 1, "fy": 1, "cx": 1, "cy": 1, "distortion_model": 3}', "distortion_model"),
+        ("500 0 1\n0 nan 1\n0 0 1\n", "9 finite numbers"),
+        ("0 0 0\n0 0 0\n0 0 0\n", "focal lengths must be > 0"),
+        (b"\x89PNG\r\n\x1a\n\xff\xfe", "not a text file"),
+    ],
+)
+def test_intrinsics_that_would_put_nonsense_in_camera_info_are_refused(
+    tmp_path: Path, text: str | bytes, problem: str
+) -> None:
+    path = tmp_path / "k.json"
+    path.write_bytes(text if isinstance(text, bytes) else text.encode())
+    with pytest.raises(ParameterError, match=problem):
+        read_intrinsics(path)
+
+
+def test_intrinsics_accept_a_bom_numeric_strings_and_whole_floats(tmp_path: Path) -> None:
+    path = tmp_path / "k.json"
+    path.write_bytes(b"\xef\xbb\xbf" + json.dumps(
+        {"fx": "500", "fy": 500, "cx": 1, "cy": 2, "width": 640.0, "D": []}).encode())
+    k = read_intrinsics(path)
+    assert (k.K[0, 0], k.width, k.D) == (500.0, 640, (0.0,) * 5)

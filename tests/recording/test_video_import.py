@@ -16,6 +16,7 @@ from typer.testing import CliRunner
 
 from tests.paths import FIXTURES
 from topolog.cli import app
+from topolog.errors import OutputError
 from topolog.recording import open_recording, video_import
 from topolog.recording.video_import import import_video
 
@@ -106,6 +107,10 @@ def test_intrinsics_add_a_camera_info_per_picture(tmp_path: Path) -> None:
     for frame in frames:
         assert frame.camera is not None and frame.camera.K[0, 0] == 100.0
         assert (frame.camera.width, frame.camera.height) == (128, 96)
+    with pytest.raises(OutputError, match="is what this command reads"):  # even with force
+        import_video(tmp_path / "clip.mp4", tmp_path / "k.txt", intrinsics=tmp_path / "k.txt",
+                     force=True)
+    assert (tmp_path / "k.txt").read_text().startswith("100.0")
 
 
 # Display matrices as MP4's track header holds them (16.16 fixed point, the last 2.30): the one

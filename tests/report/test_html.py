@@ -195,6 +195,24 @@ def test_annotated_log_is_read_back(
 
 
 @needs_matplotlib
+def test_an_annotated_log_is_reported_on_the_method_asked_for(sim_log: Path,
+                                                             tmp_path: Path) -> None:
+    from topolog.annotate.job import annotate_log
+
+    annotated, gist_only = tmp_path / "all.mcap", tmp_path / "gist.mcap"
+    annotate_log(sim_log, output=annotated, progress=False)
+    annotate_log(sim_log, output=gist_only, progress=False, spec=RunSpec(method="gist"))
+    out = tmp_path / "r.html"
+    result = CliRunner().invoke(app, ["report", str(annotated), "-o", str(out), "--method", "gist"])
+    assert result.exit_code == 0, result.output
+    assert "not run" in _parse(out).text("bubble")
+    result = CliRunner().invoke(app, ["report", str(gist_only), "-o", str(out), "--method",
+                                      "place"])
+    assert result.exit_code == 2
+    assert f"{gist_only}: " in result.output and "has no place results" in result.output
+
+
+@needs_matplotlib
 def test_report_refuses_to_overwrite_the_log(sim_log: Path) -> None:
     with pytest.raises(OutputError, match="overwrite the log"):
         write_report(sim_log, sim_log)

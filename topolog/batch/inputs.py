@@ -87,7 +87,7 @@ def expand_inputs(
     Raises
     ------
     ParameterError
-        A plain path that does not exist, or nothing matched at all.
+        An empty path, a plain path that does not exist, or nothing matched at all.
     RecordingError
         A URL that cannot be listed (no such bucket, no credentials, ...).
     """
@@ -98,6 +98,9 @@ def expand_inputs(
     left_out = 0
     for pattern in patterns:
         text = str(pattern)
+        if not text.strip():  # Path("") is the current folder: every log under it
+            raise ParameterError("an empty path was given (an unset shell variable?): name the "
+                                 "logs, or '.' for every log under the current folder")
         if is_url(pattern):
             for url in expand_url(text, output_suffix=OUTPUT_SUFFIX, exclude=excluded_urls):
                 if url not in seen:

@@ -125,11 +125,21 @@ def parse_gates(fail_under: Sequence[str] = (), fail_over: Sequence[str] = ()) -
     Raises
     ------
     ParameterError
-        A flag :meth:`Gate.parse` refuses.
+        A flag :meth:`Gate.parse` refuses, or a floor above a ceiling on one metric (no value
+        could pass both: said before any work, not as a failed gate after it).
     """
-    return tuple(Gate.parse(t, "under") for t in fail_under) + tuple(
+    gates = tuple(Gate.parse(t, "under") for t in fail_under) + tuple(
         Gate.parse(t, "over") for t in fail_over
     )
+    for floor in (g for g in gates if g.kind == "under"):
+        for ceiling in (g for g in gates if g.kind == "over" and g.metric == floor.metric):
+            if floor.bound > ceiling.bound:
+                raise ParameterError(
+                    f"--fail-under {floor.metric}={floor.bound:g} and --fail-over "
+                    f"{ceiling.metric}={ceiling.bound:g} cannot both pass: no value is at least "
+                    f"{floor.bound:g} and at most {ceiling.bound:g}"
+                )
+    return gates
 
 
 def _shown(value: float, gate: Gate) -> str:

@@ -520,6 +520,21 @@ def baseline_for(truth: FrameTruth, metrics: Metrics, margins: Margins) -> Basel
     return random_baseline(truth.n_frames, count, truth, margins.frames, margin_s=margins.seconds)
 
 
+def check_method(camera: str, methods: Sequence[str], method: str,
+                 path: str | Path | None = None) -> None:
+    """Refuse a method that did not run on the camera (``all`` takes whichever did).
+
+    Raises
+    ------
+    EvaluationError
+        Naming the camera, the methods there are and how to get the one asked for.
+    """
+    if method != "all" and method not in methods:
+        raise EvaluationError(
+            f"{camera}: has no {method} results (methods: {', '.join(methods) or 'none'}); "
+            f"annotate with --method {method} or all", path)
+
+
 def evaluate_camera(
     results: CameraResults, truth: Truth, margins: Margins, method: str = "all"
 ) -> CameraEvaluation:
@@ -545,11 +560,7 @@ def evaluate_camera(
     if results.n_frames == 0:
         raise EvaluationError(f"{results.camera}: no decoded frames to evaluate")
     chosen = results.methods if method == "all" else (method,)
-    if method != "all" and method not in results.methods:
-        raise EvaluationError(
-            f"{results.camera}: has no {method} results (methods: "
-            f"{', '.join(results.methods) or 'none'}); annotate with --method {method} or all"
-        )
+    check_method(results.camera, results.methods, method)
     frame_truth = truth.at(results.log_times)
     methods: dict[str, MethodEvaluation] = {}
     for method in chosen:
@@ -598,6 +609,8 @@ def evaluate_log(
     the_truth = truth if isinstance(truth, Truth) else load_truth(truth, path)
     spec = spec or RunSpec()
     loaded = load_results(path, spec)
+    for results in loaded.cameras:
+        check_method(results.camera, results.methods, spec.method, path)
     return LogEvaluation(
         log=path,
         truth=the_truth.source,

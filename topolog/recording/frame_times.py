@@ -195,7 +195,7 @@ def file_times(path: Path, folder: Path, images: list[Path], depths: list[Path])
         finite non-negative number, or a file without paths has another count than the frames.
     """
     try:
-        text = path.read_text(errors="replace")
+        text = path.read_text(encoding="utf-8-sig", errors="replace")  # (a BOM is no time)
     except OSError as error:
         raise ParameterError(f"cannot read times: {error.strerror}", path) from None
     bare: list[Decimal] = []

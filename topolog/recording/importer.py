@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import json
 import logging
+import math
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -78,19 +79,79 @@ class ImportResult:
 _STAMP_LIMIT_NS = 2**31 * 1_000_000_000
 
 
+#: CameraInfo's width and height are uint32
+_SIZE_LIMIT = 2**32
+
+
+def _real(value: object) -> float | None:
+    """Return ``value`` as a finite float (a number or a numeric string), else None."""
+    if isinstance(value, bool):  # (JSON's true would read as 1.0)
+        return None
+    try:
+        number = float(value)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        return None
+    return number if math.isfinite(number) else None
+
+
+def _size(data: dict[object, object], key: str, p: Path) -> int:
+    value = data.get(key, 0)
+    number = _real(value)
+    if number is None or number != int(number) or not 0 <= number < _SIZE_LIMIT:
+        raise ParameterError(f"intrinsics {key} must be a whole number of pixels, 0 to 2^32 - 1; "
+                             f"got {value!r}", p)
+    return int(number)
+
+
+def _from_mapping(data: dict[object, object], p: Path) -> Intrinsics:
+    """Read the JSON/YAML form, every field checked (a NaN would reach CameraInfo as it is)."""
+    missing = [k for k in ("fx", "fy", "cx", "cy") if k not in data]
+    if missing:
+        raise ParameterError("intrinsics JSON/YAML needs numbers fx, fy, cx, cy (missing: "
+                             f"{', '.join(missing)})", p)
+    fx, fy, cx, cy = (_real(data[k]) for k in ("fx", "fy", "cx", "cy"))
+    if fx is None or fy is None or cx is None or cy is None:
+        raise ParameterError("intrinsics fx, fy, cx, cy must be finite numbers", p)
+    raw_d = data.get("D", data.get("d"))
+    d: tuple[float, ...] = (0.0,) * 5
+    if raw_d is not None and raw_d != []:  # (none, or an empty list: no distortion)
+        values = [_real(v) for v in raw_d] if isinstance(raw_d, (list, tuple)) else [None]
+        if any(v is None for v in values):
+            raise ParameterError(f"intrinsics D must be a list of finite numbers; got {raw_d!r}",
+                                 p)
+        d = tuple(v for v in values if v is not None)
+    model = data.get("distortion_model", "plumb_bob")
+    if not isinstance(model, str) or not model:
+        raise ParameterError(f"intrinsics distortion_model must be a name; got {model!r}", p)
+    k = np.array([[fx, 0.0, cx], [0.0, fy, cy], [0.0, 0.0, 1.0]])
+    return Intrinsics(_focal_checked(k, p), d, model, _size(data, "width", p),
+                      _size(data, "height", p))
+
+
+def _focal_checked(k: np.ndarray, p: Path) -> np.ndarray:
+    if not (k[0, 0] > 0 and k[1, 1] > 0):
+        raise ParameterError(f"intrinsics focal lengths must be > 0; got fx {k[0, 0]:g}, "
+                             f"fy {k[1, 1]:g}", p)
+    return k
+
+
 def read_intrinsics(path: str | Path) -> Intrinsics:
     """Read an intrinsics file (3x3 matrix text, or JSON/YAML with fx, fy, cx, cy).
 
     Raises
     ------
     ParameterError
-        The file is missing or holds neither form.
+        The file is missing, not text, or holds neither form; a value is not a finite number,
+        a focal length is not positive, or a size is not a whole number of pixels.
     """
     p = Path(path)
     try:
-        text = p.read_text()
+        text = p.read_text(encoding="utf-8-sig")
     except OSError as error:
         raise ParameterError(f"cannot read intrinsics: {error.strerror}", p) from None
+    except UnicodeDecodeError:
+        raise ParameterError("cannot read intrinsics: not a text file (a 3x3 matrix, or JSON/YAML "
+                             "with fx, fy, cx, cy)", p) from None
     data: object = None
     try:
         data = json.loads(text)
@@ -102,22 +163,12 @@ def read_intrinsics(path: str | Path) -> Intrinsics:
         except Exception:  # noqa: BLE001 - not YAML either: try the matrix form
             data = None
     if isinstance(data, dict):
-        try:
-            fx, fy, cx, cy = (float(data[k]) for k in ("fx", "fy", "cx", "cy"))
-            d = tuple(float(v) for v in (data.get("D") or data.get("d") or [0.0] * 5))
-            k = np.array([[fx, 0.0, cx], [0.0, fy, cy], [0.0, 0.0, 1.0]])
-            return Intrinsics(k, d, str(data.get("distortion_model", "plumb_bob")),
-                              int(data.get("width", 0)), int(data.get("height", 0)))
-        except (KeyError, TypeError, ValueError):
-            raise ParameterError("intrinsics JSON/YAML needs numbers fx, fy, cx, cy", p) from None
-    try:
-        values = [float(v) for v in text.split()]
-    except ValueError:
-        values = []
-    if len(values) != 9:
-        raise ParameterError("intrinsics must be a 3x3 matrix (9 numbers) or JSON/YAML with "
-                             "fx, fy, cx, cy", p)
-    return Intrinsics(np.array(values).reshape(3, 3))
+        return _from_mapping(data, p)
+    values = [_real(v) for v in text.split()]
+    if len(values) != 9 or any(v is None for v in values):
+        raise ParameterError("intrinsics must be a 3x3 matrix (9 finite numbers) or JSON/YAML "
+                             "with fx, fy, cx, cy", p)
+    return Intrinsics(_focal_checked(np.array(values, dtype=np.float64).reshape(3, 3), p))
 
 
 def _sorted(paths: list[Path]) -> list[Path]:
@@ -183,6 +234,16 @@ def list_frames(folder: Path, image_glob: str | None, depth_glob: str | None
     return _sorted(images), depth
 
 
+def _imdecode(data: np.ndarray, flags: int) -> np.ndarray | None:
+    """Decode with OpenCV; None for bytes it cannot decode (empty ones raise in OpenCV)."""
+    if data.size == 0:
+        return None
+    try:
+        return cv2.imdecode(data, flags)
+    except cv2.error:
+        return None
+
+
 def _read_colour(path: Path) -> np.ndarray | None:
     """Decode a colour file as topolog's reader decodes the same bytes (None: unreadable).
 
@@ -195,8 +256,7 @@ def _read_colour(path: Path) -> np.ndarray | None:
     if size is not None and size[0] * size[1] > MAX_PIXELS:
         return None
     jpeg = data[:2].tobytes() == b"\xff\xd8"
-    img: np.ndarray | None = cv2.imdecode(data, cv2.IMREAD_ANYCOLOR if jpeg else
-                                          cv2.IMREAD_UNCHANGED)
+    img = _imdecode(data, cv2.IMREAD_ANYCOLOR if jpeg else cv2.IMREAD_UNCHANGED)
     if img is None:
         return None
     if img.ndim == 2:
@@ -366,7 +426,9 @@ def import_folder(
         raise RecordingError("no PNG or JPEG frames found (check --images / --depth)", src)
     from topolog.output.targets import check_output
 
-    check_output(out_path, inputs=[*images, *depths])  # never over a frame, even with --force
+    times_file = None if times is None or str(times) in (NAMES, EXIF) else times
+    # never over a frame or a file it reads, even with --force
+    check_output(out_path, inputs=[*images, *depths, intrinsics, times_file])
     if rate_hz is not None and (len(images) - 1) * 1e9 / rate_hz >= _STAMP_LIMIT_NS:
         # a ROS 2 stamp's seconds are int32
         raise ParameterError(
@@ -405,8 +467,10 @@ def import_folder(
                 data = path.read_bytes()
                 size = compressed_size(data)
                 fmt = "png" if data[:4] == b"\x89PNG" else "jpeg"
-                if size is None or cv2.imdecode(np.frombuffer(data, np.uint8),
-                                                cv2.IMREAD_REDUCED_GRAYSCALE_8) is None:
+                # (an eighth-size decode proves the file whole at little cost; not below 8 px)
+                check = cv2.IMREAD_REDUCED_GRAYSCALE_8 if size and min(size) >= 8 else \
+                    cv2.IMREAD_GRAYSCALE
+                if size is None or _imdecode(np.frombuffer(data, np.uint8), check) is None:
                     log.warning("%s: unreadable image, skipped", path)
                     skipped += 1
                     continue

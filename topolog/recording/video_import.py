@@ -107,7 +107,7 @@ def import_video(
         raise RecordingError("no such video file", src)
     from topolog.output.targets import check_output
 
-    check_output(out_path, inputs=[src])
+    check_output(out_path, inputs=[src, intrinsics])
     if out_path.exists() and not force:
         raise OutputError("exists; pass --force to overwrite it", out_path)
     camera = read_intrinsics(intrinsics) if intrinsics else None

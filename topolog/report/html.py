@@ -271,7 +271,7 @@ def load_stream(log_path: Path, spec: RunSpec) -> LoadedStream:
         More than one camera asked for.
     """
     from topolog.channels.read import annotated_topics
-    from topolog.evaluation.logs import annotations_of, load_results
+    from topolog.evaluation.logs import annotations_of, check_method, load_results
     from topolog.pipeline import detect
     from topolog.recording import open_recording, select_cameras
 
@@ -296,6 +296,9 @@ def load_stream(log_path: Path, spec: RunSpec) -> LoadedStream:
                      variance=results.variance, place=results.descriptors.get("place"),
                      params=loaded.parameters, normalization=normalization)
     _check_same_events(methods, results, log_path)
+    check_method(results.camera, list(methods), spec.method, log_path)
+    if spec.method != "all":  # (the log stores every method it ran: show the one asked for)
+        methods = {spec.method: methods[spec.method]}
     stream = StreamResult(
         topic=results.camera, info=info, frame_indices=results.frame_indices,
         log_times=results.log_times, stamps=results.stamps,
