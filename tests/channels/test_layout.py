@@ -113,3 +113,25 @@ def test_layout_command_errors_are_one_line_exit_2(tmp_path: Path) -> None:
     assert result.exit_code == 2 and "no topolog channels" in result.output
     result = runner.invoke(app, ["layout", str(tmp_path / "missing.mcap")])
     assert result.exit_code == 2 and "Traceback" not in result.output
+
+
+def test_a_layout_that_cannot_be_written_leaves_the_earlier_one_whole(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import errno
+    import os
+
+    from topolog.channels.layout import foxglove_layout, write_layout
+    from topolog.errors import OutputError
+
+    out = tmp_path / "layout.json"
+    write_layout(out, foxglove_layout("/camera/image"))
+    before = out.read_bytes()
+
+    def full(fd: int) -> None:
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(os, "fsync", full)
+    with pytest.raises(OutputError, match="No space left"):
+        write_layout(out, foxglove_layout("/other/image"))
+    assert out.read_bytes() == before and [p.name for p in tmp_path.iterdir()] == ["layout.json"]

@@ -73,6 +73,8 @@ def test_merge_without_a_sidecar_or_of_a_url_is_a_clear_error(tmp_path: Path) ->
         merge_sidecar(log, tmp_path / "merged.mcap")
     with pytest.raises(OutputError, match="local files"):
         merge_sidecar("s3://bucket/run.mcap", tmp_path / "merged.mcap")
+    with pytest.raises(OutputError, match="nope.mcap: no such file"):
+        merge_sidecar(tmp_path / "nope.mcap", tmp_path / "merged.mcap")
     assert not (tmp_path / "merged.mcap").exists()
 
 
@@ -85,3 +87,41 @@ def test_merge_keeps_an_existing_output_unless_forced(tmp_path: Path) -> None:
     assert result.exit_code == 2 and out.read_bytes() == b"mine"
     result = runner.invoke(app, ["merge", str(log), "-o", str(out), "--force"])
     assert result.exit_code == 0 and out.read_bytes()[:8] == b"\x89MCAP0\r\n"
+
+
+@pytest.mark.parametrize("command", ["merge", "annotate", "live"])
+def test_a_pipe_is_never_replaced_by_an_mcap_output_even_with_force(tmp_path: Path,
+                                                                     command: str) -> None:
+    # written beside it and renamed over it, a device or a pipe would become a plain file
+    import os
+    import stat
+
+    from topolog.live.run import check_record
+
+    log = camera_log(tmp_path / "run.mcap", frames=12)
+    annotate_log(log, sidecar=True, progress=False)
+    pipe = tmp_path / "pipe.mcap"
+    os.mkfifo(pipe)
+    if command == "live":
+        with pytest.raises(OutputError, match="no regular file"):
+            check_record(pipe, overwrite=True)
+    else:
+        args = ["merge", str(log), "-o"] if command == "merge" else ["annotate", str(log),
+                                                                     "--output"]
+        result = runner.invoke(app, [*args, str(pipe), "--force"])
+        assert result.exit_code == 2 and "no regular file (a device or a pipe)" in result.output
+    assert stat.S_ISFIFO(os.lstat(pipe).st_mode)
+
+
+def test_an_output_through_a_symbolic_link_replaces_the_file_and_keeps_the_link(
+    tmp_path: Path,
+) -> None:
+    log = camera_log(tmp_path / "run.mcap", frames=12)
+    annotate_log(log, sidecar=True, progress=False)
+    (tmp_path / "kept").mkdir()
+    real, link = tmp_path / "kept" / "merged.mcap", tmp_path / "latest.mcap"
+    real.write_bytes(b"an older merge")
+    link.symlink_to(real)
+    result = runner.invoke(app, ["merge", str(log), "-o", str(link), "--force"])
+    assert result.exit_code == 0, result.output
+    assert link.is_symlink() and real.read_bytes()[:8] == b"\x89MCAP0\r\n"

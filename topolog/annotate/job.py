@@ -20,7 +20,7 @@ from topolog import __version__
 from topolog.annotate.progress import Progress
 from topolog.annotate.target import AnnotationTarget, current_sidecar, sidecar_target
 from topolog.errors import OutputError, RecordingError
-from topolog.output.targets import check_output
+from topolog.output.targets import renamed_output
 from topolog.pipeline import RunSpec, StreamResult, choose_methods, run_stream
 from topolog.recording.remote import describe_transfer
 
@@ -222,7 +222,7 @@ def annotate_log(
             # the log itself is a target only of an MCAP append in place (journaled); a sidecar
             # or a bag's conversion written over it would replace the recording
             reads = (source,) if sidecar or recording.format != "mcap" else ()
-            check_output(target, inputs=reads)
+            target = renamed_output(target, inputs=reads)
         streams = select_cameras(recording.streams(), spec.cameras, source)
         topics = [s.topic for s in streams]
         digest = run_digest(resolved, spec.method, topics, spec.depth)

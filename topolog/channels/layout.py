@@ -299,21 +299,17 @@ def _stack(ids: Sequence[str]) -> Any:
 
 
 def write_layout(path: str | Path, layout: dict[str, Any]) -> Path:
-    """Write a layout as JSON (stable key order, so regenerating gives the same file).
+    """Write a layout as JSON (stable key order, so regenerating gives the same file), whole.
 
     Raises
     ------
     OutputError
         When the file cannot be written.
     """
-    from topolog.output.targets import check_text_output
+    from topolog.output.atomic import write_text_file
 
     path = Path(path)
-    check_text_output(path)
-    try:
-        path.write_text(json.dumps(layout, indent=2) + "\n", encoding="utf-8")
-    except OSError as error:
-        raise OutputError(f"cannot write the layout ({error.strerror})", path) from None
+    write_text_file(path, (json.dumps(layout, indent=2) + "\n").encode("utf-8"))
     return path
 
 

@@ -129,11 +129,8 @@ def write_junit(path: str | Path, suite: SuiteEvaluation, gates: GateReport | No
     OutputError
         The file cannot be written.
     """
-    from topolog.output.atomic import atomic_output
-    from topolog.output.targets import check_text_output
+    from topolog.output.atomic import write_text_file
 
     target = Path(path)
-    check_text_output(target)
-    with atomic_output(target) as handle:
-        handle.write(junit_xml(suite, gates) + b"\n")
+    write_text_file(target, junit_xml(suite, gates) + b"\n")
     return target

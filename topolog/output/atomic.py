@@ -23,13 +23,10 @@ def atomic_output(dst: Path) -> Iterator[BinaryIO]:
     the file it names is replaced (the link stays), or written through when it is a pipe. A path
     that is no file name or a folder is refused (:func:`~topolog.output.targets.check_output`).
     """
-    from topolog.output.targets import check_output
+    from topolog.output.targets import check_output, followed
 
     check_output(dst)
-    if os.path.islink(dst):
-        real = Path(os.path.realpath(dst))
-        if os.path.isfile(real) or not os.path.exists(dst):  # a file, or a link to none yet
-            dst = real  # replaced where it lies, under a temporary name beside it: the link stays
+    dst = followed(dst)  # replaced where it lies, under a temporary name beside it: the link stays
     if os.path.exists(dst) and not os.path.isfile(dst):
         try:
             with open(dst, "wb") as f:
@@ -55,6 +52,22 @@ def atomic_output(dst: Path) -> Iterator[BinaryIO]:
         with contextlib.suppress(OSError):
             tmp.unlink()
         raise
+
+
+def write_text_file(path: Path, data: bytes) -> None:
+    """Write a report, a layout or a JUnit file whole or not at all (:func:`atomic_output`).
+
+    Raises
+    ------
+    OutputError
+        What :func:`~topolog.output.targets.check_text_output` refuses (a recording there, a
+        folder, no file name), or the file cannot be written.
+    """
+    from topolog.output.targets import check_text_output
+
+    check_text_output(path)
+    with atomic_output(path) as handle:
+        handle.write(data)
 
 
 def _blamed(error: OSError, dst: Path, tmp: Path) -> TopologError:

@@ -61,11 +61,14 @@ def merge_sidecar(
         if location is not None and is_url(location):
             raise OutputError("merge works on local files; download the log and sidecar first",
                               location)
-    from topolog.output.targets import check_output
+    from topolog.output.targets import renamed_output
 
     log_path = Path(log_path)
+    if not log_path.is_file():
+        raise OutputError("no such file" if not log_path.exists() else
+                          "is not a file: merge takes an MCAP log", log_path)
     side = Path(sidecar) if sidecar is not None else Path(sidecar_path(log_path))
-    check_output(Path(output), inputs=(log_path, side))
+    output = renamed_output(Path(output), inputs=(log_path, side))
     if not side.exists():
         raise OutputError(f"has no sidecar (no {side}); run `topolog annotate --sidecar` first",
                           log_path)

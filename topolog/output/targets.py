@@ -78,6 +78,41 @@ def check_output(path: Path, *, inputs: Iterable[Path | str | None] = ()) -> Non
                               path)
 
 
+def followed(path: Path) -> Path:
+    """Return the file a symbolic link names when that is a file or nothing yet; else ``path``.
+
+    A file written under a temporary name and renamed is renamed to this, so that the link stays
+    and the file it names is replaced (a link to a device or a pipe is left to the caller).
+    """
+    if os.path.islink(path):
+        real = Path(os.path.realpath(path))
+        if os.path.isfile(real) or not os.path.exists(path):  # a file, or a link to none yet
+            return real
+    return path
+
+
+def renamed_output(path: Path, *, inputs: Iterable[Path | str | None] = ()) -> Path:
+    """:func:`check_output` for a file made beside its name and renamed into place (an MCAP).
+
+    Returns
+    -------
+    Path
+        Where to rename it: :func:`followed`.
+
+    Raises
+    ------
+    OutputError
+        As :func:`check_output`, or the path is a device, a pipe or a socket: renamed over, it
+        would become a plain file (``/dev/null`` replaced for every program on the machine).
+    """
+    check_output(path, inputs=inputs)
+    target = followed(path)
+    if os.path.exists(target) and not os.path.isfile(target):
+        raise OutputError("is no regular file (a device or a pipe): the MCAP is written beside "
+                          "it and renamed over it, which would replace it; name a file", path)
+    return target
+
+
 def check_text_output(path: Path, *, inputs: Iterable[Path | str | None] = ()) -> None:
     """:func:`check_output`, and refuse to write text over an existing recording.
 

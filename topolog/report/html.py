@@ -375,12 +375,9 @@ def decode_frames(
 
 def write_text(path: Path, text: str) -> None:
     """Write ``text`` as UTF-8 under a temporary name and rename it into place."""
-    from topolog.output.atomic import atomic_output
-    from topolog.output.targets import check_text_output
+    from topolog.output.atomic import write_text_file
 
-    check_text_output(path)
-    with atomic_output(path) as handle:
-        handle.write(text.encode("utf-8"))
+    write_text_file(path, text.encode("utf-8"))
 
 
 # --------------------------------------------------------------------------------------- assembly
