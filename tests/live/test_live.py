@@ -138,3 +138,36 @@ def test_a_recording_whose_commit_fails_leaves_the_earlier_one(
             pass
     assert record.read_bytes() == b"yesterday's recording"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["live.mcap"]
+
+
+def test_an_interrupt_during_the_recordings_commit_is_taken_once_it_is_in_place(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, caplog: pytest.LogCaptureFixture
+) -> None:
+    import os
+    import signal
+
+    from topolog.live.run import _RecordFile
+    from topolog.output import AnnotationSink
+
+    before = signal.signal(signal.SIGINT, signal.default_int_handler)
+    real_commit = AnnotationSink.commit
+
+    def interrupted_commit(self: AnnotationSink) -> None:
+        os.kill(os.getpid(), signal.SIGINT)  # a Ctrl-C in the middle of the commit
+        time.sleep(0.05)
+        real_commit(self)
+
+    monkeypatch.setattr(AnnotationSink, "commit", interrupted_commit)
+    record = tmp_path / "live.mcap"
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            with _RecordFile(record):
+                pass
+        assert record.read_bytes()[:8] == b"\x89MCAP0\r\n"  # finished, then interrupted
+        with pytest.raises(KeyboardInterrupt):  # one during the finishing: nothing written
+            with _RecordFile(tmp_path / "second.mcap"):
+                raise KeyboardInterrupt
+    finally:
+        signal.signal(signal.SIGINT, before)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["live.mcap"]
+    assert "interrupted again while finishing: the recording is not written" in caplog.text

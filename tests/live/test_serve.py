@@ -123,6 +123,9 @@ def test_status_and_the_final_report_say_how_the_run_kept_up(served: tuple) -> N
     (["live", "http://127.0.0.1:1", "--camera", CAMERA, "--port", "0"], "http://127.0.0.1:1"),
     (["live", "ws://127.0.0.1:1", "--camera", CAMERA, "--port", "0", "--connect-timeout", "0.5"],
      "ws://127.0.0.1:1"),
+    (["live", "ws://127.0.0.1:99999", "--camera", CAMERA, "--port", "0"], "not a valid URL"),
+    (["live", "ws://[bad", "--camera", CAMERA, "--port", "0"], "not a valid URL"),
+    (["live", "ws://:80", "--camera", CAMERA, "--port", "0"], "names no host"),
 ])
 def test_bad_input_is_one_line_and_exit_2(args: list[str], named: str) -> None:
     result = CliRunner().invoke(app, args)

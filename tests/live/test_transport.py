@@ -238,3 +238,16 @@ def test_a_bad_url_stops_the_client_instead_of_retrying() -> None:
     client._thread.join(5)
     assert client.closed and "InvalidURI" in client.last_error
     assert list(client.messages()) == []
+
+
+def test_the_url_of_a_server_on_ipv6_puts_the_address_in_brackets() -> None:
+    if not socket.has_ipv6:
+        pytest.skip("this machine has no IPv6")
+    try:
+        server = LiveServer("::1", 0)
+    except Exception as error:  # noqa: BLE001 - no ::1 on this host (IPv6 disabled)
+        pytest.skip(f"cannot listen on ::1 here ({error})")
+    with server:
+        assert server.url == f"ws://[::1]:{server.port}"
+        client = LiveClient(server.url)  # what the printed URL is for
+        client.close()

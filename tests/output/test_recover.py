@@ -12,6 +12,7 @@ import pytest
 from typer.testing import CliRunner
 
 from tests.output.mcapgen import make_plain_mcap
+from tests.paths import FIXTURES
 from topolog.cli import app
 from topolog.errors import OutputError
 from topolog.output import AnnotationSink, recover
@@ -133,6 +134,40 @@ def test_info_on_a_log_cut_short_by_an_interrupted_append_says_how_to_restore_it
     _interrupted(path)
     result = runner.invoke(app, ["info", str(path)])
     assert "a.mcap.topolog-journal" in result.output and "topolog recover" in result.output
+
+
+def test_info_on_a_log_being_appended_to_says_wait_not_recover(tmp_path: Path) -> None:
+    from topolog.output.lock import LogLock
+
+    path = make_plain_mcap(tmp_path / "a.mcap", n=5)
+    fd = os.open(path, os.O_RDWR)
+    try:  # a journal on disk, the log whole yet: an append in its first steps
+        write_journal(path, fd, original_size=path.stat().st_size, cut=path.stat().st_size - 300)
+    finally:
+        os.close(fd)
+    lock = LogLock(path)  # what the appending process holds
+    try:
+        result = runner.invoke(app, ["info", str(path)])
+    finally:
+        lock.release()
+    assert result.exit_code == 0, result.output
+    assert f"pid {os.getpid()}?" in result.output and "wait for it to finish" in result.output
+    assert "topolog recover" not in result.output
+
+
+@pytest.mark.parametrize("command", ["layout", "serve"])
+def test_layout_and_serve_say_that_an_append_was_interrupted(tmp_path: Path,
+                                                             command: str) -> None:
+    from topolog.annotate.job import annotate_log
+
+    log = tmp_path / "run.mcap"
+    log.write_bytes((FIXTURES / "office_pano.mcap").read_bytes())
+    annotate_log(log, progress=False)
+    _interrupted(log, tail=10)  # (the summary cut into: the layout still reads the channels)
+    args = (["layout", str(log), "-o", str(tmp_path / "l.json")] if command == "layout" else
+            ["serve", str(log), "--port", "0", "--speed", "1000", "--linger", "0"])
+    result = runner.invoke(app, args)
+    assert "run.mcap.topolog-journal" in result.output and "topolog recover" in result.output
 
 
 def test_a_read_only_log_is_never_modified_even_by_root(tmp_path: Path) -> None:

@@ -140,10 +140,13 @@ def layout(
     )
     from topolog.errors import ParameterError
     from topolog.evaluation.logs import annotated_mcap
+    from topolog.output.journal import unfinished_append
     from topolog.pipeline.options import METHODS
 
     methods: tuple[str, ...] = METHODS
     log = None if log is None else annotated_mcap(log)  # its sidecar, when it has one
+    if log is not None and (note := unfinished_append(log)) is not None:
+        logging.getLogger("topolog").warning("%s: %s", log, note)
     if camera is None:
         if log is None:
             raise ParameterError("give --camera TOPIC or an annotated LOG to take it from")

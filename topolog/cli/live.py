@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import logging
 import math
+import urllib.parse
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated
 
@@ -93,10 +95,13 @@ def serve(
 
     spec = run_spec(camera=camera, depth=depth, method=method, params_file=params_file,
                     param=param, realtime=True, speed=speed)
+    from topolog.output.journal import unfinished_append
     from topolog.recording import open_recording, select_cameras
 
     with open_recording(log) as recording:  # a bad log fails before the server starts
         select_cameras(recording.streams(), spec.cameras, log)
+    if (note := unfinished_append(log)) is not None:
+        logging.getLogger("topolog").warning("%s: %s", log, note)
     with start_server(host, port, f"topolog serve {log.name}") as server:
         result = serve_log(log, spec, server, drop_when_late=drop_when_late, wait=wait)
         time.sleep(max(0.0, linger))  # the server sends from its own queues: let them drain
@@ -131,6 +136,13 @@ def live(
 
     if not url.startswith(("ws://", "wss://")):
         raise ParameterError(f"{url!r} is not a ws:// or wss:// URL")
+    try:  # a bad port or host is said as such, not as a server that did not answer
+        parts = urllib.parse.urlsplit(url)
+        parts.port  # noqa: B018 - raises for a port out of 0-65535
+    except ValueError as error:
+        raise ParameterError(f"{url!r} is not a valid URL ({error})") from None
+    if not parts.hostname:
+        raise ParameterError(f"{url!r} names no host (ws://HOST:PORT)")
     for name, seconds in (("--connect-timeout", connect_timeout), ("--idle", idle)):
         if seconds is not None and not (math.isfinite(seconds) and seconds > 0):
             raise ParameterError(f"{name} must be a positive number of seconds, got {seconds}")

@@ -20,17 +20,11 @@ def info(
 ) -> None:
     """List the image and depth streams of a recording."""
     from topolog.errors import RecordingError, TopologError
-    from topolog.output.journal import pending_journal
+    from topolog.output.journal import unfinished_append
     from topolog.recording import open_recording
     from topolog.recording.remote import describe_transfer, is_url
 
-    journal = None if is_url(log) else pending_journal(Path(log))
-    hint = (
-        f"an interrupted topolog annotate left {journal.name} beside it, so the log may be cut "
-        f"short: run `topolog recover {log}` to restore it"
-        if journal is not None
-        else ""
-    )
+    hint = ("" if is_url(log) else unfinished_append(log)) or ""
     try:
         with open_recording(log if is_url(log) else Path(log)) as recording:
             streams = recording.streams()

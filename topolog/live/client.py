@@ -247,8 +247,9 @@ class LiveClient:
             backoff = self._min_backoff
             with self._cond:
                 self._ws = ws
-            if self._stop.is_set():
-                ws.close()
+            if self._stop.is_set():  # closed while it connected
+                with ws:  # (closes it; websockets >= 17 warns at a close() outside the context)
+                    pass
                 break
             self.subprotocol = ws.subprotocol
             try:

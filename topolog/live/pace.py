@@ -14,6 +14,7 @@ loses).
 
 from __future__ import annotations
 
+import logging
 import queue
 import threading
 import time
@@ -23,6 +24,8 @@ from typing import Any
 from topolog.output.interrupt import Terminated
 from topolog.pipeline.run import PaceClock
 from topolog.recording.frames import Frame
+
+log = logging.getLogger(__name__)
 
 _END = object()
 
@@ -110,6 +113,8 @@ class FrameQueue:
                         raise
                     self.ended = ("interrupted" if isinstance(interrupt, KeyboardInterrupt)
                                   else f"stopped by {interrupt.name}")
+                    log.warning("stream %s: finishing its places and what is recorded (a second "
+                                "interrupt stops at once, writing nothing)", self.ended)
                     return
                 if self.drop_when_late:
                     while item is not _END and not isinstance(item, BaseException):

@@ -180,23 +180,31 @@ def serve_log(path: str | Path, spec: RunSpec, server: LiveServer, *,
     return result
 
 
-def check_record(record: Path, overwrite: bool) -> None:
+def check_record(record: Path, overwrite: bool) -> Path:
     """Refuse a ``--record`` file that cannot be written, before anything connects.
+
+    Returns
+    -------
+    Path
+        Where the recording goes (the file a symbolic link names: the link stays).
 
     Raises
     ------
     OutputError
-        ``record`` is no file name or a folder, exists (without ``overwrite``), or has no parent
-        folder.
+        ``record`` is no file name, a folder, a device or a pipe, exists (without
+        ``overwrite``), or its folder is missing or not writable.
     """
     from topolog.errors import OutputError
-    from topolog.output.targets import check_output
+    from topolog.output.targets import renamed_output
 
-    check_output(record)
+    target = renamed_output(record)
     if os.path.exists(record) and not overwrite:
         raise OutputError("exists; pass --force to overwrite it", record)
-    if not os.path.isdir(record.parent):
+    if not os.path.isdir(target.parent):
         raise OutputError("has no such parent directory", record)
+    if not os.access(target.parent, os.W_OK):
+        raise OutputError("cannot be written: its folder is not writable", record)
+    return target
 
 
 def live_run(url: str, spec: RunSpec, server: LiveServer, *, depth: str | None = None,
@@ -243,7 +251,7 @@ def live_run(url: str, spec: RunSpec, server: LiveServer, *, depth: str | None =
 
     camera = spec.cameras[0]
     if record is not None:
-        check_record(record, overwrite)
+        record = check_record(record, overwrite)
     info_topic = _info_topic(camera)
     topics = [camera, info_topic] + ([depth] if depth else [])
     result = LiveResult()
@@ -311,13 +319,21 @@ class _RecordFile:
             raise
 
     def __exit__(self, exc_type: Any, exc: Any, tb: Any) -> None:
+        from topolog.output.interrupt import Terminated, shielded
+
         assert self.temporary is not None
+        if exc_type is not None and issubclass(exc_type, (KeyboardInterrupt, Terminated)):
+            # (a second Ctrl-C while the places were being finished after the first one)
+            log.warning("%s: interrupted again while finishing: the recording is not written",
+                        self.record)
         try:
-            self._sink.__exit__(exc_type, exc, tb)  # the commit, or the rollback
+            if exc_type is None:
+                with shielded():  # a Ctrl-C now is taken once the recording is in place
+                    self._sink.__exit__(None, None, None)
+                    os.replace(self.temporary, self.record)
+                return
+            self._sink.__exit__(exc_type, exc, tb)  # the rollback
         except BaseException:
             self.temporary.unlink(missing_ok=True)
             raise
-        if exc_type is None:
-            os.replace(self.temporary, self.record)
-        else:
-            self.temporary.unlink(missing_ok=True)
+        self.temporary.unlink(missing_ok=True)

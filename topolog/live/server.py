@@ -153,7 +153,9 @@ class LiveServer:
     @property
     def url(self) -> str:
         """``ws://HOST:PORT`` to give a client (or ``tools/viewer/check.py --ws``)."""
-        host = "127.0.0.1" if self.host in ("0.0.0.0", "") else self.host
+        host = {"0.0.0.0": "127.0.0.1", "": "127.0.0.1", "::": "::1"}.get(self.host, self.host)
+        if ":" in host:  # an IPv6 address goes in brackets (RFC 3986)
+            host = f"[{host.strip('[]')}]"
         return f"ws://{host}:{self.port}"
 
     def close(self) -> None:

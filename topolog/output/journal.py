@@ -98,6 +98,25 @@ def pending_journal(log_path: str | Path) -> Path | None:
         return None
 
 
+def unfinished_append(log_path: str | Path) -> str | None:
+    """Say what a journal beside ``log_path`` means for a command that only reads it; else None.
+
+    An append in place is going on (its process holds the log's lock: wait), or one was
+    interrupted (the log may be cut short: ``topolog recover``).
+    """
+    from topolog.output.lock import appending_process
+
+    journal = pending_journal(log_path)
+    if journal is None:
+        return None
+    who = appending_process(Path(os.path.realpath(log_path)))
+    if who is not None:
+        return (f"is being annotated in place by another process ({who}), so what is read now may "
+                "change; wait for it to finish")
+    return (f"an interrupted topolog annotate left {journal.name} beside it, so the log may be cut "
+            f"short: run `topolog recover {log_path}` to restore it")
+
+
 def fsync_dir(path: Path) -> None:
     """Flush a directory to disk (``fsync``) so that a rename or unlink in it is durable."""
     fd = os.open(path, os.O_RDONLY)

@@ -76,3 +76,27 @@ class LogLock:
         if self.fd >= 0:
             os.close(self.fd)
             self.fd = -1
+
+
+def appending_process(path: Path) -> str | None:
+    """Say who holds ``path``'s exclusive lock (an append in place now), or None if nobody does.
+
+    Returns
+    -------
+    str or None
+        ``"pid N?"`` or ``"pid unknown"``; None when the lock is free or cannot be asked for.
+    """
+    try:
+        fd = os.open(path, os.O_RDONLY | os.O_CLOEXEC)
+    except OSError:
+        return None
+    try:
+        fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
+    except BlockingIOError:
+        pid = _holder_pid(fd)
+        return f"pid {pid}?" if pid is not None else "pid unknown"
+    except OSError:
+        return None
+    finally:
+        os.close(fd)  # (the shared lock, if taken, goes with it)
+    return None
