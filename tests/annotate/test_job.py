@@ -340,16 +340,35 @@ def test_summary_counts_agree_with_their_nouns(fixture_copy: Copy) -> None:
         assert (plural == "") == (n == "1"), f"{n} {noun}{plural}"
 
 
-def test_leftovers_of_a_killed_bag_conversion_do_not_block_the_next_run(
+def test_leftovers_of_a_killed_bag_conversion_are_removed_and_no_one_elses(
     fixture_copy: Copy,
 ) -> None:
+    # a conversion killed (SIGKILL, the out-of-memory killer) leaves a copy as large as the bag
+    import os
+    import subprocess
+    import sys
+
+    from topolog.fileio import _host
     from topolog.output.journal import journal_path
 
     log = fixture_copy("office_ros1.bag")
-    temporary = log.parent / "office_ros1.topolog.mcap.tmp"
-    temporary.write_bytes(b"half a conversion")
-    journal_path(temporary).write_bytes(b"a journal of some other file")
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"],
+                          capture_output=True, text=True, check=True).stdout.strip()
+    name = ".office_ros1.topolog.mcap.topolog-{}@{}-0123abcd.tmp"
+    killed = log.parent / name.format(dead, _host())
+    left = [killed, journal_path(killed), log.parent / f".{killed.name}.topolog-{dead}@x-1.tmp"]
+    for path in left:
+        path.write_bytes(b"half a conversion")
+    kept = [log.parent / name.format(os.getpid(), _host()),  # a run still going
+            log.parent / name.format(dead, "another-machine"),  # a pid means nothing here
+            log.parent / "office_ros1.topolog.mcap.tmp"]  # the user's own file
+    for path in kept:
+        path.write_bytes(b"not ours to remove")
     result = runner.invoke(app, ["annotate", str(log), "--no-progress", "--method", "gist"])
     assert result.exit_code == 0, result.output
     assert (log.parent / "office_ros1.topolog.mcap").is_file()
-    assert not temporary.exists() and not journal_path(temporary).exists()
+    assert not killed.exists() and not journal_path(killed).exists()
+    assert all(p.read_bytes() == b"not ours to remove" for p in kept)
+    assert "office_ros1.topolog.mcap.tmp" not in result.output  # the final name is said
+    hidden = {p.name for p in log.parent.iterdir() if p.name.startswith(".")}
+    assert hidden == {p.name for p in kept if p.name.startswith(".")}  # left[2] went too

@@ -286,3 +286,37 @@ def test_compressed_depth_header_is_checked() -> None:
     rvl = struct.pack("<iff", 2, 0.0, 0.0) + b"\x00" * 20
     with pytest.raises(DecodeError, match="RVL"):
         decode_compressed("16UC1; compressedDepth rvl", rvl)
+
+
+def test_a_damaged_chunk_of_a_ros1_bag_is_skipped_and_the_rest_read(
+    tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    # One chunk that does not decompress ended the read, and the conversion refused the bag:
+    # the chunks after it were lost with it.
+    from rosbags.highlevel import AnyReader
+
+    from topolog.recording.convert import to_mcap
+
+    with AnyReader([FIXTURES / "office_ros1.bag"]) as reader:
+        chunks = list(reader.readers[0].chunk_infos)  # (close() empties them)
+        header = reader.readers[0].chunks[chunks[1].pos]
+        total = sum(1 for _ in reader.messages())
+    assert len(chunks) >= 3
+    bag = tmp_path / "run.bag"
+    data = bytearray((FIXTURES / "office_ros1.bag").read_bytes())
+    for at in range(header.datapos + 100, header.datapos + header.datasize - 100, 997):
+        data[at] ^= 0x5A  # (lz4: the chunk no longer decompresses)
+    bag.write_bytes(bytes(data))
+    with caplog.at_level(logging.WARNING), open_recording(bag) as rec:
+        (stream,) = [s for s in rec.streams() if not s.is_depth]
+        frames = list(rec.frames(stream.topic, depth=None))
+        stats = rec.stats
+    assert stats.corrupt_chunks == [chunks[1].pos] and not stats.truncated
+    assert 0 < len(frames) < stream.message_count
+    assert any(f.log_time > chunks[1].end_time for f in frames)  # read on after the damage
+    assert any(f"skipped the damaged chunk at byte {chunks[1].pos}" in r.getMessage()
+               for r in caplog.records)
+    to_mcap(bag, tmp_path / "copy.mcap")  # the copy holds the rest
+    with open(tmp_path / "copy.mcap", "rb") as f:
+        copied = sum(1 for _ in make_reader(f).iter_messages())
+    assert 0 < copied < total

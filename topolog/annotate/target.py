@@ -121,18 +121,25 @@ class AnnotationTarget:
                                                     log_file=self.log_file)
         if self.format == "mcap":
             return lambda: AnnotationSink.open(self.source, output=self.target, force=True)
-        from topolog.output.journal import journal_path, journal_temp_path
+        from topolog.fileio import exclusive_temp, remove_dead_temps
         from topolog.recording.convert import to_mcap
 
         assert isinstance(self.target, Path) and isinstance(self.source, Path)
         if self.target.exists() and not self.overwrite and not self._own_conversion():
             raise OutputError("exists; pass --force to overwrite it", self.target)
-        self.temporary = self.target.with_name(self.target.name + ".tmp")
-        # A run killed earlier may have left its temporary conversion and that file's journal:
-        # both are ours (the user's bag is never written to), so start afresh.
-        for leftover in (journal_path(self.temporary), journal_temp_path(self.temporary)):
-            leftover.unlink(missing_ok=True)
-        to_mcap(self.source, self.temporary)
+        # The conversion is annotated under a name of its own (two runs of one bag never share
+        # one); what runs killed before left there (a copy as large as the bag, its journal) goes.
+        remove_dead_temps(self.target)
+        try:
+            fd, self.temporary = exclusive_temp(self.target)
+        except OSError as error:
+            raise OutputError(f"cannot write ({error.strerror or error})", self.target) from None
+        os.close(fd)
+        try:
+            to_mcap(self.source, self.temporary, shown=self.target)
+        except BaseException:
+            self.temporary.unlink(missing_ok=True)
+            raise
         temporary = self.temporary
         return lambda: AnnotationSink.open(temporary, output=None, force=True)
 

@@ -300,9 +300,10 @@ class _RecordFile:
         from mcap.writer import Writer
 
         from topolog.errors import OutputError
-        from topolog.fileio import exclusive_temp
+        from topolog.fileio import exclusive_temp, remove_dead_temps
         from topolog.output import AnnotationSink
 
+        remove_dead_temps(self.record)
         try:
             fd, self.temporary = exclusive_temp(self.record)
         except OSError as error:

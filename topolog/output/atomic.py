@@ -9,7 +9,7 @@ from pathlib import Path
 from typing import BinaryIO
 
 from topolog.errors import OutputError, RecordingError, TopologError
-from topolog.fileio import exclusive_temp
+from topolog.fileio import exclusive_temp, remove_dead_temps
 
 
 @contextlib.contextmanager
@@ -34,6 +34,7 @@ def atomic_output(dst: Path) -> Iterator[BinaryIO]:
         except OSError as error:
             raise _blamed(error, dst, dst) from None
         return
+    remove_dead_temps(dst)
     try:
         fd, tmp = exclusive_temp(dst)
     except OSError as error:  # (it names the temporary file: the output's, whatever it says)

@@ -58,7 +58,7 @@ from mcap.records import (
 )
 
 from topolog.errors import OutputError
-from topolog.fileio import exclusive_temp, pwrite_all
+from topolog.fileio import exclusive_temp, pwrite_all, remove_dead_temps
 from topolog.output.append_base import (
     APPEND_FORMAT,
     RESERVED_KEYS,
@@ -344,6 +344,7 @@ class AnnotationSink:
             if target is not None and layout.rewrite:
                 # a name of its own, created exclusively: never another run's copy, nor a file
                 # of the user's (see PrefixCopy for the copy of a log that needs no rewrite)
+                remove_dead_temps(target)
                 fd, rewritten = exclusive_temp(target)
                 log.warning(
                     "%s: %s; the copy rewrites its messages into new indexed chunks",

@@ -43,7 +43,8 @@ def _schema(conn: Any, ros1: bool, store: Any) -> tuple[str, str, bytes]:
     return conn.msgtype, "ros2msg", text.encode()
 
 
-def to_mcap(src_recording_path: str | Path, dst_path: str | Path) -> None:
+def to_mcap(src_recording_path: str | Path, dst_path: str | Path, *,
+            shown: str | Path | None = None) -> None:
     """Write every message of a ROS 1 bag or rosbag2 bag into a new MCAP file.
 
     Parameters
@@ -53,11 +54,16 @@ def to_mcap(src_recording_path: str | Path, dst_path: str | Path) -> None:
     dst_path : str or Path
         The MCAP to write (profile ``ros1`` or ``ros2``). It is written under a temporary name and
         renamed at the end, so a crash never leaves a half-written file under ``dst_path``.
+    shown : str or Path, optional
+        The name to say it was converted into (``dst_path`` is a temporary file of it).
+
+    A damaged chunk of a ROS 1 bag is left out, said and counted; the copy then holds the rest.
 
     Raises
     ------
     RecordingError
-        The source cannot be read (or is damaged), or it is already an MCAP file.
+        The source cannot be read (or a damaged part of it ends the read before its end), or it
+        is already an MCAP file.
     OutputError
         The destination cannot be written.
     """
@@ -103,4 +109,4 @@ def to_mcap(src_recording_path: str | Path, dst_path: str | Path) -> None:
         if stats.truncated:
             raise RecordingError("the bag is damaged; not converting a partial copy", src)
         writer.finish()
-    log.info("%s: converted %d messages into %s", src, count, dst)
+    log.info("%s: converted %d messages into %s", src, count, shown or dst)

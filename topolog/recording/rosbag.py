@@ -6,6 +6,8 @@ Messages are handed on still serialized (ROS 1 or CDR): topolog parses images it
 
 from __future__ import annotations
 
+import heapq
+import itertools
 import logging
 from collections.abc import Callable, Collection, Iterator
 from pathlib import Path
@@ -112,8 +114,7 @@ class RosbagSource:
             if isinstance(index, dict) and conn.id in index:
                 stamps = [entry.time for entry in index[conn.id]]
             else:
-                messages = self._guarded(self.reader.messages(connections=[conn]))
-                stamps = [t for _, t, _ in messages]
+                stamps = [t for _, t, _ in self._messages([conn])]
             if stamps:
                 first = min(stamps) if first < 0 else min(first, min(stamps))
                 last = max(last, max(stamps))
@@ -129,27 +130,72 @@ class RosbagSource:
         if not conns:
             return
         stop = None if end is None else end + 1  # rosbags' stop is exclusive
-        for conn, timestamp, raw in self._guarded(
-                self.reader.messages(connections=conns, start=start, stop=stop)):
+        for conn, timestamp, raw in self._messages(conns, start, stop):
             yield conn.topic, timestamp, memoryview(raw)
 
     def iter_connections(self) -> Iterator[tuple[Any, int, bytes]]:
         """Every message ``(rosbags connection, log_time, raw bytes)`` in log-time order."""
-        yield from self._guarded(self.reader.messages())
+        yield from self._messages([])
 
-    def _guarded(self, it: Iterator[tuple[Any, int, bytes]]) -> Iterator[tuple[Any, int, bytes]]:
-        # A damaged part of a bag ends its stream with a warning and ``stats.truncated``.
+    def _messages(self, conns: list[Any], start: int | None = None,
+                  stop: int | None = None) -> Iterator[tuple[Any, int, bytes]]:
+        """Yield rosbags' messages of ``conns`` (every one when empty) in ``[start, stop)``.
+
+        A damaged chunk of a ROS 1 bag (it does not decompress, or its records do not parse) is
+        skipped, counted in ``stats.corrupt_chunks`` and said, and reading goes on after it; any
+        other damage ends the stream with a warning and ``stats.truncated``.
+        """
         while True:
+            yielded = 0
             try:
-                item = next(it)
-            except StopIteration:
+                for item in self.reader.messages(connections=conns, start=start, stop=stop):
+                    yielded += 1
+                    yield item
                 return
             except Exception as error:  # noqa: BLE001 - rosbags raises many types on damage
-                self.stats.truncated = True
-                log.warning("%s: stopped reading at a damaged part of the bag (%s)", self.path,
-                            error)
-                return
-            yield item
+                reason = str(error).splitlines()[0] if str(error) else type(error).__name__
+                skip = self._damaged_chunk(conns, start, stop, yielded)
+                if skip is None:
+                    self.stats.truncated = True
+                    log.warning("%s: stopped reading at a damaged part of the bag (%s)",
+                                self.path, reason)
+                    return
+                position, start, lost = skip
+                if position not in self.stats.corrupt_chunks:
+                    self.stats.corrupt_chunks.append(position)
+                    log.warning("%s: skipped the damaged chunk at byte %d (%s): %d message(s) "
+                                "of it left out", self.path, position, reason, lost)
+
+    def _damaged_chunk(self, conns: list[Any], start: int | None, stop: int | None,
+                       yielded: int) -> tuple[int, int, int] | None:
+        """Find the ROS 1 chunk a read failed in, from the bag's index; None if not a ROS 1 bag.
+
+        rosbags reads a ROS 1 bag's messages in the order of its index (each entry: time, chunk,
+        offset): the read that failed is the entry after the ``yielded`` ones in the same order.
+
+        Returns
+        -------
+        tuple of int or None
+            The chunk's byte position, the time to read on from (past the chunk's last
+            message), and how many of the wanted messages that skips.
+        """
+        bags: list[Any] = list(getattr(self.reader, "readers", ()))
+        if self.format != "ros1bag" or len(bags) != 1:
+            return None
+        bag = bags[0]
+        indexes, infos = getattr(bag, "indexes", None), getattr(bag, "chunk_infos", None)
+        if not isinstance(indexes, dict) or not infos:
+            return None
+        wanted = conns or list(bag.connections)
+        entries = (e for e in heapq.merge(*(indexes.get(c.id, []) for c in wanted))
+                   if (start is None or e.time >= start) and (stop is None or e.time < stop))
+        failed = next(itertools.islice(entries, yielded, None), None)
+        end = next((i.end_time for i in infos if failed is not None and i.pos == failed.chunk_pos),
+                   None)
+        if failed is None or end is None:
+            return None
+        lost = 1 + sum(1 for _ in itertools.takewhile(lambda e: e.time <= end, entries))
+        return failed.chunk_pos, end + 1, lost
 
     def __enter__(self) -> RosbagSource:
         return self
