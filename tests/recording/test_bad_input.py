@@ -320,3 +320,50 @@ def test_a_damaged_chunk_of_a_ros1_bag_is_skipped_and_the_rest_read(
     with open(tmp_path / "copy.mcap", "rb") as f:
         copied = sum(1 for _ in make_reader(f).iter_messages())
     assert 0 < copied < total
+
+
+@pytest.mark.parametrize(("md5", "definition", "why"), [
+    ("*", "string data", "digest \\* disagrees"),  # topic_tools' relays record '*'
+    ("0123456789abcdef0123456789abcdef", "string data", "disagrees with its definition"),
+    ("992ce8a1687cec8c8bd883ec73ca41d1", "strin data\nMSG: broken", "does not parse"),
+])
+def test_a_topic_whose_type_fails_does_not_make_the_bag_unreadable(
+    tmp_path: Path, caplog: pytest.LogCaptureFixture, md5: str, definition: str, why: str
+) -> None:
+    # rosbags refused the whole bag for one connection whose type it could not register;
+    # topolog parses images itself, so only that topic is left undecoded.
+    from rosbags.rosbag1 import Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    store = get_typestore(Stores.ROS1_NOETIC)
+    Compressed = store.types["sensor_msgs/msg/CompressedImage"]
+    Header, Time = store.types["std_msgs/msg/Header"], store.types["builtin_interfaces/msg/Time"]
+    bag = tmp_path / "run.bag"
+    with Writer(bag) as writer:
+        camera = writer.add_connection(TOPIC, Compressed.__msgtype__, typestore=store)
+        diag = writer.add_connection("/diag", "std_msgs/msg/String", msgdef=definition,
+                                     md5sum=md5)
+        for i in range(12):
+            t = T0 + i * DT
+            msg = Compressed(header=Header(seq=i, stamp=Time(sec=t // 10**9, nanosec=t % 10**9),
+                                           frame_id="cam"), format="jpeg",
+                             data=np.frombuffer(_jpeg(i), np.uint8))
+            writer.write(camera, t, store.serialize_ros1(msg, Compressed.__msgtype__))
+            writer.write(diag, t, b"\x02\x00\x00\x00ok")
+    with caplog.at_level(logging.WARNING), open_recording(bag) as rec:
+        assert len(list(rec.frames(TOPIC))) == 12
+        with pytest.raises(DecodeError, match=f"/diag: cannot decode std_msgs/msg/String: .*{why}"):
+            list(rec.messages("/diag"))
+    assert any("/diag (std_msgs/msg/String)" in r.getMessage() and "read as bytes only"
+               in r.getMessage() for r in caplog.records)
+
+
+def test_a_rosbag2_folder_named_like_a_ros1_bag_is_read(tmp_path: Path) -> None:
+    # rosbags picks its ROS 1 reader for a path ending in .bag, and failed on the folder
+    bag = tmp_path / "drive.bag"
+    shutil.copytree(FIXTURES / "office_rosbag2", bag)
+    with open_recording(bag) as rec:
+        assert rec.format == "rosbag2"
+        (stream,) = [s for s in rec.streams() if not s.is_depth]
+        frames = list(rec.frames(stream.topic, depth=None))  # (the fixture has a corrupt one)
+        assert 0 < len(frames) == stream.message_count - rec.stats.frames_skipped

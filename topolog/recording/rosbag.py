@@ -13,24 +13,30 @@ from collections.abc import Callable, Collection, Iterator
 from pathlib import Path
 from typing import Any
 
-from topolog.errors import RecordingError
+from topolog.errors import DecodeError, RecordingError
 from topolog.recording.source import TopicMeta
 from topolog.recording.stats import ReadStats
 
 log = logging.getLogger(__name__)
 
 
-def _reader_error(path: Path, error: Exception) -> RecordingError:
-    """Return the one-line error for a bag rosbags cannot open, and how else to read it.
+def error_line(error: BaseException) -> str:
+    """Return one line of a rosbags error, which may span lines.
 
-    rosbags' messages may span lines (``Could not parse:`` and then the whole message
-    definition): the first line is kept, with the first line of what it introduces.
+    ``Could not parse:`` and then the whole message definition: the first line is kept, with the
+    first line of what it introduces.
     """
     lines = [line.strip() for line in str(error).splitlines() if line.strip()]
     text = lines[0] if lines else type(error).__name__
     if text.endswith(":") and len(lines) > 1:
         what = lines[1].strip("'\"").split("\\n")[0]  # a repr'd definition: its first line
         text = f"{text} {what[:80]}"
+    return text
+
+
+def _reader_error(path: Path, error: Exception) -> RecordingError:
+    """Return the one-line error for a bag rosbags cannot open, and how else to read it."""
+    text = error_line(error)
     mcaps = sorted(path.glob("*.mcap")) if path.is_dir() else []
     if mcaps:  # a rosbag2 bag stored as MCAP: topolog reads the file itself
         text += f" (its MCAP file reads on its own: topolog annotate {mcaps[0]} --output OUT.mcap)"
@@ -44,8 +50,8 @@ def _named_for_rosbags(path: Path, is_ros1: bool) -> Path:
     suffix disagrees with its content gets a path object that reports the right suffix and opens
     the same file.
     """
-    if path.is_dir():
-        return path
+    if path.is_dir():  # a rosbag2 folder: rosbags takes one named *.bag for a ROS 1 file
+        return path if path.suffix != ".bag" else _with_suffix_of("")(path)
     want = ".bag" if is_ros1 else ".db3"
     if path.suffix == want:
         return path
@@ -83,12 +89,13 @@ class RosbagSource:
         self.format = fmt
         # rosbag2 bags written before message definitions were stored need a default type store
         store = None if is_ros1 else get_typestore(Stores.ROS2_HUMBLE)
+        named = _named_for_rosbags(path, is_ros1)
+        self.untyped: dict[str, str] = {}
         try:
-            self.reader: Any = AnyReader([_named_for_rosbags(path, is_ros1)],
-                                         default_typestore=store)
+            self.reader: Any = AnyReader([named], default_typestore=store)
             self.reader.open()
         except Exception as error:  # noqa: BLE001 - rosbags raises many types for bad input
-            raise _reader_error(path, error) from None
+            self.reader = self._without_failing_types(named, store, error)
         enc = "ros1" if is_ros1 else "cdr"
         self._conns: dict[str, list[Any]] = {}
         self._meta: dict[str, TopicMeta] = {}
@@ -96,6 +103,32 @@ class RosbagSource:
             self._conns.setdefault(conn.topic, []).append(conn)
             ext_enc = getattr(conn.ext, "serialization_format", enc) or enc
             self._meta.setdefault(conn.topic, TopicMeta(conn.topic, conn.msgtype, ext_enc))
+
+    def _without_failing_types(self, named: Path, store: Any, error: Exception) -> Any:
+        """Open the bag leaving out the types that failed (see :mod:`.rosbag_types`).
+
+        Raises
+        ------
+        RecordingError
+            ``error``'s, when the bag does not open that way either, or no type failed (the
+            bag itself is damaged).
+        """
+        from topolog.recording.rosbag_types import TolerantAnyReader
+
+        try:
+            reader = TolerantAnyReader([named], default_typestore=store)
+            reader.open()
+        except Exception:  # noqa: BLE001 - as above: the first error says what is wrong
+            raise _reader_error(self.path, error) from None
+        if not reader.untyped:
+            reader.close()
+            raise _reader_error(self.path, error) from None
+        self.untyped = dict(reader.untyped)
+        for msgtype, why in sorted(self.untyped.items()):
+            topics = sorted({c.topic for c in reader.connections if c.msgtype == msgtype})
+            log.warning("%s: %s (%s): %s; read as bytes only (images are parsed by topolog "
+                        "itself)", self.path, ", ".join(topics), msgtype, why)
+        return reader
 
     def topics(self) -> dict[str, TopicMeta]:
         """Return every topic of the bag, with its :class:`TopicMeta`."""
@@ -206,6 +239,9 @@ class RosbagSource:
     def decoder(self, topic: str) -> Callable[[memoryview], object]:
         """Return a function turning one serialized message of ``topic`` into a Python object."""
         msgtype = self._meta[topic].message_type
+        if msgtype in self.untyped:
+            raise DecodeError(f"{self.path}: {topic}: cannot decode {msgtype}: "
+                              f"{self.untyped[msgtype]}")
         reader = self.reader
         return lambda data: reader.deserialize(bytes(data), msgtype)
 
