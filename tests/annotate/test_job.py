@@ -372,3 +372,17 @@ def test_leftovers_of_a_killed_bag_conversion_are_removed_and_no_one_elses(
     assert "office_ros1.topolog.mcap.tmp" not in result.output  # the final name is said
     hidden = {p.name for p in log.parent.iterdir() if p.name.startswith(".")}
     assert hidden == {p.name for p in kept if p.name.startswith(".")}  # left[2] went too
+
+
+@pytest.mark.parametrize("method", ["gist", "place"])
+def test_a_depth_topic_that_is_not_one_is_refused_whichever_method_runs(
+    fixture_copy: Copy, method: str
+) -> None:
+    # only the bubble detector pairs depth: with gist or place alone it was taken, and went
+    # into the run digest, so the log differed from one annotated without it
+    log = fixture_copy("office_pano.mcap")
+    before = log.read_bytes()
+    result = runner.invoke(app, ["annotate", str(log), "--depth", "/bogus", "--method", method,
+                                 "--no-progress"])
+    assert result.exit_code == 2 and "'/bogus' is not a depth stream" in result.output
+    assert log.read_bytes() == before

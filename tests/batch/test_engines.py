@@ -131,6 +131,7 @@ def test_an_interrupted_batch_keeps_its_rows(tmp_path: Path) -> None:
         ({"engine": "spark"}, "--engine must be"),
         ({"address": "ray://x:1"}, "--address is for --engine ray"),
         ({"max_retries": -1}, "--max-retries"),
+        ({"max_retries": 3_000_000_000}, "--max-retries must be 0 to 100"),  # (a Ray traceback)
     ],
 )
 def test_usage_errors(tmp_path: Path, kwargs: dict[str, object], message: str) -> None:

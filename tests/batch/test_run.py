@@ -226,4 +226,37 @@ def test_a_summary_that_cannot_be_written_midway_does_not_stop_the_batch(
     with caplog.at_level(logging.WARNING, logger="topolog"):
         result = run_batch([log], SPEC, jobs=1, summary=Path("/dev/full"), progress=False)
     assert [r.status for r in result.rows] == ["ok"] and result.exit_code == 0
-    assert "cannot write the summary any more" in caplog.text
+    assert "cannot write the summary (No space left on device)" in caplog.text
+
+
+def test_a_batch_whose_engine_does_not_start_leaves_the_earlier_summary_and_makes_no_folder(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from topolog.errors import MissingExtraError
+
+    def no_engine(*args: object, **kwargs: object) -> Iterator[dict[str, Any]]:
+        raise MissingExtraError("ray", "ray")  # what a Ray that does not start raises
+        yield {}
+
+    monkeypatch.setattr("topolog.batch.run.run_local", no_engine)
+    log = Path(shutil.copy(FIXTURES / "office_pano.mcap", tmp_path / "run.mcap"))
+    summary = tmp_path / "rows.jsonl"
+    summary.write_text('{"path": "an earlier batch"}\n')
+    with pytest.raises(MissingExtraError):
+        run_batch([log], SPEC, summary=summary, output_dir=tmp_path / "out", progress=False)
+    assert summary.read_text() == '{"path": "an earlier batch"}\n'
+    assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("sidecar", [False, True])
+def test_the_summary_never_names_an_output_of_the_batch(tmp_path: Path, sidecar: bool) -> None:
+    from topolog.errors import OutputError
+    from topolog.output.sidecar import sidecar_path
+
+    log = Path(shutil.copy(FIXTURES / "office_pano.mcap", tmp_path / "run.mcap"))
+    out = tmp_path / "out"
+    summary = sidecar_path(log) if sidecar else out / "run.topolog.mcap"
+    with pytest.raises(OutputError, match="is what this command reads"):
+        run_batch([log], SPEC, summary=summary, sidecar=sidecar,
+                  output_dir=None if sidecar else out, progress=False)
+    assert not Path(summary).exists()

@@ -162,6 +162,31 @@ def test_a_file_of_another_kind_at_the_sidecar_name_is_kept_without_force(tmp_pa
     assert (read_topolog_metadata(other) or {}).get("kind") == "sidecar"
 
 
+def test_another_logs_sidecar_is_kept_without_force(tmp_path: Path) -> None:
+    ours, theirs = (camera_log(tmp_path / n, frames=12) for n in ("ours.mcap", "theirs.mcap"))
+    first = runner.invoke(app, ["annotate", str(theirs), "--sidecar", "--no-progress"])
+    assert first.exit_code == 0, first.output
+    side = sidecar_path(theirs)
+    assert isinstance(side, Path)
+    kept = side.read_bytes()
+    args = ["annotate", str(ours), "--sidecar", "-o", str(side), "--no-progress"]
+    result = runner.invoke(app, args)
+    assert result.exit_code == 2
+    assert "is the topolog sidecar of another log (theirs.mcap)" in one_line(result.output)
+    assert side.read_bytes() == kept
+    assert runner.invoke(app, [*args, "--force"]).exit_code == 0
+
+
+def test_a_copy_is_never_written_at_the_logs_sidecar_name(tmp_path: Path) -> None:
+    # evaluate and merge would then read a whole copy as the sidecar, and refuse it
+    log = camera_log(tmp_path / "run.mcap", frames=12)
+    side = sidecar_path(log)
+    result = runner.invoke(app, ["annotate", str(log), "-o", str(side), "--force",
+                                 "--no-progress"])
+    assert result.exit_code == 2 and "is the name of the log's sidecar" in one_line(result.output)
+    assert not Path(side).exists()
+
+
 def test_annotate_json_says_sidecar(tmp_path: Path) -> None:
     log = camera_log(tmp_path / "run.mcap", frames=12)
     result = runner.invoke(app, ["annotate", str(log), "--sidecar", "--json", "--no-progress",

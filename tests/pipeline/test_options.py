@@ -61,6 +61,9 @@ def test_unknown_method_and_depth_none() -> None:
         ('kalman.measurement_std={"low": 1}', r"\[kalman\] no measurement_std for band"),
         ('bubble_detector.tau_1={"foo": 1}', r"\[bubble_detector\] tau_1 names unknown feature"),
         ("pipeline.decode_workers=-1", r"pipeline.decode_workers must be 0 to 64 threads"),
+        ("pipeline.depth_tolerance_ms=-1", r"depth_tolerance_ms must be a number of milli"),
+        ("normalizer.eps=-1", r"\[normalizer\] eps must be > 0"),
+        ("normalizer.min_scale=0", r"\[normalizer\] min_scale must be > 0"),
         ("pipeline.decode_workers=1000000000", r"pipeline.decode_workers must be 0 to 64"),
     ],
 )
@@ -128,3 +131,20 @@ def test_place_parameters_are_set_and_recorded_with_the_reference_scale() -> Non
     # what every change is judged against is in the parameters each log records
     assert resolved["place"]["reference_scale"] == list(GIST_REFERENCE_SCALE)
     assert resolved["place"]["window_s"] == 6 and resolved["pipeline"]["primary"] == "place"
+
+
+def test_an_int_given_for_a_float_is_the_same_setting_as_the_float(tmp_path: Path) -> None:
+    # TOML's `window_s = 8` was kept as 8, the flag's as 8.0: two digests for one setting (a
+    # batch resumed with the file annotated every log again) and different bytes in the log
+    from topolog.annotate.job import run_digest
+
+    (tmp_path / "p.toml").write_text("[place]\nwindow_s = 8\nthreshold = 1\n")
+    from_file = Parameters.from_file(tmp_path / "p.toml")
+    from_flags = Parameters().with_flags(["place.window_s=8.0", "place.threshold=1"])
+    assert from_file.overrides == from_flags.overrides == {
+        "place": {"window_s": 8.0, "threshold": 1.0}}
+    assert isinstance(from_file.overrides["place"]["window_s"], float)
+    assert run_digest(from_file.resolved(), "place", ["/c"], "auto") == run_digest(
+        from_flags.resolved(), "place", ["/c"], "auto")
+    ints = Parameters().with_values({"kalman": {"window": 10}}).overrides
+    assert isinstance(ints["kalman"]["window"], int)  # an int parameter stays an int

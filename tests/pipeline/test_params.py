@@ -80,3 +80,4 @@ def test_execution_options_are_not_recorded() -> None:
     recorded = RealParameters().with_flags(["pipeline.decode_workers=0"]).resolved(execution=False)
     assert all(name not in recorded["pipeline"] for name in EXECUTION_OPTIONS["pipeline"])
     assert "decode_workers" in RealParameters().resolved()["pipeline"]
+

@@ -10,6 +10,7 @@ from __future__ import annotations
 import hashlib
 import json
 import logging
+import os
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -20,6 +21,7 @@ from topolog import __version__
 from topolog.annotate.progress import Progress
 from topolog.annotate.target import AnnotationTarget, current_sidecar, sidecar_target
 from topolog.errors import OutputError, RecordingError
+from topolog.output.sidecar import sidecar_path
 from topolog.output.targets import renamed_output
 from topolog.pipeline import RunSpec, StreamResult, choose_methods, run_stream
 from topolog.recording.remote import describe_transfer
@@ -222,8 +224,14 @@ def annotate_log(
             # the log itself is a target only of an MCAP append in place (journaled); a sidecar
             # or a bag's conversion written over it would replace the recording
             reads = (source,) if sidecar or recording.format != "mcap" else ()
+            if (recording.format == "mcap" and not sidecar
+                    and os.path.abspath(target) == os.path.abspath(sidecar_path(source))):
+                raise OutputError("is the name of the log's sidecar (what annotate --sidecar "
+                                  "writes, and evaluate and merge read): name another file",
+                                  target)
             target = renamed_output(target, inputs=reads)
         streams = select_cameras(recording.streams(), spec.cameras, source)
+        recording.check_depth(spec.depth)  # (else only the bubble detector, which pairs, says)
         topics = [s.topic for s in streams]
         digest = run_digest(resolved, spec.method, topics, spec.depth)
         result = AnnotateResult(input=source, output=target or source, sidecar=sidecar)

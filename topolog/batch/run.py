@@ -157,16 +157,49 @@ def _failure_line(row: LogRow) -> str:
     return error if named else f"{row.path}: {error}"
 
 
-def _open_summary(path: Path | None) -> IO[str] | None:
-    if path is None:
-        return None
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        # A batch's summary describes that batch: a rerun rewrites it, and its skipped rows stand
-        # for the logs an earlier run finished.
-        return open(path, "w", encoding="utf-8")
-    except OSError as error:
-        raise OutputError(f"cannot write the summary: {error.strerror}", path) from None
+#: retries of a worker that died, per log: each is a whole run of the log again
+MAX_RETRIES = 100
+
+
+class _SummaryFile:
+    """The batch's JSON-lines summary, made (and an earlier one replaced) at the first row.
+
+    A batch that fails before any log ran (the engine does not start) leaves an earlier summary
+    as it was. A summary that cannot be written midway (a disk full) is said once; the runs go
+    on.
+    """
+
+    def __init__(self, path: Path | None) -> None:
+        self.path = path
+        self._handle: IO[str] | None = None
+        self._failed = False
+        if path is None:
+            return
+        folder = next((f for f in (path.parent, *path.parent.parents) if f.exists()), Path("."))
+        if not os.access(folder, os.W_OK) or (path.exists() and not os.access(path, os.W_OK)):
+            raise OutputError("cannot write the summary: Permission denied", path)
+
+    def write(self, row: LogRow) -> None:
+        """Add one row (the file is flushed after each: a killed batch keeps its rows)."""
+        if self.path is None or self._failed:
+            return
+        try:
+            if self._handle is None:
+                self.path.parent.mkdir(parents=True, exist_ok=True)
+                # A batch's summary describes that batch: a rerun rewrites it, and its skipped
+                # rows stand for the logs an earlier run finished.
+                self._handle = open(self.path, "w", encoding="utf-8")  # noqa: SIM115 - close()
+            self._handle.write(row.to_json() + "\n")
+            self._handle.flush()
+        except OSError as error:
+            log.warning("%s: cannot write the summary (%s)", self.path, error.strerror or error)
+            self._failed = True
+
+    def close(self) -> None:
+        """Close the file (its last write may have failed: said then)."""
+        if self._handle is not None:
+            with contextlib.suppress(OSError):
+                self._handle.close()
 
 
 def run_batch(
@@ -240,8 +273,8 @@ def run_batch(
         raise ParameterError(f"--engine must be {' or '.join(ENGINES)}, got {engine!r}")
     if jobs is not None and jobs < 1:
         raise ParameterError(f"--jobs must be at least 1, got {jobs}")
-    if max_retries < 0:
-        raise ParameterError(f"--max-retries must be at least 0, got {max_retries}")
+    if not 0 <= max_retries <= MAX_RETRIES:  # (Ray's task options hold a C int)
+        raise ParameterError(f"--max-retries must be 0 to {MAX_RETRIES}, got {max_retries}")
     if address and engine != "ray":
         raise ParameterError("--address is for --engine ray")
     out_dir = None if output_dir is None else local_or_url(output_dir)
@@ -253,16 +286,20 @@ def run_batch(
     if isinstance(out_dir, Path) and os.path.exists(out_dir) and not os.path.isdir(out_dir):
         raise OutputError("is a file, not a folder: give --output-dir a folder", out_dir)
     logs = expand_inputs(inputs, exclude=[out_dir] if out_dir is not None else [])
-    summary_path = None if summary is None else Path(summary)
-    if summary_path is not None:  # before anything is made: never over a log of the batch
-        from topolog.output.targets import check_text_output
-
-        check_text_output(summary_path, inputs=logs)
     sidecars = [sidecar or is_url(p) for p in logs]
     outputs: list[Path | str | None] = (
         list(output_paths(logs, out_dir, sidecars=sidecars)) if out_dir is not None
         else [None] * len(logs)
     )
+    summary_path = None if summary is None else Path(summary)
+    if summary_path is not None:  # before anything is made: never over a log of the batch
+        from topolog.output.sidecar import sidecar_path
+        from topolog.output.targets import check_text_output
+
+        beside = [sidecar_path(p) for p, o, s in zip(logs, outputs, sidecars, strict=True)
+                  if s and o is None and not is_url(p)]
+        check_text_output(summary_path, inputs=[*logs, *outputs, *beside])
+    made_folder = isinstance(out_dir, Path) and not out_dir.exists()
     if isinstance(out_dir, Path):
         try:
             out_dir.mkdir(parents=True, exist_ok=True)
@@ -278,8 +315,7 @@ def run_batch(
                  sidecar=s)
         for p, o, s in zip(logs, outputs, sidecars, strict=True)
     ]
-    handle = _open_summary(summary_path)
-    writing = True
+    summary_file = _SummaryFile(summary_path)
     done: dict[str, LogRow] = {}
     started = time.perf_counter()
     try:
@@ -299,24 +335,20 @@ def run_batch(
                 if "traceback" in raw:
                     log.debug("%s:\n%s", raw["path"], raw["traceback"])
                 row = LogRow.from_dict(raw)
-                if handle is not None and writing:
-                    try:
-                        handle.write(row.to_json() + "\n")
-                        handle.flush()
-                    except OSError as error:  # (a disk full midway: the runs go on, said once)
-                        log.warning("%s: cannot write the summary any more (%s)", summary_path,
-                                    error.strerror or error)
-                        writing = False
+                summary_file.write(row)
                 if row.status == "failed":
                     log.warning("%s", _failure_line(row))
                 else:
                     log.debug("%s: %s in %.1f s", row.path, row.status, row.seconds)
                 done[row.path] = row
                 bar.log_done(raw)
+    except BaseException:
+        if made_folder and not done and isinstance(out_dir, Path):  # (the engine did not start)
+            with contextlib.suppress(OSError):
+                out_dir.rmdir()  # only if empty
+        raise
     finally:
-        if handle is not None:
-            with contextlib.suppress(OSError):  # (its last write failed: said above)
-                handle.close()
+        summary_file.close()
     wall = time.perf_counter() - started
     rows = tuple(done[str(p)] for p in logs if str(p) in done)
     return BatchResult(rows=rows, engine=engine, workers=workers, wall_seconds=wall,

@@ -37,6 +37,13 @@ def _as_matrix(values: np.ndarray) -> np.ndarray:
     return array
 
 
+def _check_floors(eps: float, min_scale: float) -> None:
+    """Refuse floors that are not positive (a log of 0, a division by a scale of 0 or less)."""
+    for name, value in (("eps", eps), ("min_scale", min_scale)):
+        if not value > 0:
+            raise DetectorError(f"{name} must be > 0, got {value}")
+
+
 def _log(values: np.ndarray, eps: float) -> np.ndarray:
     if np.any(values < 0):
         raise DetectorError(
@@ -79,6 +86,7 @@ class OfflineNormalizer:
     """
 
     def __init__(self, *, log: bool = True, eps: float = 1e-12, min_scale: float = 1e-9) -> None:
+        _check_floors(eps, min_scale)
         self.log = log
         self.eps = eps
         self.min_scale = min_scale
@@ -186,6 +194,7 @@ class CausalNormalizer:
             raise DetectorError(f"history ({history}) must be >= warmup ({warmup})")
         if history > MAX_HISTORY:
             raise DetectorError(f"history must be at most {MAX_HISTORY} frames, got {history}")
+        _check_floors(eps, min_scale)
         self.warmup = warmup
         self.history = history
         self.log = log

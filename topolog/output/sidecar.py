@@ -325,7 +325,7 @@ class SidecarSink(AnnotationSink):
                     "has an unfinished topolog append; run `topolog recover` on it first",
                     log_path,
                 )
-            _check_target(target, replace_other)
+            _check_target(target, replace_other, log_path)
             opened = log_file is None
             f = _open(log_path) if opened else log_file
             try:
@@ -395,19 +395,29 @@ class SidecarSink(AnnotationSink):
             self._close()
 
 
-def _check_target(target: Location, replace_other: bool) -> None:
-    """Refuse a sidecar name held by something that is not a sidecar (unless ``replace_other``)."""
+def _check_target(target: Location, replace_other: bool, log_path: Location) -> None:
+    """Refuse a sidecar name held by anything but a sidecar of this log (unless ``replace_other``).
+
+    A sidecar of this log (an earlier run's, or one of an earlier version of the log) is
+    replaced: annotating again replaces the annotations.
+    """
     if not is_url(target) and not Path(target).parent.is_dir():
         raise OutputError("has no such parent directory", target)
     if replace_other or not _exists(target):
         return
     try:
-        kind = "a topolog sidecar" if is_sidecar(read_sidecar(target)) else ""
+        metadata = read_sidecar(target)
     except OutputError:
-        kind = ""
-    if not kind:
+        metadata = None
+    if not is_sidecar(metadata):
         raise OutputError(
             "exists and is not a topolog sidecar (a converted bag, an annotated copy or another "
             "file?); pass --force to replace it",
             target,
         )
+    assert metadata is not None
+    recorded = metadata.get("input")
+    name = url_name(str(log_path)) if is_url(log_path) else Path(log_path).name
+    if recorded and recorded != name:
+        raise OutputError(f"is the topolog sidecar of another log ({recorded}); pass --force to "
+                          "replace it", target)

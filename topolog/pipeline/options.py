@@ -96,6 +96,9 @@ class PipelineOptions:
                 f"pipeline.decode_workers must be 0 to {MAX_DECODE_WORKERS} threads, got "
                 f"{self.decode_workers}"
             )
+        if not (math.isfinite(self.depth_tolerance_ms) and self.depth_tolerance_ms >= 0):
+            raise ParameterError("pipeline.depth_tolerance_ms must be a number of milliseconds "
+                                 f">= 0, got {self.depth_tolerance_ms!r}")
         if not (math.isfinite(self.max_gap_s) and self.max_gap_s > 0):
             raise ParameterError(
                 f"pipeline.max_gap_s must be a positive number of seconds, got {self.max_gap_s!r}"

@@ -211,6 +211,29 @@ def _too_large(value: Any) -> bool:
     return any(abs(v) > MAX_MAGNITUDE for v in _numbers(value))
 
 
+def as_declared(value: Any, hint: Any) -> Any:
+    """Return ``value`` in its declared type's form: an int given for a float becomes a float.
+
+    TOML's ``window_s = 8`` and ``8.0`` and the flag ``window_s=8`` are one setting, and are
+    recorded (and digested: a batch's resume) alike. ``value`` fits ``hint`` already.
+    """
+    if hint is None or hint is Any or isinstance(value, bool):
+        return value
+    origin, args = typing.get_origin(hint), typing.get_args(hint)
+    if origin in (typing.Union, types.UnionType):
+        fits = [a for a in args if a is not type(None) and _matches(value, a)]
+        return as_declared(value, fits[0]) if fits else value
+    if hint is float and isinstance(value, int):
+        return float(value)
+    if isinstance(value, (list, tuple)) and origin in (tuple, list, collections.abc.Sequence):
+        if origin is tuple and not (len(args) == 2 and args[1] is Ellipsis):
+            if len(args) != len(value):
+                return value
+            return type(value)(as_declared(v, a) for v, a in zip(value, args, strict=True))
+        return type(value)(as_declared(v, args[0]) for v in value) if args else value
+    return value
+
+
 def check_value(stage: str, name: str, value: Any) -> None:
     """Refuse a value that does not fit the parameter's declared type, is not finite, or is huge.
 
@@ -325,7 +348,8 @@ class Parameters:
                         f"{stage} has: {', '.join(sorted(defaults))}"
                     )
                 check_value(stage, name, value)
-                merged.setdefault(stage, {})[name] = value
+                merged.setdefault(stage, {})[name] = as_declared(value,
+                                                                 stage_types(stage).get(name))
         return Parameters(merged)
 
     def validate(self) -> None:

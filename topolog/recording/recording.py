@@ -518,14 +518,25 @@ class Recording:
             yield topic, log_time, obj
 
     # ------------------------------------------------------------------------------ frames
-    def _resolve_depth(self, topic: str, depth: str | None) -> str | None:
-        if depth is None:
-            return None
+    def check_depth(self, depth: str | None) -> None:
+        """Refuse a depth topic (not ``None`` or ``"auto"``) that is no depth stream of the log.
+
+        Raises
+        ------
+        RecordingError
+        """
+        if depth is None or depth == "auto":
+            return
         streams = {s.topic: s for s in self.streams()}
-        if depth == "auto":
-            return streams[topic].depth_topic
         if depth not in streams or not streams[depth].is_depth:
             raise RecordingError(f"{depth!r} is not a depth stream of this log", self.path)
+
+    def _resolve_depth(self, topic: str, depth: str | None) -> str | None:
+        self.check_depth(depth)
+        if depth is None:
+            return None
+        if depth == "auto":
+            return next(s.depth_topic for s in self.streams() if s.topic == topic)
         return depth
 
     def frames(
