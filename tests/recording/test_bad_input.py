@@ -190,6 +190,7 @@ def test_truncated_real_bag_is_refused_at_open_naming_the_file(
     with pytest.raises(RecordingError, match="cannot read this bag") as error:
         open_recording(cut)
     assert str(cut) in str(error.value) and "\n" not in str(error.value)
+    assert "rosbag reindex" in str(error.value) and "('" not in str(error.value)
 
 
 def test_damaged_rosbag2_database_is_read_up_to_the_damage(

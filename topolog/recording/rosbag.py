@@ -9,6 +9,7 @@ from __future__ import annotations
 import heapq
 import itertools
 import logging
+import re
 from collections.abc import Callable, Collection, Iterator
 from pathlib import Path
 from typing import Any
@@ -36,7 +37,10 @@ def error_line(error: BaseException) -> str:
 
 def _reader_error(path: Path, error: Exception) -> RecordingError:
     """Return the one-line error for a bag rosbags cannot open, and how else to read it."""
-    text = error_line(error)
+    text = re.sub(r"\('(.*)',\)", r"\1", error_line(error))  # rosbags shows its args' tuple
+    if "index looks damaged" in text or "Header could not be read" in text:
+        text += " (a bag cut short loses its index, which is at its end: `rosbag reindex` " \
+                "rebuilds it)"
     mcaps = sorted(path.glob("*.mcap")) if path.is_dir() else []
     if mcaps:  # a rosbag2 bag stored as MCAP: topolog reads the file itself
         text += f" (its MCAP file reads on its own: topolog annotate {mcaps[0]} --output OUT.mcap)"
