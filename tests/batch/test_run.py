@@ -147,6 +147,11 @@ def test_local_engine_equals_single_runs_and_resumes(
     statuses = {Path(r.path).name: r.status for r in again.rows}
     assert statuses == {"rgbd.mcap": "skipped", "office.bag": "skipped", "done.mcap": "skipped",
                         "corrupt.mcap": "failed"}
+    counts = ("frames", "places", "change_points", "transitions", "revisits", "frames_skipped")
+    first = {r.path: [getattr(r, k) for k in counts] for r in result.rows if r.status == "ok"}
+    # a skipped row stands for the run that annotated the log: its counts, not zeros
+    assert {r.path: [getattr(r, k) for k in counts] for r in again.rows if r.path in first} == first
+    assert all(r.frames > 0 for r in again.rows if r.status == "skipped")
     for path, digest in outputs.items():
         output = next(r.output for r in result.rows if r.path == path)
         assert _digest(Path(str(output))) == digest

@@ -65,6 +65,8 @@ class AnnotateResult:
     skipped: bool = False
     sidecar: bool = False
     transfer: dict[str, Any] | None = None
+    #: the counts the run that made a skipped log's annotations recorded (``totals``)
+    recorded: dict[str, int] = field(default_factory=dict)
 
     @property
     def frames(self) -> int:
@@ -80,8 +82,12 @@ class AnnotateResult:
             JSON-able counts: ``frames`` and ``streams``; the ``places``, ``revisits``,
             ``change_points``, ``transitions`` and ``ignored`` summed over every stream and
             method; ``frames_skipped`` summed over the streams; and the wall time as
-            ``seconds``, rounded to the millisecond.
+            ``seconds``, rounded to the millisecond. A log skipped as current gives the counts
+            of the run that annotated it (recorded in its ``topolog`` metadata).
         """
+        if self.skipped:
+            return {**dict.fromkeys(RECORDED_COUNTS, 0), **self.recorded,
+                    "seconds": round(self.wall_seconds, 3)}
         out: dict[str, Any] = {"frames": self.frames, "streams": len(self.streams)}
         places = change_points = transitions = ignored = revisits = 0
         skipped = 0
@@ -103,6 +109,23 @@ class AnnotateResult:
             seconds=round(self.wall_seconds, 3),
         )
         return out
+
+
+#: the counts of :meth:`AnnotateResult.totals` a log's ``topolog`` metadata records
+RECORDED_COUNTS = ("frames", "streams", "places", "change_points", "transitions", "ignored",
+                   "revisits", "frames_skipped")
+
+
+def _recorded_counts(text: str | None) -> dict[str, int]:
+    """Read the ``totals`` a log's metadata records (none from an older topolog: zeros)."""
+    try:
+        values = json.loads(text or "{}")
+    except ValueError:
+        return {}
+    if not isinstance(values, dict):
+        return {}
+    return {k: v for k, v in values.items()
+            if k in RECORDED_COUNTS and isinstance(v, int) and not isinstance(v, bool)}
 
 
 def run_digest(
@@ -240,6 +263,7 @@ def annotate_log(
                         _existing_metadata(Path(target or source), read_topolog_metadata))
             if existing is not None and existing.get("run_digest") == digest:
                 result.skipped = True
+                result.recorded = _recorded_counts(existing.get("totals"))
                 result.wall_seconds = time.perf_counter() - started
                 return result
         if (not sidecar and isinstance(target, Path) and target.exists() and not overwrite
@@ -309,6 +333,8 @@ def annotate_log(
                         "input": url_name(str(source)) if remote else Path(source).name,
                         "input_format": recording.format,
                         "graph": json.dumps(graphs, sort_keys=True),
+                        "totals": json.dumps({k: v for k, v in result.totals().items()
+                                              if k in RECORDED_COUNTS}, sort_keys=True),
                     },
                 )
         if recording.remote is not None:

@@ -45,7 +45,8 @@ class LogRow:
     output : str or None
         The file holding the annotations (the log itself when appended in place).
     frames, places, change_points, transitions, revisits, frames_skipped : int
-        Totals over the log's camera streams and methods (0 when skipped or failed).
+        Totals over the log's camera streams and methods (when skipped: those of the run that
+        annotated it, as its ``topolog`` metadata records them; 0 when failed).
     seconds : float
         Wall time of the log in its worker.
     error : str or None
