@@ -132,3 +132,13 @@ def test_an_empty_path_is_refused_not_taken_for_the_current_folder(
     assert result.exit_code == 2 and "an empty path was given" in result.output
     assert {p: p.read_bytes() for p in before} == before
     assert expand_inputs(["."])  # the current folder, when named, is still taken
+
+
+def test_a_glob_that_matches_nothing_beside_others_that_do_is_said(
+    tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    files = _tree(tmp_path)
+    with caplog.at_level("WARNING"):
+        found = expand_inputs([files["a"], str(tmp_path / "robot9" / "*.mcap")])
+    assert found == [files["a"]]
+    assert f"{tmp_path / 'robot9' / '*.mcap'} matched no logs" in caplog.text

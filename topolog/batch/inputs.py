@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import glob
 import hashlib
+import logging
 import os
 from collections import Counter
 from collections.abc import Iterable, Sequence
@@ -20,6 +21,8 @@ from pathlib import Path
 from topolog.batch.remote_inputs import expand_url, wanted_name
 from topolog.errors import ParameterError
 from topolog.recording.remote import is_url, url_join, url_name
+
+log = logging.getLogger(__name__)
 
 #: File name endings of recordings found in folders and globs.
 LOG_SUFFIXES: tuple[str, ...] = (".mcap", ".bag", ".db3")
@@ -128,6 +131,8 @@ def expand_inputs(
                 candidates = _scan(p, keep_outputs=keep_outputs)
             else:
                 candidates = [p]
+        if not candidates and _has_magic(text):  # (the others matched: a typo would go unseen)
+            log.warning("%s matched no logs", text)
         for p in candidates:
             if excluded and _inside(p, excluded):
                 left_out += 1
