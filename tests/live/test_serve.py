@@ -118,6 +118,7 @@ def test_status_and_the_final_report_say_how_the_run_kept_up(served: tuple) -> N
     (["serve", "nope.mcap", "--port", "0"], "nope.mcap"),
     (["serve", str(LOG), "--camera", "/no/such", "--port", "0"], "/no/such"),
     (["serve", str(LOG), "--port", "99999"], "99999"),
+    (["serve", str(LOG), "--port=-1"], "--port must be 0 (any free port) to 65535, got -1"),
     (["serve", str(LOG), "--speed", "0", "--port", "0"], "--speed"),
     (["annotate", str(LOG), "--live"], "--realtime"),
     (["live", "http://127.0.0.1:1", "--camera", CAMERA, "--port", "0"], "http://127.0.0.1:1"),

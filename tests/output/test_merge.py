@@ -11,6 +11,7 @@ import pytest
 from typer.testing import CliRunner
 
 from tests.output.badlogs import camera_log
+from tests.paths import FIXTURES
 from topolog.annotate.job import annotate_log
 from topolog.cli import app
 from topolog.errors import OutputError
@@ -75,6 +76,9 @@ def test_merge_without_a_sidecar_or_of_a_url_is_a_clear_error(tmp_path: Path) ->
         merge_sidecar("s3://bucket/run.mcap", tmp_path / "merged.mcap")
     with pytest.raises(OutputError, match="nope.mcap: no such file"):
         merge_sidecar(tmp_path / "nope.mcap", tmp_path / "merged.mcap")
+    bag = shutil.copy(FIXTURES / "office_ros1.bag", tmp_path / "run.bag")
+    with pytest.raises(OutputError, match="is a ROS 1 bag, not an MCAP log"):
+        merge_sidecar(bag, tmp_path / "merged.mcap")
     assert not (tmp_path / "merged.mcap").exists()
 
 

@@ -148,3 +148,12 @@ def test_an_int_given_for_a_float_is_the_same_setting_as_the_float(tmp_path: Pat
         from_flags.resolved(), "place", ["/c"], "auto")
     ints = Parameters().with_values({"kalman": {"window": 10}}).overrides
     assert isinstance(ints["kalman"]["window"], int)  # an int parameter stays an int
+
+
+def test_a_parameter_file_with_a_bom_or_a_value_out_of_range_is_named(tmp_path: Path) -> None:
+    path = tmp_path / "p.toml"
+    path.write_bytes(b"\xef\xbb\xbf[kalman]\nnu = 0.8\n")  # (a BOM: 'Invalid statement')
+    assert Parameters.from_file(path).overrides == {"kalman": {"nu": 0.8}}
+    path.write_text("[kalman]\nnu = -5\n")
+    with pytest.raises(ParameterError, match=r"p.toml: \[kalman\] nu must be > 0"):
+        Parameters.from_file(path)

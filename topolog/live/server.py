@@ -17,7 +17,7 @@ import threading
 from types import TracebackType
 from typing import Any
 
-from topolog.errors import TopologError
+from topolog.errors import ParameterError, TopologError
 from topolog.live import _deps
 
 log = logging.getLogger(__name__)
@@ -129,6 +129,8 @@ class LiveServer:
 
     def __init__(self, host: str = "127.0.0.1", port: int = 8765, *, name: str = "topolog",
                  message_backlog_size: int | None = None) -> None:
+        if not 0 <= port <= 65535:
+            raise ParameterError(f"--port must be 0 (any free port) to 65535, got {port}")
         foxglove = _deps.foxglove()
         self._foxglove = foxglove
         self._context = foxglove.Context()

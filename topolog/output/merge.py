@@ -67,6 +67,12 @@ def merge_sidecar(
     if not log_path.is_file():
         raise OutputError("no such file" if not log_path.exists() else
                           "is not a file: merge takes an MCAP log", log_path)
+    from topolog.recording import detect_format
+
+    if (fmt := detect_format(log_path)) != "mcap":
+        kind = {"ros1bag": "ROS 1 bag", "rosbag2": "rosbag2 bag"}.get(fmt, fmt)
+        raise OutputError(f"is a {kind}, not an MCAP log: a bag is never given a sidecar "
+                          "(annotate writes its annotated copy, <name>.topolog.mcap)", log_path)
     side = Path(sidecar) if sidecar is not None else Path(sidecar_path(log_path))
     output = renamed_output(Path(output), inputs=(log_path, side))
     if not side.exists():

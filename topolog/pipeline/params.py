@@ -399,7 +399,9 @@ class Parameters:
 
         try:
             with open(path, "rb") as handle:
-                data = tomllib.load(handle)
+                raw = handle.read()
+            # a BOM (a Windows editor's) is no TOML statement
+            data = tomllib.loads(raw.removeprefix(b"\xef\xbb\xbf").decode("utf-8"))
         except FileNotFoundError:
             raise ParameterError("parameter file not found", path) from None
         except IsADirectoryError:
@@ -414,9 +416,11 @@ class Parameters:
             if not isinstance(items, dict):
                 raise ParameterError(f"top-level key {stage!r} must be a [table]", path)
         try:
-            return cls().with_values(data)
+            params = cls().with_values(data)
+            params.validate()  # (a value out of range is the file's too: it is named)
         except ParameterError as error:
             raise ParameterError(error.message, path) from None
+        return params
 
 
 def resolve_name(key: str) -> tuple[str, str]:
