@@ -386,3 +386,14 @@ def test_a_depth_topic_that_is_not_one_is_refused_whichever_method_runs(
                                  "--no-progress"])
     assert result.exit_code == 2 and "'/bogus' is not a depth stream" in result.output
     assert log.read_bytes() == before
+
+
+def test_an_output_that_is_the_log_itself_says_how_to_annotate_in_place(
+    fixture_copy: Copy,
+) -> None:
+    # it said "exists; pass --force to overwrite it", and --force appends in place
+    log = fixture_copy("office_pano.mcap")
+    before = log.read_bytes()
+    result = runner.invoke(app, ["annotate", str(log), "-o", str(log), "--no-progress"])
+    assert result.exit_code == 2 and "is the log itself" in result.output
+    assert log.read_bytes() == before

@@ -268,6 +268,9 @@ def annotate_log(
                 return result
         if (not sidecar and isinstance(target, Path) and target.exists() and not overwrite
                 and recording.format == "mcap"):
+            if isinstance(source, Path) and os.path.samefile(target, source):
+                raise OutputError("is the log itself: to annotate it in place, leave --output "
+                                  "out", target)
             raise OutputError("exists; pass --force to overwrite it", target)
 
         with AnnotationTarget(source, recording.format, target, overwrite, sidecar=sidecar,
