@@ -155,5 +155,5 @@ def test_a_parameter_file_with_a_bom_or_a_value_out_of_range_is_named(tmp_path: 
     path.write_bytes(b"\xef\xbb\xbf[kalman]\nnu = 0.8\n")  # (a BOM: 'Invalid statement')
     assert Parameters.from_file(path).overrides == {"kalman": {"nu": 0.8}}
     path.write_text("[kalman]\nnu = -5\n")
-    with pytest.raises(ParameterError, match=r"p.toml: \[kalman\] nu must be > 0"):
+    with pytest.raises(ParameterError, match=r"p.toml: \[kalman\] nu must be a finite number > 0"):
         Parameters.from_file(path)

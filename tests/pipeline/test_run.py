@@ -103,7 +103,7 @@ def test_an_error_in_the_pool_is_raised_at_its_frame() -> None:
     seen = []
     compute = functools.partial(_descriptors_of, gist=PanoramicGist(size=(16, 32)))
     # The descriptor's message is about the image; the pipeline says which frame it was.
-    with pytest.raises(DescriptorError, match="^/cam frame 5: GIST needs a uint8"):
+    with pytest.raises(DescriptorError, match="^/cam frame 5: GIST needs a non-empty uint8"):
         for frame, _ in _computed_ahead(iter(frames()), compute, 2):
             seen.append(frame.index)
     assert seen == [0, 1, 2, 3, 4]

@@ -230,6 +230,10 @@ def annotate_log(
             "is in object storage, where nothing is annotated in place (and a copy would fetch "
             "all of it): pass --sidecar, or --output-dir to topolog batch", source,
         )
+    if spec is not None and not isinstance(spec, RunSpec):
+        from topolog.errors import ParameterError
+
+        raise ParameterError(f"spec must be a RunSpec (e.g. RunSpec(method='gist')), got {spec!r}")
     spec = spec or RunSpec()
     params = spec.parameters
     resolved = params.resolved(execution=False)

@@ -270,6 +270,8 @@ def run_batch(
     MissingExtraError
         ``engine="ray"`` without Ray installed.
     """
+    if isinstance(inputs, (str, Path)):  # one log or pattern (iterating a str splits it)
+        inputs = [inputs]
     if engine not in ENGINES:
         raise ParameterError(f"--engine must be {' or '.join(ENGINES)}, got {engine!r}")
     if jobs is not None and jobs < 1:

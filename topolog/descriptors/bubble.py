@@ -418,11 +418,20 @@ class BubbleSpace:
                 f"bubble needs a uint8 (H, W) or (H, W, 3) image, got dtype {got[0]} and shape "
                 f"{got[1]}"
             )
+        if image.size == 0:
+            raise DescriptorError(f"bubble needs a non-empty image, got shape {image.shape}")
         rgb = image if image.ndim == 3 else np.repeat(image[..., None], 3, axis=2)
         if rgb.shape[2] != 3:
             raise DescriptorError(
                 f"bubble needs 3 colour channels, got an image of shape {image.shape}"
             )
+        if depth is not None and not isinstance(depth, np.ndarray):
+            raise DescriptorError(f"bubble depth must be a (H', W') float array in metres, got "
+                                  f"{type(depth).__name__}")
+        if depth is not None and depth.dtype.kind != "f":
+            # a 16UC1 image in millimetres read as metres saturates every range: refused
+            raise DescriptorError(f"bubble depth must be float metres, got dtype {depth.dtype} "
+                                  "(a 16UC1 image in millimetres: divide it by 1000)")
         if depth is not None and (depth.ndim != 2 or depth.size == 0):
             # Reported by depth_used = False; the caller knows which frame it was (the pipeline
             # warns, naming it).

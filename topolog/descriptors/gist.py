@@ -203,6 +203,8 @@ def _check_gray(gray: np.ndarray) -> None:
         raise DescriptorError(
             f"panoramic GIST needs an image of at least 8x8 pixels, got {gray.shape}"
         )
+    if gray.dtype.kind == "f" and not np.isfinite(gray).all():  # (one NaN: every value NaN)
+        raise DescriptorError("panoramic GIST needs finite pixel values, got NaN or inf")
 
 
 def _packed_magnitude(
@@ -428,10 +430,12 @@ class PanoramicGist:
         DescriptorError
             ``gray`` is not a ``(H, W) uint8`` array.
         """
-        if not isinstance(gray, np.ndarray) or gray.dtype != np.uint8 or gray.ndim != 2:
+        if (not isinstance(gray, np.ndarray) or gray.dtype != np.uint8 or gray.ndim != 2
+                or gray.size == 0):
             got = getattr(gray, "dtype", type(gray).__name__), getattr(gray, "shape", None)
             raise DescriptorError(
-                f"GIST needs a uint8 (H, W) gray image, got dtype {got[0]} and shape {got[1]}"
+                f"GIST needs a non-empty uint8 (H, W) gray image, got dtype {got[0]} and shape "
+                f"{got[1]}"
             )
         return cheap_resize(gray, self.size)
 

@@ -36,6 +36,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from topolog.detectors.checks import at_least_zero, positive
 from topolog.detectors.coherency import CoherencyWindows
 from topolog.detectors.events import Event, Ignored
 from topolog.errors import DetectorError
@@ -231,16 +232,21 @@ class BubblePlaceDetector:
         min_history: int = 10,
         feature_names: Sequence[str] | None = None,
     ) -> None:
-        if tau_3 <= 0:
-            raise DetectorError(f"tau_3 must be > 0, got {tau_3}")
+        positive("tau_3", tau_3)
         if isinstance(distance_scale, str):
             if distance_scale != RELATIVE:
                 raise DetectorError(
                     f"distance_scale must be a positive number or {RELATIVE!r}, "
                     f"got {distance_scale!r}"
                 )
-        elif distance_scale <= 0:
-            raise DetectorError(f"distance_scale must be > 0, got {distance_scale}")
+        else:
+            positive("distance_scale", distance_scale)
+        for name, thresholds in (("tau_1", tau_1), ("tau_2", tau_2)):  # (None: no check)
+            values = [] if thresholds is None else (
+                thresholds.values() if isinstance(thresholds, Mapping) else
+                thresholds if isinstance(thresholds, (list, tuple)) else [thresholds])
+            for value in values:
+                at_least_zero(name, value)
         if not 1 <= history <= MAX_HISTORY or not 1 <= min_history <= history:
             raise DetectorError(
                 f"need 1 <= min_history <= history <= {MAX_HISTORY}, got "
@@ -258,6 +264,7 @@ class BubblePlaceDetector:
         self._windows = CoherencyWindows(tau_n=tau_n, tau_w=tau_w, tau_p=tau_p)
         self._previous: np.ndarray | None = None
         self._last_index: int | None = None
+        self._finished = False
         self._limits: tuple[np.ndarray, np.ndarray] | None = None
         self._trace: dict[str, object] = {}
 
@@ -381,6 +388,8 @@ class BubblePlaceDetector:
             :class:`Ignored` (uninformative, incoherent noise, plenitude), :class:`Transition` and
             :class:`~topolog.detectors.events.PlaceStarted` events decided at this frame.
         """
+        if self._finished:
+            raise DetectorError("update called after finish")
         if self._last_index is not None and index <= self._last_index:
             raise DetectorError(
                 f"frame indices must increase: got {index} after {self._last_index}"
@@ -451,7 +460,10 @@ class BubblePlaceDetector:
         return distance
 
     def finish(self) -> list[Event]:
-        """Close the open window and the last place."""
+        """Close the open window and the last place (a second call returns nothing)."""
+        if self._finished:
+            return []
+        self._finished = True
         return self._windows.finish()
 
     def trace(self) -> dict[str, object]:

@@ -31,6 +31,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from topolog.detectors.checks import positive, whole
 from topolog.detectors.events import Event
 from topolog.detectors.kalman_rules import Vote, VoteFusion, non_finite, remembered
 from topolog.errors import DetectorError
@@ -204,23 +205,26 @@ class KalmanChangeDetector:
         agreement: int = 10,
         hold: int | None = None,
     ) -> None:
-        if window < 4 or window % 2 or window > MAX_WINDOW:
+        if (isinstance(window, bool) or not isinstance(window, (int, np.integer)) or window < 4
+                or window % 2 or window > MAX_WINDOW):
             raise DetectorError(
-                f"window must be an even number of frames from 4 to {MAX_WINDOW}, got {window}"
+                f"window must be an even number of frames from 4 to {MAX_WINDOW}, got {window!r}"
             )
-        if process_std <= 0:
-            raise DetectorError(f"process_std must be > 0, got {process_std}")
-        if nu <= 0:
-            raise DetectorError(f"nu must be > 0, got {nu}")
-        if min_dimensions < 1:
-            raise DetectorError(f"min_dimensions must be >= 1, got {min_dimensions}")
+        positive("process_std", process_std)
+        stds = (measurement_std.values() if isinstance(measurement_std, Mapping)
+                else [measurement_std])
+        for std in stds:
+            positive("measurement_std", std)
+        positive("nu", nu)
+        whole("min_dimensions", min_dimensions, 1)
         if bands is not None and min_dimensions > len(bands):
             raise DetectorError(
                 f"min_dimensions ({min_dimensions}) must be at most the {len(bands)} dimensions "
                 "of the descriptor: no change point could ever be declared"
             )
-        if agreement < 0:
-            raise DetectorError(f"agreement must be >= 0, got {agreement}")
+        whole("agreement", agreement, 0)
+        if hold is not None:
+            whole("hold", hold, 1, MAX_WINDOW)
         self.window = window
         self.half = window // 2
         self.process_std = float(process_std)

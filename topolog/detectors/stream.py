@@ -17,6 +17,7 @@ import numpy as np
 
 from topolog.detectors.events import ChangePoint, Event, EventLog, Ignored, Transition
 from topolog.detectors.normalize import CausalNormalizer
+from topolog.errors import DetectorError
 
 #: Reason given in :class:`Ignored` for a frame the normaliser could not use.
 REASON_NORMALIZER = "non-finite descriptor"
@@ -150,9 +151,20 @@ def run_detector(
     EventLog
         Everything ``update`` and ``finish`` returned, in order (a run of ignored frames held
         as one range).
+
+    Raises
+    ------
+    DetectorError
+        ``vectors`` is not ``(N, D)``, or ``log_times`` does not hold one time per vector.
     """
     array = np.asarray(vectors)
+    if array.ndim != 2:
+        raise DetectorError(f"vectors must be (N, D): one descriptor per frame, got shape "
+                            f"{array.shape}")
     times = np.arange(array.shape[0]) if log_times is None else np.asarray(log_times)
+    if times.shape != (array.shape[0],):
+        raise DetectorError(f"log_times must hold one time per vector ({array.shape[0]}), got "
+                            f"shape {times.shape}")
     events = EventLog()
     for i in range(array.shape[0]):
         events.extend(detector.update(i, int(times[i]), array[i]))

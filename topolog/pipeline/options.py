@@ -189,7 +189,13 @@ class RunSpec:
     speed: float = 1.0
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "cameras", tuple(self.cameras))
+        # one topic given as a string is that topic (tuple() would split it into characters)
+        cameras = (self.cameras,) if isinstance(self.cameras, str) else tuple(self.cameras)
+        if not all(isinstance(c, str) for c in cameras):
+            raise ParameterError(f"cameras must be topic names, got {cameras!r}")
+        object.__setattr__(self, "cameras", cameras)
+        if self.depth is not None and not isinstance(self.depth, str):
+            raise ParameterError(f"depth must be a topic, 'auto' or None, got {self.depth!r}")
         if self.depth is not None and self.depth.lower() == "none":
             object.__setattr__(self, "depth", None)
         if self.method not in METHOD_CHOICES:

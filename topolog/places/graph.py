@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from topolog.detectors.checks import at_least_zero, whole
 from topolog.detectors.events import (
     ChangePoint,
     Event,
@@ -236,10 +237,8 @@ class PlaceGraphBuilder:
     """
 
     def __init__(self, *, match_threshold: float = 0.6, min_frames: int = 1) -> None:
-        if match_threshold < 0:
-            raise DetectorError(f"match_threshold must be >= 0, got {match_threshold}")
-        if min_frames < 1:
-            raise DetectorError(f"min_frames must be >= 1, got {min_frames}")
+        at_least_zero("match_threshold", match_threshold)
+        whole("min_frames", min_frames, 1)
         self.match_threshold = float(match_threshold)
         self.min_frames = min_frames
         self.graph = PlaceGraph()
