@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+import copy
 import json
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -103,3 +106,40 @@ def test_unknown_texture_and_unreadable_files(tmp_path: Path) -> None:
         load_world(tmp_path / "junk.json")
     with pytest.raises(ParameterError, match="no built-in world"):
         get_world(str(tmp_path / "missing.json"))
+
+
+def _with(change: Callable[[dict[str, Any]], None]) -> dict[str, Any]:
+    world = copy.deepcopy(SMALL)
+    change(world)
+    return world
+
+
+@pytest.mark.parametrize(("change", "problem"), [
+    (lambda w: w["places"][0].update(rect="abc"), "'rect' must be \\[x0, y0, x1, y1\\]"),
+    (lambda w: w["places"][0].update(rect=["a", 0, 6, 4]), "'rect' must be a finite number"),
+    (lambda w: w["places"][1].update(rect=[6, 0, 1e400, 4]), "'rect' must be a finite number"),
+    (lambda w: w["places"][0].update(walls={"kind": "bricks", "color": ["x", 0, 0]}), "'color'"),
+    (lambda w: w["places"][0].update(walls={"kind": "bricks", "params": {"p": "x"}}),
+     "'params' 'p' must be a finite number"),
+    (lambda w: w.update(doors=5), "'doors' must be a list"),
+    (lambda w: w.update(wall_height=-3), "wall_height must be a finite number > 0"),
+    (lambda w: w["doors"][0].update(width=-1), "width must be a finite number > 0"),
+    (lambda w: w.update(wall_thickness=20), "wall_thickness 20 m fills the narrowest place"),
+])
+def test_a_world_file_with_a_wrong_value_is_one_line_naming_it(
+    tmp_path: Path, change: Callable[[dict[str, Any]], None], problem: str
+) -> None:
+    # these were tracebacks (a string where a number goes), or worlds a robot cannot be in (a
+    # wall -3 m high, a door -1 m wide that closed the way its truth still went through)
+    path = tmp_path / "world.json"
+    path.write_text(json.dumps(_with(change)))
+    with pytest.raises(ParameterError, match=problem) as error:
+        load_world(path)
+    assert str(path) in str(error.value) and "\n" not in str(error.value)
+
+
+def test_a_world_file_that_is_not_text_is_one_line(tmp_path: Path) -> None:
+    path = tmp_path / "world.json"
+    path.write_bytes(b"\xff\xfe\x00{")
+    with pytest.raises(ParameterError, match="not UTF-8 text"):
+        load_world(path)

@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import json
 import logging
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -228,6 +229,20 @@ class World:
 
 
 # ------------------------------------------------------------------------------------ construction
+def _number(value: Any, where: str, what: str, *, low: float = -math.inf,
+            above: float | None = None) -> float:
+    """Return ``value`` as a finite float of at least ``low`` (above ``above``), else say so."""
+    try:
+        number = float(value) if not isinstance(value, bool) else math.nan
+    except (TypeError, ValueError):
+        number = math.nan
+    if not math.isfinite(number) or number < low or (above is not None and number <= above):
+        bound = f" > {above:g}" if above is not None else (f" >= {low:g}" if low > -math.inf
+                                                           else "")
+        raise ParameterError(f"{where}: {what} must be a finite number{bound}, got {value!r}")
+    return number
+
+
 def _texture(value: Any, where: str) -> TextureSpec:
     if isinstance(value, TextureSpec):
         return value
@@ -246,14 +261,15 @@ def _texture(value: Any, where: str) -> TextureSpec:
     params = value.get("params", {})
     if not isinstance(params, dict):
         raise ParameterError(f"{where}: 'params' must be a table of numbers")
-    scale = float(value.get("scale", 0.025))
+    scale = _number(value.get("scale", 0.025), where, "'scale'")
     if not 0.001 <= scale <= 1.0:
         raise ParameterError(f"{where}: 'scale' must be between 0.001 and 1 metre per texel")
+    rgb = tuple(_number(c, where, "'color'", low=0.0) for c in color)
     return TextureSpec(
         kind=kind,
-        color=(float(color[0]), float(color[1]), float(color[2])),
+        color=(rgb[0], rgb[1], rgb[2]),
         scale=scale,
-        params={str(k): float(v) for k, v in params.items()},
+        params={str(k): _number(v, where, f"'params' {k!r}") for k, v in params.items()},
     )
 
 
@@ -383,9 +399,11 @@ def world_from_dict(data: dict[str, Any], source: str = "world") -> World:
     if not isinstance(data, dict) or not isinstance(data.get("places"), list) or not data["places"]:
         raise ParameterError(f"{source}: a world needs a non-empty 'places' list")
     outdoor = bool(data.get("outdoor", False))
-    wall_height = float(data.get("wall_height", 12.0 if outdoor else 2.7))
-    ceiling_height = float(data.get("ceiling_height", 4.0 if outdoor else wall_height))
-    camera_height = float(data.get("camera_height", 1.0))
+    wall_height = _number(data.get("wall_height", 12.0 if outdoor else 2.7), source,
+                          "wall_height", above=0)
+    ceiling_height = _number(data.get("ceiling_height", 4.0 if outdoor else wall_height), source,
+                             "ceiling_height", above=0)
+    camera_height = _number(data.get("camera_height", 1.0), source, "camera_height")
     if not 0.1 <= camera_height < ceiling_height:
         raise ParameterError(f"{source}: camera_height must be above 0.1 m and below the ceiling")
     places: list[Place] = []
@@ -393,7 +411,9 @@ def world_from_dict(data: dict[str, Any], source: str = "world") -> World:
         where = f"{source}: places[{i}]"
         if not isinstance(raw, dict) or "name" not in raw or "rect" not in raw:
             raise ParameterError(f"{where}: a place needs 'name' and 'rect'")
-        rect = tuple(float(v) for v in raw["rect"])
+        if not isinstance(raw["rect"], list | tuple):
+            raise ParameterError(f"{where}: 'rect' must be [x0, y0, x1, y1], got {raw['rect']!r}")
+        rect = tuple(_number(v, where, "'rect'") for v in raw["rect"])
         if len(rect) != 4 or not (rect[0] < rect[2] and rect[1] < rect[3]):
             raise ParameterError(f"{where}: 'rect' must be [x0, y0, x1, y1] with x0 < x1, y0 < y1")
         walls_raw = raw.get("walls", "plain")
@@ -410,7 +430,8 @@ def world_from_dict(data: dict[str, Any], source: str = "world") -> World:
                 walls=(walls[0], walls[1], walls[2], walls[3]),
                 floor=_texture(raw.get("floor", "concrete"), where),
                 ceiling=None if ceiling_raw is None else _texture(ceiling_raw, where),
-                wall_height=float(raw.get("wall_height", wall_height)),
+                wall_height=_number(raw.get("wall_height", wall_height), where, "wall_height",
+                                    above=0),
             )
         )
     names = [p.name for p in places]
@@ -418,6 +439,8 @@ def world_from_dict(data: dict[str, Any], source: str = "world") -> World:
         raise ParameterError(f"{source}: place names must be unique")
     by_name = {p.name: p for p in places}
     doors: list[Door] = []
+    if not isinstance(data.get("doors", []), list):
+        raise ParameterError(f"{source}: 'doors' must be a list of doors")
     for i, raw in enumerate(data.get("doors", [])):
         where = f"{source}: doors[{i}]"
         try:
@@ -432,14 +455,18 @@ def world_from_dict(data: dict[str, Any], source: str = "world") -> World:
         ka, kb = _edge_of(by_name[a], at), _edge_of(by_name[b], at)
         if ka is None or kb is None or (ka + 2) % 4 != kb:
             raise ParameterError(f"{where}: {at} is not on an edge shared by {a!r} and {b!r}")
-        width = float(raw.get("width", 1.0))
+        width = _number(raw.get("width", 1.0), where, "width", above=0)
         width = min(width, _edge_length(by_name[a], at), _edge_length(by_name[b], at))
         doors.append(Door(a, b, at, width, _OUTWARD[ka]))
     route = tuple(str(r) for r in data.get("route", names))
     for r in route:
         if r not in by_name:
             raise ParameterError(f"{source}: route names unknown place {r!r}")
-    thickness = float(data.get("wall_thickness", 0.1))
+    thickness = _number(data.get("wall_thickness", 0.1), source, "wall_thickness", above=0)
+    narrowest = min(min(p.rect[2] - p.rect[0], p.rect[3] - p.rect[1]) for p in places)
+    if thickness >= narrowest / 2:
+        raise ParameterError(f"{source}: wall_thickness {thickness:g} m fills the narrowest place "
+                             f"({narrowest:g} m across)")
     ptuple, dtuple = tuple(places), tuple(doors)
     return World(
         name=str(data.get("name", Path(source).stem)),
@@ -467,9 +494,12 @@ def load_world(path: str | Path) -> World:
     """
     path = Path(path)
     try:
-        text = path.read_text(encoding="utf-8")
+        text = path.read_text(encoding="utf-8-sig")
     except OSError as error:
         raise ParameterError(f"cannot read world file: {error.strerror}", path=str(path)) from None
+    except UnicodeDecodeError:
+        raise ParameterError("cannot read world file: not UTF-8 text (JSON or TOML)",
+                             path=str(path)) from None
     if path.suffix.lower() == ".toml":
         from topolog.compat import tomllib
 
