@@ -231,6 +231,7 @@ class RosbagSource:
                    None)
         if failed is None or end is None:
             return None
+        end = max(end, failed.time)  # (an index whose chunk ends before its entry: still on)
         lost = 1 + sum(1 for _ in itertools.takewhile(lambda e: e.time <= end, entries))
         return failed.chunk_pos, end + 1, lost
 
