@@ -29,6 +29,10 @@ def pwrite_all(fd: int, data: bytes | memoryview, offset: int) -> None:
         view, offset = view[written:], offset + written
 
 
+#: longest file name (bytes) of the usual file systems
+_NAME_MAX = 255
+
+
 def _host() -> str:
     """Return the machine's name as a temporary file's name holds it (no '/' or '@', short)."""
     return re.sub(r"[^A-Za-z0-9.-]", "_", socket.gethostname())[:64] or "localhost"
@@ -45,6 +49,8 @@ def exclusive_temp(dst: Path) -> tuple[int, Path]:
     final name keeps.
     """
     owner = f"{os.getpid()}@{_host()}"
+    if len(os.fsencode(f".{dst.name}.topolog-{owner}-01234567.tmp")) > _NAME_MAX:
+        owner = "0@"  # (a long name: the owner left out, so no later run removes it)
     for _ in range(100):
         path = dst.with_name(f".{dst.name}.topolog-{owner}-{secrets.token_hex(4)}.tmp")
         try:
@@ -61,7 +67,8 @@ def remove_dead_temps(dst: Path) -> list[Path]:
     temporary file of a temporary file), whose process is gone: a conversion killed halfway
     leaves a copy as large as the log, and a batch retried after the out-of-memory killer one
     per try. A file of a process still running, or of another machine (a shared folder, where
-    a process number means nothing here), is never touched.
+    a process number means nothing here), is never touched. (A process of another PID namespace
+    under the same host name looks gone: that run then fails, never touching a recording.)
 
     Returns
     -------
