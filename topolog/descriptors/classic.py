@@ -13,7 +13,9 @@ How the two variants differ (LEAR ``gist.c`` v1.1 = :func:`lear_gist`; LMgist.m 
 
 * input: LEAR takes the image as given (any size, colour per channel; LEAR itself is only exact for
   square images). LMgist averages the channels to gray, resizes (bilinear) and centre-crops to
-  ``image_size`` and rescales to [0, 255];
+  ``image_size``, subtracts the minimum and scales by ``255 / max(1, max)`` as LMgist.m does
+  (values already in [0, 255] are stretched to 255; a float image in [0, 1] is not stretched,
+  so it gives other values than the same image as uint8: pass 0-255 values);
 * prefilter padding: LEAR 5 px symmetric; LMgist 5 px symmetric, then symmetric 'post' padding to
   an even square;
 * Gabor grid: LEAR at the image size, no boundary extension; LMgist on the image plus a 32 px
