@@ -228,3 +228,29 @@ def test_a_run_that_fails_midway_leaves_nothing_behind(
     assert seen and list(tmp_path.iterdir()) == []
     monkeypatch.setattr(module, "_write_frames", real)
     assert run(out, SimConfig(frames=6, format=fmt)).frames == 6  # the name is free again
+
+
+@pytest.mark.parametrize("fmt", ["mcap", "bag"])
+def test_a_sim_killed_midway_leaves_no_log_under_its_name_and_the_rerun_cleans_up(
+    tmp_path: Path, fmt: str
+) -> None:
+    # SIGKILL (a CI timeout) left a log cut short under the final name, which the rerun refused
+    import os
+    import signal
+    import sys
+    import time
+
+    out = tmp_path / f"run.{fmt}"
+    proc = subprocess.Popen([sys.executable, "-m", "topolog.cli", "sim", str(out), "--frames",
+                             "20000", "--format", fmt], stderr=subprocess.DEVNULL)
+    deadline = time.monotonic() + 120
+    while not any(p.name.startswith(f".{out.name}.topolog-") and p.stat().st_size > 0
+                  for p in tmp_path.iterdir()):
+        assert proc.poll() is None and time.monotonic() < deadline
+        time.sleep(0.05)
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    assert not out.exists() and not out.with_suffix(".truth.csv").exists()
+    result = CliRunner().invoke(app, ["sim", str(out), "--frames", "20", "--format", fmt])
+    assert result.exit_code == 0, result.output
+    assert out.is_file() and [p.name for p in tmp_path.iterdir() if p.name.startswith(".")] == []

@@ -20,8 +20,10 @@ made, ``<stem>.nuisance.csv`` (``log_time_ns,kind`` with kind ``dark``, ``closeu
 from __future__ import annotations
 
 import contextlib
+import errno
 import logging
 import math
+import os
 import shutil
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -348,13 +350,20 @@ def simulate(out: str | Path, config: SimConfig) -> SimResult:
     }
     # before the file exists: an encoder that refuses the camera leaves nothing behind
     encoder = _VideoEncoder(config.video, cam, config.rate) if config.video else None
-    writer = open_writer(out, config.format, metadata=metadata, storage=config.storage)
+    if out.exists():  # (open_writer says so too; a file log is written under another name)
+        raise OutputError("already exists; remove it or choose another name", path=str(out))
+    written = _file_temporary(out) if config.format != "rosbag2" else out
+    writer = open_writer(written, config.format, metadata=metadata, storage=config.storage)
     nuisance_csv = None
+    linked = False
     try:
         try:
             counts = _write_frames(writer, world, renderer, traj, config, cam, encoder)
         finally:
             writer.close()
+        if written != out:  # whole now: under its name, never over a file made meanwhile
+            _place(written, out)
+            linked = True
         segments = segments_from_labels(traj.log_times.tolist(), traj.labels, traj.period_ns)
         write_truth_csv(truth_csv, segments)
         events = counts.pop("events")
@@ -365,7 +374,10 @@ def simulate(out: str | Path, config: SimConfig) -> SimResult:
     except BaseException as error:
         # A log cut short (an error, Ctrl-C) would be taken for a whole one, and the next run
         # refuses its name: what this run wrote goes (none of it existed before: open_writer).
-        _remove_written(out, truth_csv, nuisance_path)
+        if written != out:
+            written.unlink(missing_ok=True)
+        # (the log under its name only once it is ours: a file made there meanwhile is not)
+        _remove_written(out if written == out or linked else None, truth_csv, nuisance_path)
         if isinstance(error, OSError):
             raise OutputError(f"cannot write ({error.strerror or error})", out) from None
         raise
@@ -544,10 +556,45 @@ def _write_frames(
     return {"images": images, "corrupt": corrupt, "dropped": dropped, "events": events}
 
 
-def _remove_written(out: Path, *beside: Path) -> None:
-    """Remove the log (a file, or a rosbag2 folder) and the CSVs a failed run wrote."""
+def _place(written: Path, out: Path) -> None:
+    """Give the finished log its name, never replacing a file made there meanwhile."""
+    try:
+        os.link(written, out)  # fails if ``out`` exists
+    except FileExistsError:
+        raise
+    except OSError:  # no hard links on this file system: a rename, checked just before
+        if out.exists():
+            raise FileExistsError(errno.EEXIST, "created while the log was written",
+                                  str(out)) from None
+        os.replace(written, out)
+        return
+    written.unlink()
+
+
+def _file_temporary(out: Path) -> Path:
+    """Return a new temporary name beside ``out`` to write a file log under (none there yet).
+
+    A run killed midway (SIGKILL, a CI timeout) leaves it hidden, not a log cut short under the
+    final name that the next run refuses; the next run removes it (its process is gone).
+    """
+    from topolog.fileio import exclusive_temp, remove_dead_temps
+
+    remove_dead_temps(out)
+    try:
+        fd, path = exclusive_temp(out)
+    except OSError as error:
+        raise OutputError(f"cannot write: {error.strerror or error}", path=str(out)) from None
+    os.close(fd)
+    path.unlink()  # (the writers create their file, and the bag writer refuses an existing one)
+    return path
+
+
+def _remove_written(out: Path | None, *beside: Path) -> None:
+    """Remove the log (a file, or a rosbag2 folder; None: none) and the CSVs a failed run wrote."""
     with contextlib.suppress(OSError):
-        if out.is_dir() and not out.is_symlink():
+        if out is None:
+            pass
+        elif out.is_dir() and not out.is_symlink():
             shutil.rmtree(out)
         else:
             out.unlink(missing_ok=True)
