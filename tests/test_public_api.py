@@ -24,3 +24,13 @@ def test_every_exported_name_resolves() -> None:
     for name in topolog.__all__:
         assert getattr(topolog, name) is not None
     assert topolog.RunSpec is topolog.pipeline.RunSpec
+
+
+def test_the_lazy_names_are_the_listed_ones_and_type_checkers_see_them() -> None:
+    # __all__ is a literal (linters read it); the TYPE_CHECKING imports give type checkers the
+    # real signatures of the names __getattr__ imports on first use (they were Any)
+    source = Path(topolog.__file__).read_text()
+    checked = set(re.findall(r"^    from topolog\.[\w.]+ import (.+)$", source, re.MULTILINE))
+    names = {n.strip() for line in checked for n in line.split(",")}
+    assert names == set(topolog._EXPORTS) == set(topolog.__all__) - {"TopologError",
+                                                                      "__version__"}

@@ -16,7 +16,16 @@ from __future__ import annotations
 
 import importlib
 from importlib.metadata import PackageNotFoundError, version
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:  # the names' real types for type checkers (at run time: imported on use)
+    from topolog.annotate import AnnotateResult, annotate_log
+    from topolog.batch import run_batch
+    from topolog.channels.read import read_results
+    from topolog.evaluation.logs import evaluate_log
+    from topolog.pipeline import Parameters, RunSpec
+    from topolog.recording import open_recording
+    from topolog.sim import simulate
 
 try:
     __version__ = version("topolog")
@@ -38,7 +47,10 @@ _EXPORTS = {
     "simulate": "topolog.sim",
 }
 
-__all__ = ["TopologError", "__version__", *_EXPORTS]
+# (a literal list: linters and type checkers read it; a test checks it against _EXPORTS)
+__all__ = ["AnnotateResult", "Parameters", "RunSpec", "TopologError", "__version__",
+           "annotate_log", "evaluate_log", "open_recording", "read_results", "run_batch",
+           "simulate"]
 
 
 def __getattr__(name: str) -> Any:
